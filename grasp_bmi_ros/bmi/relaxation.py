@@ -1,0 +1,266 @@
+"""The rank relaxation of a bilinear program (eq. 3-5), split into blocks by eq. 7.
+
+Every product x_i x_j becomes a lifted variable X_ij. Variables that multiply each other
+(directly or through a chain of products) form a connected component I_k of the
+product graph (Section 2.3); each component gets its own block
+M_k = [[X_{I_k I_k}, x_{I_k}], [x_{I_k}', 1]] >= 0 instead of one big M.
+
+The SDP is handed to Clarabel once. Sequential iterations only change the linear cost,
+through ``clarabel.DefaultSolver.update(q=...)``, so the KKT structure is never rebuilt.
+"""
+
+import time
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+_SQRT2 = np.sqrt(2.0)
+_FEASIBLE = {"Solved", "AlmostSolved"}
+_INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
+_CLARABEL_CONES = {
+    "zero": clarabel.ZeroConeT,
+    "nonnegative": clarabel.NonnegativeConeT,
+    "lorentz": clarabel.SecondOrderConeT,
+    "psd": clarabel.PSDTriangleConeT,
+}
+
+
+@dataclass
+class SdpSolution:
+    """One SDP call: Clarabel's status, the lifted point, and its cost in time."""
+
+    status: str  # "feasible" | "infeasible" | "failed"
+    solver_status: str
+    z: np.ndarray
+    solver_seconds: float
+    solver_iterations: int
+    infeasibility_certified: bool = False
+
+
+def _triangle_index(row, col):
+    """Position of (row, col), row <= col, in the column-major upper triangle."""
+    return col * (col + 1) // 2 + row
+
+
+class SemidefiniteRelaxation:
+    """The SDP relaxation of a ``BilinearProgram``, built once, re-solved with new costs."""
+
+    def __init__(self, program, max_solver_iterations=200):
+        start = time.perf_counter()
+        self.program = program
+        n = program.num_variables
+        self.components = _product_components(n, program.quadratic_monomials())
+        self._component_of = {}
+        self._offsets = []
+        offset = n
+        for k, members in enumerate(self.components):
+            self._offsets.append(offset)
+            for local, var in enumerate(members):
+                self._component_of[var] = (k, local)
+            offset += len(members) * (len(members) + 1) // 2
+        self.num_lifted = offset
+        self._assemble()
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        # Both would change the problem Clarabel holds and forbid update(q=...).
+        settings.presolve_enable = False
+        settings.chordal_decomposition_enable = False
+        settings.max_iter = max_solver_iterations
+        self._solver = clarabel.DefaultSolver(
+            sp.csc_matrix((offset, offset)), np.zeros(offset), self._A, self._b,
+            [_CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
+        )
+        self.build_seconds = time.perf_counter() - start
+
+    # -- lifting -----------------------------------------------------------------------
+
+    def lifted_column(self, i, j):
+        """Column of X_ij in the lifted vector z = [x; svec-free entries of each X_k]."""
+        ki, li = self._component_of[i]
+        kj, lj = self._component_of[j]
+        assert ki == kj, "products only occur inside a component"
+        lo, hi = (li, lj) if li <= lj else (lj, li)
+        return self._offsets[ki] + _triangle_index(lo, hi)
+
+    def lift(self, expression):
+        """(coefficients over z, constant) of a Quadratic with X_ij for x_i x_j."""
+        coefficients = np.zeros(self.num_lifted)
+        for i, c in expression.linear.items():
+            coefficients[i] += c
+        for (i, j), c in expression.quadratic.items():
+            coefficients[self.lifted_column(i, j)] += c
+        return coefficients, expression.constant
+
+    def _assemble(self):
+        rows, cols, vals, b, cones = [], [], [], [], []
+
+        def emit(expressions, scales=None):
+            # Clarabel wants A z + s = b with s in the cone; s = expression(z).
+            for e_index, expression in enumerate(expressions):
+                r = len(b)
+                scale = 1.0 if scales is None else scales[e_index]
+                for i, c in expression.linear.items():
+                    rows.append(r)
+                    cols.append(i)
+                    vals.append(-c * scale)
+                for (i, j), c in expression.quadratic.items():
+                    rows.append(r)
+                    cols.append(self.lifted_column(i, j))
+                    vals.append(-c * scale)
+                b.append(expression.constant * scale)
+
+        by_kind = {"zero": [], "nonnegative": [], "lorentz": [], "psd": []}
+        for constraint in self.program.constraints:
+            by_kind[constraint.kind].append(constraint)
+        self._tagged_rows = {}
+        for kind in ("zero", "nonnegative"):
+            first = len(b)
+            for constraint in by_kind[kind]:
+                if constraint.tag:
+                    self._tagged_rows.setdefault(constraint.tag, []).extend(
+                        range(len(b), len(b) + len(constraint.rows)))
+                emit(constraint.rows)
+            if len(b) > first:
+                cones.append((kind, len(b) - first))
+        for constraint in by_kind["lorentz"]:
+            emit(constraint.rows)
+            cones.append(("lorentz", len(constraint.rows)))
+        for constraint in by_kind["psd"]:
+            emit(constraint.rows, _svec_scales(constraint.size))
+            cones.append(("psd", constraint.size))
+        for k, members in enumerate(self.components):
+            self._emit_moment_block(k, members, rows, cols, vals, b)
+            cones.append(("psd", len(members) + 1))
+        self._A = sp.csc_matrix((vals, (rows, cols)), shape=(len(b), self.num_lifted))
+        self._b = np.array(b)
+        self._cone_specs = cones
+
+    def _emit_moment_block(self, k, members, rows, cols, vals, b):
+        """Rows of svec(M_k) (eq. 5 per component, eq. 7)."""
+        m = len(members)
+        for col in range(m + 1):
+            for row in range(col + 1):
+                r = len(b)
+                scale = 1.0 if row == col else _SQRT2
+                if col < m:
+                    rows.append(r)
+                    cols.append(self._offsets[k] + _triangle_index(row, col))
+                    vals.append(-scale)
+                    b.append(0.0)
+                elif row < m:
+                    rows.append(r)
+                    cols.append(members[row])
+                    vals.append(-scale)
+                    b.append(0.0)
+                else:
+                    b.append(1.0)
+
+    def update_constants(self, tag, constants):
+        """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
+        rows = self._tagged_rows[tag]
+        constants = np.asarray(constants, dtype=float).ravel()
+        if len(constants) != len(rows):
+            raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
+        self._b[rows] = constants
+        self._solver.update(b=self._b)
+
+    # -- solving -----------------------------------------------------------------------
+
+    def solve(self, q):
+        """Minimise q' z over the relaxation (only the cost changes between calls)."""
+        self._solver.update(q=np.asarray(q, dtype=float))
+        result = self._solver.solve()
+        solver_status = str(result.status)
+        z = np.array(result.x)
+        if solver_status in _FEASIBLE:
+            status = "feasible"
+        elif solver_status in _INFEASIBLE:
+            status = "infeasible"
+        else:
+            status = "failed"
+        certified = status == "infeasible" and self._certificate_holds(np.array(result.z))
+        return SdpSolution(status, solver_status, z, result.solve_time, result.iterations,
+                           certified)
+
+    def _certificate_holds(self, y, tol=1e-6):
+        """Check Clarabel's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
+
+        Such a y proves the relaxation (hence the BMI) infeasible, independent of the
+        solver's word: for any feasible z, 0 <= y's = y'(b - A z) = b'y < 0 is absurd.
+        """
+        gap = float(self._b @ y)
+        if not gap < 0:
+            return False
+        y = y / -gap
+        if np.max(np.abs(self._A.T @ y)) > tol * max(1.0, np.max(np.abs(y))):
+            return False
+        return _dual_cone_violation(y, self._cone_specs) <= tol * max(1.0, np.max(np.abs(y)))
+
+    # -- reading solutions -------------------------------------------------------------
+
+    def trace_cost(self):
+        """Cost vector of sum_k trace(X_k) (the trace heuristic of Algorithm 1)."""
+        q = np.zeros(self.num_lifted)
+        for k, members in enumerate(self.components):
+            for local in range(len(members)):
+                q[self._offsets[k] + _triangle_index(local, local)] = 1.0
+        return q
+
+    def component_moments(self, z, k):
+        """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
+        members = self.components[k]
+        m = len(members)
+        X = np.empty((m, m))
+        base = self._offsets[k]
+        for col in range(m):
+            for row in range(col + 1):
+                X[row, col] = X[col, row] = z[base + _triangle_index(row, col)]
+        return z[members], X
+
+
+def _svec_scales(size):
+    return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
+
+
+def _product_components(n, monomials):
+    """Connected components of the product graph (Section 2.3), as sorted index arrays."""
+    involved = sorted({i for ij in monomials for i in ij})
+    if not involved:
+        return []
+    pairs = np.array(sorted(monomials), dtype=int).reshape(-1, 2)
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    groups = {}
+    for var in involved:
+        groups.setdefault(labels[var], []).append(var)
+    return [np.array(members) for members in groups.values()]
+
+
+def _svec_to_matrix(block, dim):
+    matrix = np.zeros((dim, dim))
+    t = 0
+    for j in range(dim):
+        for i in range(j + 1):
+            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
+            t += 1
+    return matrix
+
+
+def _dual_cone_violation(y, cone_specs):
+    """How far y is outside the dual cone (every cone used here is self-dual)."""
+    worst = 0.0
+    start = 0
+    for kind, dim in cone_specs:
+        length = dim * (dim + 1) // 2 if kind == "psd" else dim
+        block = y[start:start + length]
+        if kind == "psd":
+            worst = max(worst, -float(np.linalg.eigvalsh(_svec_to_matrix(block, dim))[0]))
+        elif kind == "nonnegative":
+            worst = max(worst, -float(np.min(block)))
+        elif kind == "lorentz":
+            worst = max(worst, float(np.linalg.norm(block[1:]) - block[0]))
+        start += length
+    return worst

@@ -1,0 +1,238 @@
+"""Algorithm 1: sequential SDP for the feasibility (or optimisation) of a BMI.
+
+Step 0 minimises the trace of the lifted blocks (the trace heuristic). If that SDP is
+infeasible, so is the BMI: status ``infeasible``, with Clarabel's Farkas certificate
+re-checked in ``relaxation``. Each later step minimises the linearisation
+trace(X) - 2 x_lin' x, whose value t_k (Lemma 1) is >= trace(X) - x'x >= 0 and is 0
+exactly when every block has rank one, i.e. when x solves the BMI.
+
+Two additions of Section 2.3 and of our own prototype: x_lin is drawn from
+N(x_k, X_k - x_k x_k') (the randomisation step), and when t_k stalls the linearisation
+restarts from a fresh draw around the first relaxation's solution.
+
+With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
+cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
+step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .polynomial import evaluate
+from .relaxation import SemidefiniteRelaxation
+
+
+@dataclass
+class SequentialSdpOptions:
+    """Knobs of Algorithm 1; the defaults suit problems scaled to unit size."""
+
+    max_iterations: int = 60
+    rank_tolerance: float = 1e-6
+    randomize: bool = True
+    linearization: str = "mean"
+    # Restart from the first relaxation when t_k has not halved in this many iterations.
+    stall_iterations: int = 6
+    seed: int = 0
+    # Optimisation only: initial weight of the rank term and its growth per stalled step.
+    rank_weight: float = 1.0
+    rank_weight_growth: float = 2.0
+
+
+@dataclass
+class IterationReport:
+    """What a progress callback sees after every SDP call."""
+
+    iteration: int
+    sdp_calls: int
+    rank_residual: float
+    cost: float
+    elapsed_seconds: float
+
+
+@dataclass
+class BmiResult:
+    """Status, solution and solver details of one run of Algorithm 1.
+
+    status: ``converged`` (t_k below tolerance: x solves the BMI to that tolerance),
+    ``infeasible`` (the rank relaxation is infeasible: no solution exists),
+    ``not_converged`` (nothing can be inferred), ``cancelled`` or ``solver_failed``.
+    """
+
+    status: str
+    x: np.ndarray = None
+    rank_residuals: list = field(default_factory=list)
+    sdp_calls: int = 0
+    build_seconds: float = 0.0
+    solver_seconds: float = 0.0
+    total_seconds: float = 0.0
+    solver_iterations: list = field(default_factory=list)
+    solver_status: str = ""
+    infeasibility_certified: bool = False
+    relaxation_lower_bound: float = None
+    cost: float = None
+    restarts: int = 0
+
+    @property
+    def rank_residual(self):
+        return self.rank_residuals[-1] if self.rank_residuals else None
+
+    def value(self, expressions):
+        """Evaluate polynomials of the program's variables at the solution."""
+        return evaluate(expressions, self.x)
+
+
+def solve_bmi(problem, options=None, progress=None, should_stop=None):
+    """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
+
+    Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
+    how callers solve many instances of one problem structure cheaply.
+    """
+    options = options or SequentialSdpOptions()
+    start = time.perf_counter()
+    if isinstance(problem, SemidefiniteRelaxation):
+        relaxation, build_seconds = problem, 0.0
+    else:
+        relaxation = SemidefiniteRelaxation(problem)
+        build_seconds = relaxation.build_seconds
+    run = _Run(relaxation, options, progress, should_stop, start)
+    result = run.execute()
+    result.build_seconds = build_seconds
+    result.total_seconds = time.perf_counter() - start
+    return result
+
+
+class _Run:
+    def __init__(self, relaxation, options, progress, should_stop, start):
+        self.relaxation = relaxation
+        self.options = options
+        self.progress = progress
+        self.should_stop = should_stop or (lambda: False)
+        self.start = start
+        self.rng = np.random.default_rng(options.seed)
+        self.trace = relaxation.trace_cost()
+        self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
+        self.has_cost = bool(np.any(self.cost_vector))
+        self.result = BmiResult(status="not_converged")
+
+    def execute(self):
+        result = self.result
+        if self.has_cost:
+            first = self._call(self.cost_vector)
+            if first is None or first.status != "feasible":
+                return self._finish_first(first)
+            result.relaxation_lower_bound = self._cost_at(first.z)
+        weight = self.options.rank_weight
+        first = self._call(self.cost_vector * self.has_cost + weight * self.trace)
+        if first is None or first.status != "feasible":
+            return self._finish_first(first)
+        first_moments = self._moments(first.z)
+        x_lin = self._linearization_point(first_moments)
+        z = first.z
+        best, best_at = np.inf, 0
+        for iteration in range(1, self.options.max_iterations + 1):
+            q = self.cost_vector * self.has_cost + weight * (self.trace - 2.0 * self._spread(x_lin))
+            solution = self._call(q)
+            if solution is None:
+                return result
+            if solution.status != "feasible":
+                result.status = "solver_failed"
+                break
+            z = solution.z
+            moments = self._moments(z)
+            t = self._rank_residual(moments, x_lin)
+            result.rank_residuals.append(t)
+            result.x = z[: self.relaxation.program.num_variables].copy()
+            result.cost = self._cost_at(z) if self.has_cost else None
+            self._report(iteration, t)
+            # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
+            if self._rank_gap(moments) <= self.options.rank_tolerance:
+                result.status = "converged"
+                return result
+            if t < 0.5 * best:
+                best, best_at = t, iteration
+            elif iteration - best_at >= self.options.stall_iterations:
+                # Stuck at a rank gap: start over around the first relaxation's solution.
+                moments = first_moments
+                best, best_at = np.inf, iteration
+                result.restarts += 1
+                weight *= self.options.rank_weight_growth if self.has_cost else 1.0
+            x_lin = self._linearization_point(moments)
+        result.x = z[: self.relaxation.program.num_variables].copy()
+        return result
+
+    def _finish_first(self, solution):
+        result = self.result
+        if solution is None:
+            return result
+        if solution.status == "infeasible":
+            result.status = "infeasible"
+            result.infeasibility_certified = solution.infeasibility_certified
+        else:
+            result.status = "solver_failed"
+        return result
+
+    def _call(self, q):
+        if self.should_stop():
+            self.result.status = "cancelled"
+            return None
+        solution = self.relaxation.solve(q)
+        result = self.result
+        result.sdp_calls += 1
+        result.solver_seconds += solution.solver_seconds
+        result.solver_iterations.append(solution.solver_iterations)
+        result.solver_status = solution.solver_status
+        return solution
+
+    def _cost_at(self, z):
+        return float(self.cost_vector @ z + self.cost_constant)
+
+    def _moments(self, z):
+        return [self.relaxation.component_moments(z, k)
+                for k in range(len(self.relaxation.components))]
+
+    def _linearization_point(self, moments):
+        """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
+        points = []
+        for x, X in moments:
+            if self.options.linearization == "eigen":
+                M = np.block([[X, x[:, None]], [x[None, :], np.ones((1, 1))]])
+                values, vectors = np.linalg.eigh(M)
+                v = vectors[:, -1] * np.sqrt(max(values[-1], 0.0))
+                v = v if v[-1] >= 0 else -v
+                if self.options.randomize:
+                    v = v + vectors[:, :-1] @ (np.sqrt(np.clip(values[:-1], 0, None)) * self.rng.standard_normal(len(x)))
+                points.append(v[:-1])
+                continue
+            if not self.options.randomize:
+                points.append(x)
+                continue
+            values, vectors = np.linalg.eigh(X - np.outer(x, x))
+            root = vectors * np.sqrt(np.clip(values, 0.0, None))
+            points.append(x + root @ self.rng.standard_normal(len(x)))
+        return points
+
+    def _spread(self, points):
+        """Place per-block linearisation points into a vector over the lifted z."""
+        q = np.zeros(self.relaxation.num_lifted)
+        for members, point in zip(self.relaxation.components, points):
+            q[members] = point
+        return q
+
+    @staticmethod
+    def _rank_residual(moments, x_lin):
+        """t_k of Lemma 1, summed over blocks: trace(X) - 2 x_lin'x + x_lin'x_lin."""
+        return float(sum(np.trace(X) - 2.0 * x_l @ x + x_l @ x_l
+                         for (x, X), x_l in zip(moments, x_lin)))
+
+    @staticmethod
+    def _rank_gap(moments):
+        return float(sum(np.trace(X) - x @ x for x, X in moments))
+
+    def _report(self, iteration, t):
+        if self.progress is not None:
+            result = self.result
+            self.progress(IterationReport(iteration, result.sdp_calls, t,
+                                          result.cost if result.cost is not None else 0.0,
+                                          time.perf_counter() - self.start))

@@ -1,0 +1,65 @@
+"""Contact regions x_i in S_i and outward unit normals c_i as BMI constraints (eq. 8d).
+
+Every shape is in its own local frame (centred at its origin, scaled to about unit
+size by the planner). ``add_contact_region`` constrains the contact point ``x`` and
+returns the cone axis c_i: an expression linear in x where the surface allows it
+(sphere, cylinder), otherwise new variables tied to x by bilinear equations.
+"""
+
+import numpy as np
+
+from ..bmi import cross, dot
+from .geometry import Cylinder, Ellipsoid, Polyhedron, Sphere
+
+
+def add_contact_region(program, shape, x, name):
+    """Constrain x to the shape's admissible region; return the outward unit normal."""
+    for kind, builder in _BUILDERS:
+        if isinstance(shape, kind):
+            return builder(program, shape, x, name)
+    raise TypeError(f"no contact region for {type(shape).__name__}")
+
+
+def _sphere(program, shape, x, name):
+    # On |x| = r the outward unit normal is x / r: linear, no new variables.
+    program.add_equality_constraint([dot(x, x) - shape.radius**2])
+    return x / shape.radius
+
+
+def _cylinder(program, shape, x, name):
+    # Lateral surface about the local z axis; the normal is radial, again linear in x.
+    r, half = shape.radius, 0.5 * shape.height
+    program.add_equality_constraint([x[0] * x[0] + x[1] * x[1] - r * r])
+    program.add_inequality_constraint([half - x[2], half + x[2]])
+    return np.array([x[0] / r, x[1] / r, 0.0 * x[2]], dtype=object)
+
+
+def _ellipsoid(program, shape, x, name):
+    # The normal is parallel to the gradient D x of x'Dx = 1, D = diag(1/a^2).
+    axis = program.new_variables(3, f"{name}.c")
+    gradient = x / np.asarray(shape.semi_axes, dtype=float) ** 2
+    program.add_equality_constraint([dot(x, gradient) - 1.0])
+    program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
+    program.add_equality_constraint(cross(axis, gradient))
+    program.add_inequality_constraint([dot(axis, gradient)])
+    return axis
+
+
+def _polyhedron(program, shape, x, name):
+    """Eq. 15-17: a supporting plane c.x + d = 0 through x; the facet is not chosen."""
+    axis = program.new_variables(3, f"{name}.c")
+    (offset,) = program.new_variables(1, f"{name}.d")
+    program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
+    program.add_equality_constraint([dot(axis, x) + offset])  # eq. 15
+    program.add_inequality_constraint([-(dot(axis, v) + offset) for v in shape.vertices])  # 16
+    A_s, b_s = shape.shrunk_halfspaces
+    program.add_inequality_constraint([b - dot(a, x) for a, b in zip(A_s, b_s)])  # eq. 17
+    return axis
+
+
+_BUILDERS = (
+    (Sphere, _sphere),
+    (Cylinder, _cylinder),
+    (Ellipsoid, _ellipsoid),
+    (Polyhedron, _polyhedron),
+)

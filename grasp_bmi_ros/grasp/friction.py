@@ -1,0 +1,72 @@
+"""Friction cones as BMI constraints (Section 3.1.1).
+
+Both cones are normalised so that f_i . c_i >= 1: Gf = 0 is homogeneous in f, so any
+grasp whose forces are strictly inside their cones can be scaled to satisfy it, and it
+keeps f = 0 (which satisfies Gf = 0 trivially) out of the feasible set.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bmi import dot
+from .quaternion import rotation_matrix
+
+# int(FC) of eq. 8c is open; the SDP needs a closed set strictly inside it.
+INTERIOR_MARGIN = 0.01
+
+
+@dataclass
+class LinearizedCone:
+    """Decision variables of one linearised cone (eq. 12-14)."""
+
+    quaternion: np.ndarray  # z_i, 4 entries
+    weights: np.ndarray  # w_i^j, n_e entries
+    edges: np.ndarray  # e_i^j, (n_e, 3)
+
+
+def canonical_edges(mu, n_edges):
+    """Unit edges e_0^j of the n_e-edge pyramid inscribed in the cone about c_0 = z."""
+    angles = 2.0 * np.pi * np.arange(n_edges) / n_edges
+    edges = np.column_stack([mu * np.cos(angles), mu * np.sin(angles), np.ones(n_edges)])
+    return edges / np.sqrt(1.0 + mu * mu)
+
+
+def add_nonlinear_cone(program, force, axis, mu):
+    """Eq. 11a: sqrt(mu^2 + 1) f.c >= |f| (a Lorentz cone, bilinear through f.c).
+
+    The cone is shrunk by INTERIOR_MARGIN in its friction coefficient so that a solution
+    on its boundary is still strictly inside the real cone. |c| = 1 (eq. 10) is the
+    contact region's business: some regions make c linear in x.
+    """
+    mu_inner = mu * (1.0 - INTERIOR_MARGIN)
+    normal_force = dot(force, axis)
+    program.add_lorentz_cone_constraint([np.sqrt(1.0 + mu_inner**2) * normal_force, *force])
+    program.add_inequality_constraint([normal_force - 1.0])
+
+
+def add_linearized_cone(program, force, axis, mu, n_edges, name):
+    """Eq. 12a-14: edges R(z) e_0^j of a cone rotated by a free unit quaternion z.
+
+    f = sum_j w_j e^j with w_j >= w_min > 0 keeps f strictly inside (eq. 14); since
+    e^j . c = e_0^j . c_0 = 1/sqrt(1 + mu^2), f . c >= 1 is linear in w.
+    """
+    quaternion = program.new_variables(4, f"{name}.z")
+    weights = program.new_variables(n_edges, f"{name}.w")
+    edges = program.new_variables(3 * n_edges, f"{name}.e").reshape(n_edges, 3)
+    rotation = rotation_matrix(quaternion)
+    program.add_equality_constraint([dot(quaternion, quaternion) - 1.0])  # eq. 12a
+    program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
+    base = canonical_edges(mu, n_edges)
+    for j in range(n_edges):
+        program.add_equality_constraint(edges[j] - rotation @ base[j])  # eq. 13
+    # Valid redundant constraints: a rotation keeps every e^j . e^k; they tighten the
+    # relaxation of the edge block a great deal.
+    gram = base @ base.T
+    program.add_equality_constraint([dot(edges[j], edges[k]) - gram[j, k]
+                                     for j in range(n_edges) for k in range(j, j + 1)])
+    program.add_equality_constraint(force - sum(weights[j] * edges[j] for j in range(n_edges)))
+    w_min = INTERIOR_MARGIN / n_edges
+    program.add_inequality_constraint(weights - w_min)
+    program.add_inequality_constraint([weights.sum() / np.sqrt(1.0 + mu * mu) - 1.0])
+    return LinearizedCone(quaternion, weights, edges)

@@ -1,0 +1,406 @@
+"""The objects to grasp, each in its own local frame centred at its origin (Section 3.1.2).
+
+Every shape describes the admissible contact region S_i of eq. 8d: ``project`` maps points
+to their nearest admissible contact points and the outward unit normals there (the friction
+cone axes c_i of eq. 10), ``region_distance`` says how far points are from the region, and
+``size`` (the radius of the bounding sphere about the local origin) lets the planner
+normalise an object to unit size with ``scaled``. Shapes are frozen; array fields are
+stored read-only, so shapes holding arrays compare by identity.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.optimize import brentq
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
+
+from ..errors import InputError
+
+# Accepted drift of a quaternion's norm from 1 before normalising it (rounded YAML, say).
+QUATERNION_NORM_TOLERANCE = 1e-3
+# Two hull facets whose unit normals differ by less than this are one facet: qhull
+# triangulates, and meshes stored in float32 tilt coplanar triangles by ~1e-7.
+COPLANAR_TOLERANCE = 1e-6
+
+_X, _Z = np.eye(3)[0], np.eye(3)[2]
+
+
+def _array(value, field_name, shape_text):
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(field_name, f"must be {shape_text} of numbers, got {value!r}") from None
+    if not np.all(np.isfinite(array)):
+        raise InputError(field_name, f"must be finite, got {value!r}")
+    return array
+
+
+def _vector(value, length, field_name):
+    array = _array(value, field_name, f"a list of {length} numbers")
+    if array.shape != (length,):
+        raise InputError(field_name, f"must be a list of {length} numbers, got {value!r}")
+    return array
+
+
+def _positive(value, field_name):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise InputError(field_name, f"must be a positive finite number, got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise InputError(field_name, f"must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _read_only(array):
+    array = np.array(array, dtype=float)
+    array.flags.writeable = False
+    return array
+
+
+def _points(points, field_name="points"):
+    array = _array(points, field_name, "an (n, 3) array")
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise InputError(field_name, f"must be an (n, 3) array, got shape {array.shape}")
+    return array
+
+
+def _unit_rows(vectors, fallback):
+    """Rows scaled to unit length; zero rows (no preferred direction) become ``fallback``."""
+    norms = np.linalg.norm(vectors, axis=1, keepdims=True)
+    safe = np.where(norms > 0, norms, 1.0)
+    return np.where(norms > 0, vectors / safe, fallback)
+
+
+def _plane_basis(normal):
+    """Columns (u, v, normal) of a rotation, so u x v = normal (counter-clockwise about it)."""
+    return Rotation.align_vectors([normal], [_Z])[0].as_matrix()
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """Placement of an object's local frame in the world: position and quaternion (x, y, z, w).
+
+    The quaternion is ROS-ordered; one within QUATERNION_NORM_TOLERANCE of unit norm is
+    normalised, any other is rejected rather than silently rescaled.
+    """
+
+    position: np.ndarray = (0.0, 0.0, 0.0)
+    orientation: np.ndarray = (0.0, 0.0, 0.0, 1.0)
+
+    def __post_init__(self):
+        position = _vector(self.position, 3, "object.position")
+        quaternion = _vector(self.orientation, 4, "object.orientation")
+        norm = np.linalg.norm(quaternion)
+        if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise InputError("object.orientation",
+                             f"must be a unit quaternion (x, y, z, w), got norm {norm:.6g}")
+        object.__setattr__(self, "position", _read_only(position))
+        object.__setattr__(self, "orientation", _read_only(quaternion / norm))
+
+    @property
+    def rotation(self):
+        """The 3x3 rotation matrix taking local vectors to world vectors."""
+        return Rotation.from_quat(self.orientation).as_matrix()
+
+    def to_world(self, points_local):
+        """World coordinates of local points, (3,) or (n, 3)."""
+        return self.vector_to_world(points_local) + self.position
+
+    def to_local(self, points_world):
+        """Local coordinates of world points, (3,) or (n, 3)."""
+        return self.vector_to_local(np.asarray(points_world, dtype=float) - self.position)
+
+    def vector_to_world(self, vectors_local):
+        """Rotate local vectors (normals, forces) into the world frame; no translation."""
+        return np.asarray(vectors_local, dtype=float) @ self.rotation.T
+
+    def vector_to_local(self, vectors_world):
+        """Rotate world vectors into the local frame; no translation."""
+        return np.asarray(vectors_world, dtype=float) @ self.rotation
+
+
+def _scale_factor(factor):
+    return _positive(factor, "scale factor")
+
+
+class _Region:
+    """Distance to and normals of the admissible region, derived from each shape's project."""
+
+    def region_distance(self, points_local):
+        """Euclidean distance of each point to the admissible contact region (0 on it)."""
+        points = _points(points_local)
+        return np.linalg.norm(points - self.project(points)[0], axis=1)
+
+    def outward_normal(self, points_local):
+        """Outward unit normal at the admissible point nearest to each point."""
+        return self.project(points_local)[1]
+
+
+@dataclass(frozen=True)
+class Sphere(_Region):
+    """Sphere |x| = radius; the whole surface is admissible."""
+
+    radius: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "radius", _positive(self.radius, "object.radius"))
+
+    @property
+    def size(self):
+        """Bounding-sphere radius about the origin."""
+        return self.radius
+
+    def scaled(self, factor):
+        """The sphere scaled about its centre."""
+        return Sphere(self.radius * _scale_factor(factor))
+
+    def project(self, points_local):
+        """Nearest surface points and outward normals; the centre maps to the +z pole."""
+        normals = _unit_rows(_points(points_local), _Z)
+        return self.radius * normals, normals
+
+
+@dataclass(frozen=True, eq=False)
+class Ellipsoid(_Region):
+    """Ellipsoid sum_i (x_i / a_i)^2 = 1 with a = semi_axes; the whole surface is admissible."""
+
+    semi_axes: np.ndarray
+
+    def __post_init__(self):
+        axes = _vector(self.semi_axes, 3, "object.semi_axes")
+        if not np.all(axes > 0):
+            raise InputError("object.semi_axes", f"must be positive, got {self.semi_axes!r}")
+        object.__setattr__(self, "semi_axes", _read_only(axes))
+
+    @property
+    def size(self):
+        """Bounding-sphere radius about the origin: the longest semi-axis."""
+        return float(self.semi_axes.max())
+
+    def scaled(self, factor):
+        """The ellipsoid scaled about its centre."""
+        return Ellipsoid(self.semi_axes * _scale_factor(factor))
+
+    def project(self, points_local):
+        """Nearest surface points (exact, see _nearest_on_ellipsoid) and outward normals."""
+        nearest = np.array([_nearest_on_ellipsoid(self.semi_axes, p)
+                            for p in _points(points_local)]).reshape(-1, 3)
+        # The gradient of sum (x_i / a_i)^2 points outward.
+        return nearest, _unit_rows(nearest / self.semi_axes**2, _Z)
+
+
+def _nearest_on_ellipsoid(axes, point):
+    """Nearest point to ``point`` on the ellipsoid with semi-axes ``axes`` (Eberly's method).
+
+    Working with |p|, the nearest y satisfies p - y = t y / a^2, so y_i = a_i^2 p_i / (a_i^2 + t).
+    Over the axes with p_i > 0, F(t) = sum (a_i p_i / (a_i^2 + t))^2 - 1 falls from +inf to -1
+    on (-min a_i^2, inf) and its root gives y. The one exception: when p is zero along the
+    shortest axis a_k and F(-a_k^2) < 0, the nearest point leaves the plane y_k = 0, with
+    t = -a_k^2 and y_k = a_k sqrt(-F(-a_k^2)) (this is also the case p = 0).
+    """
+    signs = np.where(point < 0, -1.0, 1.0)
+    p = np.abs(point)
+    # Components at round-off level count as zero, so that F stays finite at the bracket.
+    active = p > 1e-12 * axes.max()
+
+    def excess(t):
+        return np.sum((axes[active] * p[active] / (axes[active] ** 2 + t)) ** 2) - 1.0
+
+    nearest = np.zeros(3)
+    shortest = np.argmin(axes)
+    t_edge = -axes[shortest] ** 2
+    if not np.any(active[axes == axes[shortest]]) and excess(t_edge) < 0:
+        t = t_edge
+        nearest[shortest] = axes[shortest] * np.sqrt(-excess(t_edge))
+    else:
+        j = np.flatnonzero(active)[np.argmin(axes[active])]
+        # F(lower) > 3 from term j alone; F(upper) <= |a p|^2 / (upper + a_j^2)^2 - 1 = 0.
+        lower = -axes[j] ** 2 + axes[j] * p[j] / 2
+        upper = np.linalg.norm(axes[active] * p[active]) - axes[j] ** 2
+        t = brentq(excess, lower, upper, xtol=1e-14 * axes.max() ** 2)
+    nearest[active] = axes[active] ** 2 * p[active] / (axes[active] ** 2 + t)
+    return signs * nearest
+
+
+@dataclass(frozen=True)
+class Cylinder(_Region):
+    """Cylinder about the local z axis; admissible region: the lateral surface, |z| <= height/2."""
+
+    radius: float
+    height: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "radius", _positive(self.radius, "object.radius"))
+        object.__setattr__(self, "height", _positive(self.height, "object.height"))
+
+    @property
+    def size(self):
+        """Bounding-sphere radius about the origin (centre to a rim point)."""
+        return float(np.hypot(self.radius, self.height / 2))
+
+    def scaled(self, factor):
+        """The cylinder scaled about its centre."""
+        factor = _scale_factor(factor)
+        return Cylinder(self.radius * factor, self.height * factor)
+
+    def project(self, points_local):
+        """Nearest lateral-surface points and radial normals; points on the axis face +x.
+
+        The lateral surface is a circle times an interval, so the radial and axial parts of
+        the nearest point are found separately.
+        """
+        points = _points(points_local)
+        normals = _unit_rows(points * [1.0, 1.0, 0.0], _X)
+        axial = np.clip(points[:, 2], -self.height / 2, self.height / 2)
+        return self.radius * normals + axial[:, None] * _Z, normals
+
+
+@dataclass(frozen=True, eq=False)
+class Facet:
+    """One (merged) facet of a convex polyhedron: the plane normal . x = offset and its polygon.
+
+    ``polygon`` (k, 3) runs counter-clockwise about the outward unit ``normal``;
+    ``shrunk_polygon`` is it scaled about its area ``centroid`` by the polyhedron's
+    facet_shrink: the facet's admissible contact region (Fig. 3).
+    """
+
+    normal: np.ndarray
+    offset: float
+    polygon: np.ndarray
+    centroid: np.ndarray
+    shrunk_polygon: np.ndarray
+
+
+def _polygon_centroid(polygon):
+    """Area centroid of a planar convex polygon, from the fan of triangles at vertex 0."""
+    a, b, c = polygon[0], polygon[1:-1], polygon[2:]
+    areas = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    return areas @ ((a + b + c) / 3) / areas.sum()
+
+
+def _hull_facets(points):
+    """(normals, offsets, polygons) of conv(points), coplanar qhull triangles merged.
+
+    qhull reports n . x + c <= 0 inside with unit n, so the offset is -c. Distinct facets
+    of a convex polytope have distinct normals, so grouping by normal alone suffices.
+    """
+    hull = ConvexHull(points)
+    normals = hull.equations[:, :3]
+    close = np.linalg.norm(normals[:, None] - normals[None], axis=2) < COPLANAR_TOLERANCE
+    count, labels = connected_components(close, directed=False)
+    merged_normals, offsets, polygons = [], [], []
+    for label in range(count):
+        normal = normals[labels == label].mean(axis=0)
+        normal /= np.linalg.norm(normal)
+        corners = points[np.unique(hull.simplices[labels == label])]
+        # A 2D hull in a right-handed plane basis orders the corners counter-clockwise
+        # about the normal and drops any that lie on an edge.
+        in_plane = corners @ _plane_basis(normal)[:, :2]
+        polygon = corners[ConvexHull(in_plane).vertices]
+        merged_normals.append(normal)
+        offsets.append(float(np.mean(polygon @ normal)))
+        polygons.append(polygon)
+    return np.array(merged_normals), np.array(offsets), polygons
+
+
+@dataclass(frozen=True, eq=False)
+class Polyhedron(_Region):
+    """Convex hull of ``vertices``; admissible region: every facet shrunk by ``facet_shrink``.
+
+    On construction ``vertices`` becomes the unique hull vertices. Derived for eq. 15-17
+    (Fig. 3-4): ``facets`` (merged coplanar triangles), ``halfspaces`` (A, b) with
+    A x <= b the H-representation of P, and ``shrunk_halfspaces`` (A_s, b_s) of the shrunk
+    polyhedron P_s = conv(all shrunk facet polygons) of eq. 17. Rows of A, A_s are unit
+    outward normals, one per facet.
+    """
+
+    vertices: np.ndarray
+    facet_shrink: float = 0.8
+    facets: tuple = field(init=False, repr=False)
+    halfspaces: tuple = field(init=False, repr=False)
+    shrunk_halfspaces: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        shrink = _positive(self.facet_shrink, "object.facet_shrink")
+        if shrink > 1:
+            raise InputError("object.facet_shrink", f"must be in (0, 1], got {shrink!r}")
+        points = _points(self.vertices, "object.vertices")
+        flat = InputError("object.vertices", "need at least 4 affinely independent points "
+                          "(these are coincident, colinear or coplanar)")
+        if len(points) < 4:
+            raise flat
+        singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+        if singular[-1] <= 1e-9 * singular[0]:
+            raise flat
+        try:
+            normals, offsets, polygons = _hull_facets(points)
+        except QhullError:  # nearly flat input that passed the rank test above
+            raise flat from None
+        facets = []
+        for normal, offset, polygon in zip(normals, offsets, polygons):
+            centroid = _polygon_centroid(polygon)
+            facets.append(Facet(_read_only(normal), float(offset), _read_only(polygon),
+                                _read_only(centroid),
+                                _read_only(centroid + shrink * (polygon - centroid))))
+        shrunk_normals, shrunk_offsets, _ = _hull_facets(
+            np.concatenate([facet.shrunk_polygon for facet in facets]))
+        object.__setattr__(self, "facet_shrink", shrink)
+        object.__setattr__(self, "vertices", _read_only(np.unique(np.concatenate(polygons),
+                                                                  axis=0)))
+        object.__setattr__(self, "facets", tuple(facets))
+        object.__setattr__(self, "halfspaces", (_read_only(normals), _read_only(offsets)))
+        object.__setattr__(self, "shrunk_halfspaces",
+                           (_read_only(shrunk_normals), _read_only(shrunk_offsets)))
+
+    @property
+    def size(self):
+        """Bounding-sphere radius about the origin: the farthest vertex."""
+        return float(np.linalg.norm(self.vertices, axis=1).max())
+
+    def scaled(self, factor):
+        """The polyhedron scaled about the local origin, with the same facet_shrink."""
+        return Polyhedron(self.vertices * _scale_factor(factor), self.facet_shrink)
+
+    def project(self, points_local):
+        """Nearest points on the union of shrunk facet polygons, and those facets' normals."""
+        points = _points(points_local)
+        candidates = np.array([_nearest_in_polygon(facet, points) for facet in self.facets])
+        best = np.argmin(np.linalg.norm(candidates - points, axis=2), axis=0)
+        normals = np.array([facet.normal for facet in self.facets])
+        return candidates[best, np.arange(len(points))], normals[best]
+
+
+def _nearest_in_polygon(facet, points):
+    """Nearest point of the facet's shrunk (convex, counter-clockwise) polygon to each point."""
+    in_plane = points - np.outer(points @ facet.normal - facet.offset, facet.normal)
+    start = facet.shrunk_polygon
+    edge = np.roll(start, -1, axis=0) - start
+    relative = in_plane[:, None] - start  # (n, k, 3)
+    inside = np.all(np.cross(edge, relative) @ facet.normal >= 0, axis=1)
+    along = np.clip(np.sum(relative * edge, axis=2) / np.sum(edge * edge, axis=1), 0, 1)
+    on_edges = start + along[..., None] * edge
+    nearest_edge = np.argmin(np.linalg.norm(on_edges - in_plane[:, None], axis=2), axis=1)
+    on_boundary = on_edges[np.arange(len(points)), nearest_edge]
+    return np.where(inside[:, None], in_plane, on_boundary)
+
+
+def load_mesh_polyhedron(path, facet_shrink=0.8):
+    """Polyhedron from the convex hull of any mesh file trimesh can read (STL, OBJ, PLY...)."""
+    if not Path(path).is_file():
+        raise InputError("object.mesh_file", f"no such file: {path}")
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as error:  # trimesh raises many unrelated types for unreadable files
+        raise InputError("object.mesh_file", f"cannot read {path}: {error}") from None
+    vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=float)
+    if len(vertices) == 0:
+        raise InputError("object.mesh_file", f"{path} holds no vertices")
+    try:
+        return Polyhedron(vertices, facet_shrink)
+    except InputError as error:
+        if error.field != "object.vertices":
+            raise
+        raise InputError("object.mesh_file", f"{path}: {error.reason}") from None

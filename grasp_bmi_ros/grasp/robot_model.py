@@ -1,0 +1,355 @@
+"""Robot kinematic model from a URDF: joint records in the form of Fig. 6, FK, contact faces.
+
+Quaternions are unit (w, x, y, z) arrays, Hamilton convention, rotating vectors from the
+child frame into the parent frame (``p_parent = R(q) p_child + t``), as in Eq. (18).
+"""
+
+import io
+import math
+import os
+import pathlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import yourdfpy
+from lxml import etree
+from scipy.spatial.transform import Rotation
+
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
+
+MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
+FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _frozen(values):
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
+
+
+def _homogeneous(rotation=None, translation=None):
+    matrix = np.eye(4)
+    if rotation is not None:
+        matrix[:3, :3] = rotation.as_matrix()
+    if translation is not None:
+        matrix[:3, 3] = translation
+    return matrix
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """One URDF joint, with its motion rewritten about the z axis of an axis frame (Fig. 6).
+
+    ``origin_xyz``/``origin_quat`` (w, x, y, z) give the joint frame in the parent link
+    frame. ``axis`` is the unit joint axis in the joint frame. ``axis_frame_quat``
+    (w, x, y, z) is the fixed rotation R_a with R_a z = axis, so that the child link frame
+    is ``parent * origin * R_a * Rz(theta) * R_a^T`` (a translation along z instead of Rz
+    for prismatic joints). Fixed joints carry axis z and R_a = identity. ``lower`` and
+    ``upper`` are None for continuous and fixed joints.
+    """
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    origin_xyz: np.ndarray
+    origin_quat: np.ndarray
+    axis: np.ndarray
+    axis_frame_quat: np.ndarray
+    lower: float | None
+    upper: float | None
+
+    def transform(self, value=0.0):
+        """Return the 4x4 transform parent link -> child link at joint value ``value``."""
+        origin = Rotation.from_quat(self.origin_quat, scalar_first=True)
+        axis_frame = _homogeneous(Rotation.from_quat(self.axis_frame_quat, scalar_first=True))
+        if self.type == "prismatic":
+            motion = _homogeneous(translation=value * _Z)
+        elif self.type == "fixed":
+            motion = np.eye(4)
+        else:
+            motion = _homogeneous(Rotation.from_rotvec(value * _Z))
+        # axis_frame is a pure rotation, so its transpose is its inverse.
+        return _homogeneous(origin, self.origin_xyz) @ axis_frame @ motion @ axis_frame.T
+
+
+@dataclass(frozen=True, eq=False)
+class Face:
+    """A collision-box face in the link frame (Fig. 7).
+
+    ``vertices`` (4, 3) run counter-clockwise seen from outside the box, so the right-hand
+    rule over them gives ``normal``, the outward unit normal.
+    """
+
+    vertices: np.ndarray
+    normal: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class RobotModel:
+    """Kinematic tree hanging from ``base_link``; ``joints`` are parents-first.
+
+    ``collision_boxes`` maps a link to (size (3,), 4x4 box origin in the link frame) of its
+    first box collision geometry; ``urdf_xml`` is the source, kept for the yourdfpy check.
+    """
+
+    name: str
+    base_link: str
+    joints: list
+    collision_boxes: dict
+    urdf_xml: bytes
+
+    @property
+    def link_names(self):
+        """Links of the tree, base first, each after its parent."""
+        return [self.base_link] + [joint.child for joint in self.joints]
+
+    @property
+    def movable_joints(self):
+        """Names of the non-fixed joints, in tree order."""
+        return [joint.name for joint in self.joints if joint.type != "fixed"]
+
+    def joint_limits(self, overrides=None):
+        """Return {movable joint: (lower, upper)}, (None, None) when continuous.
+
+        ``overrides`` maps joint names to [lower, upper] and replaces their URDF limits.
+        """
+        limits = {j.name: (j.lower, j.upper) for j in self.joints if j.type != "fixed"}
+        field = "robot.joint_limits_override"
+        if overrides is None:
+            return limits
+        if not isinstance(overrides, Mapping):
+            raise InputError(field, f"expected {{joint: [lower, upper]}}, got {overrides!r}")
+        for name, bounds in overrides.items():
+            if name not in limits:
+                raise InputError(field, f"unknown joint {name!r}; movable joints: {list(limits)}")
+            try:
+                lower, upper = (float(bound) for bound in bounds)
+            except (TypeError, ValueError):
+                raise InputError(
+                    field, f"{name}: expected [lower, upper], got {bounds!r}") from None
+            if not (math.isfinite(lower) and math.isfinite(upper)):
+                raise InputError(field, f"{name}: limits must be finite, got {bounds!r}")
+            if lower > upper:
+                raise InputError(field, f"{name}: lower {lower} > upper {upper}")
+            limits[name] = (lower, upper)
+        return limits
+
+    def _joint_values(self, q):
+        # Joints left out stay at zero, as in yourdfpy's default configuration.
+        values = dict.fromkeys(self.movable_joints, 0.0)
+        for name, value in (q or {}).items():
+            if name not in values:
+                raise InputError("q", f"unknown joint {name!r}; movable joints: {list(values)}")
+            try:
+                values[name] = float(value)
+            except (TypeError, ValueError):
+                raise InputError("q", f"{name}: expected a number, got {value!r}") from None
+            if not math.isfinite(values[name]):
+                raise InputError("q", f"{name}: joint value must be finite, got {value!r}")
+        return values
+
+    def forward_kinematics(self, q=None):
+        """Return {link: 4x4 pose in the base frame} for joint values ``q`` (default 0)."""
+        values = self._joint_values(q)
+        poses = {self.base_link: np.eye(4)}
+        for joint in self.joints:
+            value = values.get(joint.name, 0.0)
+            poses[joint.child] = poses[joint.parent] @ joint.transform(value)
+        return poses
+
+    def forward_kinematics_yourdfpy(self, q=None):
+        """Return forward_kinematics computed by yourdfpy's scene graph (independent check).
+
+        yourdfpy scales prismatic motion by the raw, unnormalised URDF axis; the two agree
+        for URDFs with unit prismatic axes, as the URDF specification requires.
+        """
+        values = self._joint_values(q)
+        urdf = yourdfpy.URDF.load(
+            io.BytesIO(self.urdf_xml), build_scene_graph=True, load_meshes=False
+        )
+        urdf.update_cfg(values)
+        return {
+            link: urdf.get_transform(frame_to=link, frame_from=self.base_link)
+            for link in self.link_names
+        }
+
+    def collision_box(self, link, field="robot.link"):
+        """Return (size (3,), 4x4 box origin in the link frame) of the link's first box."""
+        if link not in self.link_names:
+            raise InputError(field, f"unknown link {link!r}; links: {self.link_names}")
+        if link not in self.collision_boxes:
+            raise InputError(field, f"link {link!r} has no box collision geometry")
+        return self.collision_boxes[link]
+
+    def box_face(self, link, face, field="robot.contact_faces"):
+        """Return the ``face`` ("+x", ..., "-z" of the box frame) of the link's box, link frame."""
+        if face not in FACES:
+            raise InputError(field, f"unknown face {face!r} of {link!r}; faces: {FACES}")
+        size, origin = self.collision_box(link, field)
+        k = "xyz".index(face[1])
+        sign = 1.0 if face[0] == "+" else -1.0
+        # (u, v, normal) must be right-handed for the corners to run counter-clockwise.
+        u, v = ((k + 1) % 3, (k + 2) % 3) if sign > 0 else ((k + 2) % 3, (k + 1) % 3)
+        half = np.asarray(size) / 2.0
+        corners = []
+        for cu, cv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            corner = np.zeros(3)
+            corner[k], corner[u], corner[v] = sign * half[k], cu * half[u], cv * half[v]
+            corners.append(corner)
+        normal = np.zeros(3)
+        normal[k] = sign
+        vertices = np.array(corners) @ origin[:3, :3].T + origin[:3, 3]
+        return Face(vertices=_frozen(vertices), normal=_frozen(origin[:3, :3] @ normal))
+
+    def link_point_default(self, link, field="robot.link"):
+        """Return the centre of the link's collision box in the link frame (default IK point)."""
+        return _frozen(self.collision_box(link, field)[1][:3, 3])
+
+
+def _read_source(source):
+    if isinstance(source, str) and source.lstrip().startswith("<"):
+        return source.encode("utf-8")
+    if isinstance(source, str) and source in SHIPPED_ROBOTS:
+        return shipped_robot_path(source).read_bytes()
+    if not isinstance(source, (str, os.PathLike)):
+        raise InputError("robot.urdf", f"expected a path, robot name or URDF XML, got {source!r}")
+    path = pathlib.Path(source)
+    if not path.is_file():
+        raise InputError(
+            "robot.urdf",
+            f"{str(source)!r} is no URDF XML, shipped robot {SHIPPED_ROBOTS} or existing file",
+        )
+    return path.read_bytes()
+
+
+def _parse(xml):
+    # yourdfpy silently "recovers" broken XML, so check well-formedness first.
+    try:
+        root = etree.fromstring(xml)
+    except etree.XMLSyntaxError as error:
+        raise InputError("robot.urdf", f"not well-formed XML: {error}") from error
+    if root.tag != "robot":
+        raise InputError("robot.urdf", f"root element is <{root.tag}>, not <robot>")
+    try:
+        # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
+        return yourdfpy.URDF.load(io.BytesIO(xml), build_scene_graph=False, load_meshes=False)
+    except (KeyError, AttributeError, TypeError, ValueError) as error:
+        reason = f"not a valid URDF: {type(error).__name__}: {error}"
+        raise InputError("robot.urdf", reason) from error
+
+
+def _tree(robot, base_link):
+    """Return (base link, joints parents-first), refusing anything but a tree of known links."""
+    links = [link.name for link in robot.links]
+    for kind, names in (("link", links), ("joint", [j.name for j in robot.joints])):
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise InputError("robot.urdf", f"duplicate {kind} names {duplicates}")
+    parent_joint = {}
+    for joint in robot.joints:
+        for end in (joint.parent, joint.child):
+            if end not in links:
+                raise InputError("robot.urdf", f"joint {joint.name!r}: unknown link {end!r}")
+        if joint.child in parent_joint:
+            raise InputError(
+                "robot.urdf",
+                f"kinematic loop: link {joint.child!r} is the child of joints "
+                f"{parent_joint[joint.child].name!r} and {joint.name!r}",
+            )
+        parent_joint[joint.child] = joint
+    children = {link: [] for link in links}
+    for joint in robot.joints:
+        children[joint.parent].append(joint)
+
+    def descend(link):
+        for joint in children[link]:
+            yield joint
+            yield from descend(joint.child)
+
+    roots = [link for link in links if link not in parent_joint]
+    reached = set(roots) | {j.child for root in roots for j in descend(root)}
+    if len(reached) < len(links):
+        looped = [link for link in links if link not in reached]
+        raise InputError("robot.urdf", f"kinematic loop through links {looped}")
+    if base_link is None:
+        if len(roots) != 1:
+            raise InputError("robot.base_link", f"several root links {roots}; name one")
+        base_link = roots[0]
+    elif base_link not in links:
+        raise InputError("robot.base_link", f"unknown link {base_link!r}; links: {links}")
+    return base_link, list(descend(base_link))
+
+
+def _joint_record(joint):
+    where = f"joint {joint.name!r}"
+    if joint.type not in MOVABLE_TYPES + ("fixed",):
+        raise InputError("robot.urdf", f"{where}: {joint.type} joints are not supported")
+    if joint.mimic is not None:
+        raise InputError("robot.urdf", f"{where}: mimic joints are not supported")
+    origin = np.eye(4) if joint.origin is None else joint.origin
+    axis, lower, upper = _Z, None, None
+    if joint.type in MOVABLE_TYPES:
+        norm = np.linalg.norm(joint.axis)
+        if not (np.all(np.isfinite(joint.axis)) and norm > 1e-9):
+            raise InputError("robot.urdf", f"{where}: bad axis {joint.axis}")
+        axis = joint.axis / norm
+    if joint.type in ("revolute", "prismatic"):
+        if joint.limit is None:
+            raise InputError("robot.urdf", f"{where}: a {joint.type} joint needs a <limit>")
+        # The URDF specification defaults missing bounds to 0.
+        lower = 0.0 if joint.limit.lower is None else float(joint.limit.lower)
+        upper = 0.0 if joint.limit.upper is None else float(joint.limit.upper)
+        if lower > upper:
+            raise InputError("robot.urdf", f"{where}: lower limit {lower} > upper {upper}")
+    axis_frame, _ = Rotation.align_vectors([axis], [_Z])
+    return Joint(
+        name=joint.name,
+        type=joint.type,
+        parent=joint.parent,
+        child=joint.child,
+        origin_xyz=_frozen(origin[:3, 3]),
+        origin_quat=_frozen(
+            Rotation.from_matrix(origin[:3, :3]).as_quat(canonical=True, scalar_first=True)
+        ),
+        axis=_frozen(axis),
+        axis_frame_quat=_frozen(axis_frame.as_quat(canonical=True, scalar_first=True)),
+        lower=lower,
+        upper=upper,
+    )
+
+
+def _first_box(link):
+    for collision in link.collisions:
+        if collision.geometry is not None and collision.geometry.box is not None:
+            size = np.asarray(collision.geometry.box.size, dtype=float)
+            if size.shape != (3,) or not np.all(size > 0):
+                raise InputError("robot.urdf", f"link {link.name!r}: bad box size {size}")
+            origin = np.eye(4) if collision.origin is None else collision.origin
+            return _frozen(size), _frozen(origin)
+    return None
+
+
+def load_robot(source, base_link=None):
+    """Load a RobotModel from a URDF file path, a shipped robot name, or URDF XML text.
+
+    The tree below ``base_link`` (default: the single root link) is kept. Meshes are never
+    loaded. Malformed XML, unknown links, kinematic loops, mimic, planar and floating
+    joints below the base raise InputError.
+    """
+    xml = _read_source(source)
+    robot = _parse(xml).robot
+    base_link, joints = _tree(robot, base_link)
+    records = [_joint_record(joint) for joint in joints]
+    tree_links = {base_link} | {joint.child for joint in joints}
+    boxes = {link.name: _first_box(link) for link in robot.links if link.name in tree_links}
+    return RobotModel(
+        name=robot.name,
+        base_link=base_link,
+        joints=records,
+        collision_boxes={link: box for link, box in boxes.items() if box is not None},
+        urdf_xml=xml,
+    )

@@ -1,0 +1,20 @@
+"""Robot descriptions shipped inside the package, found next to this module."""
+
+import importlib.resources
+import pathlib
+
+from grasp_bmi_ros.errors import InputError
+
+SHIPPED_ROBOTS = ("irb140_robotiq",)
+
+
+def shipped_robot_path(name="irb140_robotiq"):
+    """Return the path of the shipped URDF called ``name``.
+
+    Located through importlib.resources so that it works from a source tree and from an
+    installed package alike (the URDF must be installed as package data).
+    """
+    if name not in SHIPPED_ROBOTS:
+        raise InputError("robot.urdf", f"no shipped robot {name!r}; shipped: {SHIPPED_ROBOTS}")
+    resource = importlib.resources.files(__name__) / f"{name}.urdf"
+    return pathlib.Path(str(resource))

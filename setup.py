@@ -1,0 +1,44 @@
+"""ament_python package: pip-installable as well as colcon-buildable."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "grasp_bmi_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    package_data={PACKAGE: ["robots/*.urdf", "config/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*")),
+        (f"share/{PACKAGE}/robots", glob(f"{PACKAGE}/robots/*.urdf")),
+    ],
+    python_requires=">=3.10",
+    install_requires=[
+        "numpy",
+        "scipy",
+        "clarabel",
+        "cvxpy",
+        "pyyaml",
+        "lxml",
+        "trimesh",
+        "yourdfpy",
+        "matplotlib",
+    ],
+    zip_safe=True,
+    maintainer="grasp_bmi_ros maintainers",
+    maintainer_email="maintainers@grasp-bmi-ros.invalid",
+    description="Certified force-closure grasp planning by sequential SDP",
+    license="BSD-3-Clause",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "grasp-bmi = grasp_bmi_ros.cli:main",
+            "grasp_planner = grasp_bmi_ros.node:main",
+        ],
+    },
+)

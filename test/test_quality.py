@@ -1,0 +1,283 @@
+"""Grasp map, friction cones, exact Q1 (Appendix), the LP test and verify_force_closure."""
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+from scipy.spatial import ConvexHull
+
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.quality import (
+    Q1_CONE_EDGES, canonical_cone_edges, exact_q1, force_closure_lp, grasp_map,
+    linearized_cone_edges, primitive_wrenches, skew, verify_force_closure)
+
+CROSS_POLYTOPE = np.vstack([np.eye(6), -np.eye(6)])
+HYPERCUBE = np.array(list(itertools.product([-1.0, 1.0], repeat=6)))
+ORIGIN = np.zeros(3)
+
+
+def unit_rows(vectors):
+    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+
+
+def equilateral(radius=1.0):
+    angles = 2 * np.pi * np.arange(3) / 3
+    return radius * np.column_stack([np.cos(angles), np.sin(angles), np.zeros(3)])
+
+
+def random_grasp_wrenches(seed, contacts=4, mu=0.8, n_edges=6):
+    """Primitive wrenches of random force-closure contacts on the unit sphere (by the LP)."""
+    rng = np.random.default_rng(seed)
+    while True:
+        points = unit_rows(rng.normal(size=(contacts, 3)))
+        edges = [linearized_cone_edges(point, mu, n_edges) for point in points]
+        wrenches = primitive_wrenches(points, edges, ORIGIN)
+        if force_closure_lp(wrenches) > 1e-6:
+            return wrenches
+
+
+def support_minimum(wrenches, weight_inverse, seed, samples=4000, starts=30):
+    """Brute-force Q1 upper bound: min over a' Q_w^-1 a = 1 of max_k a . w_k (eq. 26-27).
+
+    The ball {w' Q_w w <= r^2} has support r sqrt(a' Q_w^-1 a) in direction a, so it lies
+    in the hull iff max_k a . w_k >= r on that ellipsoid of directions. Sampled
+    directions, the best refined by SLSQP on the epigraph; every value is an upper bound.
+    """
+    directions = np.random.default_rng(seed).normal(size=(samples, 6))
+    directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, weight_inverse,
+                                    directions))[:, None]
+    support = np.max(directions @ wrenches.T, axis=1)
+    best = support.min()
+    constraints = [
+        {"type": "ineq", "fun": lambda x: x[6] - wrenches @ x[:6],
+         "jac": lambda x: np.hstack([-wrenches, np.ones((len(wrenches), 1))])},
+        {"type": "eq", "fun": lambda x: x[:6] @ weight_inverse @ x[:6] - 1,
+         "jac": lambda x: np.append(2 * weight_inverse @ x[:6], 0.0)}]
+    for start in directions[np.argsort(support)[:starts]]:
+        result = minimize(lambda x: x[6], np.append(start, np.max(wrenches @ start)),
+                          jac=lambda x: np.eye(7)[6], constraints=constraints,
+                          method="SLSQP", options={"ftol": 1e-12, "maxiter": 200})
+        direction = result.x[:6] / np.sqrt(result.x[:6] @ weight_inverse @ result.x[:6])
+        best = min(best, np.max(wrenches @ direction))
+    return best
+
+
+def test_skew_and_grasp_map_match_cross_products():
+    rng = np.random.default_rng(0)
+    v, f = rng.normal(size=(2, 3))
+    np.testing.assert_allclose(skew(v) @ f, np.cross(v, f))
+    points, forces, origin = rng.normal(size=(4, 3)), rng.normal(size=(4, 3)), rng.normal(size=3)
+    grasp = grasp_map(points, origin)
+    assert grasp.shape == (6, 12)
+    np.testing.assert_allclose(grasp @ forces.ravel(),
+                               np.hstack([forces.sum(axis=0),
+                                          np.cross(points - origin, forces).sum(axis=0)]))
+
+
+def test_cone_edges_are_unit_and_on_the_friction_cone():
+    mu = 0.6
+    canonical = canonical_cone_edges(mu, 5)
+    np.testing.assert_allclose(canonical[0], [mu, 0, 1] / np.sqrt(1 + mu**2))
+    np.testing.assert_allclose(np.linalg.norm(canonical, axis=1), 1.0)
+    normal = unit_rows(np.array([[0.2, -0.9, 0.4]]))[0]
+    for tangent in (None, [1.0, 0.0, 0.0]):
+        edges = linearized_cone_edges(normal * 3, mu, 5, tangent)
+        np.testing.assert_allclose(np.linalg.norm(edges, axis=1), 1.0)
+        np.testing.assert_allclose(edges @ normal, 1 / np.sqrt(1 + mu**2))
+        np.testing.assert_allclose(unit_rows(edges.mean(axis=0)[None])[0], normal, atol=1e-12)
+    # e^0 leans towards the tangent's component orthogonal to the normal.
+    lean = edges[0] - (edges[0] @ normal) * normal
+    tangent = np.array([1.0, 0.0, 0.0]) - normal[0] * normal
+    np.testing.assert_allclose(unit_rows(lean[None])[0], unit_rows(tangent[None])[0])
+    down = linearized_cone_edges([0.0, 0.0, -1.0], mu, 4)
+    np.testing.assert_allclose(down[:, 2], -1 / np.sqrt(1 + mu**2))
+
+
+@pytest.mark.parametrize("call, field", [
+    (lambda: canonical_cone_edges(-0.1, 4), "mu"),
+    (lambda: canonical_cone_edges(0.5, 2), "n_edges"),
+    (lambda: canonical_cone_edges(0.5, 4.0), "n_edges"),
+    (lambda: linearized_cone_edges([0, 0, 0], 0.5, 4), "normal"),
+    (lambda: linearized_cone_edges([0, 0, 1], 0.5, 4, [0, 0, 2]), "first_tangent"),
+    (lambda: exact_q1(np.zeros((5, 3))), "wrenches"),
+    (lambda: exact_q1(CROSS_POLYTOPE, np.eye(5)), "wrench_weights"),
+    (lambda: exact_q1(CROSS_POLYTOPE, np.triu(np.ones((6, 6)))), "wrench_weights"),
+    (lambda: exact_q1(CROSS_POLYTOPE, -np.eye(6)), "wrench_weights"),
+    (lambda: exact_q1(CROSS_POLYTOPE, np.diag([1, 1, 1, 1, 1, 0.0])), "wrench_weights"),
+    (lambda: force_closure_lp(np.zeros((0, 6))), "wrenches"),
+    (lambda: primitive_wrenches(equilateral(), [np.eye(3)], ORIGIN), "edges"),
+    (lambda: verify_force_closure(equilateral(), equilateral()[:2], equilateral(), 0.5,
+                                  ORIGIN), "normals"),
+    (lambda: verify_force_closure(equilateral(), np.zeros((3, 3)), equilateral(), 0.5,
+                                  ORIGIN), "normals"),
+    (lambda: verify_force_closure(equilateral(), equilateral(), equilateral(), "a",
+                                  ORIGIN), "mu"),
+    (lambda: verify_force_closure(equilateral(), equilateral(), equilateral(), 0.5,
+                                  [0, 0]), "torque_origin"),
+])
+def test_bad_input_names_the_field(call, field):
+    with pytest.raises(InputError) as error:
+        call()
+    assert error.value.field == field
+
+
+def test_primitive_wrenches_rows():
+    points = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    edges = [np.eye(3)[:2], np.eye(3)[2:]]
+    origin = np.array([0.0, 0.0, 1.0])
+    wrenches = primitive_wrenches(points, edges, origin)
+    np.testing.assert_allclose(wrenches, [[1, 0, 0, 0, -1, 0], [0, 1, 0, 1, 0, 1],
+                                          [0, 0, 1, 2, 0, 0]])
+
+
+def test_q1_of_hand_computable_hulls():
+    # Cross-polytope |w|_1 <= 1: facets s . w <= 1 over sign vectors s, at 1/sqrt(6).
+    assert exact_q1(CROSS_POLYTOPE).value == pytest.approx(1 / np.sqrt(6))
+    assert exact_q1(HYPERCUBE).value == pytest.approx(1.0)
+    # Weighted: b / sqrt(a' Q^-1 a) for a = s (cross-polytope) or a = e_k (cube).
+    q = np.array([1.0, 2.0, 3.0, 0.5, 4.0, 9.0])
+    assert exact_q1(CROSS_POLYTOPE, np.diag(q)).value == pytest.approx(1 / np.sqrt(np.sum(1 / q)))
+    assert exact_q1(HYPERCUBE, np.diag(q)).value == pytest.approx(np.sqrt(q.min()))
+    # The metric scales with the wrenches and does not depend on their order or repeats.
+    assert exact_q1(3 * HYPERCUBE[::-1]).value == pytest.approx(3.0)
+    assert exact_q1(np.vstack([CROSS_POLYTOPE, 0.1 * CROSS_POLYTOPE])).value == pytest.approx(
+        1 / np.sqrt(6))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_q1_matches_the_brute_force_support_function(seed):
+    wrenches = random_grasp_wrenches(seed)
+    q1 = exact_q1(wrenches)
+    assert q1.value > 0 and q1.reason == ""
+    upper = support_minimum(wrenches, np.eye(6), seed)
+    assert q1.value <= upper + 1e-9
+    assert upper == pytest.approx(q1.value, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_weighted_q1_matches_brute_force_and_the_appendix_formula(seed):
+    wrenches = random_grasp_wrenches(seed)
+    root = np.random.default_rng(10 + seed).normal(size=(6, 6))
+    weight = root @ root.T + 0.5 * np.eye(6)
+    q1 = exact_q1(wrenches, weight)
+    inverse = np.linalg.inv(weight)
+    upper = support_minimum(wrenches, inverse, seed)
+    assert q1.value <= upper + 1e-9
+    assert upper == pytest.approx(q1.value, rel=1e-6)
+    # The Appendix directly: H-representation of conv(w) itself, then b / sqrt(a' Q^-1 a).
+    equations = ConvexHull(wrenches).equations
+    normals, offsets = equations[:, :6], -equations[:, 6]
+    appendix = np.min(offsets / np.sqrt(np.einsum("ij,jk,ik->i", normals, inverse, normals)))
+    assert q1.value == pytest.approx(appendix, rel=1e-9)
+    assert q1.value != pytest.approx(exact_q1(wrenches).value, rel=1e-3)
+
+
+def test_q1_of_hulls_that_do_not_hold_the_origin_inside():
+    flat = exact_q1(CROSS_POLYTOPE[np.arange(12) % 6 != 5])
+    assert flat.value == 0.0 and flat.reason == "wrenches span only rank 5"
+    shifted = CROSS_POLYTOPE + [2.0, 0, 0, 0, 0, 0]
+    outside = exact_q1(shifted)
+    assert outside.value < 0 and outside.reason == "origin outside the wrench hull"
+    # A flat hull on a hyperplane that misses the origin spans rank 6 all the same.
+    on_plane = np.hstack([np.ones((12, 1)), np.vstack([np.eye(5), -np.eye(5), [[1, 1, 1, 1, 1],
+                                                                              [0, 0, 0, 0, 0]]])])
+    affine = exact_q1(on_plane)
+    assert affine.value <= 0 and "outside" in affine.reason and "flat" in affine.reason
+    boundary = exact_q1(HYPERCUBE + [1.0, 0, 0, 0, 0, 0])
+    assert boundary.value == 0.0 and "boundary" in boundary.reason
+
+
+def test_lp_margin_agrees_with_qhull():
+    # By symmetry the best convex combination of the 12 wrenches gives each 1/12.
+    assert force_closure_lp(CROSS_POLYTOPE) == pytest.approx(1 / 12)
+    assert force_closure_lp(CROSS_POLYTOPE + [2.0, 0, 0, 0, 0, 0]) < 0
+    assert force_closure_lp(HYPERCUBE + [1.0, 0, 0, 0, 0, 0]) == pytest.approx(0, abs=1e-9)
+    rng = np.random.default_rng(7)
+    signs = []
+    for _ in range(20):
+        wrenches = rng.normal(size=(20, 6)) + rng.uniform(0, 1.5) * rng.normal(size=6)
+        signs.append((exact_q1(wrenches).value > 0, force_closure_lp(wrenches) > 1e-9))
+        assert signs[-1][0] == signs[-1][1]
+    assert len(set(signs)) == 2, "the sample should hold hulls with and without the origin"
+
+
+def test_equilateral_grasp_on_a_sphere_is_force_closure():
+    points = equilateral()
+    check = verify_force_closure(points, points, points, 0.5, ORIGIN)
+    assert check.ok and check.reasons == []
+    assert check.rank == 6
+    assert check.equilibrium_residual < 1e-12
+    assert check.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) - 1)
+    assert check.q1 > 0 and check.lp_margin > 0 and check.q1_reason == ""
+    # From a 32-edge inscribed pyramid, which holds the 16-edge one: Q1 grows towards the
+    # nonlinear cone's from below.
+    coarser = primitive_wrenches(points, [linearized_cone_edges(p, 0.5, Q1_CONE_EDGES // 2)
+                                          for p in points], ORIGIN)
+    assert exact_q1(coarser).value < check.q1
+    edges = [linearized_cone_edges(p, 0.5, 6) for p in points]
+    linearized = verify_force_closure(points, points, points, 0.5, ORIGIN, edges=edges)
+    assert linearized.ok
+    assert linearized.q1 == pytest.approx(exact_q1(primitive_wrenches(points, edges,
+                                                                      ORIGIN)).value)
+    # Torques about another origin change Q1 but not force closure.
+    assert verify_force_closure(points + 5, points, points, 0.5, [5.0, 5.0, 5.0]).q1 \
+        == pytest.approx(check.q1)
+    assert verify_force_closure(points, points, points, 0.5, [0.3, 0.0, 0.0]).ok
+
+
+def test_two_antipodal_contacts_are_not_force_closure():
+    points = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]])
+    check = verify_force_closure(points, points, points, 0.5, ORIGIN)
+    assert not check.ok
+    assert check.rank == 5
+    assert any("rank 5" in reason for reason in check.reasons)
+    assert check.q1 <= 0 and check.q1_reason == "wrenches span only rank 5"
+
+
+def test_frictionless_contacts_are_not_force_closure():
+    points = equilateral()
+    check = verify_force_closure(points, points, points, 0.0, ORIGIN)
+    assert not check.ok
+    assert check.rank == 6  # G has full rank; the frictionless cones are what fail
+    assert check.q1 <= 0 and "rank" in check.q1_reason
+    assert any("friction cone" in reason for reason in check.reasons)
+    assert not any("disagree" in reason for reason in check.reasons)
+
+
+def test_planted_cone_violations_are_caught():
+    points = equilateral()
+    forces = points.copy()
+    # Contact 1 also pushes along z, 60 degrees off its normal: outside a mu = 0.5 cone.
+    forces[1] += [0.0, 0.0, np.sqrt(3)]
+    forces[2] -= [0.0, 0.0, np.sqrt(3)]
+    check = verify_force_closure(points, points, forces, 0.5, ORIGIN)
+    assert not check.ok
+    assert check.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) - 0.5)
+    assert [reason.split(" is ")[0] for reason in check.reasons
+            if reason.startswith("force")] == ["force 1", "force 2"]
+    edges = [linearized_cone_edges(p, 0.5, 4) for p in points]
+    linearized = verify_force_closure(points, points, forces, 0.5, ORIGIN, edges=edges)
+    assert not linearized.ok and linearized.worst_cone_violation > 1e-3
+    # Along an edge: in the cone but on its boundary, so not strictly inside (eq. 14).
+    on_edge = np.vstack([edges[0][0], points[1:]])
+    boundary = verify_force_closure(points, points, on_edge, 0.5, ORIGIN, edges=edges)
+    assert any(reason.startswith("force 0") for reason in boundary.reasons)
+
+
+def test_non_unit_normals_and_zero_forces_fail_with_reasons():
+    points = equilateral()
+    check = verify_force_closure(points, 2 * points, points, 0.5, ORIGIN)
+    assert not check.ok and check.reasons[0].startswith("normal 0 is not unit length")
+    assert check.q1 > 0  # the cones themselves are still right
+    still = verify_force_closure(points, points, np.zeros((3, 3)), 0.5, ORIGIN)
+    assert not still.ok and np.isinf(still.equilibrium_residual)
+
+
+def test_weight_changes_q1_but_not_the_verdict():
+    points = equilateral()
+    plain = verify_force_closure(points, points, points, 0.5, ORIGIN)
+    heavy = verify_force_closure(points, points, points, 0.5, ORIGIN,
+                                 weight=np.diag([1, 1, 1, 100, 100, 100.0]))
+    # Heavier torque weights shrink the ball w' Q_w w <= r^2 along torques: r grows.
+    assert heavy.ok and heavy.q1 > plain.q1

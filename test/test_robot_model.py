@@ -1,0 +1,336 @@
+"""Tests for the URDF robot model: FK against yourdfpy, Fig. 6 joint form, faces, errors."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.robot_model import FACES, load_robot
+from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
+
+# Skewed and non-unit axes, rpy origins on every joint type, a branch, and a mesh that does
+# not exist (meshes must never be loaded).
+SKEW_URDF = """<?xml version="1.0" encoding="utf-8"?>
+<robot name="skew">
+  <link name="root">
+    <visual><geometry><mesh filename="package://nowhere/meshes/root.stl"/></geometry></visual>
+  </link>
+  <link name="a"/>
+  <link name="b">
+    <collision>
+      <origin xyz="0.01 0.02 0.03" rpy="0.1 -0.2 0.3"/>
+      <geometry><box size="0.1 0.2 0.3"/></geometry>
+    </collision>
+  </link>
+  <link name="c"/>
+  <link name="d">
+    <collision><geometry><cylinder radius="0.1" length="0.2"/></geometry></collision>
+  </link>
+  <link name="e"/>
+  <joint name="skew_revolute" type="revolute">
+    <parent link="root"/><child link="a"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.4 -0.7 1.1"/>
+    <axis xyz="0.3 -0.5 0.81"/>
+    <limit lower="-1.2" upper="2.0" effort="1" velocity="1"/>
+  </joint>
+  <joint name="spin" type="continuous">
+    <parent link="a"/><child link="b"/>
+    <origin xyz="0 0.25 -0.05" rpy="-2.0 0.3 0.9"/>
+    <axis xyz="-0.6 0.0 0.8"/>
+  </joint>
+  <joint name="slide" type="prismatic">
+    <parent link="b"/><child link="c"/>
+    <origin xyz="0.05 0 0.1" rpy="1.3 0.2 -0.4"/>
+    <axis xyz="0 0.6 -0.8"/>
+    <limit lower="-0.1" upper="0.3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="weld" type="fixed">
+    <parent link="c"/><child link="d"/>
+    <origin xyz="0.2 0.1 0" rpy="0.5 1.0 -1.5"/>
+    <axis xyz="0 0 0"/>
+  </joint>
+  <joint name="branch" type="revolute">
+    <parent link="a"/><child link="e"/>
+    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+  </joint>
+</robot>
+"""
+
+REFERENCE_LIMITS = {
+    "joint1": (-3.14159265359, 3.14159265359),
+    "joint2": (-1.57079633, 1.91986218),
+    "joint3": (-4.01425728, 0.87266463),
+    "joint4": (-3.49065850, 3.49065850),
+    "joint5": (-2.09439510, 2.09439510),
+    "joint6": (-6.98131701, 6.98131701),
+}
+for _finger in ("finger_1", "finger_2", "finger_middle"):
+    REFERENCE_LIMITS.update({
+        f"{_finger}_joint_0": (0.0, 1.055),
+        f"{_finger}_joint_1": (0.0, 1.5708),
+        f"{_finger}_joint_2": (-0.7854, 3.1416),
+    })
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_robot("irb140_robotiq")
+
+
+@pytest.fixture(scope="module")
+def skew():
+    return load_robot(SKEW_URDF)
+
+
+def random_postures(model, count, seed):
+    rng = np.random.default_rng(seed)
+    limits = model.joint_limits()
+    for _ in range(count):
+        yield {
+            name: rng.uniform(-np.pi, np.pi) if lower is None else rng.uniform(lower, upper)
+            for name, (lower, upper) in limits.items()
+        }
+
+
+def hamilton(p, q):
+    """Hamilton product of (w, x, y, z) quaternions, written out as the BMI code will."""
+    pw, pv, qw, qv = p[0], np.asarray(p[1:]), q[0], np.asarray(q[1:])
+    return np.concatenate([[pw * qw - pv @ qv], pw * qv + qw * pv + np.cross(pv, qv)])
+
+
+def conjugate(q):
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+@pytest.mark.parametrize("model_name", ["shipped", "skew"])
+def test_fk_matches_yourdfpy(model_name, request):
+    model = request.getfixturevalue(model_name)
+    for q in random_postures(model, 50, seed=1):
+        mine = model.forward_kinematics(q)
+        theirs = model.forward_kinematics_yourdfpy(q)
+        assert mine.keys() == theirs.keys() == set(model.link_names)
+        for link in model.link_names:
+            np.testing.assert_allclose(mine[link], theirs[link], atol=1e-9, err_msg=link)
+
+
+def test_shipped_robot_has_the_reference_joints(shipped):
+    assert shipped.name == "irb140_robotiq"
+    assert shipped.base_link == "base_link"
+    assert shipped.movable_joints == list(REFERENCE_LIMITS)
+    assert all(j.type == "revolute" for j in shipped.joints if j.name in REFERENCE_LIMITS)
+    fixed = [j.name for j in shipped.joints if j.type == "fixed"]
+    assert fixed == ["robotiq_hand_joint", "palm_finger_1_joint", "palm_finger_2_joint",
+                     "palm_finger_middle_joint"]
+    assert shipped.joint_limits() == REFERENCE_LIMITS
+    assert len(shipped.link_names) == 20
+
+
+def test_shipped_geometry_is_the_reference_boxes(shipped):
+    size, origin = shipped.collision_box("palm")
+    np.testing.assert_allclose(size, [0.1, 0.01, 0.1])
+    np.testing.assert_allclose(origin[:3, :3], np.eye(3))
+    np.testing.assert_allclose(origin[:3, 3], [0, 0.046, 0])
+    np.testing.assert_allclose(shipped.link_point_default("palm"), [0, 0.046, 0])
+    size, origin = shipped.collision_box("finger_middle_link_1")
+    np.testing.assert_allclose(size, [0.028, 0.01, 0.03])
+    np.testing.assert_allclose(origin[:3, 3], [0.03, -0.0145, 0])
+    np.testing.assert_allclose(origin[:3, :3], Rotation.from_euler("z", -0.52).as_matrix())
+
+
+def test_joint_origins_follow_urdf_rpy(skew):
+    rpy = {"skew_revolute": (0.4, -0.7, 1.1), "spin": (-2.0, 0.3, 0.9),
+           "slide": (1.3, 0.2, -0.4), "weld": (0.5, 1.0, -1.5), "branch": (3.0, -0.1, 0.2)}
+    for joint in skew.joints:
+        # URDF rpy is extrinsic x-y-z, scipy's lowercase "xyz".
+        expected = Rotation.from_euler("xyz", rpy[joint.name])
+        actual = Rotation.from_quat(joint.origin_quat, scalar_first=True)
+        assert (actual * expected.inv()).magnitude() < 1e-12, joint.name
+        assert joint.origin_quat[0] >= 0
+
+
+def test_joint_records(skew):
+    joints = {joint.name: joint for joint in skew.joints}
+    assert [j.name for j in skew.joints][0] == "skew_revolute"
+    np.testing.assert_allclose(joints["skew_revolute"].axis, np.array([0.3, -0.5, 0.81])
+                               / np.linalg.norm([0.3, -0.5, 0.81]))
+    assert (joints["spin"].lower, joints["spin"].upper) == (None, None)
+    assert (joints["slide"].lower, joints["slide"].upper) == (-0.1, 0.3)
+    np.testing.assert_allclose(joints["weld"].axis, [0, 0, 1])
+    np.testing.assert_allclose(joints["weld"].axis_frame_quat, [1, 0, 0, 0])
+    assert skew.movable_joints == ["skew_revolute", "spin", "slide", "branch"]
+    assert skew.joint_limits()["spin"] == (None, None)
+
+
+@pytest.mark.parametrize("model_name", ["shipped", "skew"])
+def test_fig6_axis_frame_decomposition(model_name, request):
+    model = request.getfixturevalue(model_name)
+    for q in random_postures(model, 5, seed=3):
+        reference = model.forward_kinematics_yourdfpy(q)
+        for joint in model.joints:
+            theta = q.get(joint.name, 0.0)
+            r_a = Rotation.from_quat(joint.axis_frame_quat, scalar_first=True)
+            np.testing.assert_allclose(r_a.apply([0, 0, 1]), joint.axis, atol=1e-12)
+            origin = np.eye(4)
+            origin[:3, :3] = Rotation.from_quat(joint.origin_quat, scalar_first=True).as_matrix()
+            origin[:3, 3] = joint.origin_xyz
+            axis_frame = np.eye(4)
+            axis_frame[:3, :3] = r_a.as_matrix()
+            motion = np.eye(4)
+            if joint.type == "prismatic":
+                motion[2, 3] = theta
+            else:
+                motion[:3, :3] = Rotation.from_euler("z", theta).as_matrix()
+            child = reference[joint.parent] @ origin @ axis_frame @ motion @ axis_frame.T
+            np.testing.assert_allclose(child, reference[joint.child], atol=1e-9)
+            if joint.type in ("revolute", "continuous"):
+                # Eq. (18b) with the trailing R_a^T: q_child = q_parent o z o z_theta o q_a*.
+                q_parent = Rotation.from_matrix(reference[joint.parent][:3, :3])
+                q_parent = q_parent.as_quat(scalar_first=True)
+                z_theta = np.array([np.cos(theta / 2), 0, 0, np.sin(theta / 2)])
+                q_child = hamilton(hamilton(hamilton(hamilton(
+                    q_parent, joint.origin_quat), joint.axis_frame_quat), z_theta),
+                    conjugate(joint.axis_frame_quat))
+                expected = Rotation.from_matrix(reference[joint.child][:3, :3])
+                assert (Rotation.from_quat(q_child, scalar_first=True) * expected.inv()
+                        ).magnitude() < 1e-9
+
+
+def test_fingertip_plus_y_face(shipped):
+    face = shipped.box_face("finger_1_link_3", "+y")
+    assert face.vertices.shape == (4, 3)
+    edges = np.diff(np.vstack([face.vertices, face.vertices[:1]]), axis=0)
+    plane_normal = np.cross(edges[0], edges[1])
+    plane_normal /= np.linalg.norm(plane_normal)
+    np.testing.assert_allclose(plane_normal, face.normal, atol=1e-12)
+    np.testing.assert_allclose((face.vertices - face.vertices[0]) @ face.normal, 0, atol=1e-12)
+    centre = shipped.link_point_default("finger_1_link_3")
+    np.testing.assert_allclose(centre, [0.02, 0.015, 0])
+    assert (face.vertices.mean(axis=0) - centre) @ face.normal == pytest.approx(0.005)
+    np.testing.assert_allclose(face.normal, [-np.sin(0.52), np.cos(0.52), 0], atol=1e-12)
+    rot = Rotation.from_euler("z", 0.52)
+    expected = {tuple(np.round(centre + rot.apply([sx * 0.0125, 0.005, sz * 0.015]), 12))
+                for sx in (-1, 1) for sz in (-1, 1)}
+    assert {tuple(v) for v in np.round(face.vertices, 12)} == expected
+
+
+@pytest.mark.parametrize("face_name", FACES)
+def test_every_face_winds_around_its_outward_normal(skew, face_name):
+    face = skew.box_face("b", face_name)
+    size, origin = skew.collision_box("b")
+    edges = np.diff(np.vstack([face.vertices, face.vertices[:1]]), axis=0)
+    for first, second in zip(edges, np.roll(edges, -1, axis=0)):
+        turn = np.cross(first, second)
+        np.testing.assert_allclose(turn / np.linalg.norm(turn), face.normal, atol=1e-12)
+    axis = "xyz".index(face_name[1])
+    assert (face.vertices.mean(axis=0) - origin[:3, 3]) @ face.normal == pytest.approx(
+        size[axis] / 2)
+
+
+def test_loads_from_path_text_and_name(tmp_path):
+    path = shipped_robot_path()
+    assert path.is_file() and SHIPPED_ROBOTS == ("irb140_robotiq",)
+    from_text = load_robot(path.read_text())
+    from_path = load_robot(path)
+    from_str_path = load_robot(str(path))
+    q = {"joint2": 0.4, "finger_2_joint_1": 0.7}
+    for model in (from_text, from_path, from_str_path):
+        assert model.movable_joints == list(REFERENCE_LIMITS)
+        np.testing.assert_allclose(model.forward_kinematics(q)["finger_2_link_3"],
+                                   from_text.forward_kinematics_yourdfpy(q)["finger_2_link_3"],
+                                   atol=1e-12)
+    written = tmp_path / "skew.urdf"
+    written.write_text(SKEW_URDF)
+    assert load_robot(written).movable_joints == ["skew_revolute", "spin", "slide", "branch"]
+
+
+def test_base_link_keeps_the_subtree(shipped):
+    hand = load_robot("irb140_robotiq", base_link="palm")
+    assert hand.base_link == "palm"
+    assert hand.movable_joints == list(REFERENCE_LIMITS)[6:]
+    q = {"finger_1_joint_0": 0.3}
+    full = shipped.forward_kinematics(q)
+    np.testing.assert_allclose(hand.forward_kinematics(q)["finger_1_link_3"],
+                               np.linalg.inv(full["palm"]) @ full["finger_1_link_3"],
+                               atol=1e-12)
+
+
+def _broken(old, new):
+    assert old in SKEW_URDF
+    return SKEW_URDF.replace(old, new)
+
+
+MIMIC = _broken('<axis xyz="0 0 -1"/>',
+                '<axis xyz="0 0 -1"/><mimic joint="skew_revolute" multiplier="2"/>')
+LOOP = _broken('<parent link="a"/><child link="e"/>', '<parent link="a"/><child link="c"/>')
+CYCLE = _broken('<parent link="a"/><child link="e"/>', '<parent link="e"/><child link="e"/>')
+FLOATING = _broken('type="continuous"', 'type="floating"')
+PLANAR = _broken('type="continuous"', 'type="planar"')
+NO_LIMIT = _broken('<limit lower="-0.1" upper="0.3" effort="1" velocity="1"/>', "")
+BAD_LIMIT = _broken('lower="-0.1" upper="0.3"', 'lower="0.3" upper="-0.1"')
+ZERO_AXIS = _broken('<axis xyz="0 0.6 -0.8"/>', '<axis xyz="0 0 0"/>')
+GHOST_LINK = _broken('<parent link="b"/>', '<parent link="ghost"/>')
+TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
+
+
+@pytest.mark.parametrize("source, base_link, field, words", [
+    ("<robot name='x'><link name='a'></robot>", None, "robot.urdf", "not well-formed XML"),
+    ("<notarobot/>", None, "robot.urdf", "<notarobot>"),
+    ("no_such_robot", None, "robot.urdf", "existing file"),
+    (42, None, "robot.urdf", "expected a path"),
+    (SKEW_URDF, "nowhere", "robot.base_link", "unknown link 'nowhere'"),
+    (TWO_ROOTS, None, "robot.base_link", "several root links"),
+    (MIMIC, None, "robot.urdf", "mimic"),
+    (LOOP, None, "robot.urdf", "kinematic loop"),
+    (CYCLE, None, "robot.urdf", "kinematic loop"),
+    (FLOATING, None, "robot.urdf", "floating joints are not supported"),
+    (PLANAR, None, "robot.urdf", "planar joints are not supported"),
+    (NO_LIMIT, None, "robot.urdf", "needs a <limit>"),
+    (BAD_LIMIT, None, "robot.urdf", "lower limit"),
+    (ZERO_AXIS, None, "robot.urdf", "bad axis"),
+    (GHOST_LINK, None, "robot.urdf", "unknown link 'ghost'"),
+])
+def test_bad_urdf_is_refused(source, base_link, field, words):
+    with pytest.raises(InputError) as caught:
+        load_robot(source, base_link=base_link)
+    assert caught.value.field == field
+    assert words in caught.value.reason
+
+
+def test_mimic_outside_the_chosen_subtree_is_ignored():
+    assert load_robot(MIMIC, base_link="b").movable_joints == ["slide"]
+
+
+def test_bad_queries_name_their_field(skew):
+    cases = [
+        (lambda: skew.box_face("b", "+w"), "robot.contact_faces", "unknown face"),
+        (lambda: skew.box_face("nowhere", "+x"), "robot.contact_faces", "unknown link"),
+        (lambda: skew.collision_box("nowhere"), "robot.link", "unknown link"),
+        (lambda: skew.collision_box("d"), "robot.link", "no box"),
+        (lambda: skew.link_point_default("a", field="ik.link"), "ik.link", "no box"),
+        (lambda: skew.forward_kinematics({"weld": 0.1}), "q", "unknown joint"),
+        (lambda: skew.forward_kinematics({"spin": float("nan")}), "q", "finite"),
+    ]
+    for call, field, words in cases:
+        with pytest.raises(InputError) as caught:
+            call()
+        assert caught.value.field == field
+        assert words in caught.value.reason
+
+
+def test_joint_limit_overrides(skew):
+    limits = skew.joint_limits({"spin": [-1.0, 1.0], "slide": (0.0, 0.1)})
+    assert limits["spin"] == (-1.0, 1.0) and limits["slide"] == (0.0, 0.1)
+    assert limits["branch"] == (-0.5, 0.5)
+    assert skew.joint_limits()["spin"] == (None, None)
+    for overrides, words in [({"weld": [0, 1]}, "unknown joint"),
+                             ({"nowhere": [0, 1]}, "unknown joint"),
+                             ({"spin": [1.0, -1.0]}, "lower 1.0 > upper -1.0"),
+                             ({"spin": [0.0]}, "expected [lower, upper]"),
+                             ({"spin": [0.0, float("inf")]}, "finite"),
+                             ([["spin", 0, 1]], "expected {joint")]:
+        with pytest.raises(InputError) as caught:
+            skew.joint_limits(overrides)
+        assert caught.value.field == "robot.joint_limits_override"
+        assert words in caught.value.reason
