@@ -21,6 +21,12 @@ def random_polyhedron(seed=3, count=17):
     return Polyhedron(points / np.linalg.norm(points, axis=1, keepdims=True), 0.7)
 
 
+def assert_counter_clockwise(facet):
+    step = np.roll(facet.polygon, -1, axis=0) - facet.polygon
+    turns = np.cross(step, np.roll(step, -1, axis=0)) @ facet.normal
+    assert np.all(turns > 0), "polygon must run counter-clockwise about the normal"
+
+
 def polyhedron_level(shape, points):
     """max_i (a_i . x - b_i): negative inside, zero on the surface, positive outside."""
     normals, offsets = shape.halfspaces
@@ -90,6 +96,7 @@ def sample_region(shape, count=200000, seed=1):
     (lambda: Pose([0, 0, 0], [0, 0, float("nan"), 1]), "object.orientation"),
     (lambda: Sphere(1.0).scaled(-2.0), "scale factor"),
     (lambda: Sphere(1.0).project(np.zeros((2, 2))), "points"),
+    (lambda: Pose().to_world([[1.0, 2.0]]), "points"),
 ])
 def test_bad_input_names_the_field(make, field):
     with pytest.raises(InputError) as error:
@@ -197,9 +204,7 @@ def test_cube_merges_coplanar_triangles_and_shrinks_its_facets():
     for facet in cube.facets:
         assert facet.polygon.shape == (4, 3)
         np.testing.assert_allclose(facet.polygon @ facet.normal, facet.offset)
-        turns = np.cross(np.roll(facet.polygon, -1, 0) - facet.polygon,
-                         np.roll(facet.polygon, -2, 0) - np.roll(facet.polygon, -1, 0))
-        assert np.all(turns @ facet.normal > 0), "polygon must run CCW about the normal"
+        assert_counter_clockwise(facet)
         np.testing.assert_allclose(facet.centroid, facet.normal)
         np.testing.assert_allclose(facet.shrunk_polygon - facet.centroid,
                                    0.5 * (facet.polygon - facet.centroid))
@@ -232,6 +237,7 @@ def test_random_polyhedron_with_30_facets():
     gaps = np.linalg.norm(shrunk_normals[:, None] - shrunk_normals[None], axis=2)
     assert np.all(gaps[np.triu_indices(len(gaps), 1)] > 1e-6)
     for facet in shape.facets:
+        assert_counter_clockwise(facet)
         slack = facet.shrunk_polygon @ shrunk_normals.T - shrunk_offsets
         assert np.all(slack <= 1e-12)
         # Every shrunk polygon is a face of P_s (eq. 17's P_s is the hull of them all).

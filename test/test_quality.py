@@ -180,8 +180,8 @@ def test_q1_of_hulls_that_do_not_hold_the_origin_inside():
     outside = exact_q1(shifted)
     assert outside.value < 0 and outside.reason == "origin outside the wrench hull"
     # A flat hull on a hyperplane that misses the origin spans rank 6 all the same.
-    on_plane = np.hstack([np.ones((12, 1)), np.vstack([np.eye(5), -np.eye(5), [[1, 1, 1, 1, 1],
-                                                                              [0, 0, 0, 0, 0]]])])
+    spread = np.vstack([np.eye(5), -np.eye(5), np.ones(5), np.zeros(5)])
+    on_plane = np.hstack([np.ones((12, 1)), spread])
     affine = exact_q1(on_plane)
     assert affine.value <= 0 and "outside" in affine.reason and "flat" in affine.reason
     boundary = exact_q1(HYPERCUBE + [1.0, 0, 0, 0, 0, 0])
@@ -233,6 +233,15 @@ def test_two_antipodal_contacts_are_not_force_closure():
     assert check.rank == 5
     assert any("rank 5" in reason for reason in check.reasons)
     assert check.q1 <= 0 and check.q1_reason == "wrenches span only rank 5"
+    # The origin is inside the flat hull (relative interior): only the rank says no.
+    assert check.lp_margin > 0 and not any("disagree" in reason for reason in check.reasons)
+
+
+def test_contacts_on_one_side_fail_both_hull_tests():
+    points = unit_rows(equilateral() + [0.0, 0.0, 2.0])
+    check = verify_force_closure(points, points, points, 0.5, ORIGIN)
+    assert check.rank == 6 and check.q1 < 0 and check.q1_reason == "origin outside the wrench hull"
+    assert check.lp_margin < 0 and any(reason.startswith("LP margin") for reason in check.reasons)
 
 
 def test_frictionless_contacts_are_not_force_closure():
@@ -259,6 +268,10 @@ def test_planted_cone_violations_are_caught():
     edges = [linearized_cone_edges(p, 0.5, 4) for p in points]
     linearized = verify_force_closure(points, points, forces, 0.5, ORIGIN, edges=edges)
     assert not linearized.ok and linearized.worst_cone_violation > 1e-3
+    # Pulling instead of pushing violates the cone; flipping normals as well is fine again.
+    pulling = verify_force_closure(points, points, -points, 0.5, ORIGIN)
+    assert not pulling.ok and pulling.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) + 1)
+    assert verify_force_closure(points, -points, -points, 0.5, ORIGIN).ok
     # Along an edge: in the cone but on its boundary, so not strictly inside (eq. 14).
     on_edge = np.vstack([edges[0][0], points[1:]])
     boundary = verify_force_closure(points, points, on_edge, 0.5, ORIGIN, edges=edges)

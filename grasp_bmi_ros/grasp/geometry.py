@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 from scipy.optimize import brentq
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 from scipy.spatial.transform import Rotation
 
 from ..errors import InputError
@@ -67,6 +68,14 @@ def _points(points, field_name="points"):
     return array
 
 
+def _xyz(points):
+    """One point (3,) or several (n, 3), as given."""
+    array = _array(points, "points", "a (3,) or (n, 3) array")
+    if array.ndim not in (1, 2) or array.shape[-1] != 3:
+        raise InputError("points", f"must be a (3,) or (n, 3) array, got shape {array.shape}")
+    return array
+
+
 def _unit_rows(vectors, fallback):
     """Rows scaled to unit length; zero rows (no preferred direction) become ``fallback``."""
     norms = np.linalg.norm(vectors, axis=1, keepdims=True)
@@ -111,15 +120,15 @@ class Pose:
 
     def to_local(self, points_world):
         """Local coordinates of world points, (3,) or (n, 3)."""
-        return self.vector_to_local(np.asarray(points_world, dtype=float) - self.position)
+        return self.vector_to_local(_xyz(points_world) - self.position)
 
     def vector_to_world(self, vectors_local):
         """Rotate local vectors (normals, forces) into the world frame; no translation."""
-        return np.asarray(vectors_local, dtype=float) @ self.rotation.T
+        return _xyz(vectors_local) @ self.rotation.T
 
     def vector_to_local(self, vectors_world):
         """Rotate world vectors into the local frame; no translation."""
-        return np.asarray(vectors_world, dtype=float) @ self.rotation
+        return _xyz(vectors_world) @ self.rotation
 
 
 def _scale_factor(factor):
@@ -154,7 +163,7 @@ class Sphere(_Region):
         return self.radius
 
     def scaled(self, factor):
-        """The sphere scaled about its centre."""
+        """Return the sphere scaled about its centre."""
         return Sphere(self.radius * _scale_factor(factor))
 
     def project(self, points_local):
@@ -181,7 +190,7 @@ class Ellipsoid(_Region):
         return float(self.semi_axes.max())
 
     def scaled(self, factor):
-        """The ellipsoid scaled about its centre."""
+        """Return the ellipsoid scaled about its centre."""
         return Ellipsoid(self.semi_axes * _scale_factor(factor))
 
     def project(self, points_local):
@@ -242,7 +251,7 @@ class Cylinder(_Region):
         return float(np.hypot(self.radius, self.height / 2))
 
     def scaled(self, factor):
-        """The cylinder scaled about its centre."""
+        """Return the cylinder scaled about its centre."""
         factor = _scale_factor(factor)
         return Cylinder(self.radius * factor, self.height * factor)
 
@@ -281,29 +290,34 @@ def _polygon_centroid(polygon):
     return areas @ ((a + b + c) / 3) / areas.sum()
 
 
-def _hull_facets(points):
-    """(normals, offsets, polygons) of conv(points), coplanar qhull triangles merged.
+def _hull_planes(points):
+    """Return (normals, offsets, corners) of conv(points), coplanar qhull triangles merged.
 
-    qhull reports n . x + c <= 0 inside with unit n, so the offset is -c. Distinct facets
-    of a convex polytope have distinct normals, so grouping by normal alone suffices.
+    ``corners[i]`` holds, in no order, the points on facet i. qhull reports n . x + c <= 0
+    inside with unit n, so the offset is -c. Distinct facets of a convex polytope have
+    distinct normals, so grouping by normal alone suffices.
     """
     hull = ConvexHull(points)
     normals = hull.equations[:, :3]
-    close = np.linalg.norm(normals[:, None] - normals[None], axis=2) < COPLANAR_TOLERANCE
+    # A k-d tree keeps this near-linear in the facet count (mesh hulls have thousands).
+    pairs = cKDTree(normals).query_pairs(COPLANAR_TOLERANCE, output_type="ndarray")
+    close = coo_matrix((np.ones(len(pairs)), pairs.T), shape=(len(normals),) * 2)
     count, labels = connected_components(close, directed=False)
-    merged_normals, offsets, polygons = [], [], []
-    for label in range(count):
-        normal = normals[labels == label].mean(axis=0)
-        normal /= np.linalg.norm(normal)
-        corners = points[np.unique(hull.simplices[labels == label])]
-        # A 2D hull in a right-handed plane basis orders the corners counter-clockwise
-        # about the normal and drops any that lie on an edge.
-        in_plane = corners @ _plane_basis(normal)[:, :2]
-        polygon = corners[ConvexHull(in_plane).vertices]
-        merged_normals.append(normal)
-        offsets.append(float(np.mean(polygon @ normal)))
-        polygons.append(polygon)
-    return np.array(merged_normals), np.array(offsets), polygons
+    groups = np.split(np.argsort(labels), np.cumsum(np.bincount(labels))[:-1])
+    merged = np.array([normals[group].mean(axis=0) for group in groups])
+    merged /= np.linalg.norm(merged, axis=1, keepdims=True)
+    corners = [points[np.unique(hull.simplices[group])] for group in groups]
+    offsets = np.array([np.mean(c @ n) for c, n in zip(corners, merged)])
+    return merged, offsets, corners
+
+
+def _ordered_polygon(corners, normal):
+    """Order a facet's corners counter-clockwise about its normal, dropping any on an edge."""
+    if len(corners) == 3:
+        turn = np.cross(corners[1] - corners[0], corners[2] - corners[0]) @ normal
+        return corners if turn > 0 else corners[::-1]
+    # A 2D hull in a right-handed plane basis runs counter-clockwise about the normal.
+    return corners[ConvexHull(corners @ _plane_basis(normal)[:, :2]).vertices]
 
 
 @dataclass(frozen=True, eq=False)
@@ -336,16 +350,17 @@ class Polyhedron(_Region):
         if singular[-1] <= 1e-9 * singular[0]:
             raise flat
         try:
-            normals, offsets, polygons = _hull_facets(points)
+            normals, offsets, corners = _hull_planes(points)
         except QhullError:  # nearly flat input that passed the rank test above
             raise flat from None
+        polygons = [_ordered_polygon(c, normal) for c, normal in zip(corners, normals)]
         facets = []
         for normal, offset, polygon in zip(normals, offsets, polygons):
             centroid = _polygon_centroid(polygon)
             facets.append(Facet(_read_only(normal), float(offset), _read_only(polygon),
                                 _read_only(centroid),
                                 _read_only(centroid + shrink * (polygon - centroid))))
-        shrunk_normals, shrunk_offsets, _ = _hull_facets(
+        shrunk_normals, shrunk_offsets, _ = _hull_planes(
             np.concatenate([facet.shrunk_polygon for facet in facets]))
         object.__setattr__(self, "facet_shrink", shrink)
         object.__setattr__(self, "vertices", _read_only(np.unique(np.concatenate(polygons),
@@ -361,7 +376,7 @@ class Polyhedron(_Region):
         return float(np.linalg.norm(self.vertices, axis=1).max())
 
     def scaled(self, factor):
-        """The polyhedron scaled about the local origin, with the same facet_shrink."""
+        """Return the polyhedron scaled about the local origin, with the same facet_shrink."""
         return Polyhedron(self.vertices * _scale_factor(factor), self.facet_shrink)
 
     def project(self, points_local):

@@ -54,7 +54,7 @@ def _rank(matrix):
 
 
 def skew(v):
-    """[v]x of eq. 9: the matrix with skew(v) @ f == np.cross(v, f)."""
+    """Return [v]x of eq. 9, the matrix that maps f to np.cross(v, f)."""
     x, y, z = _array(v, "v", (3,))
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
@@ -69,7 +69,7 @@ def grasp_map(points, torque_origin):
 
 
 def canonical_cone_edges(mu, n_edges):
-    """Unit edges e_0^j of the pyramid inscribed in the cone of friction ``mu`` about +z.
+    """Return the unit edges e_0^j of the pyramid inscribed in the friction cone about +z.
 
     e_0^j = (mu cos(2 pi j / n), mu sin(2 pi j / n), 1) / sqrt(1 + mu^2), j = 0..n-1 (the
     fixed edges rotated by eq. 13).
@@ -84,7 +84,7 @@ def canonical_cone_edges(mu, n_edges):
 
 
 def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
-    """Unit edges e^j = R e_0^j (eq. 13) of the pyramid inscribed in the cone about ``normal``.
+    """Return unit edges e^j = R e_0^j (eq. 13) of the pyramid inscribed about ``normal``.
 
     R takes +z to the normal (eq. 12b). ``first_tangent`` fixes the rotation about the
     normal: e^0 leans towards it. By default R is the smallest rotation taking +z to the
@@ -162,7 +162,7 @@ def exact_q1(wrenches, weight=None):
     if len(wrenches) == 0:
         raise InputError("wrenches", "need at least one wrench")
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
-    transformed = wrenches @ np.linalg.inv(_weight_root(weight))
+    transformed = wrenches @ _weight_root(weight)
     rank = _rank(transformed)
     if rank < 6:
         return Q1(0.0, f"wrenches span only rank {rank}")
@@ -206,7 +206,13 @@ def force_closure_lp(wrenches):
 
 @dataclass(frozen=True)
 class ForceClosureCheck:
-    """Outcome of verify_force_closure; ``reasons`` is empty exactly when ``ok``."""
+    """Outcome of verify_force_closure; ``reasons`` is empty exactly when ``ok``.
+
+    ``rank`` is that of G, ``equilibrium_residual`` is |G f| / sum |f_i|,
+    ``worst_cone_violation`` the largest per-contact violation (negative: strictly inside),
+    ``q1`` / ``q1_reason`` come from exact_q1 and ``lp_margin`` from force_closure_lp, both
+    on the primitive wrenches of eq. 22.
+    """
 
     ok: bool
     reasons: list

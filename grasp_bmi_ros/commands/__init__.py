@@ -1,0 +1,1 @@
+"""Subcommands of ``grasp-bmi``; each module has ``register(subparsers)``."""

@@ -1,0 +1,78 @@
+"""What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
+
+import json
+import signal
+import sys
+import threading
+import time
+
+EXIT_OK, EXIT_NO_RESULT = 0, 1
+
+
+class ProgressLine:
+    """One status line on stderr, redrawn in place on a terminal, throttled otherwise."""
+
+    def __init__(self, stream=None, interval=1.0):
+        self.stream = stream or sys.stderr
+        self.interactive = self.stream.isatty()
+        self.interval = interval
+        self._last = 0.0
+        self._width = 0
+
+    def show(self, text, force=False):
+        now = time.monotonic()
+        if self.interactive:
+            self.stream.write("\r" + text.ljust(self._width))
+            self._width = len(text)
+        elif force or now - self._last >= self.interval:
+            self.stream.write(text + "\n")
+        else:
+            return
+        self._last = now
+        self.stream.flush()
+
+    def close(self, text):
+        self.show(text, force=True)
+        if self.interactive:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+class CancelOnInterrupt:
+    """While active, Ctrl-C asks the solver to stop after its current SDP."""
+
+    def __init__(self):
+        self.requested = threading.Event()
+
+    def __enter__(self):
+        self._previous = signal.signal(signal.SIGINT, lambda *_: self.requested.set())
+        return self
+
+    def __exit__(self, *exc):
+        signal.signal(signal.SIGINT, self._previous)
+
+    def should_stop(self):
+        return self.requested.is_set()
+
+
+def write_json(data, path):
+    """The result JSON to ``path``, or to stdout without one."""
+    text = json.dumps(data, indent=2) + "\n"
+    if path is None:
+        sys.stdout.write(text)
+    else:
+        with open(path, "w") as stream:
+            stream.write(text)
+
+
+def describe_progress(progress):
+    parts = [f"{progress.phase}: iteration {progress.iteration}",
+             f"SDP calls {progress.sdp_calls}"]
+    if progress.rank_residual is not None:
+        parts.append(f"rank residual {progress.rank_residual:.2e}")
+    if progress.lower_bound is not None:
+        parts.append(f"Q1 >= {progress.lower_bound:.4g}")
+    if progress.q1 is not None:
+        parts.append(f"Q1 {progress.q1:.4g}")
+    parts.append(f"{progress.elapsed_seconds:.2f} s")
+    return ", ".join(parts)

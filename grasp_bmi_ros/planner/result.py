@@ -1,0 +1,64 @@
+"""The one result schema, shared by JSON output, the ROS result topic and the API."""
+
+from dataclasses import asdict, dataclass, field
+
+STATUSES = ("converged", "infeasible", "not_converged", "cancelled", "error")
+
+
+@dataclass
+class Contact:
+    """One contact in the world (or robot base) frame."""
+
+    position: list
+    normal: list
+    force: list
+    cone_edges: list = None
+    link: str = None
+
+
+@dataclass
+class Progress:
+    """What a progress callback sees after every SDP call."""
+
+    phase: str
+    iteration: int
+    sdp_calls: int
+    rank_residual: float = None
+    lower_bound: float = None
+    q1: float = None
+    elapsed_seconds: float = 0.0
+
+
+@dataclass
+class GraspResult:
+    """Outcome of plan() or optimize(); ``converged`` only after independent verification."""
+
+    status: str
+    message: str = ""
+    object: dict = None
+    friction_coefficient: float = None
+    cone: str = None
+    num_cone_edges: int = None
+    contacts: list = field(default_factory=list)
+    q1: float = None
+    q1_lower_bound: float = None
+    initial_q1: float = None
+    sdp_calls: int = 0
+    rank_residual: float = None
+    rank_residuals: list = field(default_factory=list)
+    solve_seconds: float = 0.0
+    build_seconds: float = 0.0
+    total_seconds: float = 0.0
+    attempts: int = 0
+    verification: dict = None
+    joint_positions: dict = None
+    link_poses: dict = None
+    history: list = None
+
+    def to_dict(self):
+        """JSON-able dict; keys that do not apply to this result are left out."""
+        data = asdict(self)
+        data["contacts"] = [{k: v for k, v in c.items() if v is not None}
+                            for c in data["contacts"]]
+        optional = ("q1_lower_bound", "initial_q1", "joint_positions", "link_poses", "history")
+        return {k: v for k, v in data.items() if not (k in optional and v is None)}

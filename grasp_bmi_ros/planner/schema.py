@@ -1,0 +1,231 @@
+"""The one problem schema, shared by YAML files, node parameters and the Python API.
+
+``problem_from_dict`` takes the plain data of a problem file and returns a validated,
+frozen ``Problem``; every bad value raises ``InputError`` naming its field. Nothing is
+silently dropped or altered: unknown keys and keys that the object type does not use are
+errors too.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
+
+OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh")
+# The shape fields each object type takes (besides position, orientation, frame_id).
+OBJECT_FIELDS = {
+    "sphere": ("radius",),
+    "ellipsoid": ("semi_axes",),
+    "cylinder": ("radius", "height"),
+    "polyhedron": ("vertices", "facet_shrink"),
+    "mesh": ("mesh_file", "facet_shrink"),
+}
+POSE_FIELDS = ("position", "orientation", "frame_id")
+CONE_TYPES = ("nonlinear", "linearized")
+PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
+                  "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot")
+ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
+DEFAULTS = {
+    "contacts": 4,
+    "friction_coefficient": 0.5,
+    "cone": "nonlinear",
+    "cone_edges": 4,
+    "epsilon": 0.01,
+    "seed": 0,
+    "max_iterations": 60,
+    "attempts": 3,
+}
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The object as given (for the result) and as a shape + pose (for the solver)."""
+
+    type: str
+    fields: dict
+    shape: object
+    pose: Pose
+    frame_id: str = "world"
+
+    def to_dict(self):
+        data = {"type": self.type, **self.fields}
+        data["position"] = self.pose.position.tolist()
+        data["orientation"] = self.pose.orientation.tolist()
+        data["frame_id"] = self.frame_id
+        return data
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot section: which URDF, its base link, one finger face per contact."""
+
+    urdf: str
+    base_link: str = None
+    contact_faces: tuple = ()
+    joint_limits_override: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated grasp problem (see issue 2, section 4, for the file format)."""
+
+    object: ObjectSpec
+    contacts: int
+    friction_coefficient: float
+    cone: str
+    cone_edges: int
+    epsilon: float
+    seed: int
+    max_iterations: int
+    attempts: int
+    wrench_weights: np.ndarray = None
+    robot: RobotSpec = None
+
+
+def problem_from_dict(data, base_dir=None):
+    """Validate plain problem data (a parsed YAML mapping) into a ``Problem``."""
+    if not isinstance(data, dict):
+        raise InputError("problem", f"must be a mapping, got {type(data).__name__}")
+    _reject_unknown(data, PROBLEM_FIELDS, "")
+    if "object" not in data:
+        raise InputError("object", "is required")
+    values = {**DEFAULTS, **{k: v for k, v in data.items() if k in DEFAULTS}}
+    contacts = _integer(values["contacts"], "contacts", minimum=2)
+    mu = _number(values["friction_coefficient"], "friction_coefficient", minimum=0.0)
+    cone = values["cone"]
+    if cone not in CONE_TYPES:
+        raise InputError("cone", f"must be one of {', '.join(CONE_TYPES)}, got {cone!r}")
+    robot = _robot(data["robot"], contacts, base_dir) if "robot" in data else None
+    weights = data.get("wrench_weights")
+    return Problem(
+        object=_object(data["object"], base_dir),
+        contacts=contacts,
+        friction_coefficient=mu,
+        cone=cone,
+        cone_edges=_integer(values["cone_edges"], "cone_edges", minimum=3),
+        epsilon=_number(values["epsilon"], "epsilon", minimum=0.0, strict=True),
+        seed=_integer(values["seed"], "seed", minimum=0),
+        max_iterations=_integer(values["max_iterations"], "max_iterations", minimum=1),
+        attempts=_integer(values["attempts"], "attempts", minimum=1),
+        wrench_weights=None if weights is None else _weights(weights),
+        robot=robot,
+    )
+
+
+def _object(data, base_dir):
+    if not isinstance(data, dict):
+        raise InputError("object", "must be a mapping")
+    kind = data.get("type")
+    if kind not in OBJECT_TYPES:
+        raise InputError("object.type", f"must be one of {', '.join(OBJECT_TYPES)}, got {kind!r}")
+    allowed = ("type",) + OBJECT_FIELDS[kind] + POSE_FIELDS
+    for key in data:
+        if key not in allowed:
+            reason = (f"is not used by type {kind}" if _is_object_field(key)
+                      else "unknown key")
+            raise InputError(f"object.{key}", reason)
+    fields = {k: data[k] for k in OBJECT_FIELDS[kind] if k in data}
+    for key in OBJECT_FIELDS[kind]:
+        if key not in fields and key != "facet_shrink":
+            raise InputError(f"object.{key}", f"is required for type {kind}")
+    shape = _shape(kind, fields, base_dir)
+    if kind in ("polyhedron", "mesh"):
+        fields.setdefault("facet_shrink", shape.facet_shrink)
+    pose = Pose(data.get("position", [0.0, 0.0, 0.0]), data.get("orientation", [0, 0, 0, 1]))
+    frame_id = data.get("frame_id", "world")
+    if not isinstance(frame_id, str) or not frame_id:
+        raise InputError("object.frame_id", "must be a non-empty string")
+    return ObjectSpec(kind, _plain(fields), shape, pose, frame_id)
+
+
+def _shape(kind, fields, base_dir):
+    if kind == "sphere":
+        return Sphere(fields["radius"])
+    if kind == "ellipsoid":
+        return Ellipsoid(fields["semi_axes"])
+    if kind == "cylinder":
+        return Cylinder(fields["radius"], fields["height"])
+    shrink = fields.get("facet_shrink", 0.8)
+    if kind == "polyhedron":
+        return Polyhedron(fields["vertices"], shrink)
+    path = fields["mesh_file"]
+    if not isinstance(path, str) or not path:
+        raise InputError("object.mesh_file", "must be a file path")
+    resolved = Path(path) if base_dir is None else Path(base_dir) / path
+    return load_mesh_polyhedron(resolved, shrink)
+
+
+def _robot(data, contacts, base_dir):
+    if not isinstance(data, dict):
+        raise InputError("robot", "must be a mapping")
+    _reject_unknown(data, ROBOT_FIELDS, "robot.")
+    urdf = data.get("urdf", "irb140_robotiq")
+    if not isinstance(urdf, str) or not urdf.strip():
+        raise InputError("robot.urdf", "must be a path, a shipped robot name or URDF text")
+    if base_dir is not None and not urdf.lstrip().startswith("<") and \
+            (Path(base_dir) / urdf).exists():
+        urdf = str(Path(base_dir) / urdf)
+    faces = data.get("contact_faces")
+    if not isinstance(faces, list) or len(faces) != contacts:
+        raise InputError("robot.contact_faces", f"must list one face per contact ({contacts})")
+    parsed = []
+    for k, face in enumerate(faces):
+        if not isinstance(face, dict) or set(face) != {"link", "face"}:
+            raise InputError(f"robot.contact_faces[{k}]", "must be {link: NAME, face: +x|-x|...}")
+        parsed.append((str(face["link"]), str(face["face"])))
+    override = data.get("joint_limits_override", {})
+    if not isinstance(override, dict):
+        raise InputError("robot.joint_limits_override", "must map joint names to [lower, upper]")
+    return RobotSpec(urdf, data.get("base_link"), tuple(parsed), dict(override))
+
+
+def _is_object_field(key):
+    return any(key in names for names in OBJECT_FIELDS.values())
+
+
+def _reject_unknown(data, allowed, prefix):
+    for key in data:
+        if key not in allowed:
+            raise InputError(f"{prefix}{key}", "unknown key")
+
+
+def _integer(value, name, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(name, f"must be an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(name, f"must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def _number(value, name, minimum, strict=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise InputError(name, f"must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < minimum or (strict and value == minimum):
+        bound = "greater than" if strict else "at least"
+        raise InputError(name, f"must be a finite number {bound} {minimum:g}, got {value}")
+    return value
+
+
+def _weights(value):
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("wrench_weights", "must be 6 numbers (a diagonal) or a 6x6 matrix")
+    if array.shape == (6,):
+        array = np.diag(array)
+    if array.shape != (6, 6) or not np.all(np.isfinite(array)):
+        raise InputError("wrench_weights", "must be 6 finite numbers or a 6x6 matrix")
+    if not np.allclose(array, array.T) or np.linalg.eigvalsh(array)[0] <= 0:
+        raise InputError("wrench_weights", "must be symmetric positive definite")
+    return array
+
+
+def _plain(fields):
+    """Numpy-free copy of the shape fields, for JSON."""
+    return {k: (np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray)) else v)
+            for k, v in fields.items()}

@@ -1,0 +1,199 @@
+"""plan(): force-closure grasp synthesis (Section 3.1), verified before it is reported.
+
+The object is moved to its local frame and scaled to unit size before the BMI is built:
+force closure is invariant under rigid motions and uniform scaling (G changes by an
+invertible linear map of wrench space), while SDP conditioning is not. So ``epsilon``
+(eq. 8a) applies to the unit-size object. Results are mapped back to the world frame
+and checked there by ``verify_force_closure`` (an LP and a qhull hull, no SDP).
+"""
+
+import threading
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..grasp.force_closure import force_closure_program
+from ..grasp.friction import canonical_edges
+from ..grasp.quality import verify_force_closure
+from .result import Contact, GraspResult, Progress
+
+# A converged point must lie this close (unit-size frame) to the admissible region.
+REGION_TOLERANCE = 1e-3
+VERIFY_TOLERANCE = 1e-5
+
+
+class GraspPlanner:
+    """Plans grasps, keeping one built SDP per problem structure across calls."""
+
+    def __init__(self):
+        self._built = {}
+        self._lock = threading.Lock()
+
+    def plan(self, problem, progress=None, should_stop=None):
+        """Synthesize a force-closure grasp; ``converged`` only if verified."""
+        start = time.perf_counter()
+        with self._lock:
+            build_start = time.perf_counter()
+            canonical, size = _canonical_shape(problem)
+            program, grasp, relaxation = self._structure(problem, canonical)
+            build_seconds = time.perf_counter() - build_start
+            result = _new_result(problem)
+            result.build_seconds = build_seconds
+            reporter = _Reporter(progress, result, start)
+            for attempt in range(problem.attempts):
+                result.attempts = attempt + 1
+                options = SequentialSdpOptions(max_iterations=problem.max_iterations,
+                                               seed=problem.seed + attempt)
+                bmi = solve_bmi(relaxation, options, reporter, should_stop)
+                reporter.absorb(bmi)
+                if bmi.status == "infeasible":
+                    _report_infeasible(result, bmi)
+                    break
+                if bmi.status == "cancelled":
+                    result.status, result.message = "cancelled", "cancelled on request"
+                    break
+                if bmi.status != "converged":
+                    result.status = "not_converged"
+                    result.message = (f"rank residual {bmi.rank_residual:.3g} after "
+                                      f"{len(bmi.rank_residuals)} iterations"
+                                      if bmi.rank_residuals else bmi.solver_status)
+                    continue
+                if _accept(problem, canonical, size, grasp, bmi, result):
+                    break
+        result.total_seconds = time.perf_counter() - start
+        return result
+
+    def _structure(self, problem, canonical):
+        key = _structure_key(problem, canonical)
+        if key not in self._built:
+            program, grasp = force_closure_program(
+                canonical, problem.contacts, problem.friction_coefficient, problem.cone,
+                problem.cone_edges, problem.epsilon)
+            self._built[key] = (program, grasp, SemidefiniteRelaxation(program))
+        return self._built[key]
+
+
+_DEFAULT_PLANNER = GraspPlanner()
+
+
+def plan(problem, progress=None, should_stop=None):
+    """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``)."""
+    return _DEFAULT_PLANNER.plan(problem, progress, should_stop)
+
+
+class _Reporter:
+    """Turns Algorithm 1's iteration reports into planner Progress, across attempts."""
+
+    def __init__(self, progress, result, start):
+        self.progress = progress
+        self.result = result
+        self.start = start
+
+    def __call__(self, report):
+        if self.progress is not None:
+            self.progress(Progress("synthesis", report.iteration,
+                                   self.result.sdp_calls + report.sdp_calls,
+                                   rank_residual=report.rank_residual,
+                                   elapsed_seconds=time.perf_counter() - self.start))
+
+    def absorb(self, bmi):
+        result = self.result
+        result.sdp_calls += bmi.sdp_calls
+        result.solve_seconds += bmi.solver_seconds
+        result.rank_residuals = list(bmi.rank_residuals)
+        result.rank_residual = bmi.rank_residual
+
+
+def _canonical_shape(problem):
+    shape = problem.object.shape
+    return shape.scaled(1.0 / shape.size), shape.size
+
+
+def _structure_key(problem, canonical):
+    geometry = tuple(np.round(np.fromiter(_shape_numbers(canonical), float), 12))
+    return (type(canonical).__name__, geometry, problem.contacts, problem.friction_coefficient,
+            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
+            problem.epsilon)
+
+
+def _shape_numbers(shape):
+    for name in ("radius", "semi_axes", "height", "vertices", "facet_shrink"):
+        if hasattr(shape, name):
+            yield from np.ravel(getattr(shape, name))
+
+
+def _new_result(problem):
+    linearized = problem.cone == "linearized"
+    return GraspResult(status="not_converged", object=problem.object.to_dict(),
+                       friction_coefficient=problem.friction_coefficient, cone=problem.cone,
+                       num_cone_edges=problem.cone_edges if linearized else None)
+
+
+def _report_infeasible(result, bmi):
+    if bmi.infeasibility_certified:
+        result.status = "infeasible"
+        result.message = ("the rank relaxation is infeasible (Farkas certificate verified): "
+                          "no force-closure grasp exists")
+    else:
+        result.status = "not_converged"
+        result.message = ("Clarabel reported the relaxation infeasible but its certificate "
+                          f"did not verify ({bmi.solver_status})")
+
+
+def _accept(problem, canonical, size, grasp, bmi, result):
+    """Snap the solution onto the surface, map it to the world and verify it there."""
+    points = bmi.value(grasp.points)
+    projected, normals = canonical.project(points)
+    axes = bmi.value(grasp.axes)
+    off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
+    misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
+    if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
+        result.status = "not_converged"
+        result.message = (f"converged point is {off_region:.2g} off the contact region and "
+                          f"its normals are {misaligned:.2g} off")
+        return False
+    pose = problem.object.pose
+    forces = bmi.value(grasp.forces)
+    edges = None
+    if problem.cone == "linearized":
+        base = canonical_edges(problem.friction_coefficient, problem.cone_edges)
+        edges = [pose.vector_to_world(_edges_about(bmi.value(cone.quaternion), normal, base))
+                 for cone, normal in zip(grasp.cones, normals)]
+    world_points = pose.to_world(projected * size)
+    world_normals = pose.vector_to_world(normals)
+    world_forces = pose.vector_to_world(forces)
+    check = verify_force_closure(world_points, world_normals, world_forces,
+                                 problem.friction_coefficient, pose.position, edges=edges,
+                                 tol=VERIFY_TOLERANCE, weight=problem.wrench_weights)
+    result.verification = {
+        "force_closure": check.ok,
+        "reasons": check.reasons,
+        "rank": check.rank,
+        "equilibrium_residual": check.equilibrium_residual,
+        "worst_cone_violation": check.worst_cone_violation,
+        "lp_margin": check.lp_margin,
+        "max_region_distance": off_region * size,
+    }
+    result.q1 = check.q1
+    result.contacts = [
+        Contact(p.tolist(), n.tolist(), f.tolist(),
+                None if edges is None else edges[i].tolist())
+        for i, (p, n, f) in enumerate(zip(world_points, world_normals, world_forces))
+    ]
+    if not check.ok:
+        result.status = "not_converged"
+        result.message = "independent check failed: " + "; ".join(check.reasons)
+        return False
+    result.status = "converged"
+    result.message = "force closure verified by LP and qhull"
+    return True
+
+
+def _edges_about(quaternion, normal, base):
+    """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
+    w, x, y, z = quaternion / np.linalg.norm(quaternion)
+    rotation = Rotation.from_quat([x, y, z, w])
+    fix, _ = Rotation.align_vectors([normal], [rotation.apply([0.0, 0.0, 1.0])])
+    return (fix * rotation).apply(base)
