@@ -5,10 +5,12 @@ Exit codes: 0 a verified result, 1 no result (infeasible, not converged, cancell
 """
 
 import argparse
+import importlib
 import sys
 
-from .commands import ik, optimize, plan, reachability
 from .errors import InputError
+
+COMMANDS = ("plan",)
 
 EXIT_BAD_INPUT = 2
 
@@ -24,8 +26,8 @@ def build_parser():
     parser = _OneLineParser(prog="grasp-bmi", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True,
                                      parser_class=_OneLineParser)
-    for module in (plan, optimize, ik, reachability):
-        module.register(commands)
+    for name in COMMANDS:
+        importlib.import_module(f".commands.{name}", __package__).register(commands)
     return parser
 
 

@@ -210,8 +210,8 @@ def test_equilateral_grasp_on_a_sphere_is_force_closure():
     assert check.equilibrium_residual < 1e-12
     assert check.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) - 1)
     assert check.q1 > 0 and check.lp_margin > 0 and check.q1_reason == ""
-    # From a 32-edge inscribed pyramid, which holds the 16-edge one: Q1 grows towards the
-    # nonlinear cone's from below.
+    # The Q1_CONE_EDGES-edge inscribed pyramid holds the one with half as many edges: Q1
+    # grows towards the nonlinear cone's from below.
     coarser = primitive_wrenches(points, [linearized_cone_edges(p, 0.5, Q1_CONE_EDGES // 2)
                                           for p in points], ORIGIN)
     assert exact_q1(coarser).value < check.q1

@@ -22,7 +22,9 @@ RANK_TOLERANCE = 1e-9
 # taken to pass through it: qhull's offsets carry round-off of that order.
 BOUNDARY_TOLERANCE = 1e-10
 # Edges of the inscribed pyramid that stands in for a nonlinear cone when computing Q1.
-Q1_CONE_EDGES = 32
+# qhull in 6-D grows steeply with the vertex count (4 contacts: 5 ms at 8 edges, 350 ms
+# at 32); 8 edges keep within 4% of the 32-edge value, always on the low side.
+Q1_CONE_EDGES = 8
 
 _AXES = np.eye(3)
 
@@ -265,7 +267,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     ``points``, ``normals`` (outward cone axes c_i) and ``forces`` are (n, 3). With
     ``edges`` (one (n_e, 3) array per contact) the cones are linearized (eq. 13-14) and Q1
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is computed from
-    a 32-edge pyramid inscribed in each cone, so it is a lower bound of the nonlinear-cone
+    a Q1_CONE_EDGES-edge pyramid inscribed in each cone, so it is a lower bound of the nonlinear-cone
     Q1. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a), |G f| / sum |f_i| <= tol
     (eq. 8b), every force strictly inside its cone (violation < -tol, eq. 8c), unit
     normals, and the origin strictly inside the primitive wrench hull by both qhull

@@ -1,0 +1,7 @@
+# No force-closure grasp exists: without friction every force passes through the centre.
+object:
+  type: sphere
+  radius: 0.05
+contacts: 4
+friction_coefficient: 0.0
+cone: nonlinear

@@ -1,0 +1,8 @@
+# Any mesh trimesh reads; it is grasped on its convex hull.
+object:
+  type: mesh
+  mesh_file: meshes/wedge.stl
+  facet_shrink: 0.8
+contacts: 4
+friction_coefficient: 0.6
+cone: nonlinear

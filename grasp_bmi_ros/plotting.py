@@ -1,0 +1,96 @@
+"""Pictures of grasps: the object, contacts, friction cones and forces (matplotlib, Agg)."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+
+from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere  # noqa: E402
+
+
+def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
+    """Write a PNG of the grasp seen from two views, as the paper's figures are."""
+    figure = plt.figure(figsize=(6 * len(views), 6))
+    for k, (elevation, azimuth) in enumerate(views):
+        axes = figure.add_subplot(1, len(views), k + 1, projection="3d")
+        draw_object(axes, problem.object)
+        draw_contacts(axes, result, problem.object.shape.size)
+        axes.view_init(elevation, azimuth)
+        _equal_axes(axes, problem.object.pose.position, problem.object.shape.size * 1.4)
+        axes.set_xlabel("x [m]")
+        axes.set_ylabel("y [m]")
+        axes.set_zlabel("z [m]")
+    q1 = f", Q1 = {result.q1:.4g}" if result.q1 is not None else ""
+    figure.suptitle(f"{problem.object.type}, {len(result.contacts)} contacts, "
+                    f"{result.cone} cones (mu = {problem.friction_coefficient:g}): "
+                    f"{result.status}{q1}")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def draw_object(axes, spec):
+    shape, pose = spec.shape, spec.pose
+    if isinstance(shape, Polyhedron):
+        faces = [pose.to_world(facet.polygon) for facet in shape.facets]
+        axes.add_collection3d(Poly3DCollection(faces, alpha=0.25, facecolor="tab:gray",
+                                               edgecolor="k", linewidths=0.5))
+        regions = [pose.to_world(facet.shrunk_polygon) for facet in shape.facets]
+        axes.add_collection3d(Poly3DCollection(regions, alpha=0.25, facecolor="tab:blue"))
+        return
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
+    if isinstance(shape, Sphere):
+        local = shape.radius * np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v),
+                                         np.cos(v)], axis=-1)
+    elif isinstance(shape, Ellipsoid):
+        local = np.asarray(shape.semi_axes) * np.stack(
+            [np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
+    elif isinstance(shape, Cylinder):
+        height = np.linspace(-shape.height / 2, shape.height / 2, 20)
+        u, h = np.meshgrid(np.linspace(0, 2 * np.pi, 40), height)
+        local = np.stack([shape.radius * np.cos(u), shape.radius * np.sin(u), h], axis=-1)
+    else:
+        raise TypeError(f"cannot draw {type(shape).__name__}")
+    world = pose.to_world(local.reshape(-1, 3)).reshape(local.shape)
+    axes.plot_surface(world[..., 0], world[..., 1], world[..., 2], color="tab:gray",
+                      alpha=0.25, linewidth=0)
+
+
+def draw_contacts(axes, result, size):
+    """Contacts (red), cone edges or a ring for nonlinear cones (blue), forces (green)."""
+    length = 0.5 * size
+    mu = result.friction_coefficient
+    for contact in result.contacts:
+        p, n, f = (np.asarray(contact.position), np.asarray(contact.normal),
+                   np.asarray(contact.force))
+        axes.scatter(*p, color="tab:red", s=40, depthshade=False)
+        # The cone opens inward, around -n: forces push into the object along c_i's side.
+        edges = (np.asarray(contact.cone_edges) if contact.cone_edges is not None
+                 else _ring(n, mu, 16))
+        for e in edges:
+            tip = p - length * e
+            axes.plot(*np.column_stack([p, tip]), color="tab:blue", linewidth=0.8)
+        force = f / max(np.linalg.norm(f), 1e-12)
+        axes.quiver(*p, *(-length * force), color="tab:green", linewidth=2)
+
+
+def _ring(normal, mu, count):
+    """Unit generators of the nonlinear cone about ``normal``, for drawing."""
+    tangent = np.cross(normal, [1.0, 0.0, 0.0])
+    if np.linalg.norm(tangent) < 1e-6:
+        tangent = np.cross(normal, [0.0, 1.0, 0.0])
+    tangent /= np.linalg.norm(tangent)
+    bitangent = np.cross(normal, tangent)
+    angles = 2 * np.pi * np.arange(count) / count
+    rays = normal + mu * (np.outer(np.cos(angles), tangent) + np.outer(np.sin(angles), bitangent))
+    return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+
+
+def _equal_axes(axes, centre, half):
+    centre = np.asarray(centre, dtype=float)
+    axes.set_xlim(centre[0] - half, centre[0] + half)
+    axes.set_ylim(centre[1] - half, centre[1] + half)
+    axes.set_zlim(centre[2] - half, centre[2] + half)
+    axes.set_box_aspect((1, 1, 1))

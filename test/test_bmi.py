@@ -1,0 +1,104 @@
+"""The BMI engine on small problems with known answers (no grasps involved)."""
+
+import numpy as np
+import pytest
+
+from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxation,
+                               SequentialSdpOptions, dot, solve_bmi)
+
+
+def circle_program(product):
+    """x^2 + y^2 = 1 and x y = product: feasible iff |product| <= 1/2."""
+    program = BilinearProgram()
+    x = program.new_variables(2, "x")
+    program.add_equality_constraint([dot(x, x) - 1.0, x[0] * x[1] - product])
+    return program, x
+
+
+def test_feasible_bmi_converges_to_a_solution():
+    program, x = circle_program(0.4)
+    result = solve_bmi(program)
+    assert result.status == "converged"
+    value = result.value(x)
+    assert value @ value == pytest.approx(1.0, abs=1e-5)
+    assert value[0] * value[1] == pytest.approx(0.4, abs=1e-5)
+    assert result.sdp_calls == 1 + len(result.rank_residuals)
+    assert result.build_seconds > 0 and result.solver_seconds > 0
+
+
+def test_infeasible_relaxation_is_reported_with_a_checked_certificate():
+    # trace(X) = 1 with X_01 = 0.6 cannot be PSD: the relaxation itself is infeasible.
+    program, _ = circle_program(0.6)
+    result = solve_bmi(program)
+    assert result.status == "infeasible"
+    assert result.infeasibility_certified
+    assert result.sdp_calls == 1
+
+
+def test_infeasible_bmi_whose_relaxation_is_feasible_is_never_converged():
+    # x in {-1, 1}^3 (x_i^2 = 1) with x0 x1 = x1 x2 = x0 x2 = -1 has no solution, but its
+    # relaxation does (X = 1.5 I - 0.5 11' is PSD with unit diagonal).
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    program.add_equality_constraint([x[i] * x[i] - 1.0 for i in range(3)])
+    program.add_equality_constraint([x[0] * x[1] + 0.5, x[1] * x[2] + 0.5, x[0] * x[2] + 0.5])
+    result = solve_bmi(program, SequentialSdpOptions(max_iterations=15))
+    assert result.status == "not_converged"
+    assert len(result.rank_residuals) == 15
+
+
+def test_rank_residual_is_lemma_1s_t_k_and_stays_nonnegative():
+    program, _ = circle_program(0.3)
+    result = solve_bmi(program, SequentialSdpOptions(randomize=True, seed=3))
+    assert all(t >= -1e-7 for t in result.rank_residuals)
+
+
+def test_optimisation_under_a_bmi_reaches_the_known_optimum():
+    # min x + y on the unit circle: -sqrt(2) at x = y = -1/sqrt(2).
+    program = BilinearProgram()
+    x = program.new_variables(2, "x")
+    program.add_equality_constraint([dot(x, x) - 1.0])
+    program.set_cost(x[0] + x[1])
+    result = solve_bmi(program)
+    assert result.status == "converged"
+    assert result.cost == pytest.approx(-np.sqrt(2), abs=1e-5)
+    assert result.relaxation_lower_bound <= result.cost + 1e-7
+
+
+def test_blocks_follow_connected_components_of_the_product_graph():
+    program = BilinearProgram()
+    a = program.new_variables(2, "a")
+    b = program.new_variables(3, "b")
+    free = program.new_variables(1, "free")
+    program.add_equality_constraint([a[0] * a[1] - 1.0, b[0] * b[1] + b[1] * b[2], free[0]])
+    relaxation = SemidefiniteRelaxation(program)
+    blocks = sorted(tuple(c) for c in relaxation.components)
+    assert blocks == [(0, 1), (2, 3, 4)]
+
+
+def test_relaxation_is_reused_with_new_constants():
+    program = BilinearProgram()
+    x = program.new_variables(2, "x")
+    program.add_equality_constraint([dot(x, x) - 1.0])
+    program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
+    relaxation = SemidefiniteRelaxation(program)
+    assert solve_bmi(relaxation).status == "converged"
+    relaxation.update_constants("product", [-0.7])
+    assert solve_bmi(relaxation).status == "infeasible"
+    relaxation.update_constants("product", [-0.45])
+    result = solve_bmi(relaxation)
+    assert result.status == "converged"
+    assert result.value(x)[0] * result.value(x)[1] == pytest.approx(0.45, abs=1e-5)
+
+
+def test_cancellation_stops_before_the_next_sdp():
+    program, _ = circle_program(0.4)
+    result = solve_bmi(program, should_stop=lambda: True)
+    assert result.status == "cancelled" and result.sdp_calls == 0
+
+
+def test_products_above_degree_two_are_refused():
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    with pytest.raises(DegreeError):
+        _ = x[0] * x[1] * x[2]

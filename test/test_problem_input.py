@@ -1,0 +1,104 @@
+"""Bad problem input gets one clear error naming the field; good files load."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.planner import load_problem, problem_from_dict
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+SPHERE = {"type": "sphere", "radius": 0.05}
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"object": {"type": "torus", "radius": 1}}, "object.type"),
+    ({"object": {"type": "sphere", "radius": -1}}, "object.radius"),
+    ({"object": {"type": "sphere", "radius": math.nan}}, "object.radius"),
+    ({"object": {"type": "sphere"}}, "object.radius"),
+    ({"object": {"type": "cylinder", "radius": 0.1, "height": 0}}, "object.height"),
+    ({"object": {"type": "ellipsoid", "semi_axes": [1, 2]}}, "object.semi_axes"),
+    ({"object": {"type": "sphere", "radius": 1, "height": 2}}, "object.height"),
+    ({"object": {"type": "sphere", "radius": 1, "colour": "red"}}, "object.colour"),
+    ({"object": {"type": "polyhedron", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0],
+                                                    [1, 1, 0]]}}, "object.vertices"),
+    ({"object": {"type": "mesh", "mesh_file": "does-not-exist.stl"}}, "object.mesh_file"),
+    ({"object": SPHERE, "friction_coefficient": -0.1}, "friction_coefficient"),
+    ({"object": SPHERE, "contacts": 1}, "contacts"),
+    ({"object": SPHERE, "contacts": 2.5}, "contacts"),
+    ({"object": SPHERE, "cone": "pyramid"}, "cone"),
+    ({"object": SPHERE, "cone": "linearized", "cone_edges": 2}, "cone_edges"),
+    ({"object": SPHERE, "epsilon": 0}, "epsilon"),
+    ({"object": SPHERE, "speed": 3}, "speed"),
+    ({"object": {**SPHERE, "orientation": [0, 0, 0, 0]}}, "object.orientation"),
+    ({"contacts": 4}, "object"),
+])
+def test_bad_input_names_its_field(data, field):
+    with pytest.raises(InputError) as error:
+        problem_from_dict(data)
+    assert error.value.field == field
+    assert error.value.reason
+
+
+def test_unreadable_mesh_file_is_an_input_error(tmp_path):
+    (tmp_path / "junk.stl").write_bytes(b"\x00\x01 not a mesh")
+    with pytest.raises(InputError) as error:
+        problem_from_dict({"object": {"type": "mesh", "mesh_file": "junk.stl"}},
+                          base_dir=tmp_path)
+    assert error.value.field == "object.mesh_file"
+
+
+@pytest.mark.parametrize("path", sorted(CONFIG.glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_problem_files_load(path):
+    data = yaml.safe_load(path.read_text())
+    if "object" in data:
+        assert load_problem(path).object.type == data["object"]["type"]
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "grasp_bmi_ros.cli", *args],
+                          capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_cli_plans_writes_json_and_picture(tmp_path):
+    out, picture = tmp_path / "r.json", tmp_path / "g.png"
+    done = run_cli("plan", "--problem", str(CONFIG / "sphere.yaml"), "--out", str(out),
+                   "--plot", str(picture), "--seed", "2")
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["status"] == "converged" and result["verification"]["force_closure"]
+    assert picture.stat().st_size > 10000
+    assert "converged" in done.stderr
+
+
+def test_cli_reports_no_grasp_with_exit_1():
+    done = run_cli("plan", "--problem", str(CONFIG / "two_contacts.yaml"))
+    assert done.returncode == 1
+    assert json.loads(done.stdout)["status"] in ("infeasible", "not_converged")
+
+
+@pytest.mark.parametrize("content, field", [
+    ({"object": {"type": "sphere", "radius": -2}}, "object.radius"),
+    ({"object": SPHERE, "friction_coefficient": "lots"}, "friction_coefficient"),
+])
+def test_cli_bad_input_is_exit_2_and_one_line(tmp_path, content, field):
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump(content))
+    done = run_cli("plan", "--problem", str(path))
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0]
+    assert "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("args", [["plan"], ["plan", "--problem", "missing.yaml"],
+                                  ["plan", "--problem", "x", "--seed", "z"], ["fly"]])
+def test_cli_usage_errors_are_exit_2_and_one_line(args, tmp_path):
+    done = run_cli(*args, cwd=tmp_path)
+    assert done.returncode == 2
+    assert len(done.stderr.strip().splitlines()) == 1

@@ -1,0 +1,125 @@
+"""Force-closure synthesis on every object type, checked independently of the solver."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasp_bmi_ros.grasp.quality import verify_force_closure
+from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
+
+CUBE = [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+OBJECTS = {
+    "sphere": {"type": "sphere", "radius": 0.05},
+    "ellipsoid": {"type": "ellipsoid", "semi_axes": [0.06, 0.04, 0.03]},
+    "cylinder": {"type": "cylinder", "radius": 0.03, "height": 0.2},
+    "polyhedron": {"type": "polyhedron", "vertices": (0.04 * np.array(CUBE)).tolist()},
+}
+# A rotation of 40 degrees about (1, 2, 3) and a position far from the origin.
+TILTED = {"position": [3.0, -2.0, 1.5], "orientation": [0.0911, 0.1822, 0.2733, 0.9397]}
+PLANNER = GraspPlanner()
+
+
+def independent_check(problem, result):
+    """Re-verify a result from its JSON alone: the planner's word is not taken."""
+    data = result.to_dict()
+    contacts = data["contacts"]
+    points = np.array([c["position"] for c in contacts])
+    normals = np.array([c["normal"] for c in contacts])
+    forces = np.array([c["force"] for c in contacts])
+    edges = ([np.array(c["cone_edges"]) for c in contacts]
+             if problem.cone == "linearized" else None)
+    check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
+                                 problem.object.pose.position, edges=edges, tol=1e-5)
+    assert check.ok, check.reasons
+    local = problem.object.pose.to_local(points)
+    assert np.all(problem.object.shape.region_distance(local) < 1e-6)
+    assert np.allclose(problem.object.shape.outward_normal(local),
+                       problem.object.pose.vector_to_local(normals), atol=1e-6)
+    assert data["q1"] == pytest.approx(check.q1, rel=1e-9)
+    return check
+
+
+@pytest.mark.parametrize("cone", ["nonlinear", "linearized"])
+@pytest.mark.parametrize("kind", sorted(OBJECTS))
+def test_every_object_and_cone_gives_a_verified_grasp(kind, cone):
+    problem = problem_from_dict({"object": {**OBJECTS[kind], **TILTED}, "cone": cone})
+    result = PLANNER.plan(problem)
+    assert result.status == "converged", result.message
+    assert len(result.contacts) == 4
+    independent_check(problem, result)
+    if cone == "linearized":
+        assert result.num_cone_edges == 4
+        assert all(len(c.cone_edges) == 4 for c in result.contacts)
+
+
+def test_moving_the_object_moves_the_grasp_and_keeps_q1():
+    # Linearized cones move with the object, so Q1 is exactly invariant (torques are
+    # taken about object.position); nonlinear cones' Q1 uses a world-fixed pyramid.
+    still = problem_from_dict({"object": OBJECTS["cylinder"], "seed": 4, "cone": "linearized"})
+    moved = problem_from_dict({"object": {**OBJECTS["cylinder"], **TILTED}, "seed": 4,
+                               "cone": "linearized"})
+    a, b = PLANNER.plan(still), PLANNER.plan(moved)
+    assert a.status == b.status == "converged"
+    assert b.q1 == pytest.approx(a.q1, rel=1e-6)
+    expected = moved.object.pose.to_world(np.array([c.position for c in a.contacts]))
+    assert np.allclose([c.position for c in b.contacts], expected, atol=1e-7)
+
+
+def test_mesh_file_made_here_is_grasped_on_its_hull(tmp_path):
+    trimesh.creation.box(extents=[0.08, 0.05, 0.03]).export(tmp_path / "box.stl")
+    problem = problem_from_dict({"object": {"type": "mesh", "mesh_file": "box.stl"}},
+                                base_dir=tmp_path)
+    result = PLANNER.plan(problem)
+    assert result.status == "converged", result.message
+    independent_check(problem, result)
+
+
+@pytest.mark.parametrize("size", [0.01, 0.1, 1.0])
+@pytest.mark.parametrize("kind", ["sphere", "polyhedron"])
+def test_objects_from_1_cm_to_1_m_far_away_solve_alike(kind, size):
+    obj = dict(OBJECTS[kind])
+    if kind == "sphere":
+        obj["radius"] = size / 2
+    else:
+        obj["vertices"] = (size / 2 * np.array(CUBE)).tolist()
+    obj["position"] = [100.0, -50.0, 20.0]
+    outcomes = []
+    for seed in range(3):
+        problem = problem_from_dict({"object": obj, "seed": seed})
+        result = PLANNER.plan(problem)
+        if result.status == "converged":
+            independent_check(problem, result)
+        outcomes.append(result.status)
+    assert outcomes == ["converged"] * 3
+
+
+@pytest.mark.parametrize("problem", [
+    {"object": OBJECTS["sphere"], "contacts": 2, "friction_coefficient": 1.0},
+    {"object": OBJECTS["sphere"], "friction_coefficient": 0.0},
+    {"object": OBJECTS["sphere"], "friction_coefficient": 0.0, "cone": "linearized"},
+])
+def test_problems_without_force_closure_are_never_reported_converged(problem):
+    result = PLANNER.plan(problem_from_dict({**problem, "max_iterations": 20}))
+    assert result.status in ("infeasible", "not_converged")
+    assert result.message
+
+
+def test_synthesis_reports_progress_and_can_be_cancelled():
+    seen = []
+    problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
+    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 2)
+    assert result.status == "cancelled"
+    assert [p.iteration for p in seen] == [1, 2]
+    assert seen[-1].sdp_calls == result.sdp_calls == 3
+
+
+def test_result_json_has_the_contract_fields():
+    result = PLANNER.plan(problem_from_dict({"object": OBJECTS["sphere"],
+                                             "cone": "linearized"}))
+    data = result.to_dict()
+    for key in ("status", "object", "friction_coefficient", "cone", "num_cone_edges",
+                "contacts", "q1", "sdp_calls", "rank_residual", "solve_seconds",
+                "build_seconds"):
+        assert key in data
+    assert set(data["contacts"][0]) == {"position", "normal", "force", "cone_edges"}
+    assert data["object"]["radius"] == 0.05
