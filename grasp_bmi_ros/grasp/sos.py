@@ -1,0 +1,290 @@
+"""The SOS certificate that the Q1 ball lies in the wrench hull (eq. 23-29), as SDP or BMI rows.
+
+The indeterminates are a halfspace w'a + b >= 0 of wrench space: its direction a (6) and
+offset b. For the m = n n_e wrench vertices V_k (eq. 22) the S-procedure (28a)-(28b) asks
+
+    b - r - L1(a, b) (a'Q^-1 a - 1) - sum_k L2_k(a, b) (V_k'a + b)  is SOS,  L2_k SOS,
+
+and every r for which such multipliers exist is a lower bound of Q1.
+
+Degrees. L2_k = [1; a]' H_k [1; a] with H_k >= 0 (degree 2), L1 = l_0 + l_a'a + l_b b
+(degree 1), and the SOS polynomial sigma = [1; a]' S [1; a] with S >= 0 (degree 2: the
+cubic terms must cancel). Lower degrees cannot certify any r > 0:
+- L2_k constant (mu_k): on the ellipsoid a'Q^-1 a = 1 the L1 term vanishes, the b terms
+  force sum_k mu_k = 1, and adding the inequality at a to the one at -a leaves -2r >= 0.
+- L1 constant: then nothing cancels the cubic terms sum_k L2_k(a, b) (V_k'a + b); their
+  b^3 and b a a parts force every H_k to have zero b and a rows, so L2_k is constant.
+b drops out. At these degrees every certificate has L2_k and sigma free of b: the b^3
+coefficient of (28a) is -sum_k (H_k)_bb, so each (H_k)_bb and hence its b row is 0; then
+(28a) has no b^2 term, so neither has sigma. What remains of (28a) is two identities,
+
+    (i)  sum_k L2_k(a) + l_b (a'Q^-1 a - 1) = 1                                (b terms)
+    (ii) -r - (l_0 + l_a'a)(a'Q^-1 a - 1) - sum_k L2_k(a) V_k'a = sigma(a)     (the rest)
+
+matched coefficient by coefficient over the monomials of a of degree <= 2 and <= 3, with
+7x7 Gram matrices (eq. 29). Raising L1 to degree 2 (sigma of degree 4, a 28x28 Gram)
+moved the bound by less than 0.1% on random and symmetric 3-contact sphere grasps.
+
+``add_certificate`` writes these rows into a ``BilinearProgram``: with fixed V they form
+the SDP of Algorithm 2, step 1 (``certified_radius``); with fixed L2 and V = [e; x x e]
+the BMI of step 2; with both free (V as variables) the BMI of Algorithm 3.
+``quality_program`` puts the grasp geometry of Section 3.1 under them.
+"""
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..bmi import BilinearProgram, Quadratic, SemidefiniteRelaxation, cross, dot, evaluate
+from ..errors import InputError
+from .contact_regions import add_contact_region
+from .friction import canonical_edges
+from .quaternion import rotation_matrix
+
+WRENCH_DIMENSION = 6
+# [1, a_1, ..., a_6] as sorted index tuples: the Gram basis of L2_k and of sigma.
+BASIS = ((),) + tuple((j,) for j in range(WRENCH_DIMENSION))
+# The constant coefficient of (ii) carries this tag: its constant is -r, which Algorithm 3
+# changes in place.
+RADIUS_TAG = "sos.radius"
+
+
+@dataclass
+class Certificate:
+    """Multipliers of (28a)-(28b) in the reduced form (i)-(ii): variables or numbers."""
+
+    radius: object  # r
+    multipliers: np.ndarray  # H_k, (m, 7, 7): L2_k = [1; a]' H_k [1; a]
+    lagrange: np.ndarray  # (l_0, l_a (6), l_b): L1 = l_0 + l_a'a + l_b b
+    gram: np.ndarray  # S, (7, 7): sigma = [1; a]' S [1; a]
+
+
+@dataclass
+class SosBound:
+    """Algorithm 2, step 1: the certified radius and the multipliers that certify it."""
+
+    radius: float  # None unless the SDP was solved
+    multipliers: np.ndarray  # H_k at the optimum, (m, 7, 7)
+    solver_status: str
+    seconds: float
+
+
+def _monomial(*factors):
+    return tuple(sorted(sum(factors, ())))
+
+
+def _combine(terms):
+    """sum c * e over (c, e) pairs in one pass (each Quadratic + would copy its dicts)."""
+    constant, linear, quadratic = 0.0, {}, {}
+    for c, e in terms:
+        if not isinstance(e, Quadratic):
+            constant += c * e
+            continue
+        constant += c * e.constant
+        for i, v in e.linear.items():
+            linear[i] = linear.get(i, 0.0) + c * v
+        for ij, v in e.quadratic.items():
+            quadratic[ij] = quadratic.get(ij, 0.0) + c * v
+    return Quadratic(constant, linear, quadratic)
+
+
+class _Coefficients:
+    """A polynomial in a whose coefficients are sums of (factor, expression) terms."""
+
+    def __init__(self):
+        self.terms = {}
+
+    def add(self, monomial, factor, expression):
+        self.terms.setdefault(monomial, []).append((factor, expression))
+
+    def add_gram(self, gram, factor=1.0, times=(), scale=1.0):
+        """factor * scale * [1; a]' G [1; a] * (monomial ``times``); scale may be a polynomial."""
+        if isinstance(scale, Quadratic):
+            gram = np.array([[g * scale for g in row] for row in gram], dtype=object)
+        else:
+            factor *= float(scale)
+        for p in range(len(BASIS)):
+            for q in range(p, len(BASIS)):
+                self.add(_monomial(BASIS[p], BASIS[q], times), factor * (1 + (p != q)),
+                         gram[p, q])
+
+    def add_times_ellipsoid(self, expression, weight_inverse, factor=1.0, times=()):
+        """factor * expression * (monomial ``times``) * (a'Q^-1 a - 1)."""
+        for i in range(WRENCH_DIMENSION):
+            for j in range(WRENCH_DIMENSION):
+                if weight_inverse[i, j] != 0.0:
+                    self.add(_monomial(times, (i, j)), factor * weight_inverse[i, j],
+                             expression)
+        self.add(times, -factor, expression)
+
+    def rows(self):
+        """Each monomial's coefficient, one Quadratic per monomial."""
+        return {monomial: _combine(terms) for monomial, terms in self.terms.items()}
+
+
+def _symmetric_variables(program, size, name):
+    """A symmetric object matrix whose upper triangle is new variables."""
+    upper = iter(program.new_variables(size * (size + 1) // 2, name))
+    matrix = np.empty((size, size), dtype=object)
+    for p in range(size):
+        for q in range(p, size):
+            matrix[p, q] = matrix[q, p] = next(upper)
+    return matrix
+
+
+def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=None):
+    """Rows (i)-(ii) of (28a)-(28b) for ``vertices`` (m, 6) of numbers or polynomials.
+
+    ``radius``: None for a new variable r, or a number (rows tagged RADIUS_TAG, so that
+    ``set_radius`` can change it without a rebuild). ``multipliers``: None for new Gram
+    matrices H_k >= 0 (28b), or fixed numbers (m, 7, 7). Then (i), which involves nothing
+    else but l_b, is left out: it held where the H_k were found, and re-imposing it would
+    make round-off in them infeasible. With free multipliers every vertex entry must be
+    of degree <= 1 (H_k V_k is then bilinear).
+    """
+    vertices = np.asarray(vertices, dtype=object)
+    size = len(BASIS)
+    if multipliers is None:
+        multipliers = np.array([_symmetric_variables(program, size, f"sos.H{k}")
+                                for k in range(len(vertices))])
+        for gram in multipliers:
+            program.add_psd_constraint(gram)  # (28b)
+    lagrange = program.new_variables(WRENCH_DIMENSION + 2, "sos.l")
+    l_0, l_a, l_b = lagrange[0], lagrange[1:-1], lagrange[-1]
+    gram = _symmetric_variables(program, size, "sos.S")
+    program.add_psd_constraint(gram)  # sigma is SOS, eq. 29
+    tagged = radius is not None
+    radius = program.new_variables(1, "sos.r")[0] if radius is None else float(radius)
+
+    if isinstance(multipliers[0, 0, 0], Quadratic):
+        balance = _Coefficients()  # (i)
+        for h in multipliers:
+            balance.add_gram(h)
+        balance.add_times_ellipsoid(l_b, weight_inverse)
+        balance.add((), -1.0, 1.0)
+        program.add_equality_constraint(list(balance.rows().values()))
+
+    identity = _Coefficients()  # (ii), moved to one side: (ii) - sigma = 0
+    identity.add((), -1.0, radius)
+    identity.add_times_ellipsoid(l_0, weight_inverse, -1.0)
+    for j in range(WRENCH_DIMENSION):
+        identity.add_times_ellipsoid(l_a[j], weight_inverse, -1.0, (j,))
+    for h, vertex in zip(multipliers, vertices):
+        for j in range(WRENCH_DIMENSION):
+            identity.add_gram(h, -1.0, (j,), vertex[j])
+    identity.add_gram(gram, -1.0)
+    rows = identity.rows()
+    # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.
+    program.add_equality_constraint([rows.pop(())], tag=RADIUS_TAG if tagged else "")
+    program.add_equality_constraint(list(rows.values()))
+    return Certificate(radius, multipliers, lagrange, gram)
+
+
+def set_radius(relaxation, radius):
+    """Change the fixed r of a built ``add_certificate(radius=...)`` (Algorithm 3, step 2)."""
+    relaxation.update_constants(RADIUS_TAG, [-float(radius)])
+
+
+def _weight_inverse(weight_inverse):
+    if weight_inverse is None:
+        return np.eye(WRENCH_DIMENSION)
+    matrix = np.asarray(weight_inverse, dtype=float)
+    if matrix.shape != (WRENCH_DIMENSION,) * 2 or not np.all(np.isfinite(matrix)):
+        raise InputError("wrench_weights", "the inverse weight must be a finite 6x6 matrix")
+    if not np.allclose(matrix, matrix.T) or np.linalg.eigvalsh(matrix)[0] <= 0:
+        raise InputError("wrench_weights", "must be symmetric positive definite")
+    return (matrix + matrix.T) / 2
+
+
+def certified_radius(vertices, weight_inverse=None):
+    """Algorithm 2, step 1: maximise r subject to (28a)-(28b) with the vertices fixed.
+
+    ``vertices`` (m, 6) are the wrench vertices V_k of eq. 22, ``weight_inverse`` is
+    Q_w^-1 (identity by default). The SDP is always feasible (r very negative is
+    certified by constant multipliers), and its r is positive only for force closure.
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    if vertices.ndim != 2 or vertices.shape[1] != WRENCH_DIMENSION or len(vertices) == 0 \
+            or not np.all(np.isfinite(vertices)):
+        raise InputError("vertices", f"must be a finite (m, 6) array, got shape {vertices.shape}")
+    start = time.perf_counter()
+    program = BilinearProgram()
+    certificate = add_certificate(program, vertices, _weight_inverse(weight_inverse))
+    program.set_cost(-certificate.radius)
+    relaxation = SemidefiniteRelaxation(program)
+    solution = relaxation.solve(relaxation.lift(program.cost)[0])
+    seconds = time.perf_counter() - start
+    if solution.status != "feasible":
+        return SosBound(None, None, solution.solver_status, seconds)
+    x = solution.z[:program.num_variables]
+    return SosBound(float(evaluate([certificate.radius], x)[0]),
+                    evaluate(certificate.multipliers, x), solution.solver_status, seconds)
+
+
+@dataclass
+class GraspGeometry:
+    """Contacts and their linearized cones as BMI variables, without forces."""
+
+    points: np.ndarray  # x_i, (n, 3)
+    axes: np.ndarray  # c_i, (n, 3)
+    quaternions: np.ndarray  # z_i, (n, 4)
+    edges: np.ndarray  # e_i^j, (n, n_e, 3)
+
+    def vertices(self):
+        """V_i^j = [e_i^j; x_i x e_i^j] of eq. 22, (n n_e, 6), bilinear in x and e."""
+        return np.array([np.concatenate([e, cross(x, e)])
+                         for x, edges in zip(self.points, self.edges) for e in edges])
+
+
+def add_grasp_geometry(program, shape, contacts, mu, n_edges):
+    """x_i in S_i with outward normal c_i (eq. 8d, 15-17), edges R(z_i) e_0^j (12a-13).
+
+    No forces: a certified r > 0 puts a ball about the origin inside the wrench hull,
+    which is force closure by itself.
+    """
+    base = canonical_edges(mu, n_edges)
+    points, axes, quaternions, edges = [], [], [], []
+    for i in range(contacts):
+        x = program.new_variables(3, f"x{i}")
+        axis = add_contact_region(program, shape, x, f"contact{i}")
+        z = program.new_variables(4, f"cone{i}.z")
+        e = program.new_variables(3 * n_edges, f"cone{i}.e").reshape(n_edges, 3)
+        rotation = rotation_matrix(z)
+        program.add_equality_constraint([dot(z, z) - 1.0])  # eq. 12a
+        program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
+        for j in range(n_edges):
+            program.add_equality_constraint(e[j] - rotation @ base[j])  # eq. 13
+        # Valid and redundant (rotations keep lengths); they tighten the edge block.
+        program.add_equality_constraint([dot(e[j], e[j]) - 1.0 for j in range(n_edges)])
+        points.append(x)
+        axes.append(axis)
+        quaternions.append(z)
+        edges.append(e)
+    return GraspGeometry(np.array(points), np.array(axes, dtype=object), np.array(quaternions),
+                         np.array(edges))
+
+
+def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, multipliers=None,
+                    radius=None, add_constraints=None):
+    """The BMI of Algorithm 2, step 2 (``multipliers`` fixed) or of Algorithm 3 (None).
+
+    Returns (program, geometry, certificate). ``radius`` as in ``add_certificate``.
+    ``add_constraints(program, geometry)`` adds constraints of the caller's on the contacts
+    before the certificate: a robot's kinematics (eq. 18-21) plug in there.
+    With free multipliers the vertices are new variables tied to [e; x x e], so that the
+    products H_k V_k are bilinear; each (H_k, V_k) then forms its own product component,
+    apart from the contact's (x_i, e_i) (Section 2.3).
+    """
+    program = BilinearProgram()
+    geometry = add_grasp_geometry(program, shape, contacts, mu, n_edges)
+    if add_constraints is not None:
+        add_constraints(program, geometry)
+    vertices = geometry.vertices()
+    if multipliers is None:
+        free = program.new_variables(vertices.size, "V").reshape(vertices.shape)
+        program.add_equality_constraint(free - vertices)
+        vertices = free
+    certificate = add_certificate(program, vertices, _weight_inverse(weight_inverse), radius,
+                                  multipliers)
+    return program, geometry, certificate

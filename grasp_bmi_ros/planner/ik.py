@@ -1,0 +1,209 @@
+"""Inverse kinematics as a BMI (Section 3.2, 4.2): a point of a link reaches a target.
+
+``IkSolver`` builds the SDP relaxation once per robot, link and link point; each target
+only replaces the constants of the tagged target rows. Statuses: ``converged`` (a
+posture that yourdfpy's forward kinematics confirms), ``infeasible`` (proved
+unreachable) and ``not_converged`` (nothing can be said).
+
+Clarabel's infeasibility detection on the feasibility SDP sometimes ends in a numerical
+error just outside the workspace. Then a second relaxation, built once too, settles the
+case: it minimises |reach - target| over the same constraints, a strictly feasible SDP,
+and a positive minimum is a lower bound on the target's distance from every posture.
+"""
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..errors import InputError
+from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions
+from ..grasp.robot_model import load_robot
+
+DEFAULT_ROBOT = "irb140_robotiq"
+DEFAULT_LINK = "palm"
+STATUSES = ("converged", "infeasible", "not_converged")
+_TARGET_TAG = "ik.target"
+# Relaxed distances above this prove a target unreachable (Clarabel solves to ~1e-8).
+PROOF_DISTANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class IkOptions:
+    """Sequential SDP knobs and the tolerance of the forward-kinematics check."""
+
+    max_iterations: int = 60
+    rank_tolerance: float = 1e-6
+    stall_iterations: int = 6
+    seed: int = 0
+    position_tolerance: float = 1e-4
+
+    def sequential(self):
+        return SequentialSdpOptions(max_iterations=self.max_iterations,
+                                    rank_tolerance=self.rank_tolerance,
+                                    stall_iterations=self.stall_iterations, seed=self.seed)
+
+
+@dataclass(frozen=True)
+class IkProblem:
+    """Which point of which link must reach ``target`` (robot base frame, metres).
+
+    ``robot`` is a URDF path, URDF text or shipped robot name; ``link`` defaults to
+    ``palm`` and ``point`` (link frame) to the centre of the link's collision box.
+    """
+
+    target: tuple
+    robot: str = DEFAULT_ROBOT
+    base_link: str = None
+    link: str = None
+    point: tuple = None
+    joint_limits_override: dict = None
+    options: IkOptions = field(default_factory=IkOptions)
+
+
+@dataclass
+class IkResult:
+    """Outcome of one IK query; ``converged`` only after the yourdfpy check."""
+
+    status: str
+    link: str
+    link_point: list
+    target: list
+    joint_positions: dict = None
+    reached_point: list = None
+    position_error: float = None
+    sdp_calls: int = 0
+    seconds: float = 0.0
+    solver_seconds: float = 0.0
+    rank_residual: float = None
+    message: str = ""
+
+    def to_dict(self):
+        return asdict(self)
+
+
+def vector3(value, field_name):
+    """A finite 3-vector of floats, or InputError naming ``field_name``."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(field_name, f"must be 3 numbers, got {value!r}") from None
+    if array.shape != (3,):
+        raise InputError(field_name, f"must be 3 numbers, got {value!r}")
+    if not np.all(np.isfinite(array)):
+        raise InputError(field_name, f"must be finite, got {value!r}")
+    return array
+
+
+def resolve_link(robot, link, point):
+    """(link, point in the link frame), with the defaults of ``IkProblem``."""
+    if link is None:
+        if DEFAULT_LINK not in robot.link_names:
+            raise InputError("ik.link", f"the robot has no link {DEFAULT_LINK!r}; name one "
+                                        f"of {robot.link_names}")
+        link = DEFAULT_LINK
+    elif link not in robot.link_names:
+        raise InputError("ik.link", f"unknown link {link!r}; links: {robot.link_names}")
+    if point is None:
+        return link, np.array(robot.link_point_default(link, field="ik.link"))
+    return link, vector3(point, "ik.point")
+
+
+def _program(robot, link, point, limits, slack):
+    """Kinematics of the chain to ``link`` and its point == target (+ slack e).
+
+    The target rows are tagged with constant 0; ``IkSolver`` writes the target in.
+    """
+    program = BilinearProgram()
+    robot_vars = add_robot_kinematics(program, robot, limits, links=[link])
+    reach = robot_vars.point(link, point)
+    distance = None
+    if slack:
+        error = program.new_variables(3, "ik.error")
+        (distance,) = program.new_variables(1, "ik.distance")
+        program.add_lorentz_cone_constraint([distance, *error])
+        reach = reach - error
+    program.add_equality_constraint(reach, tag=_TARGET_TAG)
+    return program, robot_vars, np.array([e.constant for e in reach]), distance
+
+
+class IkSolver:
+    """The IK relaxations of one robot, link and link point, built once, solved often."""
+
+    def __init__(self, robot, link=None, point=None, limits=None, options=None):
+        self.robot = robot
+        self.limits = robot.joint_limits() if limits is None else limits
+        self.link, self.point = resolve_link(robot, link, point)
+        self.options = options or IkOptions()
+        program, self.robot_vars, self._reach_constant, _ = _program(
+            robot, self.link, self.point, self.limits, slack=False)
+        self.relaxation = SemidefiniteRelaxation(program)
+        program, _, self._slack_constant, distance = _program(
+            robot, self.link, self.point, self.limits, slack=True)
+        self.distance_relaxation = SemidefiniteRelaxation(program)
+        self._distance_cost, _ = self.distance_relaxation.lift(distance)
+        self.check = PostureCheck(robot, self.limits, self.options.position_tolerance)
+
+    def solve(self, target, should_stop=None):
+        """IK for one base-frame target: an ``IkResult``."""
+        start = time.perf_counter()
+        target = vector3(target, "ik.target")
+        self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
+        bmi = solve_bmi(self.relaxation, self.options.sequential(), should_stop=should_stop)
+        result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist(),
+                          sdp_calls=bmi.sdp_calls, solver_seconds=bmi.solver_seconds,
+                          rank_residual=bmi.rank_residual)
+        if bmi.status == "converged":
+            self._verify(bmi, target, result)
+        elif bmi.status == "infeasible" and bmi.infeasibility_certified:
+            result.status, result.message = "infeasible", "the relaxation is infeasible"
+        elif bmi.status in ("infeasible", "solver_failed") and bmi.sdp_calls == 1:
+            self._bound_distance(target, result)
+        else:
+            result.message = f"sequential SDP ended {bmi.status}"
+        result.seconds = time.perf_counter() - start
+        return result
+
+    def _verify(self, bmi, target, result):
+        values = joint_positions(bmi, self.robot_vars)
+        pose = self.check.poses(values, [self.link])[self.link]
+        reached = pose[:3, :3] @ self.point + pose[:3, 3]
+        failures = self.check.failures(values, points=[(self.link, self.point, target)])
+        result.joint_positions = values
+        result.reached_point = reached.tolist()
+        result.position_error = float(np.linalg.norm(reached - target))
+        if failures:
+            result.message = "forward kinematics check failed: " + "; ".join(failures)
+        else:
+            result.status = "converged"
+
+    def _bound_distance(self, target, result):
+        self.distance_relaxation.update_constants(_TARGET_TAG, self._slack_constant - target)
+        solution = self.distance_relaxation.solve(self._distance_cost)
+        result.sdp_calls += 1
+        result.solver_seconds += solution.solver_seconds
+        if solution.status != "feasible":
+            result.message = f"the relaxation failed ({solution.solver_status})"
+            return
+        bound = float(self._distance_cost @ solution.z)
+        if bound > PROOF_DISTANCE:
+            result.status = "infeasible"
+            result.message = f"every posture is at least {bound:.3g} m from the target"
+        else:
+            result.message = "the relaxation is feasible but the solver failed"
+
+
+def solve_ik(problem, should_stop=None):
+    """Load the robot of an ``IkProblem``, build its ``IkSolver`` and solve the target.
+
+    ``seconds`` of the result includes loading and building.
+    """
+    start = time.perf_counter()
+    target = vector3(problem.target, "ik.target")
+    robot = load_robot(problem.robot, problem.base_link)
+    limits = robot.joint_limits(problem.joint_limits_override)
+    solver = IkSolver(robot, problem.link, problem.point, limits, problem.options)
+    result = solver.solve(target, should_stop)
+    result.seconds = time.perf_counter() - start
+    return result

@@ -1,0 +1,111 @@
+"""The installed ``grasp_planner`` console script, run as a process and driven over DDS.
+
+This is how a user's ROS system meets the node: a separate process, its parameters from
+the shipped params file and the command line, its services and topics over the
+middleware. The node gets a name and a domain id of its own, discovery stays on this
+host, and its logs go to a temporary directory.
+"""
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from grasp_bmi_ros.grasp.quality import verify_force_closure
+
+ROOT = Path(__file__).resolve().parents[1]
+# Console scripts are installed next to the interpreter that installed them.
+SCRIPT = Path(sys.executable).with_name("grasp_planner")
+NODE = f"grasp_planner_{os.getpid()}"
+# Differs from test_node's domain id in the same process.
+DOMAIN_ID = 10 + (os.getpid() + 45) % 90
+TIMEOUT = 60.0
+
+pytestmark = pytest.mark.skipif(
+    not SCRIPT.exists(), reason=f"no grasp_planner next to {sys.executable}: pip install .")
+
+
+@pytest.fixture(scope="module")
+def ros_env(tmp_path_factory):
+    """Return the environment of the node and of this test's own client, once set up."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_LOG_DIR=str(tmp_path_factory.mktemp("ros_log")))
+    with pytest.MonkeyPatch.context() as patch:
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
+            patch.setenv(key, env[key])
+        yield env
+
+
+def run_node(env, *ros_args):
+    return subprocess.Popen([str(SCRIPT), "--ros-args", "-r", f"__node:={NODE}", *ros_args],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def test_the_installed_node_plans_over_dds_and_stops_on_sigint(ros_env):
+    process = run_node(ros_env, "--params-file", str(ROOT / "config" / "grasp_planner.yaml"),
+                       "-p", "object.radius:=0.08", "-p", "object.position:=[0.0, 0.0, 1.0]")
+    context = Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    client = Node("grasp_planner_process_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(client)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        results, received = [], threading.Event()
+
+        def on_result(message):
+            results.append(json.loads(message.data))
+            received.set()
+
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        client.create_subscription(String, f"/{NODE}/result", on_result, latched)
+        plan = client.create_client(Trigger, f"/{NODE}/plan")
+        assert plan.wait_for_service(timeout_sec=TIMEOUT), "the node's ~/plan did not appear"
+        answered = threading.Event()
+        future = plan.call_async(Trigger.Request())
+        future.add_done_callback(lambda _: answered.set())
+        assert answered.wait(TIMEOUT)
+        assert future.result().success, future.result().message
+        assert received.wait(TIMEOUT), "no result"
+        (result,) = results
+        assert result["job_id"] == int(future.result().message)
+        assert result["status"] == "converged", result["message"]
+        assert result["object"]["radius"] == 0.08
+        contacts = result["contacts"]
+        check = verify_force_closure([c["position"] for c in contacts],
+                                     [c["normal"] for c in contacts],
+                                     [c["force"] for c in contacts],
+                                     result["friction_coefficient"], [0.0, 0.0, 1.0])
+        assert check.ok, check.reasons
+    finally:
+        executor.shutdown()
+        spinner.join(TIMEOUT)
+        client.destroy_node()
+        rclpy.shutdown(context=context)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=TIMEOUT)
+    assert process.returncode == 0, stderr
+    assert "Traceback" not in stderr, stderr
+
+
+def test_a_bad_initial_parameter_stops_the_node_saying_why(ros_env):
+    process = run_node(ros_env, "-p", "object.type:=cube")
+    _, stderr = process.communicate(timeout=TIMEOUT)
+    assert process.returncode == 2, stderr
+    assert "object.type: must be one of sphere" in stderr
+    assert "Traceback" not in stderr, stderr
