@@ -11,6 +11,7 @@
   <maintainer email="maintainers@grasp-bmi-ros.invalid">grasp_bmi_ros maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -1,6 +1,7 @@
 """ament_python package: pip-installable as well as colcon-buildable."""
 
 from glob import glob
+from os.path import isfile
 
 from setuptools import find_packages, setup
 
@@ -14,7 +15,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*")),
+        # data_files takes files only: each directory of config/ is listed on its own.
+        (f"share/{PACKAGE}/config", [path for path in glob("config/*") if isfile(path)]),
+        (f"share/{PACKAGE}/config/meshes", glob("config/meshes/*")),
         (f"share/{PACKAGE}/robots", glob(f"{PACKAGE}/robots/*.urdf")),
     ],
     python_requires=">=3.10",

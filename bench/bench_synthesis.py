@@ -86,9 +86,10 @@ class TimedSolver:
         return out
 
     def solve(self):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         result = self._inner.solve()
         RECORD.add("clarabel", time.perf_counter() - start)
+        RECORD.add("clarabel_cpu", time.process_time() - cpu)
         RECORD.add("clarabel_reported", result.solve_time)
         RECORD.ipm_iterations.append(result.iterations)
         return result
@@ -216,7 +217,9 @@ class Row:
             "sdp_max": max(r.sdp_calls for r in runs),
             "total": _median([r.total for r in runs]),
             "total_max": max(r.total for r in runs),
+            "total_cpu": _median([r.cpu for r in runs]),
             "clarabel_per_sdp": self.per_sdp(lambda r: r.clarabel),
+            "clarabel_cpu_per_sdp": self.per_sdp(lambda r: r.get("clarabel_cpu")),
             "other_per_sdp": self.per_sdp(lambda r: r.total - r.clarabel),
             "call_per_sdp": self.per_sdp(lambda r: r.get("sdp_call")),
             "ipm_per_sdp": _median([np.mean(r.ipm_iterations) for r in runs if r.ipm_iterations]),
@@ -276,6 +279,11 @@ def _median(values):
     return float(np.median(values)) if values else float("nan")
 
 
+def per_ipm(row):
+    """Median wall time of one Clarabel interior-point iteration in the row's plans."""
+    return _median([r.clarabel / sum(r.ipm_iterations) for r in row.runs if r.ipm_iterations])
+
+
 def line_fit(xs, ys):
     xs, ys = np.asarray(xs, float), np.asarray(ys, float)
     slope, intercept = np.polyfit(xs, ys, 1)
@@ -321,7 +329,8 @@ def size_text(size):
     return f"PSD {blocks}{soc}; {size['nonnegative']} LP rows; {size['rows']}x{size['columns']}"
 
 
-SWEEP_HEADER = ["success", "SDP calls med/max", "total med (max) ms", "Clarabel ms/SDP",
+SWEEP_HEADER = ["success", "SDP calls med/max", "total med (max) ms", "CPU med ms",
+                "Clarabel ms/SDP (CPU)",
                 "other ms/SDP", "IPM it/SDP", "1st-call build ms (÷Clarabel)",
                 "warm iter overhead ÷Clarabel", "SDP (cones; rows x cols)"]
 
@@ -329,7 +338,8 @@ SWEEP_HEADER = ["success", "SDP calls med/max", "total med (max) ms", "Clarabel 
 def sweep_cells(row):
     s = row.summary()
     return [f"{s['ok']}/{s['n']}", f"{s['sdp_median']:g}/{s['sdp_max']}",
-            f"{ms(s['total'])} ({ms(s['total_max'])})", ms(s["clarabel_per_sdp"], 2),
+            f"{ms(s['total'])} ({ms(s['total_max'])})", ms(s["total_cpu"]),
+            f"{ms(s['clarabel_per_sdp'], 2)} ({ms(s['clarabel_cpu_per_sdp'], 2)})",
             ms(s["other_per_sdp"], 2), f"{s['ipm_per_sdp']:.1f}",
             f"{ms(s['cold_build'])} ({pct(s['cold_ratio'])})", pct(s["iter_ratio"]),
             size_text(row.sdp_size)]
@@ -342,6 +352,7 @@ def fit_rows(series, kind):
         for quantity, getter, unit in (
                 ("median total time", lambda s: 1e3 * s["total"], "ms"),
                 ("Clarabel time per SDP", lambda s: 1e3 * s["clarabel_per_sdp"], "ms"),
+                ("Clarabel CPU time per SDP", lambda s: 1e3 * s["clarabel_cpu_per_sdp"], "ms"),
                 ("median SDP calls", lambda s: s["sdp_median"], "calls")):
             ys = [getter(r.summary()) for r in rows]
             slope, intercept, r2, change = line_fit(xs, ys)
@@ -354,20 +365,28 @@ def fit_rows(series, kind):
 FIT_HEADER = ["series", "quantity", "slope", "intercept", "R^2", "change over range", "verdict"]
 
 
+def versus(seconds):
+    ratio = REFERENCE_SDP_MS / (1e3 * seconds)
+    return f"{ratio:.1f}x faster" if ratio >= 1 else f"{1 / ratio:.1f}x slower"
+
+
 def headline_section(row, cold_row):
     runs = row.runs
     s = row.summary()
     totals = np.array([r.total for r in runs])
     ok = s["ok"]
-    goal = "met" if s["total"] < HEADLINE_GOAL_MS / 1e3 else "MISSED"
+    verdicts = ["met" if t < HEADLINE_GOAL_MS / 1e3 else "MISSED"
+                for t in (s["total"], s["total_cpu"])]
+    goal = f"{verdicts[0]} (by CPU time: {verdicts[1]})"
     parts = [
         f"Headline: 4 contacts, sphere r = {RADIUS} m, nonlinear cones, one warm GraspPlanner, "
         f"seeds 0..{len(runs) - 1} (after one cold plan, seed 1000, not counted).",
         "",
         table(["success", "SDP calls med/max", "total median ms", "p90 ms", "max ms",
-               f"goal < {HEADLINE_GOAL_MS:g} ms"],
+               "CPU median ms", f"goal < {HEADLINE_GOAL_MS:g} ms"],
               [[f"{ok}/{len(runs)}", f"{s['sdp_median']:g}/{s['sdp_max']}", ms(s["total"]),
-                ms(float(np.percentile(totals, 90))), ms(float(totals.max())), goal]]),
+                ms(float(np.percentile(totals, 90))), ms(float(totals.max())),
+                ms(s["total_cpu"]), goal]]),
         "",
         "Where the time of one warm plan goes (medians over the seeds):",
         "",
@@ -397,20 +416,21 @@ def headline_section(row, cold_row):
         f"One SDP against the pydrake + Clarabel reference ({REFERENCE_SDP_MS} ms per 4-contact "
         "relaxation SDP):",
         "",
-        table(["ours, per SDP", "ms", "vs 6.3 ms"], [
+        table(["ours, per SDP", "ms", f"vs {REFERENCE_SDP_MS} ms"], [
             ["Clarabel solve only (warm)", ms(s["clarabel_per_sdp"], 2),
-             f"{REFERENCE_SDP_MS / (1e3 * s['clarabel_per_sdp']):.1f}x faster"],
+             versus(s["clarabel_per_sdp"])],
+            ["Clarabel solve only (warm), CPU time", ms(s["clarabel_cpu_per_sdp"], 2),
+             versus(s["clarabel_cpu_per_sdp"])],
             ["SDP call: update(q) + solve + read z (warm)", ms(s["call_per_sdp"], 2),
-             f"{REFERENCE_SDP_MS / (1e3 * s['call_per_sdp']):.1f}x faster"],
-            ["whole plan ÷ SDP calls (incl. verification)", ms(whole, 2),
-             f"{REFERENCE_SDP_MS / (1e3 * whole):.1f}x"],
+             versus(s["call_per_sdp"])],
+            ["whole plan ÷ SDP calls (incl. verification)", ms(whole, 2), versus(whole)],
             ["first SDP of a new structure: BMI + SDP build + one solve", ms(first_sdp, 2),
-             f"{REFERENCE_SDP_MS / (1e3 * first_sdp):.1f}x"],
+             versus(first_sdp)],
         ]),
         "",
         f"Everything but Clarabel per SDP (warm): {ms(s['other_per_sdp'], 2)} ms, i.e. "
-        f"{pct(s['nonclarabel_ratio'])} of the Clarabel time; of it, inside Algorithm 1: "
-        f"{pct(s['iter_ratio'])}.",
+        f"{pct(s['nonclarabel_ratio'])} of the Clarabel time; Algorithm 1's own overhead "
+        f"(outside Clarabel) alone is {pct(s['iter_ratio'])} of it.",
     ]
     return "\n".join(parts), s
 
@@ -471,7 +491,8 @@ def draw_figures(out_dir, contact_rows, facet_rows):
         color, marker = style[cone]
         band(a, rows, lambda r: 1e3 * r.total, color, marker, cone)
         band(b, rows, lambda r: r.sdp_calls, color, marker, cone)
-    a.set(xlabel="contacts", ylabel="total time (ms)", title="30-facet polyhedron")
+    a.set(xlabel="contacts", ylabel="total time (ms)", title="30-facet polyhedron",
+          yscale="log")
     b.set(xlabel="contacts", ylabel="SDP calls", title="SDP calls (median, min-max)")
     a.legend()
     save(fig, "fig10_contacts.png")
@@ -503,8 +524,9 @@ def draw_figures(out_dir, contact_rows, facet_rows):
                color=color, ls=":", mfc="none", label=f"{cone}: Clarabel per SDP")
         band(b, rows, lambda r: r.sdp_calls, color, marker, cone)
     a.set(xlabel="facets", ylabel="time (ms)", title="4 contacts", yscale="log")
+    a.set_ylim(top=a.get_ylim()[1] * 8)
     b.set(xlabel="facets", ylabel="SDP calls", title="SDP calls (median, min-max)")
-    a.legend(fontsize=7)
+    a.legend(fontsize=6, loc="upper center", ncol=2)
     save(fig, "fig12_facets.png")
     return written
 
@@ -565,17 +587,28 @@ def main(argv=None):
                         help="markdown file whose synthesis section is rewritten ('-': none)")
     parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
                         help="folder for the Fig. 10-12 style PNGs ('-': none)")
+    parser.add_argument("--budget", type=float, default=240.0,
+                        help="seconds after which the remaining sweep rows use 2 seeds only, "
+                             "to keep a run on a busy machine near 5 minutes (default 240)")
     parser.add_argument("--headline-seeds", type=int, default=None,
                         help="seeds for the 4-contact sphere headline (default 50, quick 20)")
     args = parser.parse_args(argv)
-    repeats = args.repeats or (2 if args.quick else 5)
+    repeats = args.repeats or (2 if args.quick else 8)
     headline_seeds = args.headline_seeds or (20 if args.quick else 50)
     cones = ["nonlinear"] if args.quick else ["nonlinear", "linearized"]
     contact_counts = [3, 4, 6, 8, 10, 12] if args.quick else list(range(3, 13))
     facet_counts = ([8, 16, 30, 44, 60] if args.quick
                     else [8, 12, 16, 20, 24, 30, 36, 40, 44, 50, 56, 60])
     facet_cones = ["nonlinear"] if args.quick else ["nonlinear", "linearized"]
-    seeds = range(repeats)
+    # Linearized rows take ~5x longer (more SDP calls): fewer facet counts keep ~5 minutes.
+    facet_counts_for = {"nonlinear": facet_counts, "linearized": [8, 16, 30, 44, 60]}
+    trimmed = []
+
+    def seeds(label):
+        if time.perf_counter() - started < args.budget or repeats <= 2:
+            return range(repeats)
+        trimmed.append(label)
+        return range(2)
 
     started = time.perf_counter()
     load_before = os.getloadavg()
@@ -589,19 +622,21 @@ def main(argv=None):
     for cone in cones:
         contact_rows[cone] = []
         for k in contact_counts:
+            label = f"30 facets, {k} contacts, {cone}"
             contact_rows[cone].append(run_row(
-                f"30 facets, {k} contacts, {cone}", k,
-                lambda s, k=k, cone=cone: polyhedron_problem(vertices30, k, cone, s), seeds))
+                label, k, lambda s, k=k, cone=cone: polyhedron_problem(vertices30, k, cone, s),
+                seeds(label)))
             log(f"[{time.perf_counter() - started:6.1f}s] {contact_rows[cone][-1].label}")
     facet_rows = {}
     for cone in facet_cones:
         facet_rows[cone] = []
-        for f in facet_counts:
+        for f in facet_counts_for[cone]:
             vertices, shape = polyhedron_with_facets(f)
             lp_rows = len(shape.vertices) + len(shape.shrunk_halfspaces[0])
+            label = f"{f} facets, 4 contacts, {cone}"
             facet_rows[cone].append(run_row(
-                f"{f} facets, 4 contacts, {cone}", f,
-                lambda s, v=vertices, cone=cone: polyhedron_problem(v, 4, cone, s), seeds,
+                label, f, lambda s, v=vertices, cone=cone: polyhedron_problem(v, 4, cone, s),
+                seeds(label),
                 info={"vertices": len(shape.vertices),
                       "eq16": len(shape.vertices), "eq17": len(shape.shrunk_halfspaces[0]),
                       "lp_rows": lp_rows}))
@@ -637,14 +672,19 @@ def main(argv=None):
         "runs; 'Clarabel' is the wall clock of `DefaultSolver.solve()`, 'other' is "
         "everything else in plan() (build or cache lookup, update, Algorithm 1 bookkeeping, "
         "verification) per SDP call. 'IPM it' = Clarabel interior-point iterations.\n")
+    if trimmed:
+        out.append(f"**Time budget ({args.budget:g} s) reached**: these rows used seeds 0..1 "
+                   f"only: {', '.join(trimmed)}.\n")
     for cone, rows in contact_rows.items():
         out.append(f"### Fig. 10-11: contacts, 30-facet polyhedron, {cone} cone\n")
         out.append(table(["contacts"] + SWEEP_HEADER,
                          [[r.x] + sweep_cells(r) for r in rows]) + "\n")
     for cone, rows in facet_rows.items():
         out.append(f"### Fig. 12: facets, 4 contacts, {cone} cone\n")
-        out.append(table(["facets", "vertices", "eq. 16 + 17 rows/contact"] + SWEEP_HEADER,
-                         [[r.x, r.info["vertices"], f"{r.info['eq16']} + {r.info['eq17']}"]
+        out.append(table(["facets", "vertices", "eq. 16 + 17 (all LP) rows/contact"]
+                         + SWEEP_HEADER,
+                         [[r.x, r.info["vertices"], f"{r.info['eq16']} + {r.info['eq17']} "
+                           f"({r.sdp_size['nonnegative'] / 4:g})"]
                           + sweep_cells(r) for r in rows]) + "\n")
     out.append("### Shape of the curves (least-squares line over the row medians)\n")
     series = [(f"contacts, {cone}", rows, "contact") for cone, rows in contact_rows.items()]
@@ -653,11 +693,24 @@ def main(argv=None):
                      "flat")
     out.append(table(FIT_HEADER, fits) + "\n")
     for cone, rows in facet_rows.items():
-        xs = [r.info["lp_rows"] for r in rows]
+        xs = [r.sdp_size["nonnegative"] / 4 for r in rows]
         ys = [1e3 * r.summary()["clarabel_per_sdp"] for r in rows]
         slope, intercept, r2, _ = line_fit(xs, ys)
-        out.append(f"Clarabel time per SDP against eq. 16-17 rows per contact ({cone}): "
-                   f"{100 * slope:.3g} ms per 100 rows, R^2 {r2:.2f}.  ")
+        first, last = rows[0], rows[-1]
+        out.append(f"Clarabel time per SDP against LP (nonnegative-cone) rows per contact "
+                   f"({cone}): "
+                   f"{100 * slope:.3g} ms per 100 rows, R^2 {r2:.2f}; per interior-point "
+                   f"iteration {ms(per_ipm(first), 2)} ms at {first.x} facets and "
+                   f"{ms(per_ipm(last), 2)} ms at {last.x} ({xs[0]:g} -> {xs[-1]:g} rows "
+                   "per contact).  ")
+    if "nonlinear" in contact_rows:
+        poly4 = next(r for r in contact_rows["nonlinear"] if r.x == 4)
+        out.append(f"Same 4 contacts and cones, sphere ({size_text(headline_cold.sdp_size)}): "
+                   f"{ms(headline.summary()['clarabel_per_sdp'], 2)} ms of Clarabel per SDP, "
+                   f"{ms(per_ipm(headline), 2)} ms per IPM iteration; 30-facet polyhedron "
+                   f"({size_text(poly4.sdp_size)}): "
+                   f"{ms(poly4.summary()['clarabel_per_sdp'], 2)} ms, "
+                   f"{ms(per_ipm(poly4), 2)} ms per IPM iteration.")
     out.append("")
     text, head = headline_section(headline, headline_cold)
     out.append("### Headline: 4-contact sphere\n")

@@ -352,6 +352,12 @@ class GraspPlannerNode(Node):
                 response.success = False
                 response.message = f"invalid parameters: {_ros_reason(error)}"
                 return response
+            # An exception escaping a callback would stop the executor, and the node with it.
+            except Exception as error:
+                self.get_logger().error(f"building the problem failed:\n{traceback.format_exc()}")
+                response.success = False
+                response.message = f"cannot build the problem: {type(error).__name__}: {error}"
+                return response
             job = _Job(self._next_id, kind, problem, {
                 "method": self.get_parameter("optimize.method").value,
                 "iterations": self.get_parameter("optimize.iterations").value,

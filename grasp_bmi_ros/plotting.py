@@ -77,7 +77,7 @@ def draw_contacts(axes, result, size):
 
 
 def _ring(normal, mu, count):
-    """Unit generators of the nonlinear cone about ``normal``, for drawing."""
+    """Return unit generators of the nonlinear cone about ``normal``, for drawing."""
     tangent = np.cross(normal, [1.0, 0.0, 0.0])
     if np.linalg.norm(tangent) < 1e-6:
         tangent = np.cross(normal, [0.0, 1.0, 0.0])

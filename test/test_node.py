@@ -31,14 +31,17 @@ import yaml
 from grasp_bmi_ros import node as node_module
 from grasp_bmi_ros.grasp.quality import verify_force_closure
 from grasp_bmi_ros.grasp.robot_model import load_robot
+from grasp_bmi_ros.markers import NAMESPACES
 from grasp_bmi_ros.node import GraspPlannerNode, PARAMETERS
 from grasp_bmi_ros.robots import shipped_robot_path
 
-CONFIG = os.path.join(os.path.dirname(__file__), "..", "config", "grasp_planner.yaml")
+CONFIG = os.path.join(os.path.dirname(__file__), "..", "config", "grasp_planner")
 # Generous: a 2-core machine may be running other test suites alongside.
 TIMEOUT = 60.0
 FINGERS = ["finger_1_link_3", "finger_2_link_3", "finger_middle_link_3"]
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The tolerance a converged result is certified to (G f = 0, cone margins, LP margin).
+CERTIFIED_TOLERANCE = 1e-5
 
 
 class Inbox:
@@ -192,7 +195,8 @@ def independently_verified(result):
     if result["cone"] == "linearized":
         edges = [c["cone_edges"] for c in result["contacts"]]
     return verify_force_closure(points, normals, forces, result["friction_coefficient"],
-                                result["object"]["position"], edges=edges)
+                                result["object"]["position"], edges=edges,
+                                tol=CERTIFIED_TOLERANCE)
 
 
 @overrides(object__position=[0.3, -0.2, 0.5], object__frame_id="grasp_test_frame")
@@ -267,6 +271,17 @@ def test_a_failing_job_ends_with_a_result_saying_why(harness, monkeypatch):
     result = harness.result(harness.start("plan"))
     assert result["status"] == "error"
     assert "solver exploded" in result["message"]
+    monkeypatch.undo()
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+
+
+def test_a_request_that_breaks_the_problem_builder_is_answered(harness, monkeypatch):
+    def broken_schema(data, base_dir=None):
+        raise RuntimeError("schema bug")
+
+    monkeypatch.setattr(node_module, "problem_from_dict", broken_schema)
+    response = harness.trigger("plan")
+    assert not response.success and "schema bug" in response.message
     monkeypatch.undo()
     assert harness.result(harness.start("plan"))["status"] == "converged"
 
@@ -387,7 +402,19 @@ def _flatten(tree, prefix=""):
 
 
 def test_the_shipped_config_holds_the_declared_defaults():
-    with open(CONFIG) as stream:
+    with open(CONFIG + ".yaml") as stream:
         (section,) = yaml.safe_load(stream).values()
     assert _flatten(section["ros__parameters"]) == {
         name: default for name, (default, _) in PARAMETERS.items()}
+
+
+def test_the_rviz_config_shows_the_markers_and_the_robot():
+    with open(CONFIG + ".rviz") as stream:
+        displays = yaml.safe_load(stream)["Visualization Manager"]["Displays"]
+    by_class = {display["Class"]: display for display in displays}
+    markers = by_class["rviz_default_plugins/MarkerArray"]
+    assert markers["Topic"]["Value"] == "/grasp_planner/contact_markers"
+    assert markers["Topic"]["Durability Policy"] == "Transient Local"
+    assert set(markers["Namespaces"]) == set(NAMESPACES)
+    robot = by_class["rviz_default_plugins/RobotModel"]
+    assert robot["Description Topic"]["Value"] == "/robot_description"

@@ -90,7 +90,8 @@ def test_the_installed_node_plans_over_dds_and_stops_on_sigint(ros_env):
         check = verify_force_closure([c["position"] for c in contacts],
                                      [c["normal"] for c in contacts],
                                      [c["force"] for c in contacts],
-                                     result["friction_coefficient"], [0.0, 0.0, 1.0])
+                                     result["friction_coefficient"], [0.0, 0.0, 1.0],
+                                     tol=1e-5)  # the tolerance a converged result claims
         assert check.ok, check.reasons
     finally:
         executor.shutdown()

@@ -109,7 +109,7 @@ def as_quadratic(value):
 
 
 def variable(index):
-    """The polynomial ``x_index``."""
+    """Return the polynomial ``x_index``."""
     return Quadratic(0.0, {index: 1.0})
 
 

@@ -63,7 +63,7 @@ class BilinearProgram:
         self._add("lorentz", rows)
 
     def add_psd_constraint(self, matrix):
-        """The symmetric matrix is positive semidefinite (an LMI once lifted, eq. 4)."""
+        """Constrain the symmetric matrix to be PSD (an LMI once lifted, eq. 4)."""
         matrix = np.asarray(matrix, dtype=object)
         size = matrix.shape[0]
         if matrix.shape != (size, size):

@@ -226,7 +226,7 @@ def _svec_scales(size):
 
 
 def _product_components(n, monomials):
-    """Connected components of the product graph (Section 2.3), as sorted index arrays."""
+    """Find the connected components of the product graph (Section 2.3)."""
     involved = sorted({i for ij in monomials for i in ij})
     if not involved:
         return []

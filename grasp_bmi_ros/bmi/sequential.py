@@ -30,10 +30,10 @@ class SequentialSdpOptions:
 
     max_iterations: int = 60
     rank_tolerance: float = 1e-6
+    # Without it, symmetric problems (any grasp of a sphere) sit at x = 0 forever.
     randomize: bool = True
-    linearization: str = "mean"
     # Restart from the first relaxation when t_k has not halved in this many iterations.
-    stall_iterations: int = 6
+    stall_iterations: int = 5
     seed: int = 0
     # Optimisation only: initial weight of the rank term and its growth per stalled step.
     rank_weight: float = 1.0
@@ -132,7 +132,8 @@ class _Run:
         z = first.z
         best, best_at = np.inf, 0
         for iteration in range(1, self.options.max_iterations + 1):
-            q = self.cost_vector * self.has_cost + weight * (self.trace - 2.0 * self._spread(x_lin))
+            linearized_rank = self.trace - 2.0 * self._spread(x_lin)
+            q = self.cost_vector * self.has_cost + weight * linearized_rank
             solution = self._call(q)
             if solution is None:
                 return result
@@ -196,15 +197,6 @@ class _Run:
         """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
         points = []
         for x, X in moments:
-            if self.options.linearization == "eigen":
-                M = np.block([[X, x[:, None]], [x[None, :], np.ones((1, 1))]])
-                values, vectors = np.linalg.eigh(M)
-                v = vectors[:, -1] * np.sqrt(max(values[-1], 0.0))
-                v = v if v[-1] >= 0 else -v
-                if self.options.randomize:
-                    v = v + vectors[:, :-1] @ (np.sqrt(np.clip(values[:-1], 0, None)) * self.rng.standard_normal(len(x)))
-                points.append(v[:-1])
-                continue
             if not self.options.randomize:
                 points.append(x)
                 continue

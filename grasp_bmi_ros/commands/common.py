@@ -56,7 +56,7 @@ class CancelOnInterrupt:
 
 
 def write_json(data, path):
-    """The result JSON to ``path``, or to stdout without one."""
+    """Write the result JSON to ``path``, or to stdout without one."""
     text = json.dumps(data, indent=2) + "\n"
     if path is None:
         sys.stdout.write(text)

@@ -56,12 +56,12 @@ def add_force_closure(program, grasp, epsilon):
     gram = gram_of_grasp_map(grasp.points)
     program.add_psd_constraint(gram - epsilon * np.eye(6))
     program.add_equality_constraint(grasp.forces.sum(axis=0))
-    program.add_equality_constraint(sum(cross(x, f) for x, f in zip(grasp.points,
-                                                                     grasp.forces)))
+    torques = [cross(x, f) for x, f in zip(grasp.points, grasp.forces)]
+    program.add_equality_constraint(sum(torques))
 
 
 def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon):
-    """The BMI of Section 3.1 on ``shape`` (in its local frame): (program, variables)."""
+    """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables)."""
     program = BilinearProgram()
     grasp = add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges)
     add_force_closure(program, grasp, epsilon)

@@ -26,7 +26,7 @@ class LinearizedCone:
 
 
 def canonical_edges(mu, n_edges):
-    """Unit edges e_0^j of the n_e-edge pyramid inscribed in the cone about c_0 = z."""
+    """Return the unit edges e_0^j of the pyramid inscribed in the cone about c_0 = z."""
     angles = 2.0 * np.pi * np.arange(n_edges) / n_edges
     edges = np.column_stack([mu * np.cos(angles), mu * np.sin(angles), np.ones(n_edges)])
     return edges / np.sqrt(1.0 + mu * mu)

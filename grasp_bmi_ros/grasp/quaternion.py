@@ -8,7 +8,7 @@ import numpy as np
 
 
 def rotation_matrix(q):
-    """R(q) for a unit quaternion q = (w, x, y, z): entries quadratic in q."""
+    """Return R(q) for a unit quaternion q = (w, x, y, z): entries quadratic in q."""
     w, x, y, z = q
     return np.array(
         [
@@ -21,7 +21,7 @@ def rotation_matrix(q):
 
 
 def hamilton_product(a, b):
-    """a (x) b: bilinear in (a, b)."""
+    """Return a (x) b, bilinear in (a, b)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return np.array(

@@ -7,23 +7,25 @@ offset b. For the m = n n_e wrench vertices V_k (eq. 22) the S-procedure (28a)-(
 
 and every r for which such multipliers exist is a lower bound of Q1.
 
-Degrees. L2_k = [1; a]' H_k [1; a] with H_k >= 0 (degree 2), L1 = l_0 + l_a'a + l_b b
-(degree 1), and the SOS polynomial sigma = [1; a]' S [1; a] with S >= 0 (degree 2: the
-cubic terms must cancel). Lower degrees cannot certify any r > 0:
+Degrees. L2_k = [1; a]' H_k [1; a] with H_k >= 0 (degree 2) and L1 of degree 2, so the
+SOS polynomial sigma of (28a) has degree 4, sigma = m(a)' S m(a) with S >= 0 over the 28
+monomials m(a) of degree <= 2 (eq. 29). Lower degrees fail:
 - L2_k constant (mu_k): on the ellipsoid a'Q^-1 a = 1 the L1 term vanishes, the b terms
   force sum_k mu_k = 1, and adding the inequality at a to the one at -a leaves -2r >= 0.
-- L1 constant: then nothing cancels the cubic terms sum_k L2_k(a, b) (V_k'a + b); their
-  b^3 and b a a parts force every H_k to have zero b and a rows, so L2_k is constant.
-b drops out. At these degrees every certificate has L2_k and sigma free of b: the b^3
-coefficient of (28a) is -sum_k (H_k)_bb, so each (H_k)_bb and hence its b row is 0; then
-(28a) has no b^2 term, so neither has sigma. What remains of (28a) is two identities,
+- L1 constant: nothing cancels the cubic terms sum_k L2_k(a, b) (V_k'a + b); their b^3 and
+  b a a parts force every H_k to have zero b and a rows, so L2_k is constant again.
+- L1 of degree 1 (sigma quadratic) certifies the same r for fixed V on the grasps we tried,
+  but then the cubic terms must cancel exactly: 56 equations which, with L2 fixed in
+  step 2 of Algorithm 2, pin the vertices where they are. Degree 2 lets sigma absorb them.
+b drops out. At these degrees every certificate has L2_k, sigma and the b part of L1 free
+of b, the last even constant: (28a) has no b^4 term, so S has a zero b^2 row and no b^3
+term, so sum_k (H_k)_bb = 0 and each H_k has a zero b row; then the b^2 terms leave a zero
+b row in S too. What remains of (28a), with L1 = L1_a(a) + l_b b, is two identities,
 
-    (i)  sum_k L2_k(a) + l_b (a'Q^-1 a - 1) = 1                                (b terms)
-    (ii) -r - (l_0 + l_a'a)(a'Q^-1 a - 1) - sum_k L2_k(a) V_k'a = sigma(a)     (the rest)
+    (i)  sum_k L2_k(a) + l_b (a'Q^-1 a - 1) = 1                              (b terms)
+    (ii) -r - L1_a(a) (a'Q^-1 a - 1) - sum_k L2_k(a) V_k'a = sigma(a)        (the rest)
 
-matched coefficient by coefficient over the monomials of a of degree <= 2 and <= 3, with
-7x7 Gram matrices (eq. 29). Raising L1 to degree 2 (sigma of degree 4, a 28x28 Gram)
-moved the bound by less than 0.1% on random and symmetric 3-contact sphere grasps.
+matched coefficient by coefficient over the monomials of a of degree <= 2 and <= 4.
 
 ``add_certificate`` writes these rows into a ``BilinearProgram``: with fixed V they form
 the SDP of Algorithm 2, step 1 (``certified_radius``); with fixed L2 and V = [e; x x e]
@@ -43,8 +45,11 @@ from .friction import canonical_edges
 from .quaternion import rotation_matrix
 
 WRENCH_DIMENSION = 6
-# [1, a_1, ..., a_6] as sorted index tuples: the Gram basis of L2_k and of sigma.
-BASIS = ((),) + tuple((j,) for j in range(WRENCH_DIMENSION))
+# Monomials of a as sorted index tuples: [1, a_1, ..., a_6] is the Gram basis of L2_k,
+# and with every a_i a_j (i <= j) appended, the Gram basis of sigma and the terms of L1_a.
+LINEAR_BASIS = ((),) + tuple((j,) for j in range(WRENCH_DIMENSION))
+QUADRATIC_BASIS = LINEAR_BASIS + tuple((i, j) for i in range(WRENCH_DIMENSION)
+                                       for j in range(i, WRENCH_DIMENSION))
 # The constant coefficient of (ii) carries this tag: its constant is -r, which Algorithm 3
 # changes in place.
 RADIUS_TAG = "sos.radius"
@@ -56,8 +61,8 @@ class Certificate:
 
     radius: object  # r
     multipliers: np.ndarray  # H_k, (m, 7, 7): L2_k = [1; a]' H_k [1; a]
-    lagrange: np.ndarray  # (l_0, l_a (6), l_b): L1 = l_0 + l_a'a + l_b b
-    gram: np.ndarray  # S, (7, 7): sigma = [1; a]' S [1; a]
+    lagrange: np.ndarray  # L1_a's coefficients over QUADRATIC_BASIS (28), then l_b
+    gram: np.ndarray  # S, (28, 28): sigma = m(a)' S m(a) over QUADRATIC_BASIS
 
 
 @dataclass
@@ -98,15 +103,16 @@ class _Coefficients:
     def add(self, monomial, factor, expression):
         self.terms.setdefault(monomial, []).append((factor, expression))
 
-    def add_gram(self, gram, factor=1.0, times=(), scale=1.0):
-        """factor * scale * [1; a]' G [1; a] * (monomial ``times``); scale may be a polynomial."""
+    def add_gram(self, gram, basis, factor=1.0, times=(), scale=1.0):
+        """factor * scale * m' G m * (monomial ``times``) over ``basis`` m; scale may be a
+        polynomial."""
         if isinstance(scale, Quadratic):
             gram = np.array([[g * scale for g in row] for row in gram], dtype=object)
         else:
             factor *= float(scale)
-        for p in range(len(BASIS)):
-            for q in range(p, len(BASIS)):
-                self.add(_monomial(BASIS[p], BASIS[q], times), factor * (1 + (p != q)),
+        for p in range(len(basis)):
+            for q in range(p, len(basis)):
+                self.add(_monomial(basis[p], basis[q], times), factor * (1 + (p != q)),
                          gram[p, q])
 
     def add_times_ellipsoid(self, expression, weight_inverse, factor=1.0, times=()):
@@ -144,15 +150,13 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     of degree <= 1 (H_k V_k is then bilinear).
     """
     vertices = np.asarray(vertices, dtype=object)
-    size = len(BASIS)
     if multipliers is None:
-        multipliers = np.array([_symmetric_variables(program, size, f"sos.H{k}")
+        multipliers = np.array([_symmetric_variables(program, len(LINEAR_BASIS), f"sos.H{k}")
                                 for k in range(len(vertices))])
         for gram in multipliers:
             program.add_psd_constraint(gram)  # (28b)
-    lagrange = program.new_variables(WRENCH_DIMENSION + 2, "sos.l")
-    l_0, l_a, l_b = lagrange[0], lagrange[1:-1], lagrange[-1]
-    gram = _symmetric_variables(program, size, "sos.S")
+    lagrange = program.new_variables(len(QUADRATIC_BASIS) + 1, "sos.l")
+    gram = _symmetric_variables(program, len(QUADRATIC_BASIS), "sos.S")
     program.add_psd_constraint(gram)  # sigma is SOS, eq. 29
     tagged = radius is not None
     radius = program.new_variables(1, "sos.r")[0] if radius is None else float(radius)
@@ -160,20 +164,19 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     if isinstance(multipliers[0, 0, 0], Quadratic):
         balance = _Coefficients()  # (i)
         for h in multipliers:
-            balance.add_gram(h)
-        balance.add_times_ellipsoid(l_b, weight_inverse)
+            balance.add_gram(h, LINEAR_BASIS)
+        balance.add_times_ellipsoid(lagrange[-1], weight_inverse)
         balance.add((), -1.0, 1.0)
         program.add_equality_constraint(list(balance.rows().values()))
 
     identity = _Coefficients()  # (ii), moved to one side: (ii) - sigma = 0
     identity.add((), -1.0, radius)
-    identity.add_times_ellipsoid(l_0, weight_inverse, -1.0)
-    for j in range(WRENCH_DIMENSION):
-        identity.add_times_ellipsoid(l_a[j], weight_inverse, -1.0, (j,))
+    for coefficient, monomial in zip(lagrange, QUADRATIC_BASIS):
+        identity.add_times_ellipsoid(coefficient, weight_inverse, -1.0, monomial)
     for h, vertex in zip(multipliers, vertices):
         for j in range(WRENCH_DIMENSION):
-            identity.add_gram(h, -1.0, (j,), vertex[j])
-    identity.add_gram(gram, -1.0)
+            identity.add_gram(h, LINEAR_BASIS, -1.0, (j,), vertex[j])
+    identity.add_gram(gram, QUADRATIC_BASIS, -1.0)
     rows = identity.rows()
     # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.
     program.add_equality_constraint([rows.pop(())], tag=RADIUS_TAG if tagged else "")

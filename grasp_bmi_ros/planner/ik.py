@@ -76,7 +76,6 @@ class IkResult:
     sdp_calls: int = 0
     seconds: float = 0.0
     solver_seconds: float = 0.0
-    rank_residual: float = None
     message: str = ""
 
     def to_dict(self):
@@ -152,8 +151,7 @@ class IkSolver:
         self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
         bmi = solve_bmi(self.relaxation, self.options.sequential(), should_stop=should_stop)
         result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist(),
-                          sdp_calls=bmi.sdp_calls, solver_seconds=bmi.solver_seconds,
-                          rank_residual=bmi.rank_residual)
+                          sdp_calls=bmi.sdp_calls, solver_seconds=bmi.solver_seconds)
         if bmi.status == "converged":
             self._verify(bmi, target, result)
         elif bmi.status == "infeasible" and bmi.infeasibility_certified:
@@ -177,6 +175,8 @@ class IkSolver:
             result.message = "forward kinematics check failed: " + "; ".join(failures)
         else:
             result.status = "converged"
+            result.message = (f"yourdfpy forward kinematics reaches the target to "
+                              f"{result.position_error:.1e} m")
 
     def _bound_distance(self, target, result):
         self.distance_relaxation.update_constants(_TARGET_TAG, self._slack_constant - target)

@@ -1,0 +1,61 @@
+"""``grasp-bmi ik``: a point of a robot link reaches a target (Section 3.2 as a BMI)."""
+
+import sys
+
+from ..errors import InputError
+from ..planner.ik import DEFAULT_ROBOT, IkOptions, IkProblem, solve_ik, vector3
+from .common import EXIT_NO_RESULT, EXIT_OK, write_json
+
+
+def parse_vector(text, flag):
+    """``x,y,z`` from the command line as a finite 3-vector, or InputError naming ``flag``."""
+    try:
+        values = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise InputError(flag, f"expected x,y,z, got {text!r}") from None
+    return vector3(values, flag)
+
+
+def write_result(data, path, flag="--out"):
+    """write_json, with an unwritable path reported as bad input."""
+    try:
+        write_json(data, path)
+    except OSError as error:
+        raise InputError(flag, f"cannot write {path!r}: {error.strerror}") from None
+
+
+def add_robot_arguments(parser):
+    """--robot, --base-link, --link and --point, shared with ``reachability``."""
+    parser.add_argument("--robot", default=DEFAULT_ROBOT,
+                        help="URDF file or shipped robot name (default: %(default)s)")
+    parser.add_argument("--base-link", help="root of the kinematic tree (default: the URDF's)")
+    parser.add_argument("--link", help="link whose point must reach (default: palm)")
+    parser.add_argument("--point", help="x,y,z of that point in the link frame "
+                                        "(default: the centre of its collision box)")
+
+
+def register(subparsers):
+    parser = subparsers.add_parser("ik", help="inverse kinematics by sequential SDP")
+    add_robot_arguments(parser)
+    parser.add_argument("--target", required=True, help="x,y,z in the base frame (metres)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the randomisation step")
+    parser.add_argument("--out", help="result JSON file (default: stdout)")
+    parser.set_defaults(func=run)
+
+
+def run(args):
+    if args.seed < 0:
+        raise InputError("--seed", f"must be at least 0, got {args.seed}")
+    problem = IkProblem(
+        target=tuple(parse_vector(args.target, "--target")),
+        robot=args.robot,
+        base_link=args.base_link,
+        link=args.link,
+        point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
+        options=IkOptions(seed=args.seed),
+    )
+    result = solve_ik(problem)
+    print(f"ik: {result.status}, {result.sdp_calls} SDP calls, {result.seconds:.3f} s. "
+          f"{result.message}", file=sys.stderr)
+    write_result(result.to_dict(), args.out)
+    return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT

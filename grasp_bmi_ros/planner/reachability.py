@@ -1,0 +1,270 @@
+"""The reachability map of Fig. 13 and 14: classify sample targets in a box by IK.
+
+Every worker (a local process, or a Ray actor with ``ray_address``) builds one
+``IkSolver`` and works through chunks of samples; the SDP is built once per worker.
+Outputs: a CSV of every sample, the 3-D scatter of the three classes (Fig. 13) and the
+histogram of SDP calls of the reachable samples (Fig. 14).
+"""
+
+import concurrent.futures
+import csv
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ..errors import InputError
+from ..grasp.robot_model import load_robot
+from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
+
+# The paper's colours: reachable, proved unreachable, undecided.
+CLASS_COLOURS = {"converged": "green", "infeasible": "red", "not_converged": "blue"}
+CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp_calls.png"
+# The paper's Fig. 14 statistic: reachable samples solved within this many SDP calls.
+FEW_SDP_CALLS = 5
+
+
+@dataclass(frozen=True)
+class ReachabilityJob:
+    """Which robot point to test, where (a cube in the base frame) and with what."""
+
+    samples: int
+    box_center: tuple
+    box_size: float
+    robot: str = DEFAULT_ROBOT
+    base_link: str = None
+    link: str = None
+    point: tuple = None
+    joint_limits_override: dict = None
+    seed: int = 0
+    workers: int = 1
+    ray_address: str = None
+    options: IkOptions = field(default_factory=IkOptions)
+
+    def validated(self):
+        """The job with checked numbers, or InputError naming the bad field."""
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
+                or self.samples < 1:
+            raise InputError("samples", f"must be a positive integer, got {self.samples!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) \
+                or self.workers < 1:
+            raise InputError("workers", f"must be a positive integer, got {self.workers!r}")
+        size = float(self.box_size)
+        if not (np.isfinite(size) and size > 0):
+            raise InputError("box_size", f"must be a positive number, got {self.box_size!r}")
+        vector3(self.box_center, "box_center")
+        return self
+
+
+@dataclass
+class ReachabilityMap:
+    """Every sample's target, status, SDP calls and seconds, and the wall time."""
+
+    targets: np.ndarray
+    statuses: list
+    sdp_calls: np.ndarray
+    seconds: np.ndarray
+    wall_seconds: float
+
+    def summary(self):
+        """Counts and fractions of the classes, per-IK timing, Fig. 14 statistic."""
+        counts = {status: self.statuses.count(status) for status in CLASS_COLOURS}
+        reachable = self.sdp_calls[np.array(self.statuses) == "converged"]
+        total = len(self.statuses)
+        return {
+            "samples": total,
+            "counts": counts,
+            "fractions": {status: count / total for status, count in counts.items()},
+            "median_ik_seconds": float(np.median(self.seconds)),
+            "mean_ik_seconds": float(np.mean(self.seconds)),
+            "wall_seconds": self.wall_seconds,
+            "reachable_within_few_sdp_calls": (
+                float(np.mean(reachable <= FEW_SDP_CALLS)) if len(reachable) else None),
+            "mean_sdp_calls_reachable": float(np.mean(reachable)) if len(reachable) else None,
+        }
+
+
+def sample_box(center, size, count, seed):
+    """``count`` targets uniform in the cube of edge ``size`` about ``center``."""
+    rng = np.random.default_rng(seed)
+    return np.asarray(center, dtype=float) + size * (rng.random((count, 3)) - 0.5)
+
+
+@dataclass(frozen=True)
+class _SolverSpec:
+    """What a worker needs to build its own ``IkSolver`` (picklable)."""
+
+    robot: str
+    base_link: str
+    link: str
+    point: tuple
+    joint_limits_override: dict
+    options: IkOptions
+
+    def build(self):
+        robot = load_robot(self.robot, self.base_link)
+        limits = robot.joint_limits(self.joint_limits_override)
+        return IkSolver(robot, self.link, self.point, limits, self.options)
+
+
+def _solve_chunk(solver, targets):
+    rows = []
+    for target in targets:
+        result = solver.solve(target)
+        rows.append((result.status, result.sdp_calls, result.seconds))
+    return rows
+
+
+_worker_solver = None
+
+
+def _start_worker(spec):
+    global _worker_solver
+    _worker_solver = spec.build()
+
+
+def _solve_in_worker(targets):
+    return _solve_chunk(_worker_solver, targets)
+
+
+class _RayWorker:
+    """A Ray actor holding one IkSolver (made a remote class only when Ray is used)."""
+
+    def __init__(self, spec):
+        self.solver = spec.build()
+
+    def solve(self, targets):
+        return _solve_chunk(self.solver, targets)
+
+
+def run_reachability(job, progress=None):
+    """Classify ``job.samples`` targets; ``progress(done, total)`` after every chunk."""
+    job = job.validated()
+    spec = _SolverSpec(job.robot, job.base_link, job.link, job.point,
+                       job.joint_limits_override, job.options)
+    # Fail on bad input here, with one clear error, rather than in every worker.
+    solver = spec.build()
+    targets = sample_box(job.box_center, float(job.box_size), job.samples, job.seed)
+    # Small chunks keep the workers balanced and the progress bar moving.
+    size = max(1, min(50, job.samples // (8 * job.workers)))
+    chunks = [targets[i:i + size] for i in range(0, job.samples, size)]
+    start = time.perf_counter()
+    if job.ray_address:
+        rows = _run_on_ray(job, spec, chunks, progress)
+    elif job.workers == 1:
+        rows = _run_here(solver, chunks, progress)
+    else:
+        rows = _run_in_processes(job, spec, chunks, progress)
+    wall = time.perf_counter() - start
+    statuses, calls, seconds = zip(*rows)
+    return ReachabilityMap(targets, list(statuses), np.array(calls), np.array(seconds), wall)
+
+
+def _collect(chunks, total, progress, results_in_order):
+    rows, done = [None] * len(chunks), 0
+    for index, chunk_rows in results_in_order:
+        rows[index] = chunk_rows
+        done += len(chunk_rows)
+        if progress is not None:
+            progress(done, total)
+    return [row for chunk_rows in rows for row in chunk_rows]
+
+
+def _run_here(solver, chunks, progress):
+    total = sum(len(chunk) for chunk in chunks)
+    return _collect(chunks, total, progress,
+                    ((i, _solve_chunk(solver, chunk)) for i, chunk in enumerate(chunks)))
+
+
+def _run_in_processes(job, spec, chunks, progress):
+    total = sum(len(chunk) for chunk in chunks)
+    with concurrent.futures.ProcessPoolExecutor(job.workers, initializer=_start_worker,
+                                                initargs=(spec,)) as pool:
+        futures = {pool.submit(_solve_in_worker, chunk): i for i, chunk in enumerate(chunks)}
+        finished = ((futures[f], f.result())
+                    for f in concurrent.futures.as_completed(futures))
+        return _collect(chunks, total, progress, finished)
+
+
+def _run_on_ray(job, spec, chunks, progress):
+    try:
+        import ray
+    except ImportError:
+        raise InputError("ray_address", "Ray is not installed (pip install ray)") from None
+    ray.init(address=job.ray_address, ignore_reinit_error=True, log_to_driver=False)
+    actors = [ray.remote(_RayWorker).remote(spec) for _ in range(job.workers)]
+    total = sum(len(chunk) for chunk in chunks)
+
+    def finished():
+        # Every actor holds one chunk at a time; a finished actor takes the next.
+        queue = list(enumerate(chunks))
+        pending = {}
+        for actor in actors:
+            if queue:
+                index, chunk = queue.pop(0)
+                pending[actor.solve.remote(chunk)] = (index, actor)
+        while pending:
+            (ref,), _ = ray.wait(list(pending))
+            index, actor = pending.pop(ref)
+            yield index, ray.get(ref)
+            if queue:
+                next_index, chunk = queue.pop(0)
+                pending[actor.solve.remote(chunk)] = (next_index, actor)
+
+    return _collect(chunks, total, progress, finished())
+
+
+def write_outputs(reach_map, job, out_dir):
+    """CSV, Fig. 13 scatter and Fig. 14 histogram in ``out_dir``: {kind: path}."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"csv": out / CSV_NAME, "scatter": out / SCATTER_NAME,
+             "histogram": out / HISTOGRAM_NAME}
+    with open(paths["csv"], "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds"])
+        for target, status, calls, seconds in zip(reach_map.targets, reach_map.statuses,
+                                                  reach_map.sdp_calls, reach_map.seconds):
+            writer.writerow([*(f"{v:.6f}" for v in target), status, int(calls),
+                             f"{seconds:.6f}"])
+    _plot_scatter(reach_map, job, paths["scatter"])
+    _plot_histogram(reach_map, paths["histogram"])
+    return paths
+
+
+def _plot_scatter(reach_map, job, path):
+    figure = Figure(figsize=(7, 6))
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot(projection="3d")
+    statuses = np.array(reach_map.statuses)
+    for status, colour in CLASS_COLOURS.items():
+        chosen = reach_map.targets[statuses == status]
+        axes.scatter(*chosen.T, s=2, c=colour, label=f"{status} ({len(chosen)})")
+    axes.scatter([0], [0], [0], marker="^", s=60, c="black", label="robot base")
+    axes.set_xlabel("x (m)")
+    axes.set_ylabel("y (m)")
+    axes.set_zlabel("z (m)")
+    centre = ", ".join(f"{v:g}" for v in job.box_center)
+    axes.set_title(f"Reachability of {len(statuses)} samples, {job.box_size:g} m box "
+                   f"at ({centre})")
+    axes.legend(loc="upper left", markerscale=4)
+    figure.savefig(path, dpi=120)
+
+
+def _plot_histogram(reach_map, path):
+    figure = Figure(figsize=(6, 4))
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    calls = reach_map.sdp_calls[np.array(reach_map.statuses) == "converged"]
+    if len(calls):
+        axes.hist(calls, bins=np.arange(0.5, calls.max() + 1.5), color="green")
+        share = np.mean(calls <= FEW_SDP_CALLS)
+        axes.set_title(f"{100 * share:.1f}% of {len(calls)} reachable samples within "
+                       f"{FEW_SDP_CALLS} SDP calls")
+    axes.set_xlabel("SDP calls")
+    axes.set_ylabel("reachable samples")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
