@@ -491,8 +491,9 @@ def draw_figures(out_dir, contact_rows, facet_rows):
         color, marker = style[cone]
         band(a, rows, lambda r: 1e3 * r.total, color, marker, cone)
         band(b, rows, lambda r: r.sdp_calls, color, marker, cone)
-    a.set(xlabel="contacts", ylabel="total time (ms)", title="30-facet polyhedron",
-          yscale="log")
+    a.set(xlabel="contacts", ylabel="total time (ms)",
+          title="30-facet polyhedron (median, min-max)")
+    a.set_ylim(bottom=0)
     b.set(xlabel="contacts", ylabel="SDP calls", title="SDP calls (median, min-max)")
     a.legend()
     save(fig, "fig10_contacts.png")
@@ -523,10 +524,10 @@ def draw_figures(out_dir, contact_rows, facet_rows):
         a.plot(xs, [1e3 * r.summary()["clarabel_per_sdp"] for r in rows], marker=marker,
                color=color, ls=":", mfc="none", label=f"{cone}: Clarabel per SDP")
         band(b, rows, lambda r: r.sdp_calls, color, marker, cone)
-    a.set(xlabel="facets", ylabel="time (ms)", title="4 contacts", yscale="log")
-    a.set_ylim(top=a.get_ylim()[1] * 8)
+    a.set(xlabel="facets", ylabel="time (ms)", title="4 contacts (median, min-max)")
+    a.set_ylim(0, a.get_ylim()[1] * 1.35)
     b.set(xlabel="facets", ylabel="SDP calls", title="SDP calls (median, min-max)")
-    a.legend(fontsize=6, loc="upper center", ncol=2)
+    a.legend(fontsize=6, loc="upper left", ncol=2)
     save(fig, "fig12_facets.png")
     return written
 
@@ -617,8 +618,14 @@ def main(argv=None):
     warm_up()
 
     log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+    # The headline first, then nonlinear before linearized: what matters most runs first
+    # (and with all its seeds, should the budget run out later).
+    planner = GraspPlanner()
+    headline_cold = run_row("sphere cold", 4, sphere_problem, [1000], planner=planner)
+    headline = run_row("sphere warm", 4, sphere_problem, range(headline_seeds), planner=planner)
+    log(f"[{time.perf_counter() - started:6.1f}s] headline")
     vertices30, shape30 = polyhedron_with_facets(30)
-    contact_rows = {}
+    contact_rows, facet_rows = {}, {}
     for cone in cones:
         contact_rows[cone] = []
         for k in contact_counts:
@@ -626,25 +633,19 @@ def main(argv=None):
             contact_rows[cone].append(run_row(
                 label, k, lambda s, k=k, cone=cone: polyhedron_problem(vertices30, k, cone, s),
                 seeds(label)))
-            log(f"[{time.perf_counter() - started:6.1f}s] {contact_rows[cone][-1].label}")
-    facet_rows = {}
-    for cone in facet_cones:
+            log(f"[{time.perf_counter() - started:6.1f}s] {label}")
+        if cone not in facet_cones:
+            continue
         facet_rows[cone] = []
         for f in facet_counts_for[cone]:
             vertices, shape = polyhedron_with_facets(f)
-            lp_rows = len(shape.vertices) + len(shape.shrunk_halfspaces[0])
             label = f"{f} facets, 4 contacts, {cone}"
             facet_rows[cone].append(run_row(
                 label, f, lambda s, v=vertices, cone=cone: polyhedron_problem(v, 4, cone, s),
                 seeds(label),
-                info={"vertices": len(shape.vertices),
-                      "eq16": len(shape.vertices), "eq17": len(shape.shrunk_halfspaces[0]),
-                      "lp_rows": lp_rows}))
-            log(f"[{time.perf_counter() - started:6.1f}s] {facet_rows[cone][-1].label}")
-    planner = GraspPlanner()
-    headline_cold = run_row("sphere cold", 4, sphere_problem, [1000], planner=planner)
-    headline = run_row("sphere warm", 4, sphere_problem, range(headline_seeds), planner=planner)
-    log(f"[{time.perf_counter() - started:6.1f}s] headline")
+                info={"vertices": len(shape.vertices), "eq16": len(shape.vertices),
+                      "eq17": len(shape.shrunk_halfspaces[0])}))
+            log(f"[{time.perf_counter() - started:6.1f}s] {label}")
 
     # -- tables
     out = []

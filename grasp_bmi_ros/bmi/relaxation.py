@@ -172,7 +172,10 @@ class SemidefiniteRelaxation:
     def solve(self, q):
         """Minimise q' z over the relaxation (only the cost changes between calls)."""
         self._solver.update(q=np.asarray(q, dtype=float))
+        # Timed here: Clarabel's own solve_time also counts its one-time setup, every call.
+        start = time.perf_counter()
         result = self._solver.solve()
+        seconds = time.perf_counter() - start
         solver_status = str(result.status)
         z = np.array(result.x)
         if solver_status in _FEASIBLE:
@@ -182,8 +185,7 @@ class SemidefiniteRelaxation:
         else:
             status = "failed"
         certified = status == "infeasible" and self._certificate_holds(np.array(result.z))
-        return SdpSolution(status, solver_status, z, result.solve_time, result.iterations,
-                           certified)
+        return SdpSolution(status, solver_status, z, seconds, result.iterations, certified)
 
     def _certificate_holds(self, y, tol=1e-6):
         """Check Clarabel's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.

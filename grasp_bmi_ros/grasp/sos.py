@@ -103,17 +103,23 @@ class _Coefficients:
     def add(self, monomial, factor, expression):
         self.terms.setdefault(monomial, []).append((factor, expression))
 
-    def add_gram(self, gram, basis, factor=1.0, times=(), scale=1.0):
-        """factor * scale * m' G m * (monomial ``times``) over ``basis`` m; scale may be a
-        polynomial."""
-        if isinstance(scale, Quadratic):
-            gram = np.array([[g * scale for g in row] for row in gram], dtype=object)
-        else:
-            factor *= float(scale)
+    def add_gram(self, gram, basis, factor=1.0):
+        """factor * m' G m over ``basis`` m."""
         for p in range(len(basis)):
             for q in range(p, len(basis)):
-                self.add(_monomial(basis[p], basis[q], times), factor * (1 + (p != q)),
-                         gram[p, q])
+                self.add(_monomial(basis[p], basis[q]), factor * (1 + (p != q)), gram[p, q])
+
+    def add_weighted_support(self, gram, vertex_of_row):
+        """-L2(a) V'a for L2 = [1; a]' H [1; a]; row p of H multiplies vertex_of_row[p]."""
+        for p in range(len(LINEAR_BASIS)):
+            for q in range(p, len(LINEAR_BASIS)):
+                for j, value in enumerate(vertex_of_row[p]):
+                    monomial = _monomial(LINEAR_BASIS[p], LINEAR_BASIS[q], (j,))
+                    factor = -(1 + (p != q))
+                    if isinstance(value, Quadratic):
+                        self.add(monomial, factor, gram[p, q] * value)
+                    else:
+                        self.add(monomial, factor * value, gram[p, q])
 
     def add_times_ellipsoid(self, expression, weight_inverse, factor=1.0, times=()):
         """factor * expression * (monomial ``times``) * (a'Q^-1 a - 1)."""
@@ -139,6 +145,14 @@ def _symmetric_variables(program, size, name):
     return matrix
 
 
+def _row_copies(program, vertex, name):
+    """One copy of the vertex per Gram row, tied to it by linear equalities."""
+    copies = program.new_variables(len(LINEAR_BASIS) * WRENCH_DIMENSION, name)
+    copies = copies.reshape(len(LINEAR_BASIS), WRENCH_DIMENSION)
+    program.add_equality_constraint(copies - vertex[None, :])
+    return copies
+
+
 def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=None):
     """Rows (i)-(ii) of (28a)-(28b) for ``vertices`` (m, 6) of numbers or polynomials.
 
@@ -146,15 +160,23 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     ``set_radius`` can change it without a rebuild). ``multipliers``: None for new Gram
     matrices H_k >= 0 (28b), or fixed numbers (m, 7, 7). Then (i), which involves nothing
     else but l_b, is left out: it held where the H_k were found, and re-imposing it would
-    make round-off in them infeasible. With free multipliers every vertex entry must be
-    of degree <= 1 (H_k V_k is then bilinear).
+    make round-off in them infeasible.
+
+    Free multipliers times polynomial vertices make the BMI of Algorithm 3. Row p of H_k
+    then multiplies its own copy V_k^p = V_k (new variables): each (row, copy) pair is a
+    product component of its own (Section 2.3), at most 14 x 14, instead of one 35 x 35
+    block per vertex, which Clarabel factors some 80 times slower.
     """
     vertices = np.asarray(vertices, dtype=object)
+    vertex_rows = [[vertex] * len(LINEAR_BASIS) for vertex in vertices]
     if multipliers is None:
         multipliers = np.array([_symmetric_variables(program, len(LINEAR_BASIS), f"sos.H{k}")
                                 for k in range(len(vertices))])
         for gram in multipliers:
             program.add_psd_constraint(gram)  # (28b)
+        if any(isinstance(value, Quadratic) for value in vertices.flat):
+            vertex_rows = [_row_copies(program, vertex, f"sos.V{k}")
+                           for k, vertex in enumerate(vertices)]
     lagrange = program.new_variables(len(QUADRATIC_BASIS) + 1, "sos.l")
     gram = _symmetric_variables(program, len(QUADRATIC_BASIS), "sos.S")
     program.add_psd_constraint(gram)  # sigma is SOS, eq. 29
@@ -173,9 +195,8 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     identity.add((), -1.0, radius)
     for coefficient, monomial in zip(lagrange, QUADRATIC_BASIS):
         identity.add_times_ellipsoid(coefficient, weight_inverse, -1.0, monomial)
-    for h, vertex in zip(multipliers, vertices):
-        for j in range(WRENCH_DIMENSION):
-            identity.add_gram(h, LINEAR_BASIS, -1.0, (j,), vertex[j])
+    for h, rows_of_vertex in zip(multipliers, vertex_rows):
+        identity.add_weighted_support(h, rows_of_vertex)
     identity.add_gram(gram, QUADRATIC_BASIS, -1.0)
     rows = identity.rows()
     # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.
@@ -275,19 +296,11 @@ def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, multiplie
     Returns (program, geometry, certificate). ``radius`` as in ``add_certificate``.
     ``add_constraints(program, geometry)`` adds constraints of the caller's on the contacts
     before the certificate: a robot's kinematics (eq. 18-21) plug in there.
-    With free multipliers the vertices are new variables tied to [e; x x e], so that the
-    products H_k V_k are bilinear; each (H_k, V_k) then forms its own product component,
-    apart from the contact's (x_i, e_i) (Section 2.3).
     """
     program = BilinearProgram()
     geometry = add_grasp_geometry(program, shape, contacts, mu, n_edges)
     if add_constraints is not None:
         add_constraints(program, geometry)
-    vertices = geometry.vertices()
-    if multipliers is None:
-        free = program.new_variables(vertices.size, "V").reshape(vertices.shape)
-        program.add_equality_constraint(free - vertices)
-        vertices = free
-    certificate = add_certificate(program, vertices, _weight_inverse(weight_inverse), radius,
-                                  multipliers)
+    certificate = add_certificate(program, geometry.vertices(), _weight_inverse(weight_inverse),
+                                  radius, multipliers)
     return program, geometry, certificate

@@ -1,5 +1,6 @@
 """The one result schema, shared by JSON output, the ROS result topic and the API."""
 
+import math
 from dataclasses import asdict, dataclass, field
 
 STATUSES = ("converged", "infeasible", "not_converged", "cancelled", "error")
@@ -61,4 +62,15 @@ class GraspResult:
         data["contacts"] = [{k: v for k, v in c.items() if v is not None}
                             for c in data["contacts"]]
         optional = ("q1_lower_bound", "initial_q1", "joint_positions", "link_poses", "history")
-        return {k: v for k, v in data.items() if not (k in optional and v is None)}
+        return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
+
+
+def _json_safe(value):
+    """Replace inf and nan (which JSON cannot carry) by None, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value

@@ -9,6 +9,7 @@ and checked there by ``verify_force_closure`` (an LP and a qhull hull, no SDP).
 
 import threading
 import time
+from collections import OrderedDict
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -25,10 +26,15 @@ VERIFY_TOLERANCE = 1e-5
 
 
 class GraspPlanner:
-    """Plans grasps, keeping one built SDP per problem structure across calls."""
+    """Plans grasps, keeping one built SDP per problem structure across calls.
 
-    def __init__(self):
-        self._built = {}
+    The last ``cache_size`` structures are kept (least recently used dropped), so a
+    long-running node that sees many objects does not grow without bound.
+    """
+
+    def __init__(self, cache_size=16):
+        self._built = OrderedDict()
+        self._cache_size = cache_size
         self._lock = threading.Lock()
 
     def plan(self, problem, progress=None, should_stop=None):
@@ -36,8 +42,8 @@ class GraspPlanner:
         start = time.perf_counter()
         with self._lock:
             build_start = time.perf_counter()
-            canonical, size = _canonical_shape(problem)
-            program, grasp, relaxation = self._structure(problem, canonical)
+            canonical, program, grasp, relaxation = self._structure(problem)
+            size = problem.object.shape.size
             build_seconds = time.perf_counter() - build_start
             result = _new_result(problem)
             result.build_seconds = build_seconds
@@ -65,13 +71,20 @@ class GraspPlanner:
         result.total_seconds = time.perf_counter() - start
         return result
 
-    def _structure(self, problem, canonical):
-        key = _structure_key(problem, canonical)
-        if key not in self._built:
+    def _structure(self, problem):
+        """(unit-size shape, program, variables, relaxation), built once per structure."""
+        key = _structure_key(problem)
+        if key in self._built:
+            self._built.move_to_end(key)
+        else:
+            if len(self._built) >= self._cache_size:
+                self._built.popitem(last=False)
+            shape = problem.object.shape
+            canonical = shape.scaled(1.0 / shape.size)
             program, grasp = force_closure_program(
                 canonical, problem.contacts, problem.friction_coefficient, problem.cone,
                 problem.cone_edges, problem.epsilon)
-            self._built[key] = (program, grasp, SemidefiniteRelaxation(program))
+            self._built[key] = (canonical, program, grasp, SemidefiniteRelaxation(program))
         return self._built[key]
 
 
@@ -106,20 +119,19 @@ class _Reporter:
         result.rank_residual = bmi.rank_residual
 
 
-def _canonical_shape(problem):
+def _structure_key(problem):
+    """What the SDP depends on: the unit-size shape and the grasp options, not the pose."""
     shape = problem.object.shape
-    return shape.scaled(1.0 / shape.size), shape.size
-
-
-def _structure_key(problem, canonical):
-    geometry = tuple(np.round(np.fromiter(_shape_numbers(canonical), float), 12))
-    return (type(canonical).__name__, geometry, problem.contacts, problem.friction_coefficient,
+    numbers = np.fromiter(_shape_numbers(shape), float) / shape.size
+    geometry = tuple(np.round(numbers, 12))
+    return (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
+            problem.contacts, problem.friction_coefficient,
             problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
             problem.epsilon)
 
 
 def _shape_numbers(shape):
-    for name in ("radius", "semi_axes", "height", "vertices", "facet_shrink"):
+    for name in ("radius", "semi_axes", "height", "vertices"):
         if hasattr(shape, name):
             yield from np.ravel(getattr(shape, name))
 
