@@ -1,5 +1,6 @@
 """``grasp-bmi ik``: a point of a robot link reaches a target (Section 3.2 as a BMI)."""
 
+import os
 import sys
 
 from ..errors import InputError
@@ -14,6 +15,12 @@ def parse_vector(text, flag):
     except ValueError:
         raise InputError(flag, f"expected x,y,z, got {text!r}") from None
     return vector3(values, flag)
+
+
+def check_writable(path, flag):
+    """Raise InputError now, not after the solve, when ``path`` cannot be written."""
+    if path is not None and not os.access(os.path.dirname(os.path.abspath(path)), os.W_OK):
+        raise InputError(flag, f"cannot write {path!r}: no such writable directory")
 
 
 def write_result(data, path, flag="--out"):
@@ -46,6 +53,7 @@ def register(subparsers):
 def run(args):
     if args.seed < 0:
         raise InputError("--seed", f"must be at least 0, got {args.seed}")
+    check_writable(args.out, "--out")
     problem = IkProblem(
         target=tuple(parse_vector(args.target, "--target")),
         robot=args.robot,

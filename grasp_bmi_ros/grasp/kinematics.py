@@ -38,7 +38,7 @@ def degree(expressions):
 
 
 def solver_window(lower, upper):
-    """The joint range the program encodes: [lower, upper] cut to at most 2 pi wide.
+    """Return the joint range the program encodes: [lower, upper] cut to 2 pi at most.
 
     A wider range (or a continuous joint, lower = upper = None) reaches every rotation
     within any 2 pi of it, so nothing reachable is lost; in exchange the half-angle arc
@@ -113,10 +113,6 @@ class RobotVariables:
     displacements: dict
     arcs: dict
 
-    @property
-    def links(self):
-        return list(self.positions)
-
     def rotation(self, link):
         """R(q_link): the link's orientation in the base frame, quadratic in q."""
         return rotation_matrix(self.quaternions[link])
@@ -131,7 +127,7 @@ class RobotVariables:
 
 
 def chain_links(robot, links, field="robot.link"):
-    """The links on the paths from the base to ``links`` (all links when None)."""
+    """Return the links on the paths from the base to ``links`` (all when None)."""
     if links is None:
         return set(robot.link_names)
     parent = {joint.child: joint.parent for joint in robot.joints}
@@ -201,7 +197,7 @@ def _add_revolute(program, rv, joint, q_origin, r_parent):
 
 
 def _add_prismatic(program, rv, joint, r_parent):
-    """The offset d * (axis in the base frame), bilinear in (axis, d)."""
+    """Return the offset d * (axis in the base frame), bilinear in (axis, d)."""
     lower, upper = rv.limits[joint.name]
     (d,) = program.new_variables(1, f"{joint.name}.d")
     rv.displacements[joint.name] = d
@@ -220,7 +216,7 @@ def _rotate(q, vector):
 
 
 def rest_value(lower, upper):
-    """The value a joint off the modelled chains takes: 0, or its nearest limit."""
+    """Return the value of a joint off the modelled chains: 0, or its nearest limit."""
     return 0.0 if lower is None else min(max(0.0, lower), upper)
 
 
@@ -262,7 +258,7 @@ class FaceContact:
 
 
 def resolve_face(robot, link, face, field=_CONTACT_FIELD):
-    """A ``Face``, or the named face ("+x", ..., "-z") of the link's collision box."""
+    """Return a ``Face`` as is, or the named face ("+x", ..., "-z") of the link's box."""
     if isinstance(face, Face):
         return face
     return robot.box_face(link, face, field)
@@ -295,7 +291,7 @@ class FacePolygon:
 
 
 def face_polygon(face, field=_CONTACT_FIELD):
-    """The ``FacePolygon`` of a face; InputError unless planar, convex and wound about n."""
+    """Return the ``FacePolygon`` of a planar convex face wound about its normal."""
     vertices = np.asarray(face.vertices, dtype=float)
     normal = np.asarray(face.normal, dtype=float)
     centre = vertices.mean(axis=0)
@@ -303,14 +299,13 @@ def face_polygon(face, field=_CONTACT_FIELD):
             or np.max(np.abs((vertices - centre) @ normal)) > 1e-9:
         raise InputError(field, "a face needs 3 or more vertices in one plane and a unit "
                                 "normal")
-    first = vertices[1] - vertices[0]
-    axes = np.array([first, np.cross(normal, first)]) / np.linalg.norm(first)
-    corners = (vertices - centre) @ axes.T
-    edges = np.roll(corners, -1, axis=0) - corners
-    following = np.roll(edges, -1, axis=0)
-    if np.min(edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]) <= 0:
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    if not np.min(np.cross(edges, np.roll(edges, -1, axis=0)) @ normal) > 0:
         raise InputError(field, "a face must be a convex polygon wound counter-clockwise "
                                 "about its normal")
+    axes = np.array([edges[0], np.cross(normal, edges[0])]) / np.linalg.norm(edges[0])
+    corners = (vertices - centre) @ axes.T
+    edges = np.roll(corners, -1, axis=0) - corners
     # Inside when the point is left of every edge: cross(edge, a - corner) >= 0.
     A = np.column_stack([edges[:, 1], -edges[:, 0]])
     return FacePolygon(centre, axes, corners, A, np.sum(A * corners, axis=1))
@@ -318,7 +313,7 @@ def face_polygon(face, field=_CONTACT_FIELD):
 
 def add_face_contact(program, robot_vars, link, face, point_expr, normal_expr,
                      name=None):
-    """The face of ``link`` touches the object at x = point_expr with normal c = normal_expr.
+    """Make the face of ``link`` touch the object at x with object normal c (eq. 20-21).
 
     Both expressions are in the robot base frame. Eq. 20 asks x to be a convex
     combination of the face vertices in the base frame; written as
@@ -350,7 +345,6 @@ def add_face_contact(program, robot_vars, link, face, point_expr, normal_expr,
     return FaceContact(link, face, vertices, coordinates, plane_axes)
 
 
-
 class PostureCheck:
     """Forward kinematics through yourdfpy: the independent check of every posture.
 
@@ -374,7 +368,7 @@ class PostureCheck:
                 for link in (links or self.robot.link_names)}
 
     def failures(self, joint_values, points=(), contacts=()):
-        """What is wrong with a posture; empty when it passes.
+        """Return what is wrong with a posture: empty when it passes.
 
         ``points``: (link, point in the link frame, base-frame target) triples.
         ``contacts``: (link, Face, base-frame contact point x, object normal c) tuples;

@@ -109,11 +109,12 @@ class _Coefficients:
             for q in range(p, len(basis)):
                 self.add(_monomial(basis[p], basis[q]), factor * (1 + (p != q)), gram[p, q])
 
-    def add_weighted_support(self, gram, vertex_of_row):
-        """-L2(a) V'a for L2 = [1; a]' H [1; a]; row p of H multiplies vertex_of_row[p]."""
+    def add_weighted_support(self, gram, vertex_of_entry):
+        """-L2(a) V'a for L2 = [1; a]' H [1; a]; entry (p, q) of H multiplies the vertex
+        vertex_of_entry[p][q]."""
         for p in range(len(LINEAR_BASIS)):
             for q in range(p, len(LINEAR_BASIS)):
-                for j, value in enumerate(vertex_of_row[p]):
+                for j, value in enumerate(vertex_of_entry[p][q]):
                     monomial = _monomial(LINEAR_BASIS[p], LINEAR_BASIS[q], (j,))
                     factor = -(1 + (p != q))
                     if isinstance(value, Quadratic):
@@ -145,11 +146,33 @@ def _symmetric_variables(program, size, name):
     return matrix
 
 
-def _row_copies(program, vertex, name):
-    """One copy of the vertex per Gram row, tied to it by linear equalities."""
-    copies = program.new_variables(len(LINEAR_BASIS) * WRENCH_DIMENSION, name)
-    copies = copies.reshape(len(LINEAR_BASIS), WRENCH_DIMENSION)
-    program.add_equality_constraint(copies - vertex[None, :])
+def _second_moments(v):
+    return [v[a] * v[b] for a in range(len(v)) for b in range(a, len(v))]
+
+
+def _entry_copies(program, vertex, name):
+    """Copies of the vertex, one per Gram entry, with first and second moments tied.
+
+    The products H_kpq V_k would put all of H_k and V_k in one 35 x 35 moment block.
+    But only the entries (1, H, V) x (1, V) and the diagonal are ever used, and their
+    pattern is chordal with the cliques {1, V, H_kpq}; so by Grone's completion theorem
+    the 8 x 8 blocks of the copies (H_kpq, C_kpq), tied to one hub V_k by C = V and
+    C C' = V V', relax exactly as the 35 x 35 block does, and Clarabel factors them some
+    200 times faster. The split relaxation without the C C' ties is too loose for
+    Algorithm 1 to converge.
+    """
+    size = len(LINEAR_BASIS)
+    hub = program.new_variables(WRENCH_DIMENSION, f"{name}.hub")
+    program.add_equality_constraint(hub - vertex)
+    hub_moments = _second_moments(hub)
+    copies = np.empty((size, size), dtype=object)
+    for p in range(size):
+        for q in range(p, size):
+            copy = program.new_variables(WRENCH_DIMENSION, f"{name}.copy{p}{q}")
+            program.add_equality_constraint(copy - hub)
+            program.add_equality_constraint([c - h for c, h in zip(_second_moments(copy),
+                                                                   hub_moments)])
+            copies[p, q] = copies[q, p] = copy
     return copies
 
 
@@ -162,21 +185,20 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     else but l_b, is left out: it held where the H_k were found, and re-imposing it would
     make round-off in them infeasible.
 
-    Free multipliers times polynomial vertices make the BMI of Algorithm 3. Row p of H_k
-    then multiplies its own copy V_k^p = V_k (new variables): each (row, copy) pair is a
-    product component of its own (Section 2.3), at most 14 x 14, instead of one 35 x 35
-    block per vertex, which Clarabel factors some 80 times slower.
+    Free multipliers times polynomial vertices make the BMI of Algorithm 3; each entry of
+    H_k then multiplies its own copy of V_k (see ``_entry_copies``).
     """
     vertices = np.asarray(vertices, dtype=object)
-    vertex_rows = [[vertex] * len(LINEAR_BASIS) for vertex in vertices]
+    size = len(LINEAR_BASIS)
+    vertex_entries = [[[vertex] * size] * size for vertex in vertices]
     if multipliers is None:
-        multipliers = np.array([_symmetric_variables(program, len(LINEAR_BASIS), f"sos.H{k}")
+        multipliers = np.array([_symmetric_variables(program, size, f"sos.H{k}")
                                 for k in range(len(vertices))])
         for gram in multipliers:
             program.add_psd_constraint(gram)  # (28b)
         if any(isinstance(value, Quadratic) for value in vertices.flat):
-            vertex_rows = [_row_copies(program, vertex, f"sos.V{k}")
-                           for k, vertex in enumerate(vertices)]
+            vertex_entries = [_entry_copies(program, vertex, f"sos.V{k}")
+                              for k, vertex in enumerate(vertices)]
     lagrange = program.new_variables(len(QUADRATIC_BASIS) + 1, "sos.l")
     gram = _symmetric_variables(program, len(QUADRATIC_BASIS), "sos.S")
     program.add_psd_constraint(gram)  # sigma is SOS, eq. 29
@@ -195,8 +217,8 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     identity.add((), -1.0, radius)
     for coefficient, monomial in zip(lagrange, QUADRATIC_BASIS):
         identity.add_times_ellipsoid(coefficient, weight_inverse, -1.0, monomial)
-    for h, rows_of_vertex in zip(multipliers, vertex_rows):
-        identity.add_weighted_support(h, rows_of_vertex)
+    for h, entries in zip(multipliers, vertex_entries):
+        identity.add_weighted_support(h, entries)
     identity.add_gram(gram, QUADRATIC_BASIS, -1.0)
     rows = identity.rows()
     # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.

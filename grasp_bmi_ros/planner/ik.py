@@ -9,6 +9,10 @@ Clarabel's infeasibility detection on the feasibility SDP sometimes ends in a nu
 error just outside the workspace. Then a second relaxation, built once too, settles the
 case: it minimises |reach - target| over the same constraints, a strictly feasible SDP,
 and a positive minimum is a lower bound on the target's distance from every posture.
+
+Trailing joints whose axes pass through the point (a wrist roll and the palm centre)
+cannot move it: they stay at their rest value and out of the SDP, which then solves for
+the point as a point of the last link that moves it.
 """
 
 import time
@@ -18,31 +22,38 @@ import numpy as np
 
 from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..errors import InputError
-from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions
+from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.robot_model import load_robot
 
 DEFAULT_ROBOT = "irb140_robotiq"
 DEFAULT_LINK = "palm"
-STATUSES = ("converged", "infeasible", "not_converged")
 _TARGET_TAG = "ik.target"
 # Relaxed distances above this prove a target unreachable (Clarabel solves to ~1e-8).
 PROOF_DISTANCE = 1e-6
+# A joint whose axis passes this close to the point moves it by at most twice as much.
+AXIS_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
 class IkOptions:
-    """Sequential SDP knobs and the tolerance of the forward-kinematics check."""
+    """Sequential SDP knobs and the tolerance of the forward-kinematics check.
+
+    An attempt that ends undecided is followed by another with the next seed, up to
+    ``attempts`` in all.
+    """
 
     max_iterations: int = 60
     rank_tolerance: float = 1e-6
     stall_iterations: int = 6
     seed: int = 0
+    attempts: int = 2
     position_tolerance: float = 1e-4
 
-    def sequential(self):
+    def sequential(self, attempt=0):
         return SequentialSdpOptions(max_iterations=self.max_iterations,
                                     rank_tolerance=self.rank_tolerance,
-                                    stall_iterations=self.stall_iterations, seed=self.seed)
+                                    stall_iterations=self.stall_iterations,
+                                    seed=self.seed + attempt)
 
 
 @dataclass(frozen=True)
@@ -83,7 +94,7 @@ class IkResult:
 
 
 def vector3(value, field_name):
-    """A finite 3-vector of floats, or InputError naming ``field_name``."""
+    """Return ``value`` as a finite 3-vector, or raise InputError naming ``field_name``."""
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -96,7 +107,7 @@ def vector3(value, field_name):
 
 
 def resolve_link(robot, link, point):
-    """(link, point in the link frame), with the defaults of ``IkProblem``."""
+    """Return (link, point in the link frame), with the defaults of ``IkProblem``."""
     if link is None:
         if DEFAULT_LINK not in robot.link_names:
             raise InputError("ik.link", f"the robot has no link {DEFAULT_LINK!r}; name one "
@@ -109,8 +120,47 @@ def resolve_link(robot, link, point):
     return link, vector3(point, "ik.point")
 
 
+@dataclass(frozen=True)
+class MovingChain:
+    """The IK point on the last link that moves it, the joints dropped on the way there.
+
+    ``offset`` adds up how far the point lies from the dropped joints' axes: with them
+    free instead of at rest, the point moves by at most 2 * offset.
+    """
+
+    link: str
+    point: np.ndarray
+    dropped: tuple
+    offset: float
+
+
+def moving_chain(robot, link, point, limits):
+    """Walk from ``link`` up past fixed joints and joints whose axis holds the point."""
+    parent_joint = {joint.child: joint for joint in robot.joints}
+    movable_above = {robot.base_link: False}
+    for joint in robot.joints:
+        movable_above[joint.child] = movable_above[joint.parent] or joint.type != "fixed"
+    dropped, offset = [], 0.0
+    while movable_above[link]:
+        joint = parent_joint[link]
+        value = 0.0
+        if joint.type != "fixed":
+            # The axis is the line through the child frame's origin along joint.axis.
+            distance = np.linalg.norm(point - (point @ joint.axis) * joint.axis)
+            if joint.type == "prismatic" or distance > AXIS_TOLERANCE \
+                    or not movable_above[joint.parent]:
+                break
+            value = rest_value(*limits[joint.name])
+            dropped.append(joint.name)
+            offset += distance
+        transform = joint.transform(value)
+        point = transform[:3, :3] @ point + transform[:3, 3]
+        link = joint.parent
+    return MovingChain(link, np.asarray(point, dtype=float), tuple(dropped), float(offset))
+
+
 def _program(robot, link, point, limits, slack):
-    """Kinematics of the chain to ``link`` and its point == target (+ slack e).
+    """Build the chain to ``link`` and its point == target (+ slack e, when asked).
 
     The target rows are tagged with constant 0; ``IkSolver`` writes the target in.
     """
@@ -135,33 +185,46 @@ class IkSolver:
         self.limits = robot.joint_limits() if limits is None else limits
         self.link, self.point = resolve_link(robot, link, point)
         self.options = options or IkOptions()
+        self.chain = moving_chain(robot, self.link, self.point, self.limits)
         program, self.robot_vars, self._reach_constant, _ = _program(
-            robot, self.link, self.point, self.limits, slack=False)
+            robot, self.chain.link, self.chain.point, self.limits, slack=False)
         self.relaxation = SemidefiniteRelaxation(program)
         program, _, self._slack_constant, distance = _program(
-            robot, self.link, self.point, self.limits, slack=True)
+            robot, self.chain.link, self.chain.point, self.limits, slack=True)
         self.distance_relaxation = SemidefiniteRelaxation(program)
         self._distance_cost, _ = self.distance_relaxation.lift(distance)
         self.check = PostureCheck(robot, self.limits, self.options.position_tolerance)
 
     def solve(self, target, should_stop=None):
-        """IK for one base-frame target: an ``IkResult``."""
+        """Solve IK for one base-frame target; return an ``IkResult``."""
         start = time.perf_counter()
         target = vector3(target, "ik.target")
         self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
-        bmi = solve_bmi(self.relaxation, self.options.sequential(), should_stop=should_stop)
-        result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist(),
-                          sdp_calls=bmi.sdp_calls, solver_seconds=bmi.solver_seconds)
-        if bmi.status == "converged":
-            self._verify(bmi, target, result)
-        elif bmi.status == "infeasible" and bmi.infeasibility_certified:
-            result.status, result.message = "infeasible", "the relaxation is infeasible"
-        elif bmi.status in ("infeasible", "solver_failed") and bmi.sdp_calls == 1:
-            self._bound_distance(target, result)
-        else:
-            result.message = f"sequential SDP ended {bmi.status}"
+        result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist())
+        for attempt in range(self.options.attempts):
+            bmi = solve_bmi(self.relaxation, self.options.sequential(attempt),
+                            should_stop=should_stop)
+            result.sdp_calls += bmi.sdp_calls
+            result.solver_seconds += bmi.solver_seconds
+            if bmi.status == "converged":
+                self._verify(bmi, target, result)
+            elif bmi.sdp_calls == 1 and bmi.status in ("infeasible", "solver_failed"):
+                # The first SDP is the same in every attempt: decide here.
+                self._decide_relaxation(bmi, target, result)
+                break
+            else:
+                result.message = f"sequential SDP ended {bmi.status}"
+            if result.status == "converged" or bmi.status == "cancelled":
+                break
         result.seconds = time.perf_counter() - start
         return result
+
+    def _decide_relaxation(self, bmi, target, result):
+        if bmi.infeasibility_certified and self.chain.offset == 0.0:
+            result.status, result.message = "infeasible", "the relaxation is infeasible"
+        else:
+            # Also after a certificate when dropped joints could move the point a little.
+            self._bound_distance(target, result)
 
     def _verify(self, bmi, target, result):
         values = joint_positions(bmi, self.robot_vars)
@@ -186,12 +249,13 @@ class IkSolver:
         if solution.status != "feasible":
             result.message = f"the relaxation failed ({solution.solver_status})"
             return
-        bound = float(self._distance_cost @ solution.z)
+        # The dropped joints reach up to 2 * offset beyond the reduced robot.
+        bound = float(self._distance_cost @ solution.z) - 2.0 * self.chain.offset
         if bound > PROOF_DISTANCE:
             result.status = "infeasible"
             result.message = f"every posture is at least {bound:.3g} m from the target"
         else:
-            result.message = "the relaxation is feasible but the solver failed"
+            result.message = f"the relaxation comes within {max(bound, 0.0):.1e} m of the target"
 
 
 def solve_ik(problem, should_stop=None):

@@ -45,7 +45,7 @@ class ReachabilityJob:
     options: IkOptions = field(default_factory=IkOptions)
 
     def validated(self):
-        """The job with checked numbers, or InputError naming the bad field."""
+        """Return the job once its numbers are checked (InputError names a bad field)."""
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
                 or self.samples < 1:
             raise InputError("samples", f"must be a positive integer, got {self.samples!r}")
@@ -61,16 +61,21 @@ class ReachabilityJob:
 
 @dataclass
 class ReachabilityMap:
-    """Every sample's target, status, SDP calls and seconds, and the wall time."""
+    """Every sample's target, status, SDP calls, wall and CPU seconds; the job's wall time.
+
+    CPU seconds are the worker process's own: other jobs on the machine inflate the wall
+    clock of an IK, not its CPU time.
+    """
 
     targets: np.ndarray
     statuses: list
     sdp_calls: np.ndarray
     seconds: np.ndarray
+    cpu_seconds: np.ndarray
     wall_seconds: float
 
     def summary(self):
-        """Counts and fractions of the classes, per-IK timing, Fig. 14 statistic."""
+        """Return counts and fractions of the classes, IK timing, the Fig. 14 statistic."""
         counts = {status: self.statuses.count(status) for status in CLASS_COLOURS}
         reachable = self.sdp_calls[np.array(self.statuses) == "converged"]
         total = len(self.statuses)
@@ -80,6 +85,7 @@ class ReachabilityMap:
             "fractions": {status: count / total for status, count in counts.items()},
             "median_ik_seconds": float(np.median(self.seconds)),
             "mean_ik_seconds": float(np.mean(self.seconds)),
+            "median_ik_cpu_seconds": float(np.median(self.cpu_seconds)),
             "wall_seconds": self.wall_seconds,
             "reachable_within_few_sdp_calls": (
                 float(np.mean(reachable <= FEW_SDP_CALLS)) if len(reachable) else None),
@@ -113,8 +119,10 @@ class _SolverSpec:
 def _solve_chunk(solver, targets):
     rows = []
     for target in targets:
+        cpu = time.process_time()
         result = solver.solve(target)
-        rows.append((result.status, result.sdp_calls, result.seconds))
+        rows.append((result.status, result.sdp_calls, result.seconds,
+                     time.process_time() - cpu))
     return rows
 
 
@@ -159,8 +167,9 @@ def run_reachability(job, progress=None):
     else:
         rows = _run_in_processes(job, spec, chunks, progress)
     wall = time.perf_counter() - start
-    statuses, calls, seconds = zip(*rows)
-    return ReachabilityMap(targets, list(statuses), np.array(calls), np.array(seconds), wall)
+    statuses, calls, seconds, cpu = zip(*rows)
+    return ReachabilityMap(targets, list(statuses), np.array(calls), np.array(seconds),
+                           np.array(cpu), wall)
 
 
 def _collect(chunks, total, progress, results_in_order):
@@ -225,11 +234,12 @@ def write_outputs(reach_map, job, out_dir):
              "histogram": out / HISTOGRAM_NAME}
     with open(paths["csv"], "w", newline="") as stream:
         writer = csv.writer(stream)
-        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds"])
-        for target, status, calls, seconds in zip(reach_map.targets, reach_map.statuses,
-                                                  reach_map.sdp_calls, reach_map.seconds):
+        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds", "cpu_seconds"])
+        for target, status, calls, seconds, cpu in zip(
+                reach_map.targets, reach_map.statuses, reach_map.sdp_calls,
+                reach_map.seconds, reach_map.cpu_seconds):
             writer.writerow([*(f"{v:.6f}" for v in target), status, int(calls),
-                             f"{seconds:.6f}"])
+                             f"{seconds:.6f}", f"{cpu:.6f}"])
     _plot_scatter(reach_map, job, paths["scatter"])
     _plot_histogram(reach_map, paths["histogram"])
     return paths
@@ -242,8 +252,8 @@ def _plot_scatter(reach_map, job, path):
     statuses = np.array(reach_map.statuses)
     for status, colour in CLASS_COLOURS.items():
         chosen = reach_map.targets[statuses == status]
-        axes.scatter(*chosen.T, s=2, c=colour, label=f"{status} ({len(chosen)})")
-    axes.scatter([0], [0], [0], marker="^", s=60, c="black", label="robot base")
+        axes.scatter(*chosen.T, s=1, c=colour, label=f"{status} ({len(chosen)})")
+    axes.scatter([0], [0], [0], marker="^", s=10, c="black", label="robot base")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
     axes.set_zlabel("z (m)")

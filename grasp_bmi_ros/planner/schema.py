@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
+from ..grasp.robot_model import load_robot
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh")
 # The shape fields each object type takes (besides position, orientation, frame_id).
@@ -61,12 +62,18 @@ class ObjectSpec:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """The robot section: which URDF, its base link, one finger face per contact."""
+    """The robot section: which URDF, its base link, one finger face per contact.
+
+    ``model`` is the loaded URDF and ``limits`` its joint limits after the override, so
+    a bad robot is reported when the problem is read, not half-way through a solve.
+    """
 
     urdf: str
-    base_link: str = None
-    contact_faces: tuple = ()
-    joint_limits_override: dict = field(default_factory=dict)
+    base_link: str
+    contact_faces: tuple
+    joint_limits_override: dict
+    model: object = field(repr=False, compare=False)
+    limits: dict = field(repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -180,7 +187,11 @@ def _robot(data, contacts, base_dir):
     override = data.get("joint_limits_override", {})
     if not isinstance(override, dict):
         raise InputError("robot.joint_limits_override", "must map joint names to [lower, upper]")
-    return RobotSpec(urdf, data.get("base_link"), tuple(parsed), dict(override))
+    model = load_robot(urdf, data.get("base_link"))
+    for k, (link, face) in enumerate(parsed):
+        model.box_face(link, face, field=f"robot.contact_faces[{k}]")
+    limits = model.joint_limits(override)
+    return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits)
 
 
 def _is_object_field(key):

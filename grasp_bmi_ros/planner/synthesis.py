@@ -10,14 +10,16 @@ and checked there by ``verify_force_closure`` (an LP and a qhull hull, no SDP).
 import threading
 import time
 from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..grasp.force_closure import force_closure_program
-from ..grasp.friction import canonical_edges
-from ..grasp.quality import verify_force_closure
+from ..grasp.kinematics import PostureCheck, joint_positions
+from ..grasp.posture import grasp_posture_program
+from ..grasp.quality import canonical_cone_edges, verify_force_closure
 from .result import Contact, GraspResult, Progress
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
@@ -42,17 +44,15 @@ class GraspPlanner:
         start = time.perf_counter()
         with self._lock:
             build_start = time.perf_counter()
-            canonical, program, grasp, relaxation = self._structure(problem)
-            size = problem.object.shape.size
-            build_seconds = time.perf_counter() - build_start
+            structure = self._structure(problem)
             result = _new_result(problem)
-            result.build_seconds = build_seconds
+            result.build_seconds = time.perf_counter() - build_start
             reporter = _Reporter(progress, result, start)
             for attempt in range(problem.attempts):
                 result.attempts = attempt + 1
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
                                                seed=problem.seed + attempt)
-                bmi = solve_bmi(relaxation, options, reporter, should_stop)
+                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
                     _report_infeasible(result, bmi)
@@ -66,26 +66,47 @@ class GraspPlanner:
                                       f"{len(bmi.rank_residuals)} iterations"
                                       if bmi.rank_residuals else bmi.solver_status)
                     continue
-                if _accept(problem, canonical, size, grasp, bmi, result):
+                if _accept(problem, structure, bmi, result):
                     break
         result.total_seconds = time.perf_counter() - start
         return result
 
     def _structure(self, problem):
-        """(unit-size shape, program, variables, relaxation), built once per structure."""
+        """Return the BMI and SDP of the problem's structure, built once."""
         key = _structure_key(problem)
         if key in self._built:
             self._built.move_to_end(key)
         else:
             if len(self._built) >= self._cache_size:
                 self._built.popitem(last=False)
-            shape = problem.object.shape
-            canonical = shape.scaled(1.0 / shape.size)
-            program, grasp = force_closure_program(
-                canonical, problem.contacts, problem.friction_coefficient, problem.cone,
-                problem.cone_edges, problem.epsilon)
-            self._built[key] = (canonical, program, grasp, SemidefiniteRelaxation(program))
+            self._built[key] = _build(problem)
         return self._built[key]
+
+
+@dataclass
+class _Structure:
+    """What one problem structure is built into; the robot fields only with a robot."""
+
+    shape: object  # the object scaled to unit size, in its own frame
+    grasp: object  # GraspVariables
+    relaxation: object
+    posture: object = None  # PostureVariables
+    posture_check: object = None
+
+
+def _build(problem):
+    shape = problem.object.shape
+    canonical = shape.scaled(1.0 / shape.size)
+    options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon)
+    if problem.robot is None:
+        program, grasp = force_closure_program(canonical, problem.contacts, *options)
+        return _Structure(canonical, grasp, SemidefiniteRelaxation(program))
+    robot = problem.robot
+    program, posture = grasp_posture_program(canonical, shape.size, problem.object.pose,
+                                             robot.model, robot.limits, robot.contact_faces,
+                                             *options)
+    return _Structure(canonical, posture.grasp, SemidefiniteRelaxation(program), posture,
+                      PostureCheck(robot.model, robot.limits))
 
 
 _DEFAULT_PLANNER = GraspPlanner()
@@ -120,14 +141,25 @@ class _Reporter:
 
 
 def _structure_key(problem):
-    """What the SDP depends on: the unit-size shape and the grasp options, not the pose."""
+    """Say what the SDP depends on: the unit-size shape and grasp options, not the pose.
+
+    With a robot the pose matters too (the fingers must reach the object), and so does
+    the robot.
+    """
     shape = problem.object.shape
     numbers = np.fromiter(_shape_numbers(shape), float) / shape.size
     geometry = tuple(np.round(numbers, 12))
-    return (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
-            problem.contacts, problem.friction_coefficient,
-            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
-            problem.epsilon)
+    key = (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
+           problem.contacts, problem.friction_coefficient,
+           problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
+           problem.epsilon)
+    robot = problem.robot
+    if robot is None:
+        return key
+    pose = problem.object.pose
+    return key + (robot.urdf, robot.base_link, robot.contact_faces,
+                  tuple(sorted(robot.limits.items())),
+                  tuple(pose.position.round(12)), tuple(pose.orientation.round(12)))
 
 
 def _shape_numbers(shape):
@@ -154,8 +186,9 @@ def _report_infeasible(result, bmi):
                           f"did not verify ({bmi.solver_status})")
 
 
-def _accept(problem, canonical, size, grasp, bmi, result):
+def _accept(problem, structure, bmi, result):
     """Snap the solution onto the surface, map it to the world and verify it there."""
+    canonical, grasp, size = structure.shape, structure.grasp, problem.object.shape.size
     points = bmi.value(grasp.points)
     projected, normals = canonical.project(points)
     axes = bmi.value(grasp.axes)
@@ -170,7 +203,7 @@ def _accept(problem, canonical, size, grasp, bmi, result):
     forces = bmi.value(grasp.forces)
     edges = None
     if problem.cone == "linearized":
-        base = canonical_edges(problem.friction_coefficient, problem.cone_edges)
+        base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
         edges = [pose.vector_to_world(_edges_about(bmi.value(cone.quaternion), normal, base))
                  for cone, normal in zip(grasp.cones, normals)]
     world_points = pose.to_world(projected * size)
@@ -181,7 +214,7 @@ def _accept(problem, canonical, size, grasp, bmi, result):
                                  tol=VERIFY_TOLERANCE, weight=problem.wrench_weights)
     result.verification = {
         "force_closure": check.ok,
-        "reasons": check.reasons,
+        "reasons": list(check.reasons),
         "rank": check.rank,
         "equilibrium_residual": check.equilibrium_residual,
         "worst_cone_violation": check.worst_cone_violation,
@@ -189,18 +222,40 @@ def _accept(problem, canonical, size, grasp, bmi, result):
         "max_region_distance": off_region * size,
     }
     result.q1 = check.q1
+    links = [None] * len(world_points)
+    if structure.posture is not None:
+        links = [link for link, _ in structure.posture.faces]
+        _verify_posture(structure, bmi, world_points, world_normals, result)
     result.contacts = [
         Contact(p.tolist(), n.tolist(), f.tolist(),
-                None if edges is None else edges[i].tolist())
+                None if edges is None else edges[i].tolist(), links[i])
         for i, (p, n, f) in enumerate(zip(world_points, world_normals, world_forces))
     ]
-    if not check.ok:
+    reasons = result.verification["reasons"]
+    if reasons:
         result.status = "not_converged"
-        result.message = "independent check failed: " + "; ".join(check.reasons)
+        result.message = "independent check failed: " + "; ".join(reasons)
         return False
     result.status = "converged"
-    result.message = "force closure verified by LP and qhull"
+    result.message = "force closure verified by LP and qhull" + (
+        ", posture by forward kinematics (yourdfpy)" if structure.posture else "")
     return True
+
+
+def _verify_posture(structure, bmi, points, normals, result):
+    """Forward kinematics through yourdfpy: joint limits, and every face on its contact."""
+    joints = joint_positions(bmi, structure.posture.robot)
+    contacts = [(link, face, x, c)
+                for (link, face), x, c in zip(structure.posture.faces, points, normals)]
+    failures = structure.posture_check.failures(joints, contacts=contacts)
+    poses = structure.posture_check.poses(joints)
+    result.joint_positions = joints
+    result.link_poses = {link: {"position": pose[:3, 3].tolist(),
+                                "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()
+                                .tolist()}
+                         for link, pose in poses.items()}
+    result.verification["posture"] = not failures
+    result.verification["reasons"].extend(failures)
 
 
 def _edges_about(quaternion, normal, base):

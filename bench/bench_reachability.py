@@ -1,0 +1,278 @@
+#!/usr/bin/env python3
+"""Reachability map of the 15-joint IRB140 + 3-finger hand: Fig. 13-14 (Section 4.2).
+
+Classifies samples of a 0.6 m box that straddles the workspace boundary with the IK BMI
+(``grasp-bmi reachability``), then cross-checks every sample the BMI did not solve with
+a least-squares IK from several random starts: a least-squares posture that reaches a
+sample proved unreachable would be a false proof. Rewrites its section of BENCHMARKS.md
+and the PNGs fig13_reachability.png and fig14_sdp_calls.png in bench/out/.
+
+    PYTHONPATH=. .venv/bin/python bench/bench_reachability.py [--samples N] [--workers K]
+"""
+
+import argparse
+import concurrent.futures
+import datetime
+import os
+import platform
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import clarabel
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from grasp_bmi_ros.commands.reachability import ProgressBar
+from grasp_bmi_ros.grasp.robot_model import load_robot
+from grasp_bmi_ros.planner.ik import resolve_link
+from grasp_bmi_ros.planner.reachability import (FEW_SDP_CALLS, HISTOGRAM_NAME, SCATTER_NAME,
+                                                ReachabilityJob, run_reachability,
+                                                write_outputs)
+
+ROOT = Path(__file__).resolve().parents[1]
+BEGIN, END = "<!-- reachability:begin -->", "<!-- reachability:end -->"
+# The box straddles the outer workspace boundary in front of the robot: the palm centre
+# reaches at most 0.97 m from the shoulder, which sits 0.352 m above the base.
+BOX_CENTER, BOX_SIZE = (0.9, 0.0, 0.35), 0.6
+PAPER = {"within_5": 0.8136, "seconds": 0.25}
+GOALS = {"median_ms": 25.0, "undecided": 0.02, "wall_s": 240.0}
+# A least-squares posture this close to a sample reaches it.
+REACHED = 1e-4
+
+
+class ChainPoint:
+    """The IK point of a link as a function of its chain's joint values (plain numpy)."""
+
+    def __init__(self, robot, link, point):
+        parent = {joint.child: joint for joint in robot.joints}
+        chain = []
+        while link != robot.base_link:
+            chain.append(parent[link])
+            link = parent[link].parent
+        self.joints = chain[::-1]
+        self.movable = [j for j in self.joints if j.type != "fixed"]
+        limits = robot.joint_limits()
+        bounds = [limits[j.name] for j in self.movable]
+        self.lower = np.array([-np.pi if lo is None else lo for lo, _ in bounds])
+        self.upper = np.array([np.pi if hi is None else hi for _, hi in bounds])
+        self.point = np.asarray(point, dtype=float)
+        self._origins = [Rotation.from_quat(j.origin_quat, scalar_first=True).as_matrix()
+                         for j in self.joints]
+        self._axes = [Rotation.from_quat(j.axis_frame_quat, scalar_first=True).as_matrix()
+                      for j in self.joints]
+
+    def __call__(self, values):
+        """(point, Jacobian of the point in the joint values)."""
+        rotation, position = np.eye(3), np.zeros(3)
+        axes, origins = [], []
+        for joint, origin, axis_frame in zip(self.joints, self._origins, self._axes):
+            position = position + rotation @ joint.origin_xyz
+            rotation = rotation @ origin
+            if joint.type == "fixed":
+                continue
+            axes.append(rotation @ joint.axis)
+            origins.append(position)
+            value = values[len(axes) - 1]
+            if joint.type == "prismatic":
+                position = position + axes[-1] * value
+            else:
+                c, s = np.cos(value), np.sin(value)
+                spin = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+                rotation = rotation @ axis_frame @ spin @ axis_frame.T
+        point = position + rotation @ self.point
+        jacobian = np.column_stack([
+            axis if joint.type == "prismatic" else np.cross(axis, point - at)
+            for joint, axis, at in zip(self.movable, axes, origins)])
+        return point, jacobian
+
+
+def least_squares_distance(chain, target, starts, seed):
+    """Smallest |point - target| found by bounded least squares from random starts."""
+    rng = np.random.default_rng(seed)
+    best = np.inf
+    for _ in range(starts):
+        start = rng.uniform(chain.lower, chain.upper)
+        fit = least_squares(lambda v: chain(v)[0] - target, start, jac=lambda v: chain(v)[1],
+                            bounds=(chain.lower, chain.upper), method="dogbox", xtol=1e-10,
+                            ftol=1e-10, gtol=1e-10, max_nfev=100)
+        best = min(best, float(np.linalg.norm(fit.fun)))
+        if best < REACHED / 10:
+            break
+    return best
+
+
+_chain = None
+
+
+def _start_checker(robot, link, point):
+    global _chain
+    _chain = ChainPoint(load_robot(robot), link, point)
+
+
+def _check(args):
+    target, starts, seed = args
+    return least_squares_distance(_chain, target, starts, seed)
+
+
+def cross_check(targets, robot, link, point, starts, workers):
+    """Least-squares distance of every target, in ``workers`` processes."""
+    with concurrent.futures.ProcessPoolExecutor(workers, initializer=_start_checker,
+                                                initargs=(robot, link, point)) as pool:
+        jobs = [(t, starts, i) for i, t in enumerate(targets)]
+        return np.array(list(pool.map(_check, jobs, chunksize=16)))
+
+
+def machine():
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        cpu = platform.processor()
+    tree = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                          text=True, cwd=ROOT).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True,
+                           cwd=ROOT).stdout.strip()
+    return (f"{cpu}, {os.cpu_count()} cores, Linux {platform.release()}, Python "
+            f"{platform.python_version()}, clarabel {clarabel.__version__}, numpy "
+            f"{np.__version__}; tree {tree}{' + uncommitted changes' if dirty else ''}")
+
+
+def percent(part, whole):
+    return f"{100.0 * part / whole:.2f}%" if whole else "n/a"
+
+
+def report(args, job, point, reach_map, distances, load, elapsed):
+    """Return the markdown section; ``distances`` are the unsolved samples', in order."""
+    summary = reach_map.summary()
+    counts, total = summary["counts"], summary["samples"]
+    statuses = np.array(reach_map.statuses)
+    unsolved = statuses[statuses != "converged"]
+    red_distances = distances[unsolved == "infeasible"]
+    false_proofs = int(np.sum(red_distances < REACHED))
+    blue_reached = int(np.sum(distances[unsolved == "not_converged"] < REACHED))
+    calls = reach_map.sdp_calls[statuses == "converged"]
+    median_ms = 1e3 * summary["median_ik_seconds"]
+    command = "PYTHONPATH=. .venv/bin/python bench/bench_reachability.py " + " ".join(
+        shlex.quote(a) for a in sys.argv[1:])
+    centre = ", ".join(f"{v:g}" for v in job.box_center)
+    verdict = {True: "met", False: "**missed**"}
+    lines = [
+        BEGIN,
+        "## Reachability map: Fig. 13-14 (Section 4.2)",
+        "",
+        f"Command: `{command.strip()}`  ",
+        f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
+        f"machine: {machine()}.  ",
+        f"Load average at start {load[0]:.2f}, at end {load[1]:.2f} (other jobs share the "
+        f"2 cores: wall times are inflated, CPU times are the workers' own). Run time "
+        f"{elapsed:.0f} s.",
+        "",
+        f"The palm centre (the centre of the `palm` collision box, {point.tolist()} in "
+        f"the palm frame) of the shipped 15-joint IRB140 + Robotiq 3-finger model must "
+        f"reach each of {total} samples drawn uniformly (seed {job.seed}) from the "
+        f"{job.box_size:g} m cube centred at ({centre}) in the base frame: x from "
+        f"{job.box_center[0] - job.box_size / 2:g} to {job.box_center[0] + job.box_size / 2:g}"
+        f" m in front of the base, z from {job.box_center[2] - job.box_size / 2:g} to "
+        f"{job.box_center[2] + job.box_size / 2:g} m. The cube straddles the outer "
+        "workspace boundary (the palm centre reaches at most 0.97 m from the shoulder, "
+        "0.352 m above the base). Only the 6 arm joints move the palm; the SDP holds "
+        "their maximal coordinates (6 PSD blocks of size <= 7) and is built once per "
+        f"worker; {job.workers} worker processes. Green = `converged` and confirmed by "
+        "yourdfpy forward kinematics to 1e-4 m within the joint limits; red = proved "
+        "unreachable (the relaxation is infeasible, Farkas certificate re-checked, or its "
+        "minimum distance to the target is positive); blue = undecided.",
+        "",
+        "| quantity | this implementation | paper (MOSEK, Intel i7) | goal |",
+        "|---|---|---|---|",
+        f"| reachable (green) | {counts['converged']} ({percent(counts['converged'], total)})"
+        " | - | |",
+        f"| proved unreachable (red) | {counts['infeasible']} "
+        f"({percent(counts['infeasible'], total)}) | - | |",
+        f"| undecided (blue) | {counts['not_converged']} "
+        f"({percent(counts['not_converged'], total)}) | a thin layer | < 2%: "
+        f"{verdict[counts['not_converged'] < GOALS['undecided'] * total]} |",
+        f"| reachable solved within {FEW_SDP_CALLS} SDP calls (Fig. 14) | "
+        f"{percent(np.sum(calls <= FEW_SDP_CALLS), len(calls))} | "
+        f"{100 * PAPER['within_5']:.2f}% | |",
+        f"| SDP calls of reachable samples: median / mean / max | "
+        f"{np.median(calls):g} / {np.mean(calls):.2f} / {np.max(calls)} | - | |",
+        f"| time per IK, wall: median / mean (ms) | {median_ms:.1f} / "
+        f"{1e3 * summary['mean_ik_seconds']:.1f} | mean {1e3 * PAPER['seconds']:.0f} | "
+        f"median < 25 ms: {verdict[median_ms < GOALS['median_ms']]} |",
+        f"| time per IK, CPU: median / mean (ms) | "
+        f"{1e3 * summary['median_ik_cpu_seconds']:.1f} / "
+        f"{1e3 * np.mean(reach_map.cpu_seconds):.1f} | - | |",
+        f"| wall time of all {total} samples, {job.workers} workers (s) | "
+        f"{summary['wall_seconds']:.1f} | - | 10000 in < 240 s: "
+        f"{verdict[summary['wall_seconds'] * 10000 / total < GOALS['wall_s']]} |",
+        f"| red samples a least-squares IK reaches ({args.starts} starts, < 1e-4 m) | "
+        f"{false_proofs} of {len(red_distances)} | - | 0: {verdict[false_proofs == 0]} |",
+        f"| red samples' least-squares distance: min / median (m) | "
+        f"{np.min(red_distances, initial=np.inf):.2e} / "
+        f"{np.median(red_distances) if len(red_distances) else float('nan'):.2e} | - | |",
+        f"| blue samples a least-squares IK reaches | {blue_reached} of {counts['not_converged']}"
+        " | - | |",
+        "",
+        "![Fig. 13](bench/out/fig13_reachability.png) "
+        "![Fig. 14](bench/out/fig14_sdp_calls.png)",
+        END,
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def replace_section(path, section):
+    text = path.read_text() if path.exists() else "# Benchmarks\n"
+    if BEGIN in text and END in text:
+        head, rest = text.split(BEGIN, 1)
+        text = head + section.rstrip("\n") + rest.split(END, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n" + section
+    path.write_text(text)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=10000)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--starts", type=int, default=8,
+                        help="least-squares starts per cross-checked sample")
+    parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
+                        help="markdown file whose section is rewritten; '-' prints only")
+    parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
+                        help="directory of the PNGs; '-' writes none")
+    args = parser.parse_args()
+    job = ReachabilityJob(samples=args.samples, box_center=BOX_CENTER, box_size=BOX_SIZE,
+                          seed=args.seed, workers=args.workers)
+    load_start, start = os.getloadavg()[0], time.perf_counter()
+    reach_map = run_reachability(job, ProgressBar())
+    print(reach_map.summary(), file=sys.stderr)
+    unsolved = np.array(reach_map.statuses) != "converged"
+    robot = load_robot(job.robot)
+    link, point = resolve_link(robot, job.link, job.point)
+    print(f"cross-checking {int(np.sum(unsolved))} samples by least squares",
+          file=sys.stderr)
+    distances = cross_check(reach_map.targets[unsolved], job.robot, link, point,
+                            args.starts, args.workers)
+    section = report(args, job, point, reach_map, distances,
+                     (load_start, os.getloadavg()[0]), time.perf_counter() - start)
+    print(section)
+    if args.figures != "-":
+        figures = Path(args.figures)
+        figures.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory() as scratch:
+            write_outputs(reach_map, job, scratch)
+            shutil.copy(Path(scratch) / SCATTER_NAME, figures / "fig13_reachability.png")
+            shutil.copy(Path(scratch) / HISTOGRAM_NAME, figures / "fig14_sdp_calls.png")
+    if args.out != "-":
+        replace_section(Path(args.out), section)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,166 @@
+"""Tests for IK by sequential SDP, the reachability map and their commands."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from grasp_bmi_ros import cli
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.robot_model import load_robot
+from grasp_bmi_ros.planner.ik import IkProblem, IkSolver, solve_ik
+from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
+                                                ReachabilityJob, run_reachability,
+                                                write_outputs)
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot("irb140_robotiq")
+
+
+@pytest.fixture(scope="module")
+def solver(robot):
+    return IkSolver(robot)
+
+
+def reachable_targets(robot, point, count, seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        posture = {name: rng.uniform(lower, upper)
+                   for name, (lower, upper) in robot.joint_limits().items()}
+        pose = robot.forward_kinematics(posture)["palm"]
+        yield pose[:3, :3] @ point + pose[:3, 3]
+
+
+def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, solver):
+    for target in reachable_targets(robot, solver.point, 6, seed=5):
+        result = solver.solve(target)
+        assert result.status == "converged", result.message
+        pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
+        reached = pose[:3, :3] @ solver.point + pose[:3, 3]
+        np.testing.assert_allclose(reached, target, atol=1e-3)
+        np.testing.assert_allclose(result.reached_point, reached, atol=1e-12)
+        for name, (lower, upper) in robot.joint_limits().items():
+            assert lower <= result.joint_positions[name] <= upper, name
+        assert result.sdp_calls >= 2 and result.seconds > 0
+
+
+def test_a_far_target_is_proved_unreachable(robot, solver):
+    # The palm centre is 3e-7 m off joint6's axis: joint6 stays out of the SDP, and the
+    # proof is the relaxed distance, which must beat twice that offset.
+    assert solver.chain.dropped == ("joint6",) and 0 < solver.chain.offset < 1e-6
+    result = solver.solve([5.0, 0.0, 0.0])
+    assert result.status == "infeasible" and "at least" in result.message
+    assert result.joint_positions is None and result.sdp_calls == 2
+    # With every joint in the SDP the infeasible relaxation (a Farkas certificate) is proof.
+    off_axis = IkSolver(robot, "link_6", (0.05, 0.01, 0.0))
+    assert off_axis.chain.dropped == ()
+    result = off_axis.solve([5.0, 0.0, 0.0])
+    assert result.status == "infeasible" and result.sdp_calls == 1
+
+
+def test_solve_ik_with_another_link_point_and_limits():
+    problem = IkProblem(target=(0.4, 0.2, 0.6), link="link_6", point=(0.05, 0, 0),
+                        joint_limits_override={"joint1": [0.0, 1.0]})
+    result = solve_ik(problem)
+    assert result.status == "converged", result.message
+    assert 0.0 <= result.joint_positions["joint1"] <= 1.0
+    assert result.link == "link_6" and result.link_point == [0.05, 0, 0]
+    # joint1 cannot turn the outstretched arm to the other side of the base.
+    assert solve_ik(IkProblem(target=(-0.85, 0.0, 0.35), link="link_6",
+                              joint_limits_override={"joint1": [0.0, 1.0]},
+                              point=(0.05, 0, 0))).status == "infeasible"
+
+
+@pytest.mark.parametrize("problem, field, words", [
+    (IkProblem(target=(0.5, 0, 0.5), robot="<robot name='x'><link name='a'></robot>"),
+     "robot.urdf", "not well-formed"),
+    (IkProblem(target=(0.5, 0, 0.5), link="nowhere"), "ik.link", "unknown link"),
+    (IkProblem(target=(0.5, 0, 0.5), link="link_5"), "ik.link", "no box"),
+    (IkProblem(target=(np.nan, 0, 0.5)), "ik.target", "finite"),
+    (IkProblem(target=(0.5, 0)), "ik.target", "3 numbers"),
+    (IkProblem(target=(0.5, 0, 0.5), point=("a", 0, 0)), "ik.point", "3 numbers"),
+    (IkProblem(target=(0.5, 0, 0.5), joint_limits_override={"joint9": [0, 1]}),
+     "robot.joint_limits_override", "unknown joint"),
+])
+def test_bad_input_names_its_field(problem, field, words):
+    with pytest.raises(InputError) as caught:
+        solve_ik(problem)
+    assert caught.value.field == field
+    assert words in caught.value.reason
+
+
+def test_a_face_that_does_not_exist_is_bad_input(robot):
+    with pytest.raises(InputError) as caught:
+        robot.box_face("finger_1_link_3", "+q")
+    assert caught.value.field == "robot.contact_faces"
+
+
+def test_small_reachability_map_writes_csv_and_pictures(tmp_path):
+    job = ReachabilityJob(samples=20, box_center=(0.9, 0.0, 0.35), box_size=0.6, seed=3,
+                          workers=2)
+    seen = []
+    reach_map = run_reachability(job, lambda done, total: seen.append((done, total)))
+    assert seen[-1] == (20, 20)
+    paths = write_outputs(reach_map, job, tmp_path)
+    with open(tmp_path / CSV_NAME) as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 20
+    assert {row["status"] for row in rows} <= {"converged", "infeasible", "not_converged"}
+    summary = reach_map.summary()
+    assert summary["counts"]["converged"] > 0 and summary["counts"]["infeasible"] > 0
+    for name in (SCATTER_NAME, HISTOGRAM_NAME):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert set(paths) == {"csv", "scatter", "histogram"}
+
+
+def test_reachability_runs_on_a_local_ray_instance(tmp_path):
+    ray = pytest.importorskip("ray")
+    job = ReachabilityJob(samples=4, box_center=(0.9, 0.0, 0.35), box_size=0.6,
+                          ray_address="local", workers=1)
+    try:
+        reach_map = run_reachability(job)
+    finally:
+        ray.shutdown()
+    assert len(reach_map.statuses) == 4
+
+
+@pytest.fixture
+def main(monkeypatch):
+    """Return the real ``grasp-bmi`` entry point, with these subcommands registered."""
+    commands = tuple(dict.fromkeys(cli.COMMANDS + ("ik", "reachability")))
+    monkeypatch.setattr(cli, "COMMANDS", commands)
+    return cli.main
+
+
+def test_ik_command_exit_codes_and_json(main, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    assert main(["ik", "--target", "0.6,0.1,0.5", "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["status"] == "converged" and data["link"] == "palm"
+    assert set(data["joint_positions"]) == set(load_robot("irb140_robotiq").movable_joints)
+    assert main(["ik", "--target", "5,0,0", "--out", str(out)]) == 1
+    assert json.loads(out.read_text())["status"] == "infeasible"
+    capsys.readouterr()
+    for argv, field in [(["ik", "--target", "nan,0,0"], "--target"),
+                        (["ik", "--target", "1,0"], "--target"),
+                        (["ik", "--target", "1,0,0", "--link", "nowhere"], "ik.link"),
+                        (["ik", "--target", "1,0,0", "--robot", "/no/such.urdf"],
+                         "robot.urdf"),
+                        (["ik", "--target", "1,0,0", "--out", "/no/such/dir/r.json"],
+                         "--out")]:
+        assert main(argv) == 2
+        errors = capsys.readouterr().err.strip().splitlines()
+        assert len(errors) == 1 and field in errors[0], errors
+
+
+def test_reachability_command(main, tmp_path, capsys):
+    assert main(["reachability", "--samples", "6", "--box-center", "0.9,0,0.35",
+                 "--out", str(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["samples"] == 6
+    assert (tmp_path / CSV_NAME).exists()
+    assert main(["reachability", "--samples", "0", "--box-center", "0.9,0,0.35",
+                 "--out", str(tmp_path)]) == 2
+    assert "samples" in capsys.readouterr().err
