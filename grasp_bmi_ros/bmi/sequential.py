@@ -34,6 +34,8 @@ class SequentialSdpOptions:
     randomize: bool = True
     # Restart from the first relaxation when t_k has not halved in this many iterations.
     stall_iterations: int = 5
+    # Below this t_k the iterations are closing in, however slowly: never restart there.
+    restart_floor: float = 1e-3
     seed: int = 0
     # Optimisation only: initial weight of the rank term and its growth per stalled step.
     rank_weight: float = 1.0
@@ -153,7 +155,8 @@ class _Run:
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
-            elif iteration - best_at >= self.options.stall_iterations:
+            elif iteration - best_at >= self.options.stall_iterations \
+                    and t > self.options.restart_floor:
                 # Stuck at a rank gap: start over around the first relaxation's solution.
                 moments = first_moments
                 best, best_at = np.inf, iteration

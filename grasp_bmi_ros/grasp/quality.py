@@ -268,10 +268,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     ``edges`` (one (n_e, 3) array per contact) the cones are linearized (eq. 13-14) and Q1
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is computed from
     a Q1_CONE_EDGES-edge pyramid inscribed in each cone, so it is a lower bound of the
-    nonlinear-cone Q1. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a), |G f| / sum |f_i| <= tol
-    (eq. 8b), every force strictly inside its cone (violation < -tol, eq. 8c), unit
-    normals, and the origin strictly inside the primitive wrench hull by both qhull
-    (Q1 > 0) and the LP (margin > tol); the last alone proves force closure.
+    nonlinear-cone Q1. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
+    |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
+    < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
+    hull by both qhull (Q1 > 0) and the LP (margin > tol); the last alone proves force
+    closure.
     """
     points = _array(points, "points", (None, 3))
     count = len(points)

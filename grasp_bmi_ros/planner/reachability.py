@@ -44,19 +44,21 @@ class ReachabilityJob:
     ray_address: str = None
     options: IkOptions = field(default_factory=IkOptions)
 
-    def validated(self):
-        """Return the job once its numbers are checked (InputError names a bad field)."""
+    def validate(self):
+        """Raise InputError naming the first bad field, if any."""
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
                 or self.samples < 1:
             raise InputError("samples", f"must be a positive integer, got {self.samples!r}")
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) \
                 or self.workers < 1:
             raise InputError("workers", f"must be a positive integer, got {self.workers!r}")
-        size = float(self.box_size)
+        try:
+            size = float(self.box_size)
+        except (TypeError, ValueError):
+            size = np.nan
         if not (np.isfinite(size) and size > 0):
             raise InputError("box_size", f"must be a positive number, got {self.box_size!r}")
         vector3(self.box_center, "box_center")
-        return self
 
 
 @dataclass
@@ -150,7 +152,7 @@ class _RayWorker:
 
 def run_reachability(job, progress=None):
     """Classify ``job.samples`` targets; ``progress(done, total)`` after every chunk."""
-    job = job.validated()
+    job.validate()
     spec = _SolverSpec(job.robot, job.base_link, job.link, job.point,
                        job.joint_limits_override, job.options)
     # Fail on bad input here, with one clear error, rather than in every worker.
