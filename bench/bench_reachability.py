@@ -42,8 +42,10 @@ BEGIN, END = "<!-- reachability:begin -->", "<!-- reachability:end -->"
 BOX_CENTER, BOX_SIZE = (0.9, 0.0, 0.35), 0.6
 PAPER = {"within_5": 0.8136, "seconds": 0.25}
 GOALS = {"median_ms": 25.0, "undecided": 0.02, "wall_s": 240.0}
-# A least-squares posture this close to a sample reaches it.
+# A least-squares posture this close to a sample reaches it (the IK check's tolerance).
 REACHED = 1e-4
+# Closer than this to a sample whose relaxation is infeasible would contradict the proof.
+CERTIFICATE_CONTRADICTED = 1e-7
 
 
 class ChainPoint:
@@ -92,8 +94,11 @@ class ChainPoint:
         return point, jacobian
 
 
-def least_squares_distance(chain, target, starts, seed):
-    """Smallest |point - target| found by bounded least squares from random starts."""
+def least_squares_distance(chain, target, starts, seed, enough):
+    """Smallest |point - target| found by bounded least squares from random starts.
+
+    Stops early once below ``enough``.
+    """
     rng = np.random.default_rng(seed)
     best = np.inf
     for _ in range(starts):
@@ -102,7 +107,7 @@ def least_squares_distance(chain, target, starts, seed):
                             bounds=(chain.lower, chain.upper), method="dogbox", xtol=1e-10,
                             ftol=1e-10, gtol=1e-10, max_nfev=100)
         best = min(best, float(np.linalg.norm(fit.fun)))
-        if best < REACHED / 10:
+        if best < enough:
             break
     return best
 
@@ -116,16 +121,28 @@ def _start_checker(robot, link, point):
 
 
 def _check(args):
-    target, starts, seed = args
-    return least_squares_distance(_chain, target, starts, seed)
+    target, starts, seed, enough = args
+    return least_squares_distance(_chain, target, starts, seed, enough)
 
 
-def cross_check(targets, robot, link, point, starts, workers):
+def cross_check(targets, enough, robot, link, point, starts, workers):
     """Least-squares distance of every target, in ``workers`` processes."""
     with concurrent.futures.ProcessPoolExecutor(workers, initializer=_start_checker,
                                                 initargs=(robot, link, point)) as pool:
-        jobs = [(t, starts, i) for i, t in enumerate(targets)]
+        jobs = [(t, starts, i, e) for i, (t, e) in enumerate(zip(targets, enough))]
         return np.array(list(pool.map(_check, jobs, chunksize=16)))
+
+
+def contradiction(reach_map):
+    """Per sample, the least-squares distance below which its status would be wrong.
+
+    A proved distance bound, or CERTIFICATE_CONTRADICTED for a certificate, for red
+    samples; REACHED (it is reachable after all) for the others.
+    """
+    statuses = np.array(reach_map.statuses)
+    bounds = np.where(np.isnan(reach_map.distance_bounds), CERTIFICATE_CONTRADICTED,
+                      reach_map.distance_bounds)
+    return np.where(statuses == "infeasible", bounds, REACHED)
 
 
 def machine():
@@ -153,9 +170,16 @@ def report(args, job, point, reach_map, distances, load, elapsed):
     counts, total = summary["counts"], summary["samples"]
     statuses = np.array(reach_map.statuses)
     unsolved = statuses[statuses != "converged"]
-    red_distances = distances[unsolved == "infeasible"]
-    false_proofs = int(np.sum(red_distances < REACHED))
+    red = unsolved == "infeasible"
+    red_distances = distances[red]
+    thresholds = contradiction(reach_map)[statuses != "converged"][red]
+    contradicted = int(np.sum(red_distances < thresholds))
+    red_within = int(np.sum(red_distances < REACHED))
+    bounds = reach_map.distance_bounds[statuses != "converged"][red]
+    tightness = (bounds / red_distances)[np.isfinite(bounds)]
     blue_reached = int(np.sum(distances[unsolved == "not_converged"] < REACHED))
+    spread = " / ".join(f"{v:.4f}" for v in np.percentile(tightness, [0, 50, 100])) \
+        if len(tightness) else "n/a"
     calls = reach_map.sdp_calls[statuses == "converged"]
     median_ms = 1e3 * summary["median_ik_seconds"]
     command = "PYTHONPATH=. .venv/bin/python bench/bench_reachability.py " + " ".join(
@@ -211,11 +235,18 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         f"| wall time of all {total} samples, {job.workers} workers (s) | "
         f"{summary['wall_seconds']:.1f} | - | 10000 in < 240 s: "
         f"{verdict[summary['wall_seconds'] * 10000 / total < GOALS['wall_s']]} |",
-        f"| red samples a least-squares IK reaches ({args.starts} starts, < 1e-4 m) | "
-        f"{false_proofs} of {len(red_distances)} | - | 0: {verdict[false_proofs == 0]} |",
+        f"| red samples a least-squares IK ({args.starts} starts) gets closer to than "
+        f"proved (than {CERTIFICATE_CONTRADICTED:g} m for a certificate) | "
+        f"{contradicted} of {len(red_distances)} | - | 0: {verdict[contradicted == 0]} |",
         f"| red samples' least-squares distance: min / median (m) | "
         f"{np.min(red_distances, initial=np.inf):.2e} / "
         f"{np.median(red_distances) if len(red_distances) else float('nan'):.2e} | - | |",
+        f"| red samples within {REACHED:g} m of a least-squares posture | {red_within} | - "
+        "| |",
+        f"| proved distance ÷ least-squares distance, {len(tightness)} red samples with a "
+        f"distance proof: min / median / max | "
+        f"{spread} | - "
+        "| <= 1 |",
         f"| blue samples a least-squares IK reaches | {blue_reached} of {counts['not_converged']}"
         " | - | |",
         "",
@@ -258,8 +289,8 @@ def main():
     link, point = resolve_link(robot, job.link, job.point)
     print(f"cross-checking {int(np.sum(unsolved))} samples by least squares",
           file=sys.stderr)
-    distances = cross_check(reach_map.targets[unsolved], job.robot, link, point,
-                            args.starts, args.workers)
+    distances = cross_check(reach_map.targets[unsolved], contradiction(reach_map)[unsolved],
+                            job.robot, link, point, args.starts, args.workers)
     section = report(args, job, point, reach_map, distances,
                      (load_start, os.getloadavg()[0]), time.perf_counter() - start)
     print(section)

@@ -6,19 +6,32 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
 
 from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere  # noqa: E402
 
 
 def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
-    """Write a PNG of the grasp seen from two views, as the paper's figures are."""
+    """Write a PNG of the grasp seen from two views, as the paper's figures are.
+
+    With a robot the left view shows the whole arm and the right one the hand close up.
+    """
     figure = plt.figure(figsize=(6 * len(views), 6))
+    robot = problem.robot.model if problem.robot is not None else None
     for k, (elevation, azimuth) in enumerate(views):
         axes = figure.add_subplot(1, len(views), k + 1, projection="3d")
         draw_object(axes, problem.object)
         draw_contacts(axes, result, problem.object.shape.size)
+        half = problem.object.shape.size * 1.4
+        centre = problem.object.pose.position
+        if robot is not None and result.link_poses:
+            draw_robot(axes, robot, result.link_poses)
+            if k == 0:
+                centre, half = np.array([0.4, 0.0, 0.5]), 0.6
+            else:
+                half = max(half, 0.12)
         axes.view_init(elevation, azimuth)
-        _equal_axes(axes, problem.object.pose.position, problem.object.shape.size * 1.4)
+        _equal_axes(axes, centre, half)
         axes.set_xlabel("x [m]")
         axes.set_ylabel("y [m]")
         axes.set_zlabel("z [m]")
@@ -56,6 +69,30 @@ def draw_object(axes, spec):
     world = pose.to_world(local.reshape(-1, 3)).reshape(local.shape)
     axes.plot_surface(world[..., 0], world[..., 1], world[..., 2], color="tab:gray",
                       alpha=0.25, linewidth=0)
+
+
+def draw_robot(axes, robot, link_poses):
+    """The kinematic chain as a skeleton, and each link's collision box, as posed."""
+    for joint in robot.joints:
+        if joint.parent in link_poses and joint.child in link_poses:
+            ends = np.array([link_poses[joint.parent]["position"],
+                             link_poses[joint.child]["position"]])
+            axes.plot(*ends.T, color="tab:brown", linewidth=2)
+    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5)
+                        for z in (-0.5, 0.5)])
+    faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
+             [1, 3, 7, 5]]
+    for link, pose in link_poses.items():
+        box = robot.collision_boxes.get(link)
+        if box is None:
+            continue
+        size, origin = box
+        rotation = Rotation.from_quat(pose["orientation"]).as_matrix()
+        local = (corners * size) @ origin[:3, :3].T + origin[:3, 3]
+        world = local @ rotation.T + np.asarray(pose["position"])
+        axes.add_collection3d(Poly3DCollection([world[f] for f in faces], alpha=0.35,
+                                               facecolor="tab:orange", edgecolor="k",
+                                               linewidths=0.3))
 
 
 def draw_contacts(axes, result, size):

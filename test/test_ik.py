@@ -5,6 +5,8 @@ import json
 
 import numpy as np
 import pytest
+# The skewed URDF of the kinematics tests: revolute, continuous, prismatic, fixed joints.
+from test_kinematics import SKEW_URDF
 
 from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
@@ -45,6 +47,24 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
         for name, (lower, upper) in robot.joint_limits().items():
             assert lower <= result.joint_positions[name] <= upper, name
         assert result.sdp_calls >= 2 and result.seconds > 0
+
+
+def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
+    skew = load_robot(SKEW_URDF)
+    solver = IkSolver(skew, "e", (0.05, 0.02, 0.01))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        posture = {name: rng.uniform(-np.pi, np.pi) if lower is None
+                   else rng.uniform(lower, upper)
+                   for name, (lower, upper) in skew.joint_limits().items()}
+        pose = skew.forward_kinematics(posture)["e"]
+        target = pose[:3, :3] @ solver.point + pose[:3, 3]
+        result = solver.solve(target)
+        assert result.status == "converged", result.message
+        pose = skew.forward_kinematics_yourdfpy(result.joint_positions)["e"]
+        np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target,
+                                   atol=1e-3)
+    assert solver.solve([3.0, 3.0, 3.0]).status == "infeasible"
 
 
 def test_a_far_target_is_proved_unreachable(robot, solver):

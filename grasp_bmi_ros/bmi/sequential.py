@@ -32,6 +32,10 @@ class SequentialSdpOptions:
     rank_tolerance: float = 1e-6
     # Without it, symmetric problems (any grasp of a sphere) sit at x = 0 forever.
     randomize: bool = True
+    # Draw at every step (True) or linearise at x_k itself and draw only at the first
+    # point after a restart (False). Grasp postures need False: a draw from the wide
+    # first relaxation of the kinematic blocks never settles (0/6 seeds vs 6/6).
+    randomize_every_step: bool = True
     # Restart from the first relaxation when t_k has not halved in this many iterations.
     stall_iterations: int = 5
     # Below this t_k the iterations are closing in, however slowly: never restart there.
@@ -130,7 +134,8 @@ class _Run:
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
-        x_lin = self._linearization_point(first_moments)
+        x_lin = self._linearization_point(first_moments,
+                                          self.options.randomize_every_step)
         z = first.z
         best, best_at = np.inf, 0
         for iteration in range(1, self.options.max_iterations + 1):
@@ -162,7 +167,9 @@ class _Run:
                 best, best_at = np.inf, iteration
                 result.restarts += 1
                 weight *= self.options.rank_weight_growth if self.has_cost else 1.0
-            x_lin = self._linearization_point(moments)
+            restarted = moments is first_moments
+            x_lin = self._linearization_point(
+                moments, restarted or self.options.randomize_every_step)
         result.x = z[: self.relaxation.program.num_variables].copy()
         return result
 
@@ -196,11 +203,11 @@ class _Run:
         return [self.relaxation.component_moments(z, k)
                 for k in range(len(self.relaxation.components))]
 
-    def _linearization_point(self, moments):
+    def _linearization_point(self, moments, draw=True):
         """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
         points = []
         for x, X in moments:
-            if not self.options.randomize:
+            if not (self.options.randomize and draw):
                 points.append(x)
                 continue
             values, vectors = np.linalg.eigh(X - np.outer(x, x))

@@ -20,7 +20,8 @@ def register(subparsers):
     parser.add_argument("--samples", type=int, required=True, help="number of targets")
     parser.add_argument("--box-center", required=True, help="x,y,z of the box centre (m)")
     parser.add_argument("--box-size", type=float, default=0.6, help="box edge (m)")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="parallel processes (Ray actors with --ray)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the samples")
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="run the workers as actors on this Ray cluster ('auto', "

@@ -154,14 +154,16 @@ def _entry_copies(program, vertex, name):
     """Copies of the vertex, one per Gram entry, with first and second moments tied.
 
     The products H_kpq V_k would put all of H_k and V_k in one 35 x 35 moment block.
-    But only the entries (1, H, V) x (1, V) and the diagonal are ever used, and their
-    pattern is chordal with the cliques {1, V, H_kpq}; so by Grone's completion theorem
-    the 8 x 8 blocks of the copies (H_kpq, C_kpq), tied to one hub V_k by C = V and
-    C C' = V V', relax exactly as the 35 x 35 block does, and Clarabel factors them some
-    200 times faster. The split relaxation without the C C' ties is too loose for
-    Algorithm 1 to converge.
+    But only its entries (1, H, V) x (1, V) and its diagonal are ever used, a chordal
+    pattern with the cliques {1, V, H_kpq}; by Grone's completion theorem 8 x 8 blocks
+    (1, C_kpq, H_kpq) whose copies C are tied to one hub V_k by C = s V and C C' = s^2 V V'
+    relax exactly as the 35 x 35 block does, and Clarabel factors them several times
+    faster. Untied copies relax too loosely for Algorithm 1 to converge. The scale
+    s = 1/sqrt(28) makes the copies' traces add up to one V's, so that the trace heuristic
+    weighs V as the full block would; the copy returned is C / s = V.
     """
     size = len(LINEAR_BASIS)
+    scale = 1.0 / np.sqrt(size * (size + 1) / 2)
     hub = program.new_variables(WRENCH_DIMENSION, f"{name}.hub")
     program.add_equality_constraint(hub - vertex)
     hub_moments = _second_moments(hub)
@@ -169,10 +171,10 @@ def _entry_copies(program, vertex, name):
     for p in range(size):
         for q in range(p, size):
             copy = program.new_variables(WRENCH_DIMENSION, f"{name}.copy{p}{q}")
-            program.add_equality_constraint(copy - hub)
-            program.add_equality_constraint([c - h for c, h in zip(_second_moments(copy),
-                                                                   hub_moments)])
-            copies[p, q] = copies[q, p] = copy
+            program.add_equality_constraint(copy - scale * hub)
+            program.add_equality_constraint([c - scale**2 * h for c, h in
+                                             zip(_second_moments(copy), hub_moments)])
+            copies[p, q] = copies[q, p] = copy / scale
     return copies
 
 
@@ -243,21 +245,15 @@ def _weight_inverse(weight_inverse):
     return (matrix + matrix.T) / 2
 
 
-def certified_radius(vertices, weight_inverse=None):
-    """Algorithm 2, step 1: maximise r subject to (28a)-(28b) with the vertices fixed.
-
-    ``vertices`` (m, 6) are the wrench vertices V_k of eq. 22, ``weight_inverse`` is
-    Q_w^-1 (identity by default). The SDP is always feasible (r very negative is
-    certified by constant multipliers), and its r is positive only for force closure.
-    """
+def _vertex_array(vertices):
     vertices = np.asarray(vertices, dtype=float)
     if vertices.ndim != 2 or vertices.shape[1] != WRENCH_DIMENSION or len(vertices) == 0 \
             or not np.all(np.isfinite(vertices)):
         raise InputError("vertices", f"must be a finite (m, 6) array, got shape {vertices.shape}")
-    start = time.perf_counter()
-    program = BilinearProgram()
-    certificate = add_certificate(program, vertices, _weight_inverse(weight_inverse))
-    program.set_cost(-certificate.radius)
+    return vertices
+
+
+def _solve(program, certificate, start):
     relaxation = SemidefiniteRelaxation(program)
     solution = relaxation.solve(relaxation.lift(program.cost)[0])
     seconds = time.perf_counter() - start
@@ -266,6 +262,38 @@ def certified_radius(vertices, weight_inverse=None):
     x = solution.z[:program.num_variables]
     return SosBound(float(evaluate([certificate.radius], x)[0]),
                     evaluate(certificate.multipliers, x), solution.solver_status, seconds)
+
+
+def certified_radius(vertices, weight_inverse=None):
+    """Algorithm 2, step 1: maximise r subject to (28a)-(28b) with the vertices fixed.
+
+    ``vertices`` (m, 6) are the wrench vertices V_k of eq. 22, ``weight_inverse`` is
+    Q_w^-1 (identity by default). The SDP is always feasible (r very negative is
+    certified by constant multipliers), and its r is positive only for force closure.
+    """
+    start = time.perf_counter()
+    program = BilinearProgram()
+    certificate = add_certificate(program, _vertex_array(vertices),
+                                  _weight_inverse(weight_inverse))
+    program.set_cost(-certificate.radius)
+    return _solve(program, certificate, start)
+
+
+def backed_off_multipliers(vertices, radius, weight_inverse=None):
+    """Multipliers that certify ``radius`` with the most room: maximise t, S - t I >= 0.
+
+    The multipliers of the largest r hold sigma on the boundary of the SOS cone, so that
+    step 2 of Algorithm 2, which keeps them, can barely move the vertices. Backing r off
+    (the usual remedy in SOS alternations) and centring sigma gives it room.
+    """
+    start = time.perf_counter()
+    program = BilinearProgram()
+    certificate = add_certificate(program, _vertex_array(vertices),
+                                  _weight_inverse(weight_inverse), radius=radius)
+    (margin,) = program.new_variables(1, "sos.margin")
+    program.add_psd_constraint(certificate.gram - margin * np.eye(len(certificate.gram)))
+    program.set_cost(-margin)
+    return _solve(program, certificate, start)
 
 
 @dataclass

@@ -75,7 +75,11 @@ class IkProblem:
 
 @dataclass
 class IkResult:
-    """Outcome of one IK query; ``converged`` only after the yourdfpy check."""
+    """Outcome of one IK query; ``converged`` only after the yourdfpy check.
+
+    An ``infeasible`` result proved by the distance relaxation carries
+    ``distance_bound``: no posture comes closer to the target than that (metres).
+    """
 
     status: str
     link: str
@@ -84,6 +88,7 @@ class IkResult:
     joint_positions: dict = None
     reached_point: list = None
     position_error: float = None
+    distance_bound: float = None
     sdp_calls: int = 0
     seconds: float = 0.0
     solver_seconds: float = 0.0
@@ -252,7 +257,7 @@ class IkSolver:
         # The dropped joints reach up to 2 * offset beyond the reduced robot.
         bound = float(self._distance_cost @ solution.z) - 2.0 * self.chain.offset
         if bound > PROOF_DISTANCE:
-            result.status = "infeasible"
+            result.status, result.distance_bound = "infeasible", bound
             result.message = f"every posture is at least {bound:.3g} m from the target"
         else:
             result.message = f"the relaxation comes within {max(bound, 0.0):.1e} m of the target"

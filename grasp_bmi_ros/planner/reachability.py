@@ -22,6 +22,8 @@ from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
 
 # The paper's colours: reachable, proved unreachable, undecided.
 CLASS_COLOURS = {"converged": "green", "infeasible": "red", "not_converged": "blue"}
+# Marker areas: the rare undecided samples must stand out.
+CLASS_SIZES = {"converged": 1, "infeasible": 1, "not_converged": 8}
 CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp_calls.png"
 # The paper's Fig. 14 statistic: reachable samples solved within this many SDP calls.
 FEW_SDP_CALLS = 5
@@ -66,7 +68,8 @@ class ReachabilityMap:
     """Every sample's target, status, SDP calls, wall and CPU seconds; the job's wall time.
 
     CPU seconds are the worker process's own: other jobs on the machine inflate the wall
-    clock of an IK, not its CPU time.
+    clock of an IK, not its CPU time. ``distance_bounds`` are the proven distances of
+    unreachable samples from every posture (``IkResult.distance_bound``), NaN if none.
     """
 
     targets: np.ndarray
@@ -74,6 +77,7 @@ class ReachabilityMap:
     sdp_calls: np.ndarray
     seconds: np.ndarray
     cpu_seconds: np.ndarray
+    distance_bounds: np.ndarray
     wall_seconds: float
 
     def summary(self):
@@ -123,8 +127,9 @@ def _solve_chunk(solver, targets):
     for target in targets:
         cpu = time.process_time()
         result = solver.solve(target)
+        bound = np.nan if result.distance_bound is None else result.distance_bound
         rows.append((result.status, result.sdp_calls, result.seconds,
-                     time.process_time() - cpu))
+                     time.process_time() - cpu, bound))
     return rows
 
 
@@ -169,9 +174,9 @@ def run_reachability(job, progress=None):
     else:
         rows = _run_in_processes(job, spec, chunks, progress)
     wall = time.perf_counter() - start
-    statuses, calls, seconds, cpu = zip(*rows)
+    statuses, calls, seconds, cpu, bounds = zip(*rows)
     return ReachabilityMap(targets, list(statuses), np.array(calls), np.array(seconds),
-                           np.array(cpu), wall)
+                           np.array(cpu), np.array(bounds), wall)
 
 
 def _collect(chunks, total, progress, results_in_order):
@@ -236,12 +241,14 @@ def write_outputs(reach_map, job, out_dir):
              "histogram": out / HISTOGRAM_NAME}
     with open(paths["csv"], "w", newline="") as stream:
         writer = csv.writer(stream)
-        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds", "cpu_seconds"])
-        for target, status, calls, seconds, cpu in zip(
+        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds", "cpu_seconds",
+                         "distance_bound"])
+        for target, status, calls, seconds, cpu, bound in zip(
                 reach_map.targets, reach_map.statuses, reach_map.sdp_calls,
-                reach_map.seconds, reach_map.cpu_seconds):
+                reach_map.seconds, reach_map.cpu_seconds, reach_map.distance_bounds):
             writer.writerow([*(f"{v:.6f}" for v in target), status, int(calls),
-                             f"{seconds:.6f}", f"{cpu:.6f}"])
+                             f"{seconds:.6f}", f"{cpu:.6f}",
+                             "" if np.isnan(bound) else f"{bound:.3e}"])
     _plot_scatter(reach_map, job, paths["scatter"])
     _plot_histogram(reach_map, paths["histogram"])
     return paths
@@ -254,7 +261,10 @@ def _plot_scatter(reach_map, job, path):
     statuses = np.array(reach_map.statuses)
     for status, colour in CLASS_COLOURS.items():
         chosen = reach_map.targets[statuses == status]
-        axes.scatter(*chosen.T, s=1, c=colour, label=f"{status} ({len(chosen)})")
+        # Flat colours without edges: the PNG of 10000 points stays small.
+        axes.scatter(*chosen.T, s=CLASS_SIZES[status], c=colour, linewidths=0,
+                     depthshade=False,
+                     label=f"{status} ({len(chosen)})")
     axes.scatter([0], [0], [0], marker="^", s=10, c="black", label="robot base")
     axes.set_xlabel("x (m)")
     axes.set_ylabel("y (m)")
@@ -263,7 +273,7 @@ def _plot_scatter(reach_map, job, path):
     axes.set_title(f"Reachability of {len(statuses)} samples, {job.box_size:g} m box "
                    f"at ({centre})")
     axes.legend(loc="upper left", markerscale=4)
-    figure.savefig(path, dpi=120)
+    figure.savefig(path, dpi=100)
 
 
 def _plot_histogram(reach_map, path):

@@ -50,8 +50,10 @@ class GraspPlanner:
             reporter = _Reporter(progress, result, start)
             for attempt in range(problem.attempts):
                 result.attempts = attempt + 1
+                # A posture's kinematic blocks need x_lin = x_k between restarts.
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
-                                               seed=problem.seed + attempt)
+                                               seed=problem.seed + attempt,
+                                               randomize_every_step=problem.robot is None)
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
@@ -204,33 +206,18 @@ def _accept(problem, structure, bmi, result):
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [pose.vector_to_world(_edges_about(bmi.value(cone.quaternion), normal, base))
+        edges = [pose.vector_to_world(edges_about(bmi.value(cone.quaternion), normal, base))
                  for cone, normal in zip(grasp.cones, normals)]
     world_points = pose.to_world(projected * size)
     world_normals = pose.vector_to_world(normals)
     world_forces = pose.vector_to_world(forces)
-    check = verify_force_closure(world_points, world_normals, world_forces,
-                                 problem.friction_coefficient, pose.position, edges=edges,
-                                 tol=VERIFY_TOLERANCE, weight=problem.wrench_weights)
-    result.verification = {
-        "force_closure": check.ok,
-        "reasons": list(check.reasons),
-        "rank": check.rank,
-        "equilibrium_residual": check.equilibrium_residual,
-        "worst_cone_violation": check.worst_cone_violation,
-        "lp_margin": check.lp_margin,
-        "max_region_distance": off_region * size,
-    }
-    result.q1 = check.q1
-    links = [None] * len(world_points)
+    links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
+    record_grasp(problem, world_points, world_normals, world_forces, edges, result,
+                 off_region * size, links)
+    if structure.posture is not None:
         _verify_posture(structure, bmi, world_points, world_normals, result)
-    result.contacts = [
-        Contact(p.tolist(), n.tolist(), f.tolist(),
-                None if edges is None else edges[i].tolist(), links[i])
-        for i, (p, n, f) in enumerate(zip(world_points, world_normals, world_forces))
-    ]
     reasons = result.verification["reasons"]
     if reasons:
         result.status = "not_converged"
@@ -240,6 +227,36 @@ def _accept(problem, structure, bmi, result):
     result.message = "force closure verified by LP and qhull" + (
         ", posture by forward kinematics (yourdfpy)" if structure.posture else "")
     return True
+
+
+def record_grasp(problem, points, normals, forces, edges, result, region_distance,
+                 links=None):
+    """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
+
+    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None. The
+    status is the caller's to set, from ``result.verification["reasons"]``, once it has
+    added its own checks.
+    """
+    pose = problem.object.pose
+    check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
+                                 pose.position, edges=edges, tol=VERIFY_TOLERANCE,
+                                 weight=problem.wrench_weights)
+    result.verification = {
+        "force_closure": check.ok,
+        "reasons": list(check.reasons),
+        "rank": check.rank,
+        "equilibrium_residual": check.equilibrium_residual,
+        "worst_cone_violation": check.worst_cone_violation,
+        "lp_margin": check.lp_margin,
+        "max_region_distance": region_distance,
+    }
+    result.q1 = check.q1
+    links = links or [None] * len(points)
+    result.contacts = [
+        Contact(p.tolist(), n.tolist(), f.tolist(),
+                None if edges is None else edges[i].tolist(), links[i])
+        for i, (p, n, f) in enumerate(zip(points, normals, forces))
+    ]
 
 
 def _verify_posture(structure, bmi, points, normals, result):
@@ -258,7 +275,7 @@ def _verify_posture(structure, bmi, points, normals, result):
     result.verification["reasons"].extend(failures)
 
 
-def _edges_about(quaternion, normal, base):
+def edges_about(quaternion, normal, base):
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
     w, x, y, z = quaternion / np.linalg.norm(quaternion)
     rotation = Rotation.from_quat([x, y, z, w])

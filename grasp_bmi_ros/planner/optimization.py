@@ -1,0 +1,285 @@
+"""optimize(): raise a verified grasp's certified Q1 (Section 3.3, Algorithms 2 and 3).
+
+Both algorithms start from ``plan()``'s force-closure grasp and work on the unit-size
+object in its local frame. World wrenches are w = R D w_local with R = diag(R_obj, R_obj)
+and D = diag(I, size I), so the weight Q_local = D R' Q_w R D makes the local Q1 the
+world Q1. Every grasp an iteration produces is snapped onto the contact region with
+exact cone edges, certified by the SDP of step 1 (``sos.certified_radius``) and measured
+by the exact Q1 in the world frame (``quality.exact_q1``, qhull): neither number depends
+on how well a BMI converged. The result is the best of these grasps by exact Q1 that
+verifies (forces from an LP, then ``synthesis.record_grasp``); the start is one of them.
+
+Only linearized cones: the certificate is over the cone edges of eq. 22, so a problem
+with nonlinear cones is refused rather than silently optimised as another problem.
+"""
+
+import dataclasses
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.spatial.transform import Rotation
+
+from ..bmi import solve_bmi
+from ..errors import InputError
+from ..grasp.quality import canonical_cone_edges, exact_q1, primitive_wrenches
+from ..grasp.sos import backed_off_multipliers, certified_radius
+from .result import Progress
+from .search import ALGORITHMS
+from .synthesis import edges_about, plan, record_grasp
+
+# Certified bounds above the exact Q1 by more than this are reported, not just clipped.
+ROUND_OFF = 1e-6
+
+
+def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None):
+    """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
+
+    Returns plan()'s result with the best verified grasp, ``q1_lower_bound`` (its SOS
+    bound, never above its exact Q1), ``initial_q1`` and ``history`` (the start, then one
+    entry per iteration). ``should_stop`` is polled before every SDP.
+    """
+    if method not in ALGORITHMS:
+        raise InputError("method", f"must be one of {', '.join(ALGORITHMS)}, got {method!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) \
+            or iterations < 1:
+        raise InputError("iterations", f"must be an integer >= 1, got {iterations!r}")
+    if problem.cone != "linearized":
+        raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
+                         "of eq. 28 is over the cone edges of eq. 22)")
+    if problem.robot is not None:
+        raise InputError("robot", "grasp optimisation with a robot posture is not "
+                         "available yet")
+    start = time.perf_counter()
+    initial = plan(problem, progress, should_stop)
+    if initial.status != "converged":
+        initial.message = f"no force-closure grasp to optimise: {initial.message}"
+        return initial
+    search = Search(problem, initial, progress, should_stop, start)
+    if search.current is not None:
+        ALGORITHMS[method](search, int(iterations))
+    return search.result()
+
+
+@dataclass
+class Grasp:
+    """One grasp on the unit-size object, in its local frame."""
+
+    points: np.ndarray  # x_i, (n, 3), on the admissible region
+    normals: np.ndarray  # c_i, (n, 3)
+    edges: np.ndarray  # e_i^j, (n, n_e, 3), about the normals
+
+    def vertices(self):
+        """V_i^j = [e; x x e] of eq. 22, torques about the local origin."""
+        return primitive_wrenches(self.points, list(self.edges), np.zeros(3))
+
+    def quaternions(self, base):
+        """The rotations (w, x, y, z) taking the canonical edges to these (eq. 13)."""
+        quaternions = []
+        for edges in self.edges:
+            x, y, z, w = Rotation.align_vectors(edges, base)[0].as_quat()
+            quaternions.append([w, x, y, z])
+        return np.array(quaternions)
+
+
+@dataclass
+class Evaluation:
+    """A grasp with its certified bound (``SosBound``) and its exact world-frame Q1."""
+
+    grasp: Grasp
+    bound: object
+    q1: float
+
+    @property
+    def radius(self):
+        return self.bound.radius
+
+
+class Search:
+    """What both algorithms share: the frame, SDP counting, evaluation, history, result."""
+
+    def __init__(self, problem, initial, progress, should_stop, start):
+        self.problem = problem
+        self.initial = initial
+        self.progress = progress
+        self.should_stop = should_stop or (lambda: False)
+        self.start = start
+        self.cancelled = False
+        self.sdp_calls = initial.sdp_calls
+        self.solve_seconds = initial.solve_seconds
+        shape = problem.object.shape
+        self.size = shape.size
+        self.shape = shape.scaled(1.0 / shape.size)
+        self.base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
+        self.weight = _local_weight(problem.wrench_weights, problem.object.pose, shape.size)
+        self.weight_inverse = np.linalg.inv(self.weight)
+        self.evaluations = []
+        self.history = []
+        self.current = self.evaluate(self._initial_grasp())
+        if self.current is not None:
+            self.record(0, self.current)
+
+    # -- grasps ------------------------------------------------------------------------
+
+    def _initial_grasp(self):
+        pose = self.problem.object.pose
+        points = pose.to_local([c.position for c in self.initial.contacts]) / self.size
+        points, normals = self.shape.project(points)
+        edges = [pose.vector_to_local(np.array(c.cone_edges)) for c in self.initial.contacts]
+        return Grasp(points, normals, np.array(edges))
+
+    def grasp_from(self, bmi, geometry):
+        """The BMI's contacts snapped onto the region, edges turned onto the normals."""
+        points, normals = self.shape.project(bmi.value(geometry.points))
+        edges = [edges_about(bmi.value(z), c, self.base)
+                 for z, c in zip(geometry.quaternions, normals)]
+        return Grasp(points, normals, np.array(edges))
+
+    def extrapolate(self, start, end, factor):
+        """The grasp ``factor`` times as far along the move start -> end, snapped back."""
+        points, normals = self.shape.project(start.points + factor * (end.points - start.points))
+        edges = []
+        for begin, finish, normal in zip(start.edges, end.edges, normals):
+            first = Rotation.align_vectors(begin, self.base)[0]
+            turn = Rotation.align_vectors(finish, self.base)[0] * first.inv()
+            rotation = Rotation.from_rotvec(factor * turn.as_rotvec()) * first
+            x, y, z, w = rotation.as_quat()
+            edges.append(edges_about(np.array([w, x, y, z]), normal, self.base))
+        return Grasp(points, normals, np.array(edges))
+
+    def world(self, grasp):
+        """(points, normals, edges) of the grasp in the world frame."""
+        pose = self.problem.object.pose
+        return (pose.to_world(grasp.points * self.size), pose.vector_to_world(grasp.normals),
+                [pose.vector_to_world(e) for e in grasp.edges])
+
+    # -- SDPs ----------------------------------------------------------------------------
+
+    def stop_requested(self):
+        self.cancelled = self.cancelled or bool(self.should_stop())
+        return self.cancelled
+
+    def evaluate(self, grasp):
+        """Certify the grasp (step 1 of Algorithm 2) and measure its exact Q1."""
+        if self.stop_requested():
+            return None
+        bound = self._count(certified_radius(grasp.vertices(), self.weight_inverse))
+        if bound.radius is None:
+            return None
+        points, _, edges = self.world(grasp)
+        wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
+        evaluation = Evaluation(grasp, bound,
+                                exact_q1(wrenches, self.problem.wrench_weights).value)
+        self.evaluations.append(evaluation)
+        return evaluation
+
+    def backed_off(self, evaluation, fraction):
+        """Multipliers certifying (1 - fraction) of the grasp's bound, centred."""
+        if self.stop_requested():
+            return None
+        bound = self._count(backed_off_multipliers(
+            evaluation.grasp.vertices(), (1.0 - fraction) * evaluation.radius,
+            self.weight_inverse))
+        return bound.multipliers
+
+    def _count(self, bound):
+        self.sdp_calls += 1
+        self.solve_seconds += bound.seconds
+        return bound
+
+    def solve(self, problem, iteration, options):
+        """Algorithm 1 on a program or relaxation, reporting its SDPs as progress."""
+        def report(step):
+            self._report(iteration, rank_residual=step.rank_residual,
+                         sdp_calls=self.sdp_calls + step.sdp_calls)
+
+        bmi = solve_bmi(problem, options, report, self.stop_requested)
+        self.sdp_calls += bmi.sdp_calls
+        self.solve_seconds += bmi.solver_seconds
+        self.cancelled = self.cancelled or bmi.status == "cancelled"
+        return bmi
+
+    # -- reporting -----------------------------------------------------------------------
+
+    def record(self, iteration, evaluation):
+        """Append one iteration's current grasp to the history and report it."""
+        self.current = evaluation
+        entry = {"lower_bound": min(evaluation.radius, evaluation.q1), "q1": evaluation.q1,
+                 "seconds": time.perf_counter() - self.start, "sdp_calls": self.sdp_calls}
+        self.history.append(entry)
+        self._report(iteration)
+
+    def _report(self, iteration, rank_residual=None, sdp_calls=None):
+        if self.progress is None:
+            return
+        last = self.history[-1]
+        self.progress(Progress("optimization", iteration, sdp_calls or self.sdp_calls,
+                               rank_residual=rank_residual, lower_bound=last["lower_bound"],
+                               q1=last["q1"], elapsed_seconds=time.perf_counter() - self.start))
+
+    def result(self):
+        """plan()'s result with the best verified grasp, its bound and the history."""
+        result = dataclasses.replace(self.initial)
+        for evaluation in sorted(self.evaluations, key=lambda e: -e.q1):
+            if self._verified(evaluation, result):
+                break
+        else:
+            result = dataclasses.replace(self.initial)
+            evaluation = None
+        result.initial_q1 = self.initial.q1
+        result.history = self.history
+        result.sdp_calls = self.sdp_calls
+        result.solve_seconds = self.solve_seconds
+        result.total_seconds = time.perf_counter() - self.start
+        notes = []
+        if evaluation is not None:
+            result.q1_lower_bound = min(evaluation.radius, result.q1)
+            if evaluation.radius > result.q1 + ROUND_OFF:
+                notes.append(f"the SOS bound {evaluation.radius:.6g} exceeded the exact Q1 "
+                             "by solver round-off and is reported as the exact Q1")
+        result.status = "cancelled" if self.cancelled else "converged"
+        result.message = "; ".join([f"{len(self.history) - 1} iterations, Q1 "
+                                    f"{self.initial.q1:.4g} -> {result.q1:.4g}, "
+                                    "force closure verified by LP and qhull"] + notes)
+        if self.cancelled:
+            result.message = "cancelled on request; best grasp so far: " + result.message
+        return result
+
+    def _verified(self, evaluation, result):
+        points, normals, edges = self.world(evaluation.grasp)
+        forces = _balanced_forces(evaluation.grasp.vertices(), edges)
+        if forces is None:
+            return False
+        region_distance = float(np.max(self.shape.region_distance(evaluation.grasp.points)))
+        record_grasp(self.problem, points, normals, forces, edges, result,
+                     region_distance * self.size)
+        return not result.verification["reasons"]
+
+
+def _local_weight(weight, pose, size):
+    """Q_local = D R' Q_w R D (module docstring)."""
+    weight = np.eye(6) if weight is None else np.asarray(weight, dtype=float)
+    rotation = np.kron(np.eye(2), pose.rotation)
+    scale = np.diag([1.0, 1.0, 1.0, size, size, size])
+    return scale @ rotation.T @ weight @ rotation @ scale
+
+
+def _balanced_forces(vertices, edges):
+    """Forces f_i = sum_j l_ij e_ij in equilibrium with every l_ij as large as possible.
+
+    max s s.t. sum_k l_k V_k = 0, sum_k l_k = 1, l_k >= s: the LP of force closure; its
+    weights put every force strictly inside its cone (eq. 14) with a total of 1.
+    """
+    count = len(vertices)
+    cost = np.zeros(count + 1)
+    cost[-1] = -1.0
+    equalities = np.vstack([np.hstack([vertices.T, np.zeros((6, 1))]),
+                            np.hstack([np.ones(count), 0.0])])
+    solution = linprog(cost, A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
+                       b_ub=np.zeros(count), A_eq=equalities, b_eq=np.r_[np.zeros(6), 1.0],
+                       bounds=(None, None), method="highs")
+    if solution.status != 0 or solution.x[-1] <= 0:
+        return None
+    weights = solution.x[:-1].reshape(len(edges), -1)
+    return np.array([w @ e for w, e in zip(weights, edges)])

@@ -1,0 +1,127 @@
+"""Algorithms 2 and 3 of Section 3.3 on a ``optimization.Search``.
+
+Both move a grasp on the unit-size object; the search certifies every grasp they
+produce (step 1 of Algorithm 2) and keeps the history and the best.
+"""
+
+import numpy as np
+
+from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
+from ..grasp.sos import quality_program, set_radius
+
+# Step 2 of Algorithm 2: the r a step may end at, as a fraction below the current bound
+# (see sos.backed_off_multipliers), and the weight of -r against Algorithm 1's rank term.
+BACKOFF = 0.1
+RADIUS_WEIGHT = 10.0
+# After step 2 the move is tried 2, 4, ... times as long while the certified r grows.
+LONGEST_STRIDE = 16
+# Algorithm 2 has converged when the bound has moved less than this (relative) for
+# STALLED iterations.
+STEADY = 1e-4
+STALLED = 3
+# Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
+# exactly anyway, so nothing rests on it. Its cost pulls the BMI towards the best grasp
+# found (the bisection's r changes little between steps), with this weight.
+SEARCH_RANK_TOLERANCE = 1e-4
+SEARCH_ITERATIONS = 20
+ANCHOR_WEIGHT = 0.1
+
+
+def bilinear_alternation(search, iterations):
+    """Algorithm 2: step 1 certifies V (search.evaluate), step 2 moves V with L2 fixed.
+
+    Step 2 maximises r over the contacts, cone axes and edges subject to (28a) with the
+    multipliers of step 1 (backed off by BACKOFF), r no lower than they certify: a BMI,
+    bilinear through x x e. The move it finds is then stretched while that pays
+    (a line search; each stretched grasp is a real grasp, snapped and certified).
+    """
+    problem = search.problem
+    steady = 0
+    for iteration in range(1, iterations + 1):
+        current = search.current
+        multipliers = search.backed_off(current, BACKOFF)
+        if multipliers is None:
+            return
+        program, geometry, certificate = quality_program(
+            search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
+            search.weight_inverse, multipliers=multipliers)
+        program.add_inequality_constraint([certificate.radius
+                                           - (1.0 - BACKOFF) * current.radius])
+        program.set_cost(-RADIUS_WEIGHT * certificate.radius)
+        bmi = search.solve(program, iteration, SequentialSdpOptions(seed=iteration))
+        if search.cancelled:
+            return
+        moved = current
+        if bmi.status == "converged":
+            moved = _line_search(search, current, search.grasp_from(bmi, geometry))
+            if moved is None:
+                return
+        search.record(iteration, moved)
+        steady = steady + 1 if abs(moved.radius - current.radius) <= STEADY * abs(
+            current.radius) else 0
+        if steady >= STALLED:
+            return
+
+
+def _line_search(search, current, stepped):
+    """The best certified grasp along current -> stepped, stretched up to LONGEST_STRIDE."""
+    best = search.evaluate(stepped)
+    stride = 2.0
+    while best is not None and stride <= LONGEST_STRIDE:
+        candidate = search.evaluate(search.extrapolate(current.grasp, stepped, stride))
+        if candidate is None or candidate.radius <= best.radius:
+            break
+        best, stride = candidate, 2.0 * stride
+    return best
+
+
+def binary_search(search, iterations):
+    """Algorithm 3: bisect r; at each r one BMI over L1, L2, V, x, e, c together.
+
+    The BMI is built once with r as a replaceable constant. Its lower end starts at the
+    start's certified bound, its upper end at sqrt(2 lambda_min(Q_local)): on the
+    unit-size object |V| <= sqrt(2), and the ball w'Qw <= r^2 reaches r / sqrt(lambda_min).
+    """
+    problem = search.problem
+    best = search.current
+    program, geometry, certificate = quality_program(
+        search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
+        search.weight_inverse, radius=best.radius)
+    relaxation = SemidefiniteRelaxation(program)
+    lower, upper = best.radius, np.sqrt(2.0 * np.linalg.eigvalsh(search.weight)[0])
+    options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
+                                   rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
+    for iteration in range(1, iterations + 1):
+        radius = 0.5 * (lower + upper)
+        set_radius(relaxation, radius)
+        program.set_cost(_anchor(search, best, geometry, certificate))
+        bmi = search.solve(relaxation, iteration, options)
+        if search.cancelled:
+            return
+        if bmi.status == "converged":
+            lower = radius
+            candidate = search.evaluate(search.grasp_from(bmi, geometry))
+            if candidate is None:
+                return
+            if candidate.radius > best.radius:
+                best = candidate
+        else:
+            upper = radius
+        search.record(iteration, best)
+
+
+def _anchor(search, evaluation, geometry, certificate):
+    """ANCHOR_WEIGHT |y - y_best|^2 over the grasp's variables and the multipliers."""
+    grasp = evaluation.grasp
+    pairs = [(geometry.points, grasp.points), (geometry.axes, grasp.normals),
+             (geometry.quaternions, grasp.quaternions(search.base)),
+             (geometry.edges, grasp.edges)]
+    upper = np.triu_indices(certificate.multipliers.shape[1])
+    pairs += [(h[upper], v[upper]) for h, v in zip(certificate.multipliers,
+                                                   evaluation.bound.multipliers)]
+    gaps = [e - v for expressions, values in pairs
+            for e, v in zip(np.ravel(expressions), np.ravel(values))]
+    return ANCHOR_WEIGHT * dot(gaps, gaps)
+
+
+ALGORITHMS = {"alternation": bilinear_alternation, "binary-search": binary_search}
