@@ -1,4 +1,4 @@
-"""``grasp-bmi``: plan, optimize, ik and reachability from the command line.
+"""grasp-bmi: plan, optimize, ik and reachability from the command line.
 
 Exit codes: 0 a verified result, 1 no result (infeasible, not converged, cancelled),
 2 bad input (one line on stderr naming the field).
@@ -10,7 +10,7 @@ import sys
 
 from .errors import InputError
 
-COMMANDS = ("plan",)
+COMMANDS = ("plan", "optimize", "ik", "reachability")
 
 EXIT_BAD_INPUT = 2
 

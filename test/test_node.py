@@ -335,9 +335,10 @@ def test_parameters_that_do_not_fit_together_are_refused_at_the_request(
     assert response.message.startswith("invalid parameters: ") and field in response.message
 
 
-@overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+y"] * 3,
-           object__type="sphere", object__radius=0.04, object__position=[0.5, 0.0, 0.5],
-           object__frame_id="base_link")
+# config/robot_sphere.yaml: a ball pinched between the side faces of fingers 1 and 2.
+@overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+z", "-z", "+y"],
+           object__type="sphere", object__radius=0.021,
+           object__position=[0.7997, 0.0, 0.7119], object__frame_id="base_link")
 def test_robot_plan_with_the_shipped_model_publishes_all_15_joints(harness):
     result = harness.result(harness.start("plan"))
     assert result["status"] == "converged", result["message"]
@@ -354,9 +355,10 @@ def test_robot_plan_with_the_shipped_model_publishes_all_15_joints(harness):
 @overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+y"] * 3,
            robot_description="<robot name='broken'><link name='a'>")
 def test_robot_job_on_a_bad_robot_description_fails_saying_why_and_the_next_works(harness):
-    result = harness.result(harness.start("plan"))
-    assert result["status"] == "error"
-    assert result["message"].startswith("robot_description: ")
+    # The URDF is parsed when the job is requested: the request fails, saying why.
+    response = harness.trigger("plan")
+    assert not response.success
+    assert response.message.startswith("invalid parameters: robot_description: ")
     assert all(r.successful for r in harness.set_parameters(
         robot_description="", robot__contact_links=[], robot__contact_faces=[], contacts=4))
     assert harness.result(harness.start("plan"))["status"] == "converged"

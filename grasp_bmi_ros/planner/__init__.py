@@ -1,6 +1,7 @@
 """The planner API: plain dataclasses in (``Problem``), plain dataclasses out (``GraspResult``)."""
 
 from .files import load_problem
+from .optimization import optimize
 from .result import Contact, GraspResult, Progress
 from .schema import Problem, problem_from_dict
 from .synthesis import GraspPlanner, plan
@@ -12,6 +13,7 @@ __all__ = [
     "Problem",
     "Progress",
     "load_problem",
+    "optimize",
     "plan",
     "problem_from_dict",
 ]
