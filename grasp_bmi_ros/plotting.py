@@ -72,7 +72,7 @@ def draw_object(axes, spec):
 
 
 def draw_robot(axes, robot, link_poses):
-    """The kinematic chain as a skeleton, and each link's collision box, as posed."""
+    """Draw the kinematic chain as a skeleton, and each link's collision box, as posed."""
     for joint in robot.joints:
         if joint.parent in link_poses and joint.child in link_poses:
             ends = np.array([link_poses[joint.parent]["position"],

@@ -111,7 +111,7 @@ class Pose:
 
     @property
     def rotation(self):
-        """The 3x3 rotation matrix taking local vectors to world vectors."""
+        """Return the 3x3 rotation matrix taking local vectors to world vectors."""
         return Rotation.from_quat(self.orientation).as_matrix()
 
     def to_world(self, points_local):
