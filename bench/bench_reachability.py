@@ -205,12 +205,15 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         f" m in front of the base, z from {job.box_center[2] - job.box_size / 2:g} to "
         f"{job.box_center[2] + job.box_size / 2:g} m. The cube straddles the outer "
         "workspace boundary (the palm centre reaches at most 0.97 m from the shoulder, "
-        "0.352 m above the base). Only the 6 arm joints move the palm; the SDP holds "
-        "their maximal coordinates (6 PSD blocks of size <= 7) and is built once per "
-        f"worker; {job.workers} worker processes. Green = `converged` and confirmed by "
-        "yourdfpy forward kinematics to 1e-4 m within the joint limits; red = proved "
-        "unreachable (the relaxation is infeasible, Farkas certificate re-checked, or its "
-        "minimum distance to the target is positive); blue = undecided.",
+        "0.352 m above the base). Only the arm joints move the palm, and joint6's axis "
+        "passes 3e-7 m from the palm centre, so joint6 stays at 0 and out of the SDP: "
+        "the SDP holds the maximal coordinates of joints 1-5 (5 PSD blocks of size <= 7) "
+        f"and is built once per worker; {job.workers} worker processes. Green = "
+        "`converged` and confirmed by yourdfpy forward kinematics to 1e-4 m within the "
+        "joint limits; red = proved unreachable: the relaxed minimum distance to the "
+        "target exceeds twice joint6's offset plus 1e-6 m (where no joint is left out, "
+        "an infeasible relaxation with its Farkas certificate re-checked is proof "
+        "enough); blue = undecided.",
         "",
         "| quantity | this implementation | paper (MOSEK, Intel i7) | goal |",
         "|---|---|---|---|",
@@ -232,6 +235,9 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         f"| time per IK, CPU: median / mean (ms) | "
         f"{1e3 * summary['median_ik_cpu_seconds']:.1f} / "
         f"{1e3 * np.mean(reach_map.cpu_seconds):.1f} | - | |",
+        f"| wall ÷ CPU time of an IK: median / max (1.0 = never descheduled) | "
+        f"{np.median(reach_map.seconds / reach_map.cpu_seconds):.2f} / "
+        f"{np.max(reach_map.seconds / reach_map.cpu_seconds):.2f} | - | |",
         f"| wall time of all {total} samples, {job.workers} workers (s) | "
         f"{summary['wall_seconds']:.1f} | - | 10000 in < 240 s: "
         f"{verdict[summary['wall_seconds'] * 10000 / total < GOALS['wall_s']]} |",

@@ -364,7 +364,7 @@ def test_robot_job_on_a_bad_robot_description_fails_saying_why_and_the_next_work
     assert harness.result(harness.start("plan"))["status"] == "converged"
 
 
-@overrides(contacts=3, optimize__iterations=4)
+@overrides(contacts=3, cone="linearized", optimize__iterations=4)
 def test_optimize_publishes_a_rising_q1_lower_bound(harness):
     result = harness.result(harness.start("optimize"))
     assert result["status"] == "converged", result["message"]
@@ -378,7 +378,7 @@ def test_optimize_publishes_a_rising_q1_lower_bound(harness):
     assert result["q1_lower_bound"] <= result["q1"] + 1e-9
 
 
-@overrides(contacts=3, optimize__iterations=1000)
+@overrides(contacts=3, cone="linearized", optimize__iterations=1000)
 def test_optimize_cancel_stops_it_within_an_iteration(harness):
     job_id = harness.start("optimize")
     harness.inboxes["q1_progress"].wait_for(lambda m: True)

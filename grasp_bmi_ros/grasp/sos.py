@@ -80,7 +80,7 @@ def _monomial(*factors):
 
 
 def _combine(terms):
-    """sum c * e over (c, e) pairs in one pass (each Quadratic + would copy its dicts)."""
+    """Sum c * e over (c, e) pairs in one pass (each Quadratic + would copy its dicts)."""
     constant, linear, quadratic = 0.0, {}, {}
     for c, e in terms:
         if not isinstance(e, Quadratic):
@@ -104,14 +104,13 @@ class _Coefficients:
         self.terms.setdefault(monomial, []).append((factor, expression))
 
     def add_gram(self, gram, basis, factor=1.0):
-        """factor * m' G m over ``basis`` m."""
+        """Add factor * m' G m over ``basis`` m."""
         for p in range(len(basis)):
             for q in range(p, len(basis)):
                 self.add(_monomial(basis[p], basis[q]), factor * (1 + (p != q)), gram[p, q])
 
     def add_weighted_support(self, gram, vertex_of_entry):
-        """-L2(a) V'a for L2 = [1; a]' H [1; a]; entry (p, q) of H multiplies the vertex
-        vertex_of_entry[p][q]."""
+        """Add -L2(a) V'a, L2 = [1; a]' H [1; a], with H_pq times vertex_of_entry[p][q]."""
         for p in range(len(LINEAR_BASIS)):
             for q in range(p, len(LINEAR_BASIS)):
                 for j, value in enumerate(vertex_of_entry[p][q]):
@@ -123,7 +122,7 @@ class _Coefficients:
                         self.add(monomial, factor * value, gram[p, q])
 
     def add_times_ellipsoid(self, expression, weight_inverse, factor=1.0, times=()):
-        """factor * expression * (monomial ``times``) * (a'Q^-1 a - 1)."""
+        """Add factor * expression * (monomial ``times``) * (a'Q^-1 a - 1)."""
         for i in range(WRENCH_DIMENSION):
             for j in range(WRENCH_DIMENSION):
                 if weight_inverse[i, j] != 0.0:
@@ -137,7 +136,7 @@ class _Coefficients:
 
 
 def _symmetric_variables(program, size, name):
-    """A symmetric object matrix whose upper triangle is new variables."""
+    """Return a symmetric object matrix whose upper triangle is new variables."""
     upper = iter(program.new_variables(size * (size + 1) // 2, name))
     matrix = np.empty((size, size), dtype=object)
     for p in range(size):
@@ -150,30 +149,30 @@ def _second_moments(v):
     return [v[a] * v[b] for a in range(len(v)) for b in range(a, len(v))]
 
 
-def _entry_copies(program, vertex, name):
-    """Copies of the vertex, one per Gram entry, with first and second moments tied.
+def _row_copies(program, vertex, name):
+    """Copy the vertex once per row of H_k, with first and second moments tied.
 
-    The products H_kpq V_k would put all of H_k and V_k in one 35 x 35 moment block.
-    But only its entries (1, H, V) x (1, V) and its diagonal are ever used, a chordal
-    pattern with the cliques {1, V, H_kpq}; by Grone's completion theorem 8 x 8 blocks
-    (1, C_kpq, H_kpq) whose copies C are tied to one hub V_k by C = s V and C C' = s^2 V V'
-    relax exactly as the 35 x 35 block does, and Clarabel factors them several times
-    faster. Untied copies relax too loosely for Algorithm 1 to converge. The scale
-    s = 1/sqrt(28) makes the copies' traces add up to one V's, so that the trace heuristic
-    weighs V as the full block would; the copy returned is C / s = V.
+    The products H_kpq V_k would put all of H_k and V_k in one 35 x 35 moment block, but
+    only its entries (1, V) x (1, V, H) and its diagonal are ever used: a chordal pattern
+    whose cliques {1, V, row p of H} meet only in {1, V}. By Grone's completion theorem
+    blocks (1, C_kp, H_kp.), with copies C tied to one hub V_k by C = s V and
+    C C' = s^2 V V', relax exactly as the 35 x 35 block does, and Clarabel solves them
+    several times faster (untied copies relax too loosely for Algorithm 1 to converge).
+    s = 1/sqrt(7) makes the copies' traces add up to one V's, so that the trace heuristic
+    weighs V as the full block would. Returns the (7, 7) grid of C / s = V, by entry.
     """
     size = len(LINEAR_BASIS)
-    scale = 1.0 / np.sqrt(size * (size + 1) / 2)
+    scale = 1.0 / np.sqrt(size)
     hub = program.new_variables(WRENCH_DIMENSION, f"{name}.hub")
     program.add_equality_constraint(hub - vertex)
     hub_moments = _second_moments(hub)
     copies = np.empty((size, size), dtype=object)
     for p in range(size):
+        copy = program.new_variables(WRENCH_DIMENSION, f"{name}.copy{p}")
+        program.add_equality_constraint(copy - scale * hub)
+        program.add_equality_constraint([c - scale**2 * h for c, h in
+                                         zip(_second_moments(copy), hub_moments)])
         for q in range(p, size):
-            copy = program.new_variables(WRENCH_DIMENSION, f"{name}.copy{p}{q}")
-            program.add_equality_constraint(copy - scale * hub)
-            program.add_equality_constraint([c - scale**2 * h for c, h in
-                                             zip(_second_moments(copy), hub_moments)])
             copies[p, q] = copies[q, p] = copy / scale
     return copies
 
@@ -188,7 +187,7 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     make round-off in them infeasible.
 
     Free multipliers times polynomial vertices make the BMI of Algorithm 3; each entry of
-    H_k then multiplies its own copy of V_k (see ``_entry_copies``).
+    H_k then multiplies its own copy of V_k (see ``_row_copies``).
     """
     vertices = np.asarray(vertices, dtype=object)
     size = len(LINEAR_BASIS)
@@ -199,7 +198,7 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
         for gram in multipliers:
             program.add_psd_constraint(gram)  # (28b)
         if any(isinstance(value, Quadratic) for value in vertices.flat):
-            vertex_entries = [_entry_copies(program, vertex, f"sos.V{k}")
+            vertex_entries = [_row_copies(program, vertex, f"sos.V{k}")
                               for k, vertex in enumerate(vertices)]
     lagrange = program.new_variables(len(QUADRATIC_BASIS) + 1, "sos.l")
     gram = _symmetric_variables(program, len(QUADRATIC_BASIS), "sos.S")
@@ -341,9 +340,10 @@ def add_grasp_geometry(program, shape, contacts, mu, n_edges):
 
 def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, multipliers=None,
                     radius=None, add_constraints=None):
-    """The BMI of Algorithm 2, step 2 (``multipliers`` fixed) or of Algorithm 3 (None).
+    """Build the BMI of Algorithm 2, step 2 (``multipliers`` fixed) or of Algorithm 3.
 
-    Returns (program, geometry, certificate). ``radius`` as in ``add_certificate``.
+    Returns (program, geometry, certificate); ``radius`` and ``multipliers`` (None: free)
+    as in ``add_certificate``.
     ``add_constraints(program, geometry)`` adds constraints of the caller's on the contacts
     before the certificate: a robot's kinematics (eq. 18-21) plug in there.
     """

@@ -29,9 +29,6 @@ from .result import Progress
 from .search import ALGORITHMS
 from .synthesis import edges_about, plan, record_grasp
 
-# Certified bounds above the exact Q1 by more than this are reported, not just clipped.
-ROUND_OFF = 1e-6
-
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None):
     """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
@@ -75,7 +72,7 @@ class Grasp:
         return primitive_wrenches(self.points, list(self.edges), np.zeros(3))
 
     def quaternions(self, base):
-        """The rotations (w, x, y, z) taking the canonical edges to these (eq. 13)."""
+        """Return the rotations (w, x, y, z) taking the canonical edges to these (eq. 13)."""
         quaternions = []
         for edges in self.edges:
             x, y, z, w = Rotation.align_vectors(edges, base)[0].as_quat()
@@ -130,14 +127,14 @@ class Search:
         return Grasp(points, normals, np.array(edges))
 
     def grasp_from(self, bmi, geometry):
-        """The BMI's contacts snapped onto the region, edges turned onto the normals."""
+        """Snap the BMI's contacts onto the region and turn their edges onto the normals."""
         points, normals = self.shape.project(bmi.value(geometry.points))
         edges = [edges_about(bmi.value(z), c, self.base)
                  for z, c in zip(geometry.quaternions, normals)]
         return Grasp(points, normals, np.array(edges))
 
     def extrapolate(self, start, end, factor):
-        """The grasp ``factor`` times as far along the move start -> end, snapped back."""
+        """Move ``factor`` times as far as start -> end went, and snap back onto the region."""
         points, normals = self.shape.project(start.points + factor * (end.points - start.points))
         edges = []
         for begin, finish, normal in zip(start.edges, end.edges, normals):
@@ -220,28 +217,33 @@ class Search:
 
     def result(self):
         """plan()'s result with the best verified grasp, its bound and the history."""
-        result = dataclasses.replace(self.initial)
-        for evaluation in sorted(self.evaluations, key=lambda e: -e.q1):
-            if self._verified(evaluation, result):
+        # The start stands for itself (plan() verified it); others must beat it and verify.
+        start = self.evaluations[0] if self.evaluations else None
+        result, evaluation = dataclasses.replace(self.initial), start
+        for candidate in sorted(self.evaluations[1:], key=lambda e: -e.q1):
+            if candidate.q1 <= self.initial.q1:
                 break
-        else:
-            result = dataclasses.replace(self.initial)
-            evaluation = None
+            trial = dataclasses.replace(self.initial)
+            if self._verified(candidate, trial):
+                result, evaluation = trial, candidate
+                break
         result.initial_q1 = self.initial.q1
         result.history = self.history
         result.sdp_calls = self.sdp_calls
         result.solve_seconds = self.solve_seconds
         result.total_seconds = time.perf_counter() - self.start
-        notes = []
-        if evaluation is not None:
-            result.q1_lower_bound = min(evaluation.radius, result.q1)
-            if evaluation.radius > result.q1 + ROUND_OFF:
-                notes.append(f"the SOS bound {evaluation.radius:.6g} exceeded the exact Q1 "
-                             "by solver round-off and is reported as the exact Q1")
         result.status = "cancelled" if self.cancelled else "converged"
-        result.message = "; ".join([f"{len(self.history) - 1} iterations, Q1 "
-                                    f"{self.initial.q1:.4g} -> {result.q1:.4g}, "
-                                    "force closure verified by LP and qhull"] + notes)
+        if evaluation is None:
+            result.message = ("no SOS bound for the start (cancelled or SDP failed); "
+                              "plan()'s grasp is returned")
+            return result
+        result.q1_lower_bound = min(evaluation.radius, result.q1)
+        result.message = (f"{len(self.history) - 1} iterations, Q1 {self.initial.q1:.4g} -> "
+                          f"{result.q1:.4g}, force closure verified by LP and qhull")
+        if evaluation.radius > result.q1:
+            result.message += (f"; the SOS bound exceeded the exact Q1 by "
+                               f"{evaluation.radius - result.q1:.2g} (solver round-off), "
+                               "so the exact Q1 is reported as the bound")
         if self.cancelled:
             result.message = "cancelled on request; best grasp so far: " + result.message
         return result
@@ -266,7 +268,7 @@ def _local_weight(weight, pose, size):
 
 
 def _balanced_forces(vertices, edges):
-    """Forces f_i = sum_j l_ij e_ij in equilibrium with every l_ij as large as possible.
+    """Return forces f_i = sum_j l_ij e_ij in equilibrium, the least l_ij as large as can be.
 
     max s s.t. sum_k l_k V_k = 0, sum_k l_k = 1, l_k >= s: the LP of force closure; its
     weights put every force strictly inside its cone (eq. 14) with a total of 1.

@@ -14,16 +14,18 @@ from ..grasp.sos import quality_program, set_radius
 BACKOFF = 0.1
 RADIUS_WEIGHT = 10.0
 # After step 2 the move is tried 2, 4, ... times as long while the certified r grows.
-LONGEST_STRIDE = 16
+LONGEST_STRIDE = 8
 # Algorithm 2 has converged when the bound has moved less than this (relative) for
-# STALLED iterations.
+# STALLED iterations; Algorithm 3 when its bracket is that narrow.
 STEADY = 1e-4
 STALLED = 3
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
 # exactly anyway, so nothing rests on it. Its cost pulls the BMI towards the best grasp
-# found (the bisection's r changes little between steps), with this weight.
+# found (the bisection's r changes little between steps), with this weight. Algorithm 1
+# runs without its random draws there: each row copy of a vertex (sos._row_copies)
+# would draw its own, and the copies' linearisation points would disagree.
 SEARCH_RANK_TOLERANCE = 1e-4
-SEARCH_ITERATIONS = 20
+SEARCH_ITERATIONS = 15
 ANCHOR_WEIGHT = 0.1
 
 
@@ -64,7 +66,7 @@ def bilinear_alternation(search, iterations):
 
 
 def _line_search(search, current, stepped):
-    """The best certified grasp along current -> stepped, stretched up to LONGEST_STRIDE."""
+    """Return the best certified grasp along current -> stepped, up to LONGEST_STRIDE."""
     best = search.evaluate(stepped)
     stride = 2.0
     while best is not None and stride <= LONGEST_STRIDE:
@@ -78,9 +80,8 @@ def _line_search(search, current, stepped):
 def binary_search(search, iterations):
     """Algorithm 3: bisect r; at each r one BMI over L1, L2, V, x, e, c together.
 
-    The BMI is built once with r as a replaceable constant. Its lower end starts at the
-    start's certified bound, its upper end at sqrt(2 lambda_min(Q_local)): on the
-    unit-size object |V| <= sqrt(2), and the ball w'Qw <= r^2 reaches r / sqrt(lambda_min).
+    The BMI is built once with r as a replaceable constant. r starts between the start's
+    certified bound and ``_radius_ceiling``.
     """
     problem = search.problem
     best = search.current
@@ -88,7 +89,7 @@ def binary_search(search, iterations):
         search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
         search.weight_inverse, radius=best.radius)
     relaxation = SemidefiniteRelaxation(program)
-    lower, upper = best.radius, np.sqrt(2.0 * np.linalg.eigvalsh(search.weight)[0])
+    lower, upper = best.radius, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
     for iteration in range(1, iterations + 1):
@@ -108,6 +109,18 @@ def binary_search(search, iterations):
         else:
             upper = radius
         search.record(iteration, best)
+        if upper - lower <= STEADY * upper:
+            return
+
+
+def _radius_ceiling(weight_inverse):
+    """Return an r that no grasp on a unit-size object reaches.
+
+    The ball's support in a direction a with a'Q^-1 a = 1 is r, the hull's is max_k V_k'a,
+    and |e| = 1, |x x e| <= 1 bound the latter along pure forces and pure torques.
+    """
+    return min(1.0 / np.sqrt(np.linalg.eigvalsh(weight_inverse[:3, :3])[-1]),
+               1.0 / np.sqrt(np.linalg.eigvalsh(weight_inverse[3:, 3:])[-1]))
 
 
 def _anchor(search, evaluation, geometry, certificate):

@@ -1,0 +1,150 @@
+"""optimize(): Algorithms 2 and 3 never end below their start, bounds stay below Q1."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+import grasp_bmi_ros.bmi.relaxation as relaxation_module
+import grasp_bmi_ros.planner.search as search_module
+from grasp_bmi_ros.commands import optimize as optimize_command
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
+                                         verify_force_closure)
+from grasp_bmi_ros.planner import problem_from_dict
+from grasp_bmi_ros.planner.optimization import _local_weight, optimize
+
+# A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
+TILTED = {"position": [0.4, -0.2, 0.9], "orientation": [0.0911, 0.1822, 0.2733, 0.9397]}
+SPHERE = {"object": {"type": "sphere", "radius": 1.0, **TILTED}, "contacts": 3,
+          "friction_coefficient": 0.5, "cone": "linearized", "cone_edges": 4}
+# The best 3-contact grasp of this sphere: 120 degrees apart on a great circle, each
+# pyramid with an edge across the circle (bench/bench_optimization.py searches for it).
+BEST_Q1 = 0.230676
+
+
+@pytest.fixture(scope="module")
+def sphere_result():
+    return optimize(problem_from_dict(SPHERE), "alternation", iterations=5)
+
+
+def check_result(problem, result):
+    """Re-verify from the JSON alone; bounds never above the exact Q1, never a loss."""
+    data = json.loads(json.dumps(result.to_dict()))
+    assert data["status"] == "converged", data["message"]
+    contacts = data["contacts"]
+    points, normals, forces = (np.array([c[key] for c in contacts])
+                               for key in ("position", "normal", "force"))
+    edges = [np.array(c["cone_edges"]) for c in contacts]
+    check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
+                                 problem.object.pose.position, edges=edges, tol=1e-5)
+    assert check.ok, check.reasons
+    assert data["q1"] == pytest.approx(check.q1, rel=1e-9)
+    assert data["q1"] >= data["initial_q1"]
+    assert 0 < data["q1_lower_bound"] <= data["q1"]
+    history = data["history"]
+    assert history[0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-9)
+    assert all(0 < entry["lower_bound"] <= entry["q1"] for entry in history)
+    assert all(a["seconds"] <= b["seconds"] and a["sdp_calls"] < b["sdp_calls"]
+               for a, b in zip(history, history[1:]))
+    return points
+
+
+def test_alternation_spreads_three_contacts_evenly_on_a_great_circle(sphere_result):
+    problem = problem_from_dict(SPHERE)
+    points = check_result(problem, sphere_result)
+    assert len(sphere_result.history) == 6
+    unit = problem.object.pose.to_local(points)
+    angles = np.degrees(np.arccos([unit[i] @ unit[(i + 1) % 3] for i in range(3)]))
+    assert np.allclose(np.linalg.norm(unit, axis=1), 1.0)
+    assert np.all(np.abs(angles - 120.0) < 10.0), angles
+    # Evenly spread on a great circle: the contacts' centroid is the sphere's centre.
+    assert np.linalg.norm(unit.mean(axis=0)) < 0.1
+    assert sphere_result.q1 > 0.85 * BEST_Q1
+    assert sphere_result.initial_q1 < 0.6 * BEST_Q1
+
+
+def test_binary_search_never_ends_below_its_start(monkeypatch):
+    # One bisection step with a short Algorithm 1 keeps this test fast.
+    monkeypatch.setattr(search_module, "SEARCH_ITERATIONS", 4)
+    problem = problem_from_dict(SPHERE)
+    result = optimize(problem, "binary-search", iterations=1)
+    check_result(problem, result)
+    assert len(result.history) == 2
+
+
+def test_cancel_is_honoured_before_the_next_sdp(monkeypatch):
+    solves, asked = [], []
+    solve = relaxation_module.SemidefiniteRelaxation.solve
+
+    def counted(self, q):
+        solves.append(1)
+        return solve(self, q)
+
+    monkeypatch.setattr(relaxation_module.SemidefiniteRelaxation, "solve", counted)
+
+    def should_stop():
+        # Stop once the optimisation has made a few SDP calls of its own.
+        if len(solves) > 12 and not asked:
+            asked.append(len(solves))
+        return bool(asked)
+
+    problem = problem_from_dict(SPHERE)
+    result = optimize(problem, "alternation", iterations=50, should_stop=should_stop)
+    assert result.status == "cancelled"
+    assert len(solves) == asked[0]
+    assert result.q1 >= result.initial_q1
+    assert result.verification["force_closure"]
+
+
+def test_local_weight_makes_the_local_q1_the_world_q1():
+    problem = problem_from_dict({**SPHERE, "object": {**SPHERE["object"], "radius": 0.3}})
+    pose, size = problem.object.pose, problem.object.shape.size
+    weight = np.diag([1.0, 2.0, 3.0, 40.0, 50.0, 60.0])
+    local = np.random.default_rng(0).normal(size=(3, 3))
+    local /= np.linalg.norm(local, axis=1, keepdims=True)
+    edges = [linearized_cone_edges(p, 0.5, 4) for p in local]
+    world = primitive_wrenches(pose.to_world(size * local), [pose.vector_to_world(e)
+                                                             for e in edges], pose.position)
+    unit = primitive_wrenches(local, edges, np.zeros(3))
+    assert exact_q1(unit, _local_weight(weight, pose, size)).value == pytest.approx(
+        exact_q1(world, weight).value, rel=1e-9)
+
+
+@pytest.mark.parametrize("changes, kwargs, field", [
+    ({}, {"method": "gradient"}, "method"),
+    ({}, {"iterations": 0}, "iterations"),
+    ({}, {"iterations": 2.5}, "iterations"),
+    ({"cone": "nonlinear"}, {}, "cone"),
+])
+def test_bad_input_names_the_field(changes, kwargs, field):
+    with pytest.raises(InputError) as error:
+        optimize(problem_from_dict({**SPHERE, **changes}), **kwargs)
+    assert error.value.field == field
+
+
+def test_a_robot_problem_is_refused_until_postures_are_optimised():
+    problem = problem_from_dict(SPHERE)
+    with pytest.raises(InputError) as error:
+        optimize(type(problem)(**{**problem.__dict__, "robot": object()}))
+    assert error.value.field == "robot"
+
+
+def test_command_writes_the_result_and_both_pictures(tmp_path):
+    problem_file = tmp_path / "sphere.yaml"
+    problem_file.write_text(json.dumps(SPHERE))
+    parser = argparse.ArgumentParser()
+    optimize_command.register(parser.add_subparsers())
+    out, plot = tmp_path / "result.json", tmp_path / "history.png"
+    args = parser.parse_args(["optimize", "--problem", str(problem_file), "--iterations", "1",
+                              "--out", str(out), "--progress-plot", str(plot)])
+    assert args.func(args) == 0
+    data = json.loads(out.read_text())
+    assert {"q1_lower_bound", "initial_q1", "history"} <= set(data)
+    assert len(data["history"]) == 2
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    args = parser.parse_args(["optimize", "--problem", str(problem_file), "--method", "newton"])
+    with pytest.raises(InputError) as error:
+        args.func(args)
+    assert error.value.field == "--method"
