@@ -134,15 +134,17 @@ def _degrees(result):
         np.array([c.position for c in result.contacts])))
 
 
-def table(sphere, diamond_run, reference, searched, command):
+def table(sphere, diamond_run, diamond_alternation, reference, searched, command):
     _, s_initial, s, s_seconds = sphere
     d_problem, d_initial, d, d_seconds = diamond_run
+    _, _, a, a_seconds = diamond_alternation
     best, angles = searched
     gap = 1 - s.q1_lower_bound / s.q1
     rows = [("3 contacts, unit sphere (Fig. 15-17)", "alternation", s, s_seconds,
              f"{PAPER_SPHERE_SECONDS:.0f} s", f"< {GOAL_SPHERE_SECONDS:.0f} s"),
             ("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", d, d_seconds,
-             f"~{PAPER_DIAMOND_SECONDS / 60:.0f} min", f"< {GOAL_DIAMOND_SECONDS / 60:.0f} min")]
+             f"~{PAPER_DIAMOND_SECONDS / 60:.0f} min", f"< {GOAL_DIAMOND_SECONDS / 60:.0f} min"),
+            ("the same diamond, for comparison", "alternation", a, a_seconds, "-", "-")]
     lines = [
         "## Grasp optimization (Section 4.3, Fig. 15-20)", "",
         f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7.", "",
@@ -167,7 +169,8 @@ def table(sphere, diamond_run, reference, searched, command):
         f"within 10%); the contacts are {_degrees(s)} degrees apart (start: "
         f"{_degrees(s_initial)}).", "",
         f"Diamond: contact facets {facets_of(d_problem, d_initial)} at the start, "
-        f"{facets_of(d_problem, d)} at the end.", "",
+        f"{facets_of(d_problem, d)} at the end of the binary search, "
+        f"{facets_of(d_problem, a)} at the end of the alternation.", "",
         "Pictures: bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png.",
     ]
     return "\n".join(lines)
@@ -201,7 +204,9 @@ def main(argv=None):
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     sphere = run("sphere", SPHERE, "alternation", args.iterations, figures)
     diamond_run = run("diamond", diamond(), "binary-search", args.search_iterations, figures)
-    body = table(sphere, diamond_run, symmetric_q1(), searched_q1(), command.strip())
+    alternation = run("diamond_alternation", diamond(), "alternation", args.iterations, None)
+    body = table(sphere, diamond_run, alternation, symmetric_q1(), searched_q1(),
+                 command.strip())
     print(body)
     if args.out != "-":
         write_section(Path(args.out), body)

@@ -8,7 +8,8 @@ from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, force_closure_lp, linearized_cone_edges,
                                          primitive_wrenches)
 from grasp_bmi_ros.grasp.sos import (LINEAR_BASIS, QUADRATIC_BASIS, add_certificate,
-                                     backed_off_multipliers, certified_radius, set_radius)
+                                     backed_off_multipliers, certified_radius, certifies,
+                                     set_radius)
 
 ORIGIN = np.zeros(3)
 ROUND_OFF = 1e-6
@@ -60,6 +61,14 @@ def test_symmetric_grasp_has_a_gap_and_weights_are_honoured():
     weight = np.diag([1.0, 1, 1, 4, 4, 4])
     weighted = certified_radius(wrenches, np.linalg.inv(weight)).radius
     assert bound < weighted <= exact_q1(wrenches, weight).value + ROUND_OFF
+
+
+def test_fixed_radius_feasibility_agrees_with_the_largest_radius():
+    wrenches = random_force_closure_wrenches(4)
+    best = certified_radius(wrenches).radius
+    assert certifies(wrenches, 0.8 * best) == "feasible"
+    # Above the largest r Clarabel may prove infeasibility or fail to decide.
+    assert certifies(wrenches, 1.2 * best) in ("infeasible", "failed")
 
 
 def test_grasps_without_force_closure_get_no_positive_bound():

@@ -14,9 +14,10 @@ monomials m(a) of degree <= 2 (eq. 29). Lower degrees fail:
   force sum_k mu_k = 1, and adding the inequality at a to the one at -a leaves -2r >= 0.
 - L1 constant: nothing cancels the cubic terms sum_k L2_k(a, b) (V_k'a + b); their b^3 and
   b a a parts force every H_k to have zero b and a rows, so L2_k is constant again.
-- L1 of degree 1 (sigma quadratic) certifies the same r for fixed V on the grasps we tried,
-  but then the cubic terms must cancel exactly: 56 equations which, with L2 fixed in
-  step 2 of Algorithm 2, pin the vertices where they are. Degree 2 lets sigma absorb them.
+- L1 of degree 1 (sigma quadratic) certifies nearly the same r for fixed V (within 0.1% on
+  the grasps we tried), but then the cubic terms must cancel exactly: 56 equations which,
+  with L2 fixed in step 2 of Algorithm 2, pin the vertices where they are (its SDPs failed
+  numerically). Degree 2 lets sigma absorb them.
 b drops out. At these degrees every certificate has L2_k, sigma and the b part of L1 free
 of b, the last even constant: (28a) has no b^4 term, so S has a zero b^2 row and no b^3
 term, so sum_k (H_k)_bb = 0 and each H_k has a zero b row; then the b^2 terms leave a zero
@@ -29,7 +30,7 @@ matched coefficient by coefficient over the monomials of a of degree <= 2 and <=
 
 ``add_certificate`` writes these rows into a ``BilinearProgram``: with fixed V they form
 the SDP of Algorithm 2, step 1 (``certified_radius``); with fixed L2 and V = [e; x x e]
-the BMI of step 2; with both free (V as variables) the BMI of Algorithm 3.
+the BMI of step 2; with both free, the BMI of Algorithm 3.
 ``quality_program`` puts the grasp geometry of Section 3.1 under them.
 """
 
@@ -276,6 +277,21 @@ def certified_radius(vertices, weight_inverse=None):
                                   _weight_inverse(weight_inverse))
     program.set_cost(-certificate.radius)
     return _solve(program, certificate, start)
+
+
+def certifies(vertices, radius, weight_inverse=None):
+    """Say whether (28a)-(28b) hold for fixed vertices and r: the SDP's status.
+
+    "feasible" (a certificate exists: Q1 >= r), "infeasible" (Clarabel's Farkas
+    certificate, checked) or "failed"; close to the largest r, interior-point solvers
+    often fail to decide, and ``certified_radius(vertices).radius >= r`` is the sturdier
+    test.
+    """
+    program = BilinearProgram()
+    add_certificate(program, _vertex_array(vertices), _weight_inverse(weight_inverse),
+                    radius=radius)
+    relaxation = SemidefiniteRelaxation(program)
+    return relaxation.solve(np.zeros(relaxation.num_lifted)).status
 
 
 def backed_off_multipliers(vertices, radius, weight_inverse=None):
