@@ -210,10 +210,12 @@ class Search:
     def _report(self, iteration, rank_residual=None, sdp_calls=None):
         if self.progress is None:
             return
-        last = self.history[-1]
+        # The best grasp so far, so the certified bound the caller sees never drops (an
+        # iterate may be worse than an earlier one; the result keeps the best anyway).
+        best = max(self.history, key=lambda entry: entry["lower_bound"])
         self.progress(Progress("optimization", iteration, sdp_calls or self.sdp_calls,
-                               rank_residual=rank_residual, lower_bound=last["lower_bound"],
-                               q1=last["q1"], elapsed_seconds=time.perf_counter() - self.start))
+                               rank_residual=rank_residual, lower_bound=best["lower_bound"],
+                               q1=best["q1"], elapsed_seconds=time.perf_counter() - self.start))
 
     def result(self):
         """plan()'s result with the best verified grasp, its bound and the history."""
