@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bmi import dot
+from .quality import canonical_cone_edges
 from .quaternion import rotation_matrix
 
 # int(FC) of eq. 8c is open; the SDP needs a closed set strictly inside it.
@@ -23,13 +24,6 @@ class LinearizedCone:
     quaternion: np.ndarray  # z_i, 4 entries
     weights: np.ndarray  # w_i^j, n_e entries
     edges: np.ndarray  # e_i^j, (n_e, 3)
-
-
-def canonical_edges(mu, n_edges):
-    """Return the unit edges e_0^j of the pyramid inscribed in the cone about c_0 = z."""
-    angles = 2.0 * np.pi * np.arange(n_edges) / n_edges
-    edges = np.column_stack([mu * np.cos(angles), mu * np.sin(angles), np.ones(n_edges)])
-    return edges / np.sqrt(1.0 + mu * mu)
 
 
 def add_nonlinear_cone(program, force, axis, mu):
@@ -57,7 +51,7 @@ def add_linearized_cone(program, force, axis, mu, n_edges, name):
     rotation = rotation_matrix(quaternion)
     program.add_equality_constraint([dot(quaternion, quaternion) - 1.0])  # eq. 12a
     program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
-    base = canonical_edges(mu, n_edges)
+    base = canonical_cone_edges(mu, n_edges)
     for j in range(n_edges):
         program.add_equality_constraint(edges[j] - rotation @ base[j])  # eq. 13
     # Valid redundant constraints: a rotation keeps every e^j . e^k; they tighten the

@@ -42,7 +42,7 @@ import numpy as np
 from ..bmi import BilinearProgram, Quadratic, SemidefiniteRelaxation, cross, dot, evaluate
 from ..errors import InputError
 from .contact_regions import add_contact_region
-from .friction import canonical_edges
+from .quality import canonical_cone_edges
 from .quaternion import rotation_matrix
 
 WRENCH_DIMENSION = 6
@@ -332,7 +332,7 @@ def add_grasp_geometry(program, shape, contacts, mu, n_edges):
     No forces: a certified r > 0 puts a ball about the origin inside the wrench hull,
     which is force closure by itself.
     """
-    base = canonical_edges(mu, n_edges)
+    base = canonical_cone_edges(mu, n_edges)
     points, axes, quaternions, edges = [], [], [], []
     for i in range(contacts):
         x = program.new_variables(3, f"x{i}")
