@@ -23,6 +23,7 @@ import sys
 import time
 from pathlib import Path
 
+from benchmarks_file import write_section
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 from scipy.spatial.transform import Rotation
@@ -35,7 +36,6 @@ from grasp_bmi_ros.plot_history import plot_q1_history
 from grasp_bmi_ros.plotting import plot_grasp
 
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- optimization:begin -->", "<!-- optimization:end -->"
 MU, EDGES = 0.5, 4
 SPHERE = {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,
           "friction_coefficient": MU, "cone": "linearized", "cone_edges": EDGES}
@@ -176,18 +176,6 @@ def table(sphere, diamond_run, diamond_alternation, reference, searched, command
     return "\n".join(lines)
 
 
-def write_section(path, body):
-    section = f"{BEGIN}\n{body.rstrip()}\n{END}\n"
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        text = head + section.rstrip("\n") + tail
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=20,
@@ -209,7 +197,7 @@ def main(argv=None):
                  command.strip())
     print(body)
     if args.out != "-":
-        write_section(Path(args.out), body)
+        write_section(args.out, "optimization", body)
 
 
 if __name__ == "__main__":

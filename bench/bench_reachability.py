@@ -23,6 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks_file import write_section
 import clarabel
 import numpy as np
 from scipy.optimize import least_squares
@@ -36,7 +37,6 @@ from grasp_bmi_ros.planner.reachability import (FEW_SDP_CALLS, HISTOGRAM_NAME, S
                                                 write_outputs)
 
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- reachability:begin -->", "<!-- reachability:end -->"
 # The box straddles the outer workspace boundary in front of the robot: the palm centre
 # reaches at most 0.97 m from the shoulder, which sits 0.352 m above the base.
 BOX_CENTER, BOX_SIZE = (0.9, 0.0, 0.35), 0.6
@@ -187,7 +187,6 @@ def report(args, job, point, reach_map, distances, load, elapsed):
     centre = ", ".join(f"{v:g}" for v in job.box_center)
     verdict = {True: "met", False: "**missed**"}
     lines = [
-        BEGIN,
         "## Reachability map: Fig. 13-14 (Section 4.2)",
         "",
         f"Command: `{command.strip()}`  ",
@@ -258,19 +257,8 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         "",
         "![Fig. 13](bench/out/fig13_reachability.png) "
         "![Fig. 14](bench/out/fig14_sdp_calls.png)",
-        END,
     ]
     return "\n".join(lines) + "\n"
-
-
-def replace_section(path, section):
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        text = head + section.rstrip("\n") + rest.split(END, 1)[1]
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
 
 
 def main():
@@ -308,7 +296,7 @@ def main():
             shutil.copy(Path(scratch) / SCATTER_NAME, figures / "fig13_reachability.png")
             shutil.copy(Path(scratch) / HISTOGRAM_NAME, figures / "fig14_sdp_calls.png")
     if args.out != "-":
-        replace_section(Path(args.out), section)
+        write_section(args.out, "reachability", section)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from benchmarks_file import write_section
 import clarabel
 import numpy as np
 
@@ -39,7 +40,6 @@ from grasp_bmi_ros.grasp.geometry import Polyhedron
 from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "<!-- synthesis:begin -->", "<!-- synthesis:end -->"
 RADIUS = 0.05
 REFERENCE_SDP_MS = 6.3  # pydrake + Clarabel, one 4-contact relaxation SDP
 HEADLINE_GOAL_MS = 30.0
@@ -534,19 +534,6 @@ def draw_figures(out_dir, contact_rows, facet_rows):
 
 # -- output file -----------------------------------------------------------------------
 
-def write_section(path, body):
-    path = Path(path)
-    section = f"{BEGIN}\n{body.rstrip()}\n{END}\n"
-    text = path.read_text() if path.exists() else "# Benchmarks\n"
-    if BEGIN in text and END in text:
-        head, rest = text.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        text = head + section.rstrip("\n") + tail
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    path.write_text(text)
-
-
 def machine_text():
     model = platform.processor() or platform.machine()
     try:
@@ -758,7 +745,7 @@ def main(argv=None):
     body = "\n".join(out)
     print(body)
     if args.out != "-":
-        write_section(args.out, body)
+        write_section(args.out, "synthesis", body)
         log(f"wrote the synthesis section of {args.out}")
     return 0
 
