@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Grasp optimisation, Section 4.3 of Dai, Majumdar, Tedrake 2015 (Fig. 15-20).
+"""Grasp optimisation, Section 4.3 of Dai, Majumdar, Tedrake 2015 (Fig. 15-23).
 
 * Fig. 15-17: 3 contacts on a unit sphere (mu = 0.5, 4-edge cones), bilinear alternation
   (Algorithm 2). The best 3-contact grasp of that sphere is worked out independently: the
@@ -8,6 +8,10 @@
   contact angles, polished by Nelder-Mead.
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
   search (Algorithm 3); the facets the contacts lie on are listed before and after.
+* Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of config/robot_cylinder.yaml
+  (linearized 4-edge cones), bilinear alternation from a grasp near the can's +y tip:
+  plan() on the same can cut to its tip half (y in [0, 0.1]), then optimize() on the
+  whole can from that grasp. Where the contacts sit along the can's axis is listed.
 
 Writes the grasp pictures and Q1 histories to bench/out/ and the table to BENCHMARKS.md
 between the optimization markers.
@@ -21,10 +25,12 @@ import platform
 import shlex
 import sys
 import time
+import copy
 from pathlib import Path
 
 from benchmarks_file import write_section
 import numpy as np
+import yaml
 from scipy.optimize import differential_evolution, minimize
 from scipy.spatial.transform import Rotation
 
@@ -39,8 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MU, EDGES = 0.5, 4
 SPHERE = {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,
           "friction_coefficient": MU, "cone": "linearized", "cone_edges": EDGES}
-PAPER_SPHERE_SECONDS, PAPER_DIAMOND_SECONDS = 172.0, 3600.0
-GOAL_SPHERE_SECONDS, GOAL_DIAMOND_SECONDS = 17.0, 360.0
+PAPER_SPHERE_SECONDS, PAPER_DIAMOND_SECONDS, PAPER_ROBOT_SECONDS = 172.0, 3600.0, 1200.0
+GOAL_SPHERE_SECONDS, GOAL_DIAMOND_SECONDS, GOAL_ROBOT_SECONDS = 17.0, 360.0, 120.0
 
 
 def diamond():
@@ -51,6 +57,24 @@ def diamond():
                              0.55 * np.sin(angles + np.pi / 8), np.full(8, 0.35)])
     vertices = np.vstack([girdle, table, [[0.0, 0.0, -0.9]]])
     return {**SPHERE, "object": {"type": "polyhedron", "vertices": vertices.round(6).tolist()}}
+
+
+def robot_can():
+    """Return the Fig. 21 can with linearized cones, and the can cut to its +y tip half."""
+    data = yaml.safe_load((ROOT / "config" / "robot_cylinder.yaml").read_text())
+    data.update(cone="linearized", cone_edges=EDGES)
+    tip = copy.deepcopy(data)
+    centre = tip["object"]["position"]
+    tip["object"].update(height=0.5 * data["object"]["height"],
+                         position=[centre[0], centre[1] + 0.25 * data["object"]["height"],
+                                   centre[2]])
+    tip["attempts"] = 3
+    return data, tip
+
+
+def axial_positions(problem, result):
+    """Each contact's coordinate along the can's axis (its local z), in metres."""
+    return problem.object.pose.to_local([c.position for c in result.contacts])[:, 2]
 
 
 # -- the best 3-contact grasp of the sphere, independently of the SOS machinery ----------
@@ -97,12 +121,15 @@ def _angles_between(points):
 
 # -- runs ----------------------------------------------------------------------------------
 
-def run(name, data, method, iterations, figures):
-    problem = problem_from_dict(data)
+def run(name, data, method, iterations, figures, start_data=None):
+    """Optimise; the start is plan()'s grasp of ``start_data`` (default: of ``data``)."""
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    start_problem = problem if start_data is None else problem_from_dict(
+        start_data, base_dir=ROOT / "config")
+    initial = plan(start_problem)
     start = time.perf_counter()
-    result = optimize(problem, method, iterations)
+    result = optimize(problem, method, iterations, start=initial)
     seconds = time.perf_counter() - start
-    initial = plan(problem)  # the same start (same seed): optimize() begins with plan()
     if figures:
         figures.mkdir(parents=True, exist_ok=True)
         plot_grasp(problem, initial, figures / f"optimization_{name}_initial.png")
@@ -129,24 +156,31 @@ def machine():
     return f"{model}, {os.cpu_count()} CPUs, load average {load:.1f} at the end of the run"
 
 
+def _millimetres(values):
+    return ", ".join(f"{1e3 * v:.0f}" for v in values)
+
+
 def _degrees(result):
     return ", ".join(f"{a:.1f}" for a in _angles_between(
         np.array([c.position for c in result.contacts])))
 
 
-def table(sphere, diamond_run, diamond_alternation, reference, searched, command):
+def table(sphere, diamond_run, diamond_alternation, robot, reference, searched, command):
     _, s_initial, s, s_seconds = sphere
     d_problem, d_initial, d, d_seconds = diamond_run
     _, _, a, a_seconds = diamond_alternation
+    r_problem, r_initial, r, r_seconds = robot
     best, angles = searched
     gap = 1 - s.q1_lower_bound / s.q1
     rows = [("3 contacts, unit sphere (Fig. 15-17)", "alternation", s, s_seconds,
              f"{PAPER_SPHERE_SECONDS:.0f} s", f"< {GOAL_SPHERE_SECONDS:.0f} s"),
             ("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", d, d_seconds,
              f"~{PAPER_DIAMOND_SECONDS / 60:.0f} min", f"< {GOAL_DIAMOND_SECONDS / 60:.0f} min"),
-            ("the same diamond, for comparison", "alternation", a, a_seconds, "-", "-")]
+            ("the same diamond, for comparison", "alternation", a, a_seconds, "-", "-"),
+            ("IRB140 + 3-finger hand, 4 cm can (Fig. 21-23)", "alternation", r, r_seconds,
+             f"~{PAPER_ROBOT_SECONDS / 60:.0f} min", f"< {GOAL_ROBOT_SECONDS / 60:.0f} min")]
     lines = [
-        "## Grasp optimization (Section 4.3, Fig. 15-20)", "",
+        "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
         f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7.", "",
         "| experiment | method | iterations | SDP calls | time | paper | goal "
         "| Q1 start -> end | SOS bound (end) |",
@@ -171,7 +205,15 @@ def table(sphere, diamond_run, diamond_alternation, reference, searched, command
         f"Diamond: contact facets {facets_of(d_problem, d_initial)} at the start, "
         f"{facets_of(d_problem, d)} at the end of the binary search, "
         f"{facets_of(d_problem, a)} at the end of the alternation.", "",
-        "Pictures: bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png.",
+        f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))} mm "
+        f"along the can's axis at the start (centroid "
+        f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) and "
+        f"at {_millimetres(axial_positions(r_problem, r))} mm after optimisation (centroid "
+        f"{1e3 * np.mean(axial_positions(r_problem, r)):.0f} mm); the can spans +-100 mm. "
+        f"Posture verified by forward kinematics (yourdfpy): "
+        f"{r.verification.get('posture')}.", "",
+        "Times are optimize() alone, from the start grasp (its plan() is not counted). "
+        "Pictures: bench/out/optimization_{sphere,diamond,robot}_{initial,optimized,q1}.png.",
     ]
     return "\n".join(lines)
 
@@ -182,6 +224,8 @@ def main(argv=None):
                         help="alternation iterations on the sphere (default %(default)s)")
     parser.add_argument("--search-iterations", type=int, default=8,
                         help="bisection steps on the diamond (default %(default)s)")
+    parser.add_argument("--robot-iterations", type=int, default=40,
+                        help="alternation iterations on the robot's can (default %(default)s)")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
                         help="markdown file whose optimization section is rewritten ('-': none)")
     parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
@@ -193,7 +237,9 @@ def main(argv=None):
     sphere = run("sphere", SPHERE, "alternation", args.iterations, figures)
     diamond_run = run("diamond", diamond(), "binary-search", args.search_iterations, figures)
     alternation = run("diamond_alternation", diamond(), "alternation", args.iterations, None)
-    body = table(sphere, diamond_run, alternation, symmetric_q1(), searched_q1(),
+    can, tip = robot_can()
+    robot = run("robot", can, "alternation", args.robot_iterations, figures, start_data=tip)
+    body = table(sphere, diamond_run, alternation, robot, symmetric_q1(), searched_q1(),
                  command.strip())
     print(body)
     if args.out != "-":

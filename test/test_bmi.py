@@ -5,6 +5,7 @@ import pytest
 
 from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxation,
                                SequentialSdpOptions, dot, solve_bmi)
+from grasp_bmi_ros.bmi.linearization import complete, first_order, linearize, residual, restore
 
 
 def circle_program(product):
@@ -102,3 +103,60 @@ def test_products_above_degree_two_are_refused():
     x = program.new_variables(3, "x")
     with pytest.raises(DegreeError):
         _ = x[0] * x[1] * x[2]
+
+
+# -- bmi.linearization ---------------------------------------------------------------------
+
+def test_first_order_matches_value_and_gradient_at_the_point():
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    expression = 2.0 * x[0] * x[1] - x[2] * x[2] + 3.0 * x[0] + 1.0
+    point = np.array([0.5, -1.5, 2.0])
+    model = first_order(expression, point)
+    assert model.degree == 1
+    step = np.array([1e-3, -2e-3, 5e-4])
+    # Exact at the point, wrong only at second order away from it.
+    assert model.evaluate(point) == pytest.approx(expression.evaluate(point), abs=1e-12)
+    error = abs(model.evaluate(point + step) - expression.evaluate(point + step))
+    assert 0 < error < 1e-5
+
+
+def test_linearize_keeps_the_step_in_its_trust_region():
+    # max x + y on the hyperbola x y = 1, expanded about (1, 1): the model is the tangent
+    # x + y = 2, so only the trust region bounds the step.
+    program = BilinearProgram()
+    x = program.new_variables(2, "x")
+    program.add_equality_constraint([x[0] * x[1] - 1.0])
+    program.set_cost(-(x[0] + 2.0 * x[1]))
+    point = np.ones(2)
+    step = linearize(program, point, [([0, 1], 0.1)])
+    relaxation = SemidefiniteRelaxation(step)
+    solution = relaxation.solve(relaxation.lift(step.cost)[0])
+    z = solution.z[:2]
+    assert solution.status == "feasible"
+    assert z.sum() == pytest.approx(2.0, abs=1e-7)
+    assert np.linalg.norm(z - point) == pytest.approx(0.1, rel=1e-5)
+    assert z[1] > 1.0 > z[0]
+    with pytest.raises(ValueError):
+        linearize(program, np.ones(3))
+
+
+def test_complete_and_restore_recover_a_feasible_point():
+    # y = x^2 (a definition), then |(x, y)| = 1 with the definition kept.
+    program = BilinearProgram()
+    x, y, z = program.new_variables(3, "v")
+    program.add_equality_constraint([y - x * x, z - 2.0 * y])
+    point, known = complete(program, np.array([0.7, 0.0, 0.0]), [0])
+    assert known.all()
+    assert point == pytest.approx([0.7, 0.49, 0.98])
+    program.add_equality_constraint([x * x + y * y - 1.0])
+    assert residual(program, point) > 0.2
+    restored = restore(program, point)
+    assert residual(program, restored) <= 1e-8
+    assert restored[1] == pytest.approx(restored[0] ** 2, abs=1e-8)
+    assert restored[0] ** 2 + restored[1] ** 2 == pytest.approx(1.0, abs=1e-8)
+    # A point with no feasible neighbourhood: x^2 = -1.
+    impossible = BilinearProgram()
+    (w,) = impossible.new_variables(1, "w")
+    impossible.add_equality_constraint([w * w + 1.0])
+    assert restore(impossible, np.array([0.3])) is None

@@ -5,7 +5,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.bmi import BilinearProgram, SequentialSdpOptions, evaluate, solve_bmi
-from grasp_bmi_ros.bmi.sequential import BmiResult
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.kinematics import (PostureCheck, add_face_contact,
                                             add_half_angle_range, add_robot_kinematics,
@@ -155,7 +154,7 @@ def test_every_real_posture_satisfies_the_constraints_and_matches_yourdfpy(model
                                        atol=1e-9, err_msg=link)
             np.testing.assert_allclose(evaluate(rv.rotation(link), x), poses[link][:3, :3],
                                        atol=1e-9, err_msg=link)
-        recovered = joint_positions(BmiResult("converged", x=x), rv)
+        recovered = joint_positions(x, rv)
         check = PostureCheck(robot, tolerance=1e-9)
         assert check.failures(recovered) == []
         mine = check.poses(recovered)
@@ -168,7 +167,7 @@ def test_only_the_chain_to_the_requested_links_is_modelled(shipped):
     rv = add_robot_kinematics(program, shipped, links=["palm"])
     assert set(rv.half_angles) == {f"joint{i}" for i in range(1, 7)}
     assert "finger_1_link_1" not in rv.positions
-    values = joint_positions(BmiResult("converged", x=np.zeros(program.num_variables)), rv)
+    values = joint_positions(np.zeros(program.num_variables), rv)
     assert values["finger_1_joint_2"] == 0.0 and set(values) == set(shipped.movable_joints)
     with pytest.raises(InputError) as caught:
         add_robot_kinematics(BilinearProgram(), shipped, links=["nowhere"])
@@ -223,7 +222,7 @@ def test_face_contact_holds_exactly_on_the_face(shipped):
         assert (max(violations(program, x).values()) < 1e-9) == on_face
         check = PostureCheck(shipped, tolerance=1e-9)
         contacts = [("finger_1_link_3", face, target, c)]
-        assert (check.failures(joint_positions(BmiResult("c", x=x), rv), contacts=contacts)
+        assert (check.failures(joint_positions(x, rv), contacts=contacts)
                 == []) == on_face
     np.testing.assert_allclose(evaluate(contact.vertices, x), face.vertices @ pose[:3, :3].T
                                + pose[:3, 3], atol=1e-9)
@@ -242,7 +241,7 @@ def test_fingertip_face_reaches_a_contact_by_sequential_sdp():
     add_face_contact(program, rv, "finger_middle_link_3", face, target, normal)
     result = solve_bmi(program, SequentialSdpOptions(seed=1))
     assert result.status == "converged"
-    values = joint_positions(result, rv)
+    values = joint_positions(result.x, rv)
     check = PostureCheck(hand, tolerance=1e-4)
     assert check.failures(values, contacts=[("finger_middle_link_3", face, target,
                                              normal)]) == []

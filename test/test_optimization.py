@@ -2,9 +2,11 @@
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import grasp_bmi_ros.bmi.relaxation as relaxation_module
 import grasp_bmi_ros.planner.search as search_module
@@ -12,9 +14,10 @@ from grasp_bmi_ros.commands import optimize as optimize_command
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
                                          verify_force_closure)
-from grasp_bmi_ros.planner import problem_from_dict
+from grasp_bmi_ros.planner import plan, problem_from_dict
 from grasp_bmi_ros.planner.optimization import _local_weight, optimize
 
+CONFIG = Path(__file__).resolve().parents[1] / "config"
 # A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
 TILTED = {"position": [0.4, -0.2, 0.9], "orientation": [0.0911, 0.1822, 0.2733, 0.9397]}
 SPHERE = {"object": {"type": "sphere", "radius": 1.0, **TILTED}, "contacts": 3,
@@ -26,7 +29,7 @@ BEST_Q1 = 0.230676
 
 @pytest.fixture(scope="module")
 def sphere_result():
-    return optimize(problem_from_dict(SPHERE), "alternation", iterations=5)
+    return optimize(problem_from_dict(SPHERE), "alternation", iterations=20)
 
 
 def check_result(problem, result):
@@ -54,15 +57,17 @@ def check_result(problem, result):
 def test_alternation_spreads_three_contacts_evenly_on_a_great_circle(sphere_result):
     problem = problem_from_dict(SPHERE)
     points = check_result(problem, sphere_result)
-    assert len(sphere_result.history) == 6
+    assert 2 <= len(sphere_result.history) <= 21
     unit = problem.object.pose.to_local(points)
     angles = np.degrees(np.arccos([unit[i] @ unit[(i + 1) % 3] for i in range(3)]))
     assert np.allclose(np.linalg.norm(unit, axis=1), 1.0)
-    assert np.all(np.abs(angles - 120.0) < 10.0), angles
+    assert np.all(np.abs(angles - 120.0) < 2.0), angles
     # Evenly spread on a great circle: the contacts' centroid is the sphere's centre.
-    assert np.linalg.norm(unit.mean(axis=0)) < 0.1
-    assert sphere_result.q1 > 0.85 * BEST_Q1
+    assert np.linalg.norm(unit.mean(axis=0)) < 0.02
+    assert sphere_result.q1 > 0.98 * BEST_Q1
     assert sphere_result.initial_q1 < 0.6 * BEST_Q1
+    # The SOS bound of the evenly spread grasp: within 10% of its exact Q1 (issue 4).
+    assert sphere_result.q1_lower_bound > 0.9 * sphere_result.q1
 
 
 def test_binary_search_never_ends_below_its_start(monkeypatch):
@@ -124,11 +129,29 @@ def test_bad_input_names_the_field(changes, kwargs, field):
     assert error.value.field == field
 
 
-def test_a_robot_problem_is_refused_until_postures_are_optimised():
-    problem = problem_from_dict(SPHERE)
-    with pytest.raises(InputError) as error:
-        optimize(type(problem)(**{**problem.__dict__, "robot": object()}))
-    assert error.value.field == "robot"
+def test_a_robot_grasp_improves_and_its_posture_passes_forward_kinematics():
+    data = yaml.safe_load((CONFIG / "robot_cylinder.yaml").read_text())
+    problem = problem_from_dict({**data, "cone": "linearized", "cone_edges": 4},
+                                base_dir=CONFIG)
+    result = optimize(problem, "alternation", iterations=4)
+    check_result(problem, result)
+    assert result.q1 > result.initial_q1
+    assert result.verification["posture"], result.verification["reasons"]
+    # Independently of the planner: yourdfpy puts every finger face on its contact.
+    robot = problem.robot.model
+    poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
+    for contact, (link, face_name) in zip(result.contacts, problem.robot.contact_faces):
+        face, pose = robot.box_face(link, face_name), poses[link]
+        corners = face.vertices @ pose[:3, :3].T + pose[:3, 3]
+        normal = pose[:3, :3] @ face.normal
+        point = np.array(contact.position)
+        sides = [np.cross(end - start, point - start) @ normal
+                 for start, end in zip(corners, np.roll(corners, -1, axis=0))]
+        assert min(sides) > -1e-8 and abs((point - corners[0]) @ normal) < 1e-4
+        assert np.allclose(normal, -np.array(contact.normal), atol=1e-4)
+    for joint, value in result.joint_positions.items():
+        lower, upper = problem.robot.limits[joint]
+        assert lower - 1e-9 <= value <= upper + 1e-9, joint
 
 
 def test_command_writes_the_result_and_both_pictures(tmp_path):
@@ -148,3 +171,38 @@ def test_command_writes_the_result_and_both_pictures(tmp_path):
     with pytest.raises(InputError) as error:
         args.func(args)
     assert error.value.field == "--method"
+
+
+def test_command_starts_from_a_result_file_and_refuses_a_doctored_one(tmp_path):
+    problem_file = tmp_path / "sphere.yaml"
+    problem_file.write_text(json.dumps(SPHERE))
+    problem = problem_from_dict(SPHERE)
+    start = plan(problem)
+    start_file = tmp_path / "start.json"
+    start_file.write_text(json.dumps(start.to_dict()))
+    parser = argparse.ArgumentParser()
+    optimize_command.register(parser.add_subparsers())
+    out = tmp_path / "result.json"
+    args = parser.parse_args(["optimize", "--problem", str(problem_file), "--iterations", "2",
+                              "--start", str(start_file), "--out", str(out)])
+    assert args.func(args) == 0
+    data = json.loads(out.read_text())
+    assert data["initial_q1"] == pytest.approx(start.q1, rel=1e-9)
+    assert data["history"][0]["sdp_calls"] == 1  # no planning: the start is certified
+    check_result(problem, optimize(problem, iterations=1, start=data))
+    # A contact pushed 1 cm off the sphere is refused, not projected back.
+    doctored = start.to_dict()
+    doctored["contacts"][1]["position"] = (np.array(doctored["contacts"][1]["position"])
+                                           * 1.01).tolist()
+    with pytest.raises(InputError) as error:
+        optimize(problem, start=doctored)
+    assert error.value.field == "start.contacts[1].position"
+    doctored = start.to_dict()
+    doctored["contacts"][0]["force"] = [0.0, 0.0, 0.0]
+    with pytest.raises(InputError) as error:
+        optimize(problem, start=doctored)
+    assert error.value.field == "start"
+    start_file.write_text("{not json")
+    with pytest.raises(InputError) as error:
+        args.func(args)
+    assert error.value.field == "--start"

@@ -8,7 +8,7 @@ from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, force_closure_lp, linearized_cone_edges,
                                          primitive_wrenches)
 from grasp_bmi_ros.grasp.sos import (LINEAR_BASIS, QUADRATIC_BASIS, add_certificate,
-                                     backed_off_multipliers, certified_radius, certifies,
+                                     certified_radius, certifies,
                                      set_radius)
 
 ORIGIN = np.zeros(3)
@@ -117,19 +117,6 @@ def test_constant_multipliers_cannot_certify_a_positive_radius():
 
     value, certificate = solved_certificate(equilateral_wrenches(), constant)
     assert value([certificate.radius])[0] <= 1e-7
-
-
-def test_backed_off_multipliers_certify_the_radius_asked_for():
-    wrenches = random_force_closure_wrenches(1)
-    best = certified_radius(wrenches)
-    backed = backed_off_multipliers(wrenches, 0.9 * best.radius)
-    program = BilinearProgram()
-    certificate = add_certificate(program, wrenches, np.eye(6), multipliers=backed.multipliers)
-    program.set_cost(-certificate.radius)
-    relaxation = SemidefiniteRelaxation(program)
-    solution = relaxation.solve(relaxation.lift(program.cost)[0])
-    radius = evaluate([certificate.radius], solution.z[:program.num_variables])[0]
-    assert 0.9 * best.radius - 1e-6 <= radius <= best.radius + ROUND_OFF
 
 
 def test_set_radius_moves_a_fixed_radius_without_a_rebuild():

@@ -71,6 +71,14 @@ class BilinearProgram:
         upper = [matrix[i, j] for j in range(size) for i in range(j + 1)]
         self._add("psd", upper, size)
 
+    def copy(self):
+        """Return a program with the variables, constraints and cost this one has now."""
+        duplicate = BilinearProgram()
+        duplicate.variable_names = list(self.variable_names)
+        duplicate.constraints = list(self.constraints)
+        duplicate.cost = self.cost
+        return duplicate
+
     def set_cost(self, expression):
         """Minimise ``expression`` (linear or quadratic; quadratic terms are lifted)."""
         self.cost = as_quadratic(expression)

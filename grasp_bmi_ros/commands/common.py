@@ -6,6 +6,8 @@ import sys
 import threading
 import time
 
+from ..errors import InputError
+
 EXIT_OK, EXIT_NO_RESULT = 0, 1
 
 
@@ -53,6 +55,17 @@ class CancelOnInterrupt:
 
     def should_stop(self):
         return self.requested.is_set()
+
+
+def read_json(path, flag):
+    """Parse a JSON file named on the command line; a bad one is an InputError of ``flag``."""
+    try:
+        with open(path) as stream:
+            return json.load(stream)
+    except OSError as error:
+        raise InputError(flag, f"cannot read {path}: {error.strerror}") from None
+    except json.JSONDecodeError as error:
+        raise InputError(flag, f"{path} is not JSON: {error}") from None
 
 
 def write_json(data, path):

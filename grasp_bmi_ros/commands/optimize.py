@@ -4,7 +4,8 @@ from ..errors import InputError
 from ..planner import load_problem
 from ..planner.optimization import optimize
 from ..planner.search import ALGORITHMS
-from .common import EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine, describe_progress
+from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
+                     describe_progress, read_json)
 from .ik import check_writable, write_result
 
 
@@ -16,6 +17,8 @@ def register(subparsers):
                         help=f"{' or '.join(ALGORITHMS)} (default: %(default)s)")
     parser.add_argument("--iterations", type=int, default=20,
                         help="iterations of the algorithm (default: %(default)s)")
+    parser.add_argument("--start", help="start from this result JSON (of plan or optimize) "
+                                        "instead of planning a grasp")
     parser.add_argument("--out", help="result JSON file (default: stdout)")
     parser.add_argument("--plot", help="write a 3-D picture of the optimised grasp to this PNG")
     parser.add_argument("--progress-plot", help="write the Q1 history (Fig. 17) to this PNG")
@@ -32,10 +35,12 @@ def run(args):
                        (args.progress_plot, "--progress-plot")):
         check_writable(path, flag)
     problem = load_problem(args.problem)
+    start = None if args.start is None else read_json(args.start, "--start")
     line = ProgressLine()
     with CancelOnInterrupt() as cancel:
         result = optimize(problem, args.method, args.iterations,
-                          lambda p: line.show(describe_progress(p)), cancel.should_stop)
+                          lambda p: line.show(describe_progress(p)), cancel.should_stop,
+                          start)
     bound = (f", Q1 >= {result.q1_lower_bound:.4g}" if result.q1_lower_bound is not None
              else "")
     line.close(f"optimize: {result.status}{bound}, {result.sdp_calls} SDP calls, "

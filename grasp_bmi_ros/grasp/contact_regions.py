@@ -53,12 +53,14 @@ def _ellipsoid(program, shape, x, name):
 
 
 def _polyhedron(program, shape, x, name):
-    """Eq. 15-17: a supporting plane c.x + d = 0 through x; the facet is not chosen."""
+    """Eq. 15-17: a supporting plane c.y + d = 0 through x; the facet is not chosen.
+
+    Eq. 15 fixes d = -c.x, which is substituted: eq. 16 reads c.(x - v) >= 0. The
+    relaxation is the same either way (d's lifted value was -X_cx), one variable fewer.
+    """
     axis = program.new_variables(3, f"{name}.c")
-    (offset,) = program.new_variables(1, f"{name}.d")
     program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
-    program.add_equality_constraint([dot(axis, x) + offset])  # eq. 15
-    program.add_inequality_constraint([-(dot(axis, v) + offset) for v in shape.vertices])  # 16
+    program.add_inequality_constraint([dot(axis, x - v) for v in shape.vertices])  # eq. 15-16
     A_s, b_s = shape.shrunk_halfspaces
     program.add_inequality_constraint([b - dot(a, x) for a, b in zip(A_s, b_s)])  # eq. 17
     # Valid and redundant: c is one of the facet normals, so it lies in their convex hull.

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import yourdfpy
 
-from ..bmi import cross, dot
+from ..bmi import cross, dot, evaluate
+from ..bmi.linearization import assign, variable_indices
 from ..errors import InputError
 from .quaternion import hamilton_product, rotation_matrix
 from .robot_model import Face
@@ -220,25 +221,36 @@ def rest_value(lower, upper):
     return 0.0 if lower is None else min(max(0.0, lower), upper)
 
 
-def joint_positions(bmi_result, robot_vars):
-    """{movable joint: value} of a solution; theta = 2 atan2(s, c) about the arc middle.
+def joint_positions(x, robot_vars):
+    """{movable joint: value} at the program point x; theta = 2 atan2(s, c) about the arc middle.
 
     Joints off the modelled chains take ``rest_value``. Values are clipped into their
     limits, which they can only exceed by the solver's tolerance.
     """
-    if bmi_result.x is None:
+    if x is None:
         raise ValueError("the BMI result holds no solution")
     values = {}
     for name, (lower, upper) in robot_vars.limits.items():
         if name in robot_vars.half_angles:
-            c, s = bmi_result.value(robot_vars.half_angles[name])
+            c, s = evaluate(robot_vars.half_angles[name], x)
             value = robot_vars.arcs[name].angle(c, s)
         elif name in robot_vars.displacements:
-            value = float(bmi_result.value([robot_vars.displacements[name]])[0])
+            value = float(evaluate([robot_vars.displacements[name]], x)[0])
         else:
             value = rest_value(lower, upper)
         values[name] = value if lower is None else min(max(value, lower), upper)
     return values
+
+
+def assign_joints(point, robot_vars, joint_values):
+    """Set the half-angle pairs and displacements of ``point`` to a posture's values."""
+    for name, u in robot_vars.half_angles.items():
+        half = joint_values[name] / 2.0
+        assign(point, u, [np.cos(half), np.sin(half)])
+    for name, d in robot_vars.displacements.items():
+        assign(point, [d], [joint_values[name]])
+    return variable_indices(*robot_vars.half_angles.values(),
+                            list(robot_vars.displacements.values()))
 
 
 @dataclass

@@ -32,14 +32,24 @@ def grasp_posture_program(shape, size, pose, robot, limits, contact_faces, mu, c
     """
     program, grasp = force_closure_program(shape, len(contact_faces), mu, cone, n_edges,
                                            epsilon)
+    variables, faces = add_posture(program, grasp.points, grasp.axes, size, pose, robot, limits,
+                                   contact_faces)
+    return program, PostureVariables(grasp, variables, faces)
+
+
+def add_posture(program, points, axes, size, pose, robot, limits, contact_faces):
+    """Kinematics (eq. 18-19) and finger faces on the contacts x_i, c_i (eq. 20-21).
+
+    Returns the ``RobotVariables`` and one (link, Face) per contact.
+    """
     links = [link for link, _ in contact_faces]
     variables = add_robot_kinematics(program, robot, limits, links=links)
     rotation = pose.rotation
     faces = []
     for i, (link, name) in enumerate(contact_faces):
         face = resolve_face(robot, link, name)
-        point = pose.position + rotation @ (size * grasp.points[i])
-        normal = rotation @ np.asarray(grasp.axes[i], dtype=object)
+        point = pose.position + rotation @ (size * points[i])
+        normal = rotation @ np.asarray(axes[i], dtype=object)
         add_face_contact(program, variables, link, face, point, normal, name=f"contact{i}")
         faces.append((link, face))
-    return program, PostureVariables(grasp, variables, faces)
+    return variables, faces

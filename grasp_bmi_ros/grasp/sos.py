@@ -29,8 +29,8 @@ b row in S too. What remains of (28a), with L1 = L1_a(a) + l_b b, is two identit
 matched coefficient by coefficient over the monomials of a of degree <= 2 and <= 4.
 
 ``add_certificate`` writes these rows into a ``BilinearProgram``: with fixed V they form
-the SDP of Algorithm 2, step 1 (``certified_radius``); with fixed L2 and V = [e; x x e]
-the BMI of step 2; with both free, the BMI of Algorithm 3.
+the SDP of Algorithm 2, step 1 (``certified_radius``); with V = [e; x x e] the BMI of
+Algorithm 3, which step 2 of our Algorithm 2 linearises (planner/search.py).
 ``quality_program`` puts the grasp geometry of Section 3.1 under them.
 """
 
@@ -64,6 +64,7 @@ class Certificate:
     multipliers: np.ndarray  # H_k, (m, 7, 7): L2_k = [1; a]' H_k [1; a]
     lagrange: np.ndarray  # L1_a's coefficients over QUADRATIC_BASIS (28), then l_b
     gram: np.ndarray  # S, (28, 28): sigma = m(a)' S m(a) over QUADRATIC_BASIS
+    vertex_variables: object = None  # V_k as variables (m, 6), when V and H_k are both free
 
 
 @dataclass
@@ -160,14 +161,15 @@ def _row_copies(program, vertex, name):
     C C' = s^2 V V', relax exactly as the 35 x 35 block does, and Clarabel solves them
     several times faster (untied copies relax too loosely for Algorithm 1 to converge).
     s = 1/sqrt(7) makes the copies' traces add up to one V's, so that the trace heuristic
-    weighs V as the full block would. Returns the (7, 7) grid of C / s = V, by entry.
+    weighs V as the full block would. Returns the (7, 7) grid of C / s = V, by entry,
+    and the hub.
     """
     size = len(LINEAR_BASIS)
     scale = 1.0 / np.sqrt(size)
     hub = program.new_variables(WRENCH_DIMENSION, f"{name}.hub")
     program.add_equality_constraint(hub - vertex)
-    hub_moments = _second_moments(hub)
     copies = np.empty((size, size), dtype=object)
+    hub_moments = _second_moments(hub)
     for p in range(size):
         copy = program.new_variables(WRENCH_DIMENSION, f"{name}.copy{p}")
         program.add_equality_constraint(copy - scale * hub)
@@ -175,45 +177,52 @@ def _row_copies(program, vertex, name):
                                          zip(_second_moments(copy), hub_moments)])
         for q in range(p, size):
             copies[p, q] = copies[q, p] = copy / scale
-    return copies
+    return copies, hub
 
 
-def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=None):
+def _vertex_variable(program, vertex, name):
+    """V_k as variables (so that H_k V_k stays bilinear), every entry of H_k sharing it."""
+    hub = program.new_variables(WRENCH_DIMENSION, f"{name}.hub")
+    program.add_equality_constraint(hub - vertex)
+    return [[hub] * len(LINEAR_BASIS)] * len(LINEAR_BASIS), hub
+
+
+def add_certificate(program, vertices, weight_inverse, radius=None, for_relaxation=True):
     """Rows (i)-(ii) of (28a)-(28b) for ``vertices`` (m, 6) of numbers or polynomials.
 
     ``radius``: None for a new variable r, or a number (rows tagged RADIUS_TAG, so that
-    ``set_radius`` can change it without a rebuild). ``multipliers``: None for new Gram
-    matrices H_k >= 0 (28b), or fixed numbers (m, 7, 7). Then (i), which involves nothing
-    else but l_b, is left out: it held where the H_k were found, and re-imposing it would
-    make round-off in them infeasible.
+    ``set_radius`` can change it without a rebuild). The multipliers are new Gram
+    matrices H_k >= 0 (28b).
 
-    Free multipliers times polynomial vertices make the BMI of Algorithm 3; each entry of
-    H_k then multiplies its own copy of V_k (see ``_row_copies``).
+    Polynomial vertices make the BMI of Algorithm 3, H_k times V_k; each entry of H_k
+    then multiplies its own copy of V_k (see ``_row_copies``) if ``for_relaxation``; a
+    program that is only ever linearised (``bmi.linearize``) needs one variable V_k.
     """
     vertices = np.asarray(vertices, dtype=object)
     size = len(LINEAR_BASIS)
     vertex_entries = [[[vertex] * size] * size for vertex in vertices]
-    if multipliers is None:
-        multipliers = np.array([_symmetric_variables(program, size, f"sos.H{k}")
-                                for k in range(len(vertices))])
-        for gram in multipliers:
-            program.add_psd_constraint(gram)  # (28b)
-        if any(isinstance(value, Quadratic) for value in vertices.flat):
-            vertex_entries = [_row_copies(program, vertex, f"sos.V{k}")
-                              for k, vertex in enumerate(vertices)]
+    hubs = None
+    multipliers = np.array([_symmetric_variables(program, size, f"sos.H{k}")
+                            for k in range(len(vertices))])
+    for gram in multipliers:
+        program.add_psd_constraint(gram)  # (28b)
+    if any(isinstance(value, Quadratic) for value in vertices.flat):
+        lift = _row_copies if for_relaxation else _vertex_variable
+        vertex_entries, hubs = zip(*[lift(program, vertex, f"sos.V{k}")
+                                     for k, vertex in enumerate(vertices)])
+        hubs = np.array(hubs)
     lagrange = program.new_variables(len(QUADRATIC_BASIS) + 1, "sos.l")
     gram = _symmetric_variables(program, len(QUADRATIC_BASIS), "sos.S")
     program.add_psd_constraint(gram)  # sigma is SOS, eq. 29
     tagged = radius is not None
     radius = program.new_variables(1, "sos.r")[0] if radius is None else float(radius)
 
-    if isinstance(multipliers[0, 0, 0], Quadratic):
-        balance = _Coefficients()  # (i)
-        for h in multipliers:
-            balance.add_gram(h, LINEAR_BASIS)
-        balance.add_times_ellipsoid(lagrange[-1], weight_inverse)
-        balance.add((), -1.0, 1.0)
-        program.add_equality_constraint(list(balance.rows().values()))
+    balance = _Coefficients()  # (i)
+    for h in multipliers:
+        balance.add_gram(h, LINEAR_BASIS)
+    balance.add_times_ellipsoid(lagrange[-1], weight_inverse)
+    balance.add((), -1.0, 1.0)
+    program.add_equality_constraint(list(balance.rows().values()))
 
     identity = _Coefficients()  # (ii), moved to one side: (ii) - sigma = 0
     identity.add((), -1.0, radius)
@@ -226,7 +235,7 @@ def add_certificate(program, vertices, weight_inverse, radius=None, multipliers=
     # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.
     program.add_equality_constraint([rows.pop(())], tag=RADIUS_TAG if tagged else "")
     program.add_equality_constraint(list(rows.values()))
-    return Certificate(radius, multipliers, lagrange, gram)
+    return Certificate(radius, multipliers, lagrange, gram, hubs)
 
 
 def set_radius(relaxation, radius):
@@ -294,23 +303,6 @@ def certifies(vertices, radius, weight_inverse=None):
     return relaxation.solve(np.zeros(relaxation.num_lifted)).status
 
 
-def backed_off_multipliers(vertices, radius, weight_inverse=None):
-    """Multipliers that certify ``radius`` with the most room: maximise t, S - t I >= 0.
-
-    The multipliers of the largest r hold sigma on the boundary of the SOS cone, so that
-    step 2 of Algorithm 2, which keeps them, can barely move the vertices. Backing r off
-    (the usual remedy in SOS alternations) and centring sigma gives it room.
-    """
-    start = time.perf_counter()
-    program = BilinearProgram()
-    certificate = add_certificate(program, _vertex_array(vertices),
-                                  _weight_inverse(weight_inverse), radius=radius)
-    (margin,) = program.new_variables(1, "sos.margin")
-    program.add_psd_constraint(certificate.gram - margin * np.eye(len(certificate.gram)))
-    program.set_cost(-margin)
-    return _solve(program, certificate, start)
-
-
 @dataclass
 class GraspGeometry:
     """Contacts and their linearized cones as BMI variables, without forces."""
@@ -319,6 +311,9 @@ class GraspGeometry:
     axes: np.ndarray  # c_i, (n, 3)
     quaternions: np.ndarray  # z_i, (n, 4)
     edges: np.ndarray  # e_i^j, (n, n_e, 3)
+    # Variables 0 .. num_variables - 1 are the grasp's and those of quality_program's
+    # add_constraints (a robot's); the certificate's come after them.
+    num_variables: int = None
 
     def vertices(self):
         """V_i^j = [e_i^j; x_i x e_i^j] of eq. 22, (n n_e, 6), bilinear in x and e."""
@@ -354,12 +349,12 @@ def add_grasp_geometry(program, shape, contacts, mu, n_edges):
                          np.array(edges))
 
 
-def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, multipliers=None,
-                    radius=None, add_constraints=None):
-    """Build the BMI of Algorithm 2, step 2 (``multipliers`` fixed) or of Algorithm 3.
+def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, radius=None,
+                    add_constraints=None, for_relaxation=True):
+    """Build the BMI of Algorithm 3 over the grasp's contacts, axes and cone edges.
 
-    Returns (program, geometry, certificate); ``radius`` and ``multipliers`` (None: free)
-    as in ``add_certificate``.
+    Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
+    ``add_certificate``.
     ``add_constraints(program, geometry)`` adds constraints of the caller's on the contacts
     before the certificate: a robot's kinematics (eq. 18-21) plug in there.
     """
@@ -367,6 +362,7 @@ def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, multiplie
     geometry = add_grasp_geometry(program, shape, contacts, mu, n_edges)
     if add_constraints is not None:
         add_constraints(program, geometry)
+    geometry.num_variables = program.num_variables
     certificate = add_certificate(program, geometry.vertices(), _weight_inverse(weight_inverse),
-                                  radius, multipliers)
+                                  radius, for_relaxation)
     return program, geometry, certificate

@@ -232,7 +232,7 @@ class IkSolver:
             self._bound_distance(target, result)
 
     def _verify(self, bmi, target, result):
-        values = joint_positions(bmi, self.robot_vars)
+        values = joint_positions(bmi.x, self.robot_vars)
         pose = self.check.poses(values, [self.link])[self.link]
         reached = pose[:3, :3] @ self.point + pose[:3, 3]
         failures = self.check.failures(values, points=[(self.link, self.point, target)])

@@ -1,13 +1,15 @@
 """optimize(): raise a verified grasp's certified Q1 (Section 3.3, Algorithms 2 and 3).
 
-Both algorithms start from ``plan()``'s force-closure grasp and work on the unit-size
-object in its local frame. World wrenches are w = R D w_local with R = diag(R_obj, R_obj)
-and D = diag(I, size I), so the weight Q_local = D R' Q_w R D makes the local Q1 the
-world Q1. Every grasp an iteration produces is snapped onto the contact region with
-exact cone edges, certified by the SDP of step 1 (``sos.certified_radius``) and measured
-by the exact Q1 in the world frame (``quality.exact_q1``, qhull): neither number depends
-on how well a BMI converged. The result is the best of these grasps by exact Q1 that
-verifies (forces from an LP, then ``synthesis.record_grasp``); the start is one of them.
+Both algorithms start from a verified force-closure grasp (``plan()``'s, or the caller's)
+and work on the unit-size object in its local frame. World wrenches are w = R D w_local
+with R = diag(R_obj, R_obj) and D = diag(I, size I), so the weight Q_local = D R' Q_w R D
+makes the local Q1 the world Q1. Every grasp an iteration produces is snapped onto the
+contact region with exact cone edges, certified by the SDP of step 1
+(``sos.certified_radius``) and measured by the exact Q1 in the world frame
+(``quality.exact_q1``, qhull): neither number depends on how well a BMI converged. The
+result is the best of these grasps by exact Q1 that verifies (forces from an LP, then
+``synthesis.record_grasp``); the start is one of them. With a robot, the hand's posture
+moves with the grasp (``hand_posture``).
 
 Only linearized cones: the certificate is over the cone edges of eq. 22, so a problem
 with nonlinear cones is refused rather than silently optimised as another problem.
@@ -21,21 +23,26 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
-from ..bmi import solve_bmi
+from ..bmi import evaluate, solve_bmi
 from ..errors import InputError
 from ..grasp.quality import canonical_cone_edges, exact_q1, primitive_wrenches
-from ..grasp.sos import backed_off_multipliers, certified_radius
+from ..grasp.sos import certified_radius
 from .result import Progress
 from .search import ALGORITHMS
-from .synthesis import edges_about, plan, record_grasp
+from .hand_posture import HandPosture
+from .start_grasp import verified_start
+from .synthesis import edges_about, plan, record_grasp, verify_posture
 
 
-def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None):
+def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
+             start=None):
     """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
 
-    Returns plan()'s result with the best verified grasp, ``q1_lower_bound`` (its SOS
-    bound, never above its exact Q1), ``initial_q1`` and ``history`` (the start, then one
-    entry per iteration). ``should_stop`` is polled before every SDP.
+    Starts from ``start`` (a result of plan() or optimize(), or its JSON; verified for
+    this problem) or else from plan()'s grasp. Returns the start's result with the best
+    verified grasp, ``q1_lower_bound`` (its SOS bound, never above its exact Q1),
+    ``initial_q1`` and ``history`` (the start, then one entry per iteration).
+    ``should_stop`` is polled before every SDP.
     """
     if method not in ALGORITHMS:
         raise InputError("method", f"must be one of {', '.join(ALGORITHMS)}, got {method!r}")
@@ -45,15 +52,13 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
     if problem.cone != "linearized":
         raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
                          "of eq. 28 is over the cone edges of eq. 22)")
-    if problem.robot is not None:
-        raise InputError("robot", "grasp optimisation with a robot posture is not "
-                         "available yet")
-    start = time.perf_counter()
-    initial = plan(problem, progress, should_stop)
+    started = time.perf_counter()
+    initial = plan(problem, progress, should_stop) if start is None \
+        else verified_start(problem, start)
     if initial.status != "converged":
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
-    search = Search(problem, initial, progress, should_stop, start)
+    search = Search(problem, initial, progress, should_stop, started)
     if search.current is not None:
         ALGORITHMS[method](search, int(iterations))
     return search.result()
@@ -66,6 +71,8 @@ class Grasp:
     points: np.ndarray  # x_i, (n, 3), on the admissible region
     normals: np.ndarray  # c_i, (n, 3)
     edges: np.ndarray  # e_i^j, (n, n_e, 3), about the normals
+    joints: dict = None  # with a robot: the hand's posture
+    state: np.ndarray = None  # with a robot: the point of the kinematic program, once known
 
     def vertices(self):
         """V_i^j = [e; x x e] of eq. 22, torques about the local origin."""
@@ -111,6 +118,7 @@ class Search:
         self.base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
         self.weight = _local_weight(problem.wrench_weights, problem.object.pose, shape.size)
         self.weight_inverse = np.linalg.inv(self.weight)
+        self.posture = HandPosture(problem, shape.size) if problem.robot is not None else None
         self.evaluations = []
         self.history = []
         self.current = self.evaluate(self._initial_grasp())
@@ -124,26 +132,29 @@ class Search:
         points = pose.to_local([c.position for c in self.initial.contacts]) / self.size
         points, normals = self.shape.project(points)
         edges = [pose.vector_to_local(np.array(c.cone_edges)) for c in self.initial.contacts]
-        return Grasp(points, normals, np.array(edges))
+        return Grasp(points, normals, np.array(edges), self.initial.joint_positions)
 
-    def grasp_from(self, bmi, geometry):
-        """Snap the BMI's contacts onto the region and turn their edges onto the normals."""
-        points, normals = self.shape.project(bmi.value(geometry.points))
-        edges = [edges_about(bmi.value(z), c, self.base)
+    @property
+    def add_constraints(self):
+        """Return the robot's kinematics for ``sos.quality_program`` (None without a robot)."""
+        return None if self.posture is None else self.posture.add_constraints
+
+    def grasp_at(self, x, geometry):
+        """Snap the contacts at the point x onto the region, turn their edges onto the normals.
+
+        With a robot, x is first restored onto the kinematics (None if that fails).
+        """
+        joints = state = None
+        if self.posture is not None:
+            restored = self.posture.restored(x)
+            if restored is None:
+                return None
+            state, joints = restored
+            x = state
+        points, normals = self.shape.project(evaluate(geometry.points, x))
+        edges = [edges_about(evaluate(z, x), c, self.base)
                  for z, c in zip(geometry.quaternions, normals)]
-        return Grasp(points, normals, np.array(edges))
-
-    def extrapolate(self, start, end, factor):
-        """Move ``factor`` times as far as start -> end went, and snap back onto the region."""
-        points, normals = self.shape.project(start.points + factor * (end.points - start.points))
-        edges = []
-        for begin, finish, normal in zip(start.edges, end.edges, normals):
-            first = Rotation.align_vectors(begin, self.base)[0]
-            turn = Rotation.align_vectors(finish, self.base)[0] * first.inv()
-            rotation = Rotation.from_rotvec(factor * turn.as_rotvec()) * first
-            x, y, z, w = rotation.as_quat()
-            edges.append(edges_about(np.array([w, x, y, z]), normal, self.base))
-        return Grasp(points, normals, np.array(edges))
+        return Grasp(points, normals, np.array(edges), joints, state)
 
     def world(self, grasp):
         """(points, normals, edges) of the grasp in the world frame."""
@@ -157,33 +168,43 @@ class Search:
         self.cancelled = self.cancelled or bool(self.should_stop())
         return self.cancelled
 
-    def evaluate(self, grasp):
-        """Certify the grasp (step 1 of Algorithm 2) and measure its exact Q1."""
-        if self.stop_requested():
+    def evaluate(self, grasp, floor=None):
+        """Measure the grasp's exact Q1 and certify it (step 1 of Algorithm 2).
+
+        None if there is no grasp, if cancelled, if the SDP fails, if the exact Q1 is not
+        above ``floor`` (the certified bound never exceeds it, so that grasp cannot beat
+        a bound of floor) or if forward kinematics rejects the hand's posture.
+        """
+        if grasp is None:
+            return None
+        points, normals, edges = self.world(grasp)
+        wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
+        q1 = exact_q1(wrenches, self.problem.wrench_weights).value
+        if (floor is not None and not q1 > floor) or self.stop_requested():
+            return None
+        if self.posture is not None and self.posture.failures(grasp.joints, points, normals):
             return None
         bound = self._count(certified_radius(grasp.vertices(), self.weight_inverse))
         if bound.radius is None:
             return None
-        points, _, edges = self.world(grasp)
-        wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
-        evaluation = Evaluation(grasp, bound,
-                                exact_q1(wrenches, self.problem.wrench_weights).value)
+        evaluation = Evaluation(grasp, bound, q1)
         self.evaluations.append(evaluation)
         return evaluation
-
-    def backed_off(self, evaluation, fraction):
-        """Multipliers certifying (1 - fraction) of the grasp's bound, centred."""
-        if self.stop_requested():
-            return None
-        bound = self._count(backed_off_multipliers(
-            evaluation.grasp.vertices(), (1.0 - fraction) * evaluation.radius,
-            self.weight_inverse))
-        return bound.multipliers
 
     def _count(self, bound):
         self.sdp_calls += 1
         self.solve_seconds += bound.seconds
         return bound
+
+    def solve_sdp(self, relaxation, iteration):
+        """One SDP (a step of Algorithm 2), counted and reported; None if cancelled."""
+        if self.stop_requested():
+            return None
+        solution = relaxation.solve(relaxation.lift(relaxation.program.cost)[0])
+        self.sdp_calls += 1
+        self.solve_seconds += solution.solver_seconds
+        self._report(iteration)
+        return solution
 
     def solve(self, problem, iteration, options):
         """Algorithm 1 on a program or relaxation, reporting its SDPs as progress."""
@@ -256,8 +277,12 @@ class Search:
         if forces is None:
             return False
         region_distance = float(np.max(self.shape.region_distance(evaluation.grasp.points)))
+        links = None if self.posture is None else [link for link, _ in self.posture.faces]
         record_grasp(self.problem, points, normals, forces, edges, result,
-                     region_distance * self.size)
+                     region_distance * self.size, links)
+        if self.posture is not None:
+            verify_posture(self.posture.check, self.posture.faces, evaluation.grasp.joints,
+                           points, normals, result)
         return not result.verification["reasons"]
 
 

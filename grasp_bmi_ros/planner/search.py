@@ -7,16 +7,16 @@ produce (step 1 of Algorithm 2) and keeps the history and the best.
 import numpy as np
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
+from ..bmi.linearization import assign, linearize, variable_indices
 from ..grasp.sos import quality_program, set_radius
 
-# Step 2 of Algorithm 2: the r a step may end at, as a fraction below the current bound
-# (see sos.backed_off_multipliers), and the weight of -r against Algorithm 1's rank term.
-BACKOFF = 0.1
-RADIUS_WEIGHT = 10.0
-# After step 2 the move is tried 2, 4, ... times as long while the certified r grows.
-LONGEST_STRIDE = 8
-# Algorithm 2 has converged when the bound has moved less than this (relative) for
-# STALLED iterations; Algorithm 3 when its bracket is that narrow.
+# Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
+# region's radius over the contacts, cone axes and edges (on the unit-size object) starts
+# at TRUST_START, grows after a step that raised the certified bound and shrinks after one
+# that did not; the multipliers H_k get the same radius relative to their size. The
+# alternation ends when the region is below TRUST_END, or after STALLED accepted steps
+# that each raised the bound by less than STEADY (relative).
+TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -30,51 +30,70 @@ ANCHOR_WEIGHT = 0.1
 
 
 def bilinear_alternation(search, iterations):
-    """Algorithm 2: step 1 certifies V (search.evaluate), step 2 moves V with L2 fixed.
+    """Algorithm 2: step 1 certifies V (search.evaluate), step 2 moves V.
 
-    Step 2 maximises r over the contacts, cone axes and edges subject to (28a) with the
-    multipliers of step 1 (backed off by BACKOFF), r no lower than they certify: a BMI,
-    bilinear through x x e. The move it finds is then stretched while that pays
-    (a line search; each stretched grasp is a real grasp, snapped and certified).
+    The paper's step 2 fixes the multipliers L2 of step 1 and solves the BMI in V. We
+    measured that this stalls short of the optimum (the sphere of Fig. 15-17 at 93-97% of
+    the best Q1, both with Algorithm 1 and with V linearised): at a grasp where several
+    hull facets are equally near, the fixed L2 weigh them as step 1 chose, and no move of
+    V alone raises the bound those weights certify. So step 2 moves V and L2 together:
+    it maximises r on the first-order expansion (``bmi.linearize``) of the BMI of
+    Algorithm 3, about the certified grasp and its multipliers, inside a trust region.
+    The move is snapped onto the contact region and certified by step 1 again; it is
+    kept only if that raised the certified bound, so the bound never drops.
     """
     problem = search.problem
-    steady = 0
+    program, geometry, certificate = quality_program(
+        search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
+        search.weight_inverse, add_constraints=search.add_constraints, for_relaxation=False)
+    program.set_cost(-certificate.radius)
+    moving = range(geometry.num_variables)
+    multipliers = variable_indices(certificate.multipliers[:, *np.triu_indices(7)])
+    radius, stalled = TRUST_START, 0
     for iteration in range(1, iterations + 1):
         current = search.current
-        multipliers = search.backed_off(current, BACKOFF)
-        if multipliers is None:
+        point = _expansion_point(search, current, program, geometry, certificate)
+        if point is None:
             return
-        program, geometry, certificate = quality_program(
-            search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-            search.weight_inverse, multipliers=multipliers)
-        program.add_inequality_constraint([certificate.radius
-                                           - (1.0 - BACKOFF) * current.radius])
-        program.set_cost(-RADIUS_WEIGHT * certificate.radius)
-        bmi = search.solve(program, iteration, SequentialSdpOptions(seed=iteration))
+        size = np.linalg.norm(point[multipliers])
+        step = linearize(program, point, [(moving, radius), (multipliers, radius * size)])
+        solution = search.solve_sdp(SemidefiniteRelaxation(step), iteration)
+        if solution is None:
+            return
+        candidate = None
+        if solution.status == "feasible":
+            candidate = search.evaluate(search.grasp_at(solution.z, geometry),
+                                        floor=current.radius)
         if search.cancelled:
             return
-        moved = current
-        if bmi.status == "converged":
-            moved = _line_search(search, current, search.grasp_from(bmi, geometry))
-            if moved is None:
-                return
-        search.record(iteration, moved)
-        steady = steady + 1 if abs(moved.radius - current.radius) <= STEADY * abs(
-            current.radius) else 0
-        if steady >= STALLED:
+        if candidate is not None and candidate.radius > current.radius:
+            gain = (candidate.radius - current.radius) / abs(current.radius)
+            stalled = stalled + 1 if gain < STEADY else 0
+            radius = min(TRUST_MAX, TRUST_GROWTH * radius)
+            search.record(iteration, candidate)
+        else:
+            radius *= TRUST_SHRINK
+            search.record(iteration, current)
+        if radius < TRUST_END or stalled >= STALLED:
             return
 
 
-def _line_search(search, current, stepped):
-    """Return the best certified grasp along current -> stepped, up to LONGEST_STRIDE."""
-    best = search.evaluate(stepped)
-    stride = 2.0
-    while best is not None and stride <= LONGEST_STRIDE:
-        candidate = search.evaluate(search.extrapolate(current.grasp, stepped, stride))
-        if candidate is None or candidate.radius <= best.radius:
-            break
-        best, stride = candidate, 2.0 * stride
-    return best
+def _expansion_point(search, evaluation, program, geometry, certificate):
+    """Return the certified grasp and its multipliers as a point of the step-2 program."""
+    grasp = evaluation.grasp
+    point = np.zeros(program.num_variables)
+    if search.posture is not None:
+        grasp.state = search.posture.state(grasp, geometry, search.base)
+        if grasp.state is None:
+            return None
+        point[:len(grasp.state)] = grasp.state
+    assign(point, geometry.points, grasp.points)
+    assign(point, geometry.axes, grasp.normals)
+    assign(point, geometry.quaternions, grasp.quaternions(search.base))
+    assign(point, geometry.edges, grasp.edges)
+    assign(point, certificate.vertex_variables, grasp.vertices())
+    assign(point, certificate.multipliers, evaluation.bound.multipliers)
+    return point
 
 
 def binary_search(search, iterations):
@@ -87,7 +106,7 @@ def binary_search(search, iterations):
     best = search.current
     program, geometry, certificate = quality_program(
         search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-        search.weight_inverse, radius=best.radius)
+        search.weight_inverse, radius=best.radius, add_constraints=search.add_constraints)
     relaxation = SemidefiniteRelaxation(program)
     lower, upper = best.radius, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
@@ -101,7 +120,7 @@ def binary_search(search, iterations):
             return
         if bmi.status == "converged":
             lower = radius
-            candidate = search.evaluate(search.grasp_from(bmi, geometry))
+            candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is None:
                 return
             if candidate.radius > best.radius:

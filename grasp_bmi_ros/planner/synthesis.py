@@ -45,7 +45,7 @@ class GraspPlanner:
         with self._lock:
             build_start = time.perf_counter()
             structure = self._structure(problem)
-            result = _new_result(problem)
+            result = new_result(problem)
             result.build_seconds = time.perf_counter() - build_start
             reporter = _Reporter(progress, result, start)
             for attempt in range(problem.attempts):
@@ -170,7 +170,7 @@ def _shape_numbers(shape):
             yield from np.ravel(getattr(shape, name))
 
 
-def _new_result(problem):
+def new_result(problem):
     linearized = problem.cone == "linearized"
     return GraspResult(status="not_converged", object=problem.object.to_dict(),
                        friction_coefficient=problem.friction_coefficient, cone=problem.cone,
@@ -260,12 +260,19 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
 
 
 def _verify_posture(structure, bmi, points, normals, result):
-    """Forward kinematics through yourdfpy: joint limits, and every face on its contact."""
-    joints = joint_positions(bmi, structure.posture.robot)
-    contacts = [(link, face, x, c)
-                for (link, face), x, c in zip(structure.posture.faces, points, normals)]
-    failures = structure.posture_check.failures(joints, contacts=contacts)
-    poses = structure.posture_check.poses(joints)
+    verify_posture(structure.posture_check, structure.posture.faces,
+                   joint_positions(bmi.x, structure.posture.robot), points, normals, result)
+
+
+def verify_posture(check, faces, joints, points, normals, result):
+    """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
+
+    ``faces`` holds one (link, Face) per contact, ``points`` and ``normals`` the world
+    contacts; records the joints, the link poses and the verdict in ``result``.
+    """
+    contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
+    failures = check.failures(joints, contacts=contacts)
+    poses = check.poses(joints)
     result.joint_positions = joints
     result.link_poses = {link: {"position": pose[:3, 3].tolist(),
                                 "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()

@@ -1,0 +1,62 @@
+"""The robot side of grasp optimisation: the hand's posture moves with the grasp.
+
+A step of the optimisation satisfies the kinematics (eq. 18-21) only to first order, so
+its point is restored onto them (``bmi.restore``) before the grasp is read off; the
+posture is then checked by forward kinematics through yourdfpy like every planned one.
+"""
+
+import numpy as np
+
+from ..bmi.linearization import assign, complete, restore, variable_indices
+from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions, resolve_face
+from ..grasp.posture import add_posture
+
+
+class HandPosture:
+    """Kinematic constraints for ``sos.quality_program`` and what reads them back."""
+
+    def __init__(self, problem, size):
+        self.problem = problem
+        self.size = size
+        self.check = PostureCheck(problem.robot.model, problem.robot.limits)
+        self.faces = [(link, resolve_face(problem.robot.model, link, face))
+                      for link, face in problem.robot.contact_faces]
+        self.variables = None
+        self.program = None  # the grasp geometry and kinematics, without the certificate
+
+    def add_constraints(self, program, geometry):
+        """Eq. 18-21 for the geometry's contacts (``quality_program``'s add_constraints)."""
+        robot = self.problem.robot
+        self.variables, _ = add_posture(
+            program, geometry.points, geometry.axes, self.size, self.problem.object.pose,
+            robot.model, robot.limits, robot.contact_faces)
+        self.program = program.copy()
+
+    def state(self, grasp, geometry, base):
+        """Return the grasp's point of the kinematic program: its own, or one from its joints."""
+        if grasp.state is not None:
+            return grasp.state
+        point = np.zeros(self.program.num_variables)
+        assign(point, geometry.points, grasp.points)
+        assign(point, geometry.axes, grasp.normals)
+        assign(point, geometry.quaternions, grasp.quaternions(base))
+        assign(point, geometry.edges, grasp.edges)
+        known = variable_indices(geometry.points, geometry.axes, geometry.quaternions,
+                                 geometry.edges)
+        known += assign_joints(point, self.variables, grasp.joints)
+        point, determined = complete(self.program, point, known)
+        if not determined.all():
+            return None
+        return restore(self.program, point)
+
+    def restored(self, x):
+        """Return (kinematic point, joint values) nearest the step's point x, or None."""
+        state = restore(self.program, x[:self.program.num_variables])
+        if state is None:
+            return None
+        return state, joint_positions(state, self.variables)
+
+    def failures(self, joints, points, normals):
+        """Return what forward kinematics finds wrong with the posture at world contacts."""
+        contacts = [(link, face, x, c) for (link, face), x, c in zip(self.faces, points, normals)]
+        return self.check.failures(joints, contacts=contacts)
