@@ -59,6 +59,24 @@ def diamond():
     return {**SPHERE, "object": {"type": "polyhedron", "vertices": vertices.round(6).tolist()}}
 
 
+# The best 3-contact grasp of the diamond we know of, on facets 0, 9, 11: found by a
+# differential-evolution search of the exact Q1 over all facet triples (33 minutes, not
+# rerun here). Points in the diamond's frame; spin of each pyramid about its normal.
+DIAMOND_REFERENCE_POINTS = [[-0.15838, -0.06621, -0.73277], [0.69593, -0.58333, 0.05401],
+                            [0.07989, 0.90420, 0.05423]]
+DIAMOND_REFERENCE_SPINS = [0.3936, 1.5134, 0.8443]
+
+
+def diamond_reference_q1(problem):
+    """Exact Q1 of DIAMOND_REFERENCE_*, snapped onto the facets: the edges R_n Rz(s) e_0."""
+    points, normals = problem.object.shape.project(np.array(DIAMOND_REFERENCE_POINTS))
+    base = canonical_cone_edges(MU, EDGES)
+    edges = [(Rotation.align_vectors([n], [[0.0, 0.0, 1.0]])[0]
+              * Rotation.from_euler("z", s)).apply(base)
+             for n, s in zip(normals, DIAMOND_REFERENCE_SPINS)]
+    return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
+
+
 def robot_can():
     """Return the Fig. 21 can with linearized cones, and the can cut to its +y tip half."""
     data = yaml.safe_load((ROOT / "config" / "robot_cylinder.yaml").read_text())
@@ -204,7 +222,11 @@ def table(sphere, diamond_run, diamond_alternation, robot, reference, searched, 
         f"{_degrees(s_initial)}).", "",
         f"Diamond: contact facets {facets_of(d_problem, d_initial)} at the start, "
         f"{facets_of(d_problem, d)} at the end of the binary search, "
-        f"{facets_of(d_problem, a)} at the end of the alternation.", "",
+        f"{facets_of(d_problem, a)} at the end of the alternation. The best grasp we know "
+        f"of (facets 0, 9, 11, from a 33-minute differential-evolution search over facet "
+        f"triples, not rerun here) has exact Q1 {diamond_reference_q1(d_problem):.4f}: "
+        f"the binary search ends at {100 * d.q1 / diamond_reference_q1(d_problem):.0f}% "
+        f"of it, the alternation at {100 * a.q1 / diamond_reference_q1(d_problem):.0f}%.", "",
         f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))} mm "
         f"along the can's axis at the start (centroid "
         f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) and "
@@ -224,6 +246,8 @@ def main(argv=None):
                         help="alternation iterations on the sphere (default %(default)s)")
     parser.add_argument("--search-iterations", type=int, default=8,
                         help="bisection steps on the diamond (default %(default)s)")
+    parser.add_argument("--diamond-iterations", type=int, default=60,
+                        help="alternation iterations on the diamond (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
@@ -236,7 +260,8 @@ def main(argv=None):
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
     sphere = run("sphere", SPHERE, "alternation", args.iterations, figures)
     diamond_run = run("diamond", diamond(), "binary-search", args.search_iterations, figures)
-    alternation = run("diamond_alternation", diamond(), "alternation", args.iterations, None)
+    alternation = run("diamond_alternation", diamond(), "alternation",
+                      args.diamond_iterations, None)
     can, tip = robot_can()
     robot = run("robot", can, "alternation", args.robot_iterations, figures, start_data=tip)
     body = table(sphere, diamond_run, alternation, robot, symmetric_q1(), searched_q1(),

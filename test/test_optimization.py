@@ -15,7 +15,8 @@ from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
                                          verify_force_closure)
 from grasp_bmi_ros.planner import plan, problem_from_dict
-from grasp_bmi_ros.planner.optimization import _local_weight, optimize
+from grasp_bmi_ros.planner.facet_moves import moved_grasps
+from grasp_bmi_ros.planner.optimization import Grasp, _local_weight, optimize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 # A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
@@ -206,3 +207,51 @@ def test_command_starts_from_a_result_file_and_refuses_a_doctored_one(tmp_path):
     with pytest.raises(InputError) as error:
         args.func(args)
     assert error.value.field == "--start"
+
+
+def diamond():
+    """Return the brilliant-like cut of bench/bench_optimization.py: 25 facets."""
+    angles = 2 * np.pi * np.arange(8) / 8
+    girdle = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(8)])
+    table = np.column_stack([0.55 * np.cos(angles + np.pi / 8),
+                             0.55 * np.sin(angles + np.pi / 8), np.full(8, 0.35)])
+    vertices = np.vstack([girdle, table, [[0.0, 0.0, -0.9]]])
+    return {**SPHERE, "object": {"type": "polyhedron", "vertices": vertices.round(6).tolist()}}
+
+
+def facets_of(shape, normals):
+    facet_normals = np.array([f.normal for f in shape.facets])
+    return [int(np.argmax(facet_normals @ n)) for n in normals]
+
+
+def test_facet_moves_put_one_contact_on_each_other_facet():
+    problem = problem_from_dict(diamond())
+    shape = problem.object.shape
+    start = plan(problem)
+    points = np.array([c.position for c in start.contacts])
+    normals = np.array([c.normal for c in start.contacts])
+    edges = np.array([c.cone_edges for c in start.contacts])
+    grasp = Grasp(points, normals, edges)
+    moves = list(moved_grasps(shape, grasp))
+    assert len(moves) == 3 * (len(shape.facets) - 1) * 2
+    own = facets_of(shape, normals)
+    for move in moves:
+        changed = [i for i in range(3) if not np.allclose(move.points[i], points[i])]
+        assert len(changed) == 1
+        i = changed[0]
+        facet = facets_of(shape, move.normals)[i]
+        assert facet != own[i]
+        assert shape.region_distance(move.points[i:i + 1])[0] < 1e-9
+        # The pyramid turned with its normal: same shape about the new axis.
+        assert np.allclose(move.edges[i] @ move.normals[i], edges[i] @ normals[i])
+
+
+def test_alternation_moves_contacts_across_facets_of_the_diamond():
+    problem = problem_from_dict(diamond())
+    result = optimize(problem, "alternation", iterations=40)
+    check_result(problem, result)
+    shape = problem.object.shape
+    before = facets_of(shape, [c.normal for c in plan(problem).contacts])
+    after = facets_of(shape, [c.normal for c in result.contacts])
+    assert before != after
+    assert result.q1 > 1.5 * result.initial_q1

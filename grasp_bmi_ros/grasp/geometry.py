@@ -387,6 +387,10 @@ class Polyhedron(_Region):
         normals = np.array([facet.normal for facet in self.facets])
         return candidates[best, np.arange(len(points))], normals[best]
 
+    def nearest_on_facet(self, index, point):
+        """Return the nearest point of facet ``index``'s admissible polygon to ``point``."""
+        return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
+
 
 def _nearest_in_polygon(facet, points):
     """Nearest point of the facet's shrunk (convex, counter-clockwise) polygon to each point."""

@@ -168,6 +168,12 @@ class Search:
         self.cancelled = self.cancelled or bool(self.should_stop())
         return self.cancelled
 
+    def exact_q1(self, grasp):
+        """Return the grasp's exact Q1 in the world frame (qhull, the Appendix)."""
+        points, _, edges = self.world(grasp)
+        wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
+        return exact_q1(wrenches, self.problem.wrench_weights).value
+
     def evaluate(self, grasp, floor=None):
         """Measure the grasp's exact Q1 and certify it (step 1 of Algorithm 2).
 
@@ -177,9 +183,8 @@ class Search:
         """
         if grasp is None:
             return None
-        points, normals, edges = self.world(grasp)
-        wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
-        q1 = exact_q1(wrenches, self.problem.wrench_weights).value
+        points, normals, _ = self.world(grasp)
+        q1 = self.exact_q1(grasp)
         if (floor is not None and not q1 > floor) or self.stop_requested():
             return None
         if self.posture is not None and self.posture.failures(grasp.joints, points, normals):

@@ -9,6 +9,7 @@ import numpy as np
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import assign, linearize, variable_indices
 from ..grasp.sos import quality_program, set_radius
+from .facet_moves import facet_moves_apply, move_to_another_facet
 
 # Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
 # region's radius over the contacts, cone axes and edges (on the unit-size object) starts
@@ -19,6 +20,8 @@ from ..grasp.sos import quality_program, set_radius
 TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
+# A contact moved onto another facet (facet_moves) is climbed this many steps.
+CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
 # exactly anyway, so nothing rests on it. Its cost pulls the BMI towards the best grasp
 # found (the bisection's r changes little between steps), with this weight. Algorithm 1
@@ -27,6 +30,7 @@ STALLED = 3
 SEARCH_RANK_TOLERANCE = 1e-4
 SEARCH_ITERATIONS = 15
 ANCHOR_WEIGHT = 0.1
+BRACKET_GROWTH = 1.25
 
 
 def bilinear_alternation(search, iterations):
@@ -36,37 +40,21 @@ def bilinear_alternation(search, iterations):
     measured that this stalls short of the optimum (the sphere of Fig. 15-17 at 93-97% of
     the best Q1, both with Algorithm 1 and with V linearised): at a grasp where several
     hull facets are equally near, the fixed L2 weigh them as step 1 chose, and no move of
-    V alone raises the bound those weights certify. So step 2 moves V and L2 together:
-    it maximises r on the first-order expansion (``bmi.linearize``) of the BMI of
-    Algorithm 3, about the certified grasp and its multipliers, inside a trust region.
-    The move is snapped onto the contact region and certified by step 1 again; it is
-    kept only if that raised the certified bound, so the bound never drops.
+    V alone raises the bound those weights certify. So step 2 moves V and L2 together
+    (``TrustRegionStep``). When the steps stall on a polyhedron, where they cannot take
+    a contact off its facet, ``facet_moves.move_to_another_facet`` tries the
+    other facets; each accepted move counts as an iteration.
     """
-    problem = search.problem
-    program, geometry, certificate = quality_program(
-        search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-        search.weight_inverse, add_constraints=search.add_constraints, for_relaxation=False)
-    program.set_cost(-certificate.radius)
-    moving = range(geometry.num_variables)
-    multipliers = variable_indices(certificate.multipliers[:, *np.triu_indices(7)])
+    step = TrustRegionStep(search)
     radius, stalled = TRUST_START, 0
-    for iteration in range(1, iterations + 1):
+    iteration = 0
+    while iteration < iterations:
+        iteration += 1
         current = search.current
-        point = _expansion_point(search, current, program, geometry, certificate)
-        if point is None:
-            return
-        size = np.linalg.norm(point[multipliers])
-        step = linearize(program, point, [(moving, radius), (multipliers, radius * size)])
-        solution = search.solve_sdp(SemidefiniteRelaxation(step), iteration)
-        if solution is None:
-            return
-        candidate = None
-        if solution.status == "feasible":
-            candidate = search.evaluate(search.grasp_at(solution.z, geometry),
-                                        floor=current.radius)
+        candidate = step.take(current, radius, iteration)
         if search.cancelled:
             return
-        if candidate is not None and candidate.radius > current.radius:
+        if candidate is not None:
             gain = (candidate.radius - current.radius) / abs(current.radius)
             stalled = stalled + 1 if gain < STEADY else 0
             radius = min(TRUST_MAX, TRUST_GROWTH * radius)
@@ -75,7 +63,72 @@ def bilinear_alternation(search, iterations):
             radius *= TRUST_SHRINK
             search.record(iteration, current)
         if radius < TRUST_END or stalled >= STALLED:
-            return
+            if iteration >= iterations:
+                return
+            moved = move_to_another_facet(
+                search, lambda evaluation: _climb(step, evaluation, iteration + 1))
+            if moved is None:
+                return
+            iteration += 1
+            search.record(iteration, moved)
+            radius, stalled = TRUST_START, 0
+
+
+class TrustRegionStep:
+    """Step 2 of Algorithm 2 as a trust-region step on the BMI of Algorithm 3.
+
+    It maximises r on the first-order expansion (``bmi.linearize``) of that BMI about a
+    certified grasp and its multipliers, within ``radius`` over the grasp's (and a
+    robot's) variables and ``radius`` relative over the multipliers H_k. The move is
+    snapped onto the contact region and certified by step 1 again.
+    """
+
+    def __init__(self, search):
+        problem = search.problem
+        self.search = search
+        self.program, self.geometry, self.certificate = quality_program(
+            search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
+            search.weight_inverse, add_constraints=search.add_constraints,
+            for_relaxation=False)
+        self.program.set_cost(-self.certificate.radius)
+        self.moving = range(self.geometry.num_variables)
+        self.multipliers = variable_indices(
+            self.certificate.multipliers[:, *np.triu_indices(7)])
+
+    def take(self, current, radius, iteration):
+        """Return the certified grasp one step reaches if it beats ``current``, else None."""
+        search = self.search
+        point = _expansion_point(search, current, self.program, self.geometry,
+                                 self.certificate)
+        if point is None:
+            return None
+        size = np.linalg.norm(point[self.multipliers])
+        expanded = linearize(self.program, point,
+                             [(self.moving, radius), (self.multipliers, radius * size)])
+        solution = search.solve_sdp(SemidefiniteRelaxation(expanded), iteration)
+        if solution is None or solution.status != "feasible":
+            return None
+        candidate = search.evaluate(search.grasp_at(solution.z, self.geometry),
+                                    floor=current.radius)
+        if candidate is None or not candidate.radius > current.radius:
+            return None
+        return candidate
+
+
+def _climb(step, evaluation, iteration):
+    """Run up to CLIMB_STEPS trust-region steps from a certified grasp; return the last."""
+    radius = TRUST_START
+    for _ in range(CLIMB_STEPS):
+        candidate = step.take(evaluation, radius, iteration)
+        if step.search.cancelled:
+            break
+        if candidate is not None:
+            evaluation, radius = candidate, min(TRUST_MAX, TRUST_GROWTH * radius)
+        else:
+            radius *= TRUST_SHRINK
+        if radius < TRUST_END:
+            break
+    return evaluation
 
 
 def _expansion_point(search, evaluation, program, geometry, certificate):
@@ -99,8 +152,13 @@ def _expansion_point(search, evaluation, program, geometry, certificate):
 def binary_search(search, iterations):
     """Algorithm 3: bisect r; at each r one BMI over L1, L2, V, x, e, c together.
 
-    The BMI is built once with r as a replaceable constant. r starts between the start's
-    certified bound and ``_radius_ceiling``.
+    The BMI is built once with r as a replaceable constant. The bracket starts at the
+    start's certified bound: r grows by BRACKET_GROWTH per feasible r until one fails
+    (or ``_radius_ceiling`` is reached), and is then bisected. Without that first phase
+    the bisection would spend its costliest BMIs far above any grasp's Q1, where Algorithm
+    1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
+    converges, or, on a polyhedron, when a facet move (``facet_moves``) reaches a grasp
+    certified at r: either way a grasp shows it.
     """
     problem = search.problem
     best = search.current
@@ -108,11 +166,13 @@ def binary_search(search, iterations):
         search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
         search.weight_inverse, radius=best.radius, add_constraints=search.add_constraints)
     relaxation = SemidefiniteRelaxation(program)
-    lower, upper = best.radius, _radius_ceiling(search.weight_inverse)
+    lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
+    step = None
     for iteration in range(1, iterations + 1):
-        radius = 0.5 * (lower + upper)
+        radius = min(BRACKET_GROWTH * lower, ceiling) if upper is None \
+            else 0.5 * (lower + upper)
         set_radius(relaxation, radius)
         program.set_cost(_anchor(search, best, geometry, certificate))
         bmi = search.solve(relaxation, iteration, options)
@@ -121,14 +181,24 @@ def binary_search(search, iterations):
         if bmi.status == "converged":
             lower = radius
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
-            if candidate is None:
-                return
-            if candidate.radius > best.radius:
+            if candidate is not None and candidate.radius > best.radius:
                 best = candidate
-        else:
+        elif facet_moves_apply(search):
+            step = step or TrustRegionStep(search)
+            moved = move_to_another_facet(
+                search, lambda evaluation: _climb(step, evaluation, iteration))
+            if moved is not None:
+                best = moved
+        if search.cancelled:
+            return
+        if best.radius >= radius:
+            lower = best.radius
+        elif bmi.status != "converged":
             upper = radius
+        if upper is not None and lower >= upper:
+            upper = None  # a facet move went past the bracket: grow it again from there
         search.record(iteration, best)
-        if upper - lower <= STEADY * upper:
+        if upper is not None and upper - lower <= STEADY * upper:
             return
 
 

@@ -1,0 +1,70 @@
+"""Moves of one contact onto another facet of a polyhedron (Algorithms 2 and 3).
+
+The trust-region steps of the alternation keep every contact on its facet: linearised,
+|c| = 1 pins the cone axis to the facet's normal. Algorithm 1 on the BMI of Algorithm 3
+could move contacts across facets, but above the best grasp of the current facets it
+does not converge (rank gaps of 15-18 after 15 SDPs on the diamond of Fig. 18-20). So
+when the search stalls, each contact is tried on every other facet, at the admissible
+point nearest to it and at the facet's centre, its pyramid turned with the normal. The
+FACET_TRIALS moves of highest exact Q1 are each climbed by trust-region steps, and the
+best climb is kept if its certified bound beats the current one.
+"""
+
+import dataclasses
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..grasp.geometry import Polyhedron
+
+FACET_TRIALS = 3
+
+
+def move_to_another_facet(search, climb):
+    """Return the best certified grasp reached by a facet move, or None if none is better.
+
+    ``climb(evaluation)`` runs trust-region steps from a certified grasp and returns the
+    certified grasp it ends at. Only for polyhedra without a robot: a hand's posture cannot
+    jump with its contact.
+    """
+    if not facet_moves_apply(search):
+        return None
+    shape, current = search.shape, search.current
+    moves = sorted(moved_grasps(shape, current.grasp), key=search.exact_q1, reverse=True)
+    best = current
+    for grasp in moves[:FACET_TRIALS]:
+        start = search.evaluate(grasp)
+        if search.cancelled:
+            return None
+        if start is None:
+            continue
+        reached = climb(start)
+        if reached.radius > best.radius:
+            best = reached
+        if search.cancelled:
+            break
+    return None if best is current else best
+
+
+def facet_moves_apply(search):
+    """Say whether the search's object is a polyhedron and no robot holds it."""
+    return isinstance(search.shape, Polyhedron) and search.posture is None
+
+
+def moved_grasps(shape, grasp):
+    """Yield the grasp with one contact moved onto another facet (nearest point, centre)."""
+    normals = np.array([facet.normal for facet in shape.facets])
+    for i, normal in enumerate(grasp.normals):
+        own = int(np.argmax(normals @ normal))
+        for j, facet in enumerate(shape.facets):
+            if j == own:
+                continue
+            turn = Rotation.align_vectors([facet.normal], [normal])[0]
+            for place in (shape.nearest_on_facet(j, grasp.points[i]), facet.centroid):
+                points, moved_normals, edges = (np.array(grasp.points), np.array(grasp.normals),
+                                                np.array(grasp.edges))
+                points[i] = place
+                moved_normals[i] = facet.normal
+                edges[i] = turn.apply(grasp.edges[i])
+                yield dataclasses.replace(grasp, points=points, normals=moved_normals,
+                                          edges=edges)
