@@ -16,8 +16,8 @@ monomials m(a) of degree <= 2 (eq. 29). Lower degrees fail:
   b a a parts force every H_k to have zero b and a rows, so L2_k is constant again.
 - L1 of degree 1 (sigma quadratic) certifies nearly the same r for fixed V (within 0.1% on
   the grasps we tried), but then the cubic terms must cancel exactly: 56 equations which,
-  with L2 fixed in step 2 of Algorithm 2, pin the vertices where they are (its SDPs failed
-  numerically). Degree 2 lets sigma absorb them.
+  with L2 fixed as in the paper's step 2 of Algorithm 2, pin the vertices where they are
+  (its SDPs failed numerically). Degree 2 lets sigma absorb them.
 b drops out. At these degrees every certificate has L2_k, sigma and the b part of L1 free
 of b, the last even constant: (28a) has no b^4 term, so S has a zero b^2 row and no b^3
 term, so sum_k (H_k)_bb = 0 and each H_k has a zero b row; then the b^2 terms leave a zero
