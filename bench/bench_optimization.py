@@ -8,8 +8,8 @@
   contact angles, polished by Nelder-Mead.
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
   search (Algorithm 3); the facets the contacts lie on are listed before and after.
-* Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of config/robot_cylinder.yaml
-  (linearized 4-edge cones), bilinear alternation from a grasp near the can's +y tip:
+* Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of
+  config/robot_cylinder_linearized.yaml, bilinear alternation from a grasp near its +y tip:
   plan() on the same can cut to its tip half (y in [0, 0.1]), then optimize() on the
   whole can from that grasp. Where the contacts sit along the can's axis is listed.
 
@@ -78,9 +78,8 @@ def diamond_reference_q1(problem):
 
 
 def robot_can():
-    """Return the Fig. 21 can with linearized cones, and the can cut to its +y tip half."""
-    data = yaml.safe_load((ROOT / "config" / "robot_cylinder.yaml").read_text())
-    data.update(cone="linearized", cone_edges=EDGES)
+    """Return the Fig. 21 can (linearized cones), and the can cut to its +y tip half."""
+    data = yaml.safe_load((ROOT / "config" / "robot_cylinder_linearized.yaml").read_text())
     tip = copy.deepcopy(data)
     centre = tip["object"]["position"]
     tip["object"].update(height=0.5 * data["object"]["height"],

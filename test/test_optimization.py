@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 import grasp_bmi_ros.bmi.relaxation as relaxation_module
 import grasp_bmi_ros.planner.search as search_module
@@ -14,7 +13,7 @@ from grasp_bmi_ros.commands import optimize as optimize_command
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
                                          verify_force_closure)
-from grasp_bmi_ros.planner import plan, problem_from_dict
+from grasp_bmi_ros.planner import load_problem, plan, problem_from_dict
 from grasp_bmi_ros.planner.facet_moves import moved_grasps
 from grasp_bmi_ros.planner.optimization import Grasp, _local_weight, optimize
 
@@ -131,9 +130,7 @@ def test_bad_input_names_the_field(changes, kwargs, field):
 
 
 def test_a_robot_grasp_improves_and_its_posture_passes_forward_kinematics():
-    data = yaml.safe_load((CONFIG / "robot_cylinder.yaml").read_text())
-    problem = problem_from_dict({**data, "cone": "linearized", "cone_edges": 4},
-                                base_dir=CONFIG)
+    problem = load_problem(CONFIG / "robot_cylinder_linearized.yaml")
     result = optimize(problem, "alternation", iterations=4)
     check_result(problem, result)
     assert result.q1 > result.initial_q1

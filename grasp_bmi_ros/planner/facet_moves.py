@@ -4,9 +4,8 @@ The trust-region steps of the alternation keep every contact on its facet: linea
 |c| = 1 pins the cone axis to the facet's normal. Algorithm 1 on the BMI of Algorithm 3
 could move contacts across facets, but above the best grasp of the current facets it
 does not converge (rank gaps of 15-18 after 15 SDPs on the diamond of Fig. 18-20). So
-when the search stalls, each contact is tried on every other facet, at the admissible
-point nearest to it and at the facet's centre, its pyramid turned with the normal. The
-FACET_TRIALS moves of highest exact Q1 are each climbed by trust-region steps, and the
+when the search stalls, each contact is tried on every other facet (``moved_grasps``).
+The FACET_TRIALS moves of highest exact Q1 are each climbed by trust-region steps, and the
 best climb is kept if its certified bound beats the current one.
 """
 
@@ -20,16 +19,16 @@ from ..grasp.geometry import Polyhedron
 FACET_TRIALS = 3
 
 
-def move_to_another_facet(search, climb):
-    """Return the best certified grasp reached by a facet move, or None if none is better.
+def move_to_another_facet(search, current, climb):
+    """Return the best certified grasp reached by moving a contact of ``current``, or None.
 
-    ``climb(evaluation)`` runs trust-region steps from a certified grasp and returns the
-    certified grasp it ends at. Only for polyhedra without a robot: a hand's posture cannot
-    jump with its contact.
+    None also when no move beats ``current``. ``climb(evaluation)`` runs trust-region
+    steps from a certified grasp and returns the certified grasp it ends at. Only for
+    polyhedra without a robot: a hand's posture cannot jump with its contact.
     """
     if not facet_moves_apply(search):
         return None
-    shape, current = search.shape, search.current
+    shape = search.shape
     moves = sorted(moved_grasps(shape, current.grasp), key=search.exact_q1, reverse=True)
     best = current
     for grasp in moves[:FACET_TRIALS]:
@@ -52,7 +51,11 @@ def facet_moves_apply(search):
 
 
 def moved_grasps(shape, grasp):
-    """Yield the grasp with one contact moved onto another facet (nearest point, centre)."""
+    """Yield the grasp with one contact moved onto another facet (nearest point, centre).
+
+    The pyramid turns with the normal. (Also trying each corner of the admissible polygon
+    and a second spin ranked the moves no better on four starts of the diamond.)
+    """
     normals = np.array([facet.normal for facet in shape.facets])
     for i, normal in enumerate(grasp.normals):
         own = int(np.argmax(normals @ normal))

@@ -9,7 +9,7 @@ import numpy as np
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import assign, linearize, variable_indices
 from ..grasp.sos import quality_program, set_radius
-from .facet_moves import facet_moves_apply, move_to_another_facet
+from .facet_moves import move_to_another_facet
 
 # Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
 # region's radius over the contacts, cone axes and edges (on the unit-size object) starts
@@ -66,7 +66,8 @@ def bilinear_alternation(search, iterations):
             if iteration >= iterations:
                 return
             moved = move_to_another_facet(
-                search, lambda evaluation: _climb(step, evaluation, iteration + 1))
+                search, search.current,
+                lambda evaluation: _climb(step, evaluation, iteration + 1))
             if moved is None:
                 return
             iteration += 1
@@ -157,8 +158,9 @@ def binary_search(search, iterations):
     (or ``_radius_ceiling`` is reached), and is then bisected. Without that first phase
     the bisection would spend its costliest BMIs far above any grasp's Q1, where Algorithm
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
-    converges, or, on a polyhedron, when a facet move (``facet_moves``) reaches a grasp
-    certified at r: either way a grasp shows it.
+    converges, or when trust-region steps from the best grasp (``TrustRegionStep``) or,
+    on a polyhedron, a facet move (``facet_moves``) reach a grasp certified at r: either
+    way a grasp shows it.
     """
     problem = search.problem
     best = search.current
@@ -183,12 +185,14 @@ def binary_search(search, iterations):
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is not None and candidate.radius > best.radius:
                 best = candidate
-        elif facet_moves_apply(search):
+        else:
+            # The BMI decided nothing: on a polyhedron a facet move, and then a climb from
+            # the best grasp, may still reach a grasp certified at r.
             step = step or TrustRegionStep(search)
             moved = move_to_another_facet(
-                search, lambda evaluation: _climb(step, evaluation, iteration))
-            if moved is not None:
-                best = moved
+                search, best, lambda evaluation: _climb(step, evaluation, iteration))
+            if not search.cancelled:
+                best = _climb(step, moved or best, iteration)
         if search.cancelled:
             return
         if best.radius >= radius:
