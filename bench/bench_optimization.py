@@ -50,13 +50,8 @@ GOAL_SPHERE_SECONDS, GOAL_DIAMOND_SECONDS, GOAL_ROBOT_SECONDS = 17.0, 360.0, 120
 
 
 def diamond():
-    """Return a brilliant-like cut: an octagonal girdle, a turned octagonal table, a culet."""
-    angles = 2 * np.pi * np.arange(8) / 8
-    girdle = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(8)])
-    table = np.column_stack([0.55 * np.cos(angles + np.pi / 8),
-                             0.55 * np.sin(angles + np.pi / 8), np.full(8, 0.35)])
-    vertices = np.vstack([girdle, table, [[0.0, 0.0, -0.9]]])
-    return {**SPHERE, "object": {"type": "polyhedron", "vertices": vertices.round(6).tolist()}}
+    """Return config/diamond.yaml: a brilliant-like cut (girdle, turned table, culet)."""
+    return yaml.safe_load((ROOT / "config" / "diamond.yaml").read_text())
 
 
 # The best 3-contact grasp of the diamond we know of, on facets 0, 9, 11: found by a

@@ -206,23 +206,13 @@ def test_command_starts_from_a_result_file_and_refuses_a_doctored_one(tmp_path):
     assert error.value.field == "--start"
 
 
-def diamond():
-    """Return the brilliant-like cut of bench/bench_optimization.py: 25 facets."""
-    angles = 2 * np.pi * np.arange(8) / 8
-    girdle = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(8)])
-    table = np.column_stack([0.55 * np.cos(angles + np.pi / 8),
-                             0.55 * np.sin(angles + np.pi / 8), np.full(8, 0.35)])
-    vertices = np.vstack([girdle, table, [[0.0, 0.0, -0.9]]])
-    return {**SPHERE, "object": {"type": "polyhedron", "vertices": vertices.round(6).tolist()}}
-
-
 def facets_of(shape, normals):
     facet_normals = np.array([f.normal for f in shape.facets])
     return [int(np.argmax(facet_normals @ n)) for n in normals]
 
 
 def test_facet_moves_put_one_contact_on_each_other_facet():
-    problem = problem_from_dict(diamond())
+    problem = load_problem(CONFIG / "diamond.yaml")
     shape = problem.object.shape
     start = plan(problem)
     points = np.array([c.position for c in start.contacts])
@@ -244,7 +234,7 @@ def test_facet_moves_put_one_contact_on_each_other_facet():
 
 
 def test_alternation_moves_contacts_across_facets_of_the_diamond():
-    problem = problem_from_dict(diamond())
+    problem = load_problem(CONFIG / "diamond.yaml")
     result = optimize(problem, "alternation", iterations=40)
     check_result(problem, result)
     shape = problem.object.shape
