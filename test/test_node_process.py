@@ -33,13 +33,11 @@ NODE = f"grasp_planner_{os.getpid()}"
 DOMAIN_ID = 10 + (os.getpid() + 45) % 90
 TIMEOUT = 60.0
 
-pytestmark = pytest.mark.skipif(
-    not SCRIPT.exists(), reason=f"no grasp_planner next to {sys.executable}: pip install .")
-
 
 @pytest.fixture(scope="module")
 def ros_env(tmp_path_factory):
     """Return the environment of the node and of this test's own client, once set up."""
+    assert SCRIPT.exists(), f"no grasp_planner next to {sys.executable}: the install is broken"
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(tmp_path_factory.mktemp("ros_log")))
