@@ -21,14 +21,13 @@ between the optimization markers.
 
 import argparse
 import os
-import platform
 import shlex
 import sys
 import time
 import copy
 from pathlib import Path
 
-from benchmarks_file import write_section
+from benchmarks_file import cpu_model, write_section
 import numpy as np
 import yaml
 from scipy.optimize import differential_evolution, minimize
@@ -159,13 +158,8 @@ def facets_of(problem, result):
 
 
 def machine():
-    model = platform.machine()
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            model = line.split(":", 1)[1].strip()
-            break
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return f"{model}, {os.cpu_count()} CPUs, load average {load:.1f} at the end of the run"
+    return f"{cpu_model()}, {os.cpu_count()} CPUs, load average {load:.1f} at the end of the run"
 
 
 def _millimetres(values):

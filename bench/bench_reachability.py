@@ -14,17 +14,14 @@ import argparse
 import concurrent.futures
 import datetime
 import os
-import platform
 import shlex
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-from benchmarks_file import write_section
-import clarabel
+from benchmarks_file import machine_text, write_section
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -145,21 +142,6 @@ def contradiction(reach_map):
     return np.where(statuses == "infeasible", bounds, REACHED)
 
 
-def machine():
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo")
-                   if line.startswith("model name"))
-    except (OSError, StopIteration):
-        cpu = platform.processor()
-    tree = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                          text=True, cwd=ROOT).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain"], capture_output=True, text=True,
-                           cwd=ROOT).stdout.strip()
-    return (f"{cpu}, {os.cpu_count()} cores, Linux {platform.release()}, Python "
-            f"{platform.python_version()}, clarabel {clarabel.__version__}, numpy "
-            f"{np.__version__}; tree {tree}{' + uncommitted changes' if dirty else ''}")
-
-
 def percent(part, whole):
     return f"{100.0 * part / whole:.2f}%" if whole else "n/a"
 
@@ -191,7 +173,7 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         "",
         f"Command: `{command.strip()}`  ",
         f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
-        f"machine: {machine()}.  ",
+        f"machine: {machine_text(ROOT)}.  ",
         f"Load average at start {load[0]:.2f}, at end {load[1]:.2f} (other jobs share the "
         f"2 cores: wall times are inflated, CPU times are the workers' own). Run time "
         f"{elapsed:.0f} s.",

@@ -21,16 +21,14 @@ import argparse
 import datetime
 import gc
 import os
-import platform
 import shlex
-import subprocess
 import sys
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from benchmarks_file import write_section
+from benchmarks_file import machine_text, write_section
 import clarabel
 import numpy as np
 
@@ -534,28 +532,6 @@ def draw_figures(out_dir, contact_rows, facet_rows):
 
 # -- output file -----------------------------------------------------------------------
 
-def machine_text():
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-                                capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain"],
-                               capture_output=True, text=True, check=True).stdout.strip()
-        commit += " + uncommitted changes" if dirty else ""
-    except (OSError, subprocess.CalledProcessError):
-        commit = "?"
-    return (f"{model}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-            f"Python {platform.python_version()}, clarabel {clarabel.__version__}, "
-            f"numpy {np.__version__}; tree {commit}")
-
-
 def command_text(argv):
     python = os.path.relpath(sys.executable) if sys.executable.startswith(str(ROOT)) \
         else sys.executable
@@ -638,7 +614,7 @@ def main(argv=None):
     out = []
     out.append("## Force-closure synthesis: Fig. 10-12 (Section 4.1)\n")
     out.append(f"Command: `{command_text(['bench/bench_synthesis.py'] + argv)}`  ")
-    out.append(f"Date: {date}; machine: {machine_text()}.  ")
+    out.append(f"Date: {date}; machine: {machine_text(ROOT)}.  ")
     every_run = [r for rows in list(contact_rows.values()) + list(facet_rows.values())
                  for row in rows for r in row.runs] + headline.runs
     stretch = [r.total / r.cpu for r in every_run if r.cpu > 0]

@@ -11,6 +11,7 @@ import numpy as np
 
 from .polynomial import Quadratic, variable
 from .program import BilinearProgram, Constraint
+from .relaxation import SemidefiniteRelaxation
 
 
 def first_order(expression, point):
@@ -147,8 +148,6 @@ def restore(program, point, tolerance=1e-8, max_steps=8):
     SOCP), which converges quadratically from a point close to the feasible set. Returns
     the point, or None if ``tolerance`` is not reached in ``max_steps``.
     """
-    from .relaxation import SemidefiniteRelaxation  # the relaxation imports nothing of ours
-
     target = np.asarray(point, dtype=float)
     current = target
     for _ in range(max_steps):

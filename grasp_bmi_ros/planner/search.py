@@ -4,6 +4,8 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best.
 """
 
+import itertools
+
 import numpy as np
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
@@ -46,33 +48,26 @@ def bilinear_alternation(search, iterations):
     other facets; each accepted move counts as an iteration.
     """
     step = TrustRegionStep(search)
-    radius, stalled = TRUST_START, 0
     iteration = 0
     while iteration < iterations:
-        iteration += 1
-        current = search.current
-        candidate = step.take(current, radius, iteration)
-        if search.cancelled:
-            return
-        if candidate is not None:
-            gain = (candidate.radius - current.radius) / abs(current.radius)
-            stalled = stalled + 1 if gain < STEADY else 0
-            radius = min(TRUST_MAX, TRUST_GROWTH * radius)
-            search.record(iteration, candidate)
-        else:
-            radius *= TRUST_SHRINK
-            search.record(iteration, current)
-        if radius < TRUST_END or stalled >= STALLED:
-            if iteration >= iterations:
-                return
-            moved = move_to_another_facet(
-                search, search.current,
-                lambda evaluation: _climb(step, evaluation, iteration + 1))
-            if moved is None:
-                return
+        stalled = 0
+        for evaluation in step.climb(search.current, lambda: iteration + 1):
+            previous = search.current
+            if evaluation is not previous:
+                gain = (evaluation.radius - previous.radius) / abs(previous.radius)
+                stalled = stalled + 1 if gain < STEADY else 0
             iteration += 1
-            search.record(iteration, moved)
-            radius, stalled = TRUST_START, 0
+            search.record(iteration, evaluation)
+            if iteration >= iterations or stalled >= STALLED:
+                break
+        if search.cancelled or iteration >= iterations:
+            return
+        moved = move_to_another_facet(
+            search, search.current, lambda evaluation: _climb(step, evaluation, iteration + 1))
+        if moved is None:
+            return
+        iteration += 1
+        search.record(iteration, moved)
 
 
 class TrustRegionStep:
@@ -96,6 +91,24 @@ class TrustRegionStep:
         self.multipliers = variable_indices(
             self.certificate.multipliers[:, *np.triu_indices(7)])
 
+    def climb(self, evaluation, iteration):
+        """Yield the current grasp after each step from ``evaluation``; stop if cancelled.
+
+        The region grows after a step that raised the certified bound and shrinks after
+        one that did not; the climb ends once it is below TRUST_END. ``iteration()``
+        labels the progress reports of each step's SDP.
+        """
+        radius = TRUST_START
+        while radius >= TRUST_END:
+            candidate = self.take(evaluation, radius, iteration())
+            if self.search.cancelled:
+                return
+            if candidate is not None:
+                evaluation, radius = candidate, min(TRUST_MAX, TRUST_GROWTH * radius)
+            else:
+                radius *= TRUST_SHRINK
+            yield evaluation
+
     def take(self, current, radius, iteration):
         """Return the certified grasp one step reaches if it beats ``current``, else None."""
         search = self.search
@@ -118,17 +131,9 @@ class TrustRegionStep:
 
 def _climb(step, evaluation, iteration):
     """Run up to CLIMB_STEPS trust-region steps from a certified grasp; return the last."""
-    radius = TRUST_START
-    for _ in range(CLIMB_STEPS):
-        candidate = step.take(evaluation, radius, iteration)
-        if step.search.cancelled:
-            break
-        if candidate is not None:
-            evaluation, radius = candidate, min(TRUST_MAX, TRUST_GROWTH * radius)
-        else:
-            radius *= TRUST_SHRINK
-        if radius < TRUST_END:
-            break
+    for evaluation in itertools.islice(step.climb(evaluation, lambda: iteration),
+                                       CLIMB_STEPS):
+        pass
     return evaluation
 
 
