@@ -5,8 +5,7 @@ import json
 
 import numpy as np
 import pytest
-# The skewed URDF of the kinematics tests: revolute, continuous, prismatic, fixed joints.
-from test_kinematics import SKEW_URDF
+from conftest import SKEW_CHAIN_URDF
 
 from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
@@ -50,7 +49,7 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
 
 
 def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
-    skew = load_robot(SKEW_URDF)
+    skew = load_robot(SKEW_CHAIN_URDF)
     solver = IkSolver(skew, "e", (0.05, 0.02, 0.01))
     rng = np.random.default_rng(0)
     for _ in range(3):

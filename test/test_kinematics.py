@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import SKEW_CHAIN_URDF
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.bmi import BilinearProgram, SequentialSdpOptions, evaluate, solve_bmi
@@ -13,52 +14,6 @@ from grasp_bmi_ros.grasp.kinematics import (PostureCheck, add_face_contact,
 from grasp_bmi_ros.grasp.quaternion import hamilton_product
 from grasp_bmi_ros.grasp.robot_model import Face, load_robot
 
-# Skewed axes on every joint type, a prismatic joint below two revolute ones, a
-# continuous joint with a wide range, a fixed joint and a branch.
-SKEW_URDF = """<?xml version="1.0"?>
-<robot name="skew">
-  <link name="root"/>
-  <link name="a"/>
-  <link name="b">
-    <collision>
-      <origin xyz="0.01 0.02 0.03" rpy="0.1 -0.2 0.3"/>
-      <geometry><box size="0.1 0.2 0.3"/></geometry>
-    </collision>
-  </link>
-  <link name="c"/>
-  <link name="d"/>
-  <link name="e"/>
-  <joint name="skew_revolute" type="revolute">
-    <parent link="root"/><child link="a"/>
-    <origin xyz="0.1 -0.2 0.3" rpy="0.4 -0.7 1.1"/>
-    <axis xyz="0.3 -0.5 0.81"/>
-    <limit lower="-1.2" upper="2.0" effort="1" velocity="1"/>
-  </joint>
-  <joint name="spin" type="continuous">
-    <parent link="a"/><child link="b"/>
-    <origin xyz="0 0.25 -0.05" rpy="-2.0 0.3 0.9"/>
-    <axis xyz="-0.6 0.0 0.8"/>
-  </joint>
-  <joint name="slide" type="prismatic">
-    <parent link="b"/><child link="c"/>
-    <origin xyz="0.05 0 0.1" rpy="1.3 0.2 -0.4"/>
-    <axis xyz="0 0.6 -0.8"/>
-    <limit lower="-0.1" upper="0.3" effort="1" velocity="1"/>
-  </joint>
-  <joint name="weld" type="fixed">
-    <parent link="c"/><child link="d"/>
-    <origin xyz="0.2 0.1 0" rpy="0.5 1.0 -1.5"/>
-  </joint>
-  <joint name="wide" type="revolute">
-    <parent link="d"/><child link="e"/>
-    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
-    <axis xyz="0 0 -1"/>
-    <limit lower="-7.0" upper="5.0" effort="1" velocity="1"/>
-  </joint>
-</robot>
-"""
-
-
 @pytest.fixture(scope="module")
 def shipped():
     return load_robot("irb140_robotiq")
@@ -66,7 +21,7 @@ def shipped():
 
 @pytest.fixture(scope="module")
 def skew():
-    return load_robot(SKEW_URDF)
+    return load_robot(SKEW_CHAIN_URDF)
 
 
 def random_postures(robot, count, seed):

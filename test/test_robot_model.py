@@ -2,61 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import SKEW_URDF
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.robot_model import FACES, load_robot
 from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
-
-# Skewed and non-unit axes, rpy origins on every joint type, a branch, and a mesh that does
-# not exist (meshes must never be loaded).
-SKEW_URDF = """<?xml version="1.0" encoding="utf-8"?>
-<robot name="skew">
-  <link name="root">
-    <visual><geometry><mesh filename="package://nowhere/meshes/root.stl"/></geometry></visual>
-  </link>
-  <link name="a"/>
-  <link name="b">
-    <collision>
-      <origin xyz="0.01 0.02 0.03" rpy="0.1 -0.2 0.3"/>
-      <geometry><box size="0.1 0.2 0.3"/></geometry>
-    </collision>
-  </link>
-  <link name="c"/>
-  <link name="d">
-    <collision><geometry><cylinder radius="0.1" length="0.2"/></geometry></collision>
-  </link>
-  <link name="e"/>
-  <joint name="skew_revolute" type="revolute">
-    <parent link="root"/><child link="a"/>
-    <origin xyz="0.1 -0.2 0.3" rpy="0.4 -0.7 1.1"/>
-    <axis xyz="0.3 -0.5 0.81"/>
-    <limit lower="-1.2" upper="2.0" effort="1" velocity="1"/>
-  </joint>
-  <joint name="spin" type="continuous">
-    <parent link="a"/><child link="b"/>
-    <origin xyz="0 0.25 -0.05" rpy="-2.0 0.3 0.9"/>
-    <axis xyz="-0.6 0.0 0.8"/>
-  </joint>
-  <joint name="slide" type="prismatic">
-    <parent link="b"/><child link="c"/>
-    <origin xyz="0.05 0 0.1" rpy="1.3 0.2 -0.4"/>
-    <axis xyz="0 0.6 -0.8"/>
-    <limit lower="-0.1" upper="0.3" effort="1" velocity="1"/>
-  </joint>
-  <joint name="weld" type="fixed">
-    <parent link="c"/><child link="d"/>
-    <origin xyz="0.2 0.1 0" rpy="0.5 1.0 -1.5"/>
-    <axis xyz="0 0 0"/>
-  </joint>
-  <joint name="branch" type="revolute">
-    <parent link="a"/><child link="e"/>
-    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
-    <axis xyz="0 0 -1"/>
-    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
-  </joint>
-</robot>
-"""
 
 REFERENCE_LIMITS = {
     "joint1": (-3.14159265359, 3.14159265359),
@@ -132,7 +83,9 @@ def test_shipped_geometry_is_the_reference_boxes(shipped):
     np.testing.assert_allclose(size, [0.1, 0.01, 0.1])
     np.testing.assert_allclose(origin[:3, :3], np.eye(3))
     np.testing.assert_allclose(origin[:3, 3], [0, 0.046, 0])
-    np.testing.assert_allclose(shipped.link_point_default("palm"), [0, 0.046, 0])
+    point, kind = shipped.link_point_default("palm")
+    np.testing.assert_allclose(point, [0, 0.046, 0])
+    assert kind == "box centre"
     size, origin = shipped.collision_box("finger_middle_link_1")
     np.testing.assert_allclose(size, [0.028, 0.01, 0.03])
     np.testing.assert_allclose(origin[:3, 3], [0.03, -0.0145, 0])
@@ -205,7 +158,7 @@ def test_fingertip_plus_y_face(shipped):
     plane_normal /= np.linalg.norm(plane_normal)
     np.testing.assert_allclose(plane_normal, face.normal, atol=1e-12)
     np.testing.assert_allclose((face.vertices - face.vertices[0]) @ face.normal, 0, atol=1e-12)
-    centre = shipped.link_point_default("finger_1_link_3")
+    centre, _ = shipped.link_point_default("finger_1_link_3")
     np.testing.assert_allclose(centre, [0.02, 0.015, 0])
     assert (face.vertices.mean(axis=0) - centre) @ face.normal == pytest.approx(0.005)
     np.testing.assert_allclose(face.normal, [-np.sin(0.52), np.cos(0.52), 0], atol=1e-12)
@@ -230,7 +183,8 @@ def test_every_face_winds_around_its_outward_normal(skew, face_name):
 
 def test_loads_from_path_text_and_name(tmp_path):
     path = shipped_robot_path()
-    assert path.is_file() and SHIPPED_ROBOTS == ("irb140_robotiq",)
+    assert path.is_file() and SHIPPED_ROBOTS == ("irb140_robotiq", "arm7_parallel_gripper")
+    assert shipped_robot_path("arm7_parallel_gripper").is_file()
     from_text = load_robot(path.read_text())
     from_path = load_robot(path)
     from_str_path = load_robot(str(path))
@@ -281,7 +235,7 @@ TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
     (42, None, "robot.urdf", "expected a path"),
     (SKEW_URDF, "nowhere", "robot.base_link", "unknown link 'nowhere'"),
     (TWO_ROOTS, None, "robot.base_link", "several root links"),
-    (MIMIC, None, "robot.urdf", "mimic"),
+    (MIMIC, "a", "robot.urdf", "mimics 'skew_revolute', which is no joint of the tree"),
     (LOOP, None, "robot.urdf", "kinematic loop"),
     (CYCLE, None, "robot.urdf", "kinematic loop"),
     (FLOATING, None, "robot.urdf", "floating joints are not supported"),
@@ -302,13 +256,26 @@ def test_mimic_outside_the_chosen_subtree_is_ignored():
     assert load_robot(MIMIC, base_link="b").movable_joints == ["slide"]
 
 
+def test_any_mimic_loads_and_follows_its_leader_in_forward_kinematics():
+    mimic = load_robot(MIMIC)
+    assert mimic.movable_joints == ["skew_revolute", "spin", "slide"]
+    assert [j.name for j in mimic.mimic_joints] == ["branch"]
+    # branch = 2 skew_revolute must stay in [-0.5, 0.5]: skew_revolute in [-0.25, 0.25].
+    assert mimic.joint_limits()["skew_revolute"] == (-0.25, 0.25)
+    for posture in random_postures(mimic, 3, seed=4):
+        ours, theirs = mimic.forward_kinematics(posture), mimic.forward_kinematics_yourdfpy(posture)
+        for link in mimic.link_names:
+            np.testing.assert_allclose(ours[link], theirs[link], atol=1e-12)
+
+
 def test_bad_queries_name_their_field(skew):
     cases = [
         (lambda: skew.box_face("b", "+w"), "robot.contact_faces", "unknown face"),
         (lambda: skew.box_face("nowhere", "+x"), "robot.contact_faces", "unknown link"),
         (lambda: skew.collision_box("nowhere"), "robot.link", "unknown link"),
         (lambda: skew.collision_box("d"), "robot.link", "no box"),
-        (lambda: skew.link_point_default("a", field="ik.link"), "ik.link", "no box"),
+        (lambda: skew.collision_box("b", index=1), "robot.link", "no index 1"),
+        (lambda: skew.box_face("d", "+x", index=0), "robot.contact_faces", "not a box"),
         (lambda: skew.forward_kinematics({"weld": 0.1}), "q", "unknown joint"),
         (lambda: skew.forward_kinematics({"spin": float("nan")}), "q", "finite"),
     ]

@@ -175,12 +175,54 @@ def _add_joint(program, rv, joint):
         rv.positions[joint.child] = position
 
 
+def _half_angles(program, rv, joint):
+    """The (c, s) of an actuated revolute joint, made (eq. 19a-19b) on first use."""
+    if joint.name not in rv.half_angles:
+        lower, upper = solver_window(*rv.limits[joint.name])
+        arc = HalfAngleArc.of_range(lower, upper)
+        u = program.new_variables(2, f"{joint.name}.u")
+        rv.half_angles[joint.name], rv.arcs[joint.name] = u, arc
+        add_half_angle_range(program, u, arc)
+    return rv.half_angles[joint.name]
+
+
+def _displacement(program, rv, joint):
+    """The offset d of an actuated prismatic joint, made (d within limits) on first use."""
+    if joint.name not in rv.displacements:
+        lower, upper = rv.limits[joint.name]
+        (d,) = program.new_variables(1, f"{joint.name}.d")
+        rv.displacements[joint.name] = d
+        program.add_inequality_constraint([d - lower, upper - d, (d - lower) * (upper - d)])
+    return rv.displacements[joint.name]
+
+
+def _motion(program, rv, joint):
+    """(c, s) of a revolute joint or d of a prismatic one, a mimic's linear in its leader's.
+
+    A prismatic mimic's d is m d_leader + o. A revolute mimic with m = +-1 turns by
+    +-theta + o, so its half-angle pair is the leader's (c, +-s) rotated by o / 2:
+    linear too. Other mimics are no linear map of the leader's variables.
+    """
+    if joint.mimic is None:
+        return (_displacement if joint.type == "prismatic" else _half_angles)(program, rv,
+                                                                             joint)
+    leader = next(j for j in rv.robot.joints if j.name == joint.mimic)
+    m, offset = joint.multiplier, joint.offset
+    if joint.type == "prismatic" and leader.type == "prismatic":
+        return m * _displacement(program, rv, leader) + offset
+    if "prismatic" not in (joint.type, leader.type) and abs(abs(m) - 1.0) <= 1e-12:
+        c, s = _half_angles(program, rv, leader)
+        s = s if m > 0 else -s
+        co, so = np.cos(offset / 2.0), np.sin(offset / 2.0)
+        return np.array([co * c - so * s, so * c + co * s], dtype=object)
+    raise InputError("robot.urdf", f"joint {joint.name!r} ({joint.type}) mimics "
+                     f"{leader.name!r} ({leader.type}) with multiplier {m:g}: only prismatic "
+                     "mimics of prismatic joints and revolute mimics with multiplier +-1 are "
+                     "linear in maximal coordinates")
+
+
 def _add_revolute(program, rv, joint, q_origin, r_parent):
-    lower, upper = solver_window(*rv.limits[joint.name])
-    arc = HalfAngleArc.of_range(lower, upper)
-    u = program.new_variables(2, f"{joint.name}.u")
-    rv.half_angles[joint.name], rv.arcs[joint.name] = u, arc
-    add_half_angle_range(program, u, arc)
+    u = _motion(program, rv, joint)
     z_axis = joint.axis_frame_quat
     z_theta = np.array([u[0], 0.0, 0.0, u[1]], dtype=object)
     # The child frame is origin * R_a * Rz(theta) * R_a^T (Fig. 6 with a skewed axis).
@@ -198,11 +240,12 @@ def _add_revolute(program, rv, joint, q_origin, r_parent):
 
 
 def _add_prismatic(program, rv, joint, r_parent):
-    """Return the offset d * (axis in the base frame), bilinear in (axis, d)."""
-    lower, upper = rv.limits[joint.name]
-    (d,) = program.new_variables(1, f"{joint.name}.d")
-    rv.displacements[joint.name] = d
-    program.add_inequality_constraint([d - lower, upper - d, (d - lower) * (upper - d)])
+    """Return the offset d * (axis in the base frame), bilinear in (axis, d).
+
+    p_child = p_parent + R(q_parent) (p_origin + d axis) and q_child = q_origin: eq. 18
+    with a translation instead of the rotation z_theta.
+    """
+    d = _motion(program, rv, joint)
     axis = r_parent @ _rotate(joint.origin_quat, joint.axis)
     if degree(axis) == 0:
         return axis * d
@@ -383,8 +426,9 @@ class PostureCheck:
         """Return what is wrong with a posture: empty when it passes.
 
         ``points``: (link, point in the link frame, base-frame target) triples.
-        ``contacts``: (link, Face, base-frame contact point x, object normal c) tuples;
-        x must lie on the face and the face normal must be -c (eq. 20-21).
+        ``contacts``: (link, geometry, base-frame contact point x, object normal c)
+        tuples, the geometry a ``Face`` (x on the face, its normal -c: eq. 20-21) or a
+        finger geometry of ``finger_contacts`` (its own ``failures``).
         """
         problems = []
         for name, (lower, upper) in self.limits.items():
@@ -398,20 +442,32 @@ class PostureCheck:
             error = np.linalg.norm(reached - target)
             if not error <= self.tolerance:
                 problems.append(f"{link} point is {error:.3g} m from its target")
-        for link, face, x, c in contacts:
-            problems.extend(self._contact_failures(poses[link], link, face, x, c))
+        for link, geometry, x, c in contacts:
+            x, c = np.asarray(x, dtype=float), np.asarray(c, dtype=float)
+            if isinstance(geometry, Face):
+                problems.extend(face_failures(poses[link], link, geometry, x, c,
+                                              self.tolerance))
+            else:
+                problems.extend(geometry.failures(poses[link], link, x, c, self.tolerance))
         return problems
 
-    def _contact_failures(self, pose, link, face, x, c):
-        polygon = face_polygon(face)
-        local = pose[:3, :3].T @ (np.asarray(x, dtype=float) - pose[:3, 3]) - polygon.centre
-        miss = np.hypot(polygon.distance(polygon.axes @ local), local @ face.normal)
-        problems = []
-        if not miss <= self.tolerance:
-            problems.append(f"{link} face misses its contact point by {miss:.3g} m")
-        c = np.asarray(c, dtype=float)
-        cosine = -(pose[:3, :3] @ face.normal) @ c / np.linalg.norm(c)
-        angle = np.arccos(np.clip(cosine, -1.0, 1.0))
-        if not angle <= self.tolerance:
-            problems.append(f"{link} face normal is {angle:.3g} rad from -c")
-        return problems
+
+def face_failures(pose, link, face, x, c, tolerance):
+    """What is wrong with ``face`` of ``link`` at ``pose`` touching x with object normal c."""
+    polygon = face_polygon(face)
+    local = pose[:3, :3].T @ (x - pose[:3, 3]) - polygon.centre
+    miss = np.hypot(polygon.distance(polygon.axes @ local), local @ face.normal)
+    problems = []
+    if not miss <= tolerance:
+        problems.append(f"{link} face misses its contact point by {miss:.3g} m")
+    problems.extend(normal_failures(link, "face", pose[:3, :3] @ face.normal, c, tolerance))
+    return problems
+
+
+def normal_failures(link, what, normal, c, tolerance):
+    """The finger's outward ``normal`` (base frame) must be -c (eq. 21)."""
+    cosine = -normal @ c / (np.linalg.norm(normal) * np.linalg.norm(c))
+    angle = np.arccos(np.clip(cosine, -1.0, 1.0))
+    if not angle <= tolerance:
+        return [f"{link} {what} normal is {angle:.3g} rad from -c"]
+    return []

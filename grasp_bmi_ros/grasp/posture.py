@@ -10,16 +10,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from .force_closure import force_closure_program
-from .kinematics import add_face_contact, add_robot_kinematics, resolve_face
+from .finger_contacts import finger_geometry
+from .kinematics import add_robot_kinematics
 
 
 @dataclass
 class PostureVariables:
-    """The grasp's variables plus the robot's, and each contact's finger face."""
+    """The grasp's variables plus the robot's, and each contact's finger geometry."""
 
     grasp: object
     robot: object
-    faces: list  # (link, Face) per contact
+    faces: list  # (link, finger geometry) per contact
 
 
 def grasp_posture_program(shape, size, pose, robot, limits, contact_faces, mu, cone, n_edges,
@@ -27,8 +28,8 @@ def grasp_posture_program(shape, size, pose, robot, limits, contact_faces, mu, c
     """Build the BMI of a force-closure grasp by the given finger faces of ``robot``.
 
     ``shape`` is the object scaled to unit size (``size`` metres per unit) and posed by
-    ``pose`` in the robot's base frame; ``contact_faces`` is one (link, face name) per
-    contact.
+    ``pose`` in the robot's base frame; ``contact_faces`` is one (link, face name or
+    ``ContactSpec``) per contact.
     """
     program, grasp = force_closure_program(shape, len(contact_faces), mu, cone, n_edges,
                                            epsilon)
@@ -38,18 +39,18 @@ def grasp_posture_program(shape, size, pose, robot, limits, contact_faces, mu, c
 
 
 def add_posture(program, points, axes, size, pose, robot, limits, contact_faces):
-    """Kinematics (eq. 18-19) and finger faces on the contacts x_i, c_i (eq. 20-21).
+    """Kinematics (eq. 18-19) and finger geometry on the contacts x_i, c_i (eq. 20-21).
 
-    Returns the ``RobotVariables`` and one (link, Face) per contact.
+    Returns the ``RobotVariables`` and one (link, finger geometry) per contact.
     """
     links = [link for link, _ in contact_faces]
     variables = add_robot_kinematics(program, robot, limits, links=links)
     rotation = pose.rotation
     faces = []
-    for i, (link, name) in enumerate(contact_faces):
-        face = resolve_face(robot, link, name)
+    for i, (link, spec) in enumerate(contact_faces):
+        geometry = finger_geometry(robot, link, spec, f"robot.contact_faces[{i}]")
         point = pose.position + rotation @ (size * points[i])
         normal = rotation @ np.asarray(axes[i], dtype=object)
-        add_face_contact(program, variables, link, face, point, normal, name=f"contact{i}")
-        faces.append((link, face))
+        geometry.add(program, variables, link, point, normal, name=f"contact{i}")
+        faces.append((link, geometry))
     return variables, faces

@@ -1,4 +1,4 @@
-"""Robot kinematic model from a URDF: joint records in the form of Fig. 6, FK, contact faces.
+"""Robot kinematic model from a URDF: joint records in the form of Fig. 6, FK, collisions.
 
 Quaternions are unit (w, x, y, z) arrays, Hamilton convention, rotating vectors from the
 child frame into the parent frame (``p_parent = R(q) p_child + t``), as in Eq. (18).
@@ -21,6 +21,8 @@ from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+# <capsule> is no URDF 1.0 element but common (Gazebo, drake); yourdfpy drops it.
+COLLISION_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
 _Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -48,7 +50,8 @@ class Joint:
     (w, x, y, z) is the fixed rotation R_a with R_a z = axis, so that the child link frame
     is ``parent * origin * R_a * Rz(theta) * R_a^T`` (a translation along z instead of Rz
     for prismatic joints). Fixed joints carry axis z and R_a = identity. ``lower`` and
-    ``upper`` are None for continuous and fixed joints.
+    ``upper`` are None for continuous and fixed joints. A mimic joint follows joint
+    ``mimic``: value = ``multiplier`` * leader value + ``offset``.
     """
 
     name: str
@@ -61,6 +64,9 @@ class Joint:
     axis_frame_quat: np.ndarray
     lower: float | None
     upper: float | None
+    mimic: str | None = None
+    multiplier: float = 1.0
+    offset: float = 0.0
 
     def transform(self, value=0.0):
         """Return the 4x4 transform parent link -> child link at joint value ``value``."""
@@ -89,18 +95,67 @@ class Face:
 
 
 @dataclass(frozen=True, eq=False)
+class CollisionElement:
+    """The ``index``-th (0-based) <collision> of ``link``, in URDF order.
+
+    ``type`` is one of COLLISION_TYPES (or the unknown tag, refused where it is used);
+    ``origin`` is the 4x4 pose of the geometry in the link frame. Boxes have ``size``;
+    spheres, cylinders and capsules ``radius``; cylinders and capsules ``length`` (of the
+    cylindrical part, along the geometry's z axis); meshes ``mesh_file`` (as written in the
+    URDF, package:// unresolved) and ``mesh_scale`` (3,).
+    """
+
+    link: str
+    index: int
+    type: str
+    origin: np.ndarray
+    size: np.ndarray = None
+    radius: float = None
+    length: float = None
+    mesh_file: str = None
+    mesh_scale: np.ndarray = None
+
+
+@dataclass(frozen=True, eq=False)
 class RobotModel:
     """Kinematic tree hanging from ``base_link``; ``joints`` are parents-first.
 
-    ``collision_boxes`` maps a link to (size (3,), 4x4 box origin in the link frame) of its
-    first box collision geometry; ``urdf_xml`` is the source, kept for the yourdfpy check.
+    ``collisions`` maps every link of the tree to its ``CollisionElement`` tuple;
+    ``urdf_xml`` is the source, kept for the yourdfpy check. ``movable_joints`` are the
+    actuated ones: mimic joints follow their leader and have no value of their own.
     """
 
     name: str
     base_link: str
     joints: list
-    collision_boxes: dict
+    collisions: dict
     urdf_xml: bytes
+
+    @property
+    def collision_boxes(self):
+        """{link: (size (3,), 4x4 box origin in the link frame)} of each link's first box."""
+        boxes = {link: self.first_box(link) for link in self.collisions}
+        return {link: (box.size, box.origin) for link, box in boxes.items() if box is not None}
+
+    def collision_elements(self, link, field="robot.link"):
+        """Return the link's ``CollisionElement`` tuple (empty when it has none)."""
+        if link not in self.link_names:
+            raise InputError(field, f"unknown link {link!r}; links: {self.link_names}")
+        return self.collisions[link]
+
+    def first_box(self, link, field="robot.link"):
+        """Return the link's first box ``CollisionElement``, or None."""
+        return next((e for e in self.collision_elements(link, field) if e.type == "box"),
+                    None)
+
+    def collision_element(self, link, index, field="robot.contact_faces"):
+        """Return the link's ``index``-th collision element, or raise InputError."""
+        elements = self.collision_elements(link, field)
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) \
+                or not 0 <= index < len(elements):
+            raise InputError(field, f"link {link!r} has {len(elements)} collision elements "
+                                    f"({describe_collisions(elements)}); no index {index!r}")
+        return elements[index]
 
     @property
     def link_names(self):
@@ -109,18 +164,27 @@ class RobotModel:
 
     @property
     def movable_joints(self):
-        """Names of the non-fixed joints, in tree order."""
-        return [joint.name for joint in self.joints if joint.type != "fixed"]
+        """Names of the actuated joints (neither fixed nor mimic), in tree order."""
+        return [joint.name for joint in self.joints
+                if joint.type != "fixed" and joint.mimic is None]
+
+    @property
+    def mimic_joints(self):
+        """The mimic ``Joint`` records, in tree order."""
+        return [joint for joint in self.joints if joint.mimic is not None]
 
     def joint_limits(self, overrides=None):
         """Return {movable joint: (lower, upper)}, (None, None) when continuous.
 
         ``overrides`` maps joint names to [lower, upper] and replaces their URDF limits.
+        A leader's range is cut to where each of its mimic joints stays within its own
+        limits (a linear map of the leader's value).
         """
-        limits = {j.name: (j.lower, j.upper) for j in self.joints if j.type != "fixed"}
+        movable = set(self.movable_joints)
+        limits = {j.name: (j.lower, j.upper) for j in self.joints if j.name in movable}
         field = "robot.joint_limits_override"
         if overrides is None:
-            return limits
+            return self._mimic_limited(limits)
         if not isinstance(overrides, Mapping):
             raise InputError(field, f"expected {{joint: [lower, upper]}}, got {overrides!r}")
         for name, bounds in overrides.items():
@@ -136,7 +200,30 @@ class RobotModel:
             if lower > upper:
                 raise InputError(field, f"{name}: lower {lower} > upper {upper}")
             limits[name] = (lower, upper)
+        return self._mimic_limited(limits)
+
+    def _mimic_limited(self, limits):
+        for joint in self.mimic_joints:
+            if joint.lower is None or joint.multiplier == 0.0:
+                continue
+            ends = sorted((bound - joint.offset) / joint.multiplier
+                          for bound in (joint.lower, joint.upper))
+            lower, upper = limits[joint.mimic]
+            lower = ends[0] if lower is None else max(lower, ends[0])
+            upper = ends[1] if upper is None else min(upper, ends[1])
+            if lower > upper:
+                raise InputError("robot.joint_limits_override",
+                                 f"{joint.mimic}: no value keeps its mimic joint "
+                                 f"{joint.name!r} within [{joint.lower}, {joint.upper}]")
+            limits[joint.mimic] = (lower, upper)
         return limits
+
+    def mimic_values(self, values):
+        """Return ``values`` (every movable joint) with each mimic joint's value added."""
+        values = dict(values)
+        for joint in self.mimic_joints:
+            values[joint.name] = joint.multiplier * values[joint.mimic] + joint.offset
+        return values
 
     def _joint_values(self, q):
         # Joints left out stay at zero, as in yourdfpy's default configuration.
@@ -154,7 +241,7 @@ class RobotModel:
 
     def forward_kinematics(self, q=None):
         """Return {link: 4x4 pose in the base frame} for joint values ``q`` (default 0)."""
-        values = self._joint_values(q)
+        values = self.mimic_values(self._joint_values(q))
         poses = {self.base_link: np.eye(4)}
         for joint in self.joints:
             value = values.get(joint.name, 0.0)
@@ -177,19 +264,33 @@ class RobotModel:
             for link in self.link_names
         }
 
-    def collision_box(self, link, field="robot.link"):
-        """Return (size (3,), 4x4 box origin in the link frame) of the link's first box."""
-        if link not in self.link_names:
-            raise InputError(field, f"unknown link {link!r}; links: {self.link_names}")
-        if link not in self.collision_boxes:
-            raise InputError(field, f"link {link!r} has no box collision geometry")
-        return self.collision_boxes[link]
+    def collision_box(self, link, field="robot.link", index=None):
+        """Return (size (3,), 4x4 box origin in the link frame) of a box of the link.
 
-    def box_face(self, link, face, field="robot.contact_faces"):
-        """Return the ``face`` ("+x", ..., "-z" of the box frame) of the link's box, link frame."""
+        The box is the link's ``index``-th collision element, or its first box.
+        """
+        if index is not None:
+            box = self.collision_element(link, index, field)
+            if box.type != "box":
+                raise InputError(field, f"collision {index} of link {link!r} is a {box.type}, "
+                                        "not a box: it has no faces")
+        else:
+            box = self.first_box(link, field)
+            if box is None:
+                elements = describe_collisions(self.collisions[link])
+                raise InputError(field, f"link {link!r} has no box collision geometry "
+                                        f"(collision elements: {elements}); pick one by "
+                                        "its collision index or declare a pad")
+        return box.size, box.origin
+
+    def box_face(self, link, face, field="robot.contact_faces", index=None):
+        """Return the ``face`` ("+x", ..., "-z" of the box frame) of a link's box, link frame.
+
+        The box is the link's ``index``-th collision element, or its first box.
+        """
         if face not in FACES:
             raise InputError(field, f"unknown face {face!r} of {link!r}; faces: {FACES}")
-        size, origin = self.collision_box(link, field)
+        size, origin = self.collision_box(link, field, index)
         k = "xyz".index(face[1])
         sign = 1.0 if face[0] == "+" else -1.0
         # (u, v, normal) must be right-handed for the corners to run counter-clockwise.
@@ -206,8 +307,19 @@ class RobotModel:
         return Face(vertices=_frozen(vertices), normal=_frozen(origin[:3, :3] @ normal))
 
     def link_point_default(self, link, field="robot.link"):
-        """Return the centre of the link's collision box in the link frame (default IK point)."""
-        return _frozen(self.collision_box(link, field)[1][:3, 3])
+        """Return the centre of the link's first box in the link frame, else its origin.
+
+        The second element says which: "box centre" or "link origin".
+        """
+        box = self.first_box(link, field)
+        if box is None:
+            return _frozen(np.zeros(3)), "link origin"
+        return _frozen(box.origin[:3, 3]), "box centre"
+
+
+def describe_collisions(elements):
+    """'0 box, 1 mesh' for error messages; 'none' for a link without collisions."""
+    return ", ".join(f"{e.index} {e.type}" for e in elements) or "none"
 
 
 def _read_source(source):
@@ -288,8 +400,6 @@ def _joint_record(joint):
     where = f"joint {joint.name!r}"
     if joint.type not in MOVABLE_TYPES + ("fixed",):
         raise InputError("robot.urdf", f"{where}: {joint.type} joints are not supported")
-    if joint.mimic is not None:
-        raise InputError("robot.urdf", f"{where}: mimic joints are not supported")
     origin = np.eye(4) if joint.origin is None else joint.origin
     axis, lower, upper = _Z, None, None
     if joint.type in MOVABLE_TYPES:
@@ -319,37 +429,111 @@ def _joint_record(joint):
         axis_frame_quat=_frozen(axis_frame.as_quat(canonical=True, scalar_first=True)),
         lower=lower,
         upper=upper,
+        **_mimic_fields(joint, where),
     )
 
 
-def _first_box(link):
-    for collision in link.collisions:
-        if collision.geometry is not None and collision.geometry.box is not None:
-            size = np.asarray(collision.geometry.box.size, dtype=float)
-            if size.shape != (3,) or not np.all(size > 0):
-                raise InputError("robot.urdf", f"link {link.name!r}: bad box size {size}")
-            origin = np.eye(4) if collision.origin is None else collision.origin
-            return _frozen(size), _frozen(origin)
-    return None
+def _mimic_fields(joint, where):
+    if joint.mimic is None:
+        return {}
+    if joint.type == "fixed":
+        raise InputError("robot.urdf", f"{where}: a fixed joint cannot mimic")
+    multiplier, offset = float(joint.mimic.multiplier), float(joint.mimic.offset)
+    if not (math.isfinite(multiplier) and math.isfinite(offset)):
+        raise InputError("robot.urdf", f"{where}: mimic multiplier and offset must be finite")
+    return {"mimic": joint.mimic.joint, "multiplier": multiplier, "offset": offset}
+
+
+def _check_mimics(records):
+    by_name = {record.name: record for record in records}
+    for record in records:
+        if record.mimic is None:
+            continue
+        leader = by_name.get(record.mimic)
+        where = f"joint {record.name!r}"
+        if leader is None:
+            raise InputError("robot.urdf", f"{where} mimics {record.mimic!r}, which is no "
+                                           "joint of the tree below the base link")
+        if leader.type == "fixed" or leader.mimic is not None:
+            kind = "a fixed joint" if leader.type == "fixed" else "a mimic joint itself"
+            raise InputError("robot.urdf", f"{where} mimics {leader.name!r}, {kind}")
+
+
+def _numbers(text, count, where):
+    try:
+        values = np.array([float(v) for v in (text or "").split()])
+    except ValueError:
+        values = np.array([])
+    if values.shape != (count,) or not np.all(np.isfinite(values)):
+        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
+    return values
+
+
+def _collision_element(link_name, index, element):
+    where = f"link {link_name!r} collision {index}"
+    origin = np.eye(4)
+    origin_element = element.find("origin")
+    if origin_element is not None:
+        xyz = _numbers(origin_element.get("xyz", "0 0 0"), 3, where + " origin xyz")
+        rpy = _numbers(origin_element.get("rpy", "0 0 0"), 3, where + " origin rpy")
+        origin = _homogeneous(Rotation.from_euler("xyz", rpy), xyz)
+    geometry = element.find("geometry")
+    shapes = [] if geometry is None else [c for c in geometry if isinstance(c.tag, str)]
+    if not shapes:
+        return CollisionElement(link_name, index, "empty", _frozen(origin))
+    shape = shapes[0]
+    fields = {}
+    if shape.tag == "box":
+        fields["size"] = _frozen(_numbers(shape.get("size"), 3, where + " box size"))
+        positive = fields["size"]
+    elif shape.tag in ("sphere", "cylinder", "capsule"):
+        fields["radius"] = float(_numbers(shape.get("radius"), 1, where + " radius")[0])
+        positive = [fields["radius"]]
+        if shape.tag != "sphere":
+            fields["length"] = float(_numbers(shape.get("length"), 1, where + " length")[0])
+            positive.append(fields["length"])
+    elif shape.tag == "mesh":
+        fields["mesh_file"] = shape.get("filename")
+        fields["mesh_scale"] = _frozen(_numbers(shape.get("scale", "1 1 1"), 3,
+                                                where + " mesh scale"))
+        positive = fields["mesh_scale"]
+    else:
+        positive = [1.0]
+    if not np.all(np.asarray(positive) > 0):
+        raise InputError("robot.urdf", f"{where}: {shape.tag} dimensions must be positive")
+    return CollisionElement(link_name, index, shape.tag, _frozen(origin), **fields)
+
+
+def _collisions(xml, links):
+    """Every <collision> of ``links`` in URDF order, read from the XML itself (yourdfpy
+    drops the geometry it does not know, such as capsules, and so would shift indices)."""
+    root = etree.fromstring(xml)
+    found = {link: () for link in links}
+    for element in root.findall("link"):
+        name = element.get("name")
+        if name in found:
+            found[name] = tuple(_collision_element(name, k, c)
+                                for k, c in enumerate(element.findall("collision")))
+    return found
 
 
 def load_robot(source, base_link=None):
     """Load a RobotModel from a URDF file path, a shipped robot name, or URDF XML text.
 
     The tree below ``base_link`` (default: the single root link) is kept. Meshes are never
-    loaded. Malformed XML, unknown links, kinematic loops, mimic, planar and floating
-    joints below the base raise InputError.
+    loaded. Malformed XML, unknown links, kinematic loops, planar and floating joints and
+    mimic joints of joints outside the tree below the base raise InputError.
     """
     xml = _read_source(source)
     robot = _parse(xml).robot
     base_link, joints = _tree(robot, base_link)
     records = [_joint_record(joint) for joint in joints]
-    tree_links = {base_link} | {joint.child for joint in joints}
-    boxes = {link.name: _first_box(link) for link in robot.links if link.name in tree_links}
+    _check_mimics(records)
+    tree_links = [base_link] + [joint.child for joint in joints]
     return RobotModel(
         name=robot.name,
         base_link=base_link,
         joints=records,
-        collision_boxes={link: box for link, box in boxes.items() if box is not None},
+        collisions=_collisions(xml, tree_links),
         urdf_xml=xml,
     )

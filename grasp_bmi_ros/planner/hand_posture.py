@@ -8,7 +8,8 @@ posture is then checked by forward kinematics through yourdfpy like every planne
 import numpy as np
 
 from ..bmi.linearization import assign, complete, restore, variable_indices
-from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions, resolve_face
+from ..grasp.finger_contacts import finger_geometry
+from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
 
 
@@ -19,8 +20,8 @@ class HandPosture:
         self.problem = problem
         self.size = size
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
-        self.faces = [(link, resolve_face(problem.robot.model, link, face))
-                      for link, face in problem.robot.contact_faces]
+        self.faces = [(link, finger_geometry(problem.robot.model, link, spec))
+                      for link, spec in problem.robot.contact_faces]
         self.variables = None
         self.program = None  # the grasp geometry and kinematics, without the certificate
 

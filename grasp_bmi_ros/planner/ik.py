@@ -61,7 +61,8 @@ class IkProblem:
     """Which point of which link must reach ``target`` (robot base frame, metres).
 
     ``robot`` is a URDF path, URDF text or shipped robot name; ``link`` defaults to
-    ``palm`` and ``point`` (link frame) to the centre of the link's collision box.
+    ``palm`` and ``point`` (link frame) to the centre of the link's first collision box,
+    or to the link frame's origin when it has no box (the result's message says which).
     """
 
     target: tuple
@@ -112,7 +113,7 @@ def vector3(value, field_name):
 
 
 def resolve_link(robot, link, point):
-    """Return (link, point in the link frame), with the defaults of ``IkProblem``."""
+    """Return (link, point in the link frame, what the point is), as ``IkProblem`` says."""
     if link is None:
         if DEFAULT_LINK not in robot.link_names:
             raise InputError("ik.link", f"the robot has no link {DEFAULT_LINK!r}; name one "
@@ -121,8 +122,9 @@ def resolve_link(robot, link, point):
     elif link not in robot.link_names:
         raise InputError("ik.link", f"unknown link {link!r}; links: {robot.link_names}")
     if point is None:
-        return link, np.array(robot.link_point_default(link, field="ik.link"))
-    return link, vector3(point, "ik.point")
+        point, what = robot.link_point_default(link, field="ik.link")
+        return link, np.array(point), what
+    return link, vector3(point, "ik.point"), "given point"
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,8 @@ def moving_chain(robot, link, point, limits):
     movable_above = {robot.base_link: False}
     for joint in robot.joints:
         movable_above[joint.child] = movable_above[joint.parent] or joint.type != "fixed"
+    # A mimic joint or its leader moves other links too: it stays in the program.
+    coupled = {j.name for j in robot.mimic_joints} | {j.mimic for j in robot.mimic_joints}
     dropped, offset = [], 0.0
     while movable_above[link]:
         joint = parent_joint[link]
@@ -153,7 +157,7 @@ def moving_chain(robot, link, point, limits):
             # The axis is the line through the child frame's origin along joint.axis.
             distance = np.linalg.norm(point - (point @ joint.axis) * joint.axis)
             if joint.type == "prismatic" or distance > AXIS_TOLERANCE \
-                    or not movable_above[joint.parent]:
+                    or not movable_above[joint.parent] or joint.name in coupled:
                 break
             value = rest_value(*limits[joint.name])
             dropped.append(joint.name)
@@ -188,7 +192,7 @@ class IkSolver:
     def __init__(self, robot, link=None, point=None, limits=None, options=None):
         self.robot = robot
         self.limits = robot.joint_limits() if limits is None else limits
-        self.link, self.point = resolve_link(robot, link, point)
+        self.link, self.point, self.point_kind = resolve_link(robot, link, point)
         self.options = options or IkOptions()
         self.chain = moving_chain(robot, self.link, self.point, self.limits)
         program, self.robot_vars, self._reach_constant, _ = _program(
@@ -221,6 +225,9 @@ class IkSolver:
                 result.message = f"sequential SDP ended {bmi.status}"
             if result.status == "converged" or bmi.status == "cancelled":
                 break
+        if self.point_kind == "link origin":
+            result.message += (f" ({self.link} has no collision box: its point is the link "
+                               "frame's origin)")
         result.seconds = time.perf_counter() - start
         return result
 

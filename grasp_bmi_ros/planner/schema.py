@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
 from ..grasp.robot_model import load_robot
 
@@ -62,7 +63,9 @@ class ObjectSpec:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """The robot section: which URDF, its base link, one finger face per contact.
+    """The robot section: which URDF, its base link, one finger contact per contact.
+
+    ``contact_faces`` holds one (link, ``ContactSpec``) pair per contact.
 
     ``model`` is the loaded URDF and ``limits`` its joint limits after the override, so
     a bad robot is reported when the problem is read, not half-way through a solve.
@@ -181,15 +184,14 @@ def _robot(data, contacts, base_dir):
         raise InputError("robot.contact_faces", f"must list one face per contact ({contacts})")
     parsed = []
     for k, face in enumerate(faces):
-        if not isinstance(face, dict) or set(face) != {"link", "face"}:
-            raise InputError(f"robot.contact_faces[{k}]", "must be {link: NAME, face: +x|-x|...}")
-        parsed.append((str(face["link"]), str(face["face"])))
+        spec = contact_spec(face, f"robot.contact_faces[{k}]")
+        parsed.append((spec.link, spec))
     override = data.get("joint_limits_override", {})
     if not isinstance(override, dict):
         raise InputError("robot.joint_limits_override", "must map joint names to [lower, upper]")
     model = load_robot(urdf, data.get("base_link"))
-    for k, (link, face) in enumerate(parsed):
-        model.box_face(link, face, field=f"robot.contact_faces[{k}]")
+    for k, (link, spec) in enumerate(parsed):
+        finger_geometry(model, link, spec, field=f"robot.contact_faces[{k}]")
     limits = model.joint_limits(override)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits)
 

@@ -9,7 +9,8 @@ that forward kinematics puts on the contacts. It is never moved onto the region 
 import numpy as np
 
 from ..errors import InputError
-from ..grasp.kinematics import PostureCheck, resolve_face
+from ..grasp.finger_contacts import finger_geometry
+from ..grasp.kinematics import PostureCheck
 from .result import Contact, GraspResult
 from .synthesis import REGION_TOLERANCE, new_result, record_grasp, verify_posture
 
@@ -58,8 +59,8 @@ def verified_start(problem, start):
         if not isinstance(joints, dict) or set(joints) != set(problem.robot.limits):
             raise InputError("start.joint_positions", "must give every movable joint")
         robot = problem.robot
-        faces = [(link, resolve_face(robot.model, link, face))
-                 for link, face in robot.contact_faces]
+        faces = [(link, finger_geometry(robot.model, link, spec))
+                 for link, spec in robot.contact_faces]
         verify_posture(PostureCheck(robot.model, robot.limits), faces,
                        {k: float(v) for k, v in joints.items()}, points, normals, result)
     if result.verification["reasons"]:

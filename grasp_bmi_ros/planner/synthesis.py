@@ -267,8 +267,8 @@ def _verify_posture(structure, bmi, points, normals, result):
 def verify_posture(check, faces, joints, points, normals, result):
     """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
 
-    ``faces`` holds one (link, Face) per contact, ``points`` and ``normals`` the world
-    contacts; records the joints, the link poses and the verdict in ``result``.
+    ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
+    the world contacts; records the joints, the link poses and the verdict in ``result``.
     """
     contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
     failures = check.failures(joints, contacts=contacts)

@@ -5,7 +5,7 @@ import pathlib
 
 from grasp_bmi_ros.errors import InputError
 
-SHIPPED_ROBOTS = ("irb140_robotiq",)
+SHIPPED_ROBOTS = ("irb140_robotiq", "arm7_parallel_gripper")
 
 
 def shipped_robot_path(name="irb140_robotiq"):

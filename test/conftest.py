@@ -1,0 +1,68 @@
+"""Robots shared by the test modules."""
+
+# Skewed and non-unit axes, rpy origins on every joint type, a branch, and a mesh that does
+# not exist (meshes must never be loaded).
+SKEW_URDF = """<?xml version="1.0" encoding="utf-8"?>
+<robot name="skew">
+  <link name="root">
+    <visual><geometry><mesh filename="package://nowhere/meshes/root.stl"/></geometry></visual>
+  </link>
+  <link name="a"/>
+  <link name="b">
+    <collision>
+      <origin xyz="0.01 0.02 0.03" rpy="0.1 -0.2 0.3"/>
+      <geometry><box size="0.1 0.2 0.3"/></geometry>
+    </collision>
+  </link>
+  <link name="c"/>
+  <link name="d">
+    <collision><geometry><cylinder radius="0.1" length="0.2"/></geometry></collision>
+  </link>
+  <link name="e"/>
+  <joint name="skew_revolute" type="revolute">
+    <parent link="root"/><child link="a"/>
+    <origin xyz="0.1 -0.2 0.3" rpy="0.4 -0.7 1.1"/>
+    <axis xyz="0.3 -0.5 0.81"/>
+    <limit lower="-1.2" upper="2.0" effort="1" velocity="1"/>
+  </joint>
+  <joint name="spin" type="continuous">
+    <parent link="a"/><child link="b"/>
+    <origin xyz="0 0.25 -0.05" rpy="-2.0 0.3 0.9"/>
+    <axis xyz="-0.6 0.0 0.8"/>
+  </joint>
+  <joint name="slide" type="prismatic">
+    <parent link="b"/><child link="c"/>
+    <origin xyz="0.05 0 0.1" rpy="1.3 0.2 -0.4"/>
+    <axis xyz="0 0.6 -0.8"/>
+    <limit lower="-0.1" upper="0.3" effort="1" velocity="1"/>
+  </joint>
+  <joint name="weld" type="fixed">
+    <parent link="c"/><child link="d"/>
+    <origin xyz="0.2 0.1 0" rpy="0.5 1.0 -1.5"/>
+    <axis xyz="0 0 0"/>
+  </joint>
+  <joint name="branch" type="revolute">
+    <parent link="a"/><child link="e"/>
+    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+  </joint>
+</robot>
+"""
+
+# The kinematics variant: the last joint hangs below the fixed joint (a chain of every
+# joint type, skewed axes) and its range is wider than 2 pi.
+_BRANCH = """  <joint name="branch" type="revolute">
+    <parent link="a"/><child link="e"/>
+    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+  </joint>"""
+_WIDE = """  <joint name="wide" type="revolute">
+    <parent link="d"/><child link="e"/>
+    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-7.0" upper="5.0" effort="1" velocity="1"/>
+  </joint>"""
+assert _BRANCH in SKEW_URDF
+SKEW_CHAIN_URDF = SKEW_URDF.replace(_BRANCH, _WIDE)
