@@ -26,12 +26,12 @@ def solver(robot):
     return IkSolver(robot)
 
 
-def reachable_targets(robot, point, count, seed):
+def reachable_targets(robot, point, count, seed, link="palm"):
     rng = np.random.default_rng(seed)
     for _ in range(count):
         posture = {name: rng.uniform(lower, upper)
                    for name, (lower, upper) in robot.joint_limits().items()}
-        pose = robot.forward_kinematics(posture)["palm"]
+        pose = robot.forward_kinematics(posture)[link]
         yield pose[:3, :3] @ point + pose[:3, 3]
 
 
@@ -97,7 +97,6 @@ def test_solve_ik_with_another_link_point_and_limits():
     (IkProblem(target=(0.5, 0, 0.5), robot="<robot name='x'><link name='a'></robot>"),
      "robot.urdf", "not well-formed"),
     (IkProblem(target=(0.5, 0, 0.5), link="nowhere"), "ik.link", "unknown link"),
-    (IkProblem(target=(0.5, 0, 0.5), link="link_5"), "ik.link", "no box"),
     (IkProblem(target=(np.nan, 0, 0.5)), "ik.target", "finite"),
     (IkProblem(target=(0.5, 0)), "ik.target", "3 numbers"),
     (IkProblem(target=(0.5, 0, 0.5), point=("a", 0, 0)), "ik.point", "3 numbers"),
@@ -115,6 +114,22 @@ def test_a_face_that_does_not_exist_is_bad_input(robot):
     with pytest.raises(InputError) as caught:
         robot.box_face("finger_1_link_3", "+q")
     assert caught.value.field == "robot.contact_faces"
+
+
+def test_ik_on_a_link_without_a_box_moves_its_origin_and_says_so(robot, main, capsys):
+    assert robot.first_box("link_5") is None
+    solver = IkSolver(robot, "link_5")
+    assert solver.point.tolist() == [0.0, 0.0, 0.0]
+    (target,) = reachable_targets(robot, np.zeros(3), 1, seed=8, link="link_5")
+    result = solver.solve(target)
+    assert result.status == "converged", result.message
+    assert "link_5 has no collision box: its point is the link frame's origin" \
+        in result.message
+    pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["link_5"]
+    np.testing.assert_allclose(pose[:3, 3], target, atol=1e-3)
+    argv = ["ik", "--link", "link_5", "--target", ",".join(f"{v:.6f}" for v in target)]
+    assert main(argv) == 0
+    assert "link frame's origin" in capsys.readouterr().err
 
 
 def test_small_reachability_map_writes_csv_and_pictures(tmp_path):

@@ -20,11 +20,18 @@ def face_in_world(robot, pose, link, face_name):
     return vertices, pose[:3, :3] @ face.normal
 
 
-def inside_polygon(point, vertices, normal):
-    """Point on the plane of a convex polygon wound counter-clockwise about normal."""
+def edge_fractions(point, vertices, normal):
+    """Distance of an in-plane point from each edge of a rectangle, over the side across.
+
+    The point is on the rectangle when all are >= 0, off its edges by the margin m when
+    all are >= m.
+    """
     edges = np.roll(vertices, -1, axis=0) - vertices
-    sides = [np.cross(e, point - v) @ normal for e, v in zip(edges, vertices)]
-    return min(sides) >= -1e-9 and abs((point - vertices[0]) @ normal) < 1e-4
+    inward = np.cross(normal, edges)
+    inward /= np.linalg.norm(inward, axis=1)[:, None]
+    distances = np.sum(inward * (point - vertices), axis=1)
+    across = np.linalg.norm(np.roll(edges, 1, axis=0), axis=1)
+    return distances / across
 
 
 @pytest.mark.parametrize("name", ["robot_cylinder.yaml", "robot_sphere.yaml"])
@@ -41,12 +48,14 @@ def test_grasp_posture_passes_forward_kinematics_and_force_closure(name):
         assert lower - 1e-9 <= value <= upper + 1e-9, joint
     poses = robot.forward_kinematics_yourdfpy(joints)
     contacts = data["contacts"]
-    for contact, (link, face_name) in zip(contacts, problem.robot.contact_faces):
-        assert contact["link"] == link
-        vertices, face_normal = face_in_world(robot, poses[link], link, face_name)
-        # On the face (or, at worst, within the FK tolerance of one of its corners).
-        assert inside_polygon(np.array(contact["position"]), vertices, face_normal) or \
-            np.min(np.linalg.norm(vertices - contact["position"], axis=1)) < 1e-4
+    for contact, (link, spec) in zip(contacts, problem.robot.contact_faces):
+        assert contact["link"] == link and spec.margin == 0.1
+        vertices, face_normal = face_in_world(robot, poses[link], link, spec.face)
+        point = np.array(contact["position"])
+        assert abs((point - vertices[0]) @ face_normal) < 1e-4
+        # Off every edge by the default margin, 10% of the side across (FK tolerance:
+        # 1e-4 m on sides of 25-30 mm).
+        assert np.min(edge_fractions(point, vertices, face_normal)) >= 0.1 - 5e-3
         assert np.allclose(face_normal, -np.array(contact["normal"]), atol=1e-4)
     check = verify_force_closure([c["position"] for c in contacts],
                                  [c["normal"] for c in contacts],
@@ -68,6 +77,13 @@ def robot_problem(**robot):
     ({"urdf": "no_such_robot"}, "robot.urdf"),
     ({"base_link": "nowhere"}, "robot.base_link"),
     ({"contact_faces": [{"link": "finger_1_link_3", "face": "+w"}] * 3},
+     "robot.contact_faces[0].face"),
+    ({"contact_faces": [{"link": "finger_1_link_3", "face": "+y", "collision": 1}] * 3},
+     "robot.contact_faces[0]"),
+    ({"contact_faces": [{"link": "finger_1_link_3", "face": "+y", "margin": 0.5}] * 3},
+     "robot.contact_faces[0].margin"),
+    ({"contact_faces": [{"link": "finger_1_link_3"}] * 3}, "robot.contact_faces[0]"),
+    ({"contact_faces": [{"link": "finger_1_link_3", "face": "+y", "pad": {}}] * 3},
      "robot.contact_faces[0]"),
     ({"contact_faces": [{"link": "thumb", "face": "+y"}] * 3}, "robot.contact_faces[0]"),
     ({"contact_faces": [{"link": "finger_1_link_3", "face": "+y"}]}, "robot.contact_faces"),
