@@ -12,11 +12,9 @@ SDP stays cheap. The redundant constraints added below are valid for every real 
 and only multiply variables within a block.
 """
 
-import io
 from dataclasses import dataclass
 
 import numpy as np
-import yourdfpy
 
 from ..bmi import cross, dot, evaluate
 from ..bmi.linearization import assign, variable_indices
@@ -413,8 +411,7 @@ class PostureCheck:
         self.robot = robot
         self.limits = robot.joint_limits() if limits is None else limits
         self.tolerance = tolerance
-        self._urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml), build_scene_graph=True,
-                                        load_meshes=False)
+        self._urdf = robot.yourdfpy_urdf()
 
     def poses(self, joint_values, links=None):
         """{link: 4x4 pose in the base frame} computed by yourdfpy."""

@@ -255,14 +255,17 @@ class RobotModel:
         for URDFs with unit prismatic axes, as the URDF specification requires.
         """
         values = self._joint_values(q)
-        urdf = yourdfpy.URDF.load(
-            io.BytesIO(self.urdf_xml), build_scene_graph=True, load_meshes=False
-        )
+        urdf = self.yourdfpy_urdf()
         urdf.update_cfg(values)
         return {
             link: urdf.get_transform(frame_to=link, frame_from=self.base_link)
             for link in self.link_names
         }
+
+    def yourdfpy_urdf(self, build_scene_graph=True):
+        """The URDF loaded by yourdfpy (meshes never loaded), for independent FK."""
+        return yourdfpy.URDF.load(io.BytesIO(_for_yourdfpy(self.urdf_xml)),
+                                  build_scene_graph=build_scene_graph, load_meshes=False)
 
     def collision_box(self, link, field="robot.link", index=None):
         """Return (size (3,), 4x4 box origin in the link frame) of a box of the link.
@@ -338,6 +341,17 @@ def _read_source(source):
     return path.read_bytes()
 
 
+def _for_yourdfpy(xml):
+    """The URDF with <capsule> geometry read as <cylinder>: yourdfpy refuses capsules, and
+    geometry plays no part in its forward kinematics."""
+    if b"capsule" not in xml:
+        return xml
+    root = etree.fromstring(xml)
+    for capsule in root.iter("capsule"):
+        capsule.tag = "cylinder"
+    return etree.tostring(root)
+
+
 def _parse(xml):
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
     try:
@@ -348,7 +362,8 @@ def _parse(xml):
         raise InputError("robot.urdf", f"root element is <{root.tag}>, not <robot>")
     try:
         # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
-        return yourdfpy.URDF.load(io.BytesIO(xml), build_scene_graph=False, load_meshes=False)
+        return yourdfpy.URDF.load(io.BytesIO(_for_yourdfpy(xml)), build_scene_graph=False,
+                                  load_meshes=False)
     except (KeyError, AttributeError, TypeError, ValueError) as error:
         reason = f"not a valid URDF: {type(error).__name__}: {error}"
         raise InputError("robot.urdf", reason) from error
