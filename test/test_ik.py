@@ -10,7 +10,7 @@ from conftest import SKEW_CHAIN_URDF
 from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.robot_model import load_robot
-from grasp_bmi_ros.planner.ik import IkProblem, IkSolver, solve_ik
+from grasp_bmi_ros.planner.ik import IkOptions, IkProblem, IkSolver, solve_ik
 from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
                                                 ReachabilityJob, run_reachability,
                                                 write_outputs)
@@ -64,6 +64,20 @@ def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
         np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target,
                                    atol=1e-3)
     assert solver.solve([3.0, 3.0, 3.0]).status == "infeasible"
+
+
+def test_a_target_at_joint_limit_corners_is_decided_by_restarts(robot):
+    corner = {"joint1": -3.14159265359, "joint2": 1.91986218, "joint3": 0.87266463,
+              "joint4": -3.4906585, "joint5": 2.0943951, "joint6": 6.98131701}
+    point = np.array([0.05, 0.01, 0.0])
+    pose = robot.forward_kinematics(corner)["link_6"]
+    target = pose[:3, :3] @ point + pose[:3, 3]
+    short = IkSolver(robot, "link_6", point, options=IkOptions(attempts=2))
+    assert short.solve(target).status == "not_converged"
+    result = IkSolver(robot, "link_6", point).solve(target)
+    assert result.status == "converged", result.message
+    pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["link_6"]
+    np.testing.assert_allclose(pose[:3, :3] @ point + pose[:3, 3], target, atol=1e-3)
 
 
 def test_a_far_target_is_proved_unreachable(robot, solver):

@@ -39,14 +39,15 @@ class IkOptions:
     """Sequential SDP knobs and the tolerance of the forward-kinematics check.
 
     An attempt that ends undecided is followed by another with the next seed, up to
-    ``attempts`` in all.
+    ``attempts`` in all: targets at joint-limit corners sometimes need the third (on the
+    IRB140, 1 of 20 FK targets at limit corners of joints 1-6).
     """
 
     max_iterations: int = 60
     rank_tolerance: float = 1e-6
     stall_iterations: int = 6
     seed: int = 0
-    attempts: int = 2
+    attempts: int = 6
     position_tolerance: float = 1e-4
 
     def sequential(self, attempt=0):
