@@ -112,8 +112,15 @@ PARAMETERS = {
     "robot.contact_links": ([], _descriptor("Robot links touching the object, one per "
                                             "contact; empty: contacts only.", dynamic=True)),
     "robot.contact_faces": ([], _descriptor(f"Face ({', '.join(FACES)}) of each contact "
-                                            "link's collision box that touches the object.",
+                                            "link's collision box that touches the object; "
+                                            "'' for a sphere, cylinder or capsule.",
                                             dynamic=True)),
+    "robot.contact_collisions": ([], _descriptor(
+        "Collision element (0-based) of each contact link; -1: the first box for a face, "
+        "else the first element; empty: all -1.", dynamic=True)),
+    "robot.contact_margins": ([], _descriptor(
+        "Fraction of each side of each contact face (of the length of a cylinder) kept "
+        "free at either end; empty: 0.1 each.", dynamic=True)),
     "optimize.method": ("alternation", _descriptor(
         f"~/optimize algorithm: {', '.join(OPTIMIZE_METHODS)}.")),
     "optimize.iterations": (20, _descriptor("~/optimize iterations.", 1, 1000)),
@@ -165,7 +172,7 @@ def _names(values):
 
 
 def _faces(values):
-    wrong = [v for v in values if v not in FACES]
+    wrong = [v for v in values if v not in FACES + ("",)]
     return f"unknown faces {wrong}; faces: {', '.join(FACES)}" if wrong else None
 
 
@@ -182,6 +189,27 @@ CHECKS = {
     "optimize.method": _choice(OPTIMIZE_METHODS),
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
+_NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float)}
+
+
+def _list_value(parameter):
+    """The value of a parameter, dynamically typed lists read by their kind."""
+    if parameter.name in _STRING_LISTS:
+        return _string_list(parameter)
+    if parameter.name in _NUMBER_LISTS:
+        return _number_list(parameter, _NUMBER_LISTS[parameter.name])
+    return parameter.value
+
+
+def _number_list(parameter, types):
+    """Return a dynamically typed number-list parameter's values; None for a wrong type."""
+    if parameter.type_ == Parameter.Type.NOT_SET:
+        return []
+    if not parameter.type_.name.endswith("_ARRAY"):
+        return None
+    values = list(parameter.value)
+    ok = all(isinstance(v, types) and not isinstance(v, bool) for v in values)
+    return values if ok else None
 
 
 def _string_list(parameter):
@@ -230,11 +258,32 @@ def problem_data(values, shipped_robot):
         raise InputError("robot.contact_links", f"needs one link per contact "
                          f"(contacts = {values['contacts']}), got {len(links)}")
     robot = {"urdf": description if description.strip() else str(shipped_robot),
-             "contact_faces": [{"link": link, "face": face} for link, face in zip(links, faces)]}
+             "contact_faces": _contact_entries(values, links, faces)}
     if values["robot.base_link"]:
         robot["base_link"] = values["robot.base_link"]
     data["robot"] = robot
     return data
+
+
+def _contact_entries(values, links, faces):
+    """robot.contact_faces entries from the per-contact parameter lists."""
+    collisions, margins = values["robot.contact_collisions"], values["robot.contact_margins"]
+    for name, given in (("robot.contact_collisions", collisions),
+                        ("robot.contact_margins", margins)):
+        if given and len(given) != len(links):
+            raise InputError(name, f"needs one value per contact link ({len(links)}), got "
+                                   f"{len(given)}")
+    entries = []
+    for k, (link, face) in enumerate(zip(links, faces)):
+        entry = {"link": link}
+        if face:
+            entry["face"] = face
+        if collisions and collisions[k] != -1:
+            entry["collision"] = collisions[k]
+        if margins:
+            entry["margin"] = float(margins[k])
+        entries.append(entry)
+    return entries
 
 
 def find_shipped_robot():
@@ -310,11 +359,12 @@ class GraspPlannerNode(Node):
     def _check_parameters(self, parameters):
         for parameter in parameters:
             value = parameter.value
-            if parameter.name in _STRING_LISTS:
-                value = _string_list(parameter)
+            if parameter.name in _STRING_LISTS or parameter.name in _NUMBER_LISTS:
+                value = _list_value(parameter)
+                kind = "strings" if parameter.name in _STRING_LISTS else "numbers"
                 if value is None:
                     return SetParametersResult(successful=False, reason=(
-                        f"{parameter.name}: must be a list of strings, got {parameter.value!r}"))
+                        f"{parameter.name}: must be a list of {kind}, got {parameter.value!r}"))
             check = CHECKS.get(parameter.name)
             reason = check(value) if check else None
             if reason:
@@ -376,8 +426,7 @@ class GraspPlannerNode(Node):
         # Validating here lets the service refuse bad parameters at once. It is cheap,
         # except for a mesh file, which trimesh reads.
         names = list(PARAMETERS)
-        values = {p.name: (_string_list(p) if p.name in _STRING_LISTS else p.value)
-                  for p in self.get_parameters(names)}
+        values = {p.name: _list_value(p) for p in self.get_parameters(names)}
         return problem_from_dict(problem_data(values, self._shipped_robot))
 
     def _run(self, job):

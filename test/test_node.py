@@ -295,6 +295,8 @@ def test_a_request_that_breaks_the_problem_builder_is_answered(harness, monkeypa
     ("cone", "pyramid", "must be one of nonlinear"),
     ("robot.contact_faces", ["+w"], "unknown faces"),
     ("robot.contact_links", [1, 2], "list of strings"),
+    ("robot.contact_margins", ["a"], "list of numbers"),
+    ("robot.contact_collisions", [0.5], "list of numbers"),
     ("contacts", 1, "out of range"),
     ("contacts", 2.5, "Wrong parameter type"),
     ("joint_states_rate", 5.0, "read-only"),
@@ -325,6 +327,10 @@ def test_empty_lists_of_any_type_clear_the_contact_links(harness):
     ({"robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 3},
      "robot.contact_links: needs one link per contact"),
     ({"robot_description": "<robot name='r'/>"}, "robot.contact_links"),
+    ({"contacts": 3, "robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 3,
+      "robot__contact_margins": [0.1]}, "robot.contact_margins: needs one value"),
+    ({"contacts": 3, "robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 3,
+      "robot__contact_collisions": [0, 0, 3]}, "robot.contact_faces[2]"),
     ({"object__type": "polyhedron", "object__vertices": [0.0] * 12}, "object.vertices"),
 ])
 def test_parameters_that_do_not_fit_together_are_refused_at_the_request(
@@ -350,6 +356,19 @@ def test_robot_plan_with_the_shipped_model_publishes_all_15_joints(harness):
     assert sorted(joints.name) == sorted(movable)
     posture = dict(zip(joints.name, joints.position))
     assert posture == pytest.approx(result["joint_positions"])
+
+
+def test_contact_collisions_and_margins_reach_the_problem():
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update({"contacts": 3, "robot.contact_links": FINGERS,
+                   "robot.contact_faces": ["+y", "", "-y"],
+                   "robot.contact_collisions": [-1, 0, 0],
+                   "robot.contact_margins": [0.2, 0.0, 0.3]})
+    data = node_module.problem_data(values, shipped_robot_path())
+    assert data["robot"]["contact_faces"] == [
+        {"link": FINGERS[0], "face": "+y", "margin": 0.2},
+        {"link": FINGERS[1], "collision": 0, "margin": 0.0},
+        {"link": FINGERS[2], "face": "-y", "collision": 0, "margin": 0.3}]
 
 
 @overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+y"] * 3,
