@@ -193,7 +193,7 @@ _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (i
 
 
 def _list_value(parameter):
-    """The value of a parameter, dynamically typed lists read by their kind."""
+    """Return the value of a parameter, dynamically typed lists read by their kind."""
     if parameter.name in _STRING_LISTS:
         return _string_list(parameter)
     if parameter.name in _NUMBER_LISTS:

@@ -22,7 +22,7 @@ TIP_RADIUS = 0.012
 
 
 def four_finger_hand():
-    """A palm with four two-joint fingers at 90 degrees, each ending in a sphere tip."""
+    """Return a palm with four two-joint fingers at 90 degrees, each ending in a sphere."""
     links, joints = ['<link name="palm"><collision><origin xyz="0 0 -0.01"/><geometry>'
                      '<box size="0.12 0.12 0.02"/></geometry></collision></link>'], []
     for k in range(FINGERS):

@@ -14,6 +14,7 @@ from grasp_bmi_ros.grasp.kinematics import (PostureCheck, add_face_contact,
 from grasp_bmi_ros.grasp.quaternion import hamilton_product
 from grasp_bmi_ros.grasp.robot_model import Face, load_robot
 
+
 @pytest.fixture(scope="module")
 def shipped():
     return load_robot("irb140_robotiq")

@@ -263,7 +263,8 @@ def test_any_mimic_loads_and_follows_its_leader_in_forward_kinematics():
     # branch = 2 skew_revolute must stay in [-0.5, 0.5]: skew_revolute in [-0.25, 0.25].
     assert mimic.joint_limits()["skew_revolute"] == (-0.25, 0.25)
     for posture in random_postures(mimic, 3, seed=4):
-        ours, theirs = mimic.forward_kinematics(posture), mimic.forward_kinematics_yourdfpy(posture)
+        ours = mimic.forward_kinematics(posture)
+        theirs = mimic.forward_kinematics_yourdfpy(posture)
         for link in mimic.link_names:
             np.testing.assert_allclose(ours[link], theirs[link], atol=1e-12)
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..bmi import dot
 from ..errors import InputError
-from .kinematics import add_face_contact, face_failures, normal_failures
+from .kinematics import add_face_contact, face_failures
 from .robot_model import FACES, Face
 
 # Fraction of each side (of the axial length for cylinders) kept free at either end.
@@ -111,7 +111,7 @@ class FaceGeometry:
 
     @property
     def admissible(self):
-        """The face shrunk about its centroid by 1 - 2 margin: where contacts may lie."""
+        """Return the face shrunk about its centroid by 1 - 2 margin: where contacts lie."""
         vertices = np.asarray(self.face.vertices, dtype=float)
         centre = vertices.mean(axis=0)
         shrunk = centre + (1.0 - 2.0 * self.margin) * (vertices - centre)
@@ -123,7 +123,7 @@ class FaceGeometry:
                                 normal_expr, name=name)
 
     def failures(self, pose, link, x, c, tolerance):
-        """x on the admissible face, the face normal -c."""
+        """Check x on the admissible face and the face normal -c."""
         return face_failures(pose, link, self.admissible, x, c, tolerance)
 
 
@@ -135,7 +135,7 @@ class SphereGeometry:
     radius: float
 
     def add(self, program, robot_vars, link, point_expr, normal_expr, name):
-        """x = p + R(q) o - r c: on the sphere, with the object normal through its centre."""
+        """Pose x = p + R(q) o - r c: on the sphere, the object normal through its centre."""
         normal = np.asarray(normal_expr, dtype=object)
         program.add_equality_constraint(np.asarray(point_expr, dtype=object)
                                         - robot_vars.point(link, self.center)
@@ -143,7 +143,7 @@ class SphereGeometry:
         return self
 
     def failures(self, pose, link, x, c, tolerance):
-        """x must be centre - r c (unit c): on the sphere and on the normal's line."""
+        """Check x = centre - r c (unit c): on the sphere and on the normal's line."""
         centre = pose[:3, :3] @ self.center + pose[:3, 3]
         miss = np.linalg.norm(x - (centre - self.radius * c / np.linalg.norm(c)))
         if not miss <= tolerance:
@@ -165,7 +165,7 @@ class CylinderGeometry:
     half_span: float
 
     def add(self, program, robot_vars, link, point_expr, normal_expr, name):
-        """x = p + R(q) o + t A - r c, A = R(q) a, A . c = 0, |t| <= half_span."""
+        """Pose x = p + R(q) o + t A - r c, A = R(q) a, A . c = 0, |t| <= half_span."""
         normal = np.asarray(normal_expr, dtype=object)
         (t,) = program.new_variables(1, f"{name}.t")
         axis = program.new_variables(3, f"{name}.axis")
@@ -181,7 +181,7 @@ class CylinderGeometry:
         return self
 
     def failures(self, pose, link, x, c, tolerance):
-        """c orthogonal to the axis, x = o + t a - r c with |t| <= half_span."""
+        """Check c orthogonal to the axis and x = o + t a - r c with |t| <= half_span."""
         rotation = pose[:3, :3]
         c = c / np.linalg.norm(c)
         axis = rotation @ self.axis
@@ -201,7 +201,7 @@ class CylinderGeometry:
 
 
 def pad_face(center, normal, size, axis=None):
-    """The rectangle ``size`` = (w, h) about ``center`` with unit ``normal``, as a Face.
+    """Return the rectangle ``size`` = (w, h) about ``center``, normal ``normal``, as a Face.
 
     w runs along ``axis`` projected into the pad's plane; by default along the link
     frame's x, y or z axis least aligned with the normal (the first of them on a tie).

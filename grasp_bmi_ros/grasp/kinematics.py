@@ -174,7 +174,7 @@ def _add_joint(program, rv, joint):
 
 
 def _half_angles(program, rv, joint):
-    """The (c, s) of an actuated revolute joint, made (eq. 19a-19b) on first use."""
+    """Return the (c, s) of an actuated revolute joint, made (eq. 19a-19b) on first use."""
     if joint.name not in rv.half_angles:
         lower, upper = solver_window(*rv.limits[joint.name])
         arc = HalfAngleArc.of_range(lower, upper)
@@ -185,7 +185,7 @@ def _half_angles(program, rv, joint):
 
 
 def _displacement(program, rv, joint):
-    """The offset d of an actuated prismatic joint, made (d within limits) on first use."""
+    """Return the offset d of an actuated prismatic joint, made on first use."""
     if joint.name not in rv.displacements:
         lower, upper = rv.limits[joint.name]
         (d,) = program.new_variables(1, f"{joint.name}.d")
@@ -202,8 +202,8 @@ def _motion(program, rv, joint):
     linear too. Other mimics are no linear map of the leader's variables.
     """
     if joint.mimic is None:
-        return (_displacement if joint.type == "prismatic" else _half_angles)(program, rv,
-                                                                             joint)
+        own = _displacement if joint.type == "prismatic" else _half_angles
+        return own(program, rv, joint)
     leader = next(j for j in rv.robot.joints if j.name == joint.mimic)
     m, offset = joint.multiplier, joint.offset
     if joint.type == "prismatic" and leader.type == "prismatic":
@@ -450,7 +450,7 @@ class PostureCheck:
 
 
 def face_failures(pose, link, face, x, c, tolerance):
-    """What is wrong with ``face`` of ``link`` at ``pose`` touching x with object normal c."""
+    """Return what is wrong with ``face`` of ``link`` at ``pose`` touching x, normal c."""
     polygon = face_polygon(face)
     local = pose[:3, :3].T @ (x - pose[:3, 3]) - polygon.centre
     miss = np.hypot(polygon.distance(polygon.axes @ local), local @ face.normal)
@@ -462,7 +462,7 @@ def face_failures(pose, link, face, x, c, tolerance):
 
 
 def normal_failures(link, what, normal, c, tolerance):
-    """The finger's outward ``normal`` (base frame) must be -c (eq. 21)."""
+    """Return a failure unless the outward ``normal`` (base frame) is -c (eq. 21)."""
     cosine = -normal @ c / (np.linalg.norm(normal) * np.linalg.norm(c))
     angle = np.arccos(np.clip(cosine, -1.0, 1.0))
     if not angle <= tolerance:

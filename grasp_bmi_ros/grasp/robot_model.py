@@ -170,7 +170,7 @@ class RobotModel:
 
     @property
     def mimic_joints(self):
-        """The mimic ``Joint`` records, in tree order."""
+        """Return the mimic ``Joint`` records, in tree order."""
         return [joint for joint in self.joints if joint.mimic is not None]
 
     def joint_limits(self, overrides=None):
@@ -263,7 +263,7 @@ class RobotModel:
         }
 
     def yourdfpy_urdf(self, build_scene_graph=True):
-        """The URDF loaded by yourdfpy (meshes never loaded), for independent FK."""
+        """Return the URDF loaded by yourdfpy (meshes never loaded), for independent FK."""
         return yourdfpy.URDF.load(io.BytesIO(_for_yourdfpy(self.urdf_xml)),
                                   build_scene_graph=build_scene_graph, load_meshes=False)
 
@@ -342,8 +342,10 @@ def _read_source(source):
 
 
 def _for_yourdfpy(xml):
-    """The URDF with <capsule> geometry read as <cylinder>: yourdfpy refuses capsules, and
-    geometry plays no part in its forward kinematics."""
+    """Return the URDF with <capsule> geometry read as <cylinder>.
+
+    yourdfpy refuses capsules, and geometry plays no part in its forward kinematics.
+    """
     if b"capsule" not in xml:
         return xml
     root = etree.fromstring(xml)
@@ -520,8 +522,10 @@ def _collision_element(link_name, index, element):
 
 
 def _collisions(xml, links):
-    """Every <collision> of ``links`` in URDF order, read from the XML itself (yourdfpy
-    drops the geometry it does not know, such as capsules, and so would shift indices)."""
+    """Return every <collision> of ``links`` in URDF order, read from the XML itself.
+
+    yourdfpy refuses geometry it does not know, such as capsules.
+    """
     root = etree.fromstring(xml)
     found = {link: () for link in links}
     for element in root.findall("link"):
