@@ -278,6 +278,17 @@ def test_a_mimic_with_multiplier_two_is_refused_where_it_is_used():
     with pytest.raises(InputError) as caught:
         IkSolver(mimic, "e", (0.0, 0.0, 0.1))
     assert "joint 'branch'" in caught.value.reason
+    pad = {"center": [0, 0, 0], "normal": [0, 0, 1], "size": [0.01, 0.01]}
+    for link, refused in (("e", True), ("c", False)):
+        data = {"object": {"type": "sphere", "radius": 0.05}, "contacts": 2,
+                "robot": {"urdf": mimic.urdf_xml.decode(),
+                          "contact_faces": [{"link": link, "pad": pad}] * 2}}
+        if refused:
+            with pytest.raises(InputError) as caught:
+                problem_from_dict(data)
+            assert "joint 'branch'" in caught.value.reason
+        else:
+            assert problem_from_dict(data).robot.contact_faces[0][0] == "c"
 
 
 @pytest.mark.parametrize("entry, field, words", [

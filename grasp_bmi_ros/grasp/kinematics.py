@@ -204,19 +204,36 @@ def _motion(program, rv, joint):
     if joint.mimic is None:
         own = _displacement if joint.type == "prismatic" else _half_angles
         return own(program, rv, joint)
-    leader = next(j for j in rv.robot.joints if j.name == joint.mimic)
+    leader = linear_mimic_leader(rv.robot, joint)
     m, offset = joint.multiplier, joint.offset
-    if joint.type == "prismatic" and leader.type == "prismatic":
+    if joint.type == "prismatic":
         return m * _displacement(program, rv, leader) + offset
-    if "prismatic" not in (joint.type, leader.type) and abs(abs(m) - 1.0) <= 1e-12:
-        c, s = _half_angles(program, rv, leader)
-        s = s if m > 0 else -s
-        co, so = np.cos(offset / 2.0), np.sin(offset / 2.0)
-        return np.array([co * c - so * s, so * c + co * s], dtype=object)
+    c, s = _half_angles(program, rv, leader)
+    s = s if m > 0 else -s
+    co, so = np.cos(offset / 2.0), np.sin(offset / 2.0)
+    return np.array([co * c - so * s, so * c + co * s], dtype=object)
+
+
+def linear_mimic_leader(robot, joint):
+    """Return the leader of a mimic joint that ``_motion`` can model, or raise InputError."""
+    leader = next(j for j in robot.joints if j.name == joint.mimic)
+    if joint.type == "prismatic" and leader.type == "prismatic":
+        return leader
+    if "prismatic" not in (joint.type, leader.type) \
+            and abs(abs(joint.multiplier) - 1.0) <= 1e-12:
+        return leader
     raise InputError("robot.urdf", f"joint {joint.name!r} ({joint.type}) mimics "
-                     f"{leader.name!r} ({leader.type}) with multiplier {m:g}: only prismatic "
-                     "mimics of prismatic joints and revolute mimics with multiplier +-1 are "
-                     "linear in maximal coordinates")
+                     f"{leader.name!r} ({leader.type}) with multiplier {joint.multiplier:g}: "
+                     "only prismatic mimics of prismatic joints and revolute mimics with "
+                     "multiplier +-1 are linear in maximal coordinates")
+
+
+def check_mimics(robot, links):
+    """Raise InputError for a mimic joint on the chains to ``links`` that is not linear."""
+    needed = chain_links(robot, links)
+    for joint in robot.mimic_joints:
+        if joint.child in needed:
+            linear_mimic_leader(robot, joint)
 
 
 def _add_revolute(program, rv, joint, q_origin, r_parent):

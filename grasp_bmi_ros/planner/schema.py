@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputError
 from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
+from ..grasp.kinematics import check_mimics
 from ..grasp.robot_model import load_robot
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh")
@@ -192,6 +193,7 @@ def _robot(data, contacts, base_dir):
     model = load_robot(urdf, data.get("base_link"))
     for k, (link, spec) in enumerate(parsed):
         finger_geometry(model, link, spec, field=f"robot.contact_faces[{k}]")
+    check_mimics(model, [link for link, _ in parsed])
     limits = model.joint_limits(override)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits)
 
