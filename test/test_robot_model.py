@@ -287,6 +287,22 @@ def test_bad_queries_name_their_field(skew):
         assert words in caught.value.reason
 
 
+def test_collision_elements_are_typed_records_in_urdf_order(skew, shipped):
+    (box,) = skew.collision_elements("b")
+    assert (box.link, box.index, box.type) == ("b", 0, "box")
+    np.testing.assert_allclose(box.size, [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(box.origin[:3, 3], [0.01, 0.02, 0.03])
+    np.testing.assert_allclose(box.origin[:3, :3],
+                               Rotation.from_euler("xyz", [0.1, -0.2, 0.3]).as_matrix())
+    (cylinder,) = skew.collision_elements("d")
+    assert (cylinder.type, cylinder.radius, cylinder.length) == ("cylinder", 0.1, 0.2)
+    assert skew.collision_elements("a") == () and skew.first_box("d") is None
+    with pytest.raises(ValueError):
+        box.origin[0, 0] = 2.0
+    assert set(shipped.collision_boxes) == {
+        link for link in shipped.link_names if shipped.first_box(link) is not None}
+
+
 def test_joint_limit_overrides(skew):
     limits = skew.joint_limits({"spin": [-1.0, 1.0], "slide": (0.0, 0.1)})
     assert limits["spin"] == (-1.0, 1.0) and limits["slide"] == (0.0, 0.1)

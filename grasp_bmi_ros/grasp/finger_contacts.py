@@ -137,6 +137,7 @@ class SphereGeometry:
     def add(self, program, robot_vars, link, point_expr, normal_expr, name):
         """Pose x = p + R(q) o - r c: on the sphere, the object normal through its centre."""
         normal = np.asarray(normal_expr, dtype=object)
+        # eq. 20-21 for a sphere: the point and the normal in one row.
         program.add_equality_constraint(np.asarray(point_expr, dtype=object)
                                         - robot_vars.point(link, self.center)
                                         + self.radius * normal)
@@ -170,10 +171,11 @@ class CylinderGeometry:
         (t,) = program.new_variables(1, f"{name}.t")
         axis = program.new_variables(3, f"{name}.axis")
         program.add_equality_constraint(axis - robot_vars.direction(link, self.axis))
-        program.add_equality_constraint([dot(axis, normal)])
+        program.add_equality_constraint([dot(axis, normal)])  # eq. 21 for a side
         h = self.half_span
+        # eq. 20b for a side: t on the admissible segment, with its product (valid).
         program.add_inequality_constraint([h - t, h + t, (h - t) * (h + t)])
-        program.add_equality_constraint(np.asarray(point_expr, dtype=object)
+        program.add_equality_constraint(np.asarray(point_expr, dtype=object)  # eq. 20a
                                         - robot_vars.point(link, self.center) - t * axis
                                         + self.radius * normal)
         # Redundant: A is a unit vector.
