@@ -47,7 +47,7 @@ class IkOptions:
     rank_tolerance: float = 1e-6
     stall_iterations: int = 6
     seed: int = 0
-    attempts: int = 6
+    attempts: int = 4
     position_tolerance: float = 1e-4
 
     def sequential(self, attempt=0):
