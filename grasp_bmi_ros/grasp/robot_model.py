@@ -19,26 +19,12 @@ from scipy.spatial.transform import Rotation
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
 
+from .collision_elements import (describe_collisions, frozen, homogeneous, read_collisions,
+                                 yourdfpy_xml)
+
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
-# <capsule> is no URDF 1.0 element but common (Gazebo, drake); yourdfpy drops it.
-COLLISION_TYPES = ("box", "sphere", "cylinder", "capsule", "mesh")
 _Z = np.array([0.0, 0.0, 1.0])
-
-
-def _frozen(values):
-    array = np.array(values, dtype=float)
-    array.setflags(write=False)
-    return array
-
-
-def _homogeneous(rotation=None, translation=None):
-    matrix = np.eye(4)
-    if rotation is not None:
-        matrix[:3, :3] = rotation.as_matrix()
-    if translation is not None:
-        matrix[:3, 3] = translation
-    return matrix
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,15 +57,15 @@ class Joint:
     def transform(self, value=0.0):
         """Return the 4x4 transform parent link -> child link at joint value ``value``."""
         origin = Rotation.from_quat(self.origin_quat, scalar_first=True)
-        axis_frame = _homogeneous(Rotation.from_quat(self.axis_frame_quat, scalar_first=True))
+        axis_frame = homogeneous(Rotation.from_quat(self.axis_frame_quat, scalar_first=True))
         if self.type == "prismatic":
-            motion = _homogeneous(translation=value * _Z)
+            motion = homogeneous(translation=value * _Z)
         elif self.type == "fixed":
             motion = np.eye(4)
         else:
-            motion = _homogeneous(Rotation.from_rotvec(value * _Z))
+            motion = homogeneous(Rotation.from_rotvec(value * _Z))
         # axis_frame is a pure rotation, so its transpose is its inverse.
-        return _homogeneous(origin, self.origin_xyz) @ axis_frame @ motion @ axis_frame.T
+        return homogeneous(origin, self.origin_xyz) @ axis_frame @ motion @ axis_frame.T
 
 
 @dataclass(frozen=True, eq=False)
@@ -95,34 +81,13 @@ class Face:
 
 
 @dataclass(frozen=True, eq=False)
-class CollisionElement:
-    """The ``index``-th (0-based) <collision> of ``link``, in URDF order.
-
-    ``type`` is one of COLLISION_TYPES (or the unknown tag, refused where it is used);
-    ``origin`` is the 4x4 pose of the geometry in the link frame. Boxes have ``size``;
-    spheres, cylinders and capsules ``radius``; cylinders and capsules ``length`` (of the
-    cylindrical part, along the geometry's z axis); meshes ``mesh_file`` (as written in the
-    URDF, package:// unresolved) and ``mesh_scale`` (3,).
-    """
-
-    link: str
-    index: int
-    type: str
-    origin: np.ndarray
-    size: np.ndarray = None
-    radius: float = None
-    length: float = None
-    mesh_file: str = None
-    mesh_scale: np.ndarray = None
-
-
-@dataclass(frozen=True, eq=False)
 class RobotModel:
     """Kinematic tree hanging from ``base_link``; ``joints`` are parents-first.
 
-    ``collisions`` maps every link of the tree to its ``CollisionElement`` tuple;
-    ``urdf_xml`` is the source, kept for the yourdfpy check. ``movable_joints`` are the
-    actuated ones: mimic joints follow their leader and have no value of their own.
+    ``collisions`` maps every link of the tree to its tuple of ``CollisionElement``
+    (``collision_elements`` module); ``urdf_xml`` is the source, kept for the yourdfpy
+    check. ``movable_joints`` are the actuated ones: mimic joints follow their leader and
+    have no value of their own.
     """
 
     name: str
@@ -264,7 +229,7 @@ class RobotModel:
 
     def yourdfpy_urdf(self, build_scene_graph=True):
         """Return the URDF loaded by yourdfpy (meshes never loaded), for independent FK."""
-        return yourdfpy.URDF.load(io.BytesIO(_for_yourdfpy(self.urdf_xml)),
+        return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(self.urdf_xml)),
                                   build_scene_graph=build_scene_graph, load_meshes=False)
 
     def collision_box(self, link, field="robot.link", index=None):
@@ -307,7 +272,7 @@ class RobotModel:
         normal = np.zeros(3)
         normal[k] = sign
         vertices = np.array(corners) @ origin[:3, :3].T + origin[:3, 3]
-        return Face(vertices=_frozen(vertices), normal=_frozen(origin[:3, :3] @ normal))
+        return Face(vertices=frozen(vertices), normal=frozen(origin[:3, :3] @ normal))
 
     def link_point_default(self, link, field="robot.link"):
         """Return the centre of the link's first box in the link frame, else its origin.
@@ -316,13 +281,8 @@ class RobotModel:
         """
         box = self.first_box(link, field)
         if box is None:
-            return _frozen(np.zeros(3)), "link origin"
-        return _frozen(box.origin[:3, 3]), "box centre"
-
-
-def describe_collisions(elements):
-    """'0 box, 1 mesh' for error messages; 'none' for a link without collisions."""
-    return ", ".join(f"{e.index} {e.type}" for e in elements) or "none"
+            return frozen(np.zeros(3)), "link origin"
+        return frozen(box.origin[:3, 3]), "box centre"
 
 
 def _read_source(source):
@@ -341,19 +301,6 @@ def _read_source(source):
     return path.read_bytes()
 
 
-def _for_yourdfpy(xml):
-    """Return the URDF with <capsule> geometry read as <cylinder>.
-
-    yourdfpy refuses capsules, and geometry plays no part in its forward kinematics.
-    """
-    if b"capsule" not in xml:
-        return xml
-    root = etree.fromstring(xml)
-    for capsule in root.iter("capsule"):
-        capsule.tag = "cylinder"
-    return etree.tostring(root)
-
-
 def _parse(xml):
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
     try:
@@ -364,7 +311,7 @@ def _parse(xml):
         raise InputError("robot.urdf", f"root element is <{root.tag}>, not <robot>")
     try:
         # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
-        return yourdfpy.URDF.load(io.BytesIO(_for_yourdfpy(xml)), build_scene_graph=False,
+        return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(xml)), build_scene_graph=False,
                                   load_meshes=False)
     except (KeyError, AttributeError, TypeError, ValueError) as error:
         reason = f"not a valid URDF: {type(error).__name__}: {error}"
@@ -438,12 +385,12 @@ def _joint_record(joint):
         type=joint.type,
         parent=joint.parent,
         child=joint.child,
-        origin_xyz=_frozen(origin[:3, 3]),
-        origin_quat=_frozen(
+        origin_xyz=frozen(origin[:3, 3]),
+        origin_quat=frozen(
             Rotation.from_matrix(origin[:3, :3]).as_quat(canonical=True, scalar_first=True)
         ),
-        axis=_frozen(axis),
-        axis_frame_quat=_frozen(axis_frame.as_quat(canonical=True, scalar_first=True)),
+        axis=frozen(axis),
+        axis_frame_quat=frozen(axis_frame.as_quat(canonical=True, scalar_first=True)),
         lower=lower,
         upper=upper,
         **_mimic_fields(joint, where),
@@ -476,66 +423,6 @@ def _check_mimics(records):
             raise InputError("robot.urdf", f"{where} mimics {leader.name!r}, {kind}")
 
 
-def _numbers(text, count, where):
-    try:
-        values = np.array([float(v) for v in (text or "").split()])
-    except ValueError:
-        values = np.array([])
-    if values.shape != (count,) or not np.all(np.isfinite(values)):
-        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
-    return values
-
-
-def _collision_element(link_name, index, element):
-    where = f"link {link_name!r} collision {index}"
-    origin = np.eye(4)
-    origin_element = element.find("origin")
-    if origin_element is not None:
-        xyz = _numbers(origin_element.get("xyz", "0 0 0"), 3, where + " origin xyz")
-        rpy = _numbers(origin_element.get("rpy", "0 0 0"), 3, where + " origin rpy")
-        origin = _homogeneous(Rotation.from_euler("xyz", rpy), xyz)
-    geometry = element.find("geometry")
-    shapes = [] if geometry is None else [c for c in geometry if isinstance(c.tag, str)]
-    if not shapes:
-        return CollisionElement(link_name, index, "empty", _frozen(origin))
-    shape = shapes[0]
-    fields = {}
-    if shape.tag == "box":
-        fields["size"] = _frozen(_numbers(shape.get("size"), 3, where + " box size"))
-        positive = fields["size"]
-    elif shape.tag in ("sphere", "cylinder", "capsule"):
-        fields["radius"] = float(_numbers(shape.get("radius"), 1, where + " radius")[0])
-        positive = [fields["radius"]]
-        if shape.tag != "sphere":
-            fields["length"] = float(_numbers(shape.get("length"), 1, where + " length")[0])
-            positive.append(fields["length"])
-    elif shape.tag == "mesh":
-        fields["mesh_file"] = shape.get("filename")
-        fields["mesh_scale"] = _frozen(_numbers(shape.get("scale", "1 1 1"), 3,
-                                                where + " mesh scale"))
-        positive = fields["mesh_scale"]
-    else:
-        positive = [1.0]
-    if not np.all(np.asarray(positive) > 0):
-        raise InputError("robot.urdf", f"{where}: {shape.tag} dimensions must be positive")
-    return CollisionElement(link_name, index, shape.tag, _frozen(origin), **fields)
-
-
-def _collisions(xml, links):
-    """Return every <collision> of ``links`` in URDF order, read from the XML itself.
-
-    yourdfpy refuses geometry it does not know, such as capsules.
-    """
-    root = etree.fromstring(xml)
-    found = {link: () for link in links}
-    for element in root.findall("link"):
-        name = element.get("name")
-        if name in found:
-            found[name] = tuple(_collision_element(name, k, c)
-                                for k, c in enumerate(element.findall("collision")))
-    return found
-
-
 def load_robot(source, base_link=None):
     """Load a RobotModel from a URDF file path, a shipped robot name, or URDF XML text.
 
@@ -553,6 +440,6 @@ def load_robot(source, base_link=None):
         name=robot.name,
         base_link=base_link,
         joints=records,
-        collisions=_collisions(xml, tree_links),
+        collisions=read_collisions(xml, tree_links),
         urdf_xml=xml,
     )
