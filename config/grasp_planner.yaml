@@ -31,7 +31,9 @@
     robot:
       base_link: ""                  # empty: the URDF's root link
       contact_links: []              # one per contact, e.g. [finger_1_link_3, ...]
-      contact_faces: []              # one per link: +x | -x | +y | -y | +z | -z
+      contact_faces: []              # one per link: +x | -x | +y | -y | +z | -z | ''
+      contact_collisions: []         # per link: collision index, -1 default; []: defaults
+      contact_margins: []            # per link: margin (0.1 default); []: defaults
     optimize:
       method: alternation            # alternation | binary-search
       iterations: 20

@@ -138,8 +138,8 @@ def test_a_robot_grasp_improves_and_its_posture_passes_forward_kinematics():
     # Independently of the planner: yourdfpy puts every finger face on its contact.
     robot = problem.robot.model
     poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
-    for contact, (link, face_name) in zip(result.contacts, problem.robot.contact_faces):
-        face, pose = robot.box_face(link, face_name), poses[link]
+    for contact, (link, spec) in zip(result.contacts, problem.robot.contact_faces):
+        face, pose = robot.box_face(link, spec.face), poses[link]
         corners = face.vertices @ pose[:3, :3].T + pose[:3, 3]
         normal = pose[:3, :3] @ face.normal
         point = np.array(contact.position)
