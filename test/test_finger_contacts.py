@@ -195,26 +195,37 @@ def test_cylinder_and_capsule_sides_touch_a_contact_by_sequential_sdp():
         assert check.failures(posture, contacts=[("jaw_right", geometry, x - 1e-3 * c, c)])
 
 
-def test_fingertip_spheres_grasp_a_ball_in_force_closure():
+@pytest.mark.parametrize("tip", ["sphere", "capsule"])
+def test_fingertips_grasp_a_ball_in_force_closure(tip):
     ball = {"type": "sphere", "radius": 0.03, "position": [0.0, 0.0, 0.075]}
+    urdf = four_finger_hand()
+    if tip == "capsule":
+        # Capsules along each tip frame's z axis: 10 mm radius, 3 cm between the caps.
+        urdf = urdf.replace(f'<sphere radius="{TIP_RADIUS}"/>',
+                            '<capsule radius="0.01" length="0.03"/>')
     problem = problem_from_dict({
         "object": ball, "contacts": FINGERS, "friction_coefficient": 0.6,
-        "robot": {"urdf": four_finger_hand(),
+        "robot": {"urdf": urdf,
                   "contact_faces": [{"link": f"f{k}_tip"} for k in range(FINGERS)]}})
-    geometry = problem.robot.model and finger_geometry(problem.robot.model, "f0_tip",
-                                                       problem.robot.contact_faces[0][1])
-    assert isinstance(geometry, SphereGeometry) and geometry.radius == TIP_RADIUS
+    geometry = finger_geometry(problem.robot.model, "f0_tip", problem.robot.contact_faces[0][1])
+    kind, radius = {"sphere": (SphereGeometry, TIP_RADIUS),
+                    "capsule": (CylinderGeometry, 0.01)}[tip]
+    assert isinstance(geometry, kind) and geometry.radius == radius
     result = GraspPlanner().plan(problem)
     assert result.status == "converged", result.message
     data = result.to_dict()
     poses = problem.robot.model.forward_kinematics_yourdfpy(data["joint_positions"])
     centre = np.array(ball["position"])
     for k, contact in enumerate(data["contacts"]):
-        tip = poses[f"f{k}_tip"][:3, 3]
+        pose = poses[f"f{k}_tip"]
         x, c = np.array(contact["position"]), np.array(contact["normal"])
-        # On the ball and on the tip sphere, the ball's normal through the tip's centre.
+        # On the ball; one tip radius along the ball's normal is the tip's centre (sphere)
+        # or a point of its axis within the margin (capsule, axis along the tip's z).
         assert np.linalg.norm(x - centre) == pytest.approx(0.03, abs=1e-4)
-        np.testing.assert_allclose(x + TIP_RADIUS * c, tip, atol=1e-4)
+        axis_point = pose[:3, :3].T @ (x + radius * c - pose[:3, 3])
+        limit = 0.0 if tip == "sphere" else 0.015 * 0.8
+        np.testing.assert_allclose(axis_point[:2], 0.0, atol=1e-4)
+        assert abs(axis_point[2]) <= limit + 1e-4
     check = verify_force_closure([c["position"] for c in data["contacts"]],
                                  [c["normal"] for c in data["contacts"]],
                                  [c["force"] for c in data["contacts"]], 0.6, centre, tol=1e-5)
