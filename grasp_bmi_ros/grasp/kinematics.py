@@ -6,6 +6,8 @@ A link quaternion is kept at degree one so that R(q) p (eq. 18a) stays quadratic
 eq. 18b would make it bilinear (a moving parent), the link gets quaternion variables
 tied to the parent by eq. 18b; otherwise (the base, the first joint, fixed joints) it
 stays an expression. Positions are always expressions, sums of R(q) p over the chain.
+A prismatic joint's offset d enters eq. 18a as R(q_parent) d axis. A mimic joint has no
+variables of its own: its (c, s) or d is a linear expression in its leader's.
 
 The product graph then splits into one small block per joint, {q_parent, u}: sequential
 SDP stays cheap. The redundant constraints added below are valid for every real posture
