@@ -1,12 +1,16 @@
-"""The ``grasp_planner`` ROS 2 node: grasp planning and optimization as services.
+"""The ``grasp_planner`` node: grasp planning and optimization as services.
 
 The problem of ``grasp-bmi plan`` is read from the node's parameters (the problem schema,
-flattened: ``object.radius``, ``friction_coefficient``, ...). ``~/plan`` and ``~/optimize``
-(std_srvs/Trigger) start a job on a worker thread and answer at once with its id;
-``~/cancel`` stops it before its next SDP. While a job runs, ``~/progress`` and
-``~/q1_progress`` report every iteration; when it ends, ``~/result`` carries the result
-JSON, ``~/contact_markers`` draws the grasp and, with a robot, ``joint_states`` carries
-the posture. This is the only module of the package that imports rclpy.
+flattened: ``object.radius``, ``friction_coefficient``, ...); the object may instead come
+from the ``~/object_*`` topics (``node_objects``) and the robot from the
+``robot_description`` topic. ``~/plan`` and ``~/optimize`` (std_srvs/Trigger) check what
+is cheap to check, start a job on a worker thread and answer at once with its id; the
+worker builds the problem (a mesh, a cloud, a URDF) and solves it. ``~/cancel`` stops it
+before its next SDP, or, if that SDP does not end within ``CANCEL_GRACE``, publishes the
+``cancelled`` result itself and drops the worker's outcome. While a job runs,
+``~/progress`` and ``~/q1_progress`` report it; when it ends, ``~/result`` carries the
+result JSON, ``~/contact_markers`` draws the grasp and, with a robot, ``joint_states``
+carries the posture. This is the only module of the package that imports rclpy.
 """
 
 import copy
@@ -15,6 +19,7 @@ import math
 import threading
 import time
 import traceback
+import uuid
 from dataclasses import dataclass, field
 
 from ament_index_python.packages import get_package_share_path, PackageNotFoundError
@@ -29,7 +34,8 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
+from shape_msgs.msg import Mesh, SolidPrimitive
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
@@ -38,6 +44,7 @@ from .errors import InputError
 from .grasp.geometry import QUATERNION_NORM_TOLERANCE
 from .grasp.robot_model import FACES
 from .markers import grasp_markers
+from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
 from .planner import GraspResult, optimize, plan, problem_from_dict
 from .planner.schema import CONE_TYPES, OBJECT_FIELDS, OBJECT_TYPES
 from .robots import shipped_robot_path
@@ -47,6 +54,14 @@ SHIPPED_ROBOT = "irb140_robotiq"
 OPTIMIZE_METHODS = ("alternation", "binary-search")
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
+# How long ~/cancel lets a job reach its next should_stop poll before it publishes the
+# cancelled result itself: one SDP of a robot problem, or a mesh being read, can take
+# seconds and cannot be interrupted.
+CANCEL_GRACE = 0.5
+# The topic robot_state_publisher publishes the URDF on (latched).
+DESCRIPTION_TOPIC = "robot_description"
+OPTIMIZE_CONE = ("~/optimize needs cone: linearized (the SOS bound of eq. 28 is over the "
+                 "cone edges of eq. 22)")
 # Keep every progress message of a fast job: each SDP iteration of a sphere takes ~1 ms.
 PROGRESS_DEPTH = 100
 _MARKER_TYPES = {"sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
@@ -68,12 +83,22 @@ def _descriptor(description, low=None, high=None, read_only=False, dynamic=False
     return descriptor
 
 
+# The shape parameters each object.type reads. Inline meshes and point clouds are too big
+# for parameters: they come from the object topics.
+PARAMETER_FIELDS = {kind: OBJECT_FIELDS[kind] for kind in
+                    ("sphere", "ellipsoid", "cylinder", "polyhedron")}
+PARAMETER_FIELDS["mesh"] = ("mesh_file", "facet_shrink")
+assert set(PARAMETER_FIELDS) <= set(OBJECT_TYPES)
+
+
 # name -> (default, descriptor). Ranges and read-only are enforced by rclpy itself;
 # everything else about a single value by _check_parameters. Whether the values fit
 # together (a polyhedron's hull, one finger face per contact) is the problem schema's
 # business, checked when a job is requested.
 PARAMETERS = {
-    "object.type": ("sphere", _descriptor(f"Object type: {', '.join(OBJECT_TYPES)}.")),
+    "object.type": ("sphere", _descriptor(
+        f"Object type: {', '.join(PARAMETER_FIELDS)}. Setting it or a shape parameter makes "
+        "the parameters the object source again.")),
     "object.radius": (0.05, _descriptor("Sphere or cylinder radius [m].", 1e-4, 100.0)),
     "object.semi_axes": ([0.06, 0.04, 0.03],
                          _descriptor("Ellipsoid semi-axes along the object's x, y, z [m].")),
@@ -86,7 +111,9 @@ PARAMETERS = {
                                          "directory.")),
     "object.facet_shrink": (0.8, _descriptor("Polyhedron/mesh: each facet's admissible "
                                              "region, shrunk about its centroid.", 0.01, 1.0)),
-    "object.position": ([0.0, 0.0, 0.0], _descriptor("Object origin in object.frame_id [m].")),
+    "object.position": ([0.0, 0.0, 0.0], _descriptor("Object origin in object.frame_id [m]; also "
+                                                     "places a mesh or primitive received "
+                                                     "on a topic.")),
     "object.orientation": ([0.0, 0.0, 0.0, 1.0],
                            _descriptor("Object orientation in object.frame_id, unit "
                                        "quaternion x y z w.")),
@@ -102,8 +129,9 @@ PARAMETERS = {
                                   "scaled to unit size.", 1e-6, 1.0)),
     "seed": (0, _descriptor("Seed of the randomization step of Algorithm 1.", 0, 2**31 - 1)),
     "robot_description": ("", _descriptor(
-        "URDF text of the robot whose finger faces make the contacts. Empty: the shipped "
-        "IRB140 + Robotiq 3-finger model when robot.contact_links is set, else no robot.")),
+        "URDF text of the robot whose finger faces make the contacts. Empty: the last URDF "
+        "received on the robot_description topic, else the shipped IRB140 + Robotiq "
+        "3-finger model; used only when robot.contact_links is set.")),
     "robot.base_link": ("", _descriptor("Base link of the robot; empty: the URDF's root "
                                         "link.")),
     # Dynamically typed only so that an empty list can be given: rclpy types an empty
@@ -170,7 +198,7 @@ def _faces(values):
 
 
 CHECKS = {
-    "object.type": _choice(OBJECT_TYPES),
+    "object.type": _choice(tuple(PARAMETER_FIELDS)),
     "object.semi_axes": _positive_triple,
     "object.vertices": _vertices,
     "object.position": _numbers(3),
@@ -182,6 +210,10 @@ CHECKS = {
     "optimize.method": _choice(OPTIMIZE_METHODS),
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
+# Setting one of these makes the parameters the object source again. The pose parameters
+# are not among them: they also place a mesh or primitive received on a topic.
+SHAPE_PARAMETERS = {"object.type"} | {f"object.{key}" for keys in PARAMETER_FIELDS.values()
+                                      for key in keys}
 
 
 def _string_list(parameter):
@@ -194,27 +226,37 @@ def _string_list(parameter):
     return [] if is_array and len(parameter.value) == 0 else None
 
 
-def problem_data(values, shipped_robot):
-    """Build the problem schema's plain data from parameter values ({name: value}).
+def object_data(values, topic=None, message=None):
+    """Return the problem schema's object dict, from the parameters or a topic's message.
 
-    ``shipped_robot`` is the URDF used when contact links are given without a
-    robot_description. Raises InputError, naming parameters, for values that do not fit
-    together.
+    ``values`` are the parameters ({name: value}); ``message`` was received on object
+    ``topic`` (None: the parameters are the object source). A cloud brings its own frame; a mesh or primitive has no header and takes the pose
+    parameters. Raises InputError for a message that cannot be an object.
     """
+    pose = {"position": list(values["object.position"]),
+            "orientation": list(values["object.orientation"]),
+            "frame_id": values["object.frame_id"]}
+    if topic is not None:
+        return {**pose, **CONVERTERS[topic](message)}
     kind = values["object.type"]
-    obj = {"type": kind, "position": list(values["object.position"]),
-           "orientation": list(values["object.orientation"]),
-           "frame_id": values["object.frame_id"]}
-    for key in OBJECT_FIELDS[kind]:
+    obj = {"type": kind, **pose}
+    for key in PARAMETER_FIELDS[kind]:
         value = values[f"object.{key}"]
         if key == "vertices":
             value = [list(value[i:i + 3]) for i in range(0, len(value), 3)]
         elif key == "semi_axes":
             value = list(value)
         obj[key] = value
-    data = {"object": obj}
-    for key in ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed"):
-        data[key] = values[key]
+    return obj
+
+
+def robot_data(values, shipped_robot, topic_urdf=None):
+    """Return (the problem schema's robot dict, where its URDF came from), or (None, None).
+
+    The URDF is the robot_description parameter, else ``topic_urdf`` (the last one on
+    the robot_description topic), else ``shipped_robot``. Raises InputError, naming
+    parameters, for values that do not fit together.
+    """
     links, faces = values["robot.contact_links"], values["robot.contact_faces"]
     description = values["robot_description"]
     if not links:
@@ -222,19 +264,24 @@ def problem_data(values, shipped_robot):
             raise InputError("robot.contact_links", "robot_description is set but no contact "
                              "links are: name one link per contact, or clear "
                              "robot_description to plan contacts only")
-        return data
+        return None, None
     if len(faces) != len(links):
         raise InputError("robot.contact_faces", f"needs one face per contact link "
                          f"({len(links)}), got {len(faces)}")
     if len(links) != values["contacts"]:
         raise InputError("robot.contact_links", f"needs one link per contact "
                          f"(contacts = {values['contacts']}), got {len(links)}")
-    robot = {"urdf": description if description.strip() else str(shipped_robot),
+    if description.strip():
+        urdf, source = description, "parameter robot_description"
+    elif topic_urdf:
+        urdf, source = topic_urdf, f"topic {DESCRIPTION_TOPIC}"
+    else:
+        urdf, source = str(shipped_robot), f"shipped model {shipped_robot}"
+    robot = {"urdf": urdf,
              "contact_faces": [{"link": link, "face": face} for link, face in zip(links, faces)]}
     if values["robot.base_link"]:
         robot["base_link"] = values["robot.base_link"]
-    data["robot"] = robot
-    return data
+    return robot, source
 
 
 def find_shipped_robot():
@@ -259,17 +306,63 @@ def _ros_reason(error):
     return f"{field_name}: {error.reason}"
 
 
+_PROBLEM_KEYS = ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed")
+
+
+@dataclass(frozen=True)
+class _Request:
+    """What a job is built from, taken when it is requested."""
+
+    values: dict  # parameter name -> value
+    robot: dict = None  # the schema's robot dict, its URDF chosen (robot_data)
+    robot_source: str = None  # where that URDF came from
+    object_topic: str = None  # None: the object comes from the parameters
+    object_message: object = None
+
+    def cheap(self):
+        """Whether the problem builds quickly enough for the service callback.
+
+        Reading a mesh file, converting a cloud or a mesh message and parsing a URDF can
+        each take seconds: the worker does those.
+        """
+        if self.robot is not None:
+            return False
+        if self.object_topic is None:
+            return self.values["object.type"] != "mesh"
+        return self.object_topic == PRIMITIVE_TOPIC
+
+    def data(self):
+        """Return the problem schema's plain data; raise InputError for a bad object message."""
+        data = {"object": object_data(self.values, self.object_topic, self.object_message),
+                **{key: self.values[key] for key in _PROBLEM_KEYS}}
+        if self.robot is not None:
+            data["robot"] = self.robot
+        return data
+
+
 @dataclass(eq=False)
 class _Job:
     """One ~/plan or ~/optimize request, from its start to its result."""
 
-    id: int
+    id: str
     kind: str
-    problem: object
-    options: dict
+    request: _Request
+    sources: dict  # object_source and, with a robot, robot_source, for the result
+    problem: object = None  # built in the service callback when cheap, else by the worker
     stop: threading.Event = field(default_factory=threading.Event)
     start: float = field(default_factory=time.monotonic)
     thread: threading.Thread = None
+    done: bool = False  # its result is out (the worker's, or the one ~/cancel published)
+    last_bound: float = None  # the last value on ~/q1_progress
+
+    def object_dict(self):
+        """Return the object for the result: as built, or, unbuilt, its type if known."""
+        if self.problem is not None:
+            return self.problem.object.to_dict()
+        if self.request.object_topic is None:
+            return {"type": self.request.values["object.type"]}
+        kind = TOPIC_TYPES.get(self.request.object_topic)
+        return {"type": kind} if kind else {}
 
 
 class GraspPlannerNode(Node):
@@ -283,6 +376,7 @@ class GraspPlannerNode(Node):
         for name, (default, descriptor) in PARAMETERS.items():
             # rclpy writes the name and type into a descriptor: give each node its own.
             self.declare_parameter(name, default, copy.deepcopy(descriptor))
+        self.add_post_set_parameters_callback(self._parameters_set)
         self._shipped_robot, where = find_shipped_robot()
         self.get_logger().info(f"shipped robot model: {self._shipped_robot} ({where})")
 
@@ -294,15 +388,25 @@ class GraspPlannerNode(Node):
         self._q1_pub = self.create_publisher(Float64, "~/q1_progress", PROGRESS_DEPTH)
         self._joint_pub = self.create_publisher(JointState, "joint_states", 10)
 
-        # Guards _job and _next_id, shared by the executor and the worker thread.
+        # Guards the fields below, shared by the executor, the worker and cancel timers.
         self._lock = threading.Lock()
         self._job = None
-        self._next_id = 1
+        # Job ids are "<run>-<n>": a restarted node never reuses an earlier run's ids, so
+        # a client matching ~/result by id cannot take an old run's result for its job.
+        self._run_id = uuid.uuid4().hex[:8]
+        self._jobs_started = 0
         self._posture = None
+        self._object = None  # (topic, last message), or None: the parameters
+        self._topic_urdf = None
+        self._closing = False
         rate = self.get_parameter("joint_states_rate").value
         if rate > 0:
             self.create_timer(1.0 / rate, self._republish_posture)
 
+        for topic, kind in ((CLOUD_TOPIC, PointCloud2), (MESH_TOPIC, Mesh),
+                            (PRIMITIVE_TOPIC, SolidPrimitive)):
+            self.create_subscription(kind, topic, self._object_callback(topic), 1)
+        self.create_subscription(String, DESCRIPTION_TOPIC, self._on_description, latched)
         self.create_service(Trigger, "~/plan", self._on_plan)
         self.create_service(Trigger, "~/optimize", self._on_optimize)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
@@ -322,6 +426,31 @@ class GraspPlannerNode(Node):
                                            reason=f"{parameter.name}: {reason}")
         return SetParametersResult(successful=True)
 
+    def _parameters_set(self, parameters):
+        names = [p.name for p in parameters if p.name in SHAPE_PARAMETERS]
+        if names:
+            with self._lock:
+                previous, self._object = self._object, None
+            if previous is not None:
+                self.get_logger().info(f"object source: parameters ({names[0]} was set)")
+
+    def _object_callback(self, topic):
+        def store(message):
+            # Only kept: the message is read when a job is built, so a bad one is
+            # reported to whoever asks for a job and never stops the executor.
+            with self._lock:
+                previous, self._object = self._object, (topic, message)
+            if previous is None or previous[0] != topic:
+                self.get_logger().info(f"object source: topic {topic}")
+        return store
+
+    def _on_description(self, message):
+        with self._lock:
+            changed, self._topic_urdf = message.data != self._topic_urdf, message.data
+        if changed:
+            self.get_logger().info(f"URDF received on topic {DESCRIPTION_TOPIC} "
+                                   f"({len(message.data)} characters)")
+
     def _on_plan(self, request, response):
         return self._start("plan", response)
 
@@ -333,10 +462,21 @@ class GraspPlannerNode(Node):
             job = self._job
             if job is None:
                 response.success, response.message = False, "no job is running"
-            else:
-                job.stop.set()
-                response.success, response.message = True, str(job.id)
+                return response
+            job.stop.set()
+        timer = threading.Timer(CANCEL_GRACE, self._abandon, args=(job,))
+        timer.daemon = True
+        timer.start()
+        response.success, response.message = True, job.id
         return response
+
+    def _abandon(self, job):
+        """Publish a job's cancelled result if the worker has not reached a stop poll yet."""
+        result = GraspResult(status="cancelled", message=(
+            f"cancelled on request; the worker did not stop within {CANCEL_GRACE} s (an "
+            "uninterruptible SDP or problem build), so its outcome is dropped"),
+            object=job.object_dict())
+        self._finish(job, result)
 
     def _start(self, kind, response):
         """Start a job, or say why not; the answer's message is the new job's id."""
@@ -347,7 +487,8 @@ class GraspPlannerNode(Node):
                                     " wait for its result or call ~/cancel")
                 return response
             try:
-                problem = self._problem()
+                request = self._request(kind)
+                problem = problem_from_dict(request.data()) if request.cheap() else None
             except InputError as error:
                 response.success = False
                 response.message = f"invalid parameters: {_ros_reason(error)}"
@@ -358,73 +499,113 @@ class GraspPlannerNode(Node):
                 response.success = False
                 response.message = f"cannot build the problem: {type(error).__name__}: {error}"
                 return response
-            job = _Job(self._next_id, kind, problem, {
-                "method": self.get_parameter("optimize.method").value,
-                "iterations": self.get_parameter("optimize.iterations").value,
-            })
-            self._next_id += 1
+            self._jobs_started += 1
+            sources = {"object_source": "parameters" if request.object_topic is None
+                       else f"topic {request.object_topic}"}
+            if request.robot is not None:
+                sources["robot_source"] = request.robot_source
+            job = _Job(f"{self._run_id}-{self._jobs_started}", kind, request, sources, problem)
             job.thread = threading.Thread(target=self._run, args=(job,), daemon=True,
                                           name=f"grasp-job-{job.id}")
             self._job = job
+            # Logged before the worker starts, so that this line precedes the job's end.
+            self.get_logger().info(
+                f"job {job.id}: {kind} started ({problem.object.type if problem else 'object'}"
+                f" from {sources['object_source']}, {request.values['contacts']} contacts"
+                + (f", robot from {sources['robot_source']}" if request.robot else "") + ")")
             job.thread.start()
-        self.get_logger().info(f"job {job.id}: {kind} started ({problem.object.type}, "
-                               f"{problem.contacts} contacts)")
-        response.success, response.message = True, str(job.id)
+        response.success, response.message = True, job.id
         return response
 
-    def _problem(self):
-        # Validating here lets the service refuse bad parameters at once. It is cheap,
-        # except for a mesh file, which trimesh reads.
-        names = list(PARAMETERS)
+    def _request(self, kind):
+        """Snapshot what the job is built from; raise InputError for what is cheap to check.
+
+        Called with the lock held.
+        """
         values = {p.name: (_string_list(p) if p.name in _STRING_LISTS else p.value)
-                  for p in self.get_parameters(names)}
-        return problem_from_dict(problem_data(values, self._shipped_robot))
+                  for p in self.get_parameters(list(PARAMETERS))}
+        if kind == "optimize" and values["cone"] != "linearized":
+            raise InputError("cone", f"{OPTIMIZE_CONE}, got {values['cone']}")
+        robot, robot_source = robot_data(values, self._shipped_robot, self._topic_urdf)
+        topic, message = self._object or (None, None)
+        return _Request(values, robot, robot_source, topic, message)
 
     def _run(self, job):
-        """Worker thread: solve, then publish the outcome, whatever happens."""
+        """Worker thread: build the problem if need be, solve, publish the outcome."""
         def progress(report):
             self._publish_progress(job, report)
 
+        def shutting_down():
+            return self._closing or not self.context.ok()
+
+        def should_stop():
+            return job.stop.is_set() or shutting_down()
+
         try:
-            if job.kind == "plan":
-                result = plan(job.problem, progress=progress, should_stop=job.stop.is_set)
+            if job.problem is None:
+                job.problem = problem_from_dict(job.request.data())
+            if should_stop():
+                result = GraspResult(status="cancelled", message="cancelled on request",
+                                     object=job.object_dict())
+            elif job.kind == "plan":
+                result = plan(job.problem, progress=progress, should_stop=should_stop)
             else:
-                result = optimize(job.problem, method=job.options["method"],
-                                  iterations=job.options["iterations"], progress=progress,
-                                  should_stop=job.stop.is_set)
+                result = optimize(job.problem, method=job.request.values["optimize.method"],
+                                  iterations=job.request.values["optimize.iterations"],
+                                  progress=progress, should_stop=should_stop)
         except InputError as error:
             result = GraspResult(status="error", message=_ros_reason(error),
-                                 object=job.problem.object.to_dict())
+                                 object=job.object_dict())
         # A job must end with a result and leave the node serving, whatever went wrong.
         except Exception as error:
-            self.get_logger().error(f"job {job.id} failed:\n{traceback.format_exc()}")
-            result = GraspResult(status="error", message=f"{type(error).__name__}: {error}",
-                                 object=job.problem.object.to_dict())
+            if shutting_down():
+                # The node shutting down under the job (Ctrl-C) is no failure of the job.
+                result = GraspResult(status="cancelled", message="the node shut down",
+                                     object=job.object_dict())
+            else:
+                self.get_logger().error(f"job {job.id} failed:\n{traceback.format_exc()}")
+                result = GraspResult(status="error",
+                                     message=f"{type(error).__name__}: {error}",
+                                     object=job.object_dict())
+        if shutting_down() and result.status == "cancelled":
+            result.message = "the node shut down"
         self._finish(job, result)
 
     def _finish(self, job, result):
-        data = {"job_id": job.id, "job": job.kind, **result.to_dict()}
+        """Publish a job's result, unless it is out already (a worker after ~/cancel's)."""
+        data = {"job_id": job.id, "job": job.kind, **job.sources, **result.to_dict()}
         elapsed = time.monotonic() - job.start
         with self._lock:
+            if job.done:
+                return
+            job.done = True
             # A node shut down under a running job has nowhere left to publish.
-            if self.context.ok():
-                self._publish_markers(job.problem, data.get("contacts", []))
-                self._posture = data.get("joint_positions")
-                self._republish_posture()
-                status = DiagnosticStatus(
-                    level=_STATUS_LEVELS.get(data["status"], DiagnosticStatus.WARN),
-                    name=self.get_fully_qualified_name(), message=data["status"],
-                    values=[KeyValue(key="job_id", value=str(job.id)),
-                            KeyValue(key="phase", value="done"),
-                            KeyValue(key="elapsed_seconds", value=f"{elapsed:.3f}")])
-                self._progress_pub.publish(status)
-                self._result_pub.publish(String(data=json.dumps(data)))
+            if self.context.ok() and not self._closing:
+                self._publish_outcome(job, data, elapsed)
             # Cleared together with the result, so whoever saw it may start the next job.
-            self._job = None
+            if self._job is job:
+                self._job = None
         self.get_logger().info(f"job {job.id}: {data['status']} after {elapsed:.2f} s"
                                + (f": {data['message']}" if data.get("message") else ""))
 
+    def _publish_outcome(self, job, data, elapsed):
+        if job.problem is not None:
+            self._publish_markers(job.problem, data.get("contacts", []))
+            self._posture = data.get("joint_positions")
+            self._republish_posture()
+        status = DiagnosticStatus(
+            level=_STATUS_LEVELS.get(data["status"], DiagnosticStatus.WARN),
+            name=self.get_fully_qualified_name(), message=data["status"],
+            values=[KeyValue(key="job_id", value=job.id),
+                    KeyValue(key="phase", value="done"),
+                    KeyValue(key="elapsed_seconds", value=f"{elapsed:.3f}")])
+        self._progress_pub.publish(status)
+        self._result_pub.publish(String(data=json.dumps(data)))
+
     def _publish_progress(self, job, report):
+        # An abandoned job's worker may still report; a shut-down node cannot publish.
+        if job.done or self._closing or not self.context.ok():
+            return
         values = {"job_id": job.id, "phase": report.phase, "iteration": report.iteration,
                   "sdp_calls": report.sdp_calls, "rank_residual": report.rank_residual,
                   "lower_bound": report.lower_bound, "q1": report.q1,
@@ -436,7 +617,10 @@ class GraspPlannerNode(Node):
             values=[KeyValue(key=k, value="" if v is None else
                              (f"{v:.6g}" if isinstance(v, float) else str(v)))
                     for k, v in values.items()]))
-        if report.lower_bound is not None:
+        # Optimisation reports after every SDP, several per iteration, each with the best
+        # bound so far: only a new bound is news.
+        if report.lower_bound is not None and report.lower_bound != job.last_bound:
+            job.last_bound = report.lower_bound
             self._q1_pub.publish(Float64(data=float(report.lower_bound)))
 
     def _publish_markers(self, problem, contacts):
@@ -468,7 +652,7 @@ class GraspPlannerNode(Node):
     def destroy_node(self):
         """Cancel a running job and wait for it before the node goes."""
         with self._lock:
-            job = self._job
+            job, self._closing = self._job, True
         if job is not None:
             job.stop.set()
             job.thread.join(JOIN_SECONDS)
