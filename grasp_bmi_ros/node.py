@@ -230,8 +230,9 @@ def object_data(values, topic=None, message=None):
     """Return the problem schema's object dict, from the parameters or a topic's message.
 
     ``values`` are the parameters ({name: value}); ``message`` was received on object
-    ``topic`` (None: the parameters are the object source). A cloud brings its own frame; a mesh or primitive has no header and takes the pose
-    parameters. Raises InputError for a message that cannot be an object.
+    ``topic`` (None: the parameters are the object source). A cloud brings its own frame;
+    a mesh or primitive has no header and takes the pose parameters. Raises InputError
+    for a message that cannot be an object.
     """
     pose = {"position": list(values["object.position"]),
             "orientation": list(values["object.orientation"]),
@@ -410,6 +411,18 @@ class GraspPlannerNode(Node):
         self.create_service(Trigger, "~/plan", self._on_plan)
         self.create_service(Trigger, "~/optimize", self._on_optimize)
         self.create_service(Trigger, "~/cancel", self._on_cancel)
+
+    @property
+    def object_source(self):
+        """Where the next job's object comes from: ``parameters`` or ``topic <name>``."""
+        with self._lock:
+            return "parameters" if self._object is None else f"topic {self._object[0]}"
+
+    @property
+    def topic_urdf(self):
+        """The last URDF received on the robot_description topic, or None."""
+        with self._lock:
+            return self._topic_urdf
 
     def _check_parameters(self, parameters):
         for parameter in parameters:

@@ -22,17 +22,21 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from sensor_msgs.msg import JointState
+from geometry_msgs.msg import Point
+from sensor_msgs.msg import JointState, PointCloud2, PointField
+from shape_msgs.msg import Mesh, MeshTriangle, SolidPrimitive
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 import yaml
 
 from grasp_bmi_ros import node as node_module
+from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import verify_force_closure
 from grasp_bmi_ros.grasp.robot_model import load_robot
 from grasp_bmi_ros.markers import NAMESPACES
 from grasp_bmi_ros.node import GraspPlannerNode, PARAMETERS
+from grasp_bmi_ros.planner.schema import OBJECT_TYPES
 from grasp_bmi_ros.robots import shipped_robot_path
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config", "grasp_planner")
@@ -76,6 +80,10 @@ class Inbox:
         with self._condition:
             return list(self.messages)
 
+    def clear(self):
+        with self._condition:
+            self.messages.clear()
+
 
 class Harness:
     """The node under test, and a client node with its services, topics and parameters."""
@@ -109,29 +117,42 @@ class Harness:
             event_callbacks=SubscriptionEventCallbacks(matched=inbox.on_matched))
         self.inboxes[name] = inbox
 
-    def _call(self, client, request):
+    def _call(self, client, request, timeout=TIMEOUT):
         assert client.wait_for_service(timeout_sec=TIMEOUT)
         done = threading.Event()
         future = client.call_async(request)
         future.add_done_callback(lambda _: done.set())
-        assert done.wait(TIMEOUT), f"no answer from {client.srv_name}"
+        assert done.wait(timeout), f"no answer from {client.srv_name} within {timeout} s"
         return future.result()
 
-    def trigger(self, name):
+    def trigger(self, name, timeout=TIMEOUT):
         """Call ~/plan, ~/optimize or ~/cancel; return the Trigger response."""
-        return self._call(self.services[name], Trigger.Request())
+        return self._call(self.services[name], Trigger.Request(), timeout)
 
-    def start(self, name):
+    def start(self, name, timeout=TIMEOUT):
         """Start a job that must be accepted; return its id."""
-        response = self.trigger(name)
+        response = self.trigger(name, timeout)
         assert response.success, response.message
-        return int(response.message)
+        return response.message
 
-    def result(self, job_id):
+    def publish(self, topic, message, received):
+        """Publish ``message`` on ``topic`` to the node; wait until ``received()``."""
+        publisher = self.client.create_publisher(type(message), topic, LATCHED)
+        wait_until(lambda: publisher.get_subscription_count() > 0)
+        publisher.publish(message)
+        wait_until(received)
+
+    def result(self, job_id, timeout=TIMEOUT):
         """Wait for the result of job ``job_id``; return it as a dict."""
         message = self.inboxes["result"].wait_for(
-            lambda m: json.loads(m.data)["job_id"] == job_id)
+            lambda m: json.loads(m.data)["job_id"] == job_id, timeout)
         return json.loads(message.data)
+
+    def results(self, job_id):
+        """Every result received so far for job ``job_id``."""
+        return [data for data in (json.loads(m.data) for m in
+                                  self.inboxes["result"].snapshot())
+                if data["job_id"] == job_id]
 
     def set_parameters(self, **values):
         """Set parameters (dots spelled as __) through the node's parameter service."""
@@ -171,6 +192,14 @@ def harness(request, context):
     started = Harness(context, overrides)
     yield started
     started.close()
+
+
+def wait_until(condition, timeout=TIMEOUT):
+    """Poll ``condition`` until it holds; fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting for a condition"
+        time.sleep(0.01)
 
 
 def overrides(**values):
@@ -254,7 +283,8 @@ def test_a_request_while_busy_is_refused_and_the_node_serves_after(harness, monk
     gate.set()
     assert harness.result(job_id)["status"] == "converged"
     next_id = harness.start("plan")
-    assert next_id == job_id + 1
+    run, number = job_id.rsplit("-", 1)
+    assert next_id == f"{run}-{int(number) + 1}"
     assert harness.result(next_id)["status"] == "converged"
 
 
@@ -319,7 +349,6 @@ def test_empty_lists_of_any_type_clear_the_contact_links(harness):
 
 
 @pytest.mark.parametrize("values, field", [
-    ({"object__type": "mesh"}, "object.mesh_file"),
     ({"robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 2},
      "robot.contact_faces"),
     ({"robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 3},
@@ -343,6 +372,7 @@ def test_robot_plan_with_the_shipped_model_publishes_all_15_joints(harness):
     result = harness.result(harness.start("plan"))
     assert result["status"] == "converged", result["message"]
     assert independently_verified(result).ok
+    assert result["robot_source"] == f"shipped model {shipped_robot_path()}"
     movable = load_robot(shipped_robot_path()).movable_joints
     assert len(movable) == 15
     assert set(result["joint_positions"]) == set(movable)
@@ -355,10 +385,12 @@ def test_robot_plan_with_the_shipped_model_publishes_all_15_joints(harness):
 @overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+y"] * 3,
            robot_description="<robot name='broken'><link name='a'>")
 def test_robot_job_on_a_bad_robot_description_fails_saying_why_and_the_next_works(harness):
-    # The URDF is parsed when the job is requested: the request fails, saying why.
-    response = harness.trigger("plan")
-    assert not response.success
-    assert response.message.startswith("invalid parameters: robot_description: ")
+    # The URDF is parsed by the worker, not in the service callback: the job is
+    # accepted, and its result says why it failed.
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "error"
+    assert result["message"].startswith("robot_description: ")
+    assert result["robot_source"] == "parameter robot_description"
     assert all(r.successful for r in harness.set_parameters(
         robot_description="", robot__contact_links=[], robot__contact_faces=[], contacts=4))
     assert harness.result(harness.start("plan"))["status"] == "converged"
@@ -372,7 +404,12 @@ def test_optimize_publishes_a_rising_q1_lower_bound(harness):
     assert independently_verified(result).ok
     bounds = [m.data for m in harness.inboxes["q1_progress"].snapshot()]
     assert len(bounds) >= 2
-    assert all(b >= a - 1e-9 for a, b in zip(bounds, bounds[1:])), bounds
+    # Each new bound once: several SDPs of an iteration report the same best bound.
+    assert all(b > a for a, b in zip(bounds, bounds[1:])), bounds
+    reported = [float(_values(m)["lower_bound"]) for m in harness.inboxes["progress"].snapshot()
+                if _values(m).get("lower_bound")]
+    assert len(reported) > len(bounds)
+    assert bounds == pytest.approx(sorted(set(reported)), rel=1e-5)
     assert bounds[-1] > bounds[0]
     assert result["q1_lower_bound"] == pytest.approx(bounds[-1])
     assert result["q1_lower_bound"] <= result["q1"] + 1e-9
@@ -420,3 +457,245 @@ def test_the_rviz_config_shows_the_markers_and_the_robot():
     assert set(markers["Namespaces"]) == set(NAMESPACES)
     robot = by_class["rviz_default_plugins/RobotModel"]
     assert robot["Description Topic"]["Value"] == "/robot_description"
+
+
+# -- object topics, robot_description topic -------------------------------------------
+
+def _primitive(kind, dimensions):
+    return SolidPrimitive(type=kind, dimensions=dimensions)
+
+
+def _cloud(points, frame_id="camera"):
+    """Return an unorganised float32 PointCloud2 of x, y, z with 4 padding bytes a point."""
+    points = np.asarray(points, dtype="<f4")
+    padded = np.zeros((len(points), 4), dtype="<f4")
+    padded[:, :3] = points
+    message = PointCloud2(height=1, width=len(points), point_step=16,
+                          row_step=16 * len(points), is_dense=False, is_bigendian=False,
+                          fields=[PointField(name=n, offset=4 * k, datatype=PointField.FLOAT32,
+                                             count=1) for k, n in enumerate("xyz")])
+    message.header.frame_id = frame_id
+    message.data = padded.tobytes()
+    return message
+
+
+def _surfaces_merged():
+    return "point_cloud" in OBJECT_TYPES
+
+
+needs_surfaces = pytest.mark.skipif(not _surfaces_merged(), reason=(
+    "inline mesh and point_cloud objects come with the surfaces branch's schema"))
+
+
+def _send_object(harness, topic, message):
+    harness.publish(f"/grasp_planner/{topic}", message,
+                    lambda: harness.node.object_source == f"topic ~/{topic}")
+
+
+@overrides(object__position=[0.1, 0.2, 0.3], object__frame_id="table")
+@pytest.mark.parametrize("message, kind, fields", [
+    (_primitive(SolidPrimitive.SPHERE, [0.04]), "sphere", {"radius": 0.04}),
+    (_primitive(SolidPrimitive.CYLINDER, [0.2, 0.03]), "cylinder",
+     {"radius": 0.03, "height": 0.2}),
+    (_primitive(SolidPrimitive.BOX, [0.06, 0.08, 0.1]), "polyhedron",
+     {"vertices": [[x, y, z] for x in (-0.03, 0.03) for y in (-0.04, 0.04)
+                   for z in (-0.05, 0.05)]}),
+])
+def test_a_primitive_on_the_topic_is_the_next_jobs_object_posed_by_the_parameters(
+        harness, message, kind, fields):
+    _send_object(harness, "object_primitive", message)
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged", result["message"]
+    assert result["object_source"] == "topic ~/object_primitive"
+    obj = result["object"]
+    assert obj["type"] == kind and obj["frame_id"] == "table"
+    assert obj["position"] == [0.1, 0.2, 0.3]
+    for key, value in fields.items():
+        np.testing.assert_allclose(sorted(np.atleast_1d(obj[key]).tolist()),
+                                   sorted(np.atleast_1d(value).tolist()))
+    assert independently_verified(result).ok
+
+
+def test_a_bad_primitive_is_refused_with_the_reason_and_a_shape_parameter_takes_over(harness):
+    _send_object(harness, "object_primitive", _primitive(SolidPrimitive.CONE, [0.1, 0.05]))
+    refused = harness.trigger("plan")
+    assert not refused.success
+    assert "~/object_primitive.type: CONE is not supported" in refused.message
+    # The pose parameters place a topic's object; a shape parameter replaces it.
+    assert all(r.successful for r in harness.set_parameters(object__position=[0.0, 0.0, 1.0]))
+    assert harness.node.object_source == "topic ~/object_primitive"
+    assert all(r.successful for r in harness.set_parameters(object__radius=0.07))
+    assert harness.node.object_source == "parameters"
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged"
+    assert result["object_source"] == "parameters"
+    assert result["object"]["radius"] == 0.07
+
+
+def test_a_cloud_without_z_ends_its_job_in_an_error_and_the_node_serves_on(harness):
+    message = _cloud([[0.0, 0.0, 0.0]] * 4)
+    message.fields = message.fields[:2]
+    _send_object(harness, "object_cloud", message)
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "error"
+    assert result["message"].startswith("~/object_cloud.fields: has no z field")
+    assert result["object_source"] == "topic ~/object_cloud"
+    _send_object(harness, "object_primitive", _primitive(SolidPrimitive.SPHERE, [0.05]))
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+
+
+def _sphere_samples(radius, count, center):
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(count, 3))
+    return center + radius * directions / np.linalg.norm(directions, axis=1, keepdims=True)
+
+
+@needs_surfaces
+def test_a_cloud_on_the_topic_is_grasped_in_its_own_frame(harness):
+    points = _sphere_samples(0.05, 300, np.array([0.4, 0.0, 0.2]))
+    points[::10] = np.nan  # invalid returns: skipped
+    _send_object(harness, "object_cloud", _cloud(points, frame_id="camera_optical"))
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged", result["message"]
+    assert result["object_source"] == "topic ~/object_cloud"
+    obj = result["object"]
+    assert obj["type"] == "point_cloud" and obj["frame_id"] == "camera_optical"
+    assert obj["position"] == [0.0, 0.0, 0.0] and obj["orientation"] == [0.0, 0.0, 0.0, 1.0]
+    assert independently_verified(result).ok
+    centre = np.array([0.4, 0.0, 0.2])
+    for contact in result["contacts"]:
+        assert np.linalg.norm(np.array(contact["position"]) - centre) == pytest.approx(
+            0.05, abs=0.01)
+
+
+@needs_surfaces
+@overrides(object__position=[0.0, 0.0, 0.5], object__frame_id="table")
+def test_a_mesh_on_the_topic_is_grasped_posed_by_the_parameters(harness):
+    corners = [(x, y, z) for x in (-0.04, 0.04) for y in (-0.04, 0.04) for z in (-0.04, 0.04)]
+    # The 12 outward triangles of the cube (corner k = 4 x + 2 y + z, each bit 0 or 1).
+    triangles = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1),
+                 (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    message = Mesh(vertices=[Point(x=x, y=y, z=z) for x, y, z in corners],
+                   triangles=[MeshTriangle(vertex_indices=t) for t in triangles])
+    _send_object(harness, "object_mesh", message)
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged", result["message"]
+    assert result["object_source"] == "topic ~/object_mesh"
+    assert result["object"]["type"] == "mesh" and result["object"]["frame_id"] == "table"
+    assert independently_verified(result).ok
+    for contact in result["contacts"]:
+        assert max(abs(np.array(contact["position"]) - [0.0, 0.0, 0.5])) == pytest.approx(
+            0.04, abs=1e-3)
+
+
+@overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+z", "-z", "+y"],
+           object__type="sphere", object__radius=0.021,
+           object__position=[0.7997, 0.0, 0.7119], object__frame_id="base_link")
+def test_a_robot_description_on_the_topic_is_the_robot_while_the_parameter_is_empty(harness):
+    urdf = shipped_robot_path().read_text()
+    harness.publish("/robot_description", String(data=urdf),
+                    lambda: harness.node.topic_urdf == urdf)
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged", result["message"]
+    assert result["robot_source"] == "topic robot_description"
+    assert independently_verified(result).ok
+    # The parameter wins over the topic.
+    assert all(r.successful for r in harness.set_parameters(
+        robot_description="<robot name='broken'><link name='a'>"))
+    result = harness.result(harness.start("plan"))
+    assert result["robot_source"] == "parameter robot_description"
+    assert result["status"] == "error"
+
+
+# -- what the service callbacks must not do -------------------------------------------
+
+# What the audits measured: a cancel must not wait for a mesh load or an SDP.
+PROMPT = 2.0
+
+
+def _gated(monkeypatch, name, gate):
+    """Make node_module.<name> wait for ``gate`` first, deaf to should_stop."""
+    real = getattr(node_module, name)
+
+    def slow(*args, **kwargs):
+        assert gate.wait(TIMEOUT)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(node_module, name, slow)
+
+
+@overrides(object__type="mesh", object__mesh_file=os.path.join(
+    os.path.dirname(__file__), "..", "config", "meshes", "wedge.stl"))
+def test_a_mesh_is_read_by_the_worker_and_a_cancel_during_the_read_is_prompt(
+        harness, monkeypatch):
+    gate = threading.Event()
+    _gated(monkeypatch, "problem_from_dict", gate)
+    asked = time.monotonic()
+    job_id = harness.start("plan", timeout=PROMPT)
+    cancelled = harness.trigger("cancel", timeout=PROMPT)
+    assert cancelled.success and cancelled.message == job_id
+    result = harness.result(job_id, timeout=PROMPT)
+    assert result["status"] == "cancelled"
+    assert time.monotonic() - asked < 2 * PROMPT
+    gate.set()
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+    # The worker of the cancelled job read its mesh after all; its outcome was dropped.
+    assert [r["status"] for r in harness.results(job_id)] == ["cancelled"]
+
+
+def test_a_cancel_during_an_uninterruptible_solve_publishes_cancelled_at_once(
+        harness, monkeypatch):
+    gate = threading.Event()
+    _gated(monkeypatch, "plan", gate)
+    job_id = harness.start("plan")
+    asked = time.monotonic()
+    assert harness.trigger("cancel", timeout=PROMPT).success
+    result = harness.result(job_id, timeout=PROMPT)
+    assert result["status"] == "cancelled" and "dropped" in result["message"]
+    assert time.monotonic() - asked < PROMPT
+    gate.set()
+    next_id = harness.start("plan")
+    assert harness.result(next_id)["status"] == "converged"
+    assert [r["status"] for r in harness.results(job_id)] == ["cancelled"]
+
+
+def test_optimize_with_nonlinear_cones_is_refused_at_the_call(harness):
+    refused = harness.trigger("optimize")
+    assert not refused.success
+    assert refused.message.startswith("invalid parameters: cone: ~/optimize needs cone: "
+                                      "linearized")
+
+
+def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch, capfd):
+    def instant_error(problem, progress=None, should_stop=None):
+        raise InputError("object", "refused at once")
+
+    monkeypatch.setattr(node_module, "plan", instant_error)
+    for _ in range(5):
+        job_id = harness.start("plan")
+        assert harness.result(job_id)["status"] == "error"
+        log = capfd.readouterr().err
+        started = log.index(f"job {job_id}: plan started")
+        assert started < log.index(f"job {job_id}: error")
+
+
+def _rss_bytes():
+    with open("/proc/self/statm") as stream:
+        return int(stream.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def test_soak_hundreds_of_plans_keep_the_memory_bounded(harness):
+    """A long-running node: every job's result, and no growth beyond the first jobs'."""
+    def run(count):
+        for _ in range(count):
+            assert harness.result(harness.start("plan"))["status"] == "converged"
+            # Measure the node, not this test's inboxes.
+            for inbox in harness.inboxes.values():
+                inbox.clear()
+
+    run(30)
+    before = _rss_bytes()
+    run(270)
+    growth = _rss_bytes() - before
+    # Measured: 2 MB.
+    assert growth < 10e6, f"RSS grew by {growth / 1e6:.1f} MB over 270 plans"
