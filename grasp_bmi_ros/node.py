@@ -598,8 +598,12 @@ class GraspPlannerNode(Node):
             # Cleared together with the result, so whoever saw it may start the next job.
             if self._job is job:
                 self._job = None
-        self.get_logger().info(f"job {job.id}: {data['status']} after {elapsed:.2f} s"
-                               + (f": {data['message']}" if data.get("message") else ""))
+        # A shut-down context can no longer carry the node's log to /rosout (rcl says so on
+        # stderr): past that, the console alone gets the line.
+        logger = self.get_logger() if self.context.ok() else \
+            get_logger(f"{self.get_name()}.shutdown")
+        logger.info(f"job {job.id}: {data['status']} after {elapsed:.2f} s"
+                    + (f": {data['message']}" if data.get("message") else ""))
 
     def _publish_outcome(self, job, data, elapsed):
         if job.problem is not None:

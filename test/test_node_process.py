@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 import rclpy
@@ -20,6 +21,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from diagnostic_msgs.msg import DiagnosticStatus
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -81,7 +83,7 @@ def test_the_installed_node_plans_over_dds_and_stops_on_sigint(ros_env):
         assert future.result().success, future.result().message
         assert received.wait(TIMEOUT), "no result"
         (result,) = results
-        assert result["job_id"] == int(future.result().message)
+        assert result["job_id"] == future.result().message
         assert result["status"] == "converged", result["message"]
         assert result["object"]["radius"] == 0.08
         contacts = result["contacts"]
@@ -108,3 +110,90 @@ def test_a_bad_initial_parameter_stops_the_node_saying_why(ros_env):
     assert process.returncode == 2, stderr
     assert "object.type: must be one of sphere" in stderr
     assert "Traceback" not in stderr, stderr
+
+
+class Client:
+    """A client node of its own Context: the node's ~/plan, ~/optimize, ~/result, ~/progress."""
+
+    def __init__(self):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        self.node = Node("grasp_planner_process_client", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.results, self.progress = [], []
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(String, f"/{NODE}/result",
+                                      lambda m: self.results.append(json.loads(m.data)),
+                                      latched)
+        self.node.create_subscription(DiagnosticStatus, f"/{NODE}/progress",
+                                      self.progress.append, 100)
+        self.services = {name: self.node.create_client(Trigger, f"/{NODE}/{name}")
+                         for name in ("plan", "optimize")}
+        self.spinner = threading.Thread(target=self.executor.spin, daemon=True)
+        self.spinner.start()
+
+    def start(self, name):
+        """Start a job on a node that may just be starting; return the job id."""
+        service = self.services[name]
+        assert service.wait_for_service(timeout_sec=TIMEOUT), f"no ~/{name}"
+        answered = threading.Event()
+        future = service.call_async(Trigger.Request())
+        future.add_done_callback(lambda _: answered.set())
+        assert answered.wait(TIMEOUT)
+        assert future.result().success, future.result().message
+        return future.result().message
+
+    def wait(self, condition):
+        deadline = time.monotonic() + TIMEOUT
+        while not condition():
+            assert time.monotonic() < deadline, "timed out"
+            time.sleep(0.02)
+
+    def close(self):
+        self.executor.shutdown()
+        self.spinner.join(TIMEOUT)
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def client(ros_env):
+    started = Client()
+    yield started
+    started.close()
+
+
+def test_job_ids_of_a_restarted_node_are_new(ros_env, client):
+    ids = []
+    for _ in range(2):
+        process = run_node(ros_env)
+        try:
+            job_id = client.start("plan")
+            client.wait(lambda: any(r["job_id"] == job_id for r in client.results))
+            ids.append(job_id)
+        finally:
+            process.terminate()
+            process.communicate(timeout=TIMEOUT)
+        # A call made while the old node still shows in the graph may go to it alone.
+        client.wait(lambda: client.node.count_publishers(f"/{NODE}/result") == 0)
+    assert ids[0] != ids[1]
+    # The old run's last result is the one a late subscriber got first: the new job's id
+    # cannot be taken for it.
+    assert client.results[0]["job_id"] == ids[0]
+
+
+def test_sigint_during_a_job_ends_it_as_cancelled_quietly(ros_env, client):
+    process = run_node(ros_env, "-p", "cone:=linearized", "-p", "contacts:=3",
+                       "-p", "optimize.iterations:=1000")
+    try:
+        job_id = client.start("optimize")
+        client.wait(lambda: any(s.message == "optimization" for s in client.progress))
+    finally:
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=TIMEOUT)
+    assert process.returncode == 0, stderr
+    # Nor rcl's "Failed to publish log message to rosout": the node logs nothing there
+    # once the context is gone.
+    assert "Traceback" not in stderr and "ailed" not in stderr, stderr
+    assert f"job {job_id}: cancelled" in stderr and "the node shut down" in stderr, stderr
