@@ -160,3 +160,22 @@ def test_complete_and_restore_recover_a_feasible_point():
     (w,) = impossible.new_variables(1, "w")
     impossible.add_equality_constraint([w * w + 1.0])
     assert restore(impossible, np.array([0.3])) is None
+
+
+def test_should_stop_interrupts_an_sdp_between_its_interior_point_iterations():
+    program, x = circle_program(0.4)
+    relaxation = SemidefiniteRelaxation(program)
+    solution = relaxation.solve(relaxation.trace_cost(), should_stop=lambda: True)
+    assert solution.status == "cancelled" and solution.solver_status == "CallbackTerminated"
+    # The solver is left without the callback: the next solve runs to the end.
+    assert relaxation.solve(relaxation.trace_cost()).status == "feasible"
+
+    polls = []
+
+    def stop_inside_the_first_sdp():
+        polls.append(None)
+        return len(polls) > 1  # the poll before the SDP says go, the first inside it stop
+
+    result = solve_bmi(relaxation, should_stop=stop_inside_the_first_sdp)
+    assert result.status == "cancelled"
+    assert result.sdp_calls == 1 and result.solver_iterations[0] <= 1

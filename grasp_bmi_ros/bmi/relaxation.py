@@ -32,7 +32,7 @@ _CLARABEL_CONES = {
 class SdpSolution:
     """One SDP call: Clarabel's status, the lifted point, and its cost in time."""
 
-    status: str  # "feasible" | "infeasible" | "failed"
+    status: str  # "feasible" | "infeasible" | "failed" | "cancelled"
     solver_status: str
     z: np.ndarray
     solver_seconds: float
@@ -175,12 +175,23 @@ class SemidefiniteRelaxation:
 
     # -- solving -----------------------------------------------------------------------
 
-    def solve(self, q):
-        """Minimise q' z over the relaxation (only the cost changes between calls)."""
+    def solve(self, q, should_stop=None):
+        """Minimise q' z over the relaxation (only the cost changes between calls).
+
+        ``should_stop`` is polled after every interior-point iteration: one SDP of a
+        robot problem takes seconds, too long to wait for a cancel. Status ``cancelled``
+        when it stopped the solve.
+        """
         self._solver.update(q=np.asarray(q, dtype=float))
+        if should_stop is not None:
+            self._solver.set_termination_callback(lambda info: bool(should_stop()))
         # Timed here: Clarabel's own solve_time also counts its one-time setup, every call.
         start = time.perf_counter()
-        result = self._solver.solve()
+        try:
+            result = self._solver.solve()
+        finally:
+            if should_stop is not None:
+                self._solver.unset_termination_callback()
         seconds = time.perf_counter() - start
         solver_status = str(result.status)
         z = np.array(result.x)
@@ -188,6 +199,8 @@ class SemidefiniteRelaxation:
             status = "feasible"
         elif solver_status in _INFEASIBLE:
             status = "infeasible"
+        elif solver_status == "CallbackTerminated":
+            status = "cancelled"
         else:
             status = "failed"
         certified = status == "infeasible" and self._certificate_holds(np.array(result.z))

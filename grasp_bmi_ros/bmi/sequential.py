@@ -93,7 +93,9 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None):
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
-    how callers solve many instances of one problem structure cheaply.
+    how callers solve many instances of one problem structure cheaply. ``should_stop``
+    is polled before every SDP and after every interior-point iteration inside one;
+    once it says stop, the status is ``cancelled``.
     """
     options = options or SequentialSdpOptions()
     start = time.perf_counter()
@@ -188,12 +190,15 @@ class _Run:
         if self.should_stop():
             self.result.status = "cancelled"
             return None
-        solution = self.relaxation.solve(q)
+        solution = self.relaxation.solve(q, self.should_stop)
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
+        if solution.status == "cancelled":
+            result.status = "cancelled"
+            return None
         return solution
 
     def _cost_at(self, z):
