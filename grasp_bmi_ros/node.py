@@ -678,9 +678,10 @@ class GraspPlannerNode(Node):
 
 def main(args=None):
     """Run the node until Ctrl-C or shutdown; exit status 2 for bad initial parameters."""
-    rclpy.init(args=args)
     node = None
     try:
+        # Inside the try: a Ctrl-C while the middleware starts must still shut it down.
+        rclpy.init(args=args)
         node = GraspPlannerNode()
         rclpy.spin(node)
     # Overrides from the command line or a params file that the node rejects (a wrong
