@@ -592,12 +592,20 @@ class GraspPlannerNode(Node):
             if job.done:
                 return
             job.done = True
-            # A node shut down under a running job has nowhere left to publish.
-            if self.context.ok() and not self._closing:
-                self._publish_outcome(job, data, elapsed)
-            # Cleared together with the result, so whoever saw it may start the next job.
-            if self._job is job:
-                self._job = None
+            try:
+                # A node shut down under a running job has nowhere left to publish.
+                if self.context.ok() and not self._closing:
+                    self._publish_outcome(job, data, elapsed)
+            # Whatever went wrong (markers for a shape they cannot draw, a shutdown in
+            # between), the node must not stay busy with a finished job.
+            except Exception:
+                if self.context.ok():
+                    self.get_logger().error(f"job {job.id}: publishing its outcome failed:"
+                                            f"\n{traceback.format_exc()}")
+            finally:
+                # Cleared together with the result, so whoever saw it may start the next job.
+                if self._job is job:
+                    self._job = None
         # A shut-down context can no longer carry the node's log to /rosout (rcl says so on
         # stderr): past that, the console alone gets the line.
         logger = self.get_logger() if self.context.ok() else \
@@ -607,9 +615,14 @@ class GraspPlannerNode(Node):
 
     def _publish_outcome(self, job, data, elapsed):
         if job.problem is not None:
-            self._publish_markers(job.problem, data.get("contacts", []))
             self._posture = data.get("joint_positions")
             self._republish_posture()
+            try:
+                self._publish_markers(job.problem, data.get("contacts", []))
+            # Drawing is a courtesy: it must not withhold the result.
+            except Exception:
+                self.get_logger().error(f"job {job.id}: drawing its markers failed:\n"
+                                        f"{traceback.format_exc()}")
         status = DiagnosticStatus(
             level=_STATUS_LEVELS.get(data["status"], DiagnosticStatus.WARN),
             name=self.get_fully_qualified_name(), message=data["status"],

@@ -674,9 +674,12 @@ def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch, capfd):
     for _ in range(5):
         job_id = harness.start("plan")
         assert harness.result(job_id)["status"] == "error"
-        log = capfd.readouterr().err
-        started = log.index(f"job {job_id}: plan started")
-        assert started < log.index(f"job {job_id}: error")
+        log = []
+        # The end is logged just after the result is published.
+        wait_until(lambda: log.append(capfd.readouterr().err) or
+                   f"job {job_id}: error" in "".join(log))
+        log = "".join(log)
+        assert log.index(f"job {job_id}: plan started") < log.index(f"job {job_id}: error")
 
 
 def _rss_bytes():
@@ -699,3 +702,13 @@ def test_soak_hundreds_of_plans_keep_the_memory_bounded(harness):
     growth = _rss_bytes() - before
     # Measured: 2 MB.
     assert growth < 10e6, f"RSS grew by {growth / 1e6:.1f} MB over 270 plans"
+
+
+def test_markers_that_cannot_be_drawn_do_not_withhold_the_result(harness, monkeypatch):
+    def broken_markers(object_spec, contacts, friction_coefficient):
+        raise TypeError("no marker for this shape")
+
+    monkeypatch.setattr(node_module, "grasp_markers", broken_markers)
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+    monkeypatch.undo()
+    assert harness.result(harness.start("plan"))["status"] == "converged"
