@@ -414,13 +414,13 @@ class GraspPlannerNode(Node):
 
     @property
     def object_source(self):
-        """Where the next job's object comes from: ``parameters`` or ``topic <name>``."""
+        """Return where the next job's object comes from: ``parameters`` or ``topic <name>``."""
         with self._lock:
             return "parameters" if self._object is None else f"topic {self._object[0]}"
 
     @property
     def topic_urdf(self):
-        """The last URDF received on the robot_description topic, or None."""
+        """Return the last URDF received on the robot_description topic, or None."""
         with self._lock:
             return self._topic_urdf
 
