@@ -6,7 +6,7 @@ from the ``~/object_*`` topics (``node_objects``) and the robot from the
 ``robot_description`` topic. ``~/plan`` and ``~/optimize`` (std_srvs/Trigger) check what
 is cheap to check, start a job on a worker thread and answer at once with its id; the
 worker builds the problem (a mesh, a cloud, a URDF) and solves it. ``~/cancel`` stops it
-before its next SDP, or, if that SDP does not end within ``CANCEL_GRACE``, publishes the
+at its next should_stop poll or, if none comes within ``CANCEL_GRACE``, publishes the
 ``cancelled`` result itself and drops the worker's outcome. While a job runs,
 ``~/progress`` and ``~/q1_progress`` report it; when it ends, ``~/result`` carries the
 result JSON, ``~/contact_markers`` draws the grasp and, with a robot, ``joint_states``
@@ -55,8 +55,8 @@ OPTIMIZE_METHODS = ("alternation", "binary-search")
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
 # How long ~/cancel lets a job reach its next should_stop poll before it publishes the
-# cancelled result itself: one SDP of a robot problem, or a mesh being read, can take
-# seconds and cannot be interrupted.
+# cancelled result itself: a mesh being read, a URDF parsed or an SDP outside Algorithm 1
+# (which polls between interior-point iterations) can take seconds.
 CANCEL_GRACE = 0.5
 # The topic robot_state_publisher publishes the URDF on (latched).
 DESCRIPTION_TOPIC = "robot_description"
