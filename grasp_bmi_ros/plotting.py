@@ -1,5 +1,7 @@
 """Pictures of grasps: the object, contacts, friction cones and forces (matplotlib, Agg)."""
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -23,7 +25,7 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
         draw_object(axes, problem.object)
         draw_contacts(axes, result, problem.object.shape.size)
         half = problem.object.shape.size * 1.4
-        centre = problem.object.pose.position
+        centre = problem.object.pose.to_world(problem.object.shape.center)
         if robot is not None and result.link_poses:
             draw_robot(axes, robot, result.link_poses)
             if k == 0:
@@ -35,13 +37,21 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
         axes.set_xlabel("x [m]")
         axes.set_ylabel("y [m]")
         axes.set_zlabel("z [m]")
-    q1 = f", Q1 = {result.q1:.4g}" if result.q1 is not None else ""
-    figure.suptitle(f"{problem.object.type}, {len(result.contacts)} contacts, "
-                    f"{result.cone} cones (mu = {problem.friction_coefficient:g}): "
-                    f"{result.status}{q1}")
+    figure.suptitle(_title(problem, result))
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def _title(problem, result):
+    """What the picture shows; without contacts, that there is no grasp, and why."""
+    cones = f"{result.cone} cones (mu = {problem.friction_coefficient:g})"
+    if not result.contacts:
+        why = textwrap.shorten(result.message, 150, placeholder="...")
+        return (f"{problem.object.type}, {problem.contacts} contacts, {cones}: no grasp "
+                f"({result.status})\n" + "\n".join(textwrap.wrap(why, 90)))
+    q1 = f", Q1 = {result.q1:.4g}" if result.q1 is not None else ""
+    return f"{problem.object.type}, {len(result.contacts)} contacts, {cones}: {result.status}{q1}"
 
 
 def draw_object(axes, spec):
@@ -66,7 +76,7 @@ def draw_object(axes, spec):
         local = np.stack([shape.radius * np.cos(u), shape.radius * np.sin(u), h], axis=-1)
     else:
         raise TypeError(f"cannot draw {type(shape).__name__}")
-    world = pose.to_world(local.reshape(-1, 3)).reshape(local.shape)
+    world = pose.to_world(local.reshape(-1, 3) + shape.center).reshape(local.shape)
     axes.plot_surface(world[..., 0], world[..., 1], world[..., 2], color="tab:gray",
                       alpha=0.25, linewidth=0)
 

@@ -29,7 +29,8 @@ def independent_check(problem, result):
     edges = ([np.array(c["cone_edges"]) for c in contacts]
              if problem.cone == "linearized" else None)
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
-                                 problem.object.pose.position, edges=edges, tol=1e-5)
+                                 problem.object.pose.position, edges=edges, tol=1e-5,
+                                 frame_rotation=problem.object.pose.rotation)
     assert check.ok, check.reasons
     local = problem.object.pose.to_local(points)
     assert np.all(problem.object.shape.region_distance(local) < 1e-6)
@@ -118,7 +119,7 @@ def test_result_json_has_the_contract_fields():
                                              "cone": "linearized"}))
     data = result.to_dict()
     for key in ("status", "object", "friction_coefficient", "cone", "num_cone_edges",
-                "contacts", "q1", "sdp_calls", "rank_residual", "solve_seconds",
+                "contacts", "q1", "sdp_calls", "rank_gap", "solve_seconds",
                 "build_seconds"):
         assert key in data
     assert set(data["contacts"][0]) == {"position", "normal", "force", "cone_edges"}

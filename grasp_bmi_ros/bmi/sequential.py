@@ -79,10 +79,17 @@ class BmiResult:
     relaxation_lower_bound: float = None
     cost: float = None
     restarts: int = 0
+    # trace(X) - x'x per iteration, summed over blocks: what convergence is judged on
+    # (t_k also counts the distance to the randomised linearisation point).
+    rank_gaps: list = field(default_factory=list)
 
     @property
     def rank_residual(self):
         return self.rank_residuals[-1] if self.rank_residuals else None
+
+    @property
+    def rank_gap(self):
+        return self.rank_gaps[-1] if self.rank_gaps else None
 
     def value(self, expressions):
         """Evaluate polynomials of the program's variables at the solution."""
@@ -155,7 +162,8 @@ class _Run:
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
-            if self._rank_gap(moments) <= self.options.rank_tolerance:
+            result.rank_gaps.append(self._rank_gap(moments))
+            if result.rank_gaps[-1] <= self.options.rank_tolerance:
                 result.status = "converged"
                 return result
             if t < 0.5 * best:

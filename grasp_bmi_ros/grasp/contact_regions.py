@@ -1,7 +1,7 @@
 """Contact regions x_i in S_i and outward unit normals c_i as BMI constraints (eq. 8d).
 
-Every shape is in its own local frame (centred at its origin, scaled to about unit
-size by the planner). ``add_contact_region`` constrains the contact point ``x`` and
+Every shape is in its own local frame (moved to its centre and scaled to unit size by
+the planner; the primitives' regions are written about ``shape.center`` all the same). ``add_contact_region`` constrains the contact point ``x`` and
 returns the cone axis c_i: an expression linear in x where the surface allows it
 (sphere, cylinder), otherwise new variables tied to x by bilinear equations.
 """
@@ -22,14 +22,16 @@ def add_contact_region(program, shape, x, name):
 
 
 def _sphere(program, shape, x, name):
-    # On |x| = r the outward unit normal is x / r: linear, no new variables.
-    program.add_equality_constraint([dot(x, x) - shape.radius**2])
-    return x / shape.radius
+    # On |x - o| = r the outward unit normal is (x - o) / r: linear, no new variables.
+    arm = x - np.asarray(shape.center)
+    program.add_equality_constraint([dot(arm, arm) - shape.radius**2])
+    return arm / shape.radius
 
 
 def _cylinder(program, shape, x, name):
     # Lateral surface about the local z axis; the normal is radial, again linear in x.
     r, half = shape.radius, 0.5 * shape.height
+    x = x - np.asarray(shape.center)
     program.add_equality_constraint([x[0] * x[0] + x[1] * x[1] - r * r])
     program.add_inequality_constraint([half - x[2], half + x[2]])
     return np.array([x[0] / r, x[1] / r, 0.0 * x[2]], dtype=object)
@@ -38,6 +40,7 @@ def _cylinder(program, shape, x, name):
 def _ellipsoid(program, shape, x, name):
     # The normal is parallel to the gradient D x of x'Dx = 1, D = diag(1/a^2).
     axis = program.new_variables(3, f"{name}.c")
+    x = x - np.asarray(shape.center)
     gradient = x / np.asarray(shape.semi_axes, dtype=float) ** 2
     program.add_equality_constraint([dot(x, gradient) - 1.0])
     program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10

@@ -1,5 +1,9 @@
-"""Force closure as a BMI (eq. 8a-8d) over contact points, forces and friction cones."""
+"""Force closure as a BMI (eq. 8a-8d) over contact points, forces and friction cones.
 
+Also what theory proves before any SDP: ``proved_infeasible``.
+"""
+
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -7,6 +11,12 @@ import numpy as np
 from ..bmi import BilinearProgram, cross, dot
 from .contact_regions import add_contact_region
 from .friction import add_linearized_cone, add_nonlinear_cone
+from .geometry import Cylinder, Ellipsoid, Sphere
+
+# wrench_scale: directions sampled on the region, and how far out (in sizes) the points
+# projected onto it start, so that they land on its extremes.
+REGION_SAMPLES = 512
+FAR = 10.0
 
 
 @dataclass
@@ -17,6 +27,7 @@ class GraspVariables:
     forces: np.ndarray  # f_i, (n, 3)
     axes: np.ndarray  # c_i, (n, 3)
     cones: list  # LinearizedCone per contact, or empty for nonlinear cones
+    scale: object = None  # the WrenchScale D of eq. 8a, once force closure is added
 
 
 def skew(v):
@@ -51,18 +62,96 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges):
     return GraspVariables(points, forces, np.array(axes, dtype=object), cones)
 
 
-def add_force_closure(program, grasp, epsilon):
-    """Eq. 8a (G G' >= eps I) and eq. 8b (G f = 0: forces and torques balance)."""
+@dataclass(frozen=True)
+class WrenchScale:
+    """D = blockdiag(n I, n J) of eq. 8a as posed here: G G' >= eps D.
+
+    ``axes`` holds J's principal axes as columns and ``reach`` its principal values.
+    """
+
+    matrix: np.ndarray
+    axes: np.ndarray
+    reach: np.ndarray
+
+
+def wrench_scale(shape, num_contacts, samples=REGION_SAMPLES):
+    """D of eq. 8a for ``num_contacts`` contacts on ``shape``'s region, torques about its centre.
+
+    Why D and not the paper's I. G G' = [[n I, -S], [S, T]] with T = sum_i (|x_i|^2 I -
+    x_i x_i'), and a' T a = sum_i dist(x_i, axis a)^2 for a unit a (axes through the
+    centre). With every x_i on the admissible region, that is at most n J_a, J_a the
+    largest squared distance of the region from the axis. So along J's principal axes
+    (``J = axes diag(reach) axes'``) and along forces, the diagonal of G G' is at most
+    that of D, reached only if every contact is as far as can be from that axis. Then
+    G G' >= eps D asks each principal wrench direction for a fraction eps of the most
+    any grasp on this region can have: eps is dimensionless in (0, 1], and the same
+    for a pencil as for a ball. G G' >= eps I asks a pencil of radius r (on the
+    unit-size pencil r ~ 0.04) for a torque about its axis of n r^2 >= eps, which no
+    grasp has at eps = 0.01, and "proves" it ungraspable. The principal axes come from
+    the region's second moments; the distances from ``shape.project`` of far points in
+    ``samples`` fixed pseudo-random directions, so any shape with ``project`` works.
+    """
+    directions = np.random.default_rng(0).standard_normal((samples, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    center = np.asarray(shape.center, dtype=float)
+    points, _ = shape.project(center + FAR * shape.size * directions)
+    arms = points - center
+    _, axes = np.linalg.eigh(arms.T @ arms)
+    along = arms @ axes
+    squared = np.sum(arms * arms, axis=1)[:, None]
+    reach = np.max(squared - along**2, axis=0)
+    torque = axes @ np.diag(reach) @ axes.T
+    matrix = num_contacts * np.block([[np.eye(3), np.zeros((3, 3))],
+                                      [np.zeros((3, 3)), torque]])
+    return WrenchScale(matrix, axes, reach)
+
+
+def add_force_closure(program, grasp, epsilon, scale):
+    """Eq. 8a (G G' >= eps D, D from ``wrench_scale``) and eq. 8b (G f = 0)."""
     gram = gram_of_grasp_map(grasp.points)
-    program.add_psd_constraint(gram - epsilon * np.eye(6))
+    program.add_psd_constraint(gram - epsilon * scale.matrix)  # eq. 8a
     program.add_equality_constraint(grasp.forces.sum(axis=0))
     torques = [cross(x, f) for x, f in zip(grasp.points, grasp.forces)]
     program.add_equality_constraint(sum(torques))
 
 
 def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon):
-    """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables)."""
+    """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables).
+
+    Torques are about ``shape.center``; ``grasp.scale`` is the D of eq. 8a.
+    """
     program = BilinearProgram()
     grasp = add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges)
-    add_force_closure(program, grasp, epsilon)
+    grasp.scale = wrench_scale(shape, num_contacts)
+    arms = grasp.points - np.asarray(shape.center, dtype=float)
+    add_force_closure(program, dataclasses.replace(grasp, points=arms), epsilon, grasp.scale)
     return program, grasp
+
+
+def proved_infeasible(contacts, mu, shape, contact_model="point"):
+    """Say why no force-closure grasp exists, from theory alone, or return None.
+
+    Only point contacts: a soft contact also resists a torque about its normal, and its
+    wrench cone is not the one these arguments count.
+    """
+    if contact_model != "point":
+        return None
+    if contacts == 2:
+        return ("two point contacts cannot resist a torque about the line through them: "
+                "force closure in 3-D needs at least 3 point contacts with friction")
+    if mu > 0:
+        return None
+    if isinstance(shape, Sphere):
+        return ("without friction every contact force on a sphere points through its "
+                "centre: no torque about the centre can be resisted")
+    if isinstance(shape, Cylinder):
+        return ("without friction every contact force on a cylinder's lateral surface is "
+                "perpendicular to its axis: no force along the axis can be resisted")
+    axes = getattr(shape, "semi_axes", None)
+    if isinstance(shape, Ellipsoid) and len(np.unique(axes)) < 3:
+        return ("without friction every contact force on an ellipsoid of revolution meets "
+                "its axis of symmetry: no torque about that axis can be resisted")
+    if contacts < 7:
+        return (f"without friction {contacts} contacts give {contacts} wrenches, and "
+                "positively spanning the 6-D wrench space takes at least 7")
+    return None

@@ -1,10 +1,12 @@
-"""The objects to grasp, each in its own local frame centred at its origin (Section 3.1.2).
+"""The objects to grasp, each in its own local frame (Section 3.1.2).
 
 Every shape describes the admissible contact region S_i of eq. 8d: ``project`` maps points
 to their nearest admissible contact points and the outward unit normals there (the friction
-cone axes c_i of eq. 10), ``region_distance`` says how far points are from the region, and
-``size`` (the radius of the bounding sphere about the local origin) lets the planner
-normalise an object to unit size with ``scaled``. Shapes are frozen; array fields are
+cone axes c_i of eq. 10), ``region_distance`` says how far points are from the region,
+``center`` is a local point inside the object (the centre of a sphere, ellipsoid or
+cylinder; a polyhedron's hull centroid) and ``size`` the radius of the bounding sphere
+about it, so that the planner can normalise an object with (x - center) / size
+(``unit_frame``, by ``translated`` and ``scaled``). Shapes are frozen; array fields are
 stored read-only, so shapes holding arrays compare by identity.
 """
 
@@ -135,6 +137,15 @@ def _scale_factor(factor):
     return _positive(factor, "scale factor")
 
 
+def _center(value):
+    """A centre as a tuple of floats, so that primitive shapes keep comparing by value."""
+    return tuple(float(c) for c in _vector(value, 3, "center"))
+
+
+def _offset(offset):
+    return _vector(offset, 3, "offset")
+
+
 class _Region:
     """Distance to and normals of the admissible region, derived from each shape's project."""
 
@@ -153,23 +164,30 @@ class Sphere(_Region):
     """Sphere |x| = radius; the whole surface is admissible."""
 
     radius: float
+    center: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         object.__setattr__(self, "radius", _positive(self.radius, "object.radius"))
+        object.__setattr__(self, "center", _center(self.center))
 
     @property
     def size(self):
-        """Bounding-sphere radius about the origin."""
+        """Bounding-sphere radius about the centre."""
         return self.radius
 
     def scaled(self, factor):
-        """Return the sphere scaled about its centre."""
-        return Sphere(self.radius * _scale_factor(factor))
+        """Return the sphere scaled about the local origin."""
+        factor = _scale_factor(factor)
+        return Sphere(self.radius * factor, np.multiply(self.center, factor))
+
+    def translated(self, offset):
+        """Return the sphere moved by ``offset``."""
+        return Sphere(self.radius, np.add(self.center, _offset(offset)))
 
     def project(self, points_local):
         """Nearest surface points and outward normals; the centre maps to the +z pole."""
-        normals = _unit_rows(_points(points_local), _Z)
-        return self.radius * normals, normals
+        normals = _unit_rows(_points(points_local) - self.center, _Z)
+        return self.center + self.radius * normals, normals
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,28 +195,35 @@ class Ellipsoid(_Region):
     """Ellipsoid sum_i (x_i / a_i)^2 = 1 with a = semi_axes; the whole surface is admissible."""
 
     semi_axes: np.ndarray
+    center: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         axes = _vector(self.semi_axes, 3, "object.semi_axes")
         if not np.all(axes > 0):
             raise InputError("object.semi_axes", f"must be positive, got {self.semi_axes!r}")
         object.__setattr__(self, "semi_axes", _read_only(axes))
+        object.__setattr__(self, "center", _center(self.center))
 
     @property
     def size(self):
-        """Bounding-sphere radius about the origin: the longest semi-axis."""
+        """Bounding-sphere radius about the centre: the longest semi-axis."""
         return float(self.semi_axes.max())
 
     def scaled(self, factor):
-        """Return the ellipsoid scaled about its centre."""
-        return Ellipsoid(self.semi_axes * _scale_factor(factor))
+        """Return the ellipsoid scaled about the local origin."""
+        factor = _scale_factor(factor)
+        return Ellipsoid(self.semi_axes * factor, np.multiply(self.center, factor))
+
+    def translated(self, offset):
+        """Return the ellipsoid moved by ``offset``."""
+        return Ellipsoid(self.semi_axes, np.add(self.center, _offset(offset)))
 
     def project(self, points_local):
         """Nearest surface points (exact, see _nearest_on_ellipsoid) and outward normals."""
         nearest = np.array([_nearest_on_ellipsoid(self.semi_axes, p)
-                            for p in _points(points_local)]).reshape(-1, 3)
+                            for p in _points(points_local) - self.center]).reshape(-1, 3)
         # The gradient of sum (x_i / a_i)^2 points outward.
-        return nearest, _unit_rows(nearest / self.semi_axes**2, _Z)
+        return self.center + nearest, _unit_rows(nearest / self.semi_axes**2, _Z)
 
 
 def _nearest_on_ellipsoid(axes, point):
@@ -240,20 +265,27 @@ class Cylinder(_Region):
 
     radius: float
     height: float
+    center: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         object.__setattr__(self, "radius", _positive(self.radius, "object.radius"))
         object.__setattr__(self, "height", _positive(self.height, "object.height"))
+        object.__setattr__(self, "center", _center(self.center))
 
     @property
     def size(self):
-        """Bounding-sphere radius about the origin (centre to a rim point)."""
+        """Bounding-sphere radius about the centre (centre to a rim point)."""
         return float(np.hypot(self.radius, self.height / 2))
 
     def scaled(self, factor):
-        """Return the cylinder scaled about its centre."""
+        """Return the cylinder scaled about the local origin."""
         factor = _scale_factor(factor)
-        return Cylinder(self.radius * factor, self.height * factor)
+        return Cylinder(self.radius * factor, self.height * factor,
+                        np.multiply(self.center, factor))
+
+    def translated(self, offset):
+        """Return the cylinder moved by ``offset``."""
+        return Cylinder(self.radius, self.height, np.add(self.center, _offset(offset)))
 
     def project(self, points_local):
         """Nearest lateral-surface points and radial normals; points on the axis face +x.
@@ -261,10 +293,10 @@ class Cylinder(_Region):
         The lateral surface is a circle times an interval, so the radial and axial parts of
         the nearest point are found separately.
         """
-        points = _points(points_local)
+        points = _points(points_local) - self.center
         normals = _unit_rows(points * [1.0, 1.0, 0.0], _X)
         axial = np.clip(points[:, 2], -self.height / 2, self.height / 2)
-        return self.radius * normals + axial[:, None] * _Z, normals
+        return self.center + self.radius * normals + axial[:, None] * _Z, normals
 
 
 @dataclass(frozen=True, eq=False)
@@ -333,6 +365,7 @@ class Polyhedron(_Region):
 
     vertices: np.ndarray
     facet_shrink: float = 0.8
+    center: np.ndarray = field(init=False, repr=False)
     facets: tuple = field(init=False, repr=False)
     halfspaces: tuple = field(init=False, repr=False)
     shrunk_halfspaces: tuple = field(init=False, repr=False)
@@ -343,7 +376,7 @@ class Polyhedron(_Region):
             raise InputError("object.facet_shrink", f"must be in (0, 1], got {shrink!r}")
         points = _points(self.vertices, "object.vertices")
         flat = InputError("object.vertices", "need at least 4 affinely independent points "
-                          "(these are coincident, colinear or coplanar)")
+                          "(these are coincident, colinear or (nearly) coplanar)")
         if len(points) < 4:
             raise flat
         singular = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
@@ -360,11 +393,15 @@ class Polyhedron(_Region):
             facets.append(Facet(_read_only(normal), float(offset), _read_only(polygon),
                                 _read_only(centroid),
                                 _read_only(centroid + shrink * (polygon - centroid))))
-        shrunk_normals, shrunk_offsets, _ = _hull_planes(
-            np.concatenate([facet.shrunk_polygon for facet in facets]))
+        try:
+            shrunk_normals, shrunk_offsets, _ = _hull_planes(
+                np.concatenate([facet.shrunk_polygon for facet in facets]))
+        except QhullError:  # the shrunk facets of a nearly flat hull are flatter still
+            raise flat from None
+        vertices = np.unique(np.concatenate(polygons), axis=0)
         object.__setattr__(self, "facet_shrink", shrink)
-        object.__setattr__(self, "vertices", _read_only(np.unique(np.concatenate(polygons),
-                                                                  axis=0)))
+        object.__setattr__(self, "vertices", _read_only(vertices))
+        object.__setattr__(self, "center", _read_only(_hull_centroid(vertices, facets)))
         object.__setattr__(self, "facets", tuple(facets))
         object.__setattr__(self, "halfspaces", (_read_only(normals), _read_only(offsets)))
         object.__setattr__(self, "shrunk_halfspaces",
@@ -372,12 +409,16 @@ class Polyhedron(_Region):
 
     @property
     def size(self):
-        """Bounding-sphere radius about the origin: the farthest vertex."""
-        return float(np.linalg.norm(self.vertices, axis=1).max())
+        """Bounding-sphere radius about ``center`` (the hull centroid): the farthest vertex."""
+        return float(np.linalg.norm(self.vertices - self.center, axis=1).max())
 
     def scaled(self, factor):
         """Return the polyhedron scaled about the local origin, with the same facet_shrink."""
         return Polyhedron(self.vertices * _scale_factor(factor), self.facet_shrink)
+
+    def translated(self, offset):
+        """Return the polyhedron moved by ``offset``, with the same facet_shrink."""
+        return Polyhedron(self.vertices + _offset(offset), self.facet_shrink)
 
     def project(self, points_local):
         """Nearest points on the union of shrunk facet polygons, and those facets' normals."""
@@ -390,6 +431,21 @@ class Polyhedron(_Region):
     def nearest_on_facet(self, index, point):
         """Return the nearest point of facet ``index``'s admissible polygon to ``point``."""
         return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
+
+
+def _hull_centroid(vertices, facets):
+    """Volume centroid of a convex polyhedron: its cone of tetrahedra from an inner point.
+
+    Unlike the vertex mean, it does not move when a mesh has more vertices on one side.
+    """
+    inner = vertices.mean(axis=0)
+    volumes, centroids = [], []
+    for facet in facets:
+        a, b, c = facet.polygon[0], facet.polygon[1:-1], facet.polygon[2:]
+        volumes.append(np.abs(np.cross(b - a, c - a) @ (a - inner)) / 6)
+        centroids.append((inner + a + b + c) / 4)
+    volumes, centroids = np.concatenate(volumes), np.concatenate(centroids)
+    return volumes @ centroids / volumes.sum()
 
 
 def _nearest_in_polygon(facet, points):

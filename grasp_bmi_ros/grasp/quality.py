@@ -21,10 +21,10 @@ RANK_TOLERANCE = 1e-9
 # A wrench-hull facet closer to the origin than this fraction of the hull's radius is
 # taken to pass through it: qhull's offsets carry round-off of that order.
 BOUNDARY_TOLERANCE = 1e-10
-# Edges of the inscribed pyramid that stands in for a nonlinear cone when computing Q1.
-# qhull in 6-D grows steeply with the vertex count (4 contacts: 5 ms at 8 edges, 350 ms
-# at 32); 8 edges keep within 4% of the 32-edge value, always on the low side.
-Q1_CONE_EDGES = 8
+# Edges of the pyramids inscribed in and circumscribed about a nonlinear cone, whose
+# exact Q1 bound the circular cone's from below and above (``cone_q1_bounds``). qhull in
+# 6-D grows steeply with the vertex count (4 contacts: 5 ms at 8 edges, 350 ms at 32).
+Q1_CONE_EDGES = 16
 
 _AXES = np.eye(3)
 
@@ -106,6 +106,32 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
         rotation = Rotation.align_vectors([normal, tangent], [_AXES[2], _AXES[0]],
                                           weights=[np.inf, 1])[0]
     return rotation.apply(canonical_cone_edges(mu, n_edges))
+
+
+def circumscribed_cone_edges(normal, mu, n_edges, first_tangent=None):
+    """Edges of the pyramid circumscribed about the cone of ``linearized_cone_edges``.
+
+    Not unit: each lies at the height 1/sqrt(1 + mu^2) of the inscribed pyramid's unit
+    edges, at mu / cos(pi / n) from the axis, so that the polygon they span holds the
+    circle of the cone's unit forces at that height.
+    """
+    wider = mu / np.cos(np.pi / n_edges)
+    unit = linearized_cone_edges(normal, wider, n_edges, first_tangent)
+    return unit * np.sqrt((1 + wider**2) / (1 + mu**2))
+
+
+def object_tangents(normals, frame_rotation):
+    """First tangents for the pyramids about world ``normals``, fixed in the object's frame.
+
+    The tangent is the object's local x axis (its y axis if the normal is near x) turned
+    into the tangent plane, so rotating the object turns each contact's pyramid with it.
+    """
+    rotation = np.eye(3) if frame_rotation is None else _array(frame_rotation,
+                                                               "frame_rotation", (3, 3))
+    local = normals @ rotation
+    reference = np.where(np.abs(local[:, :1]) < 0.9, _AXES[0], _AXES[1])
+    tangents = reference - np.sum(reference * local, axis=1, keepdims=True) * local
+    return tangents @ rotation.T
 
 
 def primitive_wrenches(points, edges, torque_origin):
@@ -210,10 +236,13 @@ def force_closure_lp(wrenches):
 class ForceClosureCheck:
     """Outcome of verify_force_closure; ``reasons`` is empty exactly when ``ok``.
 
-    ``rank`` is that of G, ``equilibrium_residual`` is |G f| / sum |f_i|,
-    ``worst_cone_violation`` the largest per-contact violation (negative: strictly inside),
-    ``q1`` / ``q1_reason`` come from exact_q1 and ``lp_margin`` from force_closure_lp, both
-    on the primitive wrenches of eq. 22.
+    ``rank`` is that of G and ``wrench_rank`` that of the primitive wrenches of eq. 22,
+    ``equilibrium_residual`` is |G f| / sum |f_i|, ``worst_cone_violation`` the largest
+    per-contact violation (negative: strictly inside), ``q1`` / ``q1_reason`` come from
+    exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches.
+    With nonlinear cones ``q1`` is the inscribed pyramids' exact Q1, a lower bound of the
+    cones' Q1, and ``q1_upper`` the circumscribed pyramids', an upper bound; with
+    linearized cones ``q1`` is exact and ``q1_upper`` is None.
     """
 
     ok: bool
@@ -224,6 +253,8 @@ class ForceClosureCheck:
     q1: float
     q1_reason: str
     lp_margin: float
+    wrench_rank: int = None
+    q1_upper: float = None
 
 
 def _nonlinear_cone_violations(forces, axes, mu):
@@ -261,14 +292,16 @@ def _linearized_cone_violation(force, edges, tol):
 
 
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
-                         weight=None):
+                         weight=None, frame_rotation=None):
     """Check a grasp's claim of force closure (eq. 8) without any SDP.
 
     ``points``, ``normals`` (outward cone axes c_i) and ``forces`` are (n, 3). With
     ``edges`` (one (n_e, 3) array per contact) the cones are linearized (eq. 13-14) and Q1
-    is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is computed from
-    a Q1_CONE_EDGES-edge pyramid inscribed in each cone, so it is a lower bound of the
-    nonlinear-cone Q1. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
+    is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded by
+    Q1_CONE_EDGES-edge pyramids inscribed in and circumscribed about each cone, turned
+    about the normal as ``object_tangents`` says for the object's ``frame_rotation``
+    (local to world), so the bounds do not change when the object is rotated. ``weight``
+    is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
     hull by both qhull (Q1 > 0) and the LP (margin > tol); the last alone proves force
@@ -300,9 +333,14 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         reasons.append(f"equilibrium residual |G f| / sum |f_i| = {residual:.3g} > {tol:g}"
                        " (eq. 8b)")
 
+    q1_upper = None
     if edges is None:
         violations = _nonlinear_cone_violations(forces, axes, mu)
-        edges = [linearized_cone_edges(axis, mu, Q1_CONE_EDGES) for axis in axes]
+        tangents = object_tangents(axes, frame_rotation)
+        edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(axes, tangents)]
+        outer = [circumscribed_cone_edges(a, mu, Q1_CONE_EDGES, t)
+                 for a, t in zip(axes, tangents)]
+        q1_upper = exact_q1(primitive_wrenches(points, outer, torque_origin), weight).value
     else:
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")
@@ -320,9 +358,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
                        "inside the primitive wrench hull")
     # The LP's margin proves strict interiority only together with full rank.
-    if (q1.value > 0) != (margin > tol and _rank(wrenches) == 6):
+    wrench_rank = _rank(wrenches)
+    if (q1.value > 0) != (margin > tol and wrench_rank == 6):
         reasons.append("qhull (Q1) and the LP disagree about force closure")
     return ForceClosureCheck(ok=not reasons, reasons=reasons, rank=rank,
                              equilibrium_residual=residual,
                              worst_cone_violation=float(np.max(violations)), q1=q1.value,
-                             q1_reason=q1.reason, lp_margin=margin)
+                             q1_reason=q1.reason, lp_margin=margin, wrench_rank=wrench_rank,
+                             q1_upper=q1_upper)

@@ -15,9 +15,9 @@ from ..grasp.posture import add_posture
 class HandPosture:
     """Kinematic constraints for ``sos.quality_program`` and what reads them back."""
 
-    def __init__(self, problem, size):
+    def __init__(self, problem, frame):
         self.problem = problem
-        self.size = size
+        self.frame = frame  # the object's UnitFrame
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
         self.faces = [(link, resolve_face(problem.robot.model, link, face))
                       for link, face in problem.robot.contact_faces]
@@ -28,8 +28,8 @@ class HandPosture:
         """Eq. 18-21 for the geometry's contacts (``quality_program``'s add_constraints)."""
         robot = self.problem.robot
         self.variables, _ = add_posture(
-            program, geometry.points, geometry.axes, self.size, self.problem.object.pose,
-            robot.model, robot.limits, robot.contact_faces)
+            program, geometry.points, geometry.axes, self.frame, robot.model, robot.limits,
+            robot.contact_faces)
         self.program = program.copy()
 
     def state(self, grasp, geometry, base):

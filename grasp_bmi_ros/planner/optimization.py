@@ -1,9 +1,9 @@
 """optimize(): raise a verified grasp's certified Q1 (Section 3.3, Algorithms 2 and 3).
 
 Both algorithms start from a verified force-closure grasp (``plan()``'s, or the caller's)
-and work on the unit-size object in its local frame. World wrenches are w = R D w_local
-with R = diag(R_obj, R_obj) and D = diag(I, size I), so the weight Q_local = D R' Q_w R D
-makes the local Q1 the world Q1. Every grasp an iteration produces is snapped onto the
+and work on the object's unit frame (``UnitFrame``). World wrenches are w = M w_unit
+(``UnitFrame.wrench_map``), so the weight Q_unit = M' Q_w M makes the unit-frame Q1 the
+world Q1. Every grasp an iteration produces is snapped onto the
 contact region with exact cone edges, certified by the SDP of step 1
 (``sos.certified_radius``) and measured by the exact Q1 in the world frame
 (``quality.exact_q1``, qhull): neither number depends on how well a BMI converged. The
@@ -27,6 +27,7 @@ from ..bmi import evaluate, solve_bmi
 from ..errors import InputError
 from ..grasp.quality import canonical_cone_edges, exact_q1, primitive_wrenches
 from ..grasp.sos import certified_radius
+from ..grasp.unit_frame import UnitFrame
 from .result import Progress
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
@@ -66,7 +67,7 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
 
 @dataclass
 class Grasp:
-    """One grasp on the unit-size object, in its local frame."""
+    """One grasp in the object's unit frame."""
 
     points: np.ndarray  # x_i, (n, 3), on the admissible region
     normals: np.ndarray  # c_i, (n, 3)
@@ -75,7 +76,7 @@ class Grasp:
     state: np.ndarray = None  # with a robot: the point of the kinematic program, once known
 
     def vertices(self):
-        """V_i^j = [e; x x e] of eq. 22, torques about the local origin."""
+        """V_i^j = [e; x x e] of eq. 22, torques about the unit frame's origin."""
         return primitive_wrenches(self.points, list(self.edges), np.zeros(3))
 
     def quaternions(self, base):
@@ -112,13 +113,13 @@ class Search:
         self.cancelled = False
         self.sdp_calls = initial.sdp_calls
         self.solve_seconds = initial.solve_seconds
-        shape = problem.object.shape
-        self.size = shape.size
-        self.shape = shape.scaled(1.0 / shape.size)
+        self.frame = UnitFrame(problem.object.shape, problem.object.pose)
+        self.size = self.frame.size
+        self.shape = self.frame.unit
         self.base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        self.weight = _local_weight(problem.wrench_weights, problem.object.pose, shape.size)
+        self.weight = _unit_weight(problem.wrench_weights, self.frame)
         self.weight_inverse = np.linalg.inv(self.weight)
-        self.posture = HandPosture(problem, shape.size) if problem.robot is not None else None
+        self.posture = HandPosture(problem, self.frame) if problem.robot is not None else None
         self.evaluations = []
         self.history = []
         self.current = self.evaluate(self._initial_grasp())
@@ -128,10 +129,10 @@ class Search:
     # -- grasps ------------------------------------------------------------------------
 
     def _initial_grasp(self):
-        pose = self.problem.object.pose
-        points = pose.to_local([c.position for c in self.initial.contacts]) / self.size
+        frame = self.frame
+        points = frame.from_world([c.position for c in self.initial.contacts])
         points, normals = self.shape.project(points)
-        edges = [pose.vector_to_local(np.array(c.cone_edges)) for c in self.initial.contacts]
+        edges = [frame.vector_to_local(np.array(c.cone_edges)) for c in self.initial.contacts]
         return Grasp(points, normals, np.array(edges), self.initial.joint_positions)
 
     @property
@@ -158,9 +159,9 @@ class Search:
 
     def world(self, grasp):
         """(points, normals, edges) of the grasp in the world frame."""
-        pose = self.problem.object.pose
-        return (pose.to_world(grasp.points * self.size), pose.vector_to_world(grasp.normals),
-                [pose.vector_to_world(e) for e in grasp.edges])
+        frame = self.frame
+        return (frame.to_world(grasp.points), frame.vector_to_world(grasp.normals),
+                [frame.vector_to_world(e) for e in grasp.edges])
 
     # -- SDPs ----------------------------------------------------------------------------
 
@@ -291,12 +292,11 @@ class Search:
         return not result.verification["reasons"]
 
 
-def _local_weight(weight, pose, size):
-    """Q_local = D R' Q_w R D (module docstring)."""
+def _unit_weight(weight, frame):
+    """Q_unit = M' Q_w M (module docstring)."""
     weight = np.eye(6) if weight is None else np.asarray(weight, dtype=float)
-    rotation = np.kron(np.eye(2), pose.rotation)
-    scale = np.diag([1.0, 1.0, 1.0, size, size, size])
-    return scale @ rotation.T @ weight @ rotation @ scale
+    mapping = frame.wrench_map()
+    return mapping.T @ weight @ mapping
 
 
 def _balanced_forces(vertices, edges):

@@ -42,10 +42,13 @@ class GraspResult:
     num_cone_edges: int = None
     contacts: list = field(default_factory=list)
     q1: float = None
+    q1_upper: float = None
+    q1_bound: str = None
     q1_lower_bound: float = None
     initial_q1: float = None
     sdp_calls: int = 0
-    rank_residual: float = None
+    rank_gap: float = None
+    rank_gaps: list = field(default_factory=list)
     rank_residuals: list = field(default_factory=list)
     solve_seconds: float = 0.0
     build_seconds: float = 0.0
@@ -61,7 +64,8 @@ class GraspResult:
         data = asdict(self)
         data["contacts"] = [{k: v for k, v in c.items() if v is not None}
                             for c in data["contacts"]]
-        optional = ("q1_lower_bound", "initial_q1", "joint_positions", "link_poses", "history")
+        optional = ("q1_upper", "q1_bound", "q1_lower_bound", "initial_q1", "joint_positions",
+                    "link_poses", "history")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
 

@@ -1,10 +1,11 @@
 """plan(): force-closure grasp synthesis (Section 3.1), verified before it is reported.
 
-The object is moved to its local frame and scaled to unit size before the BMI is built:
-force closure is invariant under rigid motions and uniform scaling (G changes by an
-invertible linear map of wrench space), while SDP conditioning is not. So ``epsilon``
-(eq. 8a) applies to the unit-size object. Results are mapped back to the world frame
-and checked there by ``verify_force_closure`` (an LP and a qhull hull, no SDP).
+What theory alone proves (``proved_infeasible``: two point contacts, frictionless
+spheres...) is reported ``infeasible`` before any SDP. Otherwise the BMI is posed in the
+object's unit frame (``UnitFrame``: centred on the object, scaled to unit size), with
+eq. 8a as G G' >= eps D (``wrench_scale``), so ``epsilon`` is a fraction of what a grasp
+on this object can have. Results are mapped back to the world frame and checked there by
+``verify_force_closure`` (an LP and a qhull hull, no SDP).
 """
 
 import threading
@@ -16,10 +17,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
-from ..grasp.force_closure import force_closure_program
+from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
-from ..grasp.quality import canonical_cone_edges, verify_force_closure
+from ..grasp.quality import Q1_CONE_EDGES, canonical_cone_edges, verify_force_closure
+from ..grasp.unit_frame import UnitFrame
 from .result import Contact, GraspResult, Progress
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
@@ -42,6 +44,14 @@ class GraspPlanner:
     def plan(self, problem, progress=None, should_stop=None):
         """Synthesize a force-closure grasp; ``converged`` only if verified."""
         start = time.perf_counter()
+        reason = proved_infeasible(problem.contacts, problem.friction_coefficient,
+                                   problem.object.shape,
+                                   getattr(problem, "contact_model", "point"))
+        if reason is not None:
+            result = new_result(problem)
+            result.status, result.message = "infeasible", f"no force-closure grasp exists: {reason}"
+            result.total_seconds = time.perf_counter() - start
+            return result
         with self._lock:
             build_start = time.perf_counter()
             structure = self._structure(problem)
@@ -57,16 +67,16 @@ class GraspPlanner:
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
-                    _report_infeasible(result, bmi)
+                    _report_infeasible(result, bmi, problem, structure)
                     break
                 if bmi.status == "cancelled":
                     result.status, result.message = "cancelled", "cancelled on request"
                     break
                 if bmi.status != "converged":
                     result.status = "not_converged"
-                    result.message = (f"rank residual {bmi.rank_residual:.3g} after "
-                                      f"{len(bmi.rank_residuals)} iterations"
-                                      if bmi.rank_residuals else bmi.solver_status)
+                    result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
+                                      f"{len(bmi.rank_gaps)} iterations"
+                                      if bmi.rank_gaps else bmi.solver_status)
                     continue
                 if _accept(problem, structure, bmi, result):
                     break
@@ -89,7 +99,7 @@ class GraspPlanner:
 class _Structure:
     """What one problem structure is built into; the robot fields only with a robot."""
 
-    shape: object  # the object scaled to unit size, in its own frame
+    shape: object  # the shape the BMI is posed on: the first problem's UnitFrame.unit
     grasp: object  # GraspVariables
     relaxation: object
     posture: object = None  # PostureVariables
@@ -97,17 +107,15 @@ class _Structure:
 
 
 def _build(problem):
-    shape = problem.object.shape
-    canonical = shape.scaled(1.0 / shape.size)
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
     options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon)
     if problem.robot is None:
-        program, grasp = force_closure_program(canonical, problem.contacts, *options)
-        return _Structure(canonical, grasp, SemidefiniteRelaxation(program))
+        program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
+        return _Structure(frame.unit, grasp, SemidefiniteRelaxation(program))
     robot = problem.robot
-    program, posture = grasp_posture_program(canonical, shape.size, problem.object.pose,
-                                             robot.model, robot.limits, robot.contact_faces,
-                                             *options)
-    return _Structure(canonical, posture.grasp, SemidefiniteRelaxation(program), posture,
+    program, posture = grasp_posture_program(frame, robot.model, robot.limits,
+                                             robot.contact_faces, *options)
+    return _Structure(frame.unit, posture.grasp, SemidefiniteRelaxation(program), posture,
                       PostureCheck(robot.model, robot.limits))
 
 
@@ -139,14 +147,15 @@ class _Reporter:
         result.sdp_calls += bmi.sdp_calls
         result.solve_seconds += bmi.solver_seconds
         result.rank_residuals = list(bmi.rank_residuals)
-        result.rank_residual = bmi.rank_residual
+        result.rank_gaps = list(bmi.rank_gaps)
+        result.rank_gap = bmi.rank_gap
 
 
 def _structure_key(problem):
-    """Say what the SDP depends on: the unit-size shape and grasp options, not the pose.
+    """Say what the SDP depends on: the unit-frame shape and grasp options, not the pose.
 
-    With a robot the pose matters too (the fingers must reach the object), and so does
-    the robot.
+    With a robot the pose, centre and size matter too (the fingers must reach the
+    object), and so does the robot.
     """
     shape = problem.object.shape
     numbers = np.fromiter(_shape_numbers(shape), float) / shape.size
@@ -161,13 +170,17 @@ def _structure_key(problem):
     pose = problem.object.pose
     return key + (robot.urdf, robot.base_link, robot.contact_faces,
                   tuple(sorted(robot.limits.items())),
-                  tuple(pose.position.round(12)), tuple(pose.orientation.round(12)))
+                  tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
+                  round(shape.size, 12), tuple(np.round(shape.center, 12)))
 
 
 def _shape_numbers(shape):
-    for name in ("radius", "semi_axes", "height", "vertices"):
+    """The shape's numbers about its centre (a polyhedron's vertices relative to it)."""
+    for name in ("radius", "semi_axes", "height"):
         if hasattr(shape, name):
             yield from np.ravel(getattr(shape, name))
+    if hasattr(shape, "vertices"):
+        yield from np.ravel(shape.vertices - shape.center)
 
 
 def new_result(problem):
@@ -177,11 +190,21 @@ def new_result(problem):
                        num_cone_edges=problem.cone_edges if linearized else None)
 
 
-def _report_infeasible(result, bmi):
+def _report_infeasible(result, bmi, problem, structure):
+    """A verified Farkas certificate proves what eq. 8a asked, and no more."""
     if bmi.infeasibility_certified:
+        frame = UnitFrame(problem.object.shape, problem.object.pose)
+        scale = structure.grasp.scale
+        n = problem.contacts
+        reach = ", ".join(f"{r * frame.size**2:.3g} m^2 about local axis "
+                          f"{np.round(a, 3).tolist()}" for r, a in zip(scale.reach, scale.axes.T))
         result.status = "infeasible"
-        result.message = ("the rank relaxation is infeasible (Farkas certificate verified): "
-                          "no force-closure grasp exists")
+        result.message = (
+            f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
+            f"{n} contacts on the admissible region has G G' >= eps D (eq. 8a as posed here), "
+            f"eps = {problem.epsilon:g}, D = blockdiag({n} I, {n} J), torques about the "
+            f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
+            f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
     else:
         result.status = "not_converged"
         result.message = ("Clarabel reported the relaxation infeasible but its certificate "
@@ -190,9 +213,12 @@ def _report_infeasible(result, bmi):
 
 def _accept(problem, structure, bmi, result):
     """Snap the solution onto the surface, map it to the world and verify it there."""
-    canonical, grasp, size = structure.shape, structure.grasp, problem.object.shape.size
+    # The structure may be cached from a problem with another pose and size: the map to
+    # the world is this problem's.
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
+    grasp = structure.grasp
     points = bmi.value(grasp.points)
-    projected, normals = canonical.project(points)
+    projected, normals = structure.shape.project(points)
     axes = bmi.value(grasp.axes)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
@@ -201,21 +227,20 @@ def _accept(problem, structure, bmi, result):
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
         return False
-    pose = problem.object.pose
     forces = bmi.value(grasp.forces)
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [pose.vector_to_world(edges_about(bmi.value(cone.quaternion), normal, base))
+        edges = [frame.vector_to_world(edges_about(bmi.value(cone.quaternion), normal, base))
                  for cone, normal in zip(grasp.cones, normals)]
-    world_points = pose.to_world(projected * size)
-    world_normals = pose.vector_to_world(normals)
-    world_forces = pose.vector_to_world(forces)
+    world_points = frame.to_world(projected)
+    world_normals = frame.vector_to_world(normals)
+    world_forces = frame.vector_to_world(forces)
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
     record_grasp(problem, world_points, world_normals, world_forces, edges, result,
-                 off_region * size, links)
+                 off_region * frame.size, links)
     if structure.posture is not None:
         _verify_posture(structure, bmi, world_points, world_normals, result)
     reasons = result.verification["reasons"]
@@ -240,17 +265,25 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     pose = problem.object.pose
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
                                  pose.position, edges=edges, tol=VERIFY_TOLERANCE,
-                                 weight=problem.wrench_weights)
+                                 weight=problem.wrench_weights, frame_rotation=pose.rotation)
     result.verification = {
         "force_closure": check.ok,
         "reasons": list(check.reasons),
-        "rank": check.rank,
+        "grasp_map_rank": check.rank,
+        "wrench_rank": check.wrench_rank,
         "equilibrium_residual": check.equilibrium_residual,
         "worst_cone_violation": check.worst_cone_violation,
         "lp_margin": check.lp_margin,
         "max_region_distance": region_distance,
     }
     result.q1 = check.q1
+    if edges is None:
+        result.q1_upper = check.q1_upper
+        result.q1_bound = (f"q1 is exact for {Q1_CONE_EDGES}-edge pyramids inscribed in the "
+                           "friction cones, a lower bound of their Q1; q1_upper the same for "
+                           "circumscribed pyramids, an upper bound")
+    else:
+        result.q1_bound = "exact for the linearized cones"
     links = links or [None] * len(points)
     result.contacts = [
         Contact(p.tolist(), n.tolist(), f.tolist(),
