@@ -21,6 +21,21 @@ def add_contact_region(program, shape, x, name):
     raise TypeError(f"no contact region for {type(shape).__name__}")
 
 
+def contact_point(program, shape, name):
+    """New variables for a contact point x, or on an ellipsoid x = o + A u with new u.
+
+    A = diag(semi-axes). The relaxation is the same either way (a linear change of
+    variables), but the trace heuristic of Algorithm 1 is not: over x it barely sees the
+    short axes, and on a 1:25 ellipsoid its points stay spread along the long one (60
+    iterations, 3 of 3 seeds not converged); over u every direction counts alike and
+    it converges in 5-12 SDPs (1:50: 3-15).
+    """
+    if isinstance(shape, Ellipsoid):
+        u = program.new_variables(3, f"{name}.u")
+        return np.asarray(shape.center) + np.asarray(shape.semi_axes) * u
+    return program.new_variables(3, name)
+
+
 def _sphere(program, shape, x, name):
     # On |x - o| = r the outward unit normal is (x - o) / r: linear, no new variables.
     arm = x - np.asarray(shape.center)

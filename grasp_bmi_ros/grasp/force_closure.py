@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bmi import BilinearProgram, cross, dot
-from .contact_regions import add_contact_region
+from .contact_regions import add_contact_region, contact_point
 from .friction import add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
 
@@ -47,8 +47,11 @@ def gram_of_grasp_map(points):
 
 
 def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges):
-    """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact."""
-    points = np.array([program.new_variables(3, f"x{i}") for i in range(num_contacts)])
+    """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact.
+
+    ``points`` are variables, or linear in variables (``contact_point``).
+    """
+    points = np.array([contact_point(program, shape, f"x{i}") for i in range(num_contacts)])
     forces = np.array([program.new_variables(3, f"f{i}") for i in range(num_contacts)])
     axes, cones = [], []
     for i in range(num_contacts):
