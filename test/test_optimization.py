@@ -15,7 +15,8 @@ from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primit
                                          verify_force_closure)
 from grasp_bmi_ros.planner import load_problem, plan, problem_from_dict
 from grasp_bmi_ros.planner.facet_moves import moved_grasps
-from grasp_bmi_ros.planner.optimization import Grasp, _local_weight, optimize
+from grasp_bmi_ros.grasp.unit_frame import UnitFrame
+from grasp_bmi_ros.planner.optimization import Grasp, _unit_weight, optimize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 # A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
@@ -103,17 +104,25 @@ def test_cancel_is_honoured_before_the_next_sdp(monkeypatch):
     assert result.verification["force_closure"]
 
 
-def test_local_weight_makes_the_local_q1_the_world_q1():
-    problem = problem_from_dict({**SPHERE, "object": {**SPHERE["object"], "radius": 0.3}})
-    pose, size = problem.object.pose, problem.object.shape.size
+@pytest.mark.parametrize("obj", [
+    {"type": "sphere", "radius": 0.3},
+    # Off its local origin: the unit frame's torques are about the centre, the world's
+    # about object.position.
+    {"type": "polyhedron", "vertices": (np.array([[x, y, z] for x in (0, 1) for y in (0, 1)
+                                                  for z in (0, 1)]) * 0.2 + 0.7).tolist()},
+])
+def test_unit_weight_makes_the_unit_frame_q1_the_world_q1(obj):
+    problem = problem_from_dict({**SPHERE, "object": {**obj, **TILTED}})
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
     weight = np.diag([1.0, 2.0, 3.0, 40.0, 50.0, 60.0])
-    local = np.random.default_rng(0).normal(size=(3, 3))
-    local /= np.linalg.norm(local, axis=1, keepdims=True)
-    edges = [linearized_cone_edges(p, 0.5, 4) for p in local]
-    world = primitive_wrenches(pose.to_world(size * local), [pose.vector_to_world(e)
-                                                             for e in edges], pose.position)
-    unit = primitive_wrenches(local, edges, np.zeros(3))
-    assert exact_q1(unit, _local_weight(weight, pose, size)).value == pytest.approx(
+    unit_points = np.random.default_rng(0).normal(size=(3, 3))
+    unit_points /= np.linalg.norm(unit_points, axis=1, keepdims=True)
+    edges = [linearized_cone_edges(p, 0.5, 4) for p in unit_points]
+    world = primitive_wrenches(frame.to_world(unit_points),
+                               [frame.vector_to_world(e) for e in edges],
+                               problem.object.pose.position)
+    unit = primitive_wrenches(unit_points, edges, np.zeros(3))
+    assert exact_q1(unit, _unit_weight(weight, frame)).value == pytest.approx(
         exact_q1(world, weight).value, rel=1e-9)
 
 

@@ -67,7 +67,7 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges):
 
 @dataclass(frozen=True)
 class WrenchScale:
-    """D = blockdiag(n I, n J) of eq. 8a as posed here: G G' >= eps D.
+    """D = blockdiag(I, J) of eq. 8a as posed here: G G' >= eps D.
 
     ``axes`` holds J's principal axes as columns and ``reach`` its principal values.
     """
@@ -77,22 +77,22 @@ class WrenchScale:
     reach: np.ndarray
 
 
-def wrench_scale(shape, num_contacts, samples=REGION_SAMPLES):
-    """D of eq. 8a for ``num_contacts`` contacts on ``shape``'s region, torques about its centre.
+def wrench_scale(shape, samples=REGION_SAMPLES):
+    """D of eq. 8a for contacts on ``shape``'s region, torques about its centre.
 
-    Why D and not the paper's I. G G' = [[n I, -S], [S, T]] with T = sum_i (|x_i|^2 I -
-    x_i x_i'), and a' T a = sum_i dist(x_i, axis a)^2 for a unit a (axes through the
-    centre). With every x_i on the admissible region, that is at most n J_a, J_a the
-    largest squared distance of the region from the axis. So along J's principal axes
-    (``J = axes diag(reach) axes'``) and along forces, the diagonal of G G' is at most
-    that of D, reached only if every contact is as far as can be from that axis. Then
-    G G' >= eps D asks each principal wrench direction for a fraction eps of the most
-    any grasp on this region can have: eps is dimensionless in (0, 1], and the same
-    for a pencil as for a ball. G G' >= eps I asks a pencil of radius r (on the
-    unit-size pencil r ~ 0.04) for a torque about its axis of n r^2 >= eps, which no
-    grasp has at eps = 0.01, and "proves" it ungraspable. The principal axes come from
-    the region's second moments; the distances from ``shape.project`` of far points in
-    ``samples`` fixed pseudo-random directions, so any shape with ``project`` works.
+    Why D and not the paper's I. G G' = sum_i [[I, -[x_i]x], [[x_i]x, |x_i|^2 I - x_i x_i']],
+    and for a unit a, a'(|x|^2 I - x x')a = dist(x, axis a)^2 (axes through the centre).
+    On the admissible region that is at most J_a, the largest squared distance of the
+    region from the axis. So along forces and along J's principal axes (J = axes
+    diag(reach) axes'), each contact adds at most the diagonal of D to G G': D is the most
+    one contact can do, and G G' >= eps D asks every principal wrench direction for eps
+    contacts' worth of it. That is the same demand on a pencil as on a ball, and does not
+    change with the object's size; on a unit sphere J = I and it is the paper's eq. 8a.
+    With I instead, a pencil of radius r (r ~ 0.04 on the unit-size pencil) would need
+    n r^2 >= eps about its axis, which 4 contacts never reach at eps = 0.01: a false
+    proof that it cannot be grasped. The principal axes come from the region's second
+    moments; the distances from ``shape.project`` of far points in ``samples`` fixed
+    pseudo-random directions, so any shape with ``project`` works.
     """
     directions = np.random.default_rng(0).standard_normal((samples, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
@@ -104,8 +104,7 @@ def wrench_scale(shape, num_contacts, samples=REGION_SAMPLES):
     squared = np.sum(arms * arms, axis=1)[:, None]
     reach = np.max(squared - along**2, axis=0)
     torque = axes @ np.diag(reach) @ axes.T
-    matrix = num_contacts * np.block([[np.eye(3), np.zeros((3, 3))],
-                                      [np.zeros((3, 3)), torque]])
+    matrix = np.block([[np.eye(3), np.zeros((3, 3))], [np.zeros((3, 3)), torque]])
     return WrenchScale(matrix, axes, reach)
 
 
@@ -125,7 +124,7 @@ def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon):
     """
     program = BilinearProgram()
     grasp = add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges)
-    grasp.scale = wrench_scale(shape, num_contacts)
+    grasp.scale = wrench_scale(shape)
     arms = grasp.points - np.asarray(shape.center, dtype=float)
     add_force_closure(program, dataclasses.replace(grasp, points=arms), epsilon, grasp.scale)
     return program, grasp

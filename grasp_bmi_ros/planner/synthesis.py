@@ -202,7 +202,7 @@ def _report_infeasible(result, bmi, problem, structure):
         result.message = (
             f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
             f"{n} contacts on the admissible region has G G' >= eps D (eq. 8a as posed here), "
-            f"eps = {problem.epsilon:g}, D = blockdiag({n} I, {n} J), torques about the "
+            f"eps = {problem.epsilon:g}, D = blockdiag(I, J), torques about the "
             f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
     else:
