@@ -98,8 +98,8 @@ PARAMETERS = {
     "friction_coefficient": (0.5, _descriptor("Coulomb friction coefficient mu.", 0.0, 10.0)),
     "cone": ("nonlinear", _descriptor(f"Friction cone model: {', '.join(CONE_TYPES)}.")),
     "cone_edges": (4, _descriptor("Edges of each linearized friction cone.", 3, 32)),
-    "epsilon": (0.01, _descriptor("The eps of G G' >= eps I (eq. 8a), for the object "
-                                  "scaled to unit size.", 1e-6, 1.0)),
+    "epsilon": (0.01, _descriptor("The eps of G G' >= eps D (eq. 8a), D the most one "
+                                  "contact gives (README).", 1e-6, 1.0)),
     "seed": (0, _descriptor("Seed of the randomization step of Algorithm 1.", 0, 2**31 - 1)),
     "robot_description": ("", _descriptor(
         "URDF text of the robot whose finger faces make the contacts. Empty: the shipped "
@@ -214,7 +214,8 @@ def problem_data(values, shipped_robot):
         obj[key] = value
     data = {"object": obj}
     for key in ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed"):
-        data[key] = values[key]
+        if key != "cone_edges" or values["cone"] == "linearized":  # the schema refuses it
+            data[key] = values[key]
     links, faces = values["robot.contact_links"], values["robot.contact_faces"]
     description = values["robot_description"]
     if not links:

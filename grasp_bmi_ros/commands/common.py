@@ -58,12 +58,24 @@ class CancelOnInterrupt:
 
 
 def read_json(path, flag):
-    """Parse a JSON file named on the command line; a bad one is an InputError of ``flag``."""
+    """Parse a JSON file named on the command line; a bad one is an InputError of ``flag``.
+
+    A key given twice in one object is an error too (json keeps the last one silently).
+    """
+    def unique(pairs):
+        keys = [key for key, _ in pairs]
+        for key in keys:
+            if keys.count(key) > 1:
+                raise InputError(flag, f"{path}: key {key!r} is given twice in one object")
+        return dict(pairs)
+
     try:
-        with open(path) as stream:
-            return json.load(stream)
+        with open(path, encoding="utf-8") as stream:
+            return json.load(stream, object_pairs_hook=unique)
     except OSError as error:
         raise InputError(flag, f"cannot read {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise InputError(flag, f"{path} is not a text file (not UTF-8): expected JSON") from None
     except json.JSONDecodeError as error:
         raise InputError(flag, f"{path} is not JSON: {error}") from None
 

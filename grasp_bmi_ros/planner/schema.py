@@ -30,6 +30,18 @@ CONE_TYPES = ("nonlinear", "linearized")
 PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
                   "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
+# Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
+# is a mistake rather than a request: 1e20 contacts would build a BMI of gigabytes, and
+# epsilon > 1 asks G G' for more than one contact's most along a principal wrench
+# direction (see force_closure.wrench_scale), which few grasps and no pencil have.
+LIMITS = {
+    "contacts": (2, 20),
+    "cone_edges": (3, 32),
+    "epsilon": (1e-6, 1.0),
+    "seed": (0, 2**31 - 1),
+    "max_iterations": (1, 1000),
+    "attempts": (1, 100),
+}
 DEFAULTS = {
     "contacts": 4,
     "friction_coefficient": 0.5,
@@ -101,11 +113,13 @@ def problem_from_dict(data, base_dir=None):
     if "object" not in data:
         raise InputError("object", "is required")
     values = {**DEFAULTS, **{k: v for k, v in data.items() if k in DEFAULTS}}
-    contacts = _integer(values["contacts"], "contacts", minimum=2)
+    contacts = _integer(values["contacts"], "contacts")
     mu = _number(values["friction_coefficient"], "friction_coefficient", minimum=0.0)
     cone = values["cone"]
     if cone not in CONE_TYPES:
         raise InputError("cone", f"must be one of {', '.join(CONE_TYPES)}, got {cone!r}")
+    if cone != "linearized" and "cone_edges" in data:
+        raise InputError("cone_edges", f"is used by cone: linearized only (cone is {cone})")
     robot = _robot(data["robot"], contacts, base_dir) if "robot" in data else None
     weights = data.get("wrench_weights")
     return Problem(
@@ -113,11 +127,11 @@ def problem_from_dict(data, base_dir=None):
         contacts=contacts,
         friction_coefficient=mu,
         cone=cone,
-        cone_edges=_integer(values["cone_edges"], "cone_edges", minimum=3),
-        epsilon=_number(values["epsilon"], "epsilon", minimum=0.0, strict=True),
-        seed=_integer(values["seed"], "seed", minimum=0),
-        max_iterations=_integer(values["max_iterations"], "max_iterations", minimum=1),
-        attempts=_integer(values["attempts"], "attempts", minimum=1),
+        cone_edges=_integer(values["cone_edges"], "cone_edges"),
+        epsilon=_number(values["epsilon"], "epsilon", *LIMITS["epsilon"]),
+        seed=_integer(values["seed"], "seed"),
+        max_iterations=_integer(values["max_iterations"], "max_iterations"),
+        attempts=_integer(values["attempts"], "attempts"),
         wrench_weights=None if weights is None else _weights(weights),
         robot=robot,
     )
@@ -204,21 +218,24 @@ def _reject_unknown(data, allowed, prefix):
             raise InputError(f"{prefix}{key}", "unknown key")
 
 
-def _integer(value, name, minimum):
+def _integer(value, name):
+    """An integer in LIMITS[name]."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputError(name, f"must be an integer, got {value!r}")
-    if value < minimum:
-        raise InputError(name, f"must be at least {minimum}, got {value}")
+    low, high = LIMITS[name]
+    if not low <= value <= high:
+        raise InputError(name, f"must be in [{low}, {high}], got {value}")
     return int(value)
 
 
-def _number(value, name, minimum, strict=False):
+def _number(value, name, minimum, maximum=math.inf):
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
         raise InputError(name, f"must be a number, got {value!r}")
     value = float(value)
-    if not math.isfinite(value) or value < minimum or (strict and value == minimum):
-        bound = "greater than" if strict else "at least"
-        raise InputError(name, f"must be a finite number {bound} {minimum:g}, got {value}")
+    if not (math.isfinite(value) and minimum <= value <= maximum):
+        bound = f"at least {minimum:g}" if maximum == math.inf \
+            else f"in [{minimum:g}, {maximum:g}]"
+        raise InputError(name, f"must be a finite number {bound}, got {value}")
     return value
 
 
