@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (
-    Q1_CONE_EDGES, canonical_cone_edges, exact_q1, force_closure_lp, grasp_map,
-    linearized_cone_edges, primitive_wrenches, skew, verify_force_closure)
+    Q1_CONE_EDGES, canonical_cone_edges, circumscribed_cone_edges, exact_q1,
+    force_closure_lp, grasp_map, linearized_cone_edges, object_tangents, primitive_wrenches,
+    skew, verify_force_closure)
 
 CROSS_POLYTOPE = np.vstack([np.eye(6), -np.eye(6)])
 HYPERCUBE = np.array(list(itertools.product([-1.0, 1.0], repeat=6)))
@@ -294,3 +296,50 @@ def test_weight_changes_q1_but_not_the_verdict():
                                  weight=np.diag([1, 1, 1, 100, 100, 100.0]))
     # Heavier torque weights shrink the ball w' Q_w w <= r^2 along torques: r grows.
     assert heavy.ok and heavy.q1 > plain.q1
+
+
+def tetrahedral_grasp():
+    """Four contacts on the unit sphere, forces along the normals: force closure at mu 0.5."""
+    points = unit_rows(np.array([[1.0, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]))
+    return points, points, points
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_nonlinear_cone_q1_turns_with_the_object(seed):
+    # The same grasp on an object turned by a random rotation: the pyramids are fixed in
+    # the object's frame, so both bounds are the same to round-off.
+    points, normals, forces = tetrahedral_grasp()
+    rotation = Rotation.random(random_state=seed).as_matrix()
+    still = verify_force_closure(points, normals, forces, 0.5, ORIGIN)
+    turned = verify_force_closure(points @ rotation.T, normals @ rotation.T,
+                                  forces @ rotation.T, 0.5, ORIGIN, frame_rotation=rotation)
+    assert still.ok and turned.ok
+    assert turned.q1 == pytest.approx(still.q1, rel=1e-9, abs=0)
+    assert turned.q1_upper == pytest.approx(still.q1_upper, rel=1e-9, abs=0)
+
+
+def test_nonlinear_cone_q1_bounds_hold_the_circular_cone_tightly():
+    # Inscribed pyramids of 4x as many edges lie between the two bounds: they approach
+    # the circular cone from inside, and the circumscribed ones hold it.
+    points, normals, forces = tetrahedral_grasp()
+    check = verify_force_closure(points, normals, forces, 0.5, ORIGIN)
+    tangents = object_tangents(normals, None)
+    finer = [linearized_cone_edges(n, 0.5, 4 * Q1_CONE_EDGES, t)
+             for n, t in zip(normals, tangents)]
+    nearer = exact_q1(primitive_wrenches(points, finer, ORIGIN)).value
+    assert check.q1 <= nearer <= check.q1_upper
+    assert check.q1_upper - check.q1 < 0.05 * check.q1
+    edges = [linearized_cone_edges(n, 0.5, 4) for n in normals]
+    assert verify_force_closure(points, normals, forces, 0.5, ORIGIN, edges=edges).q1_upper \
+        is None
+
+
+def test_circumscribed_edges_hold_the_cone():
+    normal, mu, count = np.array([0.3, -0.2, 0.9]), 0.7, 5
+    outer = circumscribed_cone_edges(normal, mu, count)
+    unit = normal / np.linalg.norm(normal)
+    # Every edge at the inscribed height, and the polygon's facets tangent to the circle.
+    assert np.allclose(outer @ unit, 1 / np.sqrt(1 + mu**2))
+    radial = outer - np.outer(outer @ unit, unit)
+    mid = (radial + np.roll(radial, -1, axis=0)) / 2
+    assert np.allclose(np.linalg.norm(mid, axis=1), mu / np.sqrt(1 + mu**2))

@@ -92,9 +92,14 @@ def wrench_scale(shape, samples=REGION_SAMPLES):
     n r^2 >= eps about its axis, which 4 contacts never reach at eps = 0.01: a false
     proof that it cannot be grasped. The principal axes come from the region's second
     moments; the distances from ``shape.project`` of far points in ``samples`` fixed
-    pseudo-random directions, so any shape with ``project`` works.
+    pseudo-random directions, so any shape with ``project`` works. Sampled, J can only
+    fall short of the region's true reach, never exceed it.
     """
-    directions = np.random.default_rng(0).standard_normal((samples, 3))
+    # Every sign flip of each direction: on a shape symmetric about its local planes the
+    # second moments are then diagonal, and J's axes the local ones, to round-off.
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    base = np.random.default_rng(0).standard_normal((samples // len(signs), 3))
+    directions = (base[:, None, :] * signs).reshape(-1, 3)
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     center = np.asarray(shape.center, dtype=float)
     points, _ = shape.project(center + FAR * shape.size * directions)

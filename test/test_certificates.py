@@ -1,0 +1,161 @@
+"""Certificates true to the object: thin and off-centre objects, theory's proofs, messages."""
+
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import trimesh
+
+from grasp_bmi_ros.grasp.force_closure import proved_infeasible, wrench_scale
+from grasp_bmi_ros.grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere
+from grasp_bmi_ros.grasp.quality import verify_force_closure
+from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
+from grasp_bmi_ros.planner.synthesis import _report_infeasible, new_result
+from grasp_bmi_ros.plotting import _title
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+CUBE = [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+TILTED = {"position": [0.3, -0.2, 0.5], "orientation": [0.0911, 0.1822, 0.2733, 0.9397]}
+PLANNER = GraspPlanner()
+
+
+def verified(problem, result):
+    """The result converged and its JSON alone passes the independent check."""
+    assert result.status == "converged", result.message
+    data = result.to_dict()
+    points, normals, forces = (np.array([c[key] for c in data["contacts"]])
+                               for key in ("position", "normal", "force"))
+    edges = ([np.array(c["cone_edges"]) for c in data["contacts"]]
+             if problem.cone == "linearized" else None)
+    pose = problem.object.pose
+    check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
+                                 pose.position, edges=edges, tol=1e-5,
+                                 frame_rotation=pose.rotation)
+    assert check.ok, check.reasons
+    assert np.all(problem.object.shape.region_distance(pose.to_local(points)) < 1e-6)
+    # What convergence was judged on, under its own name, is what converged means.
+    assert data["rank_gap"] <= 1e-6
+    return check
+
+
+@pytest.mark.parametrize("obj, contacts", [
+    ({"type": "cylinder", "radius": 0.0035, "height": 0.175}, 4),  # a pencil
+    ({"type": "cylinder", "radius": 0.0035, "height": 0.175}, 6),
+    ({"type": "ellipsoid", "semi_axes": [0.002, 0.002, 0.05]}, 4),  # a needle
+    ({"type": "ellipsoid", "semi_axes": [0.001, 0.05, 0.002]}, 4),  # 1:50
+    ({"type": "cylinder", "radius": 0.001, "height": 0.1}, 4),  # 1:50
+], ids=["pencil", "pencil-6", "needle", "ellipsoid-1:50", "cylinder-1:50"])
+def test_thin_objects_get_verified_grasps(obj, contacts):
+    # Eq. 8a as G G' >= eps I "proved" every one of these ungraspable.
+    problem = problem_from_dict({"object": {**obj, **TILTED}, "contacts": contacts})
+    check = verified(problem, PLANNER.plan(problem))
+    assert check.q1 > 0
+
+
+def test_wrench_scale_is_one_contacts_most_along_each_principal_axis():
+    pencil = Cylinder(0.04, 2.0)
+    scale = wrench_scale(pencil)
+    # About the axis: r^2; about a diameter: the rim, r^2 + (h/2)^2.
+    assert np.allclose(np.abs(scale.axes[:, np.argmin(scale.reach)]), [0, 0, 1])
+    assert sorted(scale.reach) == pytest.approx([0.04**2, 1.0016, 1.0016], rel=1e-3)
+    assert np.allclose(scale.matrix[:3, :3], np.eye(3))
+    assert np.allclose(wrench_scale(Sphere(1.0)).matrix, np.eye(6), atol=1e-3)
+    # Sampled, the reach may fall short of the true one (above), never beyond it.
+    assert max(scale.reach) <= 0.04**2 + 1.0 + 1e-12
+
+
+def test_an_off_centre_tetrahedron_plans_as_the_centred_one():
+    centred = np.array([[0.0, 0.0, 0.06], [0.05, 0.0, -0.02], [-0.025, 0.045, -0.02],
+                        [-0.025, -0.045, -0.02]])
+    offset = np.array([0.6, -0.6, 0.55])  # every vertex about 1 m from the local origin
+    results = []
+    for vertices in (centred, centred + offset):
+        problem = problem_from_dict({"object": {"type": "polyhedron",
+                                                "vertices": vertices.tolist()}})
+        result = PLANNER.plan(problem)
+        verified(problem, result)
+        results.append(result)
+    # Both are posed about the object's own centre: the same BMI and the same grasp.
+    assert results[1].sdp_calls == results[0].sdp_calls <= 10
+    assert np.allclose([c.position for c in results[1].contacts],
+                       np.array([c.position for c in results[0].contacts]) + offset,
+                       atol=1e-9)
+
+
+def test_the_wedge_mesh_moved_off_its_origin_converges(tmp_path):
+    wedge = trimesh.load(CONFIG / "meshes" / "wedge.stl")
+    wedge.apply_translation([0.5, 0.0, 0.0])
+    wedge.export(tmp_path / "far_wedge.stl")
+    for cone in ("nonlinear", "linearized"):
+        problem = problem_from_dict({"object": {"type": "mesh", "mesh_file": "far_wedge.stl",
+                                                **TILTED}, "cone": cone},
+                                    base_dir=tmp_path)
+        assert np.linalg.norm(problem.object.shape.center) > 0.5
+        verified(problem, PLANNER.plan(problem))
+
+
+@pytest.mark.parametrize("contacts, mu, shape, model, words", [
+    (2, 1.0, Sphere(1.0), "point", "two point contacts"),
+    (2, 0.5, Polyhedron(CUBE), "point", "two point contacts"),
+    (4, 0.0, Sphere(1.0), "point", "centre"),
+    (12, 0.0, Cylinder(1.0, 2.0), "point", "along the axis"),
+    (12, 0.0, Ellipsoid([1.0, 2.0, 1.0]), "point", "axis of symmetry"),
+    (6, 0.0, Polyhedron(CUBE), "point", "at least 7"),
+])
+def test_theory_proves_these_have_no_force_closure_grasp(contacts, mu, shape, model, words):
+    assert words in proved_infeasible(contacts, mu, shape, model)
+
+
+@pytest.mark.parametrize("contacts, mu, shape, model", [
+    (3, 0.5, Sphere(1.0), "point"),
+    (7, 0.0, Polyhedron(CUBE), "point"),
+    (7, 0.0, Ellipsoid([1.0, 2.0, 3.0]), "point"),
+    (2, 0.5, Sphere(1.0), "soft"),  # a soft contact resists torque about its normal
+    (4, 0.0, Sphere(1.0), "soft"),
+])
+def test_theory_claims_nothing_it_cannot_prove(contacts, mu, shape, model):
+    assert proved_infeasible(contacts, mu, shape, model) is None
+
+
+@pytest.mark.parametrize("name, words", [("two_contacts.yaml", "two point contacts"),
+                                         ("frictionless_sphere.yaml", "without friction")])
+def test_shipped_problems_without_a_grasp_are_proved_infeasible(name, words):
+    problem = load_problem(CONFIG / name)
+    result = PLANNER.plan(problem)
+    assert result.status == "infeasible" and words in result.message
+    # Nothing that looks like a grasp, and no SDP was needed.
+    assert result.sdp_calls == 0 and result.contacts == [] and result.q1 is None
+    assert result.verification is None
+    title = _title(problem, result)
+    assert "no grasp" in title and f"{problem.contacts} contacts" in title
+
+
+def test_soft_contacts_are_not_refused_by_the_point_contact_rule():
+    problem = problem_from_dict({"object": {"type": "sphere", "radius": 0.05}, "contacts": 2,
+                                 "max_iterations": 2, "attempts": 1})
+    soft = SimpleNamespace(**{name: getattr(problem, name)
+                              for name in problem.__dataclass_fields__},
+                           contact_model="soft")
+    result = PLANNER.plan(soft)
+    assert "two point contacts" not in result.message and result.sdp_calls > 0
+
+
+def test_a_farkas_certificate_claims_only_eq_8a():
+    problem = problem_from_dict({"object": {"type": "cylinder", "radius": 0.0035,
+                                            "height": 0.175}, "epsilon": 0.5})
+    structure = PLANNER._structure(problem)
+    result = new_result(problem)
+    _report_infeasible(result, SimpleNamespace(infeasibility_certified=True), problem,
+                       structure)
+    assert result.status == "infeasible"
+    message = result.message
+    assert "no force-closure grasp exists" not in message
+    assert "G G' >= eps D" in message and "eps = 0.5" in message and "4 contacts" in message
+    # J's principal values in m^2: r^2 about the axis, up to r^2 + (h/2)^2 about a diameter.
+    values = sorted(float(v) for v in re.findall(r"([0-9.e-]+) m\^2 about local axis", message))
+    assert values[0] == pytest.approx(0.0035**2, rel=5e-3)
+    assert 0.0875**2 * 0.995 <= values[1] <= values[2] <= (0.0035**2 + 0.0875**2) * 1.005
+    assert "about local axis [0.0, 0.0, 1.0]" in message
+    assert "not ruled out" in message
