@@ -279,9 +279,8 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     result.q1 = check.q1
     if edges is None:
         result.q1_upper = check.q1_upper
-        result.q1_bound = (f"q1 is exact for {Q1_CONE_EDGES}-edge pyramids inscribed in the "
-                           "friction cones, a lower bound of their Q1; q1_upper the same for "
-                           "circumscribed pyramids, an upper bound")
+        result.q1_bound = (f"inscribed {Q1_CONE_EDGES}-edge pyramids: a lower bound of the "
+                           "cones' Q1 (q1_upper: circumscribed ones, an upper bound)")
     else:
         result.q1_bound = "exact for the linearized cones"
     links = links or [None] * len(points)
