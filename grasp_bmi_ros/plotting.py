@@ -44,7 +44,7 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
 
 
 def _title(problem, result):
-    """What the picture shows; without contacts, that there is no grasp, and why."""
+    """Say what the picture shows; without contacts, that there is no grasp, and why."""
     cones = f"{result.cone} cones (mu = {problem.friction_coefficient:g})"
     if not result.contacts:
         why = textwrap.shorten(result.message, 150, placeholder="...")

@@ -22,7 +22,7 @@ PLANNER = GraspPlanner()
 
 
 def verified(problem, result):
-    """The result converged and its JSON alone passes the independent check."""
+    """Check that the result converged and that its JSON alone passes the checks."""
     assert result.status == "converged", result.message
     data = result.to_dict()
     points, normals, forces = (np.array([c[key] for c in data["contacts"]])

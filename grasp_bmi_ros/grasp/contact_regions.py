@@ -1,9 +1,11 @@
 """Contact regions x_i in S_i and outward unit normals c_i as BMI constraints (eq. 8d).
 
 Every shape is in its own local frame (moved to its centre and scaled to unit size by
-the planner; the primitives' regions are written about ``shape.center`` all the same). ``add_contact_region`` constrains the contact point ``x`` and
-returns the cone axis c_i: an expression linear in x where the surface allows it
-(sphere, cylinder), otherwise new variables tied to x by bilinear equations.
+the planner; the primitives' regions are written about ``shape.center`` all the same).
+``contact_point`` makes the variables of a contact point, ``add_contact_region``
+constrains the contact point ``x`` and returns the cone axis c_i: an expression linear
+in x where the surface allows it (sphere, cylinder), otherwise new variables tied to x
+by bilinear equations.
 """
 
 import numpy as np
@@ -22,7 +24,7 @@ def add_contact_region(program, shape, x, name):
 
 
 def contact_point(program, shape, name):
-    """New variables for a contact point x, or on an ellipsoid x = o + A u with new u.
+    """Return new variables for a contact point x, or on an ellipsoid x = o + A u, u new.
 
     A = diag(semi-axes). The relaxation is the same either way (a linear change of
     variables), but the trace heuristic of Algorithm 1 is not: over x it barely sees the

@@ -138,7 +138,7 @@ def _scale_factor(factor):
 
 
 def _center(value):
-    """A centre as a tuple of floats, so that primitive shapes keep comparing by value."""
+    """Return a centre as floats in a tuple, so primitive shapes still compare by value."""
     return tuple(float(c) for c in _vector(value, 3, "center"))
 
 

@@ -25,27 +25,27 @@ class UnitFrame:
 
     @cached_property
     def unit(self):
-        """The shape moved to its centre and scaled to unit size (built when first asked)."""
+        """Return the shape moved to its centre, scaled to unit size (built once, on demand)."""
         return self.shape.translated(-self.center).scaled(1.0 / self.size)
 
     def to_unit(self, points_local):
-        """Unit coordinates (x - center) / size of local points."""
+        """Return the unit coordinates (x - center) / size of local points."""
         return (np.asarray(points_local, dtype=float) - self.center) / self.size
 
     def to_local(self, points_unit):
-        """Local coordinates center + size u of unit points (numbers or polynomials)."""
+        """Return the local coordinates center + size u of unit points (or polynomials)."""
         return self.center + self.size * np.asarray(points_unit)
 
     def to_world(self, points_unit):
-        """World coordinates of unit points, (3,) or (n, 3)."""
+        """Return the world coordinates of unit points, (3,) or (n, 3)."""
         return self.pose.to_world(self.to_local(points_unit))
 
     def from_world(self, points_world):
-        """Unit coordinates of world points."""
+        """Return the unit coordinates of world points."""
         return self.to_unit(self.pose.to_local(points_world))
 
     def world_expression(self, point_unit):
-        """p + R (center + size u) for one point whose entries may be polynomials."""
+        """Return p + R (center + size u) for one point whose entries may be polynomials."""
         return self.pose.position + self.pose.rotation @ self.to_local(point_unit)
 
     def vector_to_world(self, vectors):
@@ -57,7 +57,7 @@ class UnitFrame:
         return self.pose.vector_to_local(vectors_world)
 
     def wrench_map(self):
-        """M with w_world = M w_unit, world torques about ``pose.position``.
+        """Return M with w_world = M w_unit, world torques about ``pose.position``.
 
         A unit-frame wrench is (f, u x f) with torques about the centre in units of
         ``size``; in the world f' = R f and tau' = R (size (u x f) + center x f).

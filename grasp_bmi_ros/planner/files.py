@@ -46,7 +46,8 @@ def _refuse_duplicates(node, prefix):
         for key, value in node.value:
             name = key.value if isinstance(key, yaml.ScalarNode) else str(key.value)
             if name in seen:
-                raise InputError(f"{prefix}{name}", f"is given twice (line {key.start_mark.line + 1})")
+                line = key.start_mark.line + 1
+                raise InputError(f"{prefix}{name}", f"is given twice (line {line})")
             seen.add(name)
             _refuse_duplicates(value, f"{prefix}{name}.")
     elif isinstance(node, yaml.SequenceNode):

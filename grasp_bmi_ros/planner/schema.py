@@ -219,7 +219,7 @@ def _reject_unknown(data, allowed, prefix):
 
 
 def _integer(value, name):
-    """An integer in LIMITS[name]."""
+    """Return ``value`` if it is an integer in LIMITS[name]."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputError(name, f"must be an integer, got {value!r}")
     low, high = LIMITS[name]

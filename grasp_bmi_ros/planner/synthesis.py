@@ -49,7 +49,8 @@ class GraspPlanner:
                                    getattr(problem, "contact_model", "point"))
         if reason is not None:
             result = new_result(problem)
-            result.status, result.message = "infeasible", f"no force-closure grasp exists: {reason}"
+            result.status = "infeasible"
+            result.message = f"no force-closure grasp exists: {reason}"
             result.total_seconds = time.perf_counter() - start
             return result
         with self._lock:
@@ -175,7 +176,7 @@ def _structure_key(problem):
 
 
 def _shape_numbers(shape):
-    """The shape's numbers about its centre (a polyhedron's vertices relative to it)."""
+    """Yield the shape's numbers about its centre (a polyhedron's vertices from it)."""
     for name in ("radius", "semi_axes", "height"):
         if hasattr(shape, name):
             yield from np.ravel(getattr(shape, name))
@@ -191,7 +192,7 @@ def new_result(problem):
 
 
 def _report_infeasible(result, bmi, problem, structure):
-    """A verified Farkas certificate proves what eq. 8a asked, and no more."""
+    """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more."""
     if bmi.infeasibility_certified:
         frame = UnitFrame(problem.object.shape, problem.object.pose)
         scale = structure.grasp.scale
