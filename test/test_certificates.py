@@ -9,8 +9,9 @@ import pytest
 import trimesh
 
 from grasp_bmi_ros.grasp.force_closure import proved_infeasible, wrench_scale
-from grasp_bmi_ros.grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere
+from grasp_bmi_ros.grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from grasp_bmi_ros.grasp.quality import verify_force_closure
+from grasp_bmi_ros.grasp.unit_frame import UnitFrame
 from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
 from grasp_bmi_ros.planner.synthesis import _report_infeasible, new_result
 from grasp_bmi_ros.plotting import _title
@@ -159,3 +160,31 @@ def test_a_farkas_certificate_claims_only_eq_8a():
     assert 0.0875**2 * 0.995 <= values[1] <= values[2] <= (0.0035**2 + 0.0875**2) * 1.005
     assert "about local axis [0.0, 0.0, 1.0]" in message
     assert "not ruled out" in message
+
+
+@pytest.mark.parametrize("shape", [Sphere(0.05), Ellipsoid([0.06, 0.04, 0.03]),
+                                   Cylinder(0.03, 0.2),
+                                   Polyhedron((0.04 * np.array(CUBE) + [0.9, 0, 0.3]).tolist())])
+def test_every_shape_has_a_centre_and_moves_with_translated(shape):
+    offset = np.array([0.3, -1.2, 0.7])
+    moved = shape.translated(offset)
+    assert np.allclose(moved.center, np.asarray(shape.center) + offset)
+    assert moved.size == pytest.approx(shape.size)
+    points = np.random.default_rng(2).normal(size=(20, 3)) * shape.size + shape.center
+    projected, normals = shape.project(points)
+    moved_projected, moved_normals = moved.project(points + offset)
+    assert np.allclose(moved_projected, projected + offset)
+    assert np.allclose(moved_normals, normals)
+    # The bounding sphere about the centre holds the region.
+    assert np.all(np.linalg.norm(projected - shape.center, axis=1) <= shape.size + 1e-12)
+    frame = UnitFrame(moved, Pose(*TILTED.values()))
+    assert np.allclose(frame.unit.center, 0, atol=1e-12) and frame.unit.size == pytest.approx(1)
+    assert np.allclose(frame.from_world(frame.to_world(points)), points)
+
+
+def test_a_polyhedrons_centre_is_its_hull_centroid_not_its_vertex_mean():
+    # A cube with extra vertices crowded on one facet: the vertex mean moves, the
+    # centroid does not.
+    crowded = np.vstack([CUBE, [[1.0, y, z] for y in (-0.5, 0.5) for z in (-0.5, 0.5)]])
+    assert np.allclose(Polyhedron(crowded).center, 0, atol=1e-12)
+    assert np.allclose(Polyhedron(np.array(CUBE) + 5).center, 5)
