@@ -96,15 +96,20 @@ def wrench_scale(shape, samples=REGION_SAMPLES):
     fall short of the region's true reach, never exceed it.
     """
     # Every sign flip of each direction: on a shape symmetric about its local planes the
-    # second moments are then diagonal, and J's axes the local ones, to round-off.
+    # second moments are then diagonal (round-off is cleared), and J's axes the local
+    # ones. The directions of the cube's corners, edges and faces among them reach the
+    # extremes of spheres, ellipsoids and cylinders exactly: D = I on a sphere.
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
-    base = np.random.default_rng(0).standard_normal((samples // len(signs), 3))
+    base = np.vstack([np.eye(3), 1 - np.eye(3), np.ones(3),
+                      np.random.default_rng(0).standard_normal((samples // len(signs), 3))])
     directions = (base[:, None, :] * signs).reshape(-1, 3)
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     center = np.asarray(shape.center, dtype=float)
     points, _ = shape.project(center + FAR * shape.size * directions)
     arms = points - center
-    _, axes = np.linalg.eigh(arms.T @ arms)
+    moments = arms.T @ arms
+    moments[np.abs(moments) < 1e-12 * np.abs(moments).max()] = 0.0
+    _, axes = np.linalg.eigh(moments)
     along = arms @ axes
     squared = np.sum(arms * arms, axis=1)[:, None]
     reach = np.max(squared - along**2, axis=0)
