@@ -53,15 +53,19 @@ def test_every_object_and_cone_gives_a_verified_grasp(kind, cone):
         assert all(len(c.cone_edges) == 4 for c in result.contacts)
 
 
-def test_moving_the_object_moves_the_grasp_and_keeps_q1():
-    # Linearized cones move with the object, so Q1 is exactly invariant (torques are
-    # taken about object.position); nonlinear cones' Q1 uses a world-fixed pyramid.
-    still = problem_from_dict({"object": OBJECTS["cylinder"], "seed": 4, "cone": "linearized"})
+@pytest.mark.parametrize("cone", ["linearized", "nonlinear"])
+def test_moving_the_object_moves_the_grasp_and_keeps_q1(cone):
+    # Cones, and the pyramids that bound a nonlinear cone's Q1, move with the object, so
+    # Q1 is invariant (torques are taken about object.position).
+    still = problem_from_dict({"object": OBJECTS["cylinder"], "seed": 4, "cone": cone})
     moved = problem_from_dict({"object": {**OBJECTS["cylinder"], **TILTED}, "seed": 4,
-                               "cone": "linearized"})
+                               "cone": cone})
     a, b = PLANNER.plan(still), PLANNER.plan(moved)
     assert a.status == b.status == "converged"
     assert b.q1 == pytest.approx(a.q1, rel=1e-6)
+    assert (b.q1_upper is None) == (cone == "linearized")
+    if cone == "nonlinear":
+        assert b.q1_upper == pytest.approx(a.q1_upper, rel=1e-6) and a.q1 <= a.q1_upper
     expected = moved.object.pose.to_world(np.array([c.position for c in a.contacts]))
     assert np.allclose([c.position for c in b.contacts], expected, atol=1e-7)
 
