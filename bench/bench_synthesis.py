@@ -150,9 +150,9 @@ def polyhedron_with_facets(facets):
 
 
 def polyhedron_problem(vertices, contacts, cone, seed):
+    edges = {"cone_edges": 4} if cone == "linearized" else {}  # nonlinear cones have none
     return problem_from_dict({"object": {"type": "polyhedron", "vertices": vertices},
-                              "contacts": contacts, "cone": cone, "cone_edges": 4,
-                              "seed": seed})
+                              "contacts": contacts, "cone": cone, **edges, "seed": seed})
 
 
 def sphere_problem(seed, contacts=4):

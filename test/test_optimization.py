@@ -133,8 +133,11 @@ def test_unit_weight_makes_the_unit_frame_q1_the_world_q1(obj):
     ({"cone": "nonlinear"}, {}, "cone"),
 ])
 def test_bad_input_names_the_field(changes, kwargs, field):
+    data = {**SPHERE, **changes}
+    if data["cone"] == "nonlinear":
+        del data["cone_edges"]  # the schema refuses edges for nonlinear cones
     with pytest.raises(InputError) as error:
-        optimize(problem_from_dict({**SPHERE, **changes}), **kwargs)
+        optimize(problem_from_dict(data), **kwargs)
     assert error.value.field == field
 
 
