@@ -1,4 +1,5 @@
 # No force-closure grasp exists: two point contacts cannot resist a torque about their line.
+# grasp-bmi plan says so (status infeasible, with this reason) before any SDP.
 object:
   type: sphere
   radius: 0.05
