@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (
-    Q1_CONE_EDGES, canonical_cone_edges, circumscribed_cone_edges, exact_q1,
+    Q1_CONE_EDGES, canonical_cone_edges, disk_support, exact_q1,
     force_closure_lp, grasp_map, linearized_cone_edges, object_tangents, primitive_wrenches,
     skew, verify_force_closure)
 
@@ -307,7 +307,8 @@ def tetrahedral_grasp():
 @pytest.mark.parametrize("seed", range(3))
 def test_nonlinear_cone_q1_turns_with_the_object(seed):
     # The same grasp on an object turned by a random rotation: the pyramids are fixed in
-    # the object's frame, so both bounds are the same to round-off.
+    # the object's frame, so q1 is the same to round-off, and the upper bound's local
+    # search (run in that frame too) to its tolerance.
     points, normals, forces = tetrahedral_grasp()
     rotation = Rotation.random(random_state=seed).as_matrix()
     still = verify_force_closure(points, normals, forces, 0.5, ORIGIN)
@@ -315,31 +316,32 @@ def test_nonlinear_cone_q1_turns_with_the_object(seed):
                                   forces @ rotation.T, 0.5, ORIGIN, frame_rotation=rotation)
     assert still.ok and turned.ok
     assert turned.q1 == pytest.approx(still.q1, rel=1e-9, abs=0)
-    assert turned.q1_upper == pytest.approx(still.q1_upper, rel=1e-9, abs=0)
+    assert turned.q1_upper == pytest.approx(still.q1_upper, rel=1e-6)
+    assert still.q1 < still.q1_upper and turned.q1 < turned.q1_upper
 
 
 def test_nonlinear_cone_q1_bounds_hold_the_circular_cone_tightly():
     # Inscribed pyramids of 4x as many edges lie between the two bounds: they approach
-    # the circular cone from inside, and the circumscribed ones hold it.
+    # the circular cone from inside, and the upper bound is above the circular cone's Q1.
     points, normals, forces = tetrahedral_grasp()
     check = verify_force_closure(points, normals, forces, 0.5, ORIGIN)
     tangents = object_tangents(normals, None)
     finer = [linearized_cone_edges(n, 0.5, 4 * Q1_CONE_EDGES, t)
              for n, t in zip(normals, tangents)]
     nearer = exact_q1(primitive_wrenches(points, finer, ORIGIN)).value
-    assert check.q1 <= nearer <= check.q1_upper
-    assert check.q1_upper - check.q1 < 0.05 * check.q1
+    assert check.q1 < nearer < check.q1_upper
+    assert check.q1_upper - check.q1 < 0.02 * check.q1
     edges = [linearized_cone_edges(n, 0.5, 4) for n in normals]
     assert verify_force_closure(points, normals, forces, 0.5, ORIGIN, edges=edges).q1_upper \
         is None
 
 
-def test_circumscribed_edges_hold_the_cone():
-    normal, mu, count = np.array([0.3, -0.2, 0.9]), 0.7, 5
-    outer = circumscribed_cone_edges(normal, mu, count)
-    unit = normal / np.linalg.norm(normal)
-    # Every edge at the inscribed height, and the polygon's facets tangent to the circle.
-    assert np.allclose(outer @ unit, 1 / np.sqrt(1 + mu**2))
-    radial = outer - np.outer(outer @ unit, unit)
-    mid = (radial + np.roll(radial, -1, axis=0)) / 2
-    assert np.allclose(np.linalg.norm(mid, axis=1), mu / np.sqrt(1 + mu**2))
+def test_disk_support_is_the_support_of_the_cones_unit_force_disks():
+    rng = np.random.default_rng(3)
+    points, normals, mu = rng.normal(size=(3, 3)), unit_rows(rng.normal(size=(3, 3))), 0.7
+    directions = rng.normal(size=(5, 6))
+    # Brute force: many forces on each disk's rim (its support is attained there).
+    rims = [linearized_cone_edges(n, mu, 720) for n in normals]
+    wrenches = primitive_wrenches(points, rims, ORIGIN)
+    assert np.allclose(disk_support(points, normals, mu, ORIGIN, directions),
+                       np.max(directions @ wrenches.T, axis=1), rtol=1e-4)

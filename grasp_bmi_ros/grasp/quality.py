@@ -10,7 +10,7 @@ in the cone about it. Flipping every force and normal changes neither Gf = 0 nor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog, nnls
+from scipy.optimize import linprog, minimize, nnls
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
@@ -21,10 +21,16 @@ RANK_TOLERANCE = 1e-9
 # A wrench-hull facet closer to the origin than this fraction of the hull's radius is
 # taken to pass through it: qhull's offsets carry round-off of that order.
 BOUNDARY_TOLERANCE = 1e-10
-# Edges of the pyramids inscribed in and circumscribed about a nonlinear cone, whose
-# exact Q1 bound the circular cone's from below and above (``cone_q1_bounds``). qhull in
-# 6-D grows steeply with the vertex count (4 contacts: 5 ms at 8 edges, 350 ms at 32).
+# Edges of the pyramid inscribed in a nonlinear cone whose exact Q1 bounds the circular
+# cone's from below (``verify_force_closure``). qhull in 6-D grows steeply with the vertex
+# count (4 contacts: 5 ms at 8 edges, 350 ms at 32); at 16 the upper bound
+# (``disk_support``) is within a few %.
 Q1_CONE_EDGES = 16
+# The upper bound is refined by a local search over directions from the best facet
+# normal (each value it meets is itself an upper bound), this many steps: on 9 planned
+# grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.5% (more steps, or more
+# starts, gave the same), for 20 ms more.
+UPPER_BOUND_STEPS = 200
 
 _AXES = np.eye(3)
 
@@ -108,16 +114,23 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
-def circumscribed_cone_edges(normal, mu, n_edges, first_tangent=None):
-    """Edges of the pyramid circumscribed about the cone of ``linearized_cone_edges``.
+def disk_support(points, normals, mu, torque_origin, directions):
+    """Supports max d . w over the wrenches of the nonlinear cones' forces, in closed form.
 
-    Not unit: each lies at the height 1/sqrt(1 + mu^2) of the inscribed pyramid's unit
-    edges, at mu / cos(pi / n) from the axis, so that the polygon they span holds the
-    circle of the cone's unit forces at that height.
+    The unit edges of an inscribed pyramid all have f . c = cos(t), tan(t) = mu, so the
+    convex hull of its wrenches holds the forces of a polygon at that height; the
+    circular cone's counterpart is the disk at that height, |f| <= 1 on its rim. With
+    w = (f, (x - o) x f), d . w = f . g for g = d_f + d_tau x (x - o), whose maximum
+    over the disk is cos(t) (g . c) + sin(t) |g - (g . c) c|. For d with d' Q_w^-1 d = 1,
+    any ball w' Q_w w <= r^2 inside the disks' wrench hull has r <= that support: each
+    of ``directions`` (k, 6) gives an upper bound of the nonlinear cones' Q1 (one per row
+    returned).
     """
-    wider = mu / np.cos(np.pi / n_edges)
-    unit = linearized_cone_edges(normal, wider, n_edges, first_tangent)
-    return unit * np.sqrt((1 + wider**2) / (1 + mu**2))
+    arms = points - torque_origin
+    g = directions[:, None, :3] + np.cross(directions[:, None, 3:], arms)  # (k, n, 3)
+    along = np.sum(g * normals, axis=2)
+    across = np.linalg.norm(g - along[..., None] * normals, axis=2)
+    return np.max((along + mu * across) / np.sqrt(1 + mu**2), axis=1)
 
 
 def object_tangents(normals, frame_rotation):
@@ -156,10 +169,13 @@ class Q1:
     """The Q1 metric: positive when the origin is strictly inside the wrench hull.
 
     ``reason`` is empty for a positive value and says why otherwise (value <= 0).
+    ``directions`` holds d = Q_w^(1/2) a for every facet's unit normal a (so that
+    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull.
     """
 
     value: float
     reason: str = ""
+    directions: np.ndarray = None
 
 
 def _weight_root(weight):
@@ -202,12 +218,13 @@ def exact_q1(wrenches, weight=None):
     except QhullError as error:
         return Q1(0.0, f"qhull failed on a nearly flat wrench hull: {str(error).strip()[:80]}")
     value = float(np.min(-hull.equations[:, -1]))
+    directions = hull.equations[:, :6] @ _weight_root(weight)
     boundary = BOUNDARY_TOLERANCE * np.linalg.norm(transformed, axis=1).max()
     if value > boundary:
-        return Q1(value)
+        return Q1(value, directions=directions)
     if value >= -boundary:
-        return Q1(0.0, "origin on the boundary of the wrench hull")
-    return Q1(value, "origin outside the wrench hull")
+        return Q1(0.0, "origin on the boundary of the wrench hull", directions)
+    return Q1(value, "origin outside the wrench hull", directions)
 
 
 def force_closure_lp(wrenches):
@@ -232,6 +249,32 @@ def force_closure_lp(wrenches):
     return float(-result.fun) if result.status == 0 else -np.inf
 
 
+def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
+    """Least ``disk_support`` over the facet normals, then a local search from the best.
+
+    The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
+    (their wrench hull is convex), so every value met is an upper bound and the search
+    approaches the Q1 itself. It runs in the object's frame (``rotation``, local to
+    world), so that it takes the same steps however the object is turned.
+    """
+    rotation = np.eye(3) if rotation is None else rotation
+    turn = np.kron(np.eye(2), rotation)
+    points, normals = (points - origin) @ rotation, normals @ rotation
+    origin, directions = np.zeros(3), directions @ turn
+    inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
+
+    def ratio(d):
+        scale = np.sqrt(max(d @ inverse @ d, 1e-300))
+        return disk_support(points, normals, mu, origin, d[None] / scale)[0]
+
+    supports = disk_support(points, normals, mu, origin, directions)
+    best = float(supports.min())
+    found = minimize(ratio, directions[np.argmin(supports)], method="Nelder-Mead",
+                     options={"xatol": 1e-10, "fatol": 1e-12 * best,
+                              "maxiter": UPPER_BOUND_STEPS})
+    return min(best, float(found.fun))
+
+
 @dataclass(frozen=True)
 class ForceClosureCheck:
     """Outcome of verify_force_closure; ``reasons`` is empty exactly when ``ok``.
@@ -241,8 +284,9 @@ class ForceClosureCheck:
     per-contact violation (negative: strictly inside), ``q1`` / ``q1_reason`` come from
     exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches.
     With nonlinear cones ``q1`` is the inscribed pyramids' exact Q1, a lower bound of the
-    cones' Q1, and ``q1_upper`` the circumscribed pyramids', an upper bound; with
-    linearized cones ``q1`` is exact and ``q1_upper`` is None.
+    cones' Q1, and ``q1_upper`` an upper bound (the least ``disk_support`` along the
+    pyramids' facet normals); with linearized cones ``q1`` is exact and ``q1_upper`` is
+    None.
     """
 
     ok: bool
@@ -297,10 +341,10 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
 
     ``points``, ``normals`` (outward cone axes c_i) and ``forces`` are (n, 3). With
     ``edges`` (one (n_e, 3) array per contact) the cones are linearized (eq. 13-14) and Q1
-    is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded by
-    Q1_CONE_EDGES-edge pyramids inscribed in and circumscribed about each cone, turned
-    about the normal as ``object_tangents`` says for the object's ``frame_rotation``
-    (local to world), so the bounds do not change when the object is rotated. ``weight``
+    is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded below
+    by Q1_CONE_EDGES-edge pyramids inscribed in each cone, turned about the normal as
+    ``object_tangents`` says for the object's ``frame_rotation`` (local to world), so the
+    bounds do not change when the object is rotated, and above by ``disk_support``. ``weight``
     is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
@@ -333,14 +377,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         reasons.append(f"equilibrium residual |G f| / sum |f_i| = {residual:.3g} > {tol:g}"
                        " (eq. 8b)")
 
-    q1_upper = None
-    if edges is None:
+    nonlinear = edges is None
+    if nonlinear:
         violations = _nonlinear_cone_violations(forces, axes, mu)
         tangents = object_tangents(axes, frame_rotation)
         edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(axes, tangents)]
-        outer = [circumscribed_cone_edges(a, mu, Q1_CONE_EDGES, t)
-                 for a, t in zip(axes, tangents)]
-        q1_upper = exact_q1(primitive_wrenches(points, outer, torque_origin), weight).value
     else:
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")
@@ -351,6 +392,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
 
     wrenches = primitive_wrenches(points, edges, torque_origin)
     q1 = exact_q1(wrenches, weight)
+    q1_upper = None
+    if nonlinear and q1.value > 0:
+        origin = _array(torque_origin, "torque_origin", (3,))
+        q1_upper = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
+                                       frame_rotation)
     margin = force_closure_lp(wrenches)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")

@@ -281,7 +281,7 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     if edges is None:
         result.q1_upper = check.q1_upper
         result.q1_bound = (f"inscribed {Q1_CONE_EDGES}-edge pyramids: a lower bound of the "
-                           "cones' Q1 (q1_upper: circumscribed ones, an upper bound)")
+                           "cones' Q1 (q1_upper: an upper bound)")
     else:
         result.q1_bound = "exact for the linearized cones"
     links = links or [None] * len(points)
