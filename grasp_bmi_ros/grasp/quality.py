@@ -28,11 +28,15 @@ BOUNDARY_TOLERANCE = 1e-10
 Q1_CONE_EDGES = 16
 # The upper bound is refined by a local search over directions from the best facet
 # normal (each value it meets is itself an upper bound), this many steps: on 9 planned
-# grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.5% (more steps, or more
-# starts, gave the same), for 20 ms more.
-UPPER_BOUND_STEPS = 200
+# grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
+# starts, gave the same to 0.1%), for about 10 ms.
+UPPER_BOUND_STEPS = 100
 
 _AXES = np.eye(3)
+# (a x b)_i = eps_ijl a_j b_l.
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+for _i, _j, _l in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _l], _LEVI_CIVITA[_i, _l, _j] = 1.0, -1.0
 
 
 def _array(value, field_name, shape):
@@ -127,9 +131,11 @@ def disk_support(points, normals, mu, torque_origin, directions):
     returned).
     """
     arms = points - torque_origin
-    g = directions[:, None, :3] + np.cross(directions[:, None, 3:], arms)  # (k, n, 3)
-    along = np.sum(g * normals, axis=2)
-    across = np.linalg.norm(g - along[..., None] * normals, axis=2)
+    # g = d_f + d_tau x arm for every (direction, contact), (k, n, 3).
+    g = directions[:, None, :3] + np.einsum("kj,ijl,nl->kni", directions[:, 3:],
+                                            _LEVI_CIVITA, arms)
+    along = np.einsum("kni,ni->kn", g, normals)
+    across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
     return np.max((along + mu * across) / np.sqrt(1 + mu**2), axis=1)
 
 
