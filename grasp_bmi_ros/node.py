@@ -125,8 +125,8 @@ PARAMETERS = {
     "friction_coefficient": (0.5, _descriptor("Coulomb friction coefficient mu.", 0.0, 10.0)),
     "cone": ("nonlinear", _descriptor(f"Friction cone model: {', '.join(CONE_TYPES)}.")),
     "cone_edges": (4, _descriptor("Edges of each linearized friction cone.", 3, 32)),
-    "epsilon": (0.01, _descriptor("The eps of G G' >= eps I (eq. 8a), for the object "
-                                  "scaled to unit size.", 1e-6, 1.0)),
+    "epsilon": (0.01, _descriptor("The eps of G G' >= eps D (eq. 8a), D the most one "
+                                  "contact gives (README).", 1e-6, 1.0)),
     "seed": (0, _descriptor("Seed of the randomization step of Algorithm 1.", 0, 2**31 - 1)),
     "robot_description": ("", _descriptor(
         "URDF text of the robot whose finger faces make the contacts. Empty: the last URDF "
@@ -385,7 +385,9 @@ class _Request:
     def data(self):
         """Return the problem schema's plain data; raise InputError for a bad object message."""
         data = {"object": object_data(self.values, self.object_topic, self.object_message),
-                **{key: self.values[key] for key in _PROBLEM_KEYS}}
+                **{key: self.values[key] for key in _PROBLEM_KEYS
+                   # The schema refuses cone_edges with nonlinear cones (it would be unused).
+                   if key != "cone_edges" or self.values["cone"] == "linearized"}}
         if self.robot is not None:
             data["robot"] = self.robot
         return data

@@ -1,12 +1,22 @@
-"""Force closure as a BMI (eq. 8a-8d) over contact points, forces and friction cones."""
+"""Force closure as a BMI (eq. 8a-8d) over contact points, forces and friction cones.
 
+Also what theory proves before any SDP: ``proved_infeasible``.
+"""
+
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..bmi import BilinearProgram, cross, dot
-from .contact_regions import add_contact_region
+from .contact_regions import add_contact_region, contact_point
 from .friction import add_linearized_cone, add_nonlinear_cone
+from .geometry import Cylinder, Ellipsoid, Sphere
+
+# wrench_scale: directions sampled on the region, and how far out (in sizes) the points
+# projected onto it start, so that they land on its extremes.
+REGION_SAMPLES = 512
+FAR = 10.0
 
 
 @dataclass
@@ -17,6 +27,7 @@ class GraspVariables:
     forces: np.ndarray  # f_i, (n, 3)
     axes: np.ndarray  # c_i, (n, 3)
     cones: list  # LinearizedCone per contact, or empty for nonlinear cones
+    scale: object = None  # the WrenchScale D of eq. 8a, once force closure is added
 
 
 def skew(v):
@@ -36,8 +47,11 @@ def gram_of_grasp_map(points):
 
 
 def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges):
-    """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact."""
-    points = np.array([program.new_variables(3, f"x{i}") for i in range(num_contacts)])
+    """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact.
+
+    ``points`` are variables, or linear in variables (``contact_point``).
+    """
+    points = np.array([contact_point(program, shape, f"x{i}") for i in range(num_contacts)])
     forces = np.array([program.new_variables(3, f"f{i}") for i in range(num_contacts)])
     axes, cones = [], []
     for i in range(num_contacts):
@@ -51,18 +65,105 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges):
     return GraspVariables(points, forces, np.array(axes, dtype=object), cones)
 
 
-def add_force_closure(program, grasp, epsilon):
-    """Eq. 8a (G G' >= eps I) and eq. 8b (G f = 0: forces and torques balance)."""
+@dataclass(frozen=True)
+class WrenchScale:
+    """D = blockdiag(I, J) of eq. 8a as posed here: G G' >= eps D.
+
+    ``axes`` holds J's principal axes as columns and ``reach`` its principal values.
+    """
+
+    matrix: np.ndarray
+    axes: np.ndarray
+    reach: np.ndarray
+
+
+def wrench_scale(shape, samples=REGION_SAMPLES):
+    """D of eq. 8a for contacts on ``shape``'s region, torques about its centre.
+
+    Why D and not the paper's I. G G' = sum_i [[I, -[x_i]x], [[x_i]x, |x_i|^2 I - x_i x_i']],
+    and for a unit a, a'(|x|^2 I - x x')a = dist(x, axis a)^2 (axes through the centre).
+    On the admissible region that is at most J_a, the largest squared distance of the
+    region from the axis. So along forces and along J's principal axes (J = axes
+    diag(reach) axes'), each contact adds at most the diagonal of D to G G': D is the most
+    one contact can do, and G G' >= eps D asks every principal wrench direction for eps
+    contacts' worth of it. That is the same demand on a pencil as on a ball, and does not
+    change with the object's size; on a unit sphere J = I and it is the paper's eq. 8a.
+    With I instead, a pencil of radius r (r ~ 0.04 on the unit-size pencil) would need
+    n r^2 >= eps about its axis, which 4 contacts never reach at eps = 0.01: a false
+    proof that it cannot be grasped. The principal axes come from the region's second
+    moments; the distances from ``shape.project`` of far points in ``samples`` fixed
+    pseudo-random directions, so any shape with ``project`` works. Sampled, J can only
+    fall short of the region's true reach, never exceed it.
+    """
+    # Every sign flip of each direction: on a shape symmetric about its local planes the
+    # second moments are then diagonal (round-off is cleared), and J's axes the local
+    # ones. The directions of the cube's corners, edges and faces among them reach the
+    # extremes of spheres, ellipsoids and cylinders exactly: D = I on a sphere.
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+    base = np.vstack([np.eye(3), 1 - np.eye(3), np.ones(3),
+                      np.random.default_rng(0).standard_normal((samples // len(signs), 3))])
+    directions = (base[:, None, :] * signs).reshape(-1, 3)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    center = np.asarray(shape.center, dtype=float)
+    points, _ = shape.project(center + FAR * shape.size * directions)
+    arms = points - center
+    moments = arms.T @ arms
+    moments[np.abs(moments) < 1e-12 * np.abs(moments).max()] = 0.0
+    _, axes = np.linalg.eigh(moments)
+    along = arms @ axes
+    squared = np.sum(arms * arms, axis=1)[:, None]
+    reach = np.max(squared - along**2, axis=0)
+    torque = axes @ np.diag(reach) @ axes.T
+    matrix = np.block([[np.eye(3), np.zeros((3, 3))], [np.zeros((3, 3)), torque]])
+    return WrenchScale(matrix, axes, reach)
+
+
+def add_force_closure(program, grasp, epsilon, scale):
+    """Eq. 8a (G G' >= eps D, D from ``wrench_scale``) and eq. 8b (G f = 0)."""
     gram = gram_of_grasp_map(grasp.points)
-    program.add_psd_constraint(gram - epsilon * np.eye(6))
+    program.add_psd_constraint(gram - epsilon * scale.matrix)  # eq. 8a
     program.add_equality_constraint(grasp.forces.sum(axis=0))
     torques = [cross(x, f) for x, f in zip(grasp.points, grasp.forces)]
     program.add_equality_constraint(sum(torques))
 
 
 def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon):
-    """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables)."""
+    """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables).
+
+    Torques are about ``shape.center``; ``grasp.scale`` is the D of eq. 8a.
+    """
     program = BilinearProgram()
     grasp = add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges)
-    add_force_closure(program, grasp, epsilon)
+    grasp.scale = wrench_scale(shape)
+    arms = grasp.points - np.asarray(shape.center, dtype=float)
+    add_force_closure(program, dataclasses.replace(grasp, points=arms), epsilon, grasp.scale)
     return program, grasp
+
+
+def proved_infeasible(contacts, mu, shape, contact_model="point"):
+    """Say why no force-closure grasp exists, from theory alone, or return None.
+
+    Only point contacts: a soft contact also resists a torque about its normal, and its
+    wrench cone is not the one these arguments count.
+    """
+    if contact_model != "point":
+        return None
+    if contacts == 2:
+        return ("two point contacts cannot resist a torque about the line through them: "
+                "force closure in 3-D needs at least 3 point contacts with friction")
+    if mu > 0:
+        return None
+    if isinstance(shape, Sphere):
+        return ("without friction every contact force on a sphere points through its "
+                "centre: no torque about the centre can be resisted")
+    if isinstance(shape, Cylinder):
+        return ("without friction every contact force on a cylinder's lateral surface is "
+                "perpendicular to its axis: no force along the axis can be resisted")
+    axes = getattr(shape, "semi_axes", None)
+    if isinstance(shape, Ellipsoid) and len(np.unique(axes)) < 3:
+        return ("without friction every contact force on an ellipsoid of revolution meets "
+                "its axis of symmetry: no torque about that axis can be resisted")
+    if contacts < 7:
+        return (f"without friction {contacts} contacts give {contacts} wrenches, and "
+                "positively spanning the 6-D wrench space takes at least 7")
+    return None
