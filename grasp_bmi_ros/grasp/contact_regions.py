@@ -11,6 +11,7 @@ from scipy.spatial import ConvexHull
 
 from ..bmi import cross, dot
 from .geometry import Cylinder, Ellipsoid, Polyhedron, Sphere
+from .surface_facets import FacetedSurface
 
 
 def add_contact_region(program, shape, x, name):
@@ -66,9 +67,30 @@ def _polyhedron(program, shape, x, name):
     # Valid and redundant: c is one of the facet normals, so it lies in their convex hull.
     # Without it the relaxation lets |c| < 1 mix facets, and Algorithm 1 needs many times
     # more SDP calls (a random 30-facet polyhedron: 40% solved in 60 iterations -> 100%).
-    normals_hull = ConvexHull(np.array([facet.normal for facet in shape.facets]))
-    program.add_inequality_constraint([-(dot(e[:3], axis) + e[3]) for e in normals_hull.equations])
+    # A mesh may have fewer than 4 admissible facets whose normals span 3-D affinely.
+    equalities, inequalities = _hull_rows(np.array([facet.normal for facet in shape.facets]))
+    if equalities:
+        program.add_equality_constraint([dot(a, axis) - b for a, b in equalities])
+    if inequalities:
+        program.add_inequality_constraint([b - dot(a, axis) for a, b in inequalities])
     return axis
+
+
+def _hull_rows(points):
+    """Rows (a, b) with a.y = b (affine span) and a.y <= b (hull within it) for conv(points)."""
+    mean = points.mean(axis=0)
+    _, spread, axes = np.linalg.svd(points - mean)
+    rank = int(np.sum(spread > 1e-9 * max(spread[0], 1e-12)))
+    equalities = [(a, a @ mean) for a in axes[rank:]]
+    if rank == 0:
+        return equalities, []
+    flat = (points - mean) @ axes[:rank].T
+    if rank == 1:
+        span = axes[0]
+        return equalities, [(span, flat.max() + span @ mean), (-span, -flat.min() - span @ mean)]
+    edges = ConvexHull(flat).equations
+    rows = edges[:, :-1] @ axes[:rank]
+    return equalities, [(a, -e[-1] + a @ mean) for a, e in zip(rows, edges)]
 
 
 _BUILDERS = (
@@ -76,4 +98,5 @@ _BUILDERS = (
     (Cylinder, _cylinder),
     (Ellipsoid, _ellipsoid),
     (Polyhedron, _polyhedron),
+    (FacetedSurface, _polyhedron),  # meshes and point clouds: admissible facets only
 )

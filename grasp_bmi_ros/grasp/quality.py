@@ -326,3 +326,25 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
                              equilibrium_residual=residual,
                              worst_cone_violation=float(np.max(violations)), q1=q1.value,
                              q1_reason=q1.reason, lp_margin=margin)
+
+
+def verify_on_surface(shape, points_local, normals_local):
+    """Check contacts against a measured object's real surface, not its contact regions.
+
+    For shapes with ``surface_deviation`` (meshes: distance to the mesh by trimesh's
+    proximity query and angle to the face normal there; point clouds: distance to the
+    nearest measured point). Returns (max distance, max angle or None, reasons); None,
+    None, [] for shapes given by formula.
+    """
+    if not hasattr(shape, "surface_deviation"):
+        return None, None, []
+    distance, angle = shape.surface_deviation(points_local, normals_local)
+    distance_tol, angle_tol = shape.surface_tolerances()
+    reasons = [f"contact {i} is {d:.3g} from the real surface (> {distance_tol:.3g})"
+               for i, d in enumerate(distance) if not d <= distance_tol]
+    worst_angle = None
+    if angle_tol is not None:
+        worst_angle = float(np.max(angle))
+        reasons += [f"contact {i}'s normal is {a:.3g} rad off the surface normal "
+                    f"(> {angle_tol:g})" for i, a in enumerate(angle) if not a <= angle_tol]
+    return float(np.max(distance)), worst_angle, reasons

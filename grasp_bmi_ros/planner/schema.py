@@ -16,15 +16,23 @@ from ..errors import InputError
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
 from ..grasp.robot_model import load_robot
 
-OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh")
+OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
 # The shape fields each object type takes (besides position, orientation, frame_id).
 OBJECT_FIELDS = {
     "sphere": ("radius",),
     "ellipsoid": ("semi_axes",),
     "cylinder": ("radius", "height"),
     "polyhedron": ("vertices", "facet_shrink"),
-    "mesh": ("mesh_file", "facet_shrink"),
+    "mesh": ("mesh_file", "vertices", "faces", "surface", "facet_shrink"),
+    "point_cloud": ("points_file", "points", "noise", "facet_shrink"),
 }
+# Measured objects come from a file or inline data: exactly one of these key sets.
+OBJECT_SOURCES = {
+    "mesh": (("mesh_file",), ("vertices", "faces")),
+    "point_cloud": (("points_file",), ("points",)),
+}
+OPTIONAL_OBJECT_FIELDS = ("facet_shrink", "surface", "noise")
+MESH_SURFACES = ("real", "hull")
 POSE_FIELDS = ("position", "orientation", "frame_id")
 CONE_TYPES = ("nonlinear", "linearized")
 PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
@@ -136,11 +144,16 @@ def _object(data, base_dir):
                       else "unknown key")
             raise InputError(f"object.{key}", reason)
     fields = {k: data[k] for k in OBJECT_FIELDS[kind] if k in data}
-    for key in OBJECT_FIELDS[kind]:
-        if key not in fields and key != "facet_shrink":
-            raise InputError(f"object.{key}", f"is required for type {kind}")
+    if kind in OBJECT_SOURCES:
+        _require_one_source(kind, fields)
+    else:
+        for key in OBJECT_FIELDS[kind]:
+            if key not in fields and key not in OPTIONAL_OBJECT_FIELDS:
+                raise InputError(f"object.{key}", f"is required for type {kind}")
+    if kind == "mesh":
+        fields.setdefault("surface", "real")
     shape = _shape(kind, fields, base_dir)
-    if kind in ("polyhedron", "mesh"):
+    if kind in ("polyhedron", "mesh", "point_cloud"):
         fields.setdefault("facet_shrink", shape.facet_shrink)
     pose = Pose(data.get("position", [0.0, 0.0, 0.0]), data.get("orientation", [0, 0, 0, 1]))
     frame_id = data.get("frame_id", "world")
@@ -159,11 +172,45 @@ def _shape(kind, fields, base_dir):
     shrink = fields.get("facet_shrink", 0.8)
     if kind == "polyhedron":
         return Polyhedron(fields["vertices"], shrink)
-    path = fields["mesh_file"]
+    if kind == "point_cloud":
+        from ..grasp.point_cloud import load_point_cloud, point_cloud_surface
+
+        noise = fields.get("noise")
+        if "points" in fields:
+            return point_cloud_surface(fields["points"], noise, shrink, "object.points")
+        return load_point_cloud(_file(fields, "points_file", base_dir), noise, shrink)
+    from ..grasp.mesh_surface import load_mesh_surface, mesh_surface
+
+    surface = fields["surface"]
+    if surface not in MESH_SURFACES:
+        raise InputError("object.surface", f"must be one of {', '.join(MESH_SURFACES)}, "
+                         f"got {surface!r}")
+    if "vertices" in fields:
+        if surface == "hull":
+            return Polyhedron(fields["vertices"], shrink)
+        return mesh_surface(fields["vertices"], fields["faces"], shrink, "object.vertices")
+    path = _file(fields, "mesh_file", base_dir)
+    return load_mesh_polyhedron(path, shrink) if surface == "hull" else \
+        load_mesh_surface(path, shrink)
+
+
+def _file(fields, key, base_dir):
+    path = fields[key]
     if not isinstance(path, str) or not path:
-        raise InputError("object.mesh_file", "must be a file path")
-    resolved = Path(path) if base_dir is None else Path(base_dir) / path
-    return load_mesh_polyhedron(resolved, shrink)
+        raise InputError(f"object.{key}", "must be a file path")
+    return Path(path) if base_dir is None else Path(base_dir) / path
+
+
+def _require_one_source(kind, fields):
+    """A mesh or cloud from one file or its inline data, never both or neither."""
+    given = [keys for keys in OBJECT_SOURCES[kind] if any(k in fields for k in keys)]
+    options = " or ".join("+".join(keys) for keys in OBJECT_SOURCES[kind])
+    if len(given) != 1:
+        field = f"object.{OBJECT_SOURCES[kind][0][0]}"
+        raise InputError(field, f"type {kind} needs exactly one of {options}")
+    for key in given[0]:
+        if key not in fields:
+            raise InputError(f"object.{key}", f"is required with object.{given[0][0]}")
 
 
 def _robot(data, contacts, base_dir):

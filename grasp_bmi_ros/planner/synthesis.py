@@ -19,7 +19,7 @@ from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..grasp.force_closure import force_closure_program
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
-from ..grasp.quality import canonical_cone_edges, verify_force_closure
+from ..grasp.quality import canonical_cone_edges, verify_force_closure, verify_on_surface
 from .result import Contact, GraspResult, Progress
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
@@ -168,6 +168,9 @@ def _shape_numbers(shape):
     for name in ("radius", "semi_axes", "height", "vertices"):
         if hasattr(shape, name):
             yield from np.ravel(getattr(shape, name))
+    # A mesh's or cloud's admissible polygons are not a function of its vertices.
+    for facet in getattr(shape, "facets", ()) if hasattr(shape, "surface_deviation") else ():
+        yield from np.ravel(facet.shrunk_polygon)
 
 
 def new_result(problem):
@@ -250,6 +253,14 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
         "lp_margin": check.lp_margin,
         "max_region_distance": region_distance,
     }
+    # Meshes and point clouds: each contact on the measured surface itself, checked here
+    # against the mesh or cloud rather than the admissible facets it was planned on.
+    distance, angle, reasons = verify_on_surface(problem.object.shape, pose.to_local(points),
+                                                 pose.vector_to_local(normals))
+    if distance is not None:
+        result.verification["max_surface_distance"] = distance
+        result.verification["max_surface_angle"] = angle
+        result.verification["reasons"] += reasons
     result.q1 = check.q1
     links = links or [None] * len(points)
     result.contacts = [

@@ -1,0 +1,308 @@
+"""A measured point cloud grasped on a surface reconstructed from it (``type: point_cloud``).
+
+Reconstruction, with band = max(3 noise, BAND * size) (noise: the sensor's standard
+deviation): an epsilon-approximate hull (farthest outside point per facet added in rounds
+until every point is within the band), each facet's plane refit by least squares to the
+points near it (twice: the hull plane rides on the outermost noise, the refit is unbiased),
+near-identical planes merged, and the polytope Q their half-space intersection. A facet of Q
+is admissible only in the largest convex polygon whose every grid cell (CELLS_PER_SPACING
+times the median point spacing) holds points within the band, and that polygon is at least
+MIN_WIDTH cells wide; hull facets spanning holes and concavities have points only along their
+edges and hold none. Contacts are then within about the band of the true surface on a flat
+face, and on a curved one (the plane is a chord), within about the cell size of measured
+points, which the verification checks (surface_tolerances).
+"""
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError, cKDTree
+
+from ..errors import InputError
+from .geometry import _read_only
+from .mesh_surface import _check_file, _hull_centroid, _require_solid
+from .surface_facets import (FacetedSurface, build_surface, checked_array, covered_polygon,
+                             facet_frame, lift, shrink_factor)
+
+BAND = 1e-3
+CELLS_PER_SPACING = 4.0
+MIN_WIDTH = 3.0
+MAX_POINTS = 1_000_000
+NORMAL_NEIGHBOURS = 30
+NORMAL_AGREEMENT = np.radians(30.0)
+MIN_SUPPORT = 10
+_CHUNK = 4096
+
+
+@dataclass(frozen=True, eq=False)
+class PointCloudSurface(FacetedSurface):
+    """The admissible facets reconstructed from ``points``; ``band`` and ``cell`` in metres."""
+
+    points: np.ndarray
+    band: float
+    cell: float
+
+    def _mapped_fields(self, factor, offset):
+        return {"points": _read_only(self.points * factor + offset), "band": self.band * factor,
+                "cell": self.cell * factor}
+
+    @cached_property
+    def _tree(self):
+        return cKDTree(self.points)
+
+    def surface_deviation(self, points_local, normals_local):
+        """Distance of each point to the nearest measured point; no normal is measured."""
+        distance, _ = self._tree.query(np.reshape(np.asarray(points_local, float), (-1, 3)))
+        return distance, None
+
+    def surface_tolerances(self):
+        """A contact in a supported cell is this close to a point within the band of it.
+
+        Within the cell diagonal in the plane, doubled for cells filled by the closing.
+        """
+        return 3.0 * self.cell + self.band, None
+
+
+def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.points"):
+    """PointCloudSurface reconstructed from an (n, 3) cloud; errors name ``field``."""
+    shrink = shrink_factor(facet_shrink)
+    noise = 0.0 if noise is None else _noise(noise)
+    points = checked_array(points, field, 4)
+    if len(points) > MAX_POINTS:
+        raise InputError(field, f"{len(points)} points is over the limit of {MAX_POINTS}")
+    _require_solid(points, field)
+    try:
+        hull_center = _hull_centroid(points)
+    except QhullError:
+        raise InputError(field, "the points are flat (coplanar or colinear)") from None
+    size = float(np.linalg.norm(points - hull_center, axis=1).max())
+    band = max(3.0 * noise, BAND * size)
+    # Support needs points closer than the hull's band: within 2 sigma on a flat face (95%
+    # of them), and on a curved face, less of the chord's sag counts as surface.
+    cover_band = max(2.0 * noise, BAND * size)
+    spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
+    cell = CELLS_PER_SPACING * max(spacing, 1e-9 * size)
+    hull = _approximate_hull(points, band)
+    planes = _merged(_refit(points, hull, band), band, size)
+    equations = ConvexHull(points[hull]).equations
+    vertices = _polytope(planes, [(e[:3], 3 * band - e[3]) for e in equations])
+
+    def cover(normal, offset, polygon):
+        near = points[np.abs(points @ normal - offset) <= cover_band]
+        if len(near) < 3:
+            return None
+        origin, basis = facet_frame(normal, offset)
+        flat = covered_polygon((polygon - origin) @ basis.T,
+                               _occupied_cells((near - origin) @ basis.T, cell))
+        if flat is None or _width(flat) < MIN_WIDTH * cell:
+            return None
+        return lift(origin, basis, flat)
+
+    return build_surface(PointCloudSurface, vertices, cover, shrink, hull_center, size, field,
+                         points=_read_only(points), band=band, cell=cell)
+
+
+def _noise(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+            or not (np.isfinite(value) and value >= 0):
+        raise InputError("object.noise", f"must be a finite number >= 0 (metres), got {value!r}")
+    return float(value)
+
+
+def _approximate_hull(points, band):
+    """Indices of points whose hull has every point within ``band`` of it (or inside)."""
+    directions = np.vstack([np.eye(3), -np.eye(3), np.array(np.meshgrid(*[[-1, 1]] * 3))
+                            .reshape(3, -1).T / np.sqrt(3)])
+    chosen = set(np.argmax(points @ directions.T, axis=0).tolist())
+    while True:
+        hull = ConvexHull(points[sorted(chosen)])
+        added = set()
+        for start in range(0, len(points), _CHUNK):
+            heights = points[start:start + _CHUNK] @ hull.equations[:, :3].T + \
+                hull.equations[:, 3]
+            facet = np.argmax(heights, axis=1)
+            outside = np.flatnonzero(heights[np.arange(len(facet)), facet] > band)
+            # The farthest point of each facet in this chunk: enough to make progress.
+            order = outside[np.lexsort((-heights[outside, facet[outside]], facet[outside]))]
+            _, first = np.unique(facet[order], return_index=True)
+            added.update((order[first] + start).tolist())
+        if not added - chosen:
+            return np.array(sorted(chosen))
+        chosen |= added
+
+
+def _refit(points, indices, band):
+    """(normals, offsets) of the hull facets, each refit to the points near its plane.
+
+    Only points whose local normal (PCA of their NORMAL_NEIGHBOURS nearest points) is
+    within NORMAL_AGREEMENT of the plane's count: a hull facet bridging two faces across an
+    edge would otherwise be fit to a mixture of both. Facets with too few such points are
+    dropped (the faces they bridge bound the polytope instead; ``_polytope`` adds a cage).
+    """
+    hull = ConvexHull(points[indices])
+    local = _local_normals(points)
+    fitted = []
+    for normal, offset in zip(hull.equations[:, :3], -hull.equations[:, 3]):
+        # Below the hull plane first (it rides on the outermost points), then centred.
+        for low, high in ((-2 * band, 0.0), (-band, band), (-band, band)):
+            heights = points @ normal - offset
+            near = (heights >= low) & (heights <= high) & \
+                (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))
+            if np.count_nonzero(near) < MIN_SUPPORT:
+                break
+            normal, offset = _plane_fit(points[near], normal)
+        else:
+            fitted.append((normal, offset))
+    return fitted
+
+
+def _local_normals(points):
+    """Unit normal of the best plane through each point's NORMAL_NEIGHBOURS nearest points."""
+    k = min(NORMAL_NEIGHBOURS, len(points))
+    _, neighbours = cKDTree(points).query(points, k=k)
+    normals = np.empty_like(points)
+    for start in range(0, len(points), _CHUNK):
+        patch = points[neighbours[start:start + _CHUNK]]
+        patch = patch - patch.mean(axis=1, keepdims=True)
+        normals[start:start + _CHUNK] = np.linalg.eigh(
+            np.einsum("nki,nkj->nij", patch, patch))[1][:, :, 0]
+    return normals
+
+
+def _plane_fit(points, outward):
+    mean = points.mean(axis=0)
+    normal = np.linalg.svd(points - mean, full_matrices=False)[2][-1]
+    normal = normal if normal @ outward >= 0 else -normal
+    return normal, float(normal @ mean)
+
+
+def _merged(planes, band, size):
+    """Planes that move each other by less than ``band`` over the object become one."""
+    kept = []
+    for normal, offset in planes:
+        if not any(abs(offset - o) <= band and np.linalg.norm(normal - n) * size <= band
+                   for n, o in kept):
+            kept.append((normal, offset))
+    return kept
+
+
+def _polytope(planes, cage):
+    """Vertices of the intersection of the half-spaces normal . x <= offset.
+
+    ``cage`` (more half-spaces, held off the points by more than the band, so never
+    admissible) keeps it bounded where fitted planes were dropped.
+    """
+    from scipy.optimize import linprog
+
+    normals = np.array([n for n, _ in planes] + [n for n, _ in cage])
+    offsets = np.array([o for _, o in planes] + [o for _, o in cage])
+    # Chebyshev centre: the intersection's deepest point, strictly inside every half-space.
+    solution = linprog([0, 0, 0, -1], A_ub=np.column_stack([normals, np.ones(len(normals))]),
+                       b_ub=offsets, bounds=[(None, None)] * 3 + [(0, None)], method="highs")
+    if solution.status != 0 or solution.x[3] <= 0:
+        raise InputError("object.points", "the reconstructed surface encloses no volume")
+    halfspaces = np.column_stack([normals, -offsets])
+    return HalfspaceIntersection(halfspaces, solution.x[:3]).intersections
+
+
+def _occupied_cells(flat, cell):
+    """Squares (k, 4, 2) of the grid cells holding points, gaps of one cell closed, as rows."""
+    from scipy.ndimage import binary_closing
+
+    low = flat.min(axis=0) - cell
+    index = np.floor((flat - low) / cell).astype(int)
+    grid = np.zeros(index.max(axis=0) + 2, dtype=bool)
+    grid[index[:, 0], index[:, 1]] = True
+    grid = binary_closing(grid, structure=np.ones((3, 3), bool)) | grid
+    pieces = []
+    for i, row in enumerate(grid):
+        # Runs of occupied cells along the row: one rectangle each, so few pieces.
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], row.astype(int), [0]])))
+        for start, stop in zip(edges[::2], edges[1::2]):
+            x0, x1 = low[0] + i * cell, low[0] + (i + 1) * cell
+            y0, y1 = low[1] + start * cell, low[1] + stop * cell
+            pieces.append(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
+    return pieces
+
+
+def _width(polygon):
+    """Minimum width of a convex polygon: the least extent across any edge."""
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    normals = np.column_stack([-edges[:, 1], edges[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    extents = polygon @ normals.T
+    return float(np.min(extents.max(axis=0) - extents.min(axis=0)))
+
+
+def read_points(path, field="object.points_file"):
+    """(n, 3) points of a PLY, PCD (ascii or binary), XYZ/CSV/TXT or NPY file."""
+    path = Path(path)
+    _check_file(path, field)
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            points = np.load(path, allow_pickle=False)
+        elif suffix == ".pcd":
+            points = _read_pcd(path.read_bytes())
+        elif suffix == ".ply":
+            import trimesh
+
+            points = np.asarray(trimesh.load(path).vertices)
+        elif suffix in (".xyz", ".csv", ".txt"):
+            text = path.read_text()
+            delimiter = "," if "," in text.split("\n", 1)[0] else None
+            points = np.loadtxt(path, delimiter=delimiter, ndmin=2)[:, :3]
+        else:
+            raise InputError(field, f"unknown point format {suffix!r} "
+                             "(use .ply, .pcd, .xyz, .csv, .txt or .npy)")
+    except InputError:
+        raise
+    except Exception as error:  # numpy, trimesh and the PCD parser raise many types
+        raise InputError(field, f"cannot read {path}: {error}") from None
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise InputError(field, f"{path} must hold (n, 3) points, got shape {points.shape}")
+    return points[:, :3].astype(float)
+
+
+def _read_pcd(data):
+    """x, y, z of a PCD file (DATA ascii or binary; binary_compressed is refused)."""
+    header, rest = {}, data
+    while True:
+        line, _, rest = rest.partition(b"\n")
+        words = line.decode("ascii", "replace").split()
+        if words and not words[0].startswith("#"):
+            header[words[0].upper()] = words[1:]
+        if not rest or (words and words[0].upper() == "DATA"):
+            break
+    fields, sizes = header.get("FIELDS", []), [int(s) for s in header.get("SIZE", [])]
+    types, counts = header.get("TYPE", []), [int(c) for c in header.get("COUNT", ["1"] * 99)]
+    if not {"x", "y", "z"} <= set(fields) or len(sizes) != len(fields):
+        raise ValueError("PCD header needs FIELDS with x y z and one SIZE per field")
+    count = int(header.get("POINTS", header.get("WIDTH", ["0"]))[0])
+    mode = header.get("DATA", [""])[0]
+    columns = [fields.index(axis) for axis in "xyz"]
+    if mode == "ascii":
+        table = np.loadtxt(rest.decode("ascii").splitlines(), ndmin=2)
+        offsets = np.cumsum([0] + counts[:len(fields)])[:-1]
+        return table[:, [offsets[c] for c in columns]]
+    if mode != "binary":
+        raise ValueError(f"PCD DATA {mode!r} is not supported (use ascii or binary)")
+    kinds = {"F": "f", "I": "i", "U": "u"}
+    dtype = np.dtype([(name, f"<{kinds[t]}{s}", (n,)) for name, t, s, n in
+                      zip(fields, types, sizes, counts[:len(fields)])])
+    records = np.frombuffer(rest, dtype=dtype, count=count)
+    return np.column_stack([records[axis][:, 0] for axis in "xyz"]).astype(float)
+
+
+def load_point_cloud(path, noise=None, facet_shrink=0.8):
+    """PointCloudSurface of a point file; errors name object.points_file."""
+    points = read_points(path)
+    try:
+        return point_cloud_surface(points, noise, facet_shrink, "object.points_file")
+    except InputError as error:
+        if error.field in ("object.facet_shrink", "object.noise"):
+            raise
+        raise InputError("object.points_file", f"{path}: {error.reason}") from None
