@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere
+from .grasp.mesh_surface import MeshSurface
+from .grasp.surface_facets import FacetedSurface
 
 NAMESPACES = ("object", "contacts", "normals", "cones", "forces")
 # Marker dimensions as fractions of the object's bounding radius.
@@ -95,7 +97,10 @@ def _object_marker(object_spec):
     if isinstance(shape, Cylinder):
         return MarkerShape("object", 0, "cylinder", color,
                            scale=(2 * shape.radius, 2 * shape.radius, shape.height), **pose)
-    if isinstance(shape, Polyhedron):
+    if isinstance(shape, MeshSurface):  # the mesh itself, not the facets grasped on
+        return MarkerShape("object", 0, "triangles", color,
+                           points=shape.mesh_vertices[shape.mesh_faces].reshape(-1, 3), **pose)
+    if isinstance(shape, (Polyhedron, FacetedSurface)):
         return MarkerShape("object", 0, "triangles", color, points=_facet_triangles(shape),
                            **pose)
     raise TypeError(f"no marker for shape {type(shape).__name__}")

@@ -39,7 +39,7 @@ from .grasp.geometry import QUATERNION_NORM_TOLERANCE
 from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .planner import GraspResult, optimize, plan, problem_from_dict
-from .planner.schema import CONE_TYPES, OBJECT_FIELDS, OBJECT_TYPES
+from .planner.schema import CONE_TYPES, MESH_SURFACES, OBJECT_FIELDS, OBJECT_TYPES
 from .robots import shipped_robot_path
 
 PACKAGE = "grasp_bmi_ros"
@@ -82,8 +82,13 @@ PARAMETERS = {
     "object.vertices": (_CUBE, _descriptor("Polyhedron vertices, x y z of each in turn, "
                                            "in the object frame [m].")),
     "object.mesh_file": ("", _descriptor("Mesh file (any format trimesh reads), grasped on "
-                                         "its convex hull; relative to the working "
-                                         "directory.")),
+                                         "its real surface (object.surface); relative to "
+                                         "the working directory.")),
+    "object.surface": ("real", _descriptor("Mesh: real (contacts on the mesh itself) or "
+                                           "hull (on its convex hull).")),
+    "object.points_file": ("", _descriptor("Point cloud file (PLY, PCD, XYZ/CSV, NPY); "
+                                           "relative to the working directory.")),
+    "object.noise": (0.0, _descriptor("Point cloud: sensor noise std dev [m].", 0.0, 1.0)),
     "object.facet_shrink": (0.8, _descriptor("Polyhedron/mesh: each facet's admissible "
                                              "region, shrunk about its centroid.", 0.01, 1.0)),
     "object.position": ([0.0, 0.0, 0.0], _descriptor("Object origin in object.frame_id [m].")),
@@ -171,6 +176,7 @@ def _faces(values):
 
 CHECKS = {
     "object.type": _choice(OBJECT_TYPES),
+    "object.surface": _choice(MESH_SURFACES),
     "object.semi_axes": _positive_triple,
     "object.vertices": _vertices,
     "object.position": _numbers(3),
@@ -206,6 +212,9 @@ def problem_data(values, shipped_robot):
            "orientation": list(values["object.orientation"]),
            "frame_id": values["object.frame_id"]}
     for key in OBJECT_FIELDS[kind]:
+        if f"object.{key}" not in values or (kind in ("mesh", "point_cloud") and
+                                             key in ("vertices", "faces", "points")):
+            continue  # a mesh or cloud comes from its file here (inline data: topics)
         value = values[f"object.{key}"]
         if key == "vertices":
             value = [list(value[i:i + 3]) for i in range(0, len(value), 3)]

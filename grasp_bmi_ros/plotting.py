@@ -9,6 +9,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere  # noqa: E402
+from .grasp.surface_facets import FacetedSurface  # noqa: E402
 
 
 def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
@@ -46,8 +47,11 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
 
 def draw_object(axes, spec):
     shape, pose = spec.shape, spec.pose
-    if isinstance(shape, Polyhedron):
+    if isinstance(shape, (Polyhedron, FacetedSurface)):
         faces = [pose.to_world(facet.polygon) for facet in shape.facets]
+        if hasattr(shape, "mesh_faces"):  # a mesh: draw it, not only the facets grasped on
+            faces = list(pose.to_world(shape.mesh_vertices[shape.mesh_faces].reshape(-1, 3))
+                         .reshape(-1, 3, 3))
         axes.add_collection3d(Poly3DCollection(faces, alpha=0.25, facecolor="tab:gray",
                                                edgecolor="k", linewidths=0.5))
         regions = [pose.to_world(facet.shrunk_polygon) for facet in shape.facets]

@@ -27,11 +27,15 @@ from .surface_facets import (FacetedSurface, build_surface, checked_array, cover
                              facet_frame, lift, shrink_factor)
 
 BAND = 1e-3
-CELLS_PER_SPACING = 4.0
-MIN_WIDTH = 3.0
+CELLS_PER_SPACING = 5.0
+CLOSING = 2
+# Up to this share of an admissible polygon may be empty cells, each within a cell of
+# occupied ones: the ragged ends of sampled rows.
+UNCOVERED = 0.05
+MIN_WIDTH = 2.0
 MAX_POINTS = 1_000_000
 NORMAL_NEIGHBOURS = 30
-NORMAL_AGREEMENT = np.radians(30.0)
+NORMAL_AGREEMENT = np.radians(15.0)
 MIN_SUPPORT = 10
 _CHUNK = 4096
 
@@ -60,9 +64,10 @@ class PointCloudSurface(FacetedSurface):
     def surface_tolerances(self):
         """A contact in a supported cell is this close to a point within the band of it.
 
-        Within the cell diagonal in the plane, doubled for cells filled by the closing.
+        Within the cell diagonal in the plane, plus a cell of slack at ragged edges and
+        CLOSING cells for the gaps the closing filled.
         """
-        return 3.0 * self.cell + self.band, None
+        return (np.sqrt(2) + 1 + CLOSING) * self.cell + self.band, None
 
 
 def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.points"):
@@ -85,17 +90,22 @@ def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.poin
     spacing = float(np.median(cKDTree(points).query(points, k=2)[0][:, 1]))
     cell = CELLS_PER_SPACING * max(spacing, 1e-9 * size)
     hull = _approximate_hull(points, band)
-    planes = _merged(_refit(points, hull, band), band, size)
+    local = _local_normals(points)
+    planes = _merged(_refit(points, hull, band, local), band, size)
     equations = ConvexHull(points[hull]).equations
     vertices = _polytope(planes, [(e[:3], 3 * band - e[3]) for e in equations])
 
     def cover(normal, offset, polygon):
-        near = points[np.abs(points @ normal - offset) <= cover_band]
+        # Points along an edge of the face lie in the band too; their neighbourhoods face
+        # elsewhere, and a facet they alone support is no face of the object.
+        near = points[(np.abs(points @ normal - offset) <= cover_band) &
+                      (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))]
         if len(near) < 3:
             return None
         origin, basis = facet_frame(normal, offset)
         flat = covered_polygon((polygon - origin) @ basis.T,
-                               _occupied_cells((near - origin) @ basis.T, cell))
+                               _occupied_cells((near - origin) @ basis.T, cell),
+                               slack=cell, uncovered=UNCOVERED)
         if flat is None or _width(flat) < MIN_WIDTH * cell:
             return None
         return lift(origin, basis, flat)
@@ -133,28 +143,32 @@ def _approximate_hull(points, band):
         chosen |= added
 
 
-def _refit(points, indices, band):
+def _refit(points, indices, band, local):
     """(normals, offsets) of the hull facets, each refit to the points near its plane.
 
     Only points whose local normal (PCA of their NORMAL_NEIGHBOURS nearest points) is
     within NORMAL_AGREEMENT of the plane's count: a hull facet bridging two faces across an
     edge would otherwise be fit to a mixture of both. Facets with too few such points are
-    dropped (the faces they bridge bound the polytope instead; ``_polytope`` adds a cage).
+    dropped, and so are fits with points well outside them (the faces they bridge bound
+    the polytope instead; ``_polytope`` adds a cage).
     """
     hull = ConvexHull(points[indices])
-    local = _local_normals(points)
     fitted = []
     for normal, offset in zip(hull.equations[:, :3], -hull.equations[:, 3]):
-        # Below the hull plane first (it rides on the outermost points), then centred.
-        for low, high in ((-2 * band, 0.0), (-band, band), (-band, band)):
+        # A hull facet may touch a face along a strip only, and a strip fixes no tilt
+        # across it: so a wide window first, then narrower ones about the fit.
+        for window in (4 * band, 2 * band, band, band):
             heights = points @ normal - offset
-            near = (heights >= low) & (heights <= high) & \
+            near = (np.abs(heights) <= window) & \
                 (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))
             if np.count_nonzero(near) < MIN_SUPPORT:
                 break
             normal, offset = _plane_fit(points[near], normal)
         else:
-            fitted.append((normal, offset))
+            # A fit to the mixed points along an edge tilts between two faces and cuts one
+            # of them off: points well outside it betray it.
+            if np.count_nonzero(points @ normal - offset > 2 * band) <= MIN_SUPPORT:
+                fitted.append((normal, offset))
     return fitted
 
 
@@ -215,7 +229,12 @@ def _occupied_cells(flat, cell):
     index = np.floor((flat - low) / cell).astype(int)
     grid = np.zeros(index.max(axis=0) + 2, dtype=bool)
     grid[index[:, 0], index[:, 1]] = True
-    grid = binary_closing(grid, structure=np.ones((3, 3), bool)) | grid
+    # Sampling leaves a few cells empty (0.4% at 5 spacings); closing fills such gaps (up to
+    # about 2 cells), and the padding keeps scipy's zero border from eating edge cells.
+    pad = CLOSING + 1
+    closed = binary_closing(np.pad(grid, pad), structure=np.ones((3, 3), bool),
+                            iterations=CLOSING)[pad:-pad, pad:-pad]
+    grid = closed | grid
     pieces = []
     for i, row in enumerate(grid):
         # Runs of occupied cells along the row: one rectangle each, so few pieces.

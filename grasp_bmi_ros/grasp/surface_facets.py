@@ -127,7 +127,11 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **ext
     found = [found[k] for k in spread_choice(np.array([f[0] for f in found]), areas,
                                              MAX_CONTACT_FACETS)]
     kept = np.unique(np.concatenate([polygon for _, _, polygon, _ in found]), axis=0)
-    normals, offsets, _ = _hull_planes(kept)
+    spread = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False)
+    if spread[-1] > 1e-9 * spread[0]:
+        normals, offsets, _ = _hull_planes(kept)
+    else:  # one admissible facet: Q itself, its polygon being a facet of Q
+        kept = np.unique(np.concatenate(corners), axis=0)
     facets = []
     for normal, offset, _, polygon in found:
         centroid = _polygon_centroid(polygon)
@@ -187,12 +191,14 @@ def facet_frame(normal, offset):
     return normal * offset, _plane_basis(normal)[:, :2].T
 
 
-def covered_polygon(polygon_2d, pieces_2d):
+def covered_polygon(polygon_2d, pieces_2d, slack=0.0, uncovered=0.0):
     """Largest convex part (greedy) of ``polygon_2d`` covered by the union of ``pieces_2d``.
 
     Both are convex 2D polygons. The whole polygon if covered; otherwise a convex hull of
     pieces grown from each of the two largest, one piece at a time (nearest first), each
-    kept only if the hull stays covered. Returns a (k, 2) counter-clockwise array or None.
+    kept only if the hull stays covered. Covered: every point within ``slack`` of a piece,
+    and at most the ``uncovered`` fraction of the area outside them (sampled data leave
+    ragged edges; a mesh allows neither). Returns a (k, 2) counter-clockwise array or None.
     """
     from shapely import MultiPoint, Polygon, unary_union
 
@@ -202,9 +208,11 @@ def covered_polygon(polygon_2d, pieces_2d):
     if not pieces:
         return None
     union = unary_union(pieces)
+    near = union.buffer(slack) if slack > 0 else union
 
     def covered(shape):
-        return shape.difference(union).area <= UNCOVERED_FRACTION * shape.area
+        return shape.difference(near).area <= UNCOVERED_FRACTION * shape.area and \
+            shape.difference(union).area <= max(uncovered, UNCOVERED_FRACTION) * shape.area
 
     if covered(facet):
         return np.asarray(polygon_2d)

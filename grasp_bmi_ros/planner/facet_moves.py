@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..grasp.geometry import Polyhedron
+from ..grasp.surface_facets import FacetedSurface
 
 FACET_TRIALS = 3
 
@@ -46,8 +47,8 @@ def move_to_another_facet(search, current, climb):
 
 
 def facet_moves_apply(search):
-    """Say whether the search's object is a polyhedron and no robot holds it."""
-    return isinstance(search.shape, Polyhedron) and search.posture is None
+    """Say whether the search's object is faceted (polyhedron, mesh, cloud), robot-free."""
+    return isinstance(search.shape, (Polyhedron, FacetedSurface)) and search.posture is None
 
 
 def moved_grasps(shape, grasp):
