@@ -6,7 +6,7 @@
 /**:
   ros__parameters:
     object:
-      type: sphere                   # sphere | ellipsoid | cylinder | polyhedron | mesh
+      type: sphere                   # sphere | ellipsoid | cylinder | polyhedron | mesh | point_cloud
       radius: 0.05                   # sphere, cylinder [m]
       semi_axes: [0.06, 0.04, 0.03]  # ellipsoid, along the object's x, y, z [m]
       height: 0.2                    # cylinder, along the object's z axis [m]
@@ -14,8 +14,11 @@
       vertices: [-0.04, -0.04, -0.04, -0.04, -0.04, 0.04, -0.04, 0.04, -0.04,
                  -0.04, 0.04, 0.04, 0.04, -0.04, -0.04, 0.04, -0.04, 0.04,
                  0.04, 0.04, -0.04, 0.04, 0.04, 0.04]
-      mesh_file: ""                  # mesh: any file trimesh reads, grasped on its hull
-      facet_shrink: 0.8              # polyhedron, mesh: admissible part of each facet
+      mesh_file: ""                  # mesh: any file trimesh reads
+      surface: real                  # mesh: real (contacts on the mesh) | hull
+      points_file: ""                # point_cloud: PLY, PCD, XYZ/CSV or NPY
+      noise: 0.0                     # point_cloud: sensor noise std dev [m]
+      facet_shrink: 0.8              # polyhedron, mesh, point_cloud: part of each facet
       position: [0.0, 0.0, 0.0]      # in frame_id [m]
       orientation: [0.0, 0.0, 0.0, 1.0]  # quaternion x, y, z, w
       frame_id: world                # frame of the pose, the contacts and the markers

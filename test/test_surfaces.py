@@ -28,7 +28,7 @@ def torus():
 
 
 def mug():
-    """A cup (revolved profile, 1 cm bottom, 5 mm wall) with a ring handle."""
+    """Make a cup (revolved profile, 1 cm bottom, 5 mm wall) with a ring handle."""
     profile = [[0, 0], [0.04, 0], [0.04, 0.1], [0.035, 0.1], [0.035, 0.01], [0, 0.01]]
     cup = trimesh.creation.revolve(profile, sections=48)
     handle = trimesh.creation.torus(0.025, 0.006, major_sections=32, minor_sections=12)
@@ -46,7 +46,7 @@ def l_bracket():
 
 
 def bowl():
-    """A hemispherical shell, radius 6 cm, 4 mm wall, open at the top."""
+    """Make a hemispherical shell, radius 6 cm, 4 mm wall, open at the top."""
     angles = np.linspace(0, np.pi / 2, 12)
     outer = np.column_stack([0.06 * np.sin(angles), -0.06 * np.cos(angles)])
     inner = np.column_stack([0.056 * np.sin(angles), -0.056 * np.cos(angles)])[::-1]

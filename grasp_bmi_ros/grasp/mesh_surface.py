@@ -75,7 +75,7 @@ class MeshSurface(FacetedSurface):
 
 
 def mesh_surface(vertices, faces, facet_shrink=0.8, field="object.vertices"):
-    """MeshSurface of the mesh (vertices (n, 3), triangle faces (m, 3)); errors name ``field``."""
+    """Build the MeshSurface of vertices (n, 3) and triangles (m, 3); errors name ``field``."""
     shrink = shrink_factor(facet_shrink)
     vertices = checked_array(vertices, field, 4)
     faces = _faces(faces, len(vertices), field.replace("vertices", "faces"))
@@ -177,7 +177,7 @@ def _owning_facet(triangles, unit_normals, normals, offsets, size):
 
 
 def _choose_facets(owner, areas, normals, size):
-    """Indices of the covered hull facets to use: all, or MAX_CONTACT_FACETS well spread."""
+    """Return the covered hull facets to use: all, or MAX_CONTACT_FACETS well spread."""
     on = owner >= 0
     covered = np.bincount(owner[on], weights=areas[on], minlength=len(normals))
     candidates = np.flatnonzero(covered >= MIN_AREA * size**2)
@@ -224,7 +224,7 @@ def _check_file(path, field):
 
 
 def load_mesh_surface(path, facet_shrink=0.8):
-    """MeshSurface of a mesh file; errors name object.mesh_file."""
+    """Read a mesh file into a MeshSurface; errors name object.mesh_file."""
     vertices, faces = read_mesh(path)
     try:
         return mesh_surface(vertices, faces, facet_shrink, "object.mesh_file")

@@ -62,16 +62,17 @@ class PointCloudSurface(FacetedSurface):
         return distance, None
 
     def surface_tolerances(self):
-        """A contact in a supported cell is this close to a point within the band of it.
+        """Return how close (distance, no angle) a contact must be to a measured point.
 
-        Within the cell diagonal in the plane, plus a cell of slack at ragged edges and
+        A contact in a supported cell has a point in the band within the cell diagonal in
+        the plane, plus a cell of slack at ragged edges and
         CLOSING cells for the gaps the closing filled.
         """
         return (np.sqrt(2) + 1 + CLOSING) * self.cell + self.band, None
 
 
 def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.points"):
-    """PointCloudSurface reconstructed from an (n, 3) cloud; errors name ``field``."""
+    """Reconstruct a PointCloudSurface from an (n, 3) cloud; errors name ``field``."""
     shrink = shrink_factor(facet_shrink)
     noise = 0.0 if noise is None else _noise(noise)
     points = checked_array(points, field, 4)
@@ -122,7 +123,7 @@ def _noise(value):
 
 
 def _approximate_hull(points, band):
-    """Indices of points whose hull has every point within ``band`` of it (or inside)."""
+    """Return indices of points whose hull has every point within ``band`` of it."""
     directions = np.vstack([np.eye(3), -np.eye(3), np.array(np.meshgrid(*[[-1, 1]] * 3))
                             .reshape(3, -1).T / np.sqrt(3)])
     chosen = set(np.argmax(points @ directions.T, axis=0).tolist())
@@ -144,7 +145,7 @@ def _approximate_hull(points, band):
 
 
 def _refit(points, indices, band, local):
-    """(normals, offsets) of the hull facets, each refit to the points near its plane.
+    """Return (normal, offset) of the hull facets, each refit to the points near it.
 
     Only points whose local normal (PCA of their NORMAL_NEIGHBOURS nearest points) is
     within NORMAL_AGREEMENT of the plane's count: a hull facet bridging two faces across an
@@ -173,7 +174,7 @@ def _refit(points, indices, band, local):
 
 
 def _local_normals(points):
-    """Unit normal of the best plane through each point's NORMAL_NEIGHBOURS nearest points."""
+    """Return the unit normal of the plane best fitting each point's neighbourhood."""
     k = min(NORMAL_NEIGHBOURS, len(points))
     _, neighbours = cKDTree(points).query(points, k=k)
     normals = np.empty_like(points)
@@ -317,7 +318,7 @@ def _read_pcd(data):
 
 
 def load_point_cloud(path, noise=None, facet_shrink=0.8):
-    """PointCloudSurface of a point file; errors name object.points_file."""
+    """Read a point file into a PointCloudSurface; errors name object.points_file."""
     points = read_points(path)
     try:
         return point_cloud_surface(points, noise, facet_shrink, "object.points_file")

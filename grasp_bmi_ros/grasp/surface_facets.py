@@ -95,7 +95,7 @@ class FacetedSurface(_Region):
 
 
 def shrink_factor(value):
-    """facet_shrink validated: in (0, 1)."""
+    """Return facet_shrink validated: in (0, 1)."""
     shrink = _positive(value, "object.facet_shrink")
     if shrink >= 1:
         # At 1 a polygon touches its neighbours' planes and the argument above fails.
@@ -145,7 +145,7 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **ext
 
 
 def spread_choice(normals, weights, count):
-    """Indices of at most ``count`` rows: all, or farthest-point sampling over the normals.
+    """Pick at most ``count`` rows: all, or by farthest-point sampling over the normals.
 
     Each pick maximises (angle to the nearest pick) x sqrt(weight / max weight): large
     patches first, then patches facing new directions.
@@ -167,7 +167,7 @@ def _area_3d(polygon):
 
 
 def _flat_safe_halfspaces(points):
-    """(A, b) with A x <= b describing conv(points), also when they are coplanar.
+    """Return (A, b) with A x <= b describing conv(points), also for coplanar points.
 
     One admissible facet makes P_s a flat polygon: its 2D edges become rows, and its
     plane two opposite rows.
@@ -187,7 +187,7 @@ def _flat_safe_halfspaces(points):
 
 
 def facet_frame(normal, offset):
-    """(origin, 2x3 in-plane basis) of a facet's plane: 2D coordinates are (p - o) @ B.T."""
+    """Return (origin, 2x3 in-plane basis) of a plane: 2D coordinates are (p - o) @ B.T."""
     return normal * offset, _plane_basis(normal)[:, :2].T
 
 
@@ -236,12 +236,12 @@ def covered_polygon(polygon_2d, pieces_2d, slack=0.0, uncovered=0.0):
 
 
 def lift(origin, basis, points_2d):
-    """3D points of a facet's plane from their 2D coordinates."""
+    """Return the 3D points of a facet's plane at 2D coordinates."""
     return origin + np.asarray(points_2d) @ basis
 
 
 def checked_array(value, field, minimum_rows):
-    """An (n, 3) finite float array from ``value``, at least ``minimum_rows`` rows."""
+    """Return ``value`` as an (n, 3) finite float array of at least ``minimum_rows`` rows."""
     points = _points(value, field)
     if len(points) < minimum_rows:
         raise InputError(field, f"needs at least {minimum_rows} points, got {len(points)}")

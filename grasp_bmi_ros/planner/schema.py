@@ -202,7 +202,7 @@ def _file(fields, key, base_dir):
 
 
 def _require_one_source(kind, fields):
-    """A mesh or cloud from one file or its inline data, never both or neither."""
+    """Require a mesh or cloud from one file or its inline data, not both or neither."""
     given = [keys for keys in OBJECT_SOURCES[kind] if any(k in fields for k in keys)]
     options = " or ".join("+".join(keys) for keys in OBJECT_SOURCES[kind])
     if len(given) != 1:
