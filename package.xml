@@ -25,6 +25,8 @@
   <exec_depend>python3-lxml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-trimesh-pip</exec_depend>
+  <exec_depend>python3-shapely</exec_depend>
+  <exec_depend>python3-rtree</exec_depend>
   <exec_depend>python3-yourdfpy-pip</exec_depend>
   <exec_depend>python3-cvxpy-pip</exec_depend>
   <exec_depend>python3-clarabel-pip</exec_depend>

@@ -29,6 +29,8 @@ setup(
         "pyyaml",
         "lxml",
         "trimesh",
+        "shapely",
+        "rtree",
         "yourdfpy",
         "matplotlib",
     ],

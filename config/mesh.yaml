@@ -1,4 +1,4 @@
-# Any mesh trimesh reads; it is grasped on its convex hull.
+# Any mesh trimesh reads; contacts lie on the mesh itself (surface: hull for its hull).
 object:
   type: mesh
   mesh_file: meshes/wedge.stl
