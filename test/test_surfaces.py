@@ -279,13 +279,19 @@ def test_bad_clouds_and_meshes_name_the_field(obj, field, words):
     ("point_cloud", "points_file", "missing.npy", None, "no such file"),
 ])
 def test_bad_files_name_the_field(tmp_path, kind, key, name, content, words):
+    for surface in ("real", "hull") if kind == "mesh" else (None,):
+        check_bad_file(tmp_path, kind, key, name, content, words, surface)
+
+
+def check_bad_file(tmp_path, kind, key, name, content, words, surface):
     path = tmp_path / name
     if content is not None:
         path.write_bytes(content)
     elif name == "folder":
-        path.mkdir()
+        path.mkdir(exist_ok=True)
+    obj = {"type": kind, key: name, **({"surface": surface} if surface else {})}
     with pytest.raises(InputError) as error:
-        problem_from_dict({"object": {"type": kind, key: name}}, base_dir=tmp_path)
+        problem_from_dict({"object": obj}, base_dir=tmp_path)
     assert error.value.field == f"object.{key}" and words in error.value.reason, error.value
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from scipy.spatial import QhullError, cKDTree
 
 from ..errors import InputError
-from .geometry import _hull_planes, _read_only
+from .geometry import Polyhedron, _hull_planes, _read_only
 from .surface_facets import (MAX_CONTACT_FACETS, MIN_AREA, FacetedSurface, build_surface,
                              checked_array, covered_polygon, facet_frame, lift, shrink_factor,
                              spread_choice)
@@ -230,5 +230,16 @@ def load_mesh_surface(path, facet_shrink=0.8):
         return mesh_surface(vertices, faces, facet_shrink, "object.mesh_file")
     except InputError as error:
         if error.field == "object.facet_shrink":
+            raise
+        raise InputError("object.mesh_file", f"{path}: {error.reason}") from None
+
+
+def load_mesh_hull(path, facet_shrink=0.8):
+    """Read a mesh file into the Polyhedron of its convex hull (``surface: hull``)."""
+    vertices, _ = read_mesh(path)
+    try:
+        return Polyhedron(vertices, facet_shrink)
+    except InputError as error:
+        if error.field != "object.vertices":
             raise
         raise InputError("object.mesh_file", f"{path}: {error.reason}") from None

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
+from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.robot_model import load_robot
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
@@ -179,7 +179,7 @@ def _shape(kind, fields, base_dir):
         if "points" in fields:
             return point_cloud_surface(fields["points"], noise, shrink, "object.points")
         return load_point_cloud(_file(fields, "points_file", base_dir), noise, shrink)
-    from ..grasp.mesh_surface import load_mesh_surface, mesh_surface
+    from ..grasp.mesh_surface import load_mesh_hull, load_mesh_surface, mesh_surface
 
     surface = fields["surface"]
     if surface not in MESH_SURFACES:
@@ -190,15 +190,17 @@ def _shape(kind, fields, base_dir):
             return Polyhedron(fields["vertices"], shrink)
         return mesh_surface(fields["vertices"], fields["faces"], shrink, "object.vertices")
     path = _file(fields, "mesh_file", base_dir)
-    return load_mesh_polyhedron(path, shrink) if surface == "hull" else \
-        load_mesh_surface(path, shrink)
+    return load_mesh_hull(path, shrink) if surface == "hull" else load_mesh_surface(path, shrink)
 
 
 def _file(fields, key, base_dir):
     path = fields[key]
     if not isinstance(path, str) or not path:
         raise InputError(f"object.{key}", "must be a file path")
-    return Path(path) if base_dir is None else Path(base_dir) / path
+    resolved = Path(path) if base_dir is None else Path(base_dir) / path
+    if resolved.is_dir():
+        raise InputError(f"object.{key}", f"{resolved} is a directory, not a file")
+    return resolved
 
 
 def _require_one_source(kind, fields):
