@@ -306,3 +306,27 @@ def test_huge_inputs_are_refused(tmp_path, monkeypatch):
     with pytest.raises(InputError, match="over the limit") as error:
         point_cloud_surface(np.random.default_rng(0).normal(size=(100, 3)))
     assert error.value.field == "object.points"
+
+
+def test_node_parameters_give_a_mesh_or_cloud_from_its_file(tmp_path):
+    from grasp_bmi_ros.node import PARAMETERS, problem_data
+
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    np.save(tmp_path / "box.npy", trimesh.sample.sample_surface(
+        trimesh.creation.box(extents=[0.06, 0.04, 0.03]), 3000, seed=0)[0])
+    values.update({"object.type": "point_cloud", "object.points_file": str(tmp_path / "box.npy"),
+                   "object.noise": 0.0})
+    data = problem_data(values, "irb140_robotiq")
+    assert set(data["object"]) >= {"points_file", "noise"} and "points" not in data["object"]
+    assert len(problem_from_dict(data).object.shape.facets) == 6
+    values.update({"object.type": "mesh", "object.mesh_file": str(tmp_path / "box.npy")})
+    data = problem_data(values, "irb140_robotiq")
+    assert "vertices" not in data["object"] and data["object"]["surface"] == "real"
+
+
+def test_a_large_cloud_is_reconstructed_from_a_sample_and_checked_against_all(monkeypatch):
+    points = trimesh.sample.sample_surface(trimesh.creation.box(extents=[0.06, 0.04, 0.03]),
+                                           4000, seed=0)[0]
+    monkeypatch.setattr(cloud_module, "RECONSTRUCTION_POINTS", 2000)
+    shape = point_cloud_surface(points)
+    assert len(shape.points) == 4000 and len(shape.facets) == 6

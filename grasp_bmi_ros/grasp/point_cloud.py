@@ -34,6 +34,7 @@ CLOSING = 2
 UNCOVERED = 0.05
 MIN_WIDTH = 2.0
 MAX_POINTS = 1_000_000
+RECONSTRUCTION_POINTS = 50_000
 NORMAL_NEIGHBOURS = 30
 NORMAL_AGREEMENT = np.radians(15.0)
 MIN_SUPPORT = 10
@@ -79,11 +80,17 @@ def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.poin
     if len(points) > MAX_POINTS:
         raise InputError(field, f"{len(points)} points is over the limit of {MAX_POINTS}")
     _require_solid(points, field)
+    measured = points
+    if len(points) > RECONSTRUCTION_POINTS:
+        # Reconstruction time grows with the points (100k: ~10 s); a seeded sample keeps
+        # it at ~5 s, and the check still uses every measured point.
+        points = points[np.random.default_rng(0).choice(len(points), RECONSTRUCTION_POINTS,
+                                                        replace=False)]
     try:
         hull_center = _hull_centroid(points)
     except QhullError:
         raise InputError(field, "the points are flat (coplanar or colinear)") from None
-    size = float(np.linalg.norm(points - hull_center, axis=1).max())
+    size = float(np.linalg.norm(measured - hull_center, axis=1).max())
     band = max(3.0 * noise, BAND * size)
     # Support needs points closer than the hull's band: within 2 sigma on a flat face (95%
     # of them), and on a curved face, less of the chord's sag counts as surface.
@@ -112,7 +119,7 @@ def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.poin
         return lift(origin, basis, flat)
 
     return build_surface(PointCloudSurface, vertices, cover, shrink, hull_center, size, field,
-                         points=_read_only(points), band=band, cell=cell)
+                         points=_read_only(measured), band=band, cell=cell)
 
 
 def _noise(value):
