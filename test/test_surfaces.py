@@ -330,3 +330,18 @@ def test_a_large_cloud_is_reconstructed_from_a_sample_and_checked_against_all(mo
     monkeypatch.setattr(cloud_module, "RECONSTRUCTION_POINTS", 2000)
     shape = point_cloud_surface(points)
     assert len(shape.points) == 4000 and len(shape.facets) == 6
+
+
+def test_a_finely_tessellated_face_is_as_admissible_as_a_coarse_one():
+    def areas(mesh):
+        shape = mesh_surface(mesh.vertices, mesh.faces)
+        return sorted(0.5 * np.linalg.norm(np.cross(f.polygon[1:-1] - f.polygon[0],
+                                                    f.polygon[2:] - f.polygon[0]), axis=1).sum()
+                      for f in shape.facets)
+    coarse, fine = l_bracket(), l_bracket()
+    for _ in range(4):
+        fine = fine.subdivide()
+    # The L-shaped sides: the greedy convex part covers most of the 10 x 1 cm base arm.
+    assert len(fine.faces) > 100 * len(coarse.faces)
+    np.testing.assert_allclose(areas(fine), areas(coarse), rtol=1e-9)
+    assert min(areas(coarse)) > 9e-4

@@ -25,7 +25,7 @@ from .geometry import (Facet, _hull_planes, _nearest_in_polygon, _ordered_polygo
 # the pieces it is tested against (triangles, grid cells) meet exactly, up to round-off.
 UNCOVERED_FRACTION = 1e-7
 # Growing a covered polygon tries at most this many pieces (the largest), so a finely
-# tessellated facet costs no more than a coarse one; the rest of it is simply not used.
+# tessellated facet costs no more than a coarse one; all of them count as cover.
 MAX_PIECES = 48
 # An admissible polygon smaller than this fraction of size^2 is not worth a facet.
 MIN_AREA = 1e-6
@@ -200,11 +200,11 @@ def covered_polygon(polygon_2d, pieces_2d, slack=0.0, uncovered=0.0):
     and at most the ``uncovered`` fraction of the area outside them (sampled data leave
     ragged edges; a mesh allows neither). Returns a (k, 2) counter-clockwise array or None.
     """
-    from shapely import MultiPoint, Polygon, unary_union
+    from shapely import MultiPoint, Polygon, constrained_delaunay_triangles, unary_union
 
     facet = Polygon(polygon_2d)
     pieces = [Polygon(p).intersection(facet) for p in pieces_2d if len(p) >= 3]
-    pieces = sorted((p for p in pieces if p.area > 0), key=lambda p: -p.area)[:MAX_PIECES]
+    pieces = [p for p in pieces if p.area > 0]
     if not pieces:
         return None
     union = unary_union(pieces)
@@ -216,6 +216,13 @@ def covered_polygon(polygon_2d, pieces_2d, slack=0.0, uncovered=0.0):
 
     if covered(facet):
         return np.asarray(polygon_2d)
+    # Grow from the fewest triangles that tile the covered region, not from its own
+    # (maybe fine) tessellation: an L-shaped face is 4 triangles however it was meshed.
+    outline = union.simplify(slack / 2) if slack > 0 else union.simplify(0)
+    pieces = sorted((t for t in constrained_delaunay_triangles(outline).geoms if t.area > 0),
+                    key=lambda t: -t.area)[:MAX_PIECES]
+    if not pieces:
+        return None
     best = None
     for seed in pieces[:2]:
         current = seed.convex_hull
