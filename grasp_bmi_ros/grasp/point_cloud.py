@@ -1,16 +1,24 @@
 """A measured point cloud grasped on a surface reconstructed from it (``type: point_cloud``).
 
-Reconstruction, with band = max(3 noise, BAND * size) (noise: the sensor's standard
-deviation): an epsilon-approximate hull (farthest outside point per facet added in rounds
-until every point is within the band), each facet's plane refit by least squares to the
-points near it (twice: the hull plane rides on the outermost noise, the refit is unbiased),
-near-identical planes merged, and the polytope Q their half-space intersection. A facet of Q
-is admissible only in the largest convex polygon whose every grid cell (CELLS_PER_SPACING
-times the median point spacing) holds points within the band, and that polygon is at least
-MIN_WIDTH cells wide; hull facets spanning holes and concavities have points only along their
-edges and hold none. Contacts are then within about the band of the true surface on a flat
-face, and on a curved one (the plane is a chord), within about the cell size of measured
-points, which the verification checks (surface_tolerances).
+With band = max(3 noise, BAND * size) (noise: the sensor's standard deviation):
+
+1. an epsilon-approximate hull: the farthest outside point per facet added in rounds until
+   every point is within the band of the hull;
+2. each hull facet's plane refit by least squares to the points near it whose local normal
+   (PCA of their neighbourhood) agrees with it, in narrowing windows: the hull plane rides
+   on the outermost noise, and a hull facet across an edge would fit both faces; fits
+   that leave points well outside them are dropped, near-identical planes merged;
+3. the polytope Q: the half-space intersection of the fitted planes, inside a cage of
+   hull planes held off by 3 bands (never admissible: no point is near them);
+4. on each facet of Q, the admissible polygon: the largest convex polygon (greedy) whose
+   grid cells (CELLS_PER_SPACING median point spacings) hold points within 2 noise of the
+   plane with agreeing normals, up to ragged edges (UNCOVERED, one cell of slack), and at
+   least MIN_WIDTH cells wide. Hull facets spanning holes and concavities have such points
+   along their edges at most, and hold none.
+
+Contacts then lie within about the plane fit's error of a flat face, and within about 2
+noise of a curved one (its facets are chords). The verification checks each contact's
+distance to the nearest measured point (``surface_tolerances``).
 """
 
 from dataclasses import dataclass
@@ -66,8 +74,8 @@ class PointCloudSurface(FacetedSurface):
         """Return how close (distance, no angle) a contact must be to a measured point.
 
         A contact in a supported cell has a point in the band within the cell diagonal in
-        the plane, plus a cell of slack at ragged edges and
-        CLOSING cells for the gaps the closing filled.
+        the plane, plus a cell of slack at ragged edges and CLOSING cells for the gaps the
+        closing filled.
         """
         return (np.sqrt(2) + 1 + CLOSING) * self.cell + self.band, None
 

@@ -122,7 +122,7 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **ext
             found.append((normal, offset, polygon, admissible))
     if not found:
         raise InputError(field, "no flat convex patch of the surface can hold a contact "
-                         "(every hull facet spans air)")
+                         "(no hull facet is covered by the surface)")
     areas = np.array([_area_3d(admissible) for *_, admissible in found])
     found = [found[k] for k in spread_choice(np.array([f[0] for f in found]), areas,
                                              MAX_CONTACT_FACETS)]
