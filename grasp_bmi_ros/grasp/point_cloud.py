@@ -12,8 +12,9 @@ With band = max(3 noise, BAND * size) (noise: the sensor's standard deviation):
    hull planes held off by 3 bands (never admissible: no point is near them);
 4. on each facet of Q, the admissible polygon: the largest convex polygon (greedy) whose
    grid cells (CELLS_PER_SPACING median point spacings) hold points within 2 noise of the
-   plane with agreeing normals, up to ragged edges (UNCOVERED, one cell of slack), and at
-   least MIN_WIDTH cells wide. Hull facets spanning holes and concavities have such points
+   plane with agreeing normals, up to ragged edges (UNCOVERED, one cell of slack), then
+   moved in by one cell (so no slack is left at its rim), and at least MIN_WIDTH cells
+   wide. Hull facets spanning holes and concavities have such points
    along their edges at most, and hold none.
 
 Contacts then lie within about the plane fit's error of a flat face, and within about 2
@@ -41,6 +42,9 @@ CLOSING = 2
 # occupied ones: the ragged ends of sampled rows.
 UNCOVERED = 0.05
 MIN_WIDTH = 2.0
+INSET = 1.0
+# The share of a cell's nearby points that must be in the band for the cell to count.
+CELL_SHARE = 0.5
 MAX_POINTS = 1_000_000
 RECONSTRUCTION_POINTS = 50_000
 NORMAL_NEIGHBOURS = 30
@@ -107,24 +111,27 @@ def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.poin
     cell = CELLS_PER_SPACING * max(spacing, 1e-9 * size)
     hull = _approximate_hull(points, band)
     local = _local_normals(points)
-    planes = _merged(_refit(points, hull, band, local), band, size)
+    planes = _merged(_refit(points, hull, band, cover_band, local), band, size)
     equations = ConvexHull(points[hull]).equations
     vertices = _polytope(planes, [(e[:3], 3 * band - e[3]) for e in equations])
 
     def cover(normal, offset, polygon):
         # Points along an edge of the face lie in the band too; their neighbourhoods face
         # elsewhere, and a facet they alone support is no face of the object.
-        near = points[(np.abs(points @ normal - offset) <= cover_band) &
-                      (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))]
-        if len(near) < 3:
+        heights = points @ normal - offset
+        column = (np.abs(heights) <= 2 * band) & \
+            (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))
+        if np.count_nonzero(column) < 3:
             return None
         origin, basis = facet_frame(normal, offset)
         flat = covered_polygon((polygon - origin) @ basis.T,
-                               _occupied_cells((near - origin) @ basis.T, cell),
+                               _occupied_cells((points[column] - origin) @ basis.T,
+                                               np.abs(heights[column]) <= cover_band, cell),
                                slack=cell, uncovered=UNCOVERED)
         if flat is None or _width(flat) < MIN_WIDTH * cell:
             return None
-        return lift(origin, basis, flat)
+        flat = _inset(flat, INSET * cell)
+        return None if flat is None else lift(origin, basis, flat)
 
     return build_surface(PointCloudSurface, vertices, cover, shrink, hull_center, size, field,
                          points=_read_only(measured), band=band, cell=cell)
@@ -159,7 +166,7 @@ def _approximate_hull(points, band):
         chosen |= added
 
 
-def _refit(points, indices, band, local):
+def _refit(points, indices, band, fit_band, local):
     """Return (normal, offset) of the hull facets, each refit to the points near it.
 
     Only points whose local normal (PCA of their NORMAL_NEIGHBOURS nearest points) is
@@ -172,8 +179,10 @@ def _refit(points, indices, band, local):
     fitted = []
     for normal, offset in zip(hull.equations[:, :3], -hull.equations[:, 3]):
         # A hull facet may touch a face along a strip only, and a strip fixes no tilt
-        # across it: so a wide window first, then narrower ones about the fit.
-        for window in (4 * band, 2 * band, band, band):
+        # across it: so a wide window first, then narrower ones about the fit. The last
+        # is the cover band: symmetric about a flat face (no bias), and on a curved one
+        # a narrower strip, so the chord sits closer to the surface.
+        for window in (4 * band, 2 * band, band, fit_band):
             heights = points @ normal - offset
             near = (np.abs(heights) <= window) & \
                 (np.abs(local @ normal) >= np.cos(NORMAL_AGREEMENT))
@@ -237,14 +246,23 @@ def _polytope(planes, cage):
     return HalfspaceIntersection(halfspaces, solution.x[:3]).intersections
 
 
-def _occupied_cells(flat, cell):
-    """Squares (k, 4, 2) of the grid cells holding points, gaps of one cell closed, as rows."""
+def _occupied_cells(flat, in_band, cell):
+    """Return the grid cells where the surface is on the plane, as rectangles (k, 4, 2).
+
+    ``flat`` holds the 2D points near the plane, ``in_band`` says which are within the
+    cover band. A cell counts when most of its points are in the band: one stray noisy
+    point is not enough (where the surface has left the plane by 3 sigma, 1 point in 700
+    still is); gaps of about two cells are closed.
+    """
     from scipy.ndimage import binary_closing
 
     low = flat.min(axis=0) - cell
     index = np.floor((flat - low) / cell).astype(int)
-    grid = np.zeros(index.max(axis=0) + 2, dtype=bool)
-    grid[index[:, 0], index[:, 1]] = True
+    shape = tuple(index.max(axis=0) + 2)
+    total, inside = np.zeros(shape), np.zeros(shape)
+    np.add.at(total, (index[:, 0], index[:, 1]), 1.0)
+    np.add.at(inside, (index[:, 0], index[:, 1]), in_band.astype(float))
+    grid = (inside > 0) & (inside >= CELL_SHARE * total)
     # Sampling leaves a few cells empty (0.4% at 5 spacings); closing fills such gaps (up to
     # about 2 cells), and the padding keeps scipy's zero border from eating edge cells.
     pad = CLOSING + 1
@@ -260,6 +278,21 @@ def _occupied_cells(flat, cell):
             y0, y1 = low[1] + start * cell, low[1] + stop * cell
             pieces.append(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]))
     return pieces
+
+
+def _inset(polygon, distance):
+    """Return the convex polygon moved in by ``distance`` on every side, or None if gone.
+
+    The covered polygon may reach a cell of slack past its points; on a curved face that
+    rim is where the chord has left the surface, so it is given up.
+    """
+    from shapely import Polygon
+
+    inner = Polygon(polygon).buffer(-distance, join_style="mitre")
+    if inner.is_empty or inner.geom_type != "Polygon":
+        return None
+    ring = np.asarray(inner.exterior.coords)[:-1]
+    return ring if inner.exterior.is_ccw else ring[::-1]
 
 
 def _width(polygon):
