@@ -17,7 +17,8 @@ from grasp_bmi_ros.grasp import point_cloud as cloud_module
 from grasp_bmi_ros.grasp.contact_regions import _hull_rows
 from grasp_bmi_ros.grasp.geometry import Polyhedron
 from grasp_bmi_ros.grasp.mesh_surface import MeshSurface, mesh_surface
-from grasp_bmi_ros.grasp.point_cloud import point_cloud_surface, read_points
+from grasp_bmi_ros.grasp.point_cloud import point_cloud_surface
+from grasp_bmi_ros.grasp.point_files import read_points
 from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
 PLANNER = GraspPlanner()

@@ -1,0 +1,69 @@
+"""Point cloud files: PLY, PCD (ascii or binary), XYZ/CSV/TXT and NPY, read to (n, 3)."""
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .mesh_surface import _check_file
+
+
+def read_points(path, field="object.points_file"):
+    """(n, 3) points of a PLY, PCD (ascii or binary), XYZ/CSV/TXT or NPY file."""
+    path = Path(path)
+    _check_file(path, field)
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".npy":
+            points = np.load(path, allow_pickle=False)
+        elif suffix == ".pcd":
+            points = _read_pcd(path.read_bytes())
+        elif suffix == ".ply":
+            import trimesh
+
+            points = np.asarray(trimesh.load(path).vertices)
+        elif suffix in (".xyz", ".csv", ".txt"):
+            text = path.read_text()
+            delimiter = "," if "," in text.split("\n", 1)[0] else None
+            points = np.loadtxt(path, delimiter=delimiter, ndmin=2)[:, :3]
+        else:
+            raise InputError(field, f"unknown point format {suffix!r} "
+                             "(use .ply, .pcd, .xyz, .csv, .txt or .npy)")
+    except InputError:
+        raise
+    except Exception as error:  # numpy, trimesh and the PCD parser raise many types
+        raise InputError(field, f"cannot read {path}: {error}") from None
+    points = np.asarray(points)
+    if points.ndim != 2 or points.shape[1] < 3:
+        raise InputError(field, f"{path} must hold (n, 3) points, got shape {points.shape}")
+    return points[:, :3].astype(float)
+
+
+def _read_pcd(data):
+    """x, y, z of a PCD file (DATA ascii or binary; binary_compressed is refused)."""
+    header, rest = {}, data
+    while True:
+        line, _, rest = rest.partition(b"\n")
+        words = line.decode("ascii", "replace").split()
+        if words and not words[0].startswith("#"):
+            header[words[0].upper()] = words[1:]
+        if not rest or (words and words[0].upper() == "DATA"):
+            break
+    fields, sizes = header.get("FIELDS", []), [int(s) for s in header.get("SIZE", [])]
+    types, counts = header.get("TYPE", []), [int(c) for c in header.get("COUNT", ["1"] * 99)]
+    if not {"x", "y", "z"} <= set(fields) or len(sizes) != len(fields):
+        raise ValueError("PCD header needs FIELDS with x y z and one SIZE per field")
+    count = int(header.get("POINTS", header.get("WIDTH", ["0"]))[0])
+    mode = header.get("DATA", [""])[0]
+    columns = [fields.index(axis) for axis in "xyz"]
+    if mode == "ascii":
+        table = np.loadtxt(rest.decode("ascii").splitlines(), ndmin=2)
+        offsets = np.cumsum([0] + counts[:len(fields)])[:-1]
+        return table[:, [offsets[c] for c in columns]]
+    if mode != "binary":
+        raise ValueError(f"PCD DATA {mode!r} is not supported (use ascii or binary)")
+    kinds = {"F": "f", "I": "i", "U": "u"}
+    dtype = np.dtype([(name, f"<{kinds[t]}{s}", (n,)) for name, t, s, n in
+                      zip(fields, types, sizes, counts[:len(fields)])])
+    records = np.frombuffer(rest, dtype=dtype, count=count)
+    return np.column_stack([records[axis][:, 0] for axis in "xyz"]).astype(float)
