@@ -28,6 +28,7 @@
   <exec_depend>python3-yourdfpy-pip</exec_depend>
   <exec_depend>python3-cvxpy-pip</exec_depend>
   <exec_depend>python3-clarabel-pip</exec_depend>
+  <exec_depend>python3-fcl-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -30,6 +30,7 @@ setup(
         "lxml",
         "trimesh",
         "yourdfpy",
+        "python-fcl",
         "matplotlib",
     ],
     zip_safe=True,

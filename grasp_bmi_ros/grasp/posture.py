@@ -23,26 +23,32 @@ class PostureVariables:
 
 
 def grasp_posture_program(shape, size, pose, robot, limits, contact_faces, mu, cone, n_edges,
-                          epsilon):
+                          epsilon, torsional_friction=0.0, collisions=None):
     """Build the BMI of a force-closure grasp by the given finger faces of ``robot``.
 
     ``shape`` is the object scaled to unit size (``size`` metres per unit) and posed by
     ``pose`` in the robot's base frame; ``contact_faces`` is one (link, face name) per
-    contact.
+    contact. ``collisions`` (a ``collision.CollisionModel``) keeps the links off the
+    object and the obstacles.
     """
     program, grasp = force_closure_program(shape, len(contact_faces), mu, cone, n_edges,
-                                           epsilon)
+                                           epsilon, torsional_friction)
+    extra = () if collisions is None else collisions.links
     variables, faces = add_posture(program, grasp.points, grasp.axes, size, pose, robot, limits,
-                                   contact_faces)
+                                   contact_faces, extra)
+    if collisions is not None:
+        collisions.add_to(program, variables)
     return program, PostureVariables(grasp, variables, faces)
 
 
-def add_posture(program, points, axes, size, pose, robot, limits, contact_faces):
+def add_posture(program, points, axes, size, pose, robot, limits, contact_faces,
+                extra_links=()):
     """Kinematics (eq. 18-19) and finger faces on the contacts x_i, c_i (eq. 20-21).
 
-    Returns the ``RobotVariables`` and one (link, Face) per contact.
+    ``extra_links`` are modelled too. Returns the ``RobotVariables`` and one (link, Face)
+    per contact.
     """
-    links = [link for link, _ in contact_faces]
+    links = [link for link, _ in contact_faces] + list(extra_links)
     variables = add_robot_kinematics(program, robot, limits, links=links)
     rotation = pose.rotation
     faces = []

@@ -51,6 +51,13 @@ def _friction(mu):
     return float(mu)
 
 
+def _torsional_friction(gamma):
+    if isinstance(gamma, bool) or not isinstance(gamma, (int, float, np.number)) \
+            or not (np.isfinite(gamma) and gamma >= 0):
+        raise InputError("torsional_friction", f"must be a finite number >= 0, got {gamma!r}")
+    return float(gamma)
+
+
 def _rank(matrix):
     return int(np.linalg.matrix_rank(matrix, rtol=RANK_TOLERANCE))
 
@@ -108,20 +115,31 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
-def primitive_wrenches(points, edges, torque_origin):
+def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_friction=0.0):
     """Rows V_i^j = [e_i^j; (x_i - o) x e_i^j] of eq. 22, contact by contact.
 
-    ``edges`` is a list with one (n_e, 3) array of unit cone edges per contact.
+    ``edges`` is a list with one (n_e, 3) array of unit cone edges per contact. With
+    ``torsional_friction`` gamma > 0 (soft fingers, unit ``normals`` n_i) each edge gives
+    the two rows [e; (x - o) x e +- gamma (e . n) n]: the extreme rays of the cone
+    {(f, tau): f in FC, |tau| <= gamma f . n}, mapped by the wrench [f; x x f + tau n].
     """
     points = _array(points, "points", (None, 3))
     if len(edges) != len(points):
         raise InputError("edges", f"need one array per contact ({len(points)}), "
                          f"got {len(edges)}")
     origin = _array(torque_origin, "torque_origin", (3,))
+    if torsional_friction > 0:
+        normals = _array(normals, "normals", (len(points), 3))
     rows = []
     for i, (point, contact_edges) in enumerate(zip(points, edges)):
         contact_edges = _array(contact_edges, f"edges[{i}]", (None, 3))
-        rows.append(np.hstack([contact_edges, np.cross(point - origin, contact_edges)]))
+        torques = np.cross(point - origin, contact_edges)
+        if torsional_friction > 0:
+            torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
+            rows.append(np.hstack([contact_edges, torques + torsion]))
+            rows.append(np.hstack([contact_edges, torques - torsion]))
+        else:
+            rows.append(np.hstack([contact_edges, torques]))
     return np.vstack(rows) if rows else np.zeros((0, 6))
 
 
@@ -211,7 +229,8 @@ class ForceClosureCheck:
     """Outcome of verify_force_closure; ``reasons`` is empty exactly when ``ok``.
 
     ``rank`` is that of G, ``equilibrium_residual`` is |G f| / sum |f_i|,
-    ``worst_cone_violation`` the largest per-contact violation (negative: strictly inside),
+    ``worst_cone_violation`` the largest per-contact violation (negative: strictly inside;
+    for soft fingers also (|tau_i| - gamma f_i . c_i) / (gamma |f_i|)),
     ``q1`` / ``q1_reason`` come from exact_q1 and ``lp_margin`` from force_closure_lp, both
     on the primitive wrenches of eq. 22.
     """
@@ -261,7 +280,7 @@ def _linearized_cone_violation(force, edges, tol):
 
 
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
-                         weight=None):
+                         weight=None, torsional_friction=0.0, torsions=None):
     """Check a grasp's claim of force closure (eq. 8) without any SDP.
 
     ``points``, ``normals`` (outward cone axes c_i) and ``forces`` are (n, 3). With
@@ -272,7 +291,10 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
     hull by both qhull (Q1 > 0) and the LP (margin > tol); the last alone proves force
-    closure.
+    closure. With ``torsional_friction`` gamma > 0 the contacts are soft fingers:
+    ``torsions`` (n,) are the torques tau_i about the normals, in eq. 8b as tau_i c_i and
+    strictly inside |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the
+    torsion (``primitive_wrenches``).
     """
     points = _array(points, "points", (None, 3))
     count = len(points)
@@ -290,12 +312,18 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     reasons = [f"normal {i} is not unit length (|c| = {lengths[i]:.6g})"
                for i in np.flatnonzero(np.abs(lengths - 1) > tol)]
 
+    gamma = _torsional_friction(torsional_friction)
     grasp = grasp_map(points, torque_origin)
+    imbalance = grasp @ forces.ravel()
+    if gamma > 0:
+        torsions = _array(torsions, "torsions", (count,))
+        imbalance[3:] += torsions @ axes
+        grasp = np.hstack([grasp, np.vstack([np.zeros((3, count)), axes.T])])
     rank = _rank(grasp)
     if rank < 6:
         reasons.append(f"grasp map G has rank {rank} < 6 (eq. 8a)")
     total = np.linalg.norm(forces, axis=1).sum()
-    residual = float(np.linalg.norm(grasp @ forces.ravel()) / total) if total > 0 else np.inf
+    residual = float(np.linalg.norm(imbalance) / total) if total > 0 else np.inf
     if not residual <= tol:
         reasons.append(f"equilibrium residual |G f| / sum |f_i| = {residual:.3g} > {tol:g}"
                        " (eq. 8b)")
@@ -310,8 +338,17 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         violations = [_linearized_cone_violation(f, e, tol) for f, e in zip(forces, edges)]
     reasons += [f"force {i} is not strictly inside its friction cone (violation {v:.3g})"
                 for i, v in enumerate(violations) if not v < -tol]
+    violations = list(violations)
+    if gamma > 0:
+        lengths = np.linalg.norm(forces, axis=1)
+        slack = np.abs(torsions) - gamma * np.sum(forces * axes, axis=1)
+        twists = np.divide(slack, gamma * lengths, out=np.zeros_like(slack),
+                           where=lengths > 0)
+        reasons += [f"torsion {i} is not strictly inside |tau| < gamma f . c (violation "
+                    f"{v:.3g})" for i, v in enumerate(twists) if not v < -tol]
+        violations += list(twists)
 
-    wrenches = primitive_wrenches(points, edges, torque_origin)
+    wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
     q1 = exact_q1(wrenches, weight)
     margin = force_closure_lp(wrenches)
     if q1.value <= 0:

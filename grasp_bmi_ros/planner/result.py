@@ -15,6 +15,7 @@ class Contact:
     force: list
     cone_edges: list = None
     link: str = None
+    torsion: float = None  # soft fingers: the torque about the normal [N m]
 
 
 @dataclass
@@ -55,13 +56,21 @@ class GraspResult:
     joint_positions: dict = None
     link_poses: dict = None
     history: list = None
+    contact_model: str = None
+    torsional_friction: float = None
+    clearance: float = None
+    obstacles: list = None
+    min_clearance: float = None  # with a robot: the least link distance (exact)
+    min_clearance_link: str = None
 
     def to_dict(self):
         """JSON-able dict; keys that do not apply to this result are left out."""
         data = asdict(self)
         data["contacts"] = [{k: v for k, v in c.items() if v is not None}
                             for c in data["contacts"]]
-        optional = ("q1_lower_bound", "initial_q1", "joint_positions", "link_poses", "history")
+        optional = ("q1_lower_bound", "initial_q1", "joint_positions", "link_poses", "history",
+                    "torsional_friction", "clearance", "obstacles", "min_clearance",
+                    "min_clearance_link")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
 

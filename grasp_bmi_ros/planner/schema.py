@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..grasp.collision import parse_obstacles
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron
 from ..grasp.robot_model import load_robot
 
@@ -28,7 +29,9 @@ OBJECT_FIELDS = {
 POSE_FIELDS = ("position", "orientation", "frame_id")
 CONE_TYPES = ("nonlinear", "linearized")
 PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
-                  "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot")
+                  "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot",
+                  "contact_model", "torsional_friction", "obstacles", "clearance")
+CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
 DEFAULTS = {
     "contacts": 4,
@@ -91,6 +94,13 @@ class Problem:
     attempts: int
     wrench_weights: np.ndarray = None
     robot: RobotSpec = None
+    # Soft fingers (contact_model "soft") resist a torsion |tau| <= gamma f_n about the
+    # normal; gamma = torsional_friction, in metres (N m per N of normal force).
+    contact_model: str = "point"
+    torsional_friction: float = 0.0
+    # With a robot: obstacles (grasp.collision) and the least distance every link keeps.
+    obstacles: tuple = ()
+    clearance: float = 0.0
 
 
 def problem_from_dict(data, base_dir=None):
@@ -108,6 +118,11 @@ def problem_from_dict(data, base_dir=None):
         raise InputError("cone", f"must be one of {', '.join(CONE_TYPES)}, got {cone!r}")
     robot = _robot(data["robot"], contacts, base_dir) if "robot" in data else None
     weights = data.get("wrench_weights")
+    contact_model, gamma = _contact_model(data)
+    if robot is None:
+        for key in ("obstacles", "clearance"):
+            if key in data:
+                raise InputError(key, "needs a robot section: it constrains the robot's links")
     return Problem(
         object=_object(data["object"], base_dir),
         contacts=contacts,
@@ -120,7 +135,28 @@ def problem_from_dict(data, base_dir=None):
         attempts=_integer(values["attempts"], "attempts", minimum=1),
         wrench_weights=None if weights is None else _weights(weights),
         robot=robot,
+        contact_model=contact_model,
+        torsional_friction=gamma,
+        obstacles=parse_obstacles(data.get("obstacles", [])),
+        clearance=_number(data.get("clearance", 0.0), "clearance", minimum=0.0),
     )
+
+
+def _contact_model(data):
+    """Return (contact model, gamma): gamma > 0 is required with soft, refused with point."""
+    model = data.get("contact_model", "point")
+    if model not in CONTACT_MODELS:
+        raise InputError("contact_model",
+                         f"must be one of {', '.join(CONTACT_MODELS)}, got {model!r}")
+    if model == "point":
+        if "torsional_friction" in data:
+            raise InputError("torsional_friction", "applies to contact_model: soft only")
+        return model, 0.0
+    if "torsional_friction" not in data:
+        raise InputError("torsional_friction", "is required with contact_model: soft "
+                                               "(metres: N m of torsion per N of normal force)")
+    return model, _number(data["torsional_friction"], "torsional_friction", minimum=0.0,
+                          strict=True)
 
 
 def _object(data, base_dir):

@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.force_closure import force_closure_program
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
@@ -36,6 +37,9 @@ class GraspPlanner:
 
     def __init__(self, cache_size=16):
         self._built = OrderedDict()
+        # Link-body pairs the exact check found overlapping, per problem: they get
+        # separating planes in every later build (grasp.collision).
+        self._pairs = {}
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
@@ -43,12 +47,13 @@ class GraspPlanner:
         """Synthesize a force-closure grasp; ``converged`` only if verified."""
         start = time.perf_counter()
         with self._lock:
-            build_start = time.perf_counter()
-            structure = self._structure(problem)
             result = new_result(problem)
-            result.build_seconds = time.perf_counter() - build_start
             reporter = _Reporter(progress, result, start)
-            for attempt in range(problem.attempts):
+            attempt = 0
+            while attempt < problem.attempts:
+                build_start = time.perf_counter()
+                structure = self._structure(problem)
+                result.build_seconds += time.perf_counter() - build_start
                 result.attempts = attempt + 1
                 # A posture's kinematic blocks need x_lin = x_k between restarts.
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
@@ -67,22 +72,39 @@ class GraspPlanner:
                     result.message = (f"rank residual {bmi.rank_residual:.3g} after "
                                       f"{len(bmi.rank_residuals)} iterations"
                                       if bmi.rank_residuals else bmi.solver_status)
+                    attempt += 1
                     continue
                 if _accept(problem, structure, bmi, result):
                     break
+                # Overlaps the BMI did not model: model them and solve again (the set of
+                # pairs only grows, so this ends), without spending an attempt.
+                if not self._learn_overlaps(problem, structure):
+                    attempt += 1
         result.total_seconds = time.perf_counter() - start
         return result
 
     def _structure(self, problem):
         """Return the BMI and SDP of the problem's structure, built once."""
-        key = _structure_key(problem)
+        pairs = self._pairs.get(_structure_key(problem), frozenset())
+        key = _structure_key(problem) + (tuple(sorted(pairs)),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
             if len(self._built) >= self._cache_size:
                 self._built.popitem(last=False)
-            self._built[key] = _build(problem)
+            self._built[key] = _build(problem, pairs)
         return self._built[key]
+
+    def _learn_overlaps(self, problem, structure):
+        """Add the pairs the last exact check found overlapping; True if any was new."""
+        if structure.collisions is None or structure.collisions.last_report is None:
+            return False
+        key = _structure_key(problem)
+        known = self._pairs.get(key, frozenset())
+        found = frozenset(structure.collisions.last_report.overlapping) - known
+        if found:
+            self._pairs[key] = known | found
+        return bool(found)
 
 
 @dataclass
@@ -94,21 +116,25 @@ class _Structure:
     relaxation: object
     posture: object = None  # PostureVariables
     posture_check: object = None
+    collisions: object = None  # CollisionCheck
 
 
-def _build(problem):
+def _build(problem, pairs=frozenset()):
     shape = problem.object.shape
     canonical = shape.scaled(1.0 / shape.size)
-    options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon)
+    # gamma is a length (N m per N), so it scales with the object.
+    options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon,
+               problem.torsional_friction / shape.size)
     if problem.robot is None:
         program, grasp = force_closure_program(canonical, problem.contacts, *options)
         return _Structure(canonical, grasp, SemidefiniteRelaxation(program))
     robot = problem.robot
+    model = CollisionModel.of_problem(problem).with_pairs(pairs)
     program, posture = grasp_posture_program(canonical, shape.size, problem.object.pose,
                                              robot.model, robot.limits, robot.contact_faces,
-                                             *options)
+                                             *options, collisions=model)
     return _Structure(canonical, posture.grasp, SemidefiniteRelaxation(program), posture,
-                      PostureCheck(robot.model, robot.limits))
+                      PostureCheck(robot.model, robot.limits), CollisionCheck(model))
 
 
 _DEFAULT_PLANNER = GraspPlanner()
@@ -154,14 +180,17 @@ def _structure_key(problem):
     key = (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
-           problem.epsilon)
+           problem.epsilon, problem.contact_model,
+           round(problem.torsional_friction / shape.size, 12))
     robot = problem.robot
     if robot is None:
         return key
     pose = problem.object.pose
+    obstacles = tuple(repr(o.to_dict()) for o in problem.obstacles)
     return key + (robot.urdf, robot.base_link, robot.contact_faces,
                   tuple(sorted(robot.limits.items())),
-                  tuple(pose.position.round(12)), tuple(pose.orientation.round(12)))
+                  tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
+                  obstacles, problem.clearance)
 
 
 def _shape_numbers(shape):
@@ -172,9 +201,15 @@ def _shape_numbers(shape):
 
 def new_result(problem):
     linearized = problem.cone == "linearized"
+    soft = problem.contact_model == "soft"
+    robot = problem.robot is not None
     return GraspResult(status="not_converged", object=problem.object.to_dict(),
                        friction_coefficient=problem.friction_coefficient, cone=problem.cone,
-                       num_cone_edges=problem.cone_edges if linearized else None)
+                       num_cone_edges=problem.cone_edges if linearized else None,
+                       contact_model=problem.contact_model,
+                       torsional_friction=problem.torsional_friction if soft else None,
+                       clearance=problem.clearance if robot else None,
+                       obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
 
 
 def _report_infeasible(result, bmi):
@@ -211,11 +246,13 @@ def _accept(problem, structure, bmi, result):
     world_points = pose.to_world(projected * size)
     world_normals = pose.vector_to_world(normals)
     world_forces = pose.vector_to_world(forces)
+    # tau of the unit-size object, times the size: N m for the same force scale.
+    torsions = None if grasp.torsions is None else bmi.value(grasp.torsions) * size
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
     record_grasp(problem, world_points, world_normals, world_forces, edges, result,
-                 off_region * size, links)
+                 off_region * size, links, torsions)
     if structure.posture is not None:
         _verify_posture(structure, bmi, world_points, world_normals, result)
     reasons = result.verification["reasons"]
@@ -225,22 +262,26 @@ def _accept(problem, structure, bmi, result):
         return False
     result.status = "converged"
     result.message = "force closure verified by LP and qhull" + (
-        ", posture by forward kinematics (yourdfpy)" if structure.posture else "")
+        ", posture by forward kinematics (yourdfpy), its links clear of the object and "
+        "the obstacles by exact distances (FCL)" if structure.posture else "")
     return True
 
 
 def record_grasp(problem, points, normals, forces, edges, result, region_distance,
-                 links=None):
+                 links=None, torsions=None):
     """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
 
-    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None. The
+    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None;
+    ``torsions`` one torque about the normal per soft contact, or None. The
     status is the caller's to set, from ``result.verification["reasons"]``, once it has
     added its own checks.
     """
     pose = problem.object.pose
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
                                  pose.position, edges=edges, tol=VERIFY_TOLERANCE,
-                                 weight=problem.wrench_weights)
+                                 weight=problem.wrench_weights,
+                                 torsional_friction=problem.torsional_friction,
+                                 torsions=torsions)
     result.verification = {
         "force_closure": check.ok,
         "reasons": list(check.reasons),
@@ -254,25 +295,34 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     links = links or [None] * len(points)
     result.contacts = [
         Contact(p.tolist(), n.tolist(), f.tolist(),
-                None if edges is None else edges[i].tolist(), links[i])
+                None if edges is None else edges[i].tolist(), links[i],
+                None if torsions is None else float(torsions[i]))
         for i, (p, n, f) in enumerate(zip(points, normals, forces))
     ]
 
 
 def _verify_posture(structure, bmi, points, normals, result):
     verify_posture(structure.posture_check, structure.posture.faces,
-                   joint_positions(bmi.x, structure.posture.robot), points, normals, result)
+                   joint_positions(bmi.x, structure.posture.robot), points, normals, result,
+                   structure.collisions)
 
 
-def verify_posture(check, faces, joints, points, normals, result):
+def verify_posture(check, faces, joints, points, normals, result, collisions=None):
     """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
 
     ``faces`` holds one (link, Face) per contact, ``points`` and ``normals`` the world
-    contacts; records the joints, the link poses and the verdict in ``result``.
+    contacts; records the joints, the link poses and the verdict in ``result``. With
+    ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object and
+    the obstacles are checked too, and the least is recorded.
     """
     contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
     failures = check.failures(joints, contacts=contacts)
     poses = check.poses(joints)
+    if collisions is not None:
+        report = collisions.check(poses)
+        failures += report.failures
+        result.min_clearance = report.min_clearance
+        result.min_clearance_link = report.min_clearance_link
     result.joint_positions = joints
     result.link_poses = {link: {"position": pose[:3, 3].tolist(),
                                 "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()

@@ -1,0 +1,512 @@
+"""Collision-free grasp postures: the robot's links against the object and the obstacles.
+
+What is checked: every collision element (box, sphere, cylinder, capsule; a mesh by its
+convex hull) of every link against the object, and every element of a link that moves
+against every obstacle (a plane, every link on the side its normal points to, or a box),
+each at least ``clearance`` away. Exceptions: the element that makes a contact touches
+the object at its contact point (it may not penetrate it); links welded to the base
+cannot move, so the obstacles they touch (the table the robot stands on) are the scene's
+business. Collisions between the robot's own links are not checked.
+
+In the BMI (maximal coordinates of ``kinematics``; element points v = p + R(q) v_l are
+quadratic in them):
+
+- a plane n . y >= d: every support point of an element (box corners, sphere centre,
+  capsule or cylinder end centres, hull vertices) keeps n . v >= d + r + clearance, r the
+  element's radius. A cylinder lies inside the capsule of its end centres, so this is
+  sound, if conservative. No new variables.
+- the object and box obstacles, convex bodies B: a separating plane per (element, body)
+  pair, unit normal a and offset b (new variables), with a . v >= b + r + clearance for
+  the element's support points and h_B(a) <= b, h_B the support function of B (linear
+  for vertices, a second-order cone for spheres, ellipsoids and cylinders). The element
+  lies in conv(support points) + r ball, so the two are at least ``clearance`` apart.
+  a . v is bilinear only once the link's pose is lifted into variables P = p, R = R(q).
+  These pairs are added lazily: only those the exact check found overlapping in an
+  earlier solve (``CollisionModel.with_pairs``). A non-convex object is replaced by its
+  convex hull, which is sound.
+
+The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
+GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
+polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in closed form.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
+
+from ..bmi import dot
+from ..errors import InputError
+from .geometry import Cylinder, Ellipsoid, Pose, Sphere
+
+# Solver and FK round-off: a distance this far below its bound still passes (metres; the
+# same tolerance as the posture check's contact points).
+DISTANCE_TOLERANCE = 1e-4
+# How deep the contact element may sink into the object at its contact point (metres).
+CONTACT_DEPTH_TOLERANCE = 1e-4
+OBSTACLE_FIELDS = {"plane": ("point", "normal"), "box": ("size", "position", "orientation")}
+
+
+@dataclass(frozen=True, eq=False)
+class Element:
+    """One collision element of ``link``: ``kind`` with ``size`` at ``origin`` (link frame).
+
+    size: box (x, y, z); sphere (r,); cylinder and capsule (r, length) along their z;
+    mesh: () with ``vertices``, its convex hull's vertices in the element frame.
+    """
+
+    link: str
+    kind: str
+    size: tuple
+    origin: np.ndarray
+    vertices: np.ndarray = None
+
+    def support(self):
+        """(points in the link frame, radius r): the element lies in conv(points) + r ball."""
+        if self.kind == "box":
+            half = np.asarray(self.size) / 2.0
+            local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1)
+                              for z in (-1, 1)]) * half
+            radius = 0.0
+        elif self.kind == "sphere":
+            local, radius = np.zeros((1, 3)), self.size[0]
+        elif self.kind in ("cylinder", "capsule"):
+            local = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]) * self.size[1]
+            radius = self.size[0]
+        else:
+            local, radius = self.vertices, 0.0
+        return local @ self.origin[:3, :3].T + self.origin[:3, 3], radius
+
+    def plane_distance(self, pose, normal, offset):
+        """Exact least n . y - d over the element at the 4x4 link ``pose`` (base frame)."""
+        transform = pose @ self.origin
+        rotation, centre = transform[:3, :3], transform[:3, 3]
+        height = float(normal @ centre) - offset
+        if self.kind == "box":
+            return height - float(np.abs(rotation.T @ normal) @ np.asarray(self.size)) / 2.0
+        if self.kind == "sphere":
+            return height - self.size[0]
+        if self.kind in ("cylinder", "capsule"):
+            radius, length = self.size
+            along = float(abs(normal @ rotation[:, 2]))
+            across = math.sqrt(max(0.0, 1.0 - along * along)) if self.kind == "cylinder" \
+                else 1.0
+            return height - along * length / 2.0 - radius * across
+        return float(np.min(self.vertices @ rotation.T @ normal)) + height
+
+    def fcl_geometry(self):
+        """The element as an FCL collision geometry (in its own frame)."""
+        import fcl
+        if self.kind == "box":
+            return fcl.Box(*self.size)
+        if self.kind == "sphere":
+            return fcl.Sphere(self.size[0])
+        if self.kind == "cylinder":
+            return fcl.Cylinder(*self.size)
+        if self.kind == "capsule":
+            return fcl.Capsule(*self.size)
+        return _fcl_convex(self.vertices)
+
+
+def _fcl_convex(vertices):
+    import fcl
+    hull = ConvexHull(vertices)
+    faces = np.hstack([np.full((len(hull.simplices), 1), 3), hull.simplices]).ravel()
+    return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
+
+
+def _floats(text, count, where):
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
+    return values
+
+
+def _origin(element, where):
+    matrix = np.eye(4)
+    origin = element.find("origin")
+    if origin is not None:
+        matrix[:3, 3] = _floats(origin.get("xyz", "0 0 0"), 3, where)
+        rpy = _floats(origin.get("rpy", "0 0 0"), 3, where)
+        matrix[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF: fixed axes
+    return matrix
+
+
+def _mesh_hull(geometry, where):
+    filename = geometry.get("filename", "")
+    path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
+    if not path.is_absolute() or not path.is_file():
+        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r} is not an "
+                                       "existing absolute path (or file:// URI)")
+    import trimesh
+    try:
+        mesh = trimesh.load(path, force="mesh")
+        vertices = mesh.vertices * _floats(geometry.get("scale", "1 1 1"), 3, where)
+        return vertices[ConvexHull(vertices).vertices]
+    except (ValueError, QhullError, AttributeError) as error:
+        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r}: {error}") \
+            from None
+
+
+def collision_elements(robot):
+    """Every collision element of the robot's tree links, read from its URDF XML.
+
+    Read here rather than through yourdfpy, which drops capsules.
+    """
+    root = etree.fromstring(robot.urdf_xml)
+    links = set(robot.link_names)
+    elements = []
+    for link in root.iter("link"):
+        name = link.get("name")
+        if name not in links:
+            continue
+        for k, collision in enumerate(link.findall("collision")):
+            where = f"link {name!r} collision {k}"
+            geometry = collision.find("geometry")
+            shape = None if geometry is None or len(geometry) == 0 else geometry[0]
+            if shape is None:
+                raise InputError("robot.urdf", f"{where}: no geometry")
+            origin = _origin(collision, where)
+            if shape.tag == "box":
+                size = tuple(_floats(shape.get("size"), 3, where))
+            elif shape.tag == "sphere":
+                size = tuple(_floats(shape.get("radius"), 1, where))
+            elif shape.tag in ("cylinder", "capsule"):
+                size = (*_floats(shape.get("radius"), 1, where),
+                        *_floats(shape.get("length"), 1, where))
+            elif shape.tag == "mesh":
+                elements.append(Element(name, "mesh", (), origin, _mesh_hull(shape, where)))
+                continue
+            else:
+                raise InputError("robot.urdf", f"{where}: unknown geometry <{shape.tag}>")
+            if not all(s > 0 for s in size):
+                raise InputError("robot.urdf", f"{where}: sizes must be positive, got {size}")
+            elements.append(Element(name, shape.tag, size, origin))
+    return elements
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneObstacle:
+    """Every link stays on the side of the plane through ``point`` that ``normal`` faces."""
+
+    point: np.ndarray
+    normal: np.ndarray  # unit
+
+    @property
+    def offset(self):
+        return float(self.normal @ self.point)
+
+    def to_dict(self):
+        return {"type": "plane", "point": self.point.tolist(), "normal": self.normal.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class BoxObstacle:
+    """A solid box of edge lengths ``size`` placed by ``pose`` in the base frame."""
+
+    size: np.ndarray
+    pose: Pose
+
+    def vertices(self):
+        half = self.size / 2.0
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        return self.pose.to_world(corners * half)
+
+    def to_dict(self):
+        return {"type": "box", "size": self.size.tolist(),
+                "position": self.pose.position.tolist(),
+                "orientation": self.pose.orientation.tolist()}
+
+
+def _vector(value, length, name):
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, f"must be {length} numbers, got {value!r}") from None
+    if array.shape != (length,) or not np.all(np.isfinite(array)):
+        raise InputError(name, f"must be {length} finite numbers, got {value!r}")
+    return array
+
+
+def parse_obstacles(data):
+    """Validate the problem's ``obstacles`` list into PlaneObstacle / BoxObstacle records."""
+    if not isinstance(data, list):
+        raise InputError("obstacles", "must be a list of {type: plane | box, ...}")
+    obstacles = []
+    for k, entry in enumerate(data):
+        name = f"obstacles[{k}]"
+        if not isinstance(entry, dict):
+            raise InputError(name, "must be a mapping")
+        kind = entry.get("type")
+        if kind not in OBSTACLE_FIELDS:
+            raise InputError(f"{name}.type", f"must be plane or box, got {kind!r}")
+        for key in entry:
+            if key != "type" and key not in OBSTACLE_FIELDS[kind]:
+                raise InputError(f"{name}.{key}", f"unknown key for type {kind}")
+        if kind == "plane":
+            for key in ("point", "normal"):
+                if key not in entry:
+                    raise InputError(f"{name}.{key}", "is required for type plane")
+            normal = _vector(entry["normal"], 3, f"{name}.normal")
+            if not np.linalg.norm(normal) > 1e-9:
+                raise InputError(f"{name}.normal", "must be non-zero")
+            obstacles.append(PlaneObstacle(_vector(entry["point"], 3, f"{name}.point"),
+                                           normal / np.linalg.norm(normal)))
+            continue
+        if "size" not in entry:
+            raise InputError(f"{name}.size", "is required for type box")
+        size = _vector(entry["size"], 3, f"{name}.size")
+        if not np.all(size > 0):
+            raise InputError(f"{name}.size", f"must be positive, got {entry['size']!r}")
+        orientation = _vector(entry.get("orientation", [0, 0, 0, 1]), 4, f"{name}.orientation")
+        if abs(np.linalg.norm(orientation) - 1.0) > 1e-6:
+            raise InputError(f"{name}.orientation", "must be a unit quaternion (x, y, z, w)")
+        obstacles.append(BoxObstacle(size, Pose(_vector(entry.get("position", [0, 0, 0]), 3,
+                                                        f"{name}.position"), orientation)))
+    return tuple(obstacles)
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A convex body in the base frame: ``name``, its FCL geometry and its support function."""
+
+    name: str
+    kind: str  # sphere | ellipsoid | cylinder | vertices
+    pose: Pose
+    size: tuple = ()
+    vertices: np.ndarray = None
+
+    def add_support(self, program, a, b):
+        """h_B(a) <= b for the unit normal a and offset b (polynomials)."""
+        centre, rotation = self.pose.position, self.pose.rotation
+        if self.kind == "vertices":
+            program.add_inequality_constraint([b - dot(a, y) for y in self.vertices])
+        elif self.kind == "sphere":
+            program.add_inequality_constraint([b - dot(a, centre) - self.size[0]])
+        elif self.kind == "ellipsoid":
+            local = rotation.T @ a
+            program.add_lorentz_cone_constraint([b - dot(a, centre),
+                                                 *(np.asarray(self.size) * local)])
+        else:  # cylinder about the local z axis: the support of its two end discs
+            radius, height = self.size
+            axis = rotation[:, 2]
+            across = (np.eye(3) - np.outer(axis, axis)) @ a
+            for sign in (1.0, -1.0):
+                program.add_lorentz_cone_constraint(
+                    [b - dot(a, centre) - sign * height / 2.0 * dot(a, axis),
+                     *(radius * across)])
+
+    def fcl_object(self):
+        import fcl
+        if self.kind == "sphere":
+            geometry = fcl.Sphere(self.size[0])
+        elif self.kind == "ellipsoid":
+            geometry = fcl.Ellipsoid(*self.size)
+        elif self.kind == "cylinder":
+            geometry = fcl.Cylinder(*self.size)
+        else:
+            geometry = _fcl_convex(self.pose.to_local(self.vertices))
+        return fcl.CollisionObject(geometry, fcl.Transform(self.pose.rotation,
+                                                           self.pose.position))
+
+
+def object_body(shape, pose):
+    """The object as a Body: its own geometry, or the convex hull of its vertices."""
+    if isinstance(shape, Sphere):
+        return Body("object", "sphere", pose, (shape.radius,))
+    if isinstance(shape, Ellipsoid):
+        return Body("object", "ellipsoid", pose, tuple(shape.semi_axes))
+    if isinstance(shape, Cylinder):
+        return Body("object", "cylinder", pose, (shape.radius, shape.height))
+    vertices = getattr(shape, "vertices", None)
+    if vertices is None:
+        raise InputError("object.type", f"collision checking does not know the shape "
+                                        f"{type(shape).__name__}")
+    return Body("object", "vertices", pose, vertices=pose.to_world(np.asarray(vertices)))
+
+
+def obstacle_body(obstacle, k):
+    return Body(f"obstacles[{k}]", "vertices", obstacle.pose, vertices=obstacle.vertices())
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionModel:
+    """What the posture BMI keeps apart: elements, planes, bodies, the pairs modelled.
+
+    ``exempt`` holds the indices of the contact elements (free to touch the object);
+    ``pairs`` the (element index, body index) pairs that get a separating plane.
+    """
+
+    elements: tuple
+    planes: tuple
+    bodies: tuple
+    clearance: float
+    exempt: frozenset
+    static_links: frozenset
+    pairs: frozenset = field(default_factory=frozenset)
+
+    @classmethod
+    def of_problem(cls, problem):
+        """The model of a robot problem: its robot, object, obstacles and clearance."""
+        robot = problem.robot.model
+        elements = tuple(collision_elements(robot))
+        bodies = [object_body(problem.object.shape, problem.object.pose)]
+        bodies += [obstacle_body(o, k) for k, o in enumerate(problem.obstacles)
+                   if isinstance(o, BoxObstacle)]
+        planes = tuple((f"obstacles[{k}]", o) for k, o in enumerate(problem.obstacles)
+                       if isinstance(o, PlaneObstacle))
+        exempt = frozenset(contact_element(elements, link, robot.box_face(link, face))
+                           for link, face in problem.robot.contact_faces)
+        return cls(elements, planes, tuple(bodies), problem.clearance, exempt,
+                   frozenset(static_links(robot)))
+
+    def with_pairs(self, pairs):
+        """The same model with separating planes for ``pairs`` too."""
+        return CollisionModel(self.elements, self.planes, self.bodies, self.clearance,
+                              self.exempt, self.static_links, self.pairs | frozenset(pairs))
+
+    @property
+    def links(self):
+        """Links whose poses the BMI needs."""
+        return sorted({e.link for e in self.elements} - self.static_links)
+
+    def add_to(self, program, robot_vars):
+        """The plane and separating-plane constraints of the module docstring."""
+        for element in self.elements:
+            if element.link in self.static_links:
+                continue
+            points, radius = element.support()
+            for _, plane in self.planes:
+                program.add_inequality_constraint(
+                    [dot(plane.normal, robot_vars.point(element.link, v)) - plane.offset
+                     - radius - self.clearance for v in points])
+        lifted = {}
+        for index, body_index in sorted(self.pairs):
+            element = self.elements[index]
+            if element.link not in lifted:
+                lifted[element.link] = _lift_pose(program, robot_vars, element.link)
+            position, rotation = lifted[element.link]
+            a = program.new_variables(3, f"{element.link}.sep{body_index}.a")
+            (b,) = program.new_variables(1, f"{element.link}.sep{body_index}.b")
+            program.add_equality_constraint([dot(a, a) - 1.0])
+            points, radius = element.support()
+            program.add_inequality_constraint(
+                [dot(a, position + rotation @ v) - b - radius - self.clearance
+                 for v in points])
+            self.bodies[body_index].add_support(program, a, b)
+
+
+def _lift_pose(program, robot_vars, link):
+    """Variables P = p_link and R = R(q_link), so a . (P + R v) is bilinear."""
+    position = program.new_variables(3, f"{link}.P")
+    rotation = program.new_variables(9, f"{link}.R").reshape(3, 3)
+    program.add_equality_constraint(position - robot_vars.positions[link])
+    program.add_equality_constraint((rotation - robot_vars.rotation(link)).ravel())
+    return position, rotation
+
+
+def static_links(robot):
+    """Links welded to the base: no movable joint between them and the base."""
+    fixed = {robot.base_link}
+    for joint in robot.joints:
+        if joint.type == "fixed" and joint.parent in fixed:
+            fixed.add(joint.child)
+    return fixed
+
+
+def contact_element(elements, link, face):
+    """Index of the link's element whose surface holds the contact face's centre."""
+    import fcl
+    centre = np.asarray(face.vertices, dtype=float).mean(axis=0)
+    probe = fcl.CollisionObject(fcl.Sphere(1e-9), fcl.Transform(np.eye(3), centre))
+    best, best_gap = None, np.inf
+    for index, element in enumerate(elements):
+        if element.link != link:
+            continue
+        gap = abs(_signed_distance(_placed(element, np.eye(4)), probe))
+        if gap < best_gap:
+            best, best_gap = index, gap
+    if best is None or best_gap > 1e-6:
+        raise InputError("robot.contact_faces", f"no collision element of {link!r} holds "
+                                                "its contact face")
+    return best
+
+
+def _placed(element, pose):
+    import fcl
+    transform = pose @ element.origin
+    return fcl.CollisionObject(element.fcl_geometry(),
+                               fcl.Transform(transform[:3, :3], transform[:3, 3]))
+
+
+def _signed_distance(first, second):
+    import fcl
+    request = fcl.DistanceRequest(enable_nearest_points=False, enable_signed_distance=True)
+    return float(fcl.distance(first, second, request, fcl.DistanceResult()))
+
+
+@dataclass
+class CollisionReport:
+    """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
+
+    ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
+    (negative: penetration) and its link; ``overlapping`` holds the (element index, body
+    index) pairs closer than the clearance.
+    """
+
+    failures: list
+    min_clearance: float
+    min_clearance_link: str
+    overlapping: set
+
+
+class CollisionCheck:
+    """Exact distances of every element to the object and the obstacles at FK poses."""
+
+    def __init__(self, model):
+        self.model = model
+        self._bodies = [body.fcl_object() for body in model.bodies]
+        self.last_report = None
+
+    def check(self, poses):
+        """Check the link ``poses`` ({link: 4x4 in the base frame}, from yourdfpy)."""
+        model = self.model
+        failures, overlapping = [], set()
+        least = (np.inf, None)
+        bound = model.clearance - DISTANCE_TOLERANCE
+        for index, element in enumerate(model.elements):
+            pose = poses[element.link]
+            static = element.link in model.static_links
+            placed = _placed(element, pose)
+            for body_index, body in enumerate(self._bodies):
+                if static and body_index > 0:
+                    continue
+                distance = _signed_distance(placed, body)
+                name = model.bodies[body_index].name
+                if body_index == 0 and index in model.exempt:
+                    if distance < -CONTACT_DEPTH_TOLERANCE:
+                        failures.append(f"{element.link} sinks {-distance:.3g} m into the "
+                                        "object at its contact")
+                    continue
+                least = min(least, (distance, element.link), key=lambda t: t[0])
+                if distance < bound:
+                    overlapping.add((index, body_index))
+                    failures.append(f"{element.link} is {distance:.3g} m from {name} "
+                                    f"(clearance {model.clearance:g})")
+            if static:
+                continue
+            for name, plane in model.planes:
+                distance = element.plane_distance(pose, plane.normal, plane.offset)
+                least = min(least, (distance, element.link), key=lambda t: t[0])
+                if distance < bound:
+                    failures.append(f"{element.link} is {distance:.3g} m from the plane "
+                                    f"{name} (clearance {model.clearance:g})")
+        self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping)
+        return self.last_report
