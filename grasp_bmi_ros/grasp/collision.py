@@ -9,7 +9,7 @@ cannot move, so the obstacles they touch (the table the robot stands on) are the
 business. Collisions between the robot's own links are not checked.
 
 In the BMI (maximal coordinates of ``kinematics``; element points v = p + R(q) v_l are
-quadratic in them):
+quadratic in them), for each modelled (element, target) pair:
 
 - a plane n . y >= d: every support point of an element (box corners, sphere centre,
   capsule or cylinder end centres, hull vertices) keeps n . v >= d + r + clearance, r the
@@ -21,9 +21,12 @@ quadratic in them):
   for vertices, a second-order cone for spheres, ellipsoids and cylinders). The element
   lies in conv(support points) + r ball, so the two are at least ``clearance`` apart.
   a . v is bilinear only once the link's pose is lifted into variables P = p, R = R(q).
-  These pairs are added lazily: only those the exact check found overlapping in an
-  earlier solve (``CollisionModel.with_pairs``). A non-convex object is replaced by its
-  convex hull, which is sound.
+  A non-convex object is replaced by its convex hull, which is sound.
+
+Pairs are modelled lazily (constraint generation): only those the exact check found
+closer than the clearance in an earlier solve (``CollisionModel.with_pairs``), since
+every inactive row still costs the SDP accuracy (20 links' corners against a table far
+below kept t_k at 3e-6, above the rank tolerance, on the Fig. 21 can).
 
 The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
 GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
@@ -332,21 +335,17 @@ def object_body(shape, pose):
     return Body("object", "vertices", pose, vertices=pose.to_world(np.asarray(vertices)))
 
 
-def obstacle_body(obstacle, k):
-    return Body(f"obstacles[{k}]", "vertices", obstacle.pose, vertices=obstacle.vertices())
-
-
 @dataclass(frozen=True, eq=False)
 class CollisionModel:
-    """What the posture BMI keeps apart: elements, planes, bodies, the pairs modelled.
+    """What the posture BMI keeps apart: elements, the object and obstacles, modelled pairs.
 
+    ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
     ``exempt`` holds the indices of the contact elements (free to touch the object);
-    ``pairs`` the (element index, body index) pairs that get a separating plane.
+    ``pairs`` the (element index, target name) pairs that are constrained in the BMI.
     """
 
     elements: tuple
-    planes: tuple
-    bodies: tuple
+    targets: dict
     clearance: float
     exempt: frozenset
     static_links: frozenset
@@ -357,20 +356,20 @@ class CollisionModel:
         """The model of a robot problem: its robot, object, obstacles and clearance."""
         robot = problem.robot.model
         elements = tuple(collision_elements(robot))
-        bodies = [object_body(problem.object.shape, problem.object.pose)]
-        bodies += [obstacle_body(o, k) for k, o in enumerate(problem.obstacles)
-                   if isinstance(o, BoxObstacle)]
-        planes = tuple((f"obstacles[{k}]", o) for k, o in enumerate(problem.obstacles)
-                       if isinstance(o, PlaneObstacle))
+        targets = {"object": object_body(problem.object.shape, problem.object.pose)}
+        for k, obstacle in enumerate(problem.obstacles):
+            name = f"obstacles[{k}]"
+            targets[name] = obstacle if isinstance(obstacle, PlaneObstacle) \
+                else Body(name, "vertices", obstacle.pose, vertices=obstacle.vertices())
         exempt = frozenset(contact_element(elements, link, robot.box_face(link, face))
                            for link, face in problem.robot.contact_faces)
-        return cls(elements, planes, tuple(bodies), problem.clearance, exempt,
+        return cls(elements, targets, problem.clearance, exempt,
                    frozenset(static_links(robot)))
 
     def with_pairs(self, pairs):
-        """The same model with separating planes for ``pairs`` too."""
-        return CollisionModel(self.elements, self.planes, self.bodies, self.clearance,
-                              self.exempt, self.static_links, self.pairs | frozenset(pairs))
+        """The same model with ``pairs`` constrained too."""
+        return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
+                              self.static_links, self.pairs | frozenset(pairs))
 
     @property
     def links(self):
@@ -378,29 +377,26 @@ class CollisionModel:
         return sorted({e.link for e in self.elements} - self.static_links)
 
     def add_to(self, program, robot_vars):
-        """The plane and separating-plane constraints of the module docstring."""
-        for element in self.elements:
-            if element.link in self.static_links:
-                continue
-            points, radius = element.support()
-            for _, plane in self.planes:
-                program.add_inequality_constraint(
-                    [dot(plane.normal, robot_vars.point(element.link, v)) - plane.offset
-                     - radius - self.clearance for v in points])
+        """The half-space and separating-plane constraints (module docstring) of ``pairs``."""
         lifted = {}
-        for index, body_index in sorted(self.pairs):
-            element = self.elements[index]
+        for index, name in sorted(self.pairs):
+            element, target = self.elements[index], self.targets[name]
+            points, radius = element.support()
+            if isinstance(target, PlaneObstacle):
+                program.add_inequality_constraint(
+                    [dot(target.normal, robot_vars.point(element.link, v)) - target.offset
+                     - radius - self.clearance for v in points])
+                continue
             if element.link not in lifted:
                 lifted[element.link] = _lift_pose(program, robot_vars, element.link)
             position, rotation = lifted[element.link]
-            a = program.new_variables(3, f"{element.link}.sep{body_index}.a")
-            (b,) = program.new_variables(1, f"{element.link}.sep{body_index}.b")
+            a = program.new_variables(3, f"{element.link}.{name}.a")
+            (b,) = program.new_variables(1, f"{element.link}.{name}.b")
             program.add_equality_constraint([dot(a, a) - 1.0])
-            points, radius = element.support()
             program.add_inequality_constraint(
                 [dot(a, position + rotation @ v) - b - radius - self.clearance
                  for v in points])
-            self.bodies[body_index].add_support(program, a, b)
+            target.add_support(program, a, b)
 
 
 def _lift_pose(program, robot_vars, link):
@@ -457,8 +453,8 @@ class CollisionReport:
     """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
 
     ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
-    (negative: penetration) and its link; ``overlapping`` holds the (element index, body
-    index) pairs closer than the clearance.
+    (negative: penetration) and its link; ``overlapping`` holds the (element index,
+    target name) pairs closer than the clearance.
     """
 
     failures: list
@@ -468,11 +464,15 @@ class CollisionReport:
 
 
 class CollisionCheck:
-    """Exact distances of every element to the object and the obstacles at FK poses."""
+    """Exact distances of every element to the object and the obstacles at FK poses.
+
+    ``last_report`` is the report of the last ``check``.
+    """
 
     def __init__(self, model):
         self.model = model
-        self._bodies = [body.fcl_object() for body in model.bodies]
+        self._bodies = {name: target.fcl_object() for name, target in model.targets.items()
+                        if isinstance(target, Body)}
         self.last_report = None
 
     def check(self, poses):
@@ -483,30 +483,24 @@ class CollisionCheck:
         bound = model.clearance - DISTANCE_TOLERANCE
         for index, element in enumerate(model.elements):
             pose = poses[element.link]
-            static = element.link in model.static_links
             placed = _placed(element, pose)
-            for body_index, body in enumerate(self._bodies):
-                if static and body_index > 0:
+            for name, target in model.targets.items():
+                # A link welded to the base cannot avoid anything: only the object counts.
+                if element.link in model.static_links and name != "object":
                     continue
-                distance = _signed_distance(placed, body)
-                name = model.bodies[body_index].name
-                if body_index == 0 and index in model.exempt:
+                if isinstance(target, PlaneObstacle):
+                    distance = element.plane_distance(pose, target.normal, target.offset)
+                else:
+                    distance = _signed_distance(placed, self._bodies[name])
+                if name == "object" and index in model.exempt:
                     if distance < -CONTACT_DEPTH_TOLERANCE:
                         failures.append(f"{element.link} sinks {-distance:.3g} m into the "
                                         "object at its contact")
                     continue
                 least = min(least, (distance, element.link), key=lambda t: t[0])
                 if distance < bound:
-                    overlapping.add((index, body_index))
+                    overlapping.add((index, name))
                     failures.append(f"{element.link} is {distance:.3g} m from {name} "
                                     f"(clearance {model.clearance:g})")
-            if static:
-                continue
-            for name, plane in model.planes:
-                distance = element.plane_distance(pose, plane.normal, plane.offset)
-                least = min(least, (distance, element.link), key=lambda t: t[0])
-                if distance < bound:
-                    failures.append(f"{element.link} is {distance:.3g} m from the plane "
-                                    f"{name} (clearance {model.clearance:g})")
         self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping)
         return self.last_report
