@@ -8,25 +8,26 @@ the object at its contact point (it may not penetrate it); links welded to the b
 cannot move, so the obstacles they touch (the table the robot stands on) are the scene's
 business. Collisions between the robot's own links are not checked.
 
-In the BMI (maximal coordinates of ``kinematics``; element points v = p + R(q) v_l are
-quadratic in them), for each modelled (element, target) pair:
-
-- a plane n . y >= d: every support point of an element (box corners, sphere centre,
-  capsule or cylinder end centres, hull vertices) keeps n . v >= d + r + clearance, r the
-  element's radius. A cylinder lies inside the capsule of its end centres, so this is
-  sound, if conservative. No new variables.
-- the object and box obstacles, convex bodies B: a separating plane per (element, body)
-  pair, unit normal a and offset b (new variables), with a . v >= b + r + clearance for
-  the element's support points and h_B(a) <= b, h_B the support function of B (linear
-  for vertices, a second-order cone for spheres, ellipsoids and cylinders). The element
-  lies in conv(support points) + r ball, so the two are at least ``clearance`` apart.
-  a . v is bilinear only once the link's pose is lifted into variables P = p, R = R(q).
-  A non-convex object is replaced by its convex hull, which is sound.
+In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
+is one half-space a . y >= h that the element must stay in, beyond its clearance: every
+support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule or
+cylinder end centres, hull vertices; quadratic in the coordinates, no new variables)
+keeps a . v >= h + r + clearance, r the element's radius. The element lies in
+conv(support points) + r ball (a cylinder inside the capsule of its end centres), so this
+is sound, if conservative. For a plane obstacle the half-space is the plane. For the
+object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
+h_B the support function of B, so the body lies on the other side: a is chosen from the
+posture that overlapped (the facet of a box or hull that the element's centre is most
+outside of; for a smooth body the direction from its nearest point to that centre) and
+then fixed, like the linearisation of a sequential convex program. A non-convex object
+is replaced by its convex hull, which is sound. (A free separating plane per pair, with
+the link pose lifted into variables to keep a . v bilinear, converged on none of our
+table scenes.)
 
 Pairs are modelled lazily (constraint generation): only those the exact check found
-closer than the clearance in an earlier solve (``CollisionModel.with_pairs``), since
-every inactive row still costs the SDP accuracy (20 links' corners against a table far
-below kept t_k at 3e-6, above the rank tolerance, on the Fig. 21 can).
+closer than the clearance in an earlier solve, since every inactive row still costs
+the SDP accuracy (20 links' corners against a table far below kept t_k at 3e-6, above
+the rank tolerance, on the Fig. 21 can).
 
 The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
 GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
@@ -286,25 +287,33 @@ class Body:
     size: tuple = ()
     vertices: np.ndarray = None
 
-    def add_support(self, program, a, b):
-        """h_B(a) <= b for the unit normal a and offset b (polynomials)."""
+    def support_value(self, a):
+        """h_B(a) = max over the body of a . y, for a unit direction a."""
         centre, rotation = self.pose.position, self.pose.rotation
         if self.kind == "vertices":
-            program.add_inequality_constraint([b - dot(a, y) for y in self.vertices])
-        elif self.kind == "sphere":
-            program.add_inequality_constraint([b - dot(a, centre) - self.size[0]])
-        elif self.kind == "ellipsoid":
-            local = rotation.T @ a
-            program.add_lorentz_cone_constraint([b - dot(a, centre),
-                                                 *(np.asarray(self.size) * local)])
-        else:  # cylinder about the local z axis: the support of its two end discs
-            radius, height = self.size
-            axis = rotation[:, 2]
-            across = (np.eye(3) - np.outer(axis, axis)) @ a
-            for sign in (1.0, -1.0):
-                program.add_lorentz_cone_constraint(
-                    [b - dot(a, centre) - sign * height / 2.0 * dot(a, axis),
-                     *(radius * across)])
+            return float(np.max(self.vertices @ a))
+        if self.kind == "sphere":
+            return float(a @ centre) + self.size[0]
+        if self.kind == "ellipsoid":
+            return float(a @ centre + np.linalg.norm(np.asarray(self.size) * (rotation.T @ a)))
+        radius, height = self.size
+        axis = rotation[:, 2]
+        return float(a @ centre + height / 2.0 * abs(a @ axis)
+                     + radius * np.linalg.norm(a - (a @ axis) * axis))
+
+    def separating_direction(self, point, fcl_body):
+        """Unit a for a half-space a . y >= h_B(a) meant to hold ``point`` (base frame)."""
+        if self.kind == "vertices":
+            equations = ConvexHull(self.vertices).equations
+            return equations[int(np.argmax(equations[:, :3] @ point + equations[:, 3])), :3]
+        import fcl
+        probe = fcl.CollisionObject(fcl.Sphere(1e-9), fcl.Transform(np.eye(3), point))
+        result = fcl.DistanceResult()
+        fcl.distance(probe, fcl_body, fcl.DistanceRequest(enable_nearest_points=True,
+                                                          enable_signed_distance=True), result)
+        away = point - (result.nearest_points[1] if result.min_distance > 1e-9
+                        else self.pose.position)
+        return away / np.linalg.norm(away)
 
     def fcl_object(self):
         import fcl
@@ -341,7 +350,8 @@ class CollisionModel:
 
     ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
     ``exempt`` holds the indices of the contact elements (free to touch the object);
-    ``pairs`` the (element index, target name) pairs that are constrained in the BMI.
+    ``pairs`` maps the modelled (element index, target name) pairs to their half-space
+    (unit a, h): a . y >= h + r + clearance on the element's support points.
     """
 
     elements: tuple
@@ -349,7 +359,7 @@ class CollisionModel:
     clearance: float
     exempt: frozenset
     static_links: frozenset
-    pairs: frozenset = field(default_factory=frozenset)
+    pairs: dict = field(default_factory=dict)
 
     @classmethod
     def of_problem(cls, problem):
@@ -367,9 +377,9 @@ class CollisionModel:
                    frozenset(static_links(robot)))
 
     def with_pairs(self, pairs):
-        """The same model with ``pairs`` constrained too."""
+        """The same model with the half-spaces of ``pairs`` ({pair: (a, h)}) too."""
         return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
-                              self.static_links, self.pairs | frozenset(pairs))
+                              self.static_links, {**pairs, **self.pairs})
 
     @property
     def links(self):
@@ -377,35 +387,13 @@ class CollisionModel:
         return sorted({e.link for e in self.elements} - self.static_links)
 
     def add_to(self, program, robot_vars):
-        """The half-space and separating-plane constraints (module docstring) of ``pairs``."""
-        lifted = {}
-        for index, name in sorted(self.pairs):
-            element, target = self.elements[index], self.targets[name]
+        """One half-space constraint per support point of every modelled pair."""
+        for (index, _), (normal, offset) in sorted(self.pairs.items()):
+            element = self.elements[index]
             points, radius = element.support()
-            if isinstance(target, PlaneObstacle):
-                program.add_inequality_constraint(
-                    [dot(target.normal, robot_vars.point(element.link, v)) - target.offset
-                     - radius - self.clearance for v in points])
-                continue
-            if element.link not in lifted:
-                lifted[element.link] = _lift_pose(program, robot_vars, element.link)
-            position, rotation = lifted[element.link]
-            a = program.new_variables(3, f"{element.link}.{name}.a")
-            (b,) = program.new_variables(1, f"{element.link}.{name}.b")
-            program.add_equality_constraint([dot(a, a) - 1.0])
             program.add_inequality_constraint(
-                [dot(a, position + rotation @ v) - b - radius - self.clearance
-                 for v in points])
-            target.add_support(program, a, b)
-
-
-def _lift_pose(program, robot_vars, link):
-    """Variables P = p_link and R = R(q_link), so a . (P + R v) is bilinear."""
-    position = program.new_variables(3, f"{link}.P")
-    rotation = program.new_variables(9, f"{link}.R").reshape(3, 3)
-    program.add_equality_constraint(position - robot_vars.positions[link])
-    program.add_equality_constraint((rotation - robot_vars.rotation(link)).ravel())
-    return position, rotation
+                [dot(normal, robot_vars.point(element.link, v)) - offset - radius
+                 - self.clearance for v in points])
 
 
 def static_links(robot):
@@ -453,14 +441,15 @@ class CollisionReport:
     """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
 
     ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
-    (negative: penetration) and its link; ``overlapping`` holds the (element index,
-    target name) pairs closer than the clearance.
+    (negative: penetration) and its link; ``overlapping`` maps the (element index,
+    target name) pairs closer than the clearance to a half-space (a, h) that would keep
+    them apart.
     """
 
     failures: list
     min_clearance: float
     min_clearance_link: str
-    overlapping: set
+    overlapping: dict
 
 
 class CollisionCheck:
@@ -478,7 +467,7 @@ class CollisionCheck:
     def check(self, poses):
         """Check the link ``poses`` ({link: 4x4 in the base frame}, from yourdfpy)."""
         model = self.model
-        failures, overlapping = [], set()
+        failures, overlapping = [], {}
         least = (np.inf, None)
         bound = model.clearance - DISTANCE_TOLERANCE
         for index, element in enumerate(model.elements):
@@ -499,8 +488,17 @@ class CollisionCheck:
                     continue
                 least = min(least, (distance, element.link), key=lambda t: t[0])
                 if distance < bound:
-                    overlapping.add((index, name))
+                    overlapping[(index, name)] = self._half_space(element, pose, target,
+                                                                  name)
                     failures.append(f"{element.link} is {distance:.3g} m from {name} "
                                     f"(clearance {model.clearance:g})")
         self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping)
         return self.last_report
+
+    def _half_space(self, element, pose, target, name):
+        """(a, h) of the pair's half-space, chosen at this posture (module docstring)."""
+        if isinstance(target, PlaneObstacle):
+            return target.normal, target.offset
+        centre = (pose @ element.origin)[:3, 3]
+        normal = target.separating_direction(centre, self._bodies[name])
+        return normal, target.support_value(normal)

@@ -37,8 +37,8 @@ class GraspPlanner:
 
     def __init__(self, cache_size=16):
         self._built = OrderedDict()
-        # Link-body pairs the exact check found overlapping, per problem: they get
-        # separating planes in every later build (grasp.collision).
+        # Link-target pairs the exact check found overlapping, per problem, and their
+        # half-spaces: every later build keeps them apart (grasp.collision).
         self._pairs = {}
         self._cache_size = cache_size
         self._lock = threading.Lock()
@@ -85,7 +85,7 @@ class GraspPlanner:
 
     def _structure(self, problem):
         """Return the BMI and SDP of the problem's structure, built once."""
-        pairs = self._pairs.get(_structure_key(problem), frozenset())
+        pairs = self._pairs.get(_structure_key(problem), {})
         key = _structure_key(problem) + (tuple(sorted(pairs)),)
         if key in self._built:
             self._built.move_to_end(key)
@@ -100,10 +100,11 @@ class GraspPlanner:
         if structure.collisions is None or structure.collisions.last_report is None:
             return False
         key = _structure_key(problem)
-        known = self._pairs.get(key, frozenset())
-        found = frozenset(structure.collisions.last_report.overlapping) - known
+        known = self._pairs.get(key, {})
+        found = {pair: half_space for pair, half_space
+                 in structure.collisions.last_report.overlapping.items() if pair not in known}
         if found:
-            self._pairs[key] = known | found
+            self._pairs[key] = {**known, **found}
         return bool(found)
 
 
@@ -119,7 +120,7 @@ class _Structure:
     collisions: object = None  # CollisionCheck
 
 
-def _build(problem, pairs=frozenset()):
+def _build(problem, pairs=None):
     shape = problem.object.shape
     canonical = shape.scaled(1.0 / shape.size)
     # gamma is a length (N m per N), so it scales with the object.
@@ -129,7 +130,7 @@ def _build(problem, pairs=frozenset()):
         program, grasp = force_closure_program(canonical, problem.contacts, *options)
         return _Structure(canonical, grasp, SemidefiniteRelaxation(program))
     robot = problem.robot
-    model = CollisionModel.of_problem(problem).with_pairs(pairs)
+    model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(canonical, shape.size, problem.object.pose,
                                              robot.model, robot.limits, robot.contact_faces,
                                              *options, collisions=model)
