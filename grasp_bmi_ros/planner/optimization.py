@@ -49,6 +49,9 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
     if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) \
             or iterations < 1:
         raise InputError("iterations", f"must be an integer >= 1, got {iterations!r}")
+    if problem.contact_model != "point":
+        raise InputError("contact_model", "grasp optimisation supports point contacts only "
+                                          "(the SOS certificate of eq. 28 has no torsion)")
     if problem.cone != "linearized":
         raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
                          "of eq. 28 is over the cone edges of eq. 22)")

@@ -62,7 +62,7 @@ class GraspPlanner:
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
-                    _report_infeasible(result, bmi)
+                    _report_infeasible(result, bmi, structure.collisions)
                     break
                 if bmi.status == "cancelled":
                     result.status, result.message = "cancelled", "cancelled on request"
@@ -213,8 +213,15 @@ def new_result(problem):
                        obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
 
 
-def _report_infeasible(result, bmi):
-    if bmi.infeasibility_certified:
+def _report_infeasible(result, bmi, collisions=None):
+    if collisions is not None and collisions.model.pairs:
+        # The half-spaces are sufficient for clearance, not necessary: the certificate
+        # proves only that no grasp keeps these links in them.
+        result.status = "not_converged"
+        result.message = ("no grasp keeps the links in the collision half-spaces chosen "
+                          f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
+                          "are sufficient, not necessary, so this proves nothing more")
+    elif bmi.infeasibility_certified:
         result.status = "infeasible"
         result.message = ("the rank relaxation is infeasible (Farkas certificate verified): "
                           "no force-closure grasp exists")
