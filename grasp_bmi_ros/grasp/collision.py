@@ -301,18 +301,28 @@ class Body:
         return float(a @ centre + height / 2.0 * abs(a @ axis)
                      + radius * np.linalg.norm(a - (a @ axis) * axis))
 
-    def separating_direction(self, point, fcl_body):
-        """Unit a for a half-space a . y >= h_B(a) meant to hold ``point`` (base frame)."""
+    def separating_direction(self, point):
+        """Unit a for a half-space a . y >= h_B(a) meant to hold ``point`` (base frame).
+
+        In closed form, not by FCL: its EPA can loop on a point deep inside a body.
+        """
         if self.kind == "vertices":
             equations = ConvexHull(self.vertices).equations
             return equations[int(np.argmax(equations[:, :3] @ point + equations[:, 3])), :3]
-        import fcl
-        probe = fcl.CollisionObject(fcl.Sphere(1e-9), fcl.Transform(np.eye(3), point))
-        result = fcl.DistanceResult()
-        fcl.distance(probe, fcl_body, fcl.DistanceRequest(enable_nearest_points=True,
-                                                          enable_signed_distance=True), result)
-        away = point - (result.nearest_points[1] if result.min_distance > 1e-9
-                        else self.pose.position)
+        rotation = self.pose.rotation
+        local = rotation.T @ (point - self.pose.position)
+        if self.kind == "sphere":
+            away = local
+        elif self.kind == "ellipsoid":
+            away = local / np.asarray(self.size) ** 2  # the gradient of the gauge
+        else:
+            radius, height = self.size
+            radial = np.array([local[0], local[1], 0.0])
+            axial = abs(local[2]) - height / 2.0 > np.linalg.norm(radial) - radius
+            away = np.array([0.0, 0.0, np.sign(local[2])]) if axial else radial
+        if not np.linalg.norm(away) > 1e-12:
+            away = np.array([0.0, 0.0, 1.0])
+        away = rotation @ away
         return away / np.linalg.norm(away)
 
     def fcl_object(self):
@@ -371,8 +381,8 @@ class CollisionModel:
             name = f"obstacles[{k}]"
             targets[name] = obstacle if isinstance(obstacle, PlaneObstacle) \
                 else Body(name, "vertices", obstacle.pose, vertices=obstacle.vertices())
-        exempt = frozenset(contact_element(elements, link, robot.box_face(link, face))
-                           for link, face in problem.robot.contact_faces)
+        exempt = frozenset(contact_element(elements, robot, link)
+                           for link, _ in problem.robot.contact_faces)
         return cls(elements, targets, problem.clearance, exempt,
                    frozenset(static_links(robot)))
 
@@ -405,22 +415,15 @@ def static_links(robot):
     return fixed
 
 
-def contact_element(elements, link, face):
-    """Index of the link's element whose surface holds the contact face's centre."""
-    import fcl
-    centre = np.asarray(face.vertices, dtype=float).mean(axis=0)
-    probe = fcl.CollisionObject(fcl.Sphere(1e-9), fcl.Transform(np.eye(3), centre))
-    best, best_gap = None, np.inf
+def contact_element(elements, robot, link):
+    """Index of the element that carries the link's contact faces: its first box."""
+    size, origin = robot.collision_box(link, "robot.contact_faces")
     for index, element in enumerate(elements):
-        if element.link != link:
-            continue
-        gap = abs(_signed_distance(_placed(element, np.eye(4)), probe))
-        if gap < best_gap:
-            best, best_gap = index, gap
-    if best is None or best_gap > 1e-6:
-        raise InputError("robot.contact_faces", f"no collision element of {link!r} holds "
-                                                "its contact face")
-    return best
+        if element.link == link and element.kind == "box" \
+                and np.allclose(element.size, size) and np.allclose(element.origin, origin):
+            return index
+    raise InputError("robot.contact_faces", f"no collision element of {link!r} holds its "
+                                            "contact face")
 
 
 def _placed(element, pose):
@@ -500,5 +503,5 @@ class CollisionCheck:
         if isinstance(target, PlaneObstacle):
             return target.normal, target.offset
         centre = (pose @ element.origin)[:3, 3]
-        normal = target.separating_direction(centre, self._bodies[name])
+        normal = target.separating_direction(centre)
         return normal, target.support_value(normal)

@@ -1,0 +1,137 @@
+"""Collision-free postures: the exact distance check, obstacles input, the Fig. 21 scene."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.collision import (CollisionCheck, CollisionModel, Element,
+                                           collision_elements)
+from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+COLLISIONCHECK = Path("/work/shared/tools/collisioncheck.py")
+PLANNER = GraspPlanner()
+
+
+@pytest.fixture(scope="module")
+def table_result():
+    problem = load_problem(CONFIG / "robot_cylinder_table.yaml")
+    return problem, PLANNER.plan(problem)
+
+
+def box_corners(robot, poses):
+    """Base-frame corners of every link's collision box, from yourdfpy's FK."""
+    for link, (size, origin) in robot.collision_boxes.items():
+        local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        transform = poses[link] @ origin
+        yield link, (local * np.asarray(size) / 2) @ transform[:3, :3].T + transform[:3, 3]
+
+
+def test_fig21_can_with_table_and_clearance_is_collision_free(table_result, tmp_path):
+    problem, result = table_result
+    assert result.status == "converged", result.message
+    data = result.to_dict()
+    assert data["clearance"] == 0.005 and data["obstacles"][0]["type"] == "plane"
+    assert data["min_clearance"] >= 0.005 - 1e-4 and data["min_clearance_link"]
+    poses = problem.robot.model.forward_kinematics_yourdfpy(data["joint_positions"])
+    for link, corners in box_corners(problem.robot.model, poses):
+        assert corners[:, 2].min() >= 0.005 - 1e-9, link  # above the table
+    if COLLISIONCHECK.exists():
+        (tmp_path / "r.json").write_text(json.dumps(data))
+        second = subprocess.run([sys.executable, str(COLLISIONCHECK), str(tmp_path / "r.json"),
+                                 "--table-z", "0.0"], capture_output=True, text=True)
+        assert second.returncode == 0, second.stdout
+
+
+def scene(**changes):
+    data = yaml.safe_load((CONFIG / "robot_cylinder_table.yaml").read_text())
+    data.update(changes)
+    return problem_from_dict(data)
+
+
+def test_a_penetrating_posture_is_rejected_with_the_link_named(table_result):
+    problem, result = table_result
+    poses = problem.robot.model.forward_kinematics_yourdfpy(result.joint_positions)
+    # A 1 cm ball where finger 1's middle phalanx is, and a table through the arm.
+    centre = (poses["finger_1_link_2"] @ problem.robot.model.collision_boxes[
+        "finger_1_link_2"][1])[:3, 3]
+    ball = scene(object={"type": "sphere", "radius": 0.01, "position": centre.tolist()},
+                 obstacles=[{"type": "plane", "point": [0, 0, 0.65], "normal": [0, 0, 1]}])
+    report = CollisionCheck(CollisionModel.of_problem(ball)).check(poses)
+    assert any(f.startswith("finger_1_link_2 is -") and "from object" in f
+               for f in report.failures)
+    lowest = min((corners[:, 2].min(), link)
+                 for link, corners in box_corners(problem.robot.model, poses))
+    assert lowest[0] < 0.65
+    assert any(f.startswith(f"{lowest[1]} is -") and "obstacles[0]" in f
+               for f in report.failures)
+    assert report.min_clearance < -0.01 and report.min_clearance_link
+    # The posture itself, at its own problem, passes with the contact elements touching.
+    clean = CollisionCheck(CollisionModel.of_problem(problem)).check(poses)
+    assert clean.failures == [] and clean.min_clearance == pytest.approx(
+        result.min_clearance)
+
+
+def test_plane_distance_is_exact_for_a_tilted_cylinder():
+    origin = np.eye(4)
+    origin[:3, :3] = [[1, 0, 0], [0, 0.6, -0.8], [0, 0.8, 0.6]]
+    cylinder = Element("link", "cylinder", (0.05, 0.3), origin)
+    angle = np.linspace(0, 2 * np.pi, 2001)
+    rim = np.stack([0.05 * np.cos(angle), 0.05 * np.sin(angle), np.zeros_like(angle)], 1)
+    ends = np.vstack([rim + [0, 0, 0.15], rim - [0, 0, 0.15]]) @ origin[:3, :3].T
+    normal = np.array([0.0, 0.0, 1.0])
+    exact = cylinder.plane_distance(np.eye(4), normal, -1.0)
+    assert exact == pytest.approx(ends[:, 2].min() + 1.0, abs=1e-6)
+
+
+def test_collision_elements_read_boxes_spheres_and_cylinders():
+    urdf = """<robot name="r"><link name="a">
+      <collision><geometry><box size="1 2 3"/></geometry></collision>
+      <collision><origin xyz="0 0 1"/><geometry><sphere radius="0.5"/></geometry></collision>
+      <collision><geometry><cylinder radius="0.1" length="2"/></geometry></collision>
+    </link></robot>"""
+    from grasp_bmi_ros.grasp.robot_model import load_robot
+    elements = collision_elements(load_robot(urdf))
+    assert [e.kind for e in elements] == ["box", "sphere", "cylinder"]
+    assert elements[1].support()[0][0] == pytest.approx([0, 0, 1])
+    assert elements[2].support()[1] == 0.1
+    assert np.allclose(elements[2].support()[0][:, 2], [-1, 1])
+
+
+@pytest.mark.parametrize("obstacles, field", [
+    ({"type": "plane"}, "obstacles"),
+    ([{"type": "wall", "point": [0, 0, 0]}], "obstacles[0].type"),
+    ([{"type": "plane", "normal": [0, 0, 1]}], "obstacles[0].point"),
+    ([{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 0]}], "obstacles[0].normal"),
+    ([{"type": "plane", "point": [0, 0], "normal": [0, 0, 1]}], "obstacles[0].point"),
+    ([{"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1], "size": 1}],
+     "obstacles[0].size"),
+    ([{"type": "box", "position": [0, 0, 0]}], "obstacles[0].size"),
+    ([{"type": "box", "size": [1, -1, 1]}], "obstacles[0].size"),
+    ([{"type": "box", "size": [1, 1, 1], "orientation": [0, 0, 0, 2]}],
+     "obstacles[0].orientation"),
+    (["table"], "obstacles[0]"),
+])
+def test_bad_obstacles_name_their_field(obstacles, field):
+    with pytest.raises(InputError) as error:
+        scene(obstacles=obstacles)
+    assert error.value.field == field
+
+
+@pytest.mark.parametrize("key, value", [("obstacles", []), ("clearance", 0.01)])
+def test_obstacles_and_clearance_need_a_robot(key, value):
+    with pytest.raises(InputError) as error:
+        problem_from_dict({"object": {"type": "sphere", "radius": 0.05}, key: value})
+    assert error.value.field == key
+
+
+def test_negative_clearance_is_refused():
+    with pytest.raises(InputError) as error:
+        scene(clearance=-0.01)
+    assert error.value.field == "clearance"
