@@ -41,7 +41,7 @@ def soft_wrenches(points, normals, mu, gamma, origin, n_edges=16):
 
 
 def origin_margin(wrenches):
-    """max t: 0 = sum l_k w_k, sum l = 1, l >= t (the LP of force closure)."""
+    """Return max t: 0 = sum l_k w_k, sum l = 1, l >= t (the LP of force closure)."""
     m = len(wrenches)
     result = linprog(np.r_[np.zeros(m), -1.0],
                      A_ub=np.hstack([-np.eye(m), np.ones((m, 1))]), b_ub=np.zeros(m),

@@ -103,7 +103,7 @@ class Element:
         return float(np.min(self.vertices @ rotation.T @ normal)) + height
 
     def fcl_geometry(self):
-        """The element as an FCL collision geometry (in its own frame)."""
+        """Return the element as an FCL collision geometry (in its own frame)."""
         import fcl
         if self.kind == "box":
             return fcl.Box(*self.size)
@@ -302,7 +302,7 @@ class Body:
                      + radius * np.linalg.norm(a - (a @ axis) * axis))
 
     def separating_direction(self, point):
-        """Unit a for a half-space a . y >= h_B(a) meant to hold ``point`` (base frame).
+        """Return a unit a whose half-space a . y >= h_B(a) should hold ``point`` (base frame).
 
         In closed form, not by FCL: its EPA can loop on a point deep inside a body.
         """
@@ -340,7 +340,7 @@ class Body:
 
 
 def object_body(shape, pose):
-    """The object as a Body: its own geometry, or the convex hull of its vertices."""
+    """Return the object as a Body: its own geometry, or the convex hull of its vertices."""
     if isinstance(shape, Sphere):
         return Body("object", "sphere", pose, (shape.radius,))
     if isinstance(shape, Ellipsoid):
@@ -373,7 +373,7 @@ class CollisionModel:
 
     @classmethod
     def of_problem(cls, problem):
-        """The model of a robot problem: its robot, object, obstacles and clearance."""
+        """Return the model of a robot problem: its robot, object, obstacles, clearance."""
         robot = problem.robot.model
         elements = tuple(collision_elements(robot))
         targets = {"object": object_body(problem.object.shape, problem.object.pose)}
@@ -387,7 +387,7 @@ class CollisionModel:
                    frozenset(static_links(robot)))
 
     def with_pairs(self, pairs):
-        """The same model with the half-spaces of ``pairs`` ({pair: (a, h)}) too."""
+        """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
         return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
                               self.static_links, {**pairs, **self.pairs})
 
@@ -499,7 +499,7 @@ class CollisionCheck:
         return self.last_report
 
     def _half_space(self, element, pose, target, name):
-        """(a, h) of the pair's half-space, chosen at this posture (module docstring)."""
+        """Return (a, h) of the pair's half-space, chosen at this posture (see the module)."""
         if isinstance(target, PlaneObstacle):
             return target.normal, target.offset
         centre = (pose @ element.origin)[:3, 3]
