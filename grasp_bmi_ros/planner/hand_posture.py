@@ -8,6 +8,7 @@ posture is then checked by forward kinematics through yourdfpy like every planne
 import numpy as np
 
 from ..bmi.linearization import assign, complete, restore, variable_indices
+from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions, resolve_face
 from ..grasp.posture import add_posture
 
@@ -19,6 +20,8 @@ class HandPosture:
         self.problem = problem
         self.size = size
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
+        # Exact distances only: the optimisation BMI does not model collisions.
+        self.collisions = CollisionCheck(CollisionModel.of_problem(problem))
         self.faces = [(link, resolve_face(problem.robot.model, link, face))
                       for link, face in problem.robot.contact_faces]
         self.variables = None

@@ -290,7 +290,7 @@ class Search:
                      region_distance * self.size, links)
         if self.posture is not None:
             verify_posture(self.posture.check, self.posture.faces, evaluation.grasp.joints,
-                           points, normals, result)
+                           points, normals, result, self.posture.collisions)
         return not result.verification["reasons"]
 
 

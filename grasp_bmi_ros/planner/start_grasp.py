@@ -9,6 +9,7 @@ that forward kinematics puts on the contacts. It is never moved onto the region 
 import numpy as np
 
 from ..errors import InputError
+from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.kinematics import PostureCheck, resolve_face
 from .result import Contact, GraspResult
 from .synthesis import REGION_TOLERANCE, new_result, record_grasp, verify_posture
@@ -61,7 +62,8 @@ def verified_start(problem, start):
         faces = [(link, resolve_face(robot.model, link, face))
                  for link, face in robot.contact_faces]
         verify_posture(PostureCheck(robot.model, robot.limits), faces,
-                       {k: float(v) for k, v in joints.items()}, points, normals, result)
+                       {k: float(v) for k, v in joints.items()}, points, normals, result,
+                       CollisionCheck(CollisionModel.of_problem(problem)))
     if result.verification["reasons"]:
         raise InputError("start", "is not a verified grasp of this problem: "
                          + "; ".join(result.verification["reasons"]))
