@@ -135,3 +135,20 @@ def test_negative_clearance_is_refused():
     with pytest.raises(InputError) as error:
         scene(clearance=-0.01)
     assert error.value.field == "clearance"
+
+
+def test_a_relaxation_infeasible_under_chosen_half_spaces_proves_nothing():
+    # A box just under the palm: the first posture cuts it, the half-spaces picked from
+    # that posture leave no grasp; that is no proof that no collision-free grasp exists.
+    problem = scene(obstacles=[{"type": "box", "size": [0.1, 0.2, 0.05],
+                                "position": [0.7, 0.0, 0.6]}], clearance=0.0)
+    result = GraspPlanner().plan(problem)
+    assert result.status != "infeasible"
+    if result.status != "converged":
+        # The last posture checked is reported, with the link closest to (or deepest in)
+        # the object or the box.
+        assert result.min_clearance < 0
+        assert any(reason.startswith(f"{result.min_clearance_link} is {result.min_clearance:.3g}")
+                   for reason in result.verification["reasons"])
+    else:
+        assert result.min_clearance >= -1e-4
