@@ -18,16 +18,18 @@ is sound, if conservative. For a plane obstacle the half-space is the plane. For
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
 h_B the support function of B, so the body lies on the other side: a is chosen from the
 posture that overlapped (the facet of a box or hull that the element's centre is most
-outside of; for a smooth body the direction from its nearest point to that centre) and
-then fixed, like the linearisation of a sequential convex program. A non-convex object
+outside of; for a sphere, ellipsoid or cylinder the outward direction of its gauge at
+that centre) and then fixed, like the linearisation of a sequential convex program. A non-convex object
 is replaced by its convex hull, which is sound. (A free separating plane per pair, with
 the link pose lifted into variables to keep a . v bilinear, converged on none of our
 table scenes.)
 
 Pairs are modelled lazily (constraint generation): only those the exact check found
-closer than the clearance in an earlier solve, since every inactive row still costs
-the SDP accuracy (20 links' corners against a table far below kept t_k at 3e-6, above
-the rank tolerance, on the Fig. 21 can).
+closer than the clearance in an earlier solve. Algorithm 1 on a posture is fragile, and
+even inactive rows change its path: on the Fig. 21 can, the corners of all 20 links
+against a table far below kept t_k at 3e-6, above the rank tolerance, and one inactive
+half-space z >= h on one finger link converged for h = 0.2 m but not for 0.005 m or
+0.405 m.
 
 The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
 GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
