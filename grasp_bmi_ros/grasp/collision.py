@@ -20,9 +20,9 @@ h_B the support function of B, so the body lies on the other side: a is chosen f
 posture that overlapped (the facet of a box or hull that the element's centre is most
 outside of; for a sphere, ellipsoid or cylinder the outward direction of its gauge at
 that centre) and then fixed, like the linearisation of a sequential convex program. A
-non-convex object is replaced by its convex hull, which is sound. (A free separating plane per pair, with
-the link pose lifted into variables to keep a . v bilinear, converged on none of our
-table scenes.)
+non-convex object is replaced by its convex hull, which is sound. (A free separating
+plane per pair, with the link pose lifted into variables to keep a . v bilinear,
+converged on none of our table scenes.)
 
 Pairs are modelled lazily (constraint generation): only those the exact check found
 closer than the clearance in an earlier solve. Algorithm 1 on a posture is fragile, and
