@@ -32,6 +32,7 @@ setup(
         "shapely",
         "rtree",
         "yourdfpy",
+        "python-fcl",
         "matplotlib",
     ],
     zip_safe=True,

@@ -23,26 +23,32 @@ class PostureVariables:
     faces: list  # (link, finger geometry) per contact
 
 
-def grasp_posture_program(frame, robot, limits, contact_faces, mu, cone, n_edges, epsilon):
+def grasp_posture_program(frame, robot, limits, contact_faces, mu, cone, n_edges, epsilon,
+                          torsional_friction=0.0, collisions=None):
     """Build the BMI of a force-closure grasp by the given finger faces of ``robot``.
 
     ``frame`` is the object's ``UnitFrame``, its pose in the robot's base frame; the
     grasp is posed on ``frame.unit``. ``contact_faces`` is one (link, face name or
-    ``ContactSpec``) per contact.
+    ``ContactSpec``) per contact. ``collisions`` (a ``collision.CollisionModel``) keeps
+    the links off the object and the obstacles.
     """
     program, grasp = force_closure_program(frame.unit, len(contact_faces), mu, cone, n_edges,
-                                           epsilon)
+                                           epsilon, torsional_friction)
+    extra = () if collisions is None else collisions.links
     variables, faces = add_posture(program, grasp.points, grasp.axes, frame, robot, limits,
-                                   contact_faces)
+                                   contact_faces, extra)
+    if collisions is not None:
+        collisions.add_to(program, variables)
     return program, PostureVariables(grasp, variables, faces)
 
 
-def add_posture(program, points, axes, frame, robot, limits, contact_faces):
+def add_posture(program, points, axes, frame, robot, limits, contact_faces, extra_links=()):
     """Kinematics (eq. 18-19) and finger geometry on the contacts x_i, c_i (eq. 20-21).
 
-    Returns the ``RobotVariables`` and one (link, finger geometry) per contact.
+    ``extra_links`` are modelled too. Returns the ``RobotVariables`` and one (link,
+    finger geometry) per contact.
     """
-    links = [link for link, _ in contact_faces]
+    links = [link for link, _ in contact_faces] + list(extra_links)
     variables = add_robot_kinematics(program, robot, limits, links=links)
     rotation = frame.pose.rotation
     faces = []

@@ -8,6 +8,7 @@ posture is then checked by forward kinematics through yourdfpy like every planne
 import numpy as np
 
 from ..bmi.linearization import assign, complete, restore, variable_indices
+from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
@@ -20,6 +21,8 @@ class HandPosture:
         self.problem = problem
         self.frame = frame  # the object's UnitFrame
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
+        # Exact distances only: the optimisation BMI does not model collisions.
+        self.collisions = CollisionCheck(CollisionModel.of_problem(problem))
         self.faces = [(link, finger_geometry(problem.robot.model, link, spec))
                       for link, spec in problem.robot.contact_faces]
         self.variables = None

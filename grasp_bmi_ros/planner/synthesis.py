@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
@@ -39,6 +40,9 @@ class GraspPlanner:
 
     def __init__(self, cache_size=16):
         self._built = OrderedDict()
+        # Link-target pairs the exact check found overlapping, per problem, and their
+        # half-spaces: every later build keeps them apart (grasp.collision).
+        self._pairs = {}
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
@@ -55,12 +59,13 @@ class GraspPlanner:
             result.total_seconds = time.perf_counter() - start
             return result
         with self._lock:
-            build_start = time.perf_counter()
-            structure = self._structure(problem)
             result = new_result(problem)
-            result.build_seconds = time.perf_counter() - build_start
             reporter = _Reporter(progress, result, start)
-            for attempt in range(problem.attempts):
+            attempt = 0
+            while attempt < problem.attempts:
+                build_start = time.perf_counter()
+                structure = self._structure(problem)
+                result.build_seconds += time.perf_counter() - build_start
                 result.attempts = attempt + 1
                 # A posture's kinematic blocks need x_lin = x_k between restarts.
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
@@ -79,22 +84,40 @@ class GraspPlanner:
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
                                       if bmi.rank_gaps else bmi.solver_status)
+                    attempt += 1
                     continue
                 if _accept(problem, structure, bmi, result):
                     break
+                # Overlaps the BMI did not model: model them and solve again (the set of
+                # pairs only grows, so this ends), without spending an attempt.
+                if not self._learn_overlaps(problem, structure):
+                    attempt += 1
         result.total_seconds = time.perf_counter() - start
         return result
 
     def _structure(self, problem):
         """Return the BMI and SDP of the problem's structure, built once."""
-        key = _structure_key(problem)
+        pairs = self._pairs.get(_structure_key(problem), {})
+        key = _structure_key(problem) + (tuple(sorted(pairs)),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
             if len(self._built) >= self._cache_size:
                 self._built.popitem(last=False)
-            self._built[key] = _build(problem)
+            self._built[key] = _build(problem, pairs)
         return self._built[key]
+
+    def _learn_overlaps(self, problem, structure):
+        """Add the pairs the last exact check found overlapping; True if any was new."""
+        if structure.collisions is None or structure.collisions.last_report is None:
+            return False
+        key = _structure_key(problem)
+        known = self._pairs.get(key, {})
+        found = {pair: half_space for pair, half_space
+                 in structure.collisions.last_report.overlapping.items() if pair not in known}
+        if found:
+            self._pairs[key] = {**known, **found}
+        return bool(found)
 
 
 @dataclass
@@ -106,19 +129,23 @@ class _Structure:
     relaxation: object
     posture: object = None  # PostureVariables
     posture_check: object = None
+    collisions: object = None  # CollisionCheck
 
 
-def _build(problem):
+def _build(problem, pairs=None):
     frame = UnitFrame(problem.object.shape, problem.object.pose)
-    options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon)
+    # gamma is a length (N m per N), so it scales with the object.
+    options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon,
+               problem.torsional_friction / frame.size)
     if problem.robot is None:
         program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
         return _Structure(frame.unit, grasp, SemidefiniteRelaxation(program))
     robot = problem.robot
+    model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(frame, robot.model, robot.limits,
-                                             robot.contact_faces, *options)
+                                             robot.contact_faces, *options, collisions=model)
     return _Structure(frame.unit, posture.grasp, SemidefiniteRelaxation(program), posture,
-                      PostureCheck(robot.model, robot.limits))
+                      PostureCheck(robot.model, robot.limits), CollisionCheck(model))
 
 
 _DEFAULT_PLANNER = GraspPlanner()
@@ -165,15 +192,18 @@ def _structure_key(problem):
     key = (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
-           problem.epsilon)
+           problem.epsilon, problem.contact_model,
+           round(problem.torsional_friction / shape.size, 12))
     robot = problem.robot
     if robot is None:
         return key
     pose = problem.object.pose
+    obstacles = tuple(repr(o.to_dict()) for o in problem.obstacles)
     return key + (robot.urdf, robot.base_link, robot.contact_faces,
                   tuple(sorted(robot.limits.items())),
                   tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
-                  round(shape.size, 12), tuple(np.round(shape.center, 12)))
+                  round(shape.size, 12), tuple(np.round(shape.center, 12)),
+                  obstacles, problem.clearance)
 
 
 def _shape_numbers(shape):
@@ -190,14 +220,28 @@ def _shape_numbers(shape):
 
 def new_result(problem):
     linearized = problem.cone == "linearized"
+    soft = problem.contact_model == "soft"
+    robot = problem.robot is not None
     return GraspResult(status="not_converged", object=problem.object.to_dict(),
                        friction_coefficient=problem.friction_coefficient, cone=problem.cone,
-                       num_cone_edges=problem.cone_edges if linearized else None)
+                       num_cone_edges=problem.cone_edges if linearized else None,
+                       contact_model=problem.contact_model,
+                       torsional_friction=problem.torsional_friction if soft else None,
+                       clearance=problem.clearance if robot else None,
+                       obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
 
 
 def _report_infeasible(result, bmi, problem, structure):
     """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more."""
-    if bmi.infeasibility_certified:
+    collisions = structure.collisions
+    if collisions is not None and collisions.model.pairs:
+        # The half-spaces are sufficient for clearance, not necessary: the certificate
+        # proves only that no grasp keeps these links in them.
+        result.status = "not_converged"
+        result.message = ("no grasp keeps the links in the collision half-spaces chosen "
+                          f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
+                          "are sufficient, not necessary, so this proves nothing more")
+    elif bmi.infeasibility_certified:
         frame = UnitFrame(problem.object.shape, problem.object.pose)
         scale = structure.grasp.scale
         n = problem.contacts
@@ -241,11 +285,13 @@ def _accept(problem, structure, bmi, result):
     world_points = frame.to_world(projected)
     world_normals = frame.vector_to_world(normals)
     world_forces = frame.vector_to_world(forces)
+    # tau of the unit-size object, times the size: N m for the same force scale.
+    torsions = None if grasp.torsions is None else bmi.value(grasp.torsions) * frame.size
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
     record_grasp(problem, world_points, world_normals, world_forces, edges, result,
-                 off_region * frame.size, links)
+                 off_region * frame.size, links, torsions)
     if structure.posture is not None:
         _verify_posture(structure, bmi, world_points, world_normals, result)
     reasons = result.verification["reasons"]
@@ -255,22 +301,26 @@ def _accept(problem, structure, bmi, result):
         return False
     result.status = "converged"
     result.message = "force closure verified by LP and qhull" + (
-        ", posture by forward kinematics (yourdfpy)" if structure.posture else "")
+        ", posture by forward kinematics (yourdfpy), its links clear of the object and "
+        "the obstacles by exact distances (FCL)" if structure.posture else "")
     return True
 
 
 def record_grasp(problem, points, normals, forces, edges, result, region_distance,
-                 links=None):
+                 links=None, torsions=None):
     """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
 
-    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None. The
+    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None;
+    ``torsions`` one torque about the normal per soft contact, or None. The
     status is the caller's to set, from ``result.verification["reasons"]``, once it has
     added its own checks.
     """
     pose = problem.object.pose
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
                                  pose.position, edges=edges, tol=VERIFY_TOLERANCE,
-                                 weight=problem.wrench_weights, frame_rotation=pose.rotation)
+                                 weight=problem.wrench_weights, frame_rotation=pose.rotation,
+                                 torsional_friction=problem.torsional_friction,
+                                 torsions=torsions)
     result.verification = {
         "force_closure": check.ok,
         "reasons": list(check.reasons),
@@ -299,25 +349,34 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     links = links or [None] * len(points)
     result.contacts = [
         Contact(p.tolist(), n.tolist(), f.tolist(),
-                None if edges is None else edges[i].tolist(), links[i])
+                None if edges is None else edges[i].tolist(), links[i],
+                None if torsions is None else float(torsions[i]))
         for i, (p, n, f) in enumerate(zip(points, normals, forces))
     ]
 
 
 def _verify_posture(structure, bmi, points, normals, result):
     verify_posture(structure.posture_check, structure.posture.faces,
-                   joint_positions(bmi.x, structure.posture.robot), points, normals, result)
+                   joint_positions(bmi.x, structure.posture.robot), points, normals, result,
+                   structure.collisions)
 
 
-def verify_posture(check, faces, joints, points, normals, result):
+def verify_posture(check, faces, joints, points, normals, result, collisions=None):
     """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
 
     ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
     the world contacts; records the joints, the link poses and the verdict in ``result``.
+    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object
+    and the obstacles are checked too, and the least is recorded.
     """
     contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
     failures = check.failures(joints, contacts=contacts)
     poses = check.poses(joints)
+    if collisions is not None:
+        report = collisions.check(poses)
+        failures += report.failures
+        result.min_clearance = report.min_clearance
+        result.min_clearance_link = report.min_clearance_link
     result.joint_positions = joints
     result.link_poses = {link: {"position": pose[:3, 3].tolist(),
                                 "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()

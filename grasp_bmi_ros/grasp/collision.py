@@ -1,0 +1,526 @@
+"""Collision-free grasp postures: the robot's links against the object and the obstacles.
+
+What is checked: every collision element (box, sphere, cylinder, capsule; a mesh by its
+convex hull) of every link against the object, and every element of a link that moves
+against every obstacle (a plane, every link on the side its normal points to, or a box),
+each at least ``clearance`` away. Exceptions: the element that makes a contact touches
+the object at its contact point (it may not penetrate it); links welded to the base
+cannot move, so the obstacles they touch (the table the robot stands on) are the scene's
+business. Collisions between the robot's own links are not checked.
+
+In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
+is one half-space a . y >= h that the element must stay in, beyond its clearance: every
+support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule or
+cylinder end centres, hull vertices; quadratic in the coordinates, no new variables)
+keeps a . v >= h + r + clearance, r the element's radius. The element lies in
+conv(support points) + r ball (a cylinder inside the capsule of its end centres), so this
+is sound, if conservative. For a plane obstacle the half-space is the plane. For the
+object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
+h_B the support function of B, so the body lies on the other side: a is chosen from the
+posture that overlapped (the facet of a box or hull that the element's centre is most
+outside of; for a sphere, ellipsoid or cylinder the outward direction of its gauge at
+that centre) and then fixed, like the linearisation of a sequential convex program. A
+non-convex object is replaced by its convex hull, which is sound. (A free separating
+plane per pair, with the link pose lifted into variables to keep a . v bilinear,
+converged on none of our table scenes.)
+
+Pairs are modelled lazily (constraint generation): only those the exact check found
+closer than the clearance in an earlier solve. Algorithm 1 on a posture is fragile, and
+even inactive rows change its path: on the Fig. 21 can, the corners of all 20 links
+against a table far below kept t_k at 3e-6, above the rank tolerance, and one inactive
+half-space z >= h on one finger link converged for h = 0.2 m but not for 0.005 m or
+0.405 m.
+
+The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
+GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
+polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in closed form.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
+
+from ..bmi import dot
+from ..errors import InputError
+from .geometry import Cylinder, Ellipsoid, Pose, Sphere
+
+# Solver and FK round-off: a distance this far below its bound still passes (metres; the
+# same tolerance as the posture check's contact points).
+DISTANCE_TOLERANCE = 1e-4
+# How deep the contact element may sink into the object at its contact point (metres).
+CONTACT_DEPTH_TOLERANCE = 1e-4
+OBSTACLE_FIELDS = {"plane": ("point", "normal"), "box": ("size", "position", "orientation")}
+
+
+@dataclass(frozen=True, eq=False)
+class Element:
+    """One collision element of ``link``: ``kind`` with ``size`` at ``origin`` (link frame).
+
+    size: box (x, y, z); sphere (r,); cylinder and capsule (r, length) along their z;
+    mesh: () with ``vertices``, its convex hull's vertices in the element frame.
+    """
+
+    link: str
+    kind: str
+    size: tuple
+    origin: np.ndarray
+    vertices: np.ndarray = None
+
+    def support(self):
+        """(points in the link frame, radius r): the element lies in conv(points) + r ball."""
+        if self.kind == "box":
+            half = np.asarray(self.size) / 2.0
+            local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1)
+                              for z in (-1, 1)]) * half
+            radius = 0.0
+        elif self.kind == "sphere":
+            local, radius = np.zeros((1, 3)), self.size[0]
+        elif self.kind in ("cylinder", "capsule"):
+            local = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]) * self.size[1]
+            radius = self.size[0]
+        else:
+            local, radius = self.vertices, 0.0
+        return local @ self.origin[:3, :3].T + self.origin[:3, 3], radius
+
+    def plane_distance(self, pose, normal, offset):
+        """Exact least n . y - d over the element at the 4x4 link ``pose`` (base frame)."""
+        transform = pose @ self.origin
+        rotation, centre = transform[:3, :3], transform[:3, 3]
+        height = float(normal @ centre) - offset
+        if self.kind == "box":
+            return height - float(np.abs(rotation.T @ normal) @ np.asarray(self.size)) / 2.0
+        if self.kind == "sphere":
+            return height - self.size[0]
+        if self.kind in ("cylinder", "capsule"):
+            radius, length = self.size
+            along = float(abs(normal @ rotation[:, 2]))
+            across = math.sqrt(max(0.0, 1.0 - along * along)) if self.kind == "cylinder" \
+                else 1.0
+            return height - along * length / 2.0 - radius * across
+        return float(np.min(self.vertices @ rotation.T @ normal)) + height
+
+    def fcl_geometry(self):
+        """Return the element as an FCL collision geometry (in its own frame)."""
+        import fcl
+        if self.kind == "box":
+            return fcl.Box(*self.size)
+        if self.kind == "sphere":
+            return fcl.Sphere(self.size[0])
+        if self.kind == "cylinder":
+            return fcl.Cylinder(*self.size)
+        if self.kind == "capsule":
+            return fcl.Capsule(*self.size)
+        return _fcl_convex(self.vertices)
+
+
+def _fcl_convex(vertices):
+    import fcl
+    hull = ConvexHull(vertices)
+    faces = np.hstack([np.full((len(hull.simplices), 1), 3), hull.simplices]).ravel()
+    return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
+
+
+def _floats(text, count, where):
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        values = []
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
+    return values
+
+
+def _origin(element, where):
+    matrix = np.eye(4)
+    origin = element.find("origin")
+    if origin is not None:
+        matrix[:3, 3] = _floats(origin.get("xyz", "0 0 0"), 3, where)
+        rpy = _floats(origin.get("rpy", "0 0 0"), 3, where)
+        matrix[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF: fixed axes
+    return matrix
+
+
+def _mesh_hull(geometry, where):
+    filename = geometry.get("filename", "")
+    path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
+    if not path.is_absolute() or not path.is_file():
+        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r} is not an "
+                                       "existing absolute path (or file:// URI)")
+    import trimesh
+    try:
+        mesh = trimesh.load(path, force="mesh")
+        vertices = mesh.vertices * _floats(geometry.get("scale", "1 1 1"), 3, where)
+        return vertices[ConvexHull(vertices).vertices]
+    except (ValueError, QhullError, AttributeError) as error:
+        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r}: {error}") \
+            from None
+
+
+def collision_elements(robot):
+    """Every collision element of the robot's tree links, read from its URDF XML.
+
+    Read here rather than through yourdfpy, which drops capsules.
+    """
+    root = etree.fromstring(robot.urdf_xml)
+    links = set(robot.link_names)
+    elements = []
+    for link in root.iter("link"):
+        name = link.get("name")
+        if name not in links:
+            continue
+        for k, collision in enumerate(link.findall("collision")):
+            where = f"link {name!r} collision {k}"
+            geometry = collision.find("geometry")
+            shape = None if geometry is None or len(geometry) == 0 else geometry[0]
+            if shape is None:
+                raise InputError("robot.urdf", f"{where}: no geometry")
+            origin = _origin(collision, where)
+            if shape.tag == "box":
+                size = tuple(_floats(shape.get("size"), 3, where))
+            elif shape.tag == "sphere":
+                size = tuple(_floats(shape.get("radius"), 1, where))
+            elif shape.tag in ("cylinder", "capsule"):
+                size = (*_floats(shape.get("radius"), 1, where),
+                        *_floats(shape.get("length"), 1, where))
+            elif shape.tag == "mesh":
+                elements.append(Element(name, "mesh", (), origin, _mesh_hull(shape, where)))
+                continue
+            else:
+                raise InputError("robot.urdf", f"{where}: unknown geometry <{shape.tag}>")
+            if not all(s > 0 for s in size):
+                raise InputError("robot.urdf", f"{where}: sizes must be positive, got {size}")
+            elements.append(Element(name, shape.tag, size, origin))
+    return elements
+
+
+@dataclass(frozen=True, eq=False)
+class PlaneObstacle:
+    """Every link stays on the side of the plane through ``point`` that ``normal`` faces."""
+
+    point: np.ndarray
+    normal: np.ndarray  # unit
+
+    @property
+    def offset(self):
+        return float(self.normal @ self.point)
+
+    def to_dict(self):
+        return {"type": "plane", "point": self.point.tolist(), "normal": self.normal.tolist()}
+
+
+@dataclass(frozen=True, eq=False)
+class BoxObstacle:
+    """A solid box of edge lengths ``size`` placed by ``pose`` in the base frame."""
+
+    size: np.ndarray
+    pose: Pose
+
+    def vertices(self):
+        half = self.size / 2.0
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        return self.pose.to_world(corners * half)
+
+    def to_dict(self):
+        return {"type": "box", "size": self.size.tolist(),
+                "position": self.pose.position.tolist(),
+                "orientation": self.pose.orientation.tolist()}
+
+
+def _vector(value, length, name):
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, f"must be {length} numbers, got {value!r}") from None
+    if array.shape != (length,) or not np.all(np.isfinite(array)):
+        raise InputError(name, f"must be {length} finite numbers, got {value!r}")
+    return array
+
+
+def parse_obstacles(data):
+    """Validate the problem's ``obstacles`` list into PlaneObstacle / BoxObstacle records."""
+    if not isinstance(data, list):
+        raise InputError("obstacles", "must be a list of {type: plane | box, ...}")
+    obstacles = []
+    for k, entry in enumerate(data):
+        name = f"obstacles[{k}]"
+        if not isinstance(entry, dict):
+            raise InputError(name, "must be a mapping")
+        kind = entry.get("type")
+        if kind not in OBSTACLE_FIELDS:
+            raise InputError(f"{name}.type", f"must be plane or box, got {kind!r}")
+        for key in entry:
+            if key != "type" and key not in OBSTACLE_FIELDS[kind]:
+                raise InputError(f"{name}.{key}", f"unknown key for type {kind}")
+        if kind == "plane":
+            for key in ("point", "normal"):
+                if key not in entry:
+                    raise InputError(f"{name}.{key}", "is required for type plane")
+            normal = _vector(entry["normal"], 3, f"{name}.normal")
+            if not np.linalg.norm(normal) > 1e-9:
+                raise InputError(f"{name}.normal", "must be non-zero")
+            obstacles.append(PlaneObstacle(_vector(entry["point"], 3, f"{name}.point"),
+                                           normal / np.linalg.norm(normal)))
+            continue
+        if "size" not in entry:
+            raise InputError(f"{name}.size", "is required for type box")
+        size = _vector(entry["size"], 3, f"{name}.size")
+        if not np.all(size > 0):
+            raise InputError(f"{name}.size", f"must be positive, got {entry['size']!r}")
+        orientation = _vector(entry.get("orientation", [0, 0, 0, 1]), 4, f"{name}.orientation")
+        if abs(np.linalg.norm(orientation) - 1.0) > 1e-6:
+            raise InputError(f"{name}.orientation", "must be a unit quaternion (x, y, z, w)")
+        obstacles.append(BoxObstacle(size, Pose(_vector(entry.get("position", [0, 0, 0]), 3,
+                                                        f"{name}.position"), orientation)))
+    return tuple(obstacles)
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """A convex body in the base frame: ``name``, its FCL geometry and its support function."""
+
+    name: str
+    kind: str  # sphere | ellipsoid | cylinder | vertices
+    pose: Pose
+    size: tuple = ()
+    vertices: np.ndarray = None
+
+    def support_value(self, a):
+        """h_B(a) = max over the body of a . y, for a unit direction a."""
+        centre, rotation = self.pose.position, self.pose.rotation
+        if self.kind == "vertices":
+            return float(np.max(self.vertices @ a))
+        if self.kind == "sphere":
+            return float(a @ centre) + self.size[0]
+        if self.kind == "ellipsoid":
+            return float(a @ centre + np.linalg.norm(np.asarray(self.size) * (rotation.T @ a)))
+        radius, height = self.size
+        axis = rotation[:, 2]
+        return float(a @ centre + height / 2.0 * abs(a @ axis)
+                     + radius * np.linalg.norm(a - (a @ axis) * axis))
+
+    def separating_direction(self, point):
+        """Return a unit a whose half-space a . y >= h_B(a) should hold ``point`` (base frame).
+
+        In closed form, not by FCL: its EPA can loop on a point deep inside a body.
+        """
+        if self.kind == "vertices":
+            equations = ConvexHull(self.vertices).equations
+            return equations[int(np.argmax(equations[:, :3] @ point + equations[:, 3])), :3]
+        rotation = self.pose.rotation
+        local = rotation.T @ (point - self.pose.position)
+        if self.kind == "sphere":
+            away = local
+        elif self.kind == "ellipsoid":
+            away = local / np.asarray(self.size) ** 2  # the gradient of the gauge
+        else:
+            radius, height = self.size
+            radial = np.array([local[0], local[1], 0.0])
+            axial = abs(local[2]) - height / 2.0 > np.linalg.norm(radial) - radius
+            away = np.array([0.0, 0.0, np.sign(local[2])]) if axial else radial
+        if not np.linalg.norm(away) > 1e-12:
+            away = np.array([0.0, 0.0, 1.0])
+        away = rotation @ away
+        return away / np.linalg.norm(away)
+
+    def fcl_object(self):
+        import fcl
+        if self.kind == "sphere":
+            geometry = fcl.Sphere(self.size[0])
+        elif self.kind == "ellipsoid":
+            geometry = fcl.Ellipsoid(*self.size)
+        elif self.kind == "cylinder":
+            geometry = fcl.Cylinder(*self.size)
+        else:
+            geometry = _fcl_convex(self.pose.to_local(self.vertices))
+        return fcl.CollisionObject(geometry, fcl.Transform(self.pose.rotation,
+                                                           self.pose.position))
+
+
+def object_body(shape, pose):
+    """Return the object as a Body: its own geometry, or the convex hull of its vertices."""
+    if isinstance(shape, Sphere):
+        return Body("object", "sphere", pose, (shape.radius,))
+    if isinstance(shape, Ellipsoid):
+        return Body("object", "ellipsoid", pose, tuple(shape.semi_axes))
+    if isinstance(shape, Cylinder):
+        return Body("object", "cylinder", pose, (shape.radius, shape.height))
+    vertices = getattr(shape, "vertices", None)
+    if vertices is None:
+        raise InputError("object.type", f"collision checking does not know the shape "
+                                        f"{type(shape).__name__}")
+    return Body("object", "vertices", pose, vertices=pose.to_world(np.asarray(vertices)))
+
+
+@dataclass(frozen=True, eq=False)
+class CollisionModel:
+    """What the posture BMI keeps apart: elements, the object and obstacles, modelled pairs.
+
+    ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
+    ``exempt`` holds the indices of the contact elements (free to touch the object);
+    ``pairs`` maps the modelled (element index, target name) pairs to their half-space
+    (unit a, h): a . y >= h + r + clearance on the element's support points.
+    """
+
+    elements: tuple
+    targets: dict
+    clearance: float
+    exempt: frozenset
+    static_links: frozenset
+    pairs: dict = field(default_factory=dict)
+
+    @classmethod
+    def of_problem(cls, problem):
+        """Return the model of a robot problem: its robot, object, obstacles, clearance."""
+        robot = problem.robot.model
+        elements = tuple(collision_elements(robot))
+        targets = {"object": object_body(problem.object.shape, problem.object.pose)}
+        for k, obstacle in enumerate(problem.obstacles):
+            name = f"obstacles[{k}]"
+            targets[name] = obstacle if isinstance(obstacle, PlaneObstacle) \
+                else Body(name, "vertices", obstacle.pose, vertices=obstacle.vertices())
+        exempt = frozenset(index for link, spec in problem.robot.contact_faces
+                           for index in contact_elements(elements, link, spec))
+        return cls(elements, targets, problem.clearance, exempt,
+                   frozenset(static_links(robot)))
+
+    def with_pairs(self, pairs):
+        """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
+        return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
+                              self.static_links, {**pairs, **self.pairs})
+
+    @property
+    def links(self):
+        """Links whose poses the BMI needs: those of the modelled pairs.
+
+        Modelling every link's pose from the start would grow the relaxation for rows
+        that may never be needed, and it measurably hurts convergence.
+        """
+        return sorted({self.elements[index].link for index, _ in self.pairs}
+                      - self.static_links)
+
+    def add_to(self, program, robot_vars):
+        """One half-space constraint per support point of every modelled pair."""
+        for (index, _), (normal, offset) in sorted(self.pairs.items()):
+            element = self.elements[index]
+            points, radius = element.support()
+            program.add_inequality_constraint(
+                [dot(normal, robot_vars.point(element.link, v)) - offset - radius
+                 - self.clearance for v in points])
+
+
+def static_links(robot):
+    """Links welded to the base: no movable joint between them and the base."""
+    fixed = {robot.base_link}
+    for joint in robot.joints:
+        if joint.type == "fixed" and joint.parent in fixed:
+            fixed.add(joint.child)
+    return fixed
+
+
+def contact_elements(elements, link, spec):
+    """Return the indices of the elements that carry the contact of ``spec`` (ContactSpec).
+
+    The element ``spec.collision`` names, else the first box for a face, else the link's
+    first element; a declared pad lies on the link's own (mesh) geometry, so every
+    element of the link may touch.
+    """
+    own = [index for index, element in enumerate(elements) if element.link == link]
+    if spec.pad is not None:
+        return own
+    if spec.collision is not None:
+        position = spec.collision
+    elif spec.face is not None:
+        boxes = [k for k, index in enumerate(own) if elements[index].kind == "box"]
+        position = boxes[0] if boxes else len(own)
+    else:
+        position = 0
+    if not 0 <= position < len(own):
+        raise InputError("robot.contact_faces", f"no collision element of {link!r} holds its "
+                                                "contact")
+    return [own[position]]
+
+
+def _placed(element, pose):
+    import fcl
+    transform = pose @ element.origin
+    return fcl.CollisionObject(element.fcl_geometry(),
+                               fcl.Transform(transform[:3, :3], transform[:3, 3]))
+
+
+def _signed_distance(first, second):
+    import fcl
+    request = fcl.DistanceRequest(enable_nearest_points=False, enable_signed_distance=True)
+    return float(fcl.distance(first, second, request, fcl.DistanceResult()))
+
+
+@dataclass
+class CollisionReport:
+    """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
+
+    ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
+    (negative: penetration) and its link; ``overlapping`` maps the (element index,
+    target name) pairs closer than the clearance to a half-space (a, h) that would keep
+    them apart.
+    """
+
+    failures: list
+    min_clearance: float
+    min_clearance_link: str
+    overlapping: dict
+
+
+class CollisionCheck:
+    """Exact distances of every element to the object and the obstacles at FK poses.
+
+    ``last_report`` is the report of the last ``check``.
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self._bodies = {name: target.fcl_object() for name, target in model.targets.items()
+                        if isinstance(target, Body)}
+        self.last_report = None
+
+    def check(self, poses):
+        """Check the link ``poses`` ({link: 4x4 in the base frame}, from yourdfpy)."""
+        model = self.model
+        failures, overlapping = [], {}
+        least = (np.inf, None)
+        bound = model.clearance - DISTANCE_TOLERANCE
+        for index, element in enumerate(model.elements):
+            pose = poses[element.link]
+            placed = _placed(element, pose)
+            for name, target in model.targets.items():
+                # A link welded to the base cannot avoid anything: only the object counts.
+                if element.link in model.static_links and name != "object":
+                    continue
+                if isinstance(target, PlaneObstacle):
+                    distance = element.plane_distance(pose, target.normal, target.offset)
+                else:
+                    distance = _signed_distance(placed, self._bodies[name])
+                if name == "object" and index in model.exempt:
+                    if distance < -CONTACT_DEPTH_TOLERANCE:
+                        failures.append(f"{element.link} sinks {-distance:.3g} m into the "
+                                        "object at its contact")
+                    continue
+                least = min(least, (distance, element.link), key=lambda t: t[0])
+                if distance < bound:
+                    overlapping[(index, name)] = self._half_space(element, pose, target,
+                                                                  name)
+                    failures.append(f"{element.link} is {distance:.3g} m from {name} "
+                                    f"(clearance {model.clearance:g})")
+        self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping)
+        return self.last_report
+
+    def _half_space(self, element, pose, target, name):
+        """Return (a, h) of the pair's half-space, chosen at this posture (see the module)."""
+        if isinstance(target, PlaneObstacle):
+            return target.normal, target.offset
+        centre = (pose @ element.origin)[:3, 3]
+        normal = target.separating_direction(centre)
+        return normal, target.support_value(normal)
