@@ -111,7 +111,8 @@ def point_cloud_surface(points, noise=None, facet_shrink=0.8, field="object.poin
     cell = CELLS_PER_SPACING * max(spacing, 1e-9 * size)
     hull = _approximate_hull(points, band)
     local = _local_normals(points)
-    planes = _merged(_refit(points, hull, band, cover_band, local), band, size)
+    planes = _aligned(_merged(_refit(points, hull, band, cover_band, local), band, size),
+                      band, size, hull_center)
     equations = ConvexHull(points[hull]).equations
     vertices = _polytope(planes, [(e[:3], 3 * band - e[3]) for e in equations])
 
@@ -225,6 +226,28 @@ def _merged(planes, band, size):
                    for n, o in kept):
             kept.append((normal, offset))
     return kept
+
+
+def _aligned(planes, band, size, center):
+    """Planes (anti)parallel to an earlier one to within band / size are made exactly so.
+
+    A parallel-jaw gripper's pads are parallel: two fitted faces of a part's parallel
+    sides, tilted by the fit's error, would leave no pinch at all. Turned about its foot
+    from ``center``, a plane moves by at most the angle times ``size`` over the object:
+    less than the band, as for _merged.
+    """
+    kept, aligned = [], []
+    for normal, offset in planes:
+        foot = center + (offset - normal @ center) * normal
+        for reference in kept:
+            sign = 1.0 if normal @ reference > 0 else -1.0
+            if np.linalg.norm(normal - sign * reference) * size <= band:
+                normal = sign * reference
+                break
+        else:
+            kept.append(normal)
+        aligned.append((normal, float(normal @ foot)))
+    return aligned
 
 
 def _polytope(planes, cage):
