@@ -28,6 +28,13 @@
     cone_edges: 4                    # linearized only
     epsilon: 0.01                    # G G' >= epsilon I, for the object scaled to unit size
     seed: 0
+    contact_model: point             # point | soft (also resists torsion about the normal)
+    torsional_friction: 0.0          # soft: gamma [m]; 0.0: not given (point)
+    # With a robot: obstacles the links keep clear of, by clearance [m].
+    clearance: 0.0
+    obstacles:
+      planes: []                     # px py pz nx ny nz of each (point, normal) [m]
+      boxes: []                      # sx sy sz x y z qx qy qz qw of each [m]
     # URDF text. Empty: no robot, or the shipped IRB140 + Robotiq 3-finger hand when
     # robot.contact_links names links.
     robot_description: ""

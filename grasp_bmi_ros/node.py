@@ -46,7 +46,8 @@ from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
 from .planner import GraspResult, optimize, plan, problem_from_dict
-from .planner.schema import CONE_TYPES, MESH_SURFACES, OBJECT_FIELDS, OBJECT_TYPES
+from .planner.schema import (CONE_TYPES, CONTACT_MODELS, MESH_SURFACES, OBJECT_FIELDS,
+                             OBJECT_TYPES)
 from .robots import shipped_robot_path
 
 PACKAGE = "grasp_bmi_ros"
@@ -134,6 +135,20 @@ PARAMETERS = {
     "epsilon": (0.01, _descriptor("The eps of G G' >= eps D (eq. 8a), D the most one "
                                   "contact gives (README).", 1e-6, 1.0)),
     "seed": (0, _descriptor("Seed of the randomization step of Algorithm 1.", 0, 2**31 - 1)),
+    "contact_model": ("point", _descriptor(
+        f"Contact model: {', '.join(CONTACT_MODELS)} (soft also resists a torsion about the "
+        "normal, up to torsional_friction times the normal force).")),
+    "torsional_friction": (0.0, _descriptor("Soft contacts: gamma [m], N m of torsion per N "
+                                            "of normal force; 0.0: not given (point).",
+                                            0.0, 1.0)),
+    "clearance": (0.0, _descriptor("With a robot: the least distance [m] every link keeps "
+                                   "from the object and the obstacles.", 0.0, 1.0)),
+    "obstacles.planes": ([], _descriptor(
+        "With a robot: planes the links stay above, px py pz nx ny nz of each in turn "
+        "(a point on it and its normal, towards the free side) [m].", dynamic=True)),
+    "obstacles.boxes": ([], _descriptor(
+        "With a robot: boxes the links stay out of, sx sy sz x y z qx qy qz qw of each in "
+        "turn (size, centre, orientation) [m].", dynamic=True)),
     "robot_description": ("", _descriptor(
         "URDF text of the robot whose finger faces make the contacts. Empty: the last URDF "
         "received on the robot_description topic, else the shipped IRB140 + Robotiq "
@@ -197,6 +212,14 @@ def _unit_quaternion(values):
     return None
 
 
+def _groups(size, what):
+    def check(values):
+        if len(values) % size or not all(math.isfinite(v) for v in values):
+            return f"must be {what} of each in turn: a multiple of {size} finite numbers"
+        return None
+    return check
+
+
 def _non_empty(value):
     return None if value.strip() else "must not be empty"
 
@@ -219,12 +242,16 @@ CHECKS = {
     "object.orientation": _unit_quaternion,
     "object.frame_id": _non_empty,
     "cone": _choice(CONE_TYPES),
+    "contact_model": _choice(CONTACT_MODELS),
+    "obstacles.planes": _groups(6, "px py pz nx ny nz"),
+    "obstacles.boxes": _groups(10, "sx sy sz x y z qx qy qz qw"),
     "robot.contact_links": _names,
     "robot.contact_faces": _faces,
     "optimize.method": _choice(OPTIMIZE_METHODS),
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
-_NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float)}
+_NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
+                 "obstacles.planes": (int, float), "obstacles.boxes": (int, float)}
 
 
 def _list_value(parameter):
@@ -342,6 +369,29 @@ def _contact_entries(values, links, faces):
     return entries
 
 
+def contact_data(values):
+    """Return the schema's contact_model and torsional_friction keys; 0.0 is not given."""
+    data = {"contact_model": values["contact_model"]}
+    if values["torsional_friction"] != 0.0:
+        data["torsional_friction"] = values["torsional_friction"]
+    return data
+
+
+def obstacle_data(values, robot):
+    """Return the schema's obstacles and clearance keys from the flat parameter lists.
+
+    Without a ``robot`` only those given, so that the schema refuses them by name.
+    """
+    planes, boxes = values["obstacles.planes"], values["obstacles.boxes"]
+    obstacles = [{"type": "plane", "point": list(planes[k:k + 3]),
+                  "normal": list(planes[k + 3:k + 6])} for k in range(0, len(planes), 6)]
+    obstacles += [{"type": "box", "size": list(boxes[k:k + 3]),
+                   "position": list(boxes[k + 3:k + 6]),
+                   "orientation": list(boxes[k + 6:k + 10])} for k in range(0, len(boxes), 10)]
+    data = {"obstacles": obstacles, "clearance": values["clearance"]}
+    return data if robot else {key: value for key, value in data.items() if value}
+
+
 def find_shipped_robot():
     """Return (path of the shipped robot URDF, where it was found).
 
@@ -395,8 +445,10 @@ class _Request:
                 **{key: self.values[key] for key in _PROBLEM_KEYS
                    # The schema refuses cone_edges with nonlinear cones (it would be unused).
                    if key != "cone_edges" or self.values["cone"] == "linearized"}}
+        data.update(contact_data(self.values))
         if self.robot is not None:
             data["robot"] = self.robot
+        data.update(obstacle_data(self.values, self.robot is not None))
         return data
 
 

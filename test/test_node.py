@@ -328,6 +328,12 @@ def test_a_request_that_breaks_the_problem_builder_is_answered(harness, monkeypa
     ("robot.contact_margins", ["a"], "list of numbers"),
     ("robot.contact_collisions", [0.5], "list of numbers"),
     ("contacts", 1, "out of range"),
+    ("contact_model", "rigid", "must be one of point, soft"),
+    ("torsional_friction", -0.01, "out of range"),
+    ("clearance", -0.001, "out of range"),
+    ("obstacles.planes", [0.0, 0.0, 0.0, 0.0, 0.0], "obstacles.planes: must be px py pz"),
+    ("obstacles.boxes", [0.1] * 11, "obstacles.boxes: must be sx sy sz"),
+    ("obstacles.planes", ["a"], "list of numbers"),
     ("contacts", 2.5, "Wrong parameter type"),
     ("joint_states_rate", 5.0, "read-only"),
 ])
@@ -359,6 +365,10 @@ def test_empty_lists_of_any_type_clear_the_contact_links(harness):
     ({"contacts": 3, "robot__contact_links": FINGERS, "robot__contact_faces": ["+y"] * 3,
       "robot__contact_margins": [0.1]}, "robot.contact_margins: needs one value"),
     ({"object__type": "polyhedron", "object__vertices": [0.0] * 12}, "object.vertices"),
+    ({"contact_model": "soft"}, "torsional_friction: is required"),
+    ({"torsional_friction": 0.01}, "torsional_friction: applies to contact_model: soft"),
+    ({"clearance": 0.01}, "clearance: needs a robot section"),
+    ({"obstacles__planes": [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]}, "obstacles: needs a robot"),
 ])
 def test_parameters_that_do_not_fit_together_are_refused_at_the_request(
         harness, values, field):
@@ -397,6 +407,37 @@ def test_contact_collisions_and_margins_reach_the_problem():
         {"link": FINGERS[0], "face": "+y", "margin": 0.2},
         {"link": FINGERS[1], "collision": 0, "margin": 0.0},
         {"link": FINGERS[2], "face": "-y", "collision": 0, "margin": 0.3}]
+
+
+def test_contact_model_and_obstacle_parameters_become_the_problem_keys():
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update({"contact_model": "soft", "torsional_friction": 0.008, "clearance": 0.003,
+                   "obstacles.planes": [0.0, 0.0, -0.1, 0.0, 0.0, 1.0, 1, 0, 0, -1, 0, 0],
+                   "obstacles.boxes": [0.1, 0.2, 0.3, 0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 1.0]})
+    data = node_module._Request(values, robot={"urdf": "irb140_robotiq"}).data()
+    assert data["contact_model"] == "soft" and data["torsional_friction"] == 0.008
+    assert data["clearance"] == 0.003
+    assert data["obstacles"] == [
+        {"type": "plane", "point": [0.0, 0.0, -0.1], "normal": [0.0, 0.0, 1.0]},
+        {"type": "plane", "point": [1, 0, 0], "normal": [-1, 0, 0]},
+        {"type": "box", "size": [0.1, 0.2, 0.3], "position": [0.5, 0.0, 0.1],
+         "orientation": [0.0, 0.0, 0.0, 1.0]}]
+    # The defaults are no keys at all without a robot: point contacts, nothing in the way.
+    defaults = {name: default for name, (default, _) in PARAMETERS.items()}
+    data = node_module._Request(defaults).data()
+    assert data["contact_model"] == "point"
+    assert not {"torsional_friction", "obstacles", "clearance"} & set(data)
+
+
+# config/soft_pinch.yaml through the node: two soft fingers hold a cube, two point ones
+# could not.
+@overrides(contacts=2, contact_model="soft", torsional_friction=0.01,
+           object__type="polyhedron")
+def test_soft_contacts_from_the_parameters_pinch_a_cube(harness):
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged", result["message"]
+    assert result["contact_model"] == "soft" and result["torsional_friction"] == 0.01
+    assert all("torsion" in contact for contact in result["contacts"])
 
 
 @overrides(contacts=3, robot__contact_links=FINGERS, robot__contact_faces=["+y"] * 3,
