@@ -10,8 +10,16 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
+from .grasp.collision import PlaneObstacle  # noqa: E402
 from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere  # noqa: E402
 from .grasp.surface_facets import FacetedSurface  # noqa: E402
+
+
+# Enough of a cloud's points to show its shape, few enough to be drawn quickly.
+MAX_POINTS = 3000
+_CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+_BOX_FACES = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
+              [1, 3, 7, 5]]
 
 
 def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
@@ -33,6 +41,7 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
                 centre, half = np.array([0.4, 0.0, 0.5]), 0.6
             else:
                 half = max(half, 0.12)
+            draw_planes(axes, problem.obstacles, centre, half)
         axes.view_init(elevation, azimuth)
         _equal_axes(axes, centre, half)
         axes.set_xlabel("x [m]")
@@ -66,6 +75,9 @@ def draw_object(axes, spec):
                                                edgecolor="k", linewidths=0.5))
         regions = [pose.to_world(facet.shrunk_polygon) for facet in shape.facets]
         axes.add_collection3d(Poly3DCollection(regions, alpha=0.25, facecolor="tab:blue"))
+        if hasattr(shape, "points"):  # a cloud: what was measured, beside what was made of it
+            points = pose.to_world(shape.points[::max(1, len(shape.points) // MAX_POINTS)])
+            axes.scatter(*points.T, s=0.5, color="0.4", alpha=0.3, depthshade=False)
         return
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
     if isinstance(shape, Sphere):
@@ -86,27 +98,39 @@ def draw_object(axes, spec):
 
 
 def draw_robot(axes, robot, link_poses):
-    """Draw the kinematic chain as a skeleton, and each link's collision box, as posed."""
+    """Draw the kinematic chain as a skeleton, and every collision box of a link, as posed.
+
+    Every box: a finger's pad may be any of its boxes (a parallel gripper's is its last).
+    """
     for joint in robot.joints:
         if joint.parent in link_poses and joint.child in link_poses:
             ends = np.array([link_poses[joint.parent]["position"],
                              link_poses[joint.child]["position"]])
             axes.plot(*ends.T, color="tab:brown", linewidth=2)
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5)
-                        for z in (-0.5, 0.5)])
-    faces = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
-             [1, 3, 7, 5]]
     for link, pose in link_poses.items():
-        box = robot.collision_boxes.get(link)
-        if box is None:
-            continue
-        size, origin = box
         rotation = Rotation.from_quat(pose["orientation"]).as_matrix()
-        local = (corners * size) @ origin[:3, :3].T + origin[:3, 3]
-        world = local @ rotation.T + np.asarray(pose["position"])
-        axes.add_collection3d(Poly3DCollection([world[f] for f in faces], alpha=0.35,
-                                               facecolor="tab:orange", edgecolor="k",
-                                               linewidths=0.3))
+        for box in robot.collisions.get(link, ()):
+            if box.type != "box":
+                continue
+            local = (_CORNERS * box.size) @ box.origin[:3, :3].T + box.origin[:3, 3]
+            world = local @ rotation.T + np.asarray(pose["position"])
+            axes.add_collection3d(Poly3DCollection([world[f] for f in _BOX_FACES], alpha=0.35,
+                                                   facecolor="tab:orange", edgecolor="k",
+                                                   linewidths=0.3))
+
+
+def draw_planes(axes, obstacles, centre, half):
+    """Draw each plane obstacle (a table, a wall) as a square of ``half`` about ``centre``."""
+    for plane in obstacles:
+        if not isinstance(plane, PlaneObstacle):
+            continue
+        foot = centre - (plane.normal @ centre - plane.offset) * plane.normal
+        u = np.cross(plane.normal, [1.0, 0.0, 0.0] if abs(plane.normal[0]) < 0.9 else
+                     [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(plane.normal, u)
+        square = [foot + half * (a * u + b * v) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        axes.add_collection3d(Poly3DCollection([square], alpha=0.15, facecolor="tab:green"))
 
 
 def draw_contacts(axes, result, size):
