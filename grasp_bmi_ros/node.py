@@ -115,7 +115,10 @@ PARAMETERS = {
                                            "hull (on its convex hull).")),
     "object.points_file": ("", _descriptor("Point cloud file (PLY, PCD, XYZ/CSV, NPY); "
                                            "relative to the working directory.")),
-    "object.noise": (0.0, _descriptor("Point cloud: sensor noise std dev [m].", 0.0, 1.0)),
+    "object.noise": (0.0, _descriptor("Point cloud: sensor noise std dev [m], of a points_file "
+                                      "or of the clouds on ~/object_cloud (a PointCloud2 "
+                                      "does not say); setting it keeps the object source.",
+                                      0.0, 1.0)),
     "object.facet_shrink": (0.8, _descriptor("Polyhedron/mesh: each facet's admissible "
                                              "region, shrunk about its centroid.", 0.01, 1.0)),
     "object.position": ([0.0, 0.0, 0.0], _descriptor("Object origin in object.frame_id [m]; also "
@@ -275,9 +278,10 @@ def _number_list(parameter, types):
 
 
 # Setting one of these makes the parameters the object source again. The pose parameters
-# are not among them: they also place a mesh or primitive received on a topic.
+# are not among them: they also place a mesh or primitive received on a topic; nor is the
+# noise, which the clouds received on ~/object_cloud take too.
 SHAPE_PARAMETERS = {"object.type"} | {f"object.{key}" for keys in PARAMETER_FIELDS.values()
-                                      for key in keys}
+                                      for key in keys} - {"object.noise"}
 
 
 def _string_list(parameter):
@@ -301,6 +305,8 @@ def object_data(values, topic=None, message=None):
     pose = {"position": list(values["object.position"]),
             "orientation": list(values["object.orientation"]),
             "frame_id": values["object.frame_id"]}
+    if topic == CLOUD_TOPIC:
+        return {**pose, **CONVERTERS[topic](message), "noise": values["object.noise"]}
     if topic is not None:
         return {**pose, **CONVERTERS[topic](message)}
     kind = values["object.type"]
