@@ -445,6 +445,12 @@ class _Request:
             return self.values["object.type"] not in ("mesh", "point_cloud")
         return self.object_topic == PRIMITIVE_TOPIC
 
+    def key(self):
+        """What the problem is built from, the object message aside; None: from a file."""
+        if self.object_topic is None and self.values["object.type"] in ("mesh", "point_cloud"):
+            return None
+        return (repr(sorted(self.values.items())), repr(self.robot), self.object_topic)
+
     def data(self):
         """Return the problem schema's plain data; raise InputError for a bad object message."""
         data = {"object": object_data(self.values, self.object_topic, self.object_message),
@@ -516,6 +522,7 @@ class GraspPlannerNode(Node):
         self._posture = None
         self._object = None  # (topic, last message), or None: the parameters
         self._topic_urdf = None
+        self._last_built = None  # (request key, object message, problem): see _build
         self._closing = False
         rate = self.get_parameter("joint_states_rate").value
         if rate > 0:
@@ -673,7 +680,7 @@ class GraspPlannerNode(Node):
 
         try:
             if job.problem is None:
-                job.problem = problem_from_dict(job.request.data())
+                job.problem = self._build(job.request)
             if should_stop():
                 result = GraspResult(status="cancelled", message="cancelled on request",
                                      object=job.object_dict())
@@ -700,6 +707,26 @@ class GraspPlannerNode(Node):
         if shutting_down() and result.status == "cancelled":
             result.message = "the node shut down"
         self._finish(job, result)
+
+    def _build(self, request):
+        """Return the problem of ``request``: the last one built again for the same request.
+
+        Reconstructing a cloud and parsing a URDF are most of a job on a cloud (0.4 s of
+        0.65 s in the two-finger scenario); asked again about the same message, robot and
+        parameters, a node need not redo them. Objects read from files are read anew:
+        the file may have changed.
+        """
+        key = request.key()
+        with self._lock:
+            last = self._last_built
+        if key is not None and last is not None and last[0] == key \
+                and last[1] is request.object_message:
+            return last[2]
+        problem = problem_from_dict(request.data())
+        if key is not None:
+            with self._lock:
+                self._last_built = (key, request.object_message, problem)
+        return problem
 
     def _finish(self, job, result):
         """Publish a job's result, unless it is out already (a worker after ~/cancel's)."""

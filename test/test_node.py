@@ -640,6 +640,30 @@ def test_a_cloud_on_the_topic_is_grasped_in_its_own_frame(harness):
 
 
 @needs_surfaces
+def test_a_cloud_is_reconstructed_once_per_message_and_noise(harness, monkeypatch):
+    built = []
+    build = node_module.problem_from_dict
+    monkeypatch.setattr(node_module, "problem_from_dict",
+                        lambda data: built.append(data) or build(data))
+    cloud = _cloud(_box_samples(0.04, 3000, np.array([0.4, 0.0, 0.2])))
+    _send_object(harness, "object_cloud", cloud)
+    for _ in range(2):
+        assert harness.result(harness.start("plan"))["status"] == "converged"
+    assert len(built) == 1
+    # The noise is the cloud's too, and setting it keeps the topic the object source.
+    assert all(r.successful for r in harness.set_parameters(object__noise=0.0002))
+    assert harness.node.object_source == "topic ~/object_cloud"
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+    assert len(built) == 2 and built[1]["object"]["noise"] == 0.0002
+    # A new message, even of the same points, is another measurement.
+    received = harness.node._object[1]
+    harness.publish("/grasp_planner/object_cloud", cloud,
+                    lambda: harness.node._object[1] is not received)
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+    assert len(built) == 3
+
+
+@needs_surfaces
 @overrides(object__position=[0.0, 0.0, 0.5], object__frame_id="table")
 def test_a_mesh_on_the_topic_is_grasped_posed_by_the_parameters(harness):
     corners = [(x, y, z) for x in (-0.04, 0.04) for y in (-0.04, 0.04) for z in (-0.04, 0.04)]
