@@ -46,7 +46,7 @@ def api_times(repeats):
 
 
 def node_parameters():
-    """The node parameters of config/scenario_pinch.yaml (rclpy Parameters)."""
+    """Return the node parameters of config/scenario_pinch.yaml (rclpy Parameters), its data."""
     import yaml
     from rclpy.parameter import Parameter
 
@@ -71,7 +71,7 @@ def node_parameters():
 
 
 def cloud_message(points):
-    """An unorganised float32 PointCloud2 of the points, in the robot's base frame."""
+    """Return an unorganised float32 PointCloud2 of the points, in the base frame."""
     import numpy as np
     from sensor_msgs.msg import PointCloud2, PointField
 

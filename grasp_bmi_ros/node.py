@@ -446,7 +446,7 @@ class _Request:
         return self.object_topic == PRIMITIVE_TOPIC
 
     def key(self):
-        """What the problem is built from, the object message aside; None: from a file."""
+        """Return what the problem is built from, bar the object message; None: from a file."""
         if self.object_topic is None and self.values["object.type"] in ("mesh", "point_cloud"):
             return None
         return (repr(sorted(self.values.items())), repr(self.robot), self.object_topic)

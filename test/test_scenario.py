@@ -18,10 +18,10 @@ import time
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from test_node import _cloud, context, Harness, TIMEOUT  # noqa: F401 (context: a fixture)
 
 from grasp_bmi_ros.grasp.point_files import read_points
 from grasp_bmi_ros.robots import shipped_robot_path
-from test_node import _cloud, context, Harness, TIMEOUT  # noqa: F401 (context: a fixture)
 
 MESHES = Path(__file__).resolve().parents[1] / "config" / "meshes"
 TOOLS = Path("/work/shared/tools")
