@@ -9,6 +9,7 @@ the true surface, the pads' poses by yourdfpy, and no link in the table or the o
 the independent collisioncheck.py.
 """
 
+import dataclasses
 import json
 from pathlib import Path
 import subprocess
@@ -21,9 +22,11 @@ from scipy.spatial.transform import Rotation
 from test_node import _cloud, context, Harness, TIMEOUT  # noqa: F401 (context: a fixture)
 
 from grasp_bmi_ros.grasp.point_files import read_points
+from grasp_bmi_ros.planner import problem_from_dict
 from grasp_bmi_ros.robots import shipped_robot_path
 
 MESHES = Path(__file__).resolve().parents[1] / "config" / "meshes"
+PROBLEM = MESHES.parent / "scenario_pinch.yaml"
 TOOLS = Path("/work/shared/tools")
 ROBOT = "arm7_parallel_gripper"
 GAMMA = 0.008
@@ -141,3 +144,45 @@ def test_no_link_is_in_the_table_or_the_true_object(scenario, tmp_path):
          "--object-mesh", str(MESHES / "t_piece.stl"), "--tol", str(PENETRATION_TOLERANCE)],
         capture_output=True, text=True, timeout=TIMEOUT)
     assert checked.returncode == 0, checked.stdout + checked.stderr
+
+
+def test_fitted_sides_off_parallel_leave_the_pads_no_pinch_as_certified(monkeypatch):
+    from grasp_bmi_ros.grasp import point_cloud
+    from grasp_bmi_ros.planner import load_problem, plan
+
+    fitted = load_problem(PROBLEM).object.shape
+    # The stem's sides, fitted to the points, are exactly opposed once aligned.
+    normals = np.array([facet.normal for facet in fitted.facets])
+    assert (normals @ normals.T).min() == pytest.approx(-1.0, abs=1e-12)
+    # As fitted, they are not: the relaxation, the pads' constraints with it, is
+    # infeasible, and the message says that it is about these fingers.
+    monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
+    result = plan(load_problem(PROBLEM))
+    assert result.status == "infeasible"
+    assert "each on its robot.contact_faces entry" in result.message
+
+
+@pytest.mark.parametrize("yaw, seed", [(0.0, 1), (75.0, 3)])
+def test_other_placements_and_noise_draws_pinch_too(yaw, seed, monkeypatch):
+    import trimesh
+
+    from grasp_bmi_ros.planner import load_problem, plan
+
+    sys.path.insert(0, str(MESHES))
+    try:
+        import make_t_piece
+    finally:
+        sys.path.remove(str(MESHES))
+    monkeypatch.setattr(make_t_piece, "YAW", np.radians(yaw))
+    rng = np.random.default_rng(seed)
+    mesh = make_t_piece.t_piece()
+    points = make_t_piece.camera_points(mesh, rng)
+    points += rng.normal(0.0, make_t_piece.NOISE, points.shape)
+    problem = load_problem(PROBLEM)
+    problem = dataclasses.replace(problem, object=problem_from_dict(
+        {"object": {"type": "point_cloud", "points": points.tolist(),
+                    "noise": make_t_piece.NOISE}}).object)
+    result = plan(problem)
+    assert result.status == "converged", result.message
+    positions = np.array([c.position for c in result.contacts])
+    assert trimesh.proximity.closest_point(mesh, positions)[1].max() <= SURFACE_TOLERANCE

@@ -247,10 +247,15 @@ def _report_infeasible(result, bmi, problem, structure):
         n = problem.contacts
         reach = ", ".join(f"{r * frame.size**2:.3g} m^2 about local axis "
                           f"{np.round(a, 3).tolist()}" for r, a in zip(scale.reach, scale.axes.T))
+        # With a robot the certificate covers its constraints too: the grasp may exist
+        # for other fingers, or other faces of these.
+        fingers = "" if problem.robot is None else (
+            ", each on its robot.contact_faces entry at a posture within the joint limits,")
         result.status = "infeasible"
         result.message = (
             f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
-            f"{n} contacts on the admissible region has G G' >= eps D (eq. 8a as posed here), "
+            f"{n} contacts on the admissible region{fingers} has G G' >= eps D (eq. 8a as "
+            "posed here), "
             f"eps = {problem.epsilon:g}, D = blockdiag(I, J), torques about the "
             f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
