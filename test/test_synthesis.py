@@ -107,10 +107,11 @@ def test_problems_without_force_closure_are_never_reported_converged(problem):
 def test_synthesis_reports_progress_and_can_be_cancelled():
     seen = []
     problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
-    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 2)
+    # Asked after the first iteration: the polish that would end the run is not tried.
+    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 1)
     assert result.status == "cancelled"
-    assert [p.iteration for p in seen] == [1, 2]
-    assert seen[-1].sdp_calls == result.sdp_calls == 3
+    assert [p.iteration for p in seen] == [1]
+    assert seen[-1].sdp_calls == result.sdp_calls == 2
 
 
 def test_result_json_has_the_contract_fields():

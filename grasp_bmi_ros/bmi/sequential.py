@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .polish import polisher_for
 from .polynomial import evaluate
 from .relaxation import SemidefiniteRelaxation
 
@@ -44,6 +45,12 @@ class SequentialSdpOptions:
     # Optimisation only: initial weight of the rank term and its growth per stalled step.
     rank_weight: float = 1.0
     rank_weight_growth: float = 2.0
+    # Feasibility only: polish the BMI from x_k (bmi.polish) once the rank gap is below
+    # this, and stop if the polished point satisfies the program and the caller's check.
+    polish_gap: float = 1e9
+    polish_tolerance: float = 1e-7
+    # Besides x_k itself, polish this many points drawn about it.
+    polish_draws: int = 1
 
 
 @dataclass
@@ -79,6 +86,10 @@ class BmiResult:
     relaxation_lower_bound: float = None
     cost: float = None
     restarts: int = 0
+    # Converged by polishing x_k (and accepted by the caller's check), not by rank gap.
+    polished: bool = False
+    polish_attempts: int = 0
+    polish_seconds: float = 0.0
 
     @property
     def rank_residual(self):
@@ -89,11 +100,14 @@ class BmiResult:
         return evaluate(expressions, self.x)
 
 
-def solve_bmi(problem, options=None, progress=None, should_stop=None):
+def solve_bmi(problem, options=None, progress=None, should_stop=None, accept=None):
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
-    how callers solve many instances of one problem structure cheaply.
+    how callers solve many instances of one problem structure cheaply. ``accept(x)`` is
+    the caller's own check of a polished point: one it refuses does not end the run
+    (Algorithm 1 goes on), one it takes ends it as ``converged`` with ``polished`` set.
+    Without ``accept`` a polished point is taken on the program's residuals alone.
     """
     options = options or SequentialSdpOptions()
     start = time.perf_counter()
@@ -102,7 +116,7 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None):
     else:
         relaxation = SemidefiniteRelaxation(problem)
         build_seconds = relaxation.build_seconds
-    run = _Run(relaxation, options, progress, should_stop, start)
+    run = _Run(relaxation, options, progress, should_stop, start, accept)
     result = run.execute()
     result.build_seconds = build_seconds
     result.total_seconds = time.perf_counter() - start
@@ -110,13 +124,15 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None):
 
 
 class _Run:
-    def __init__(self, relaxation, options, progress, should_stop, start):
+    def __init__(self, relaxation, options, progress, should_stop, start, accept):
         self.relaxation = relaxation
+        self.accept = accept
         self.options = options
         self.progress = progress
         self.should_stop = should_stop or (lambda: False)
         self.start = start
         self.rng = np.random.default_rng(options.seed)
+        self.polish_rng = np.random.default_rng([options.seed, 1])
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
@@ -134,6 +150,9 @@ class _Run:
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
+        if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
+                and self._polish(first.z, first_moments, self.options.polish_draws):
+            return result
         x_lin = self._linearization_point(first_moments,
                                           self.options.randomize_every_step)
         z = first.z
@@ -155,8 +174,12 @@ class _Run:
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
-            if self._rank_gap(moments) <= self.options.rank_tolerance:
+            gap = self._rank_gap(moments)
+            if gap <= self.options.rank_tolerance:
                 result.status = "converged"
+                return result
+            if not self.has_cost and gap <= self.options.polish_gap \
+                    and self._polish(z, moments, self.options.polish_draws):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
@@ -172,6 +195,34 @@ class _Run:
                 moments, restarted or self.options.randomize_every_step)
         result.x = z[: self.relaxation.program.num_variables].copy()
         return result
+
+    def _polish(self, z, moments, draws):
+        """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
+
+        The draws come from N(x_k, X_k - x_k x_k') like the randomisation step, but from
+        their own generator, so Algorithm 1's own sequence is the same with or without.
+        Also True, with status ``cancelled``, if a stop is asked for before polishing.
+        """
+        result = self.result
+        if self.should_stop():
+            result.status = "cancelled"
+            return True
+        polisher = polisher_for(self.relaxation.program)
+        n = self.relaxation.program.num_variables
+        for k in range(draws + 1):
+            start = time.perf_counter()
+            candidate = z[:n].copy()
+            if k:
+                for members, point in zip(self.relaxation.components,
+                                          self._draw(moments, self.polish_rng)):
+                    candidate[members] = point
+            result.polish_attempts += 1
+            x, _ = polisher.polish(candidate, self.options.polish_tolerance)
+            result.polish_seconds += time.perf_counter() - start
+            if x is not None and (self.accept is None or self.accept(x)):
+                result.x, result.status, result.polished = x, "converged", True
+                return True
+        return False
 
     def _finish_first(self, solution):
         result = self.result
@@ -205,14 +256,17 @@ class _Run:
 
     def _linearization_point(self, moments, draw=True):
         """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
+        if not (self.options.randomize and draw):
+            return [x for x, _ in moments]
+        return self._draw(moments, self.rng)
+
+    @staticmethod
+    def _draw(moments, rng):
         points = []
         for x, X in moments:
-            if not (self.options.randomize and draw):
-                points.append(x)
-                continue
             values, vectors = np.linalg.eigh(X - np.outer(x, x))
             root = vectors * np.sqrt(np.clip(values, 0.0, None))
-            points.append(x + root @ self.rng.standard_normal(len(x)))
+            points.append(x + root @ rng.standard_normal(len(x)))
         return points
 
     def _spread(self, points):

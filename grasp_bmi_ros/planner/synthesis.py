@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..grasp.force_closure import force_closure_program
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
@@ -54,7 +54,9 @@ class GraspPlanner:
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
                                                seed=problem.seed + attempt,
                                                randomize_every_step=problem.robot is None)
-                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
+                # A polished point ends Algorithm 1 only once it passes _accept.
+                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
+                                lambda x: _accept(problem, structure, x, result))
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
                     _report_infeasible(result, bmi)
@@ -68,7 +70,7 @@ class GraspPlanner:
                                       f"{len(bmi.rank_residuals)} iterations"
                                       if bmi.rank_residuals else bmi.solver_status)
                     continue
-                if _accept(problem, structure, bmi, result):
+                if bmi.polished or _accept(problem, structure, bmi.x, result):
                     break
         result.total_seconds = time.perf_counter() - start
         return result
@@ -188,12 +190,12 @@ def _report_infeasible(result, bmi):
                           f"did not verify ({bmi.solver_status})")
 
 
-def _accept(problem, structure, bmi, result):
-    """Snap the solution onto the surface, map it to the world and verify it there."""
+def _accept(problem, structure, x, result):
+    """Snap the BMI's solution x onto the surface, map it to the world, verify it there."""
     canonical, grasp, size = structure.shape, structure.grasp, problem.object.shape.size
-    points = bmi.value(grasp.points)
+    points = evaluate(grasp.points, x)
     projected, normals = canonical.project(points)
-    axes = bmi.value(grasp.axes)
+    axes = evaluate(grasp.axes, x)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
     if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
@@ -202,11 +204,11 @@ def _accept(problem, structure, bmi, result):
                           f"its normals are {misaligned:.2g} off")
         return False
     pose = problem.object.pose
-    forces = bmi.value(grasp.forces)
+    forces = evaluate(grasp.forces, x)
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [pose.vector_to_world(edges_about(bmi.value(cone.quaternion), normal, base))
+        edges = [pose.vector_to_world(edges_about(evaluate(cone.quaternion, x), normal, base))
                  for cone, normal in zip(grasp.cones, normals)]
     world_points = pose.to_world(projected * size)
     world_normals = pose.vector_to_world(normals)
@@ -217,7 +219,7 @@ def _accept(problem, structure, bmi, result):
     record_grasp(problem, world_points, world_normals, world_forces, edges, result,
                  off_region * size, links)
     if structure.posture is not None:
-        _verify_posture(structure, bmi, world_points, world_normals, result)
+        _verify_posture(structure, x, world_points, world_normals, result)
     reasons = result.verification["reasons"]
     if reasons:
         result.status = "not_converged"
@@ -259,9 +261,9 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     ]
 
 
-def _verify_posture(structure, bmi, points, normals, result):
+def _verify_posture(structure, x, points, normals, result):
     verify_posture(structure.posture_check, structure.posture.faces,
-                   joint_positions(bmi.x, structure.posture.robot), points, normals, result)
+                   joint_positions(x, structure.posture.robot), points, normals, result)
 
 
 def verify_posture(check, faces, joints, points, normals, result):
