@@ -5,12 +5,14 @@ Exit codes: 0 a verified result, 1 no result (infeasible, not converged, cancell
 """
 
 import argparse
-import importlib
 import sys
 
+from .commands import ik, optimize, plan, reachability
 from .errors import InputError
 
-COMMANDS = ("plan", "optimize", "ik", "reachability")
+# Each registers its arguments only; what it runs is imported when it runs, so that
+# --help and a sphere's plan do not pay for trimesh, yourdfpy or matplotlib.
+COMMANDS = (plan, optimize, ik, reachability)
 
 EXIT_BAD_INPUT = 2
 
@@ -26,8 +28,8 @@ def build_parser():
     parser = _OneLineParser(prog="grasp-bmi", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True,
                                      parser_class=_OneLineParser)
-    for name in COMMANDS:
-        importlib.import_module(f".commands.{name}", __package__).register(commands)
+    for command in COMMANDS:
+        command.register(commands)
     return parser
 
 

@@ -148,10 +148,8 @@ def test_reachability_runs_on_a_local_ray_instance(tmp_path):
 
 
 @pytest.fixture
-def main(monkeypatch):
-    """Return the real ``grasp-bmi`` entry point, with these subcommands registered."""
-    commands = tuple(dict.fromkeys(cli.COMMANDS + ("ik", "reachability")))
-    monkeypatch.setattr(cli, "COMMANDS", commands)
+def main():
+    """Return the real ``grasp-bmi`` entry point (it registers every subcommand)."""
     return cli.main
 
 

@@ -4,12 +4,14 @@ import os
 import sys
 
 from ..errors import InputError
-from ..planner.ik import DEFAULT_ROBOT, IkOptions, IkProblem, solve_ik, vector3
+from ..robots import SHIPPED_ROBOTS
 from .common import EXIT_NO_RESULT, EXIT_OK, write_json
 
 
 def parse_vector(text, flag):
     """``x,y,z`` from the command line as a finite 3-vector, or InputError naming ``flag``."""
+    from ..planner.ik import vector3
+
     try:
         values = [float(part) for part in text.split(",")]
     except ValueError:
@@ -33,7 +35,7 @@ def write_result(data, path, flag="--out"):
 
 def add_robot_arguments(parser):
     """--robot, --base-link, --link and --point, shared with ``reachability``."""
-    parser.add_argument("--robot", default=DEFAULT_ROBOT,
+    parser.add_argument("--robot", default=SHIPPED_ROBOTS[0],
                         help="URDF file or shipped robot name (default: %(default)s)")
     parser.add_argument("--base-link", help="root of the kinematic tree (default: the URDF's)")
     parser.add_argument("--link", help="link whose point must reach (default: palm)")
@@ -51,6 +53,8 @@ def register(subparsers):
 
 
 def run(args):
+    from ..planner.ik import IkOptions, IkProblem, solve_ik
+
     if args.seed < 0:
         raise InputError("--seed", f"must be at least 0, got {args.seed}")
     check_writable(args.out, "--out")

@@ -1,9 +1,6 @@
 """``grasp-bmi optimize``: raise a grasp's certified Q1 by Algorithm 2 or 3 (Section 3.3)."""
 
 from ..errors import InputError
-from ..planner import load_problem
-from ..planner.optimization import optimize
-from ..planner.search import ALGORITHMS
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
                      describe_progress, read_json)
 from .ik import check_writable, write_result
@@ -14,7 +11,8 @@ def register(subparsers):
                                                     "(SOS lower bound, exact Q1 per iteration)")
     parser.add_argument("--problem", required=True, help="problem YAML file (cone: linearized)")
     parser.add_argument("--method", default="alternation",
-                        help=f"{' or '.join(ALGORITHMS)} (default: %(default)s)")
+                        help="alternation (Algorithm 3) or binary-search (Algorithm 2) "
+                             "(default: %(default)s)")
     parser.add_argument("--iterations", type=int, default=20,
                         help="iterations of the algorithm (default: %(default)s)")
     parser.add_argument("--start", help="start from this result JSON (of plan or optimize) "
@@ -26,6 +24,10 @@ def register(subparsers):
 
 
 def run(args):
+    from ..planner.files import load_problem
+    from ..planner.optimization import optimize
+    from ..planner.search import ALGORITHMS
+
     if args.method not in ALGORITHMS:
         raise InputError("--method", f"must be one of {', '.join(ALGORITHMS)}, "
                          f"got {args.method!r}")

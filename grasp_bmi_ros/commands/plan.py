@@ -3,7 +3,6 @@
 import dataclasses
 
 from ..errors import InputError
-from ..planner import load_problem, plan
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
                      describe_progress, write_json)
 
@@ -18,6 +17,9 @@ def register(subparsers):
 
 
 def run(args):
+    from ..planner.files import load_problem
+    from ..planner.synthesis import plan
+
     problem = load_problem(args.problem)
     if args.seed is not None:
         if args.seed < 0:

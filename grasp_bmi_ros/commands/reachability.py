@@ -5,8 +5,6 @@ import sys
 import time
 
 from ..errors import InputError
-from ..planner.ik import IkOptions
-from ..planner.reachability import ReachabilityJob, run_reachability, write_outputs
 from .common import EXIT_OK, ProgressLine
 from .ik import add_robot_arguments, parse_vector
 
@@ -47,6 +45,9 @@ class ProgressBar:
 
 
 def run(args):
+    from ..planner.ik import IkOptions
+    from ..planner.reachability import ReachabilityJob, run_reachability, write_outputs
+
     if args.seed < 0:
         raise InputError("--seed", f"must be at least 0, got {args.seed}")
     job = ReachabilityJob(

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import trimesh
 from scipy.optimize import brentq
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -408,6 +407,9 @@ def _nearest_in_polygon(facet, points):
 
 def load_mesh_polyhedron(path, facet_shrink=0.8):
     """Polyhedron from the convex hull of any mesh file trimesh can read (STL, OBJ, PLY...)."""
+    # Here, not at the top: trimesh takes 1.6 s to import and only meshes need it.
+    import trimesh
+
     if not Path(path).is_file():
         raise InputError("object.mesh_file", f"no such file: {path}")
     try:

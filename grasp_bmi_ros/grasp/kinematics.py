@@ -16,7 +16,6 @@ import io
 from dataclasses import dataclass
 
 import numpy as np
-import yourdfpy
 
 from ..bmi import cross, dot, evaluate
 from ..bmi.linearization import assign, variable_indices
@@ -370,6 +369,8 @@ class PostureCheck:
         self.robot = robot
         self.limits = robot.joint_limits() if limits is None else limits
         self.tolerance = tolerance
+        import yourdfpy  # 1.3 s to import: only robot problems load it
+
         self._urdf = yourdfpy.URDF.load(io.BytesIO(robot.urdf_xml), build_scene_graph=True,
                                         load_meshes=False)
 

@@ -12,7 +12,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import yourdfpy
 from lxml import etree
 from scipy.spatial.transform import Rotation
 
@@ -167,6 +166,8 @@ class RobotModel:
         yourdfpy scales prismatic motion by the raw, unnormalised URDF axis; the two agree
         for URDFs with unit prismatic axes, as the URDF specification requires.
         """
+        import yourdfpy  # 1.3 s to import: only robot problems load it
+
         values = self._joint_values(q)
         urdf = yourdfpy.URDF.load(
             io.BytesIO(self.urdf_xml), build_scene_graph=True, load_meshes=False
@@ -227,6 +228,8 @@ def _read_source(source):
 
 
 def _parse(xml):
+    import yourdfpy  # 1.3 s to import: only robot problems load it
+
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
     try:
         root = etree.fromstring(xml)
