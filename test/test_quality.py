@@ -209,7 +209,8 @@ def test_equilateral_grasp_on_a_sphere_is_force_closure():
     assert check.rank == 6
     assert check.equilibrium_residual < 1e-12
     assert check.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) - 1)
-    assert check.q1 > 0 and check.lp_margin > 0 and check.q1_reason == ""
+    # Q1 is far above qhull's round-off: the hull decides, the LP is not run.
+    assert check.q1 > 0 and check.lp_margin is None and check.q1_reason == ""
     # The Q1_CONE_EDGES-edge inscribed pyramid holds the one with half as many edges: Q1
     # grows towards the nonlinear cone's from below.
     coarser = primitive_wrenches(points, [linearized_cone_edges(p, 0.5, Q1_CONE_EDGES // 2)
@@ -224,6 +225,15 @@ def test_equilateral_grasp_on_a_sphere_is_force_closure():
     assert verify_force_closure(points + 5, points, points, 0.5, [5.0, 5.0, 5.0]).q1 \
         == pytest.approx(check.q1)
     assert verify_force_closure(points, points, points, 0.5, [0.3, 0.0, 0.0]).ok
+
+
+def test_lp_cross_checks_qhull_near_the_boundary(monkeypatch):
+    import grasp_bmi_ros.grasp.quality as quality
+    points = equilateral()
+    # Every Q1 below the largest wrench counts as near the boundary: the LP must run.
+    monkeypatch.setattr(quality, "LP_CROSS_CHECK_BELOW", 1.0)
+    check = verify_force_closure(points, points, points, 0.5, ORIGIN)
+    assert check.ok and check.lp_margin > 0
 
 
 def test_two_antipodal_contacts_are_not_force_closure():

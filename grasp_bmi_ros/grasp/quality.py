@@ -25,6 +25,10 @@ BOUNDARY_TOLERANCE = 1e-10
 # qhull in 6-D grows steeply with the vertex count (4 contacts: 5 ms at 8 edges, 350 ms
 # at 32); 8 edges keep within 4% of the 32-edge value, always on the low side.
 Q1_CONE_EDGES = 8
+# qhull's Q1 alone decides force closure when it is above this fraction of the largest
+# (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
+# boundary the LP cross-checks it.
+LP_CROSS_CHECK_BELOW = 1e-6
 
 _AXES = np.eye(3)
 
@@ -213,7 +217,7 @@ class ForceClosureCheck:
     ``rank`` is that of G, ``equilibrium_residual`` is |G f| / sum |f_i|,
     ``worst_cone_violation`` the largest per-contact violation (negative: strictly inside),
     ``q1`` / ``q1_reason`` come from exact_q1 and ``lp_margin`` from force_closure_lp, both
-    on the primitive wrenches of eq. 22.
+    on the primitive wrenches of eq. 22; ``lp_margin`` is None when Q1 alone decided.
     """
 
     ok: bool
@@ -271,8 +275,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     nonlinear-cone Q1. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
-    hull by both qhull (Q1 > 0) and the LP (margin > tol); the last alone proves force
-    closure.
+    hull. The hull's facets (qhull's H-representation) give that and the exact Q1
+    together: Q1 > 0 is the origin strictly inside a full-dimensional hull. Only when
+    Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
+    could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
+    force closure).
     """
     points = _array(points, "points", (None, 3))
     count = len(points)
@@ -313,15 +320,18 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
 
     wrenches = primitive_wrenches(points, edges, torque_origin)
     q1 = exact_q1(wrenches, weight)
-    margin = force_closure_lp(wrenches)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
-    if not margin > tol:
-        reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
-                       "inside the primitive wrench hull")
-    # The LP's margin proves strict interiority only together with full rank.
-    if (q1.value > 0) != (margin > tol and _rank(wrenches) == 6):
-        reasons.append("qhull (Q1) and the LP disagree about force closure")
+    scale = np.linalg.norm(wrenches @ _weight_root(weight), axis=1).max()
+    margin = None
+    if not q1.value > LP_CROSS_CHECK_BELOW * scale:
+        margin = force_closure_lp(wrenches)
+        if not margin > tol:
+            reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
+                           "inside the primitive wrench hull")
+        # The LP's margin proves strict interiority only together with full rank.
+        if (q1.value > 0) != (margin > tol and _rank(wrenches) == 6):
+            reasons.append("qhull (Q1) and the LP disagree about force closure")
     return ForceClosureCheck(ok=not reasons, reasons=reasons, rank=rank,
                              equilibrium_residual=residual,
                              worst_cone_violation=float(np.max(violations)), q1=q1.value,
