@@ -16,15 +16,17 @@ a convex QP over cones, solved by Clarabel. Why this and not a plain projected N
 step: equalities as least squares never make the step infeasible when some are
 redundant (a rotation's edges and their Gram rows), while inequalities, Lorentz cones and
 PSD matrices stay hard, which a projection would have to treat one cone type at a time.
-The damping is small (Gauss-Newton converges quadratically on the equalities) but keeps
-the step bounded where J_h loses rank. The structure (which rows, which Jacobian
-entries) is fixed by the program, so Clarabel's problem is set up once per program and
-each step only updates numbers.
+The damping adapts as in Levenberg-Marquardt: small near the solution (Gauss-Newton,
+quadratic convergence on the equalities), larger where a full step overshoots, which it
+does from a point drawn about a first, wide relaxation. The structure (which rows, which
+Jacobian entries) is fixed by the program, so Clarabel's problem is set up once per
+program and each step only updates numbers.
 
-A step that does not cut the worst violation by ``min_progress`` ends the polish: the
-caller keeps iterating Algorithm 1. The result is only a candidate: what ``polish``
-returns satisfies the program to ``tolerance`` (every row, eigenvalues of every PSD
-matrix), and the caller still judges it by its own independent check.
+When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
+the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
+candidate: what ``polish`` returns satisfies the program to ``tolerance`` (every row,
+eigenvalues of every PSD matrix), and the caller still judges it by its own independent
+check.
 """
 
 import weakref
@@ -38,20 +40,29 @@ from .program import BilinearProgram
 _SQRT2 = np.sqrt(2.0)
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+_FULL_STEP_PROGRESS = 0.25
+# Levenberg-Marquardt damping of |d|^2 against |e|^2: start, floor, and where to give up.
+INITIAL_DAMPING = 1e-3
+MIN_DAMPING = 1e-8
+MAX_DAMPING = 1e-1
 
 
 class Polisher:
     """Gauss-Newton steps with cones on one ``BilinearProgram``, set up once."""
 
-    def __init__(self, program, damping=1e-6):
+    def __init__(self, program):
         self.program = program
         self.num_variables = n = program.num_variables
         by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
         constants, linear, quadratic, scales = [], [], [], []
         self._blocks = []  # (kind, first row, length, matrix size) per cone
+        self._tagged_rows = {}
         for kind in _KINDS:
             for constraint in by_kind[kind]:
                 first = len(constants)
+                if constraint.tag:
+                    self._tagged_rows.setdefault(constraint.tag, []).extend(
+                        range(first, first + len(constraint.rows)))
                 size = constraint.size
                 row_scales = (_svec_scales(size) if kind == "psd"
                               else [1.0] * len(constraint.rows))
@@ -72,6 +83,7 @@ class Polisher:
         self._q_r, self._q_i, self._q_j = (quad[:, k].astype(int) for k in range(3))
         self._q_v = quad[:, 3]
         self._num_zero = sum(length for kind, _, length, _ in self._blocks if kind == "zero")
+        self._index_cones()
         # Jacobian entries in a fixed order: linear, then d/dx_i, then d/dx_j of products.
         rows = np.concatenate([self._lin_r, self._q_r, self._q_r])
         cols = np.concatenate([self._lin_i, self._q_i, self._q_j])
@@ -86,9 +98,15 @@ class Polisher:
                                        len(unique) + np.arange(1, k + 1)])
         self._indices = np.concatenate([self._jac_rows, np.arange(k)])
         self.num_jacobian_entries = len(unique)
-        self._objective = sp.diags(np.concatenate([np.full(n, damping), np.ones(k)]),
-                                   format="csc")
         self._solver = None
+
+    def update_constants(self, tag, constants):
+        """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
+        rows = self._tagged_rows[tag]
+        constants = np.asarray(constants, dtype=float).ravel()
+        if len(constants) != len(rows):
+            raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
+        self._constants[rows] = constants
 
     # -- evaluating the program --------------------------------------------------------
 
@@ -105,64 +123,93 @@ class Polisher:
                                   self._q_v * x[self._q_i]])
         return np.bincount(self._slot, weights=entries, minlength=self.num_jacobian_entries)
 
+    def _index_cones(self):
+        """Row indices by cone, so that ``violation`` needs no loop over constraints."""
+        def rows(kind):
+            return np.array([r for k, first, length, _ in self._blocks if k == kind
+                             for r in range(first, first + length)], dtype=int)
+        self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
+        lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
+        self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
+        self._lorentz_tails = np.array([r for first, length in lorentz
+                                        for r in range(first + 1, first + length)], dtype=int)
+        self._lorentz_groups = np.array([g for g, (_, length) in enumerate(lorentz)
+                                         for _ in range(length - 1)], dtype=int)
+        self._psd = [(first, length, size) for k, first, length, size in self._blocks
+                     if k == "psd"]
+
     def violation(self, x, values=None):
         """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
         values = self.values(x) if values is None else values
-        worst = 0.0
-        for kind, first, length, size in self._blocks:
-            block = values[first:first + length]
-            if kind == "zero":
-                worst = max(worst, float(np.max(np.abs(block))))
-            elif kind == "nonnegative":
-                worst = max(worst, -float(np.min(block)))
-            elif kind == "lorentz":
-                worst = max(worst, float(np.linalg.norm(block[1:]) - block[0]))
-            else:
-                worst = max(worst, -float(np.linalg.eigvalsh(_svec_matrix(block, size))[0]))
-        return worst
+        worst = [0.0]
+        if len(self._zero_rows):
+            worst.append(np.max(np.abs(values[self._zero_rows])))
+        if len(self._nonnegative_rows):
+            worst.append(-np.min(values[self._nonnegative_rows]))
+        if len(self._lorentz_heads):
+            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
+                                  minlength=len(self._lorentz_heads))
+            worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
+        for first, length, size in self._psd:
+            matrix = _svec_matrix(values[first:first + length], size)
+            worst.append(-np.linalg.eigvalsh(matrix)[0])
+        return float(max(worst))
 
     # -- stepping ----------------------------------------------------------------------
 
-    def polish(self, x, tolerance=1e-7, max_steps=6, min_progress=0.7):
-        """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
+    def polish(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
 
-        Each Gauss-Newton step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8,
-        whichever violates least (far from the solution the full step overshoots). None
-        when a step fails (Clarabel does not solve the QP), when none of them cuts the
-        violation by ``min_progress``, or when ``max_steps`` are spent.
+        Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
+        violates least. A step that cuts the violation by ``min_progress`` is taken and
+        the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
+        does not is retried with ten times the damping (a shorter, steepest-descent-like
+        step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
+        QP fails (Clarabel does not solve it: the expanded cones are infeasible), or
+        ``max_steps`` QPs are spent.
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
         worst = self.violation(x)
+        damping = INITIAL_DAMPING
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
             if step == max_steps:
                 break
-            target = self._step(x, worst)
+            target = self._step(x, worst, damping)
             if target is None:
                 break
-            trials = [x + fraction * (target - x) for fraction in _STEP_FRACTIONS]
-            violations = [self.violation(trial) for trial in trials]
+            trials, violations = [], []
+            for fraction in _STEP_FRACTIONS:
+                trials.append(x + fraction * (target - x))
+                violations.append(self.violation(trials[-1]))
+                if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                    break  # the quadratic phase: no need to look at shorter steps
             best = int(np.argmin(violations))
-            if not violations[best] <= min_progress * worst:
+            if violations[best] <= min_progress * worst:
+                x, worst = trials[best], violations[best]
+                damping = max(damping / 10.0, MIN_DAMPING)
+            elif damping < MAX_DAMPING:
+                damping *= 10.0
+            else:
                 break
-            x, worst = trials[best], violations[best]
         return None, step
 
-    def _step(self, x, worst):
+    def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
 
         The objective is divided by worst^2 so that it is O(1) whatever the violation:
         Clarabel's gap tolerances are absolute, and |e|^2 ~ 1e-10 would be lost in them.
         """
-        k = self._num_zero
+        n, k = self.num_variables, self._num_zero
         data = np.concatenate([-self.jacobian_entries(x), -np.ones(k)])
         # Row r of the step is values[r] + J[r] d: A (d, e) + s = b, s in the cone.
         b = self.values(x)
-        P = self._objective / max(worst, 1e-12) ** 2
+        P = sp.diags(np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2,
+                     format="csc")
         if self._solver is None:
             self._setup(P, data, b)
         else:
@@ -170,7 +217,7 @@ class Polisher:
         result = self._solver.solve()
         if str(result.status) not in ("Solved", "AlmostSolved"):
             return None
-        return x + np.array(result.x[:self.num_variables])
+        return x + np.array(result.x[:n])
 
     def _setup(self, P, data, b):
         n, k = self.num_variables, self._num_zero
@@ -193,6 +240,9 @@ class Polisher:
         settings.max_threads = 1
         settings.max_iter = 50
         settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
+        # Measured: 30% faster per QP on linearized cones, same steps.
+        settings.equilibrate_enable = False
+        self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
 
 

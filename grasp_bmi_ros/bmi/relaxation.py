@@ -20,6 +20,8 @@ from scipy.sparse.csgraph import connected_components
 _SQRT2 = np.sqrt(2.0)
 _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
+# What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
+_TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
 _CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
@@ -79,6 +81,7 @@ class SemidefiniteRelaxation:
             sp.csc_matrix((offset, offset)), np.zeros(offset), self._A, self._b,
             [_CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
         )
+        self._tolerance = None
         self.build_seconds = time.perf_counter() - start
 
     # -- lifting -----------------------------------------------------------------------
@@ -173,10 +176,26 @@ class SemidefiniteRelaxation:
         self._b[rows] = constants
         self._solver.update(b=self._b)
 
+    def tagged_constants(self):
+        """{tag: the constant terms its constraints have now}, after update_constants."""
+        return {tag: self._b[rows].copy() for tag, rows in self._tagged_rows.items()}
+
     # -- solving -----------------------------------------------------------------------
 
-    def solve(self, q):
-        """Minimise q' z over the relaxation (only the cost changes between calls)."""
+    def solve(self, q, tolerance=None):
+        """Minimise q' z over the relaxation (only the cost changes between calls).
+
+        ``tolerance`` loosens Clarabel's gap and feasibility tolerances for this call (an
+        intermediate SDP whose point only seeds the next step); None keeps the defaults.
+        """
+        if tolerance != self._tolerance:
+            settings = self._solver.get_settings()
+            defaults = clarabel.DefaultSettings()
+            for name in _TOLERANCES:
+                setattr(settings, name, getattr(defaults, name) if tolerance is None
+                        else max(tolerance, getattr(defaults, name)))
+            self._solver.update(settings=settings)
+            self._tolerance = tolerance
         self._solver.update(q=np.asarray(q, dtype=float))
         # Timed here: Clarabel's own solve_time also counts its one-time setup, every call.
         start = time.perf_counter()

@@ -24,6 +24,8 @@ from .polish import polisher_for
 from .polynomial import evaluate
 from .relaxation import SemidefiniteRelaxation
 
+_TIGHT_BELOW_GAP = 1e-3
+
 
 @dataclass
 class SequentialSdpOptions:
@@ -47,10 +49,14 @@ class SequentialSdpOptions:
     rank_weight_growth: float = 2.0
     # Feasibility only: polish the BMI from x_k (bmi.polish) once the rank gap is below
     # this, and stop if the polished point satisfies the program and the caller's check.
-    polish_gap: float = 1e9
+    polish_gap: float = 12.0
     polish_tolerance: float = 1e-7
     # Besides x_k itself, polish this many points drawn about it.
     polish_draws: int = 1
+    # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
+    # first while the rank gap is above 1e-3 (their points only seed a polish and the next
+    # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
+    intermediate_tolerance: float = 1e-5
 
 
 @dataclass
@@ -157,10 +163,12 @@ class _Run:
                                           self.options.randomize_every_step)
         z = first.z
         best, best_at = np.inf, 0
+        gap = self._rank_gap(first_moments)
         for iteration in range(1, self.options.max_iterations + 1):
             linearized_rank = self.trace - 2.0 * self._spread(x_lin)
             q = self.cost_vector * self.has_cost + weight * linearized_rank
-            solution = self._call(q)
+            loose = not self.has_cost and gap > _TIGHT_BELOW_GAP
+            solution = self._call(q, self.options.intermediate_tolerance if loose else None)
             if solution is None:
                 return result
             if solution.status != "feasible":
@@ -208,6 +216,9 @@ class _Run:
             result.status = "cancelled"
             return True
         polisher = polisher_for(self.relaxation.program)
+        # Tagged constants may have been replaced in the relaxation since it was built.
+        for tag, constants in self.relaxation.tagged_constants().items():
+            polisher.update_constants(tag, constants)
         n = self.relaxation.program.num_variables
         for k in range(draws + 1):
             start = time.perf_counter()
@@ -235,11 +246,11 @@ class _Run:
             result.status = "solver_failed"
         return result
 
-    def _call(self, q):
+    def _call(self, q, tolerance=None):
         if self.should_stop():
             self.result.status = "cancelled"
             return None
-        solution = self.relaxation.solve(q)
+        solution = self.relaxation.solve(q, tolerance)
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
