@@ -6,6 +6,7 @@ import pytest
 from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxation,
                                SequentialSdpOptions, dot, solve_bmi)
 from grasp_bmi_ros.bmi.linearization import complete, first_order, linearize, residual, restore
+from grasp_bmi_ros.bmi.polish import Polisher, polisher_for
 
 
 def circle_program(product):
@@ -160,3 +161,56 @@ def test_complete_and_restore_recover_a_feasible_point():
     (w,) = impossible.new_variables(1, "w")
     impossible.add_equality_constraint([w * w + 1.0])
     assert restore(impossible, np.array([0.3])) is None
+
+
+def polish_program():
+    """x0^2 + x1^2 = 1, x0 x1 = 0.4, x0 >= 0.1, |x| <= 1.1 and [[x0, 0.1], [0.1, x1]] >= 0."""
+    program, x = circle_program(0.4)
+    program.add_inequality_constraint([x[0] - 0.1])
+    program.add_lorentz_cone_constraint([1.1, x[0], x[1]])
+    program.add_psd_constraint(np.array([[x[0], 0.1], [0.1, x[1]]], dtype=object))
+    return program, x
+
+
+def test_polish_reaches_the_bmi_from_an_sdp_point():
+    program, x = polish_program()
+    # max x0 + x1 over the relaxation: x = (0.67, 0.67), which is not on the circle.
+    program.set_cost(-(x[0] + x[1]))
+    relaxation = SemidefiniteRelaxation(program)
+    start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
+    assert abs(start @ start - 1.0) > 0.05
+    point, steps = polisher_for(program).polish(start, tolerance=1e-9)
+    assert point is not None and 1 <= steps <= 8
+    assert point @ point == pytest.approx(1.0, abs=1e-9)
+    assert point[0] * point[1] == pytest.approx(0.4, abs=1e-9)
+    assert point[0] >= 0.1 and np.linalg.norm(point) <= 1.1
+    assert np.linalg.eigvalsh([[point[0], 0.1], [0.1, point[1]]])[0] >= -1e-9
+    assert np.linalg.norm(point - start) < 0.5
+
+
+def test_polish_finds_nothing_where_the_bmi_has_no_solution():
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    program.add_equality_constraint([x[i] * x[i] - 1.0 for i in range(3)])
+    program.add_equality_constraint([x[0] * x[1] + 0.5, x[1] * x[2] + 0.5, x[0] * x[2] + 0.5])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        point, _ = Polisher(program).polish(rng.normal(size=3))
+        assert point is None
+
+
+def test_a_polished_point_the_caller_refuses_does_not_end_the_run():
+    program, x = polish_program()
+    seen = []
+
+    def refuse(point):
+        seen.append(point)
+        return False
+
+    result = solve_bmi(program, accept=refuse)
+    assert seen, "the polish was tried"
+    # Algorithm 1 went on: whatever it reports, it reached on the rank gap alone.
+    assert not result.polished
+    accepted = solve_bmi(program, accept=lambda point: True)
+    assert accepted.status == "converged" and accepted.polished
+    assert accepted.sdp_calls < result.sdp_calls

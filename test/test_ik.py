@@ -46,7 +46,7 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
         np.testing.assert_allclose(result.reached_point, reached, atol=1e-12)
         for name, (lower, upper) in robot.joint_limits().items():
             assert lower <= result.joint_positions[name] <= upper, name
-        assert result.sdp_calls >= 2 and result.seconds > 0
+        assert result.sdp_calls >= 1 and result.seconds > 0
 
 
 def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():

@@ -124,3 +124,20 @@ def test_result_json_has_the_contract_fields():
         assert key in data
     assert set(data["contacts"][0]) == {"position", "normal", "force", "cone_edges"}
     assert data["object"]["radius"] == 0.05
+
+
+def test_a_polished_grasp_that_fails_verification_is_never_reported(monkeypatch):
+    import dataclasses
+
+    import grasp_bmi_ros.planner.synthesis as synthesis
+    real = synthesis.verify_force_closure
+
+    def failing(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), ok=False, reasons=["refused"])
+
+    monkeypatch.setattr(synthesis, "verify_force_closure", failing)
+    problem = problem_from_dict({"object": OBJECTS["sphere"], "max_iterations": 4,
+                                 "attempts": 1})
+    result = GraspPlanner().plan(problem)
+    assert result.status == "not_converged"
+    assert result.message == "independent check failed: refused"

@@ -250,7 +250,7 @@ _POLISHERS = weakref.WeakKeyDictionary()
 
 
 def polisher_for(program):
-    """The one ``Polisher`` of ``program`` (set up on first use, dropped with it)."""
+    """Return the one ``Polisher`` of ``program`` (set up on first use, dropped with it)."""
     if not isinstance(program, BilinearProgram):
         raise TypeError("polisher_for needs a BilinearProgram")
     if program not in _POLISHERS:
