@@ -83,9 +83,9 @@ def test_cancel_is_honoured_before_the_next_sdp(monkeypatch):
     solves, asked = [], []
     solve = relaxation_module.SemidefiniteRelaxation.solve
 
-    def counted(self, q):
+    def counted(self, q, *tolerance):
         solves.append(1)
-        return solve(self, q)
+        return solve(self, q, *tolerance)
 
     monkeypatch.setattr(relaxation_module.SemidefiniteRelaxation, "solve", counted)
 

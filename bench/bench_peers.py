@@ -1,0 +1,294 @@
+#!/usr/bin/env python3
+"""The project against gradient-based NLP solvers, side by side, per verified grasp.
+
+Eleven problems (five object types, both cone models, 3 and 4 contacts) are written as
+YAML files; the project plans each with seeds 0..S-1 in one warm GraspPlanner, and
+/work/shared/peers/nlp_force_closure.py solves the same files with SNOPT and IPOPT
+(pydrake) from S random starts. Every grasp of either side is judged by the same
+independent checker, /work/shared/tools/graspcheck.py (the project's own verification is
+not taken). Time per verified grasp = total time of all runs / runs that passed.
+
+The peers need pydrake, which lives outside the project's venv:
+
+    python3 -m venv ~/peers-venv
+    ~/peers-venv/bin/pip install drake==1.51.1 scipy pyyaml trimesh yourdfpy numpy
+
+    PYTHONPATH=. .venv/bin/python bench/bench_peers.py [--seeds 10] [--baseline TREE]
+
+``--baseline TREE`` also times the project in another checkout (a git worktree of an
+older commit, say) for a before/after table; CLI start-up is timed for both.
+"""
+
+import argparse
+import contextlib
+import datetime
+import io
+import json
+import os
+import shlex
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from benchmarks_file import machine_text, write_section
+
+ROOT = Path(__file__).resolve().parents[1]
+PEERS = Path("/work/shared/peers/nlp_force_closure.py")
+CHECKER = Path("/work/shared/tools")
+PEERS_PYTHON = Path.home() / "peers-venv" / "bin" / "python"
+SOLVERS = ("snopt", "ipopt")
+
+
+def _config(name, **changes):
+    data = yaml.safe_load((ROOT / "config" / f"{name}.yaml").read_text())
+    data.update(changes)
+    if data.get("cone") == "nonlinear":
+        data.pop("cone_edges", None)
+    if "mesh_file" in data["object"]:
+        data["object"]["mesh_file"] = str(ROOT / "config" / data["object"]["mesh_file"])
+    return data
+
+
+LINEARIZED = {"cone": "linearized", "cone_edges": 4}
+PROBLEMS = {
+    "sphere_nonlinear": _config("sphere"),
+    "sphere_linearized": _config("sphere", **LINEARIZED),
+    "sphere_linearized_3c": _config("sphere", contacts=3, **LINEARIZED),
+    "ellipsoid_linearized_rotated": _config("ellipsoid"),
+    "ellipsoid_nonlinear_rotated": _config("ellipsoid", cone="nonlinear"),
+    "cylinder_nonlinear": _config("cylinder"),
+    "cylinder_linearized": _config("cylinder", **LINEARIZED),
+    "cube_linearized": _config("polyhedron"),
+    "cube_nonlinear": _config("polyhedron", cone="nonlinear"),
+    "mesh_nonlinear": _config("mesh"),
+    "mesh_linearized": _config("mesh", **LINEARIZED),
+}
+
+
+# -- the project -----------------------------------------------------------------------
+
+def measure_project(directory, seeds):
+    """{problem: runs}, each run {seed, status, ms, cpu_ms, sdp_calls, passed} (graspcheck)."""
+    sys.path.insert(0, str(CHECKER))
+    import graspcheck
+    from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
+
+    rows = {}
+    for name, data in PROBLEMS.items():
+        planner = GraspPlanner()
+        planner.plan(problem_from_dict(dict(data, seed=1000)))  # builds the SDP: not counted
+        runs = []
+        for seed in range(seeds):
+            problem = problem_from_dict(dict(data, seed=seed))
+            wall, cpu = time.perf_counter(), time.process_time()
+            result = planner.plan(problem)
+            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            passed = False
+            if result.status == "converged":
+                path = Path(directory) / f"{name}_{seed}.json"
+                path.write_text(json.dumps(result.to_dict()))
+                with contextlib.redirect_stdout(io.StringIO()):
+                    passed = graspcheck.main(str(path), str(Path(directory) / f"{name}.yaml")) == 0
+            runs.append({"seed": seed, "status": result.status, "ms": 1e3 * wall,
+                         "cpu_ms": 1e3 * cpu, "sdp_calls": result.sdp_calls, "passed": passed})
+        rows[name] = runs
+        print(f"  project {name:30} {sum(r['passed'] for r in runs)}/{seeds} verified",
+              file=sys.stderr)
+    return rows
+
+
+def project_in(tree, directory, seeds):
+    """measure_project run by the checkout at ``tree`` (a child process)."""
+    out = Path(directory) / f"project_{abs(hash(str(tree)))}.json"
+    env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{ROOT / 'bench'}"}
+    subprocess.run([sys.executable, __file__, "--project-only", str(out), "--seeds", str(seeds),
+                    "--problems-dir", str(directory)], env=env, check=True, cwd=tree)
+    return json.loads(out.read_text())
+
+
+# -- the peers -------------------------------------------------------------------------
+
+def measure_peers(python, directory, seeds, time_limit):
+    """The peer script's records per (problem, solver), or None without pydrake."""
+    if not Path(python).exists():
+        return None
+    out = Path(directory) / "peers.json"
+    subprocess.run([str(python), str(PEERS), "--problems", str(Path(directory) / "*.yaml"),
+                    "--starts", str(seeds), "--solvers", ",".join(SOLVERS),
+                    "--time-limit", str(time_limit), "--out", str(out)],
+                   check=True, cwd=directory, stdout=subprocess.DEVNULL)
+    data = json.loads(out.read_text())
+    runs = {}
+    for record in data["records"]:
+        runs.setdefault((record["problem"], record["solver"]), []).append(record)
+    return runs, data["drake_version"]
+
+
+# -- start-up --------------------------------------------------------------------------
+
+def cli_seconds(tree, argv, repeats=5):
+    """Median wall time of ``grasp-bmi ARGV`` run from ``tree`` in a fresh interpreter."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "grasp_bmi_ros.cli", *argv], env=env, cwd=tree,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+# -- the report ------------------------------------------------------------------------
+
+def per_verified(total_ms, passed):
+    return total_ms / passed if passed else float("inf")
+
+
+def _ms(value):
+    return "-" if value == float("inf") else f"{value:.1f}"
+
+
+def project_cells(runs):
+    passed = sum(r["passed"] for r in runs)
+    total = sum(r["cpu_ms"] for r in runs)
+    return (passed, statistics.median(r["cpu_ms"] for r in runs), per_verified(total, passed),
+            statistics.median(r["sdp_calls"] for r in runs))
+
+
+def peer_cells(runs):
+    passed = sum(r["passed"] for r in runs)
+    solve = sum(1e3 * r["solve_cpu_s"] for r in runs)
+    both = solve + sum(1e3 * r["build_s"] for r in runs)
+    return (passed, statistics.median(1e3 * r["solve_cpu_s"] for r in runs),
+            per_verified(solve, passed), per_verified(both, passed))
+
+
+def geometric_mean(values):
+    finite = [v for v in values if 0 < v < float("inf")]
+    if not finite:
+        return float("nan")
+    product = 1.0
+    for v in finite:
+        product *= v
+    return product ** (1 / len(finite))
+
+
+def report(project, baseline, peers, seeds, startup, argv, started, load_start):
+    out = ["## The project against SNOPT and IPOPT, per verified grasp (issue 11)\n"]
+    out.append(f"Command: `PYTHONPATH=. {shlex.join([os.path.relpath(sys.executable)] + argv)}`  ")
+    out.append(f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
+               f"machine: {machine_text(ROOT)}.  ")
+    out.append(f"Load average at start {load_start:.2f}, at end {os.getloadavg()[0]:.2f} "
+               f"(2 cores shared with other jobs: wall times are noisy). "
+               f"Run time {time.perf_counter() - started:.0f} s.\n")
+    out.append(
+        f"Each problem: the project plans seeds 0..{seeds - 1} in one warm GraspPlanner "
+        "(one plan before them builds the SDP and is not counted); the peers "
+        "(`/work/shared/peers/nlp_force_closure.py`) solve the same YAML from "
+        f"{seeds} random starts. Every grasp of both is judged by "
+        "`/work/shared/tools/graspcheck.py` (8-edge pyramids; on the surface to 1e-3). "
+        "Times are CPU times (the machine is shared; wall times swing 2-5x with its load): "
+        "ms/verified = total CPU time of all runs ÷ runs that passed. Project times are "
+        "whole plan() calls (SDPs, polish, its own LP/qhull verification); peer times are "
+        "the solve, and solve + building the MathematicalProgram (wall; a new start needs "
+        "a new program). Ratio = project ÷ SNOPT per verified grasp: below 1 the project "
+        "is faster; 'SNOPT none' where SNOPT verified no grasp at all.\n")
+    header = ["problem", "project verified", "median ms", "ms/verified", "SDP calls med"]
+    if baseline:
+        header += ["before: verified", "before: ms/verified", "before: SDP med"]
+    if peers:
+        for solver in SOLVERS:
+            header += [f"{solver} verified", f"{solver} median ms",
+                       f"{solver} ms/verified (solve; +build)"]
+        header += ["ratio vs SNOPT solve", "ratio vs SNOPT solve+build"]
+    out.append("| " + " | ".join(header) + " |")
+    out.append("|" + "---|" * len(header))
+    ratios, ratios_build = [], []
+    for name in PROBLEMS:
+        passed, median, verified, calls = project_cells(project[name])
+        cells = [name, f"{passed}/{seeds}", f"{median:.1f}", _ms(verified), f"{calls:g}"]
+        if baseline:
+            b_passed, _, b_verified, b_calls = project_cells(baseline[name])
+            cells += [f"{b_passed}/{seeds}", _ms(b_verified), f"{b_calls:g}"]
+        if peers:
+            runs, _ = peers
+            snopt = None
+            for solver in SOLVERS:
+                p_passed, p_median, p_solve, p_both = peer_cells(runs[(name, solver)])
+                cells += [f"{p_passed}/{seeds}", f"{p_median:.1f}",
+                          f"{_ms(p_solve)}; {_ms(p_both)}"]
+                if solver == "snopt":
+                    snopt = (p_solve, p_both)
+            if snopt[0] == float("inf"):
+                cells += ["SNOPT none", "SNOPT none"]
+            else:
+                ratios.append(verified / snopt[0])
+                ratios_build.append(verified / snopt[1])
+                cells += [f"{ratios[-1]:.2f}", f"{ratios_build[-1]:.2f}"]
+        out.append("| " + " | ".join(cells) + " |")
+    if peers:
+        out.append(f"\nProject ÷ SNOPT per verified grasp, over the problems SNOPT solved: "
+                   f"geometric mean {geometric_mean(ratios):.2f} (solve only), "
+                   f"{geometric_mean(ratios_build):.2f} (solve + build); worst "
+                   f"{max(ratios):.2f} / {max(ratios_build):.2f}. drake {peers[1]}.")
+    else:
+        out.append(f"\nPeers not run: no pydrake at {PEERS_PYTHON}. Make one with `python3 -m "
+                   "venv ~/peers-venv && ~/peers-venv/bin/pip install drake==1.51.1 scipy "
+                   "pyyaml trimesh yourdfpy numpy`, or pass --peers-python.")
+    out.append("\nCLI start-up (median wall time of 5 runs, fresh interpreter, "
+               "`python -m grasp_bmi_ros.cli`):\n")
+    out.append("| command | " + " | ".join(label for label, _ in startup) + " |")
+    out.append("|---|" + "---|" * len(startup))
+    for i, command in enumerate(("--help", "plan --problem config/sphere.yaml")):
+        out.append(f"| `grasp-bmi {command}` | "
+                   + " | ".join(f"{times[i]:.2f} s" for _, times in startup) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--peers-python", default=str(PEERS_PYTHON))
+    parser.add_argument("--time-limit", type=float, default=10.0, help="per peer solve (s)")
+    parser.add_argument("--baseline", help="another checkout to time the project in too")
+    parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="'-' to print")
+    parser.add_argument("--project-only", help=argparse.SUPPRESS)
+    parser.add_argument("--problems-dir", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.project_only:
+        Path(args.project_only).write_text(json.dumps(measure_project(args.problems_dir,
+                                                                      args.seeds)))
+        return 0
+    started, load_start = time.perf_counter(), os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as directory:
+        for name, data in PROBLEMS.items():
+            (Path(directory) / f"{name}.yaml").write_text(yaml.safe_dump(data))
+        project = measure_project(directory, args.seeds)
+        baseline = (project_in(Path(args.baseline).resolve(), directory, args.seeds)
+                    if args.baseline else None)
+        peers = measure_peers(args.peers_python, directory, args.seeds, args.time_limit)
+    startup = [("this tree", [cli_seconds(ROOT, ["--help"]),
+                              cli_seconds(ROOT, ["plan", "--problem", "config/sphere.yaml"])])]
+    if args.baseline:
+        tree = Path(args.baseline).resolve()
+        startup.insert(0, ("before", [cli_seconds(tree, ["--help"]),
+                                      cli_seconds(tree, ["plan", "--problem",
+                                                         "config/sphere.yaml"])]))
+    body = report(project, baseline, peers, args.seeds, startup,
+                  ["bench/bench_peers.py"] + argv, started, load_start)
+    if args.out == "-":
+        print(body)
+    else:
+        write_section(args.out, "peers", body)
+        print(body)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
