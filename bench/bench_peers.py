@@ -103,7 +103,7 @@ def measure_project(directory, seeds):
 
 
 def project_in(tree, directory, seeds):
-    """measure_project run by the checkout at ``tree`` (a child process)."""
+    """Run measure_project in the checkout at ``tree`` (a child process)."""
     out = Path(directory) / f"project_{abs(hash(str(tree)))}.json"
     env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{ROOT / 'bench'}"}
     subprocess.run([sys.executable, __file__, "--project-only", str(out), "--seeds", str(seeds),
@@ -114,7 +114,7 @@ def project_in(tree, directory, seeds):
 # -- the peers -------------------------------------------------------------------------
 
 def measure_peers(python, directory, seeds, time_limit):
-    """The peer script's records per (problem, solver), or None without pydrake."""
+    """Return the peer script's records per (problem, solver), or None without pydrake."""
     if not Path(python).exists():
         return None
     out = Path(directory) / "peers.json"

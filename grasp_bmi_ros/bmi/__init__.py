@@ -3,6 +3,7 @@
 Knows nothing of grasps: it solves any problem whose constraints are at most bilinear.
 """
 
+from .polish import Polisher, polisher_for
 from .polynomial import DegreeError, Quadratic, cross, dot, evaluate
 from .program import BilinearProgram
 from .relaxation import SemidefiniteRelaxation
@@ -13,11 +14,13 @@ __all__ = [
     "BmiResult",
     "DegreeError",
     "IterationReport",
+    "Polisher",
     "Quadratic",
     "SemidefiniteRelaxation",
     "SequentialSdpOptions",
     "cross",
     "dot",
     "evaluate",
+    "polisher_for",
     "solve_bmi",
 ]

@@ -10,6 +10,11 @@ Two additions of Section 2.3 and of our own prototype: x_lin is drawn from
 N(x_k, X_k - x_k x_k') (the randomisation step), and when t_k stalls the linearisation
 restarts from a fresh draw around the first relaxation's solution.
 
+Without a cost, x_k is also polished (``polish``) once the rank gap is below
+``polish_gap``: Gauss-Newton steps on the BMI itself from x_k and from a point drawn about
+it. A polished point that satisfies the program and the caller's ``accept`` check ends the
+run as ``converged`` (``polished`` set); otherwise the iterations go on as above.
+
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
