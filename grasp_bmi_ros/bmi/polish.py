@@ -45,6 +45,8 @@ _FULL_STEP_PROGRESS = 0.25
 INITIAL_DAMPING = 1e-3
 MIN_DAMPING = 1e-8
 MAX_DAMPING = 1e-1
+# Clarabel's gap tolerance of a step's QP: rough while the violation is above _ROUGH_ABOVE.
+_FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 
 
 class Polisher:
@@ -214,10 +216,19 @@ class Polisher:
             self._setup(P, data, b)
         else:
             self._solver.update(P=P.data, A=data, b=b)
+        # Far from feasible a rough step does as well as an exact one (the next violation
+        # is ~worst^2 either way); only the last steps need the tight gap.
+        self._set_gap(_ROUGH_GAP if worst > _ROUGH_ABOVE else _FINE_GAP)
         result = self._solver.solve()
         if str(result.status) not in ("Solved", "AlmostSolved"):
             return None
         return x + np.array(result.x[:n])
+
+    def _set_gap(self, gap):
+        if gap != self._gap:
+            settings = self._solver.get_settings()
+            settings.tol_gap_abs = settings.tol_gap_rel = self._gap = gap
+            self._solver.update(settings=settings)
 
     def _setup(self, P, data, b):
         n, k = self.num_variables, self._num_zero
@@ -239,7 +250,7 @@ class Polisher:
         settings.direct_solve_method = "faer"
         settings.max_threads = 1
         settings.max_iter = 50
-        settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
+        settings.tol_gap_abs = settings.tol_gap_rel = self._gap = _FINE_GAP
         # Measured: 30% faster per QP on linearized cones, same steps.
         settings.equilibrate_enable = False
         self._solver_cones = cones

@@ -57,7 +57,7 @@ class SequentialSdpOptions:
     polish_gap: float = 12.0
     polish_tolerance: float = 1e-7
     # Besides x_k itself, polish this many points drawn about it.
-    polish_draws: int = 1
+    polish_draws: int = 2
     # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
     # first while the rank gap is above 1e-3 (their points only seed a polish and the next
     # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
