@@ -54,6 +54,9 @@ class SequentialSdpOptions:
     rank_weight_growth: float = 2.0
     # Feasibility only: polish the BMI from x_k (bmi.polish) once the rank gap is below
     # this, and stop if the polished point satisfies the program and the caller's check.
+    # Measured on unit-size grasps: the first relaxation of linearised cones has gaps of
+    # 20-25 and polishes from it failed 59/60 times, those of nonlinear cones 8-9 (most
+    # succeed); after one iteration gaps are 5-10 and polishes mostly succeed.
     polish_gap: float = 12.0
     polish_tolerance: float = 1e-7
     # Besides x_k itself, polish this many points drawn about it.

@@ -31,7 +31,7 @@ from .result import Progress
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
-from .synthesis import edges_about, plan, record_grasp, verify_posture
+from .synthesis import checked_by, edges_about, plan, record_grasp, verify_posture
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
@@ -267,7 +267,7 @@ class Search:
             return result
         result.q1_lower_bound = min(evaluation.radius, result.q1)
         result.message = (f"{len(self.history) - 1} iterations, Q1 {self.initial.q1:.4g} -> "
-                          f"{result.q1:.4g}, force closure verified by LP and qhull")
+                          f"{result.q1:.4g}, force closure verified by {checked_by(result)}")
         if evaluation.radius > result.q1:
             result.message += (f"; the SOS bound exceeded the exact Q1 by "
                                f"{evaluation.radius - result.q1:.2g} (solver round-off), "

@@ -11,7 +11,7 @@ import numpy as np
 from ..errors import InputError
 from ..grasp.kinematics import PostureCheck, resolve_face
 from .result import Contact, GraspResult
-from .synthesis import REGION_TOLERANCE, new_result, record_grasp, verify_posture
+from .synthesis import REGION_TOLERANCE, checked_by, new_result, record_grasp, verify_posture
 
 
 def verified_start(problem, start):
@@ -66,5 +66,5 @@ def verified_start(problem, start):
         raise InputError("start", "is not a verified grasp of this problem: "
                          + "; ".join(result.verification["reasons"]))
     result.status = "converged"
-    result.message = "start grasp verified by LP and qhull"
+    result.message = "start grasp verified by " + checked_by(result)
     return result

@@ -226,9 +226,15 @@ def _accept(problem, structure, x, result):
         result.message = "independent check failed: " + "; ".join(reasons)
         return False
     result.status = "converged"
-    result.message = "force closure verified by LP and qhull" + (
+    result.message = "force closure verified by " + checked_by(result) + (
         ", posture by forward kinematics (yourdfpy)" if structure.posture else "")
     return True
+
+
+def checked_by(result):
+    """Say what verified the recorded grasp's force closure (the LP runs near the boundary)."""
+    lp = result.verification.get("lp_margin") is not None
+    return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
 
 
 def record_grasp(problem, points, normals, forces, edges, result, region_distance,
