@@ -32,6 +32,7 @@ from benchmarks_file import machine_text, write_section
 import clarabel
 import numpy as np
 
+import grasp_bmi_ros.bmi.polish as polish_module
 import grasp_bmi_ros.bmi.relaxation as relaxation_module
 import grasp_bmi_ros.planner.synthesis as synthesis
 from grasp_bmi_ros.grasp.geometry import Polyhedron
@@ -54,6 +55,7 @@ class Recorder:
         self.reset()
 
     def reset(self):
+        self.inside = False
         self.seconds = defaultdict(float)
         self.ipm_iterations = []
         self.sdp_size = None
@@ -72,28 +74,44 @@ class TimedSolver:
     def __init__(self, *args, **kwargs):
         start = time.perf_counter()
         self._inner = _DefaultSolver(*args, **kwargs)
-        RECORD.add("clarabel_setup", time.perf_counter() - start)
+        # The polish's QPs (bmi.polish, a nonzero P) are not SDPs: kept apart, their time
+        # falls under 'other'.
+        P = args[0] if args else kwargs["P"]
+        self._prefix = "polish_" if P.nnz else ""
+        RECORD.add(self._prefix + "clarabel_setup", time.perf_counter() - start)
         A = args[2] if len(args) > 2 else kwargs["A"]
         cones = args[4] if len(args) > 4 else kwargs["cones"]
-        RECORD.sdp_size = _sdp_size(A, cones)
+        if not self._prefix:
+            RECORD.sdp_size = _sdp_size(A, cones)
 
     def update(self, **kwargs):
         start = time.perf_counter()
         out = self._inner.update(**kwargs)
-        RECORD.add("clarabel_update", time.perf_counter() - start)
+        RECORD.add(self._prefix + "clarabel_update", time.perf_counter() - start)
         return out
 
     def solve(self):
         start, cpu = time.perf_counter(), time.process_time()
         result = self._inner.solve()
-        RECORD.add("clarabel", time.perf_counter() - start)
-        RECORD.add("clarabel_cpu", time.process_time() - cpu)
-        RECORD.add("clarabel_reported", result.solve_time)
-        RECORD.ipm_iterations.append(result.iterations)
+        RECORD.add(self._prefix + "clarabel", time.perf_counter() - start)
+        RECORD.add(self._prefix + "clarabel_cpu", time.process_time() - cpu)
+        RECORD.add(self._prefix + "clarabel_reported", result.solve_time)
+        if not self._prefix:
+            RECORD.ipm_iterations.append(result.iterations)
         return result
 
     def __getattr__(self, name):
         return getattr(self._inner, name)
+
+
+def _inside(function):
+    def wrapper(*args, **kwargs):
+        RECORD.inside = True
+        try:
+            return function(*args, **kwargs)
+        finally:
+            RECORD.inside = False
+    return wrapper
 
 
 def _timed(function, key):
@@ -112,7 +130,12 @@ def instrument():
     clarabel.DefaultSolver = TimedSolver
     synthesis.force_closure_program = _timed(synthesis.force_closure_program, "bmi_build")
     synthesis.SemidefiniteRelaxation = _timed(synthesis.SemidefiniteRelaxation, "sdp_build")
-    synthesis.solve_bmi = _timed(synthesis.solve_bmi, "algorithm1")
+    synthesis.solve_bmi = _inside(_timed(synthesis.solve_bmi, "algorithm1"))
+    # A polished point is checked (snapped and verified) inside solve_bmi: kept apart.
+    accept = synthesis._accept
+    synthesis._accept = lambda *args: _timed(
+        accept, "accept_inside" if RECORD.inside else "accept_outside")(*args)
+    polish_module.Polisher.polish = _timed(polish_module.Polisher.polish, "polish")
     synthesis.verify_force_closure = _timed(synthesis.verify_force_closure, "verify")
     cls = relaxation_module.SemidefiniteRelaxation
     cls.solve = _timed(cls.solve, "sdp_call")
@@ -183,8 +206,9 @@ class Run:
 
     @property
     def iteration_overhead(self):
-        """Inside Algorithm 1 but outside Clarabel: update(q), extraction, moments, draws."""
-        return self.get("algorithm1") - self.clarabel
+        """Inside Algorithm 1 but outside Clarabel, the polish and the check of its points."""
+        return (self.get("algorithm1") - self.clarabel - self.get("polish")
+                - self.get("accept_inside"))
 
 
 @dataclass
@@ -392,6 +416,7 @@ def headline_section(row, cold_row):
     split = [("Clarabel solve (wall clock)", "clarabel"),
              ("Clarabel update(q)", "clarabel_update"),
              ("Algorithm 1 outside Clarabel (moments, eigh draws, extraction, update)", None),
+             ("polish (bmi.polish: Gauss-Newton QPs, their Clarabel included)", "polish"),
              ("verification (LP + qhull + exact Q1)", "verify"),
              ("cache lookup (build_seconds when warm)", "build")]
     cells = []
@@ -403,7 +428,8 @@ def headline_section(row, cold_row):
         else:
             value = _median([r.get(key) for r in runs])
         cells.append([label, ms(value, 2), pct(value / s["total"])])
-    rest = _median([r.total - r.get("algorithm1") - r.get("verify") - r.build for r in runs])
+    rest = _median([r.total - (r.get("algorithm1") - r.get("accept_inside")) - r.get("verify")
+                    - r.build for r in runs])
     cells.append(["rest (projection, result assembly)", ms(rest, 2), pct(rest / s["total"])])
     cells.append(["**total**", ms(s["total"], 2), "100%"])
     parts += [table(["part", "ms", "share"], cells), ""]
