@@ -108,9 +108,9 @@ def test_synthesis_reports_progress_and_can_be_cancelled():
     seen = []
     problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
     # Asked after the first iteration: the polish that would end the run is not tried.
-    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 1)
+    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 2)
     assert result.status == "cancelled"
-    assert [p.iteration for p in seen] == [1]
+    assert [p.iteration for p in seen] == [0, 1]
     assert seen[-1].sdp_calls == result.sdp_calls == 2
 
 

@@ -69,7 +69,7 @@ class SequentialSdpOptions:
 
 @dataclass
 class IterationReport:
-    """What a progress callback sees after every SDP call."""
+    """What a progress callback sees after every SDP call (iteration 0: the first relaxation)."""
 
     iteration: int
     sdp_calls: int
@@ -164,6 +164,8 @@ class _Run:
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
+        # Iteration 0 is the first relaxation; a polish may end the run right after it.
+        self._report(0, self._rank_gap(first_moments))
         if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
                 and self._polish(first.z, first_moments, self.options.polish_draws):
             return result
