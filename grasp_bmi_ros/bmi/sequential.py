@@ -59,8 +59,12 @@ class SequentialSdpOptions:
     # succeed); after one iteration gaps are 5-10 and polishes mostly succeed.
     polish_gap: float = 12.0
     polish_tolerance: float = 1e-7
-    # Besides x_k itself, polish this many points drawn about it.
+    # Besides x_k itself, polish this many points drawn about it, while at least
+    # polish_draw_rate of this run's polishes have succeeded. Measured: on
+    # polyhedra and meshes 1 in 5 polishes succeeds, and the failed draws cost more QPs
+    # than the SDPs they save; on smooth shapes most succeed.
     polish_draws: int = 2
+    polish_draw_rate: float = 0.3
     # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
     # first while the rank gap is above 1e-3 (their points only seed a polish and the next
     # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
@@ -147,6 +151,7 @@ class _Run:
         self.start = start
         self.rng = np.random.default_rng(options.seed)
         self.polish_rng = np.random.default_rng([options.seed, 1])
+        self.polish_successes = 0
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
@@ -230,6 +235,11 @@ class _Run:
         for tag, constants in self.relaxation.tagged_constants().items():
             polisher.update_constants(tag, constants)
         n = self.relaxation.program.num_variables
+        # Laplace's estimate of the chance that a polish succeeds, from this run only (so
+        # that a seed gives the same grasp whatever was planned before).
+        if (self.polish_successes + 1) / (result.polish_attempts + 2) \
+                < self.options.polish_draw_rate:
+            draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
         for k in range(draws + 1):
             start = time.perf_counter()
             candidate = z[:n].copy()
@@ -239,6 +249,7 @@ class _Run:
                     candidate[members] = point
             result.polish_attempts += 1
             x, _ = polisher.polish(candidate, self.options.polish_tolerance)
+            self.polish_successes += x is not None
             result.polish_seconds += time.perf_counter() - start
             if x is not None and (self.accept is None or self.accept(x)):
                 result.x, result.status, result.polished = x, "converged", True
