@@ -5,13 +5,12 @@ import json
 
 import numpy as np
 import pytest
-# The skewed URDF of the kinematics tests: revolute, continuous, prismatic, fixed joints.
-from test_kinematics import SKEW_URDF
+from conftest import SKEW_CHAIN_URDF
 
 from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.robot_model import load_robot
-from grasp_bmi_ros.planner.ik import IkProblem, IkSolver, solve_ik
+from grasp_bmi_ros.planner.ik import IkOptions, IkProblem, IkSolver, solve_ik
 from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
                                                 ReachabilityJob, run_reachability,
                                                 write_outputs)
@@ -27,12 +26,12 @@ def solver(robot):
     return IkSolver(robot)
 
 
-def reachable_targets(robot, point, count, seed):
+def reachable_targets(robot, point, count, seed, link="palm"):
     rng = np.random.default_rng(seed)
     for _ in range(count):
         posture = {name: rng.uniform(lower, upper)
                    for name, (lower, upper) in robot.joint_limits().items()}
-        pose = robot.forward_kinematics(posture)["palm"]
+        pose = robot.forward_kinematics(posture)[link]
         yield pose[:3, :3] @ point + pose[:3, 3]
 
 
@@ -50,7 +49,7 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
 
 
 def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
-    skew = load_robot(SKEW_URDF)
+    skew = load_robot(SKEW_CHAIN_URDF)
     solver = IkSolver(skew, "e", (0.05, 0.02, 0.01))
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -65,6 +64,25 @@ def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
         np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target,
                                    atol=1e-3)
     assert solver.solve([3.0, 3.0, 3.0]).status == "infeasible"
+
+
+def test_a_target_at_joint_limit_corners_is_decided_by_restarts(robot):
+    corner = {"joint1": -3.14159265359, "joint2": 1.91986218, "joint3": 0.87266463,
+              "joint4": -3.4906585, "joint5": 2.0943951, "joint6": 6.98131701}
+    point = np.array([0.05, 0.01, 0.0])
+    pose = robot.forward_kinematics(corner)["link_6"]
+    target = pose[:3, :3] @ point + pose[:3, 3]
+    # Without the polish 2 attempts were not enough (the restarts decided it); now they
+    # may be: either way nothing unverified is reported.
+    short = IkSolver(robot, "link_6", point, options=IkOptions(attempts=2)).solve(target)
+    assert short.status in ("converged", "not_converged")
+    if short.status == "converged":
+        pose = robot.forward_kinematics_yourdfpy(short.joint_positions)["link_6"]
+        np.testing.assert_allclose(pose[:3, :3] @ point + pose[:3, 3], target, atol=1e-3)
+    result = IkSolver(robot, "link_6", point).solve(target)
+    assert result.status == "converged", result.message
+    pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["link_6"]
+    np.testing.assert_allclose(pose[:3, :3] @ point + pose[:3, 3], target, atol=1e-3)
 
 
 def test_a_far_target_is_proved_unreachable(robot, solver):
@@ -98,7 +116,6 @@ def test_solve_ik_with_another_link_point_and_limits():
     (IkProblem(target=(0.5, 0, 0.5), robot="<robot name='x'><link name='a'></robot>"),
      "robot.urdf", "not well-formed"),
     (IkProblem(target=(0.5, 0, 0.5), link="nowhere"), "ik.link", "unknown link"),
-    (IkProblem(target=(0.5, 0, 0.5), link="link_5"), "ik.link", "no box"),
     (IkProblem(target=(np.nan, 0, 0.5)), "ik.target", "finite"),
     (IkProblem(target=(0.5, 0)), "ik.target", "3 numbers"),
     (IkProblem(target=(0.5, 0, 0.5), point=("a", 0, 0)), "ik.point", "3 numbers"),
@@ -116,6 +133,22 @@ def test_a_face_that_does_not_exist_is_bad_input(robot):
     with pytest.raises(InputError) as caught:
         robot.box_face("finger_1_link_3", "+q")
     assert caught.value.field == "robot.contact_faces"
+
+
+def test_ik_on_a_link_without_a_box_moves_its_origin_and_says_so(robot, main, capsys):
+    assert robot.first_box("link_5") is None
+    solver = IkSolver(robot, "link_5")
+    assert solver.point.tolist() == [0.0, 0.0, 0.0]
+    (target,) = reachable_targets(robot, np.zeros(3), 1, seed=8, link="link_5")
+    result = solver.solve(target)
+    assert result.status == "converged", result.message
+    assert "link_5 has no collision box: its point is the link frame's origin" \
+        in result.message
+    pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["link_5"]
+    np.testing.assert_allclose(pose[:3, 3], target, atol=1e-3)
+    argv = ["ik", "--link", "link_5", "--target", ",".join(f"{v:.6f}" for v in target)]
+    assert main(argv) == 0
+    assert "link frame's origin" in capsys.readouterr().err
 
 
 def test_small_reachability_map_writes_csv_and_pictures(tmp_path):

@@ -29,7 +29,8 @@ def independent_check(problem, result):
     edges = ([np.array(c["cone_edges"]) for c in contacts]
              if problem.cone == "linearized" else None)
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
-                                 problem.object.pose.position, edges=edges, tol=1e-5)
+                                 problem.object.pose.position, edges=edges, tol=1e-5,
+                                 frame_rotation=problem.object.pose.rotation)
     assert check.ok, check.reasons
     local = problem.object.pose.to_local(points)
     assert np.all(problem.object.shape.region_distance(local) < 1e-6)
@@ -52,15 +53,19 @@ def test_every_object_and_cone_gives_a_verified_grasp(kind, cone):
         assert all(len(c.cone_edges) == 4 for c in result.contacts)
 
 
-def test_moving_the_object_moves_the_grasp_and_keeps_q1():
-    # Linearized cones move with the object, so Q1 is exactly invariant (torques are
-    # taken about object.position); nonlinear cones' Q1 uses a world-fixed pyramid.
-    still = problem_from_dict({"object": OBJECTS["cylinder"], "seed": 4, "cone": "linearized"})
+@pytest.mark.parametrize("cone", ["linearized", "nonlinear"])
+def test_moving_the_object_moves_the_grasp_and_keeps_q1(cone):
+    # Cones, and the pyramids that bound a nonlinear cone's Q1, move with the object, so
+    # Q1 is invariant (torques are taken about object.position).
+    still = problem_from_dict({"object": OBJECTS["cylinder"], "seed": 4, "cone": cone})
     moved = problem_from_dict({"object": {**OBJECTS["cylinder"], **TILTED}, "seed": 4,
-                               "cone": "linearized"})
+                               "cone": cone})
     a, b = PLANNER.plan(still), PLANNER.plan(moved)
     assert a.status == b.status == "converged"
     assert b.q1 == pytest.approx(a.q1, rel=1e-6)
+    assert (b.q1_upper is None) == (cone == "linearized")
+    if cone == "nonlinear":
+        assert b.q1_upper == pytest.approx(a.q1_upper, rel=1e-6) and a.q1 <= a.q1_upper
     expected = moved.object.pose.to_world(np.array([c.position for c in a.contacts]))
     assert np.allclose([c.position for c in b.contacts], expected, atol=1e-7)
 
@@ -119,7 +124,7 @@ def test_result_json_has_the_contract_fields():
                                              "cone": "linearized"}))
     data = result.to_dict()
     for key in ("status", "object", "friction_coefficient", "cone", "num_cone_edges",
-                "contacts", "q1", "sdp_calls", "rank_residual", "solve_seconds",
+                "contacts", "q1", "sdp_calls", "rank_gap", "solve_seconds",
                 "build_seconds"):
         assert key in data
     assert set(data["contacts"][0]) == {"position", "normal", "force", "cone_edges"}

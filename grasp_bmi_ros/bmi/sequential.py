@@ -106,12 +106,20 @@ class BmiResult:
     restarts: int = 0
     # Converged by polishing x_k (and accepted by the caller's check), not by rank gap.
     polished: bool = False
+    residual: float = None  # the program's largest violation at a polished x
     polish_attempts: int = 0
     polish_seconds: float = 0.0
+    # trace(X) - x'x per iteration, summed over blocks: what convergence is judged on
+    # (t_k also counts the distance to the randomised linearisation point).
+    rank_gaps: list = field(default_factory=list)
 
     @property
     def rank_residual(self):
         return self.rank_residuals[-1] if self.rank_residuals else None
+
+    @property
+    def rank_gap(self):
+        return self.rank_gaps[-1] if self.rank_gaps else None
 
     def value(self, expressions):
         """Evaluate polynomials of the program's variables at the solution."""
@@ -122,10 +130,12 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None, accept=Non
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
-    how callers solve many instances of one problem structure cheaply. ``accept(x)`` is
-    the caller's own check of a polished point: one it refuses does not end the run
-    (Algorithm 1 goes on), one it takes ends it as ``converged`` with ``polished`` set.
-    Without ``accept`` a polished point is taken on the program's residuals alone.
+    how callers solve many instances of one problem structure cheaply. ``should_stop``
+    is polled before every SDP and after every interior-point iteration inside one;
+    once it says stop, the status is ``cancelled``. ``accept(x)`` is the caller's own
+    check of a polished point: one it refuses does not end the run (Algorithm 1 goes
+    on), one it takes ends it as ``converged`` with ``polished`` set. Without ``accept``
+    a polished point is taken on the program's residuals alone.
     """
     options = options or SequentialSdpOptions()
     start = time.perf_counter()
@@ -198,6 +208,7 @@ class _Run:
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
             gap = self._rank_gap(moments)
+            result.rank_gaps.append(gap)
             if gap <= self.options.rank_tolerance:
                 result.status = "converged"
                 return result
@@ -253,6 +264,7 @@ class _Run:
             result.polish_seconds += time.perf_counter() - start
             if x is not None and (self.accept is None or self.accept(x)):
                 result.x, result.status, result.polished = x, "converged", True
+                result.residual = polisher.violation(x)
                 return True
         return False
 
@@ -271,12 +283,15 @@ class _Run:
         if self.should_stop():
             self.result.status = "cancelled"
             return None
-        solution = self.relaxation.solve(q, tolerance)
+        solution = self.relaxation.solve(q, tolerance, self.should_stop)
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
+        if solution.status == "cancelled":
+            result.status = "cancelled"
+            return None
         return solution
 
     def _cost_at(self, z):

@@ -8,19 +8,20 @@ posture is then checked by forward kinematics through yourdfpy like every planne
 import numpy as np
 
 from ..bmi.linearization import assign, complete, restore, variable_indices
-from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions, resolve_face
+from ..grasp.finger_contacts import finger_geometry
+from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
 
 
 class HandPosture:
     """Kinematic constraints for ``sos.quality_program`` and what reads them back."""
 
-    def __init__(self, problem, size):
+    def __init__(self, problem, frame):
         self.problem = problem
-        self.size = size
+        self.frame = frame  # the object's UnitFrame
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
-        self.faces = [(link, resolve_face(problem.robot.model, link, face))
-                      for link, face in problem.robot.contact_faces]
+        self.faces = [(link, finger_geometry(problem.robot.model, link, spec))
+                      for link, spec in problem.robot.contact_faces]
         self.variables = None
         self.program = None  # the grasp geometry and kinematics, without the certificate
 
@@ -28,8 +29,8 @@ class HandPosture:
         """Eq. 18-21 for the geometry's contacts (``quality_program``'s add_constraints)."""
         robot = self.problem.robot
         self.variables, _ = add_posture(
-            program, geometry.points, geometry.axes, self.size, self.problem.object.pose,
-            robot.model, robot.limits, robot.contact_faces)
+            program, geometry.points, geometry.axes, self.frame, robot.model, robot.limits,
+            robot.contact_faces)
         self.program = program.copy()
 
     def state(self, grasp, geometry, base):
