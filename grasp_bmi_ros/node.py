@@ -46,7 +46,7 @@ from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
 from .planner import GraspResult, optimize, plan, problem_from_dict
-from .planner.schema import CONE_TYPES, OBJECT_FIELDS, OBJECT_TYPES
+from .planner.schema import CONE_TYPES, MESH_SURFACES, OBJECT_FIELDS, OBJECT_TYPES
 from .robots import shipped_robot_path
 
 PACKAGE = "grasp_bmi_ros"
@@ -87,7 +87,8 @@ def _descriptor(description, low=None, high=None, read_only=False, dynamic=False
 # for parameters: they come from the object topics.
 PARAMETER_FIELDS = {kind: OBJECT_FIELDS[kind] for kind in
                     ("sphere", "ellipsoid", "cylinder", "polyhedron")}
-PARAMETER_FIELDS["mesh"] = ("mesh_file", "facet_shrink")
+PARAMETER_FIELDS["mesh"] = ("mesh_file", "surface", "facet_shrink")
+PARAMETER_FIELDS["point_cloud"] = ("points_file", "noise", "facet_shrink")
 assert set(PARAMETER_FIELDS) <= set(OBJECT_TYPES)
 
 
@@ -107,8 +108,13 @@ PARAMETERS = {
     "object.vertices": (_CUBE, _descriptor("Polyhedron vertices, x y z of each in turn, "
                                            "in the object frame [m].")),
     "object.mesh_file": ("", _descriptor("Mesh file (any format trimesh reads), grasped on "
-                                         "its convex hull; relative to the working "
-                                         "directory.")),
+                                         "its real surface (object.surface); relative to "
+                                         "the working directory.")),
+    "object.surface": ("real", _descriptor("Mesh: real (contacts on the mesh itself) or "
+                                           "hull (on its convex hull).")),
+    "object.points_file": ("", _descriptor("Point cloud file (PLY, PCD, XYZ/CSV, NPY); "
+                                           "relative to the working directory.")),
+    "object.noise": (0.0, _descriptor("Point cloud: sensor noise std dev [m].", 0.0, 1.0)),
     "object.facet_shrink": (0.8, _descriptor("Polyhedron/mesh: each facet's admissible "
                                              "region, shrunk about its centroid.", 0.01, 1.0)),
     "object.position": ([0.0, 0.0, 0.0], _descriptor("Object origin in object.frame_id [m]; also "
@@ -206,6 +212,7 @@ def _faces(values):
 
 CHECKS = {
     "object.type": _choice(tuple(PARAMETER_FIELDS)),
+    "object.surface": _choice(MESH_SURFACES),
     "object.semi_axes": _positive_triple,
     "object.vertices": _vertices,
     "object.position": _numbers(3),
@@ -379,7 +386,7 @@ class _Request:
         if self.robot is not None:
             return False
         if self.object_topic is None:
-            return self.values["object.type"] != "mesh"
+            return self.values["object.type"] not in ("mesh", "point_cloud")
         return self.object_topic == PRIMITIVE_TOPIC
 
     def data(self):

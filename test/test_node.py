@@ -570,15 +570,19 @@ def test_a_cloud_without_z_ends_its_job_in_an_error_and_the_node_serves_on(harne
     assert harness.result(harness.start("plan"))["status"] == "converged"
 
 
-def _sphere_samples(radius, count, center):
+def _box_samples(half, count, center):
+    """Points on the surface of an axis-aligned cube: a cloud with flat faces to grasp."""
     rng = np.random.default_rng(0)
-    directions = rng.normal(size=(count, 3))
-    return center + radius * directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    points = rng.uniform(-half, half, size=(count, 3))
+    axis = rng.integers(0, 3, size=count)
+    points[np.arange(count), axis] = half * rng.choice([-1.0, 1.0], size=count)
+    return center + points
 
 
 @needs_surfaces
 def test_a_cloud_on_the_topic_is_grasped_in_its_own_frame(harness):
-    points = _sphere_samples(0.05, 300, np.array([0.4, 0.0, 0.2]))
+    centre = np.array([0.4, 0.0, 0.2])
+    points = _box_samples(0.04, 3000, centre)
     points[::10] = np.nan  # invalid returns: skipped
     _send_object(harness, "object_cloud", _cloud(points, frame_id="camera_optical"))
     result = harness.result(harness.start("plan"))
@@ -588,10 +592,10 @@ def test_a_cloud_on_the_topic_is_grasped_in_its_own_frame(harness):
     assert obj["type"] == "point_cloud" and obj["frame_id"] == "camera_optical"
     assert obj["position"] == [0.0, 0.0, 0.0] and obj["orientation"] == [0.0, 0.0, 0.0, 1.0]
     assert independently_verified(result).ok
-    centre = np.array([0.4, 0.0, 0.2])
     for contact in result["contacts"]:
-        assert np.linalg.norm(np.array(contact["position"]) - centre) == pytest.approx(
-            0.05, abs=0.01)
+        # On a face of the cube: its largest coordinate about the centre is the half side.
+        offset = np.abs(np.array(contact["position"]) - centre)
+        assert offset.max() == pytest.approx(0.04, abs=2e-3)
 
 
 @needs_surfaces

@@ -20,7 +20,8 @@ from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
-from ..grasp.quality import Q1_CONE_EDGES, canonical_cone_edges, verify_force_closure
+from ..grasp.quality import (Q1_CONE_EDGES, canonical_cone_edges, verify_force_closure,
+                             verify_on_surface)
 from ..grasp.unit_frame import UnitFrame
 from .result import Contact, GraspResult, Progress
 
@@ -185,6 +186,9 @@ def _shape_numbers(shape):
             yield from np.ravel(getattr(shape, name))
     if hasattr(shape, "vertices"):
         yield from np.ravel(shape.vertices - shape.center)
+    # A mesh's or cloud's admissible polygons are not a function of its vertices.
+    for facet in getattr(shape, "facets", ()) if hasattr(shape, "surface_deviation") else ():
+        yield from np.ravel(facet.shrunk_polygon - shape.center)
 
 
 def new_result(problem):
@@ -286,6 +290,14 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
         "lp_margin": check.lp_margin,
         "max_region_distance": region_distance,
     }
+    # Meshes and point clouds: each contact on the measured surface itself, checked here
+    # against the mesh or cloud rather than the admissible facets it was planned on.
+    distance, angle, reasons = verify_on_surface(problem.object.shape, pose.to_local(points),
+                                                 pose.vector_to_local(normals))
+    if distance is not None:
+        result.verification["max_surface_distance"] = distance
+        result.verification["max_surface_angle"] = angle
+        result.verification["reasons"] += reasons
     result.q1 = check.q1
     if edges is None:
         result.q1_upper = check.q1_upper
