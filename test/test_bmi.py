@@ -233,3 +233,15 @@ def test_should_stop_interrupts_an_sdp_between_its_interior_point_iterations():
     result = solve_bmi(relaxation, should_stop=stop_inside_the_first_sdp)
     assert result.status == "cancelled"
     assert result.sdp_calls == 1 and result.solver_iterations[0] <= 1
+
+
+def test_a_programs_polisher_goes_with_the_program():
+    import gc
+    import weakref
+
+    program, _ = circle_program(0.4)
+    polisher = weakref.ref(polisher_for(program))
+    assert polisher_for(program) is polisher()
+    del program
+    gc.collect()
+    assert polisher() is None

@@ -53,7 +53,7 @@ class Polisher:
     """Gauss-Newton steps with cones on one ``BilinearProgram``, set up once."""
 
     def __init__(self, program):
-        self.program = program
+        # No reference to the program is kept: polisher_for's cache is keyed weakly by it.
         self.num_variables = n = program.num_variables
         by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
         constants, linear, quadratic, scales = [], [], [], []
