@@ -112,10 +112,11 @@ def test_problems_without_force_closure_are_never_reported_converged(problem):
 def test_synthesis_reports_progress_and_can_be_cancelled():
     seen = []
     problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
+    # Asked after the first iteration: the polish that would end the run is not tried.
     result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 2)
     assert result.status == "cancelled"
-    assert [p.iteration for p in seen] == [1, 2]
-    assert seen[-1].sdp_calls == result.sdp_calls == 3
+    assert [p.iteration for p in seen] == [0, 1]
+    assert seen[-1].sdp_calls == result.sdp_calls == 2
 
 
 def test_result_json_has_the_contract_fields():
@@ -128,3 +129,20 @@ def test_result_json_has_the_contract_fields():
         assert key in data
     assert set(data["contacts"][0]) == {"position", "normal", "force", "cone_edges"}
     assert data["object"]["radius"] == 0.05
+
+
+def test_a_polished_grasp_that_fails_verification_is_never_reported(monkeypatch):
+    import dataclasses
+
+    import grasp_bmi_ros.planner.synthesis as synthesis
+    real = synthesis.verify_force_closure
+
+    def failing(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), ok=False, reasons=["refused"])
+
+    monkeypatch.setattr(synthesis, "verify_force_closure", failing)
+    problem = problem_from_dict({"object": OBJECTS["sphere"], "max_iterations": 4,
+                                 "attempts": 1})
+    result = GraspPlanner().plan(problem)
+    assert result.status == "not_converged"
+    assert result.message == "independent check failed: refused"

@@ -10,6 +10,11 @@ Two additions of Section 2.3 and of our own prototype: x_lin is drawn from
 N(x_k, X_k - x_k x_k') (the randomisation step), and when t_k stalls the linearisation
 restarts from a fresh draw around the first relaxation's solution.
 
+Without a cost, x_k is also polished (``polish``) once the rank gap is below
+``polish_gap``: Gauss-Newton steps on the BMI itself from x_k and from a point drawn about
+it. A polished point that satisfies the program and the caller's ``accept`` check ends the
+run as ``converged`` (``polished`` set); otherwise the iterations go on as above.
+
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
@@ -20,8 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .polish import polisher_for
 from .polynomial import evaluate
 from .relaxation import SemidefiniteRelaxation
+
+_TIGHT_BELOW_GAP = 1e-3
 
 
 @dataclass
@@ -44,11 +52,28 @@ class SequentialSdpOptions:
     # Optimisation only: initial weight of the rank term and its growth per stalled step.
     rank_weight: float = 1.0
     rank_weight_growth: float = 2.0
+    # Feasibility only: polish the BMI from x_k (bmi.polish) once the rank gap is below
+    # this, and stop if the polished point satisfies the program and the caller's check.
+    # Measured on unit-size grasps: the first relaxation of linearised cones has gaps of
+    # 20-25 and polishes from it failed 59/60 times, those of nonlinear cones 8-9 (most
+    # succeed); after one iteration gaps are 5-10 and polishes mostly succeed.
+    polish_gap: float = 12.0
+    polish_tolerance: float = 1e-7
+    # Besides x_k itself, polish this many points drawn about it, while at least
+    # polish_draw_rate of this run's polishes have succeeded. Measured: on
+    # polyhedra and meshes 1 in 5 polishes succeeds, and the failed draws cost more QPs
+    # than the SDPs they save; on smooth shapes most succeed.
+    polish_draws: int = 2
+    polish_draw_rate: float = 0.3
+    # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
+    # first while the rank gap is above 1e-3 (their points only seed a polish and the next
+    # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
+    intermediate_tolerance: float = 1e-5
 
 
 @dataclass
 class IterationReport:
-    """What a progress callback sees after every SDP call."""
+    """What a progress callback sees after every SDP call (iteration 0: the first relaxation)."""
 
     iteration: int
     sdp_calls: int
@@ -79,6 +104,11 @@ class BmiResult:
     relaxation_lower_bound: float = None
     cost: float = None
     restarts: int = 0
+    # Converged by polishing x_k (and accepted by the caller's check), not by rank gap.
+    polished: bool = False
+    residual: float = None  # the program's largest violation at a polished x
+    polish_attempts: int = 0
+    polish_seconds: float = 0.0
     # trace(X) - x'x per iteration, summed over blocks: what convergence is judged on
     # (t_k also counts the distance to the randomised linearisation point).
     rank_gaps: list = field(default_factory=list)
@@ -96,13 +126,16 @@ class BmiResult:
         return evaluate(expressions, self.x)
 
 
-def solve_bmi(problem, options=None, progress=None, should_stop=None):
+def solve_bmi(problem, options=None, progress=None, should_stop=None, accept=None):
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
     how callers solve many instances of one problem structure cheaply. ``should_stop``
     is polled before every SDP and after every interior-point iteration inside one;
-    once it says stop, the status is ``cancelled``.
+    once it says stop, the status is ``cancelled``. ``accept(x)`` is the caller's own
+    check of a polished point: one it refuses does not end the run (Algorithm 1 goes
+    on), one it takes ends it as ``converged`` with ``polished`` set. Without ``accept``
+    a polished point is taken on the program's residuals alone.
     """
     options = options or SequentialSdpOptions()
     start = time.perf_counter()
@@ -111,7 +144,7 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None):
     else:
         relaxation = SemidefiniteRelaxation(problem)
         build_seconds = relaxation.build_seconds
-    run = _Run(relaxation, options, progress, should_stop, start)
+    run = _Run(relaxation, options, progress, should_stop, start, accept)
     result = run.execute()
     result.build_seconds = build_seconds
     result.total_seconds = time.perf_counter() - start
@@ -119,13 +152,16 @@ def solve_bmi(problem, options=None, progress=None, should_stop=None):
 
 
 class _Run:
-    def __init__(self, relaxation, options, progress, should_stop, start):
+    def __init__(self, relaxation, options, progress, should_stop, start, accept):
         self.relaxation = relaxation
+        self.accept = accept
         self.options = options
         self.progress = progress
         self.should_stop = should_stop or (lambda: False)
         self.start = start
         self.rng = np.random.default_rng(options.seed)
+        self.polish_rng = np.random.default_rng([options.seed, 1])
+        self.polish_successes = 0
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
@@ -143,14 +179,21 @@ class _Run:
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
+        # Iteration 0 is the first relaxation; a polish may end the run right after it.
+        self._report(0, self._rank_gap(first_moments))
+        if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
+                and self._polish(first.z, first_moments, self.options.polish_draws):
+            return result
         x_lin = self._linearization_point(first_moments,
                                           self.options.randomize_every_step)
         z = first.z
         best, best_at = np.inf, 0
+        gap = self._rank_gap(first_moments)
         for iteration in range(1, self.options.max_iterations + 1):
             linearized_rank = self.trace - 2.0 * self._spread(x_lin)
             q = self.cost_vector * self.has_cost + weight * linearized_rank
-            solution = self._call(q)
+            loose = not self.has_cost and gap > _TIGHT_BELOW_GAP
+            solution = self._call(q, self.options.intermediate_tolerance if loose else None)
             if solution is None:
                 return result
             if solution.status != "feasible":
@@ -164,9 +207,13 @@ class _Run:
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
-            result.rank_gaps.append(self._rank_gap(moments))
-            if result.rank_gaps[-1] <= self.options.rank_tolerance:
+            gap = self._rank_gap(moments)
+            result.rank_gaps.append(gap)
+            if gap <= self.options.rank_tolerance:
                 result.status = "converged"
+                return result
+            if not self.has_cost and gap <= self.options.polish_gap \
+                    and self._polish(z, moments, self.options.polish_draws):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
@@ -183,6 +230,44 @@ class _Run:
         result.x = z[: self.relaxation.program.num_variables].copy()
         return result
 
+    def _polish(self, z, moments, draws):
+        """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
+
+        The draws come from N(x_k, X_k - x_k x_k') like the randomisation step, but from
+        their own generator, so Algorithm 1's own sequence is the same with or without.
+        Also True, with status ``cancelled``, if a stop is asked for before polishing.
+        """
+        result = self.result
+        if self.should_stop():
+            result.status = "cancelled"
+            return True
+        polisher = polisher_for(self.relaxation.program)
+        # Tagged constants may have been replaced in the relaxation since it was built.
+        for tag, constants in self.relaxation.tagged_constants().items():
+            polisher.update_constants(tag, constants)
+        n = self.relaxation.program.num_variables
+        # Laplace's estimate of the chance that a polish succeeds, from this run only (so
+        # that a seed gives the same grasp whatever was planned before).
+        if (self.polish_successes + 1) / (result.polish_attempts + 2) \
+                < self.options.polish_draw_rate:
+            draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
+        for k in range(draws + 1):
+            start = time.perf_counter()
+            candidate = z[:n].copy()
+            if k:
+                for members, point in zip(self.relaxation.components,
+                                          self._draw(moments, self.polish_rng)):
+                    candidate[members] = point
+            result.polish_attempts += 1
+            x, _ = polisher.polish(candidate, self.options.polish_tolerance)
+            self.polish_successes += x is not None
+            result.polish_seconds += time.perf_counter() - start
+            if x is not None and (self.accept is None or self.accept(x)):
+                result.x, result.status, result.polished = x, "converged", True
+                result.residual = polisher.violation(x)
+                return True
+        return False
+
     def _finish_first(self, solution):
         result = self.result
         if solution is None:
@@ -194,11 +279,11 @@ class _Run:
             result.status = "solver_failed"
         return result
 
-    def _call(self, q):
+    def _call(self, q, tolerance=None):
         if self.should_stop():
             self.result.status = "cancelled"
             return None
-        solution = self.relaxation.solve(q, self.should_stop)
+        solution = self.relaxation.solve(q, tolerance, self.should_stop)
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
@@ -218,14 +303,17 @@ class _Run:
 
     def _linearization_point(self, moments, draw=True):
         """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
+        if not (self.options.randomize and draw):
+            return [x for x, _ in moments]
+        return self._draw(moments, self.rng)
+
+    @staticmethod
+    def _draw(moments, rng):
         points = []
         for x, X in moments:
-            if not (self.options.randomize and draw):
-                points.append(x)
-                continue
             values, vectors = np.linalg.eigh(X - np.outer(x, x))
             root = vectors * np.sqrt(np.clip(values, 0.0, None))
-            points.append(x + root @ self.rng.standard_normal(len(x)))
+            points.append(x + root @ rng.standard_normal(len(x)))
         return points
 
     def _spread(self, points):

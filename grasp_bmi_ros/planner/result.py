@@ -50,6 +50,10 @@ class GraspResult:
     sdp_calls: int = 0
     rank_gap: float = None
     rank_gaps: list = field(default_factory=list)
+    # Converged by polishing an SDP point (bmi.polish) rather than on the rank gap: then
+    # what convergence was judged on is bmi_residual, the BMI's largest violation there.
+    polished: bool = False
+    bmi_residual: float = None
     rank_residuals: list = field(default_factory=list)
     solve_seconds: float = 0.0
     build_seconds: float = 0.0
