@@ -1,5 +1,8 @@
-"""Every shipped problem in config/ plans as its comments say: a converged, verified grasp,
-or (the two no-grasp examples) a proof that none exists."""
+"""Every shipped problem in config/ plans as its comments say.
+
+That is a converged, verified grasp, or (the two no-grasp examples) a proof that none
+exists.
+"""
 
 from pathlib import Path
 
