@@ -36,8 +36,12 @@ def verified(problem, result):
                                  frame_rotation=pose.rotation)
     assert check.ok, check.reasons
     assert np.all(problem.object.shape.region_distance(pose.to_local(points)) < 1e-6)
-    # What convergence was judged on, under its own name, is what converged means.
-    assert data["rank_gap"] <= 1e-6
+    # What convergence was judged on, under its own name, is what converged means: the
+    # rank gap, or for a polished SDP point the BMI's own residual there.
+    if data["polished"]:
+        assert data["bmi_residual"] <= 1e-7
+    else:
+        assert data["rank_gap"] <= 1e-6
     return check
 
 
@@ -134,11 +138,9 @@ def test_shipped_problems_without_a_grasp_are_proved_infeasible(name, words):
 
 
 def test_soft_contacts_are_not_refused_by_the_point_contact_rule():
-    problem = problem_from_dict({"object": {"type": "sphere", "radius": 0.05}, "contacts": 2,
-                                 "max_iterations": 2, "attempts": 1})
-    soft = SimpleNamespace(**{name: getattr(problem, name)
-                              for name in problem.__dataclass_fields__},
-                           contact_model="soft")
+    soft = problem_from_dict({"object": {"type": "sphere", "radius": 0.05}, "contacts": 2,
+                              "contact_model": "soft", "torsional_friction": 0.005,
+                              "max_iterations": 2, "attempts": 1})
     result = PLANNER.plan(soft)
     assert "two point contacts" not in result.message and result.sdp_calls > 0
 

@@ -45,7 +45,7 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
         np.testing.assert_allclose(result.reached_point, reached, atol=1e-12)
         for name, (lower, upper) in robot.joint_limits().items():
             assert lower <= result.joint_positions[name] <= upper, name
-        assert result.sdp_calls >= 2 and result.seconds > 0
+        assert result.sdp_calls >= 1 and result.seconds > 0
 
 
 def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
@@ -72,8 +72,13 @@ def test_a_target_at_joint_limit_corners_is_decided_by_restarts(robot):
     point = np.array([0.05, 0.01, 0.0])
     pose = robot.forward_kinematics(corner)["link_6"]
     target = pose[:3, :3] @ point + pose[:3, 3]
-    short = IkSolver(robot, "link_6", point, options=IkOptions(attempts=2))
-    assert short.solve(target).status == "not_converged"
+    # Without the polish 2 attempts were not enough (the restarts decided it); now they
+    # may be: either way nothing unverified is reported.
+    short = IkSolver(robot, "link_6", point, options=IkOptions(attempts=2)).solve(target)
+    assert short.status in ("converged", "not_converged")
+    if short.status == "converged":
+        pose = robot.forward_kinematics_yourdfpy(short.joint_positions)["link_6"]
+        np.testing.assert_allclose(pose[:3, :3] @ point + pose[:3, 3], target, atol=1e-3)
     result = IkSolver(robot, "link_6", point).solve(target)
     assert result.status == "converged", result.message
     pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["link_6"]
@@ -176,10 +181,8 @@ def test_reachability_runs_on_a_local_ray_instance(tmp_path):
 
 
 @pytest.fixture
-def main(monkeypatch):
-    """Return the real ``grasp-bmi`` entry point, with these subcommands registered."""
-    commands = tuple(dict.fromkeys(cli.COMMANDS + ("ik", "reachability")))
-    monkeypatch.setattr(cli, "COMMANDS", commands)
+def main():
+    """Return the real ``grasp-bmi`` entry point (it registers every subcommand)."""
     return cli.main
 
 

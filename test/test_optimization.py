@@ -84,9 +84,9 @@ def test_cancel_is_honoured_before_the_next_sdp(monkeypatch):
     solves, asked = [], []
     solve = relaxation_module.SemidefiniteRelaxation.solve
 
-    def counted(self, q, should_stop=None):
+    def counted(self, q, *args, **kwargs):
         solves.append(1)
-        return solve(self, q, should_stop)
+        return solve(self, q, *args, **kwargs)
 
     monkeypatch.setattr(relaxation_module.SemidefiniteRelaxation, "solve", counted)
 

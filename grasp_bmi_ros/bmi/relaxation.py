@@ -20,6 +20,8 @@ from scipy.sparse.csgraph import connected_components
 _SQRT2 = np.sqrt(2.0)
 _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
+# What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
+_TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
 _CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
@@ -79,6 +81,7 @@ class SemidefiniteRelaxation:
             sp.csc_matrix((offset, offset)), np.zeros(offset), self._A, self._b,
             [_CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
         )
+        self._tolerance = None
         self.build_seconds = time.perf_counter() - start
 
     # -- lifting -----------------------------------------------------------------------
@@ -173,15 +176,29 @@ class SemidefiniteRelaxation:
         self._b[rows] = constants
         self._solver.update(b=self._b)
 
+    def tagged_constants(self):
+        """{tag: the constant terms its constraints have now}, after update_constants."""
+        return {tag: self._b[rows].copy() for tag, rows in self._tagged_rows.items()}
+
     # -- solving -----------------------------------------------------------------------
 
-    def solve(self, q, should_stop=None):
+    def solve(self, q, tolerance=None, should_stop=None):
         """Minimise q' z over the relaxation (only the cost changes between calls).
 
+        ``tolerance`` loosens Clarabel's gap and feasibility tolerances for this call (an
+        intermediate SDP whose point only seeds the next step); None keeps the defaults.
         ``should_stop`` is polled after every interior-point iteration: one SDP of a
         robot problem takes seconds, too long to wait for a cancel. Status ``cancelled``
         when it stopped the solve.
         """
+        if tolerance != self._tolerance:
+            settings = self._solver.get_settings()
+            defaults = clarabel.DefaultSettings()
+            for name in _TOLERANCES:
+                setattr(settings, name, getattr(defaults, name) if tolerance is None
+                        else max(tolerance, getattr(defaults, name)))
+            self._solver.update(settings=settings)
+            self._tolerance = tolerance
         self._solver.update(q=np.asarray(q, dtype=float))
         if should_stop is not None:
             self._solver.set_termination_callback(lambda info: bool(should_stop()))

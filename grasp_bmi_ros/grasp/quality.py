@@ -31,6 +31,10 @@ Q1_CONE_EDGES = 16
 # grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
 # starts, gave the same to 0.1%), for about 10 ms.
 UPPER_BOUND_STEPS = 100
+# qhull's Q1 alone decides force closure when it is above this fraction of the largest
+# (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
+# boundary the LP cross-checks it.
+LP_CROSS_CHECK_BELOW = 1e-6
 
 _AXES = np.eye(3)
 # (a x b)_i = eps_ijl a_j b_l.
@@ -306,7 +310,8 @@ class ForceClosureCheck:
     ``rank`` is that of G and ``wrench_rank`` that of the primitive wrenches of eq. 22,
     ``equilibrium_residual`` is |G f| / sum |f_i|, ``worst_cone_violation`` the largest
     per-contact violation (negative: strictly inside), ``q1`` / ``q1_reason`` come from
-    exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches.
+    exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches
+    (``lp_margin`` is None when Q1 alone decided).
     With nonlinear cones ``q1`` is the inscribed pyramids' exact Q1, a lower bound of the
     cones' Q1, and ``q1_upper`` an upper bound (the least ``disk_support`` along the
     pyramids' facet normals); with linearized cones ``q1`` is exact and ``q1_upper`` is
@@ -375,11 +380,15 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
-    hull by both qhull (Q1 > 0) and the LP (margin > tol); the last alone proves force
-    closure. With ``torsional_friction`` gamma > 0 the contacts are soft fingers:
-    ``torsions`` (n,) are the torques tau_i about the normals, in eq. 8b as tau_i c_i and
-    strictly inside |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the
-    torsion (``primitive_wrenches``).
+    hull. The hull's facets (qhull's H-representation) give that and the exact Q1
+    together: Q1 > 0 is the origin strictly inside a full-dimensional hull. Only when
+    Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
+    could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
+    force closure).
+    With ``torsional_friction`` gamma > 0 the contacts are soft fingers: ``torsions`` (n,)
+    are the torques tau_i about the normals, in eq. 8b as tau_i c_i and strictly inside
+    |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the torsion
+    (``primitive_wrenches``).
     """
     points = _array(points, "points", (None, 3))
     count = len(points)
@@ -443,16 +452,19 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         origin = _array(torque_origin, "torque_origin", (3,))
         q1_upper = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
                                        frame_rotation)
-    margin = force_closure_lp(wrenches)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
-    if not margin > tol:
-        reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
-                       "inside the primitive wrench hull")
-    # The LP's margin proves strict interiority only together with full rank.
     wrench_rank = _rank(wrenches)
-    if (q1.value > 0) != (margin > tol and wrench_rank == 6):
-        reasons.append("qhull (Q1) and the LP disagree about force closure")
+    scale = np.linalg.norm(wrenches @ _weight_root(weight), axis=1).max()
+    margin = None
+    if not q1.value > LP_CROSS_CHECK_BELOW * scale:
+        margin = force_closure_lp(wrenches)
+        if not margin > tol:
+            reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
+                           "inside the primitive wrench hull")
+        # The LP's margin proves strict interiority only together with full rank.
+        if (q1.value > 0) != (margin > tol and wrench_rank == 6):
+            reasons.append("qhull (Q1) and the LP disagree about force closure")
     return ForceClosureCheck(ok=not reasons, reasons=reasons, rank=rank,
                              equilibrium_residual=residual,
                              worst_cone_violation=float(np.max(violations)), q1=q1.value,

@@ -12,7 +12,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-import yourdfpy
 from lxml import etree
 from scipy.spatial.transform import Rotation
 
@@ -229,6 +228,8 @@ class RobotModel:
 
     def yourdfpy_urdf(self, build_scene_graph=True):
         """Return the URDF loaded by yourdfpy (meshes never loaded), for independent FK."""
+        import yourdfpy  # 1.3 s to import: only robot problems load it
+
         return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(self.urdf_xml)),
                                   build_scene_graph=build_scene_graph, load_meshes=False)
 
@@ -302,6 +303,8 @@ def _read_source(source):
 
 
 def _parse(xml):
+    import yourdfpy  # 1.3 s to import: only robot problems load it
+
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
     try:
         root = etree.fromstring(xml)

@@ -13,7 +13,7 @@ from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck
 from .result import Contact, GraspResult
-from .synthesis import REGION_TOLERANCE, new_result, record_grasp, verify_posture
+from .synthesis import REGION_TOLERANCE, checked_by, new_result, record_grasp, verify_posture
 
 
 def verified_start(problem, start):
@@ -69,5 +69,5 @@ def verified_start(problem, start):
         raise InputError("start", "is not a verified grasp of this problem: "
                          + "; ".join(result.verification["reasons"]))
     result.status = "converged"
-    result.message = "start grasp verified by LP and qhull"
+    result.message = "start grasp verified by " + checked_by(result)
     return result

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
@@ -51,7 +51,7 @@ class GraspPlanner:
         start = time.perf_counter()
         reason = proved_infeasible(problem.contacts, problem.friction_coefficient,
                                    problem.object.shape,
-                                   getattr(problem, "contact_model", "point"))
+                                   problem.contact_model)
         if reason is not None:
             result = new_result(problem)
             result.status = "infeasible"
@@ -71,7 +71,9 @@ class GraspPlanner:
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
                                                seed=problem.seed + attempt,
                                                randomize_every_step=problem.robot is None)
-                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
+                # A polished point ends Algorithm 1 only once it passes _accept.
+                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
+                                lambda x: _accept(problem, structure, x, result))
                 reporter.absorb(bmi)
                 if bmi.status == "infeasible":
                     _report_infeasible(result, bmi, problem, structure)
@@ -86,7 +88,7 @@ class GraspPlanner:
                                       if bmi.rank_gaps else bmi.solver_status)
                     attempt += 1
                     continue
-                if _accept(problem, structure, bmi, result):
+                if bmi.polished or _accept(problem, structure, bmi.x, result):
                     break
                 # Overlaps the BMI did not model: model them and solve again (the set of
                 # pairs only grows, so this ends), without spending an attempt.
@@ -178,6 +180,7 @@ class _Reporter:
         result.rank_residuals = list(bmi.rank_residuals)
         result.rank_gaps = list(bmi.rank_gaps)
         result.rank_gap = bmi.rank_gap
+        result.polished, result.bmi_residual = bmi.polished, bmi.residual
 
 
 def _structure_key(problem):
@@ -265,15 +268,15 @@ def _report_infeasible(result, bmi, problem, structure):
                           f"did not verify ({bmi.solver_status})")
 
 
-def _accept(problem, structure, bmi, result):
-    """Snap the solution onto the surface, map it to the world and verify it there."""
+def _accept(problem, structure, x, result):
+    """Snap the BMI's solution x onto the surface, map it to the world, verify it there."""
     # The structure may be cached from a problem with another pose and size: the map to
     # the world is this problem's.
     frame = UnitFrame(problem.object.shape, problem.object.pose)
     grasp = structure.grasp
-    points = bmi.value(grasp.points)
+    points = evaluate(grasp.points, x)
     projected, normals = structure.shape.project(points)
-    axes = bmi.value(grasp.axes)
+    axes = evaluate(grasp.axes, x)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
     if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
@@ -281,34 +284,40 @@ def _accept(problem, structure, bmi, result):
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
         return False
-    forces = bmi.value(grasp.forces)
+    forces = evaluate(grasp.forces, x)
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [frame.vector_to_world(edges_about(bmi.value(cone.quaternion), normal, base))
+        edges = [frame.vector_to_world(edges_about(evaluate(cone.quaternion, x), normal, base))
                  for cone, normal in zip(grasp.cones, normals)]
     world_points = frame.to_world(projected)
     world_normals = frame.vector_to_world(normals)
     world_forces = frame.vector_to_world(forces)
     # tau of the unit-size object, times the size: N m for the same force scale.
-    torsions = None if grasp.torsions is None else bmi.value(grasp.torsions) * frame.size
+    torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x) * frame.size
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
     record_grasp(problem, world_points, world_normals, world_forces, edges, result,
                  off_region * frame.size, links, torsions)
     if structure.posture is not None:
-        _verify_posture(structure, bmi, world_points, world_normals, result)
+        _verify_posture(structure, x, world_points, world_normals, result)
     reasons = result.verification["reasons"]
     if reasons:
         result.status = "not_converged"
         result.message = "independent check failed: " + "; ".join(reasons)
         return False
     result.status = "converged"
-    result.message = "force closure verified by LP and qhull" + (
+    result.message = "force closure verified by " + checked_by(result) + (
         ", posture by forward kinematics (yourdfpy), its links clear of the object and "
         "the obstacles by exact distances (FCL)" if structure.posture else "")
     return True
+
+
+def checked_by(result):
+    """Say what verified the recorded grasp's force closure (the LP runs near the boundary)."""
+    lp = result.verification.get("lp_margin") is not None
+    return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
 
 
 def record_grasp(problem, points, normals, forces, edges, result, region_distance,
@@ -360,9 +369,9 @@ def record_grasp(problem, points, normals, forces, edges, result, region_distanc
     ]
 
 
-def _verify_posture(structure, bmi, points, normals, result):
+def _verify_posture(structure, x, points, normals, result):
     verify_posture(structure.posture_check, structure.posture.faces,
-                   joint_positions(bmi.x, structure.posture.robot), points, normals, result,
+                   joint_positions(x, structure.posture.robot), points, normals, result,
                    structure.collisions)
 
 

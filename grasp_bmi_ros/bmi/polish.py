@@ -1,0 +1,283 @@
+"""Polish: from a near-rank-one SDP point to a point that satisfies the BMI itself.
+
+Algorithm 1 stops when every lifted block has rank one to ``rank_tolerance`` (1e-6); on
+linearised cones that takes 5-10 SDPs, most of them spent closing a gap that is already
+small after one or two. Near a solution the bilinear constraints are close to their
+first-order expansion, so a few Newton-type steps reach the feasible set directly.
+
+Each step is the Gauss-Newton (Levenberg-Marquardt) step with the cones kept: at the
+current point x, with e the residuals of the expanded equality rows,
+
+    min_d  |e|^2 + damping |d|^2,  then x <- x + d
+    s.t.   e = h(x) + J_h(x) d              (equalities, as least squares)
+           g(x) + J_g(x) d in K             (inequalities, Lorentz cones, PSD)
+
+a convex QP over cones, solved by Clarabel. Why this and not a plain projected Newton
+step: equalities as least squares never make the step infeasible when some are
+redundant (a rotation's edges and their Gram rows), while inequalities, Lorentz cones and
+PSD matrices stay hard, which a projection would have to treat one cone type at a time.
+The damping adapts as in Levenberg-Marquardt: small near the solution (Gauss-Newton,
+quadratic convergence on the equalities), larger where a full step overshoots, which it
+does from a point drawn about a first, wide relaxation. The structure (which rows, which
+Jacobian entries) is fixed by the program, so Clarabel's problem is set up once per
+program and each step only updates numbers.
+
+When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
+the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
+candidate: what ``polish`` returns satisfies the program to ``tolerance`` (every row,
+eigenvalues of every PSD matrix), and the caller still judges it by its own independent
+check.
+"""
+
+import weakref
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from .program import BilinearProgram
+
+_SQRT2 = np.sqrt(2.0)
+_KINDS = ("zero", "nonnegative", "lorentz", "psd")
+_STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
+_FULL_STEP_PROGRESS = 0.25
+# Levenberg-Marquardt damping of |d|^2 against |e|^2: start, floor, and where to give up.
+INITIAL_DAMPING = 1e-3
+MIN_DAMPING = 1e-8
+MAX_DAMPING = 1e-1
+# Clarabel's gap tolerance of a step's QP: rough while the violation is above _ROUGH_ABOVE.
+_FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
+
+
+class Polisher:
+    """Gauss-Newton steps with cones on one ``BilinearProgram``, set up once."""
+
+    def __init__(self, program):
+        # No reference to the program is kept: polisher_for's cache is keyed weakly by it.
+        self.num_variables = n = program.num_variables
+        by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
+        constants, linear, quadratic, scales = [], [], [], []
+        self._blocks = []  # (kind, first row, length, matrix size) per cone
+        self._tagged_rows = {}
+        for kind in _KINDS:
+            for constraint in by_kind[kind]:
+                first = len(constants)
+                if constraint.tag:
+                    self._tagged_rows.setdefault(constraint.tag, []).extend(
+                        range(first, first + len(constraint.rows)))
+                size = constraint.size
+                row_scales = (_svec_scales(size) if kind == "psd"
+                              else [1.0] * len(constraint.rows))
+                for row, scale in zip(constraint.rows, row_scales):
+                    r = len(constants)
+                    constants.append(row.constant * scale)
+                    linear.extend((r, i, c * scale) for i, c in row.linear.items())
+                    quadratic.extend((r, i, j, c * scale)
+                                     for (i, j), c in row.quadratic.items())
+                    scales.append(scale)
+                self._blocks.append((kind, first, len(constraint.rows), size))
+        self.num_rows = m = len(constants)
+        self._constants = np.array(constants)
+        lin = np.array(linear, dtype=float).reshape(-1, 3)
+        quad = np.array(quadratic, dtype=float).reshape(-1, 4)
+        self._lin_r, self._lin_i = lin[:, 0].astype(int), lin[:, 1].astype(int)
+        self._lin_v = lin[:, 2]
+        self._q_r, self._q_i, self._q_j = (quad[:, k].astype(int) for k in range(3))
+        self._q_v = quad[:, 3]
+        self._num_zero = sum(length for kind, _, length, _ in self._blocks if kind == "zero")
+        self._index_cones()
+        # Jacobian entries in a fixed order: linear, then d/dx_i, then d/dx_j of products.
+        rows = np.concatenate([self._lin_r, self._q_r, self._q_r])
+        cols = np.concatenate([self._lin_i, self._q_i, self._q_j])
+        keys = cols * m + rows  # CSC order: by column, then by row
+        unique, self._slot = np.unique(keys, return_inverse=True)
+        self._jac_rows, jac_cols = unique % m, unique // m
+        # A = [-J, -[I; 0]] in CSC, built by hand so that explicit zeros stay in the
+        # pattern (Clarabel's update() needs the same nonzeros every step).
+        k = self._num_zero
+        per_column = np.bincount(jac_cols, minlength=n)
+        self._indptr = np.concatenate([[0], np.cumsum(per_column),
+                                       len(unique) + np.arange(1, k + 1)])
+        self._indices = np.concatenate([self._jac_rows, np.arange(k)])
+        self.num_jacobian_entries = len(unique)
+        self._solver = None
+
+    def update_constants(self, tag, constants):
+        """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
+        rows = self._tagged_rows[tag]
+        constants = np.asarray(constants, dtype=float).ravel()
+        if len(constants) != len(rows):
+            raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
+        self._constants[rows] = constants
+
+    # -- evaluating the program --------------------------------------------------------
+
+    def values(self, x):
+        """Every row of the program at x (PSD rows in scaled svec order)."""
+        values = self._constants.copy()
+        np.add.at(values, self._lin_r, self._lin_v * x[self._lin_i])
+        np.add.at(values, self._q_r, self._q_v * x[self._q_i] * x[self._q_j])
+        return values
+
+    def jacobian_entries(self, x):
+        """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""
+        entries = np.concatenate([self._lin_v, self._q_v * x[self._q_j],
+                                  self._q_v * x[self._q_i]])
+        return np.bincount(self._slot, weights=entries, minlength=self.num_jacobian_entries)
+
+    def _index_cones(self):
+        """Row indices by cone, so that ``violation`` needs no loop over constraints."""
+        def rows(kind):
+            return np.array([r for k, first, length, _ in self._blocks if k == kind
+                             for r in range(first, first + length)], dtype=int)
+        self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
+        lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
+        self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
+        self._lorentz_tails = np.array([r for first, length in lorentz
+                                        for r in range(first + 1, first + length)], dtype=int)
+        self._lorentz_groups = np.array([g for g, (_, length) in enumerate(lorentz)
+                                         for _ in range(length - 1)], dtype=int)
+        self._psd = [(first, length, size) for k, first, length, size in self._blocks
+                     if k == "psd"]
+
+    def violation(self, x, values=None):
+        """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
+        values = self.values(x) if values is None else values
+        worst = [0.0]
+        if len(self._zero_rows):
+            worst.append(np.max(np.abs(values[self._zero_rows])))
+        if len(self._nonnegative_rows):
+            worst.append(-np.min(values[self._nonnegative_rows]))
+        if len(self._lorentz_heads):
+            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
+                                  minlength=len(self._lorentz_heads))
+            worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
+        for first, length, size in self._psd:
+            matrix = _svec_matrix(values[first:first + length], size)
+            worst.append(-np.linalg.eigvalsh(matrix)[0])
+        return float(max(worst))
+
+    # -- stepping ----------------------------------------------------------------------
+
+    def polish(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+
+        Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
+        violates least. A step that cuts the violation by ``min_progress`` is taken and
+        the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
+        does not is retried with ten times the damping (a shorter, steepest-descent-like
+        step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
+        QP fails (Clarabel does not solve it: the expanded cones are infeasible), or
+        ``max_steps`` QPs are spent.
+        """
+        x = np.array(x, dtype=float)
+        if x.shape != (self.num_variables,):
+            raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
+                             "variables")
+        worst = self.violation(x)
+        damping = INITIAL_DAMPING
+        for step in range(max_steps + 1):
+            if worst <= tolerance:
+                return x, step
+            if step == max_steps:
+                break
+            target = self._step(x, worst, damping)
+            if target is None:
+                break
+            trials, violations = [], []
+            for fraction in _STEP_FRACTIONS:
+                trials.append(x + fraction * (target - x))
+                violations.append(self.violation(trials[-1]))
+                if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                    break  # the quadratic phase: no need to look at shorter steps
+            best = int(np.argmin(violations))
+            if violations[best] <= min_progress * worst:
+                x, worst = trials[best], violations[best]
+                damping = max(damping / 10.0, MIN_DAMPING)
+            elif damping < MAX_DAMPING:
+                damping *= 10.0
+            else:
+                break
+        return None, step
+
+    def _step(self, x, worst, damping):
+        """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
+
+        The objective is divided by worst^2 so that it is O(1) whatever the violation:
+        Clarabel's gap tolerances are absolute, and |e|^2 ~ 1e-10 would be lost in them.
+        """
+        n, k = self.num_variables, self._num_zero
+        data = np.concatenate([-self.jacobian_entries(x), -np.ones(k)])
+        # Row r of the step is values[r] + J[r] d: A (d, e) + s = b, s in the cone.
+        b = self.values(x)
+        P = sp.diags(np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2,
+                     format="csc")
+        if self._solver is None:
+            self._setup(P, data, b)
+        else:
+            self._solver.update(P=P.data, A=data, b=b)
+        # Far from feasible a rough step does as well as an exact one (the next violation
+        # is ~worst^2 either way); only the last steps need the tight gap.
+        self._set_gap(_ROUGH_GAP if worst > _ROUGH_ABOVE else _FINE_GAP)
+        result = self._solver.solve()
+        if str(result.status) not in ("Solved", "AlmostSolved"):
+            return None
+        return x + np.array(result.x[:n])
+
+    def _set_gap(self, gap):
+        if gap != self._gap:
+            settings = self._solver.get_settings()
+            settings.tol_gap_abs = settings.tol_gap_rel = self._gap = gap
+            self._solver.update(settings=settings)
+
+    def _setup(self, P, data, b):
+        n, k = self.num_variables, self._num_zero
+        A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.num_rows, n + k))
+        cones = [clarabel.ZeroConeT(k)] if k else []
+        for kind, _, length, size in self._blocks:
+            if kind == "nonnegative":
+                cones.append(clarabel.NonnegativeConeT(length))
+            elif kind == "lorentz":
+                cones.append(clarabel.SecondOrderConeT(length))
+            elif kind == "psd":
+                cones.append(clarabel.PSDTriangleConeT(size))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        # Both would change the problem Clarabel holds and forbid update().
+        settings.presolve_enable = False
+        settings.chordal_decomposition_enable = False
+        settings.input_sparse_dropzeros = False
+        settings.direct_solve_method = "faer"
+        settings.max_threads = 1
+        settings.max_iter = 50
+        settings.tol_gap_abs = settings.tol_gap_rel = self._gap = _FINE_GAP
+        # Measured: 30% faster per QP on linearized cones, same steps.
+        settings.equilibrate_enable = False
+        self._solver_cones = cones
+        self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+_POLISHERS = weakref.WeakKeyDictionary()
+
+
+def polisher_for(program):
+    """Return the one ``Polisher`` of ``program`` (set up on first use, dropped with it)."""
+    if not isinstance(program, BilinearProgram):
+        raise TypeError("polisher_for needs a BilinearProgram")
+    if program not in _POLISHERS:
+        _POLISHERS[program] = Polisher(program)
+    return _POLISHERS[program]
+
+
+def _svec_scales(size):
+    return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
+
+
+def _svec_matrix(block, size):
+    matrix = np.zeros((size, size))
+    t = 0
+    for j in range(size):
+        for i in range(j + 1):
+            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
+            t += 1
+    return matrix
