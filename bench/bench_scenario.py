@@ -181,6 +181,7 @@ def main():
     if args.only:
         print(json.dumps((node_times if args.only == "node" else api_times)(args.repeats)))
         return
+    load = os.getloadavg()[0]
     rows = [row("node: ~/plan to ~/result, cloud on ~/object_cloud",
                 runs("node", args.runs, args.repeats)),
             row("API: load_problem + GraspPlanner.plan", runs("api", args.runs, args.repeats))]
@@ -188,7 +189,8 @@ def main():
     body = "\n".join([
         "## The two-finger scenario: a parallel gripper pinches a T-piece seen as a cloud",
         "",
-        f"Machine: {machine_text(ROOT)}.",
+        f"Machine: {machine_text(ROOT)}; load average {load:.1f} at the start (the times "
+        "grow with it: other work shares the cores).",
         "",
         "    PYTHONPATH=. .venv/bin/python bench/bench_scenario.py "
         f"--runs {args.runs} --repeats {args.repeats}",
