@@ -120,7 +120,11 @@ def draw_robot(axes, robot, link_poses):
 
 
 def draw_planes(axes, obstacles, centre, half):
-    """Draw each plane obstacle (a table, a wall) as a square of ``half`` about ``centre``."""
+    """Draw each plane obstacle (a table, a wall) as a square of ``half`` about ``centre``.
+
+    Returns the squares' corners, (4, 3) each.
+    """
+    squares = []
     for plane in obstacles:
         if not isinstance(plane, PlaneObstacle):
             continue
@@ -131,6 +135,8 @@ def draw_planes(axes, obstacles, centre, half):
         v = np.cross(plane.normal, u)
         square = [foot + half * (a * u + b * v) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
         axes.add_collection3d(Poly3DCollection([square], alpha=0.15, facecolor="tab:green"))
+        squares.append(np.array(square))
+    return squares
 
 
 def draw_contacts(axes, result, size):

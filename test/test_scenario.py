@@ -186,3 +186,30 @@ def test_other_placements_and_noise_draws_pinch_too(yaw, seed, monkeypatch):
     assert result.status == "converged", result.message
     positions = np.array([c.position for c in result.contacts])
     assert trimesh.proximity.closest_point(mesh, positions)[1].max() <= SURFACE_TOLERANCE
+
+
+def test_the_picture_shows_the_points_every_pad_and_the_table(tmp_path):
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Path3DCollection, Poly3DCollection
+
+    from grasp_bmi_ros.planner import load_problem, plan
+    from grasp_bmi_ros.plotting import draw_object, draw_planes, draw_robot, plot_grasp
+
+    problem = load_problem(PROBLEM)
+    result = plan(problem)
+    plot_grasp(problem, result, tmp_path / "scenario.png")
+    assert (tmp_path / "scenario.png").stat().st_size > 0
+    axes = plt.figure().add_subplot(projection="3d")
+    draw_object(axes, problem.object)
+    (points,) = [c for c in axes.collections if isinstance(c, Path3DCollection)]
+    assert len(points._offsets3d[0]) >= 2000  # of 5857: enough to show the T
+    before = len(axes.collections)
+    draw_robot(axes, problem.robot.model, result.link_poses)
+    # The hand's box and all four boxes of each finger, pads included.
+    assert len(axes.collections) - before == 9
+    (table,) = draw_planes(axes, problem.obstacles, np.array([0.45, 0.1, 0.03]), 0.12)
+    assert isinstance(axes.collections[-1], Poly3DCollection)
+    # At z = 0, 24 cm square about the T-piece.
+    assert np.allclose(table[:, 2], 0.0) and np.allclose(table[:, :2].mean(axis=0), [0.45, 0.1])
+    assert np.ptp(table[:, :2], axis=0) == pytest.approx([0.24, 0.24])
+    plt.close("all")
