@@ -340,7 +340,8 @@ def test_nonlinear_cone_q1_bounds_hold_the_circular_cone_tightly():
              for n, t in zip(normals, tangents)]
     nearer = exact_q1(primitive_wrenches(points, finer, ORIGIN)).value
     assert check.q1 < nearer < check.q1_upper
-    assert check.q1_upper - check.q1 < 0.02 * check.q1
+    # 8-edge pyramids: the bracket is about 3% wide here (16 edges: under 2%, 3x slower)
+    assert check.q1_upper - check.q1 < 0.04 * check.q1
     edges = [linearized_cone_edges(n, 0.5, 4) for n in normals]
     assert verify_force_closure(points, normals, forces, 0.5, ORIGIN, edges=edges).q1_upper \
         is None

@@ -23,9 +23,11 @@ RANK_TOLERANCE = 1e-9
 BOUNDARY_TOLERANCE = 1e-10
 # Edges of the pyramid inscribed in a nonlinear cone whose exact Q1 bounds the circular
 # cone's from below (``verify_force_closure``). qhull in 6-D grows steeply with the vertex
-# count (4 contacts: 5 ms at 8 edges, 350 ms at 32); at 16 the upper bound
-# (``disk_support``) is within a few %.
-Q1_CONE_EDGES = 16
+# count (4 contacts: 5 ms at 8 edges, 350 ms at 32). 8, not 16: on a 4-contact sphere
+# plan 16 edges took 3x the time of the whole check at 8 (90 vs 29 ms, loaded machine)
+# and moved the bracket [q1, q1_upper] from 2.7% to 1.9% wide; the upper bound
+# (``disk_support``) is reported beside q1, so the user sees how tight it is.
+Q1_CONE_EDGES = 8
 # The upper bound is refined by a local search over directions from the best facet
 # normal (each value it meets is itself an upper bound), this many steps: on 9 planned
 # grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
