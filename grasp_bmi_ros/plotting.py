@@ -31,6 +31,9 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
     robot = problem.robot.model if problem.robot is not None else None
     for k, (elevation, azimuth) in enumerate(views):
         axes = figure.add_subplot(1, len(views), k + 1, projection="3d")
+        # Painted in order (zorder), not by depth: mplot3d sorts whole collections by one
+        # depth each, which puts a table over the object standing on it.
+        axes.computed_zorder = False
         draw_object(axes, problem.object)
         draw_contacts(axes, result, problem.object.shape.size)
         half = problem.object.shape.size * 1.4
@@ -42,6 +45,11 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
             else:
                 half = max(half, 0.12)
             draw_planes(axes, problem.obstacles, centre, half)
+        if k > 0 and robot is not None and len(result.contacts) == 2:
+            # A pinch: seen at 45 degrees to the line between the pads, so that both pads,
+            # the gap between them and the object's side all show.
+            line = np.subtract(result.contacts[1].position, result.contacts[0].position)
+            azimuth = np.degrees(np.arctan2(line[1], line[0])) + 45.0
         axes.view_init(elevation, azimuth)
         _equal_axes(axes, centre, half)
         axes.set_xlabel("x [m]")
@@ -56,6 +64,8 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
 def _title(problem, result):
     """Say what the picture shows; without contacts, that there is no grasp, and why."""
     cones = f"{result.cone} cones (mu = {problem.friction_coefficient:g})"
+    if problem.contact_model == "soft":
+        cones += f", soft fingers (gamma = {problem.torsional_friction:g} m)"
     if not result.contacts:
         why = textwrap.shorten(result.message, 150, placeholder="...")
         return (f"{problem.object.type}, {problem.contacts} contacts, {cones}: no grasp "
@@ -134,7 +144,8 @@ def draw_planes(axes, obstacles, centre, half):
         u /= np.linalg.norm(u)
         v = np.cross(plane.normal, u)
         square = [foot + half * (a * u + b * v) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-        axes.add_collection3d(Poly3DCollection([square], alpha=0.15, facecolor="tab:green"))
+        axes.add_collection3d(Poly3DCollection([square], alpha=0.15, facecolor="tab:green",
+                                               zorder=0))  # under everything
         squares.append(np.array(square))
     return squares
 
@@ -146,7 +157,7 @@ def draw_contacts(axes, result, size):
     for contact in result.contacts:
         p, n, f = (np.asarray(contact.position), np.asarray(contact.normal),
                    np.asarray(contact.force))
-        axes.scatter(*p, color="tab:red", s=40, depthshade=False)
+        axes.scatter(*p, color="tab:red", s=40, depthshade=False, zorder=5)  # never hidden
         # The cone opens inward, around -n: forces push into the object along c_i's side.
         edges = (np.asarray(contact.cone_edges) if contact.cone_edges is not None
                  else _ring(n, mu, 16))
