@@ -27,7 +27,8 @@ from grasp_bmi_ros.robots import shipped_robot_path
 
 MESHES = Path(__file__).resolve().parents[1] / "config" / "meshes"
 PROBLEM = MESHES.parent / "scenario_pinch.yaml"
-TOOLS = Path("/work/shared/tools")
+# The independent checkers of ../shared/tools (beside the checkout here and in CI).
+TOOLS = Path(__file__).resolve().parents[2] / "shared" / "tools"
 ROBOT = "arm7_parallel_gripper"
 GAMMA = 0.008
 CLEARANCE = 0.002
