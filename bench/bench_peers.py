@@ -38,8 +38,8 @@ import yaml
 from benchmarks_file import machine_text, write_section
 
 ROOT = Path(__file__).resolve().parents[1]
-PEERS = Path("/work/shared/peers/nlp_force_closure.py")
-CHECKER = Path("/work/shared/tools")
+PEERS = Path(__file__).resolve().parents[2] / "shared" / "peers" / "nlp_force_closure.py"
+CHECKER = Path(__file__).resolve().parents[2] / "shared" / "tools"
 PEERS_PYTHON = Path.home() / "peers-venv" / "bin" / "python"
 SOLVERS = ("snopt", "ipopt")
 

@@ -15,7 +15,7 @@ from grasp_bmi_ros.grasp.collision import (CollisionCheck, CollisionModel, Eleme
 from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-COLLISIONCHECK = Path("/work/shared/tools/collisioncheck.py")
+COLLISIONCHECK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "collisioncheck.py"
 PLANNER = GraspPlanner()
 
 

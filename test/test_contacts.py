@@ -15,7 +15,7 @@ from grasp_bmi_ros.grasp.quality import primitive_wrenches, verify_force_closure
 from grasp_bmi_ros.planner import GraspPlanner, optimize, problem_from_dict
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
-GRASPCHECK = Path("/work/shared/tools/graspcheck.py")
+GRASPCHECK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "graspcheck.py"
 PLANNER = GraspPlanner()
 
 
