@@ -7,6 +7,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
@@ -39,11 +41,12 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
         half = problem.object.shape.size * 1.4
         centre = problem.object.pose.to_world(problem.object.shape.center)
         if robot is not None and result.link_poses:
-            draw_robot(axes, robot, result.link_poses)
             if k == 0:
                 centre, half = np.array([0.4, 0.0, 0.5]), 0.6
             else:
                 half = max(half, 0.12)
+            # Clipped to the view: mplot3d draws what lies outside the axes over the labels.
+            draw_robot(axes, robot, result.link_poses, (centre, half))
             draw_planes(axes, problem.obstacles, centre, half)
         if k > 0 and robot is not None and len(result.contacts) == 2:
             # A pinch: seen at 45 degrees to the line between the pads, so that both pads,
@@ -56,9 +59,36 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
         axes.set_ylabel("y [m]")
         axes.set_zlabel("z [m]")
     figure.suptitle(_title(problem, result))
-    figure.tight_layout()
+    handles = _legend(problem, result)
+    if handles:
+        figure.legend(handles=handles, loc="lower center", ncol=min(len(handles), 4),
+                      fontsize=9, frameon=False)
+    figure.tight_layout(rect=(0, 0.08, 1, 1))
     figure.savefig(path, dpi=110)
     plt.close(figure)
+
+
+def _legend(problem, result):
+    """Say what each colour is, for what this picture draws."""
+    if not result.contacts:
+        return []
+    handles = [Patch(facecolor="tab:gray", alpha=0.4, label="object"),
+               Line2D([], [], color="tab:red", marker="o", linestyle="", label="contact point"),
+               Line2D([], [], color="tab:blue", linewidth=0.8,
+                      label="friction cone (edges)" if problem.cone == "linearized"
+                      else "friction cone"),
+               Line2D([], [], color="tab:green", linewidth=2,
+                      label="finger's push on the object (-force)")]
+    if hasattr(problem.object.shape, "facets") and problem.object.type != "polyhedron":
+        handles.insert(1, Patch(facecolor="tab:blue", alpha=0.4, label="contact regions"))
+    if hasattr(problem.object.shape, "points"):
+        handles.insert(1, Line2D([], [], color="0.4", marker=".", linestyle="",
+                                 label="measured points"))
+    if problem.robot is not None and result.link_poses:
+        handles.append(Patch(facecolor="tab:orange", alpha=0.5, label="robot collision boxes"))
+        if any(isinstance(o, PlaneObstacle) for o in problem.obstacles):
+            handles.append(Patch(facecolor="tab:green", alpha=0.3, label="plane obstacle"))
+    return handles
 
 
 def _title(problem, result):
@@ -107,16 +137,19 @@ def draw_object(axes, spec):
                       alpha=0.25, linewidth=0)
 
 
-def draw_robot(axes, robot, link_poses):
+def draw_robot(axes, robot, link_poses, view=None):
     """Draw the kinematic chain as a skeleton, and every collision box of a link, as posed.
 
     Every box: a finger's pad may be any of its boxes (a parallel gripper's is its last).
+    ``view`` (centre, half side) clips the drawing to that cube.
     """
     for joint in robot.joints:
         if joint.parent in link_poses and joint.child in link_poses:
             ends = np.array([link_poses[joint.parent]["position"],
                              link_poses[joint.child]["position"]])
-            axes.plot(*ends.T, color="tab:brown", linewidth=2)
+            ends = ends if view is None else _clipped_segment(ends, *view)
+            if ends is not None:
+                axes.plot(*ends.T, color="tab:brown", linewidth=2)
     for link, pose in link_poses.items():
         rotation = Rotation.from_quat(pose["orientation"]).as_matrix()
         for box in robot.collisions.get(link, ()):
@@ -124,9 +157,33 @@ def draw_robot(axes, robot, link_poses):
                 continue
             local = (_CORNERS * box.size) @ box.origin[:3, :3].T + box.origin[:3, 3]
             world = local @ rotation.T + np.asarray(pose["position"])
+            if view is not None:
+                centre, half = view
+                world = np.clip(world, centre - half, centre + half)
+                if np.any(np.ptp(world, axis=0) == 0):
+                    continue  # wholly outside the view: clamped flat onto its side
             axes.add_collection3d(Poly3DCollection([world[f] for f in _BOX_FACES], alpha=0.35,
                                                    facecolor="tab:orange", edgecolor="k",
                                                    linewidths=0.3))
+
+
+def _clipped_segment(ends, centre, half):
+    """Return the part of segment ``ends`` (2, 3) inside the cube of ``half`` about ``centre``.
+
+    None if it misses the cube (Liang-Barsky, one slab per axis).
+    """
+    start, step = ends[0] - centre, ends[1] - ends[0]
+    low, high = 0.0, 1.0
+    for axis in range(3):
+        if abs(step[axis]) < 1e-15:
+            if abs(start[axis]) > half:
+                return None
+            continue
+        a, b = sorted(((-half - start[axis]) / step[axis], (half - start[axis]) / step[axis]))
+        low, high = max(low, a), min(high, b)
+        if low > high:
+            return None
+    return np.array([ends[0] + low * step, ends[0] + high * step])
 
 
 def draw_planes(axes, obstacles, centre, half):
