@@ -106,6 +106,20 @@ def complete(program, point, known):
     return point, mask
 
 
+def carry_over(program, names, x):
+    """Return ``x`` (values of the variables ``names`` of another program) for ``program``.
+
+    Variables are matched by name; those ``program`` adds are filled in by ``complete``
+    where its equality rows determine them, and are 0 otherwise. For warm-starting a
+    program that grew from the one ``x`` nearly solved.
+    """
+    index = {name: k for k, name in enumerate(names)}
+    point = np.zeros(program.num_variables)
+    known = [k for k, name in enumerate(program.variable_names) if name in index]
+    point[known] = [x[index[program.variable_names[k]]] for k in known]
+    return complete(program, point, known)[0]
+
+
 def _affine_in_unknowns(row, point, mask):
     """({unknown: coefficient}, offset) of a row with the known variables substituted."""
     coefficients, offset = {}, row.constant
@@ -137,8 +151,20 @@ def residual(program, point):
         elif constraint.kind == "lorentz":
             worst = max(worst, float(np.linalg.norm(values[1:]) - values[0]))
         else:
-            raise ValueError("residual() knows no PSD rows")
+            worst = max(worst, -float(np.linalg.eigvalsh(_symmetric(values,
+                                                                     constraint.size))[0]))
     return worst
+
+
+def _symmetric(upper, size):
+    """The symmetric matrix of a PSD constraint's rows (its upper triangle, by columns)."""
+    matrix = np.zeros((size, size))
+    k = 0
+    for j in range(size):
+        for i in range(j + 1):
+            matrix[i, j] = matrix[j, i] = upper[k]
+            k += 1
+    return matrix
 
 
 def restore(program, point, tolerance=1e-8, max_steps=8):

@@ -8,7 +8,8 @@ exactly when every block has rank one, i.e. when x solves the BMI.
 
 Two additions of Section 2.3 and of our own prototype: x_lin is drawn from
 N(x_k, X_k - x_k x_k') (the randomisation step), and when t_k stalls the linearisation
-restarts from a fresh draw around the first relaxation's solution.
+restarts from a fresh draw around the first relaxation's solution. A caller that holds a
+near-solution (``SequentialSdpOptions.start``) may linearise the first step there instead.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -44,6 +45,12 @@ class SequentialSdpOptions:
     # Optimisation only: initial weight of the rank term and its growth per stalled step.
     rank_weight: float = 1.0
     rank_weight_growth: float = 2.0
+    # A warm start: a point of the program's variables (a near-solution, such as the last
+    # x of a neighbouring program) at which the first step is linearised instead of the
+    # first relaxation's solution. It only moves where the iterations start: the first
+    # relaxation is still solved (its infeasibility still decides) and restarts return
+    # to it.
+    start: np.ndarray = None
 
 
 @dataclass
@@ -143,8 +150,12 @@ class _Run:
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
-        x_lin = self._linearization_point(first_moments,
-                                          self.options.randomize_every_step)
+        if self.options.start is None:
+            x_lin = self._linearization_point(first_moments,
+                                              self.options.randomize_every_step)
+        else:
+            x_lin = [np.asarray(self.options.start, dtype=float)[members]
+                     for members in self.relaxation.components]
         z = first.z
         best, best_at = np.inf, 0
         for iteration in range(1, self.options.max_iterations + 1):

@@ -41,19 +41,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from lxml import etree
 from scipy.spatial import ConvexHull, QhullError
-from scipy.spatial.transform import Rotation
 
 from ..bmi import dot
 from ..errors import InputError
-from .geometry import Cylinder, Ellipsoid, Pose, Sphere
+from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 
 # Solver and FK round-off: a distance this far below its bound still passes (metres; the
 # same tolerance as the posture check's contact points).
 DISTANCE_TOLERANCE = 1e-4
 # How deep the contact element may sink into the object at its contact point (metres).
 CONTACT_DEPTH_TOLERANCE = 1e-4
+# The objects whose every tangent plane supports them (``BehindFace``).
+CONVEX_SHAPES = (Sphere, Ellipsoid, Cylinder, Polyhedron)
 OBSTACLE_FIELDS = {"plane": ("point", "normal"), "box": ("size", "position", "orientation")}
 
 
@@ -125,28 +125,7 @@ def _fcl_convex(vertices):
     return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
 
 
-def _floats(text, count, where):
-    try:
-        values = [float(v) for v in (text or "").split()]
-    except ValueError:
-        values = []
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
-    return values
-
-
-def _origin(element, where):
-    matrix = np.eye(4)
-    origin = element.find("origin")
-    if origin is not None:
-        matrix[:3, 3] = _floats(origin.get("xyz", "0 0 0"), 3, where)
-        rpy = _floats(origin.get("rpy", "0 0 0"), 3, where)
-        matrix[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF: fixed axes
-    return matrix
-
-
-def _mesh_hull(geometry, where):
-    filename = geometry.get("filename", "")
+def _mesh_hull(filename, scale, where):
     path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
     if not path.is_absolute() or not path.is_file():
         raise InputError("robot.urdf", f"{where}: collision mesh {filename!r} is not an "
@@ -154,48 +133,35 @@ def _mesh_hull(geometry, where):
     import trimesh
     try:
         mesh = trimesh.load(path, force="mesh")
-        vertices = mesh.vertices * _floats(geometry.get("scale", "1 1 1"), 3, where)
+        vertices = mesh.vertices * np.asarray(scale)
         return vertices[ConvexHull(vertices).vertices]
     except (ValueError, QhullError, AttributeError) as error:
         raise InputError("robot.urdf", f"{where}: collision mesh {filename!r}: {error}") \
             from None
 
 
-def collision_elements(robot):
-    """Every collision element of the robot's tree links, read from its URDF XML.
+def _element(record):
+    """Return the ``Element`` of a ``RobotModel`` collision record (its sizes checked)."""
+    where = f"link {record.link!r} collision {record.index}"
+    origin = np.array(record.origin)
+    if record.type == "box":
+        return Element(record.link, "box", tuple(record.size), origin)
+    if record.type == "sphere":
+        return Element(record.link, "sphere", (record.radius,), origin)
+    if record.type in ("cylinder", "capsule"):
+        return Element(record.link, record.type, (record.radius, record.length), origin)
+    if record.type == "mesh":
+        return Element(record.link, "mesh", (), origin,
+                       _mesh_hull(record.mesh_file or "", record.mesh_scale, where))
+    if record.type == "empty":
+        raise InputError("robot.urdf", f"{where}: no geometry")
+    raise InputError("robot.urdf", f"{where}: unknown geometry <{record.type}>")
 
-    Read here rather than through yourdfpy, which drops capsules.
-    """
-    root = etree.fromstring(robot.urdf_xml)
-    links = set(robot.link_names)
-    elements = []
-    for link in root.iter("link"):
-        name = link.get("name")
-        if name not in links:
-            continue
-        for k, collision in enumerate(link.findall("collision")):
-            where = f"link {name!r} collision {k}"
-            geometry = collision.find("geometry")
-            shape = None if geometry is None or len(geometry) == 0 else geometry[0]
-            if shape is None:
-                raise InputError("robot.urdf", f"{where}: no geometry")
-            origin = _origin(collision, where)
-            if shape.tag == "box":
-                size = tuple(_floats(shape.get("size"), 3, where))
-            elif shape.tag == "sphere":
-                size = tuple(_floats(shape.get("radius"), 1, where))
-            elif shape.tag in ("cylinder", "capsule"):
-                size = (*_floats(shape.get("radius"), 1, where),
-                        *_floats(shape.get("length"), 1, where))
-            elif shape.tag == "mesh":
-                elements.append(Element(name, "mesh", (), origin, _mesh_hull(shape, where)))
-                continue
-            else:
-                raise InputError("robot.urdf", f"{where}: unknown geometry <{shape.tag}>")
-            if not all(s > 0 for s in size):
-                raise InputError("robot.urdf", f"{where}: sizes must be positive, got {size}")
-            elements.append(Element(name, shape.tag, size, origin))
-    return elements
+
+def collision_elements(robot):
+    """Every collision element of the robot's tree links, from its model's records."""
+    return [_element(record) for link in robot.link_names
+            for record in robot.collision_elements(link)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -357,13 +323,48 @@ def object_body(shape, pose):
 
 
 @dataclass(frozen=True, eq=False)
+class BehindFace:
+    """The face plane of a contact: a link next to the contact link stays behind it.
+
+    A contact face touches the object at x with its outward normal n = -c, c the
+    object's outward normal there, so the face's plane is the object's tangent plane at
+    x. A convex object lies wholly in front of it (n . (y - x) >= 0), so an element of
+    the contact link's parent link whose support points keep n . (v - x) <=
+    -(r + clearance) is clear of the object, wherever the grasp is. Written in the
+    contact link's frame, where the face is fixed, the parent's points depend only on
+    the joint between the two: the rows are quadratic in that joint's half-angle pair
+    (``kinematics.parent_point_in_child``), and need no pose of the parent link.
+
+    Unlike a fixed half-space this one moves with the grasp. On the Fig. 21 can the
+    colliding finger_k_link_2 boxes had their contact faces on a corner of the
+    admissible face; no posture near it keeps them in any fixed half-space (the
+    linearised rows are infeasible there), and Algorithm 1, started afresh or from that
+    posture, converged on none of the seeds tried.
+    """
+
+    link: str  # the contact link, whose face it is
+    joint: object  # robot_model.Joint from the element's link to ``link``
+    normal: np.ndarray  # the face's outward normal, contact link frame
+    point: np.ndarray  # a point of the face plane, contact link frame
+
+    def rows(self, program, robot_vars, element, clearance):
+        """Return one row >= 0 per support point of ``element`` (on the joint's parent)."""
+        from .kinematics import parent_point_in_child
+        points, radius = element.support()
+        return [-dot(self.normal, parent_point_in_child(program, robot_vars, self.joint, v)
+                     - self.point) - radius - clearance for v in points]
+
+
+@dataclass(frozen=True, eq=False)
 class CollisionModel:
     """What the posture BMI keeps apart: elements, the object and obstacles, modelled pairs.
 
     ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
     ``exempt`` holds the indices of the contact elements (free to touch the object);
-    ``pairs`` maps the modelled (element index, target name) pairs to their half-space
-    (unit a, h): a . y >= h + r + clearance on the element's support points.
+    ``pairs`` maps the modelled (element index, target name) pairs to their half-space,
+    (unit a, h): a . y >= h + r + clearance on the element's support points, or a
+    ``BehindFace``; ``faces`` maps the parent link of a face contact's link to the
+    ``BehindFace`` that keeps it off a convex object.
     """
 
     elements: tuple
@@ -372,6 +373,7 @@ class CollisionModel:
     exempt: frozenset
     static_links: frozenset
     pairs: dict = field(default_factory=dict)
+    faces: dict = field(default_factory=dict)
 
     @classmethod
     def of_problem(cls, problem):
@@ -385,32 +387,63 @@ class CollisionModel:
                 else Body(name, "vertices", obstacle.pose, vertices=obstacle.vertices())
         exempt = frozenset(index for link, spec in problem.robot.contact_faces
                            for index in contact_elements(elements, link, spec))
+        faces = {}
+        if isinstance(problem.object.shape, CONVEX_SHAPES):
+            faces = behind_faces(robot, problem.robot.contact_faces)
         return cls(elements, targets, problem.clearance, exempt,
-                   frozenset(static_links(robot)))
+                   frozenset(static_links(robot)), faces=faces)
 
     def with_pairs(self, pairs):
         """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
         return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
-                              self.static_links, {**pairs, **self.pairs})
+                              self.static_links, {**pairs, **self.pairs}, self.faces)
 
     @property
     def links(self):
-        """Links whose poses the BMI needs: those of the modelled pairs.
+        """Links whose poses the BMI needs: those of the modelled fixed half-spaces.
 
         Modelling every link's pose from the start would grow the relaxation for rows
         that may never be needed, and it measurably hurts convergence.
         """
-        return sorted({self.elements[index].link for index, _ in self.pairs}
+        return sorted({self.elements[index].link for (index, _), half_space
+                       in self.pairs.items() if not isinstance(half_space, BehindFace)}
                       - self.static_links)
 
     def add_to(self, program, robot_vars):
         """One half-space constraint per support point of every modelled pair."""
-        for (index, _), (normal, offset) in sorted(self.pairs.items()):
+        for (index, _), half_space in sorted(self.pairs.items(), key=lambda item: item[0]):
             element = self.elements[index]
+            if isinstance(half_space, BehindFace):
+                program.add_inequality_constraint(
+                    half_space.rows(program, robot_vars, element, self.clearance))
+                continue
+            normal, offset = half_space
             points, radius = element.support()
             program.add_inequality_constraint(
                 [dot(normal, robot_vars.point(element.link, v)) - offset - radius
                  - self.clearance for v in points])
+
+
+def behind_faces(robot, contact_faces):
+    """Return {parent link: BehindFace} for the planar-face contacts' links.
+
+    A contact link on a fixed joint has no joint to bend: its parent gets no face plane,
+    and neither does a parent that two contact links share.
+    """
+    from .finger_contacts import FaceGeometry, finger_geometry
+    joints = {joint.child: joint for joint in robot.joints}
+    faces, shared = {}, set()
+    for link, spec in contact_faces:
+        geometry = finger_geometry(robot, link, spec)
+        joint = joints.get(link)
+        if not isinstance(geometry, FaceGeometry) or joint is None or joint.type == "fixed":
+            continue
+        face = geometry.face
+        if joint.parent in faces:
+            shared.add(joint.parent)
+        faces[joint.parent] = BehindFace(link, joint, np.asarray(face.normal, dtype=float),
+                                         np.mean(face.vertices, axis=0))
+    return {parent: face for parent, face in faces.items() if parent not in shared}
 
 
 def static_links(robot):
@@ -521,6 +554,8 @@ class CollisionCheck:
         """Return (a, h) of the pair's half-space, chosen at this posture (see the module)."""
         if isinstance(target, PlaneObstacle):
             return target.normal, target.offset
+        if name == "object" and element.link in self.model.faces:
+            return self.model.faces[element.link]
         centre = (pose @ element.origin)[:3, 3]
         normal = target.separating_direction(centre)
         return normal, target.support_value(normal)

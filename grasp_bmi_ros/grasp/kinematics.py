@@ -216,6 +216,30 @@ def _motion(program, rv, joint):
     return np.array([co * c - so * s, so * c + co * s], dtype=object)
 
 
+def parent_point_in_child(program, rv, joint, point):
+    """A point fixed in ``joint``'s parent link, in its child link's frame: quadratic.
+
+    With the joint frame O and the axis frame A (Fig. 6), child = O A Rz(theta) A', so
+    the point is A Rz(theta)' A' O^-1 v, with cos theta = c^2 - s^2 and sin theta = 2 c s
+    of the half-angle pair; a prismatic joint gives O^-1 v - d axis. Only the joint's
+    own variables enter, whatever the rest of the chain does.
+    """
+    rotation = rotation_matrix(joint.origin_quat).astype(float)
+    local = rotation.T @ (np.asarray(point, dtype=float) - joint.origin_xyz)
+    if joint.type == "fixed":
+        return local.astype(object)
+    motion = _motion(program, rv, joint)
+    if joint.type == "prismatic":
+        return local - motion * joint.axis
+    c, s = motion
+    cos, sin = c * c - s * s, 2.0 * c * s
+    axis_frame = rotation_matrix(joint.axis_frame_quat).astype(float)
+    w = axis_frame.T @ local
+    turned = np.array([cos * w[0] + sin * w[1], -sin * w[0] + cos * w[1], w[2]],
+                      dtype=object)
+    return axis_frame @ turned
+
+
 def linear_mimic_leader(robot, joint):
     """Return the leader of a mimic joint that ``_motion`` can model, or raise InputError."""
     leader = next(j for j in robot.joints if j.name == joint.mimic)

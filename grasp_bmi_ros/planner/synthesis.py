@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi import BmiResult, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi.linearization import carry_over, restore
 from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
@@ -61,18 +62,24 @@ class GraspPlanner:
         with self._lock:
             result = new_result(problem)
             reporter = _Reporter(progress, result, start)
-            attempt = 0
+            attempt, near = 0, None
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
                 structure = self._structure(problem)
+                warm = None if near is None else carry_over(structure.relaxation.program,
+                                                            *near)
                 result.build_seconds += time.perf_counter() - build_start
                 result.attempts = attempt + 1
                 # A posture's kinematic blocks need x_lin = x_k between restarts.
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
                                                seed=problem.seed + attempt,
-                                               randomize_every_step=problem.robot is None)
-                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
-                reporter.absorb(bmi)
+                                               randomize_every_step=problem.robot is None,
+                                               start=warm)
+                near = None
+                bmi = None if warm is None else _repaired(structure, warm)
+                if bmi is None:
+                    bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
+                    reporter.absorb(bmi)
                 if bmi.status == "infeasible":
                     _report_infeasible(result, bmi, problem, structure)
                     break
@@ -89,8 +96,13 @@ class GraspPlanner:
                 if _accept(problem, structure, bmi, result):
                     break
                 # Overlaps the BMI did not model: model them and solve again (the set of
-                # pairs only grows, so this ends), without spending an attempt.
-                if not self._learn_overlaps(problem, structure):
+                # pairs only grows, so this ends), without spending an attempt. The new
+                # solve starts from this posture, which solves all but the new rows: from
+                # scratch, Algorithm 1 rarely converged with them (0 of 6 seeds on the
+                # Fig. 21 can with two finger links' half-spaces).
+                if self._learn_overlaps(problem, structure):
+                    near = (structure.relaxation.program.variable_names, bmi.x)
+                else:
                     attempt += 1
         result.total_seconds = time.perf_counter() - start
         return result
@@ -118,6 +130,22 @@ class GraspPlanner:
         if found:
             self._pairs[key] = {**known, **found}
         return bool(found)
+
+
+def _repaired(structure, point):
+    """Return a BmiResult at a solution of the BMI near ``point``, or None if none is found.
+
+    ``point`` solves all but the half-space rows just added (a posture whose links the
+    exact check found overlapping). Gauss-Newton steps (``restore``) move it onto every
+    row of the BMI: where that succeeds, the point solves the BMI (to 1e-8), which is
+    all a converged Algorithm 1 would give, and it is verified the same way after. The
+    links moved millimetres on the Fig. 21 can, where a fresh Algorithm 1 converged on
+    none of 6 seeds and one warm-started from the point stalled at t_k = 0.02.
+    """
+    repaired = restore(structure.relaxation.program, point)
+    if repaired is None:
+        return None
+    return BmiResult(status="converged", x=repaired)
 
 
 @dataclass
