@@ -255,6 +255,13 @@ class Body:
     size: tuple = ()
     vertices: np.ndarray = None
 
+    @property
+    def centre(self):
+        """A point inside the body: its pose's origin, or its vertices' mean."""
+        if self.kind == "vertices":
+            return np.mean(self.vertices, axis=0)
+        return self.pose.position
+
     def support_value(self, a):
         """h_B(a) = max over the body of a . y, for a unit direction a."""
         centre, rotation = self.pose.position, self.pose.rotation
@@ -269,14 +276,24 @@ class Body:
         return float(a @ centre + height / 2.0 * abs(a @ axis)
                      + radius * np.linalg.norm(a - (a @ axis) * axis))
 
-    def separating_direction(self, point):
+    def separating_direction(self, point, points=None, side=None):
         """Return a unit a whose half-space a . y >= h_B(a) should hold ``point`` (base frame).
 
+        For a polytope, a is a facet normal: the facet whose outside ``points`` (the
+        element's support points, default ``point``) are least far from leaving, among
+        the facets that have ``side`` outside when it is given. An obstacle gets the
+        object's centre as ``side``: the fingers reach the object, so they pass it on the
+        object's side. Without that, a finger 27 mm deep in a 50 mm table top was sent
+        through its bottom face, and the relaxation with those rows was infeasible.
         In closed form, not by FCL: its EPA can loop on a point deep inside a body.
         """
         if self.kind == "vertices":
             equations = ConvexHull(self.vertices).equations
-            return equations[int(np.argmax(equations[:, :3] @ point + equations[:, 3])), :3]
+            points = np.atleast_2d(point if points is None else points)
+            margins = np.min(points @ equations[:, :3].T + equations[:, 3], axis=0)
+            if side is not None and np.any(equations[:, :3] @ side + equations[:, 3] > 0):
+                margins[equations[:, :3] @ side + equations[:, 3] <= 0] = -np.inf
+            return equations[int(np.argmax(margins)), :3]
         rotation = self.pose.rotation
         local = rotation.T @ (point - self.pose.position)
         if self.kind == "sphere":
@@ -557,5 +574,8 @@ class CollisionCheck:
         if name == "object" and element.link in self.model.faces:
             return self.model.faces[element.link]
         centre = (pose @ element.origin)[:3, 3]
-        normal = target.separating_direction(centre)
+        points, _ = element.support()
+        points = points @ pose[:3, :3].T + pose[:3, 3]
+        side = None if name == "object" else self.model.targets["object"].centre
+        normal = target.separating_direction(centre, points, side)
         return normal, target.support_value(normal)
