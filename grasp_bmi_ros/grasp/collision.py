@@ -245,6 +245,17 @@ def parse_obstacles(data):
     return tuple(obstacles)
 
 
+def _sphere_directions(count):
+    """``count`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    k = np.arange(count) + 0.5
+    polar, azimuth = np.arccos(1.0 - 2.0 * k / count), np.pi * (1.0 + 5.0**0.5) * k
+    return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar),
+                            np.cos(polar)])
+
+
+_DIRECTIONS = _sphere_directions(500)
+
+
 @dataclass(frozen=True, eq=False)
 class Body:
     """A convex body in the base frame: ``name``, its FCL geometry and its support function."""
@@ -294,6 +305,12 @@ class Body:
             if side is not None and np.any(equations[:, :3] @ side + equations[:, 3] > 0):
                 margins[equations[:, :3] @ side + equations[:, 3] <= 0] = -np.inf
             return equations[int(np.argmax(margins)), :3]
+        if points is not None:
+            # The direction, of the centre's and of a spread of others, that the points
+            # are least far from leaving: the least move of the element that separates.
+            candidates = np.vstack([self.separating_direction(point), _DIRECTIONS])
+            margins = [np.min(points @ a) - self.support_value(a) for a in candidates]
+            return candidates[int(np.argmax(margins))]
         rotation = self.pose.rotation
         local = rotation.T @ (point - self.pose.position)
         if self.kind == "sphere":
