@@ -1,5 +1,6 @@
 """Collision-free postures: the exact distance check, obstacles input, the Fig. 21 scene."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -9,9 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
+from grasp_bmi_ros.bmi import BilinearProgram
 from grasp_bmi_ros.errors import InputError
-from grasp_bmi_ros.grasp.collision import (CollisionCheck, CollisionModel, Element,
+from grasp_bmi_ros.grasp.collision import (BehindFace, CollisionCheck, CollisionModel, Element,
                                            collision_elements)
+from grasp_bmi_ros.grasp.kinematics import add_robot_kinematics, assign_joints
 from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -152,3 +155,62 @@ def test_a_relaxation_infeasible_under_chosen_half_spaces_proves_nothing():
                    for reason in result.verification["reasons"])
     else:
         assert result.min_clearance >= -1e-4
+
+
+def test_a_finger_link_inside_the_can_is_kept_behind_its_fingertips_face():
+    # Seed 2's first posture has finger_1_link_2 3 mm and finger_2_link_2 0.3 mm inside the
+    # can; behind their fingertips' face planes, the re-solve (warm-started from that
+    # posture) is clear of it.
+    problem = dataclasses.replace(load_problem(CONFIG / "robot_cylinder_linearized.yaml"),
+                                  seed=2)
+    planner = GraspPlanner()
+    result = planner.plan(problem)
+    assert result.status == "converged", result.message
+    assert result.min_clearance >= -1e-4
+    (pairs,) = planner._pairs.values()
+    model = CollisionModel.of_problem(problem)
+    behind = {model.elements[index].link for (index, _), half_space in pairs.items()
+              if isinstance(half_space, BehindFace)}
+    assert behind == {"finger_1_link_2", "finger_2_link_2"}
+    # Every link, by an independent FK and FCL, is clear of the can.
+    poses = problem.robot.model.forward_kinematics_yourdfpy(result.joint_positions)
+    report = CollisionCheck(model).check(poses)
+    assert report.failures == [] and report.min_clearance >= -1e-4
+
+
+def test_behind_face_rows_are_the_parent_links_distance_behind_the_face_plane():
+    problem = load_problem(CONFIG / "robot_cylinder_linearized.yaml")
+    robot = problem.robot.model
+    model = CollisionModel.of_problem(problem)
+    face = model.faces["finger_1_link_2"]
+    assert face.link == "finger_1_link_3"
+    (index, element), = [(k, e) for k, e in enumerate(model.elements)
+                         if e.link == "finger_1_link_2"]
+    program = BilinearProgram()
+    variables = add_robot_kinematics(program, robot, links=["finger_1_link_3"])
+    rows = face.rows(program, variables, element, 0.001)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        joints = {name: rng.uniform(lower, upper)
+                  for name, (lower, upper) in robot.joint_limits().items()}
+        point = np.zeros(program.num_variables)
+        assign_joints(point, variables, joints)
+        poses = robot.forward_kinematics_yourdfpy(joints)
+        to_tip = np.linalg.inv(poses["finger_1_link_3"]) @ poses["finger_1_link_2"]
+        corners, _ = element.support()
+        in_tip = corners @ to_tip[:3, :3].T + to_tip[:3, 3]
+        expected = -(in_tip - face.point) @ face.normal - 0.001
+        assert np.allclose([row.evaluate(point) for row in rows], expected, atol=1e-9)
+
+
+def test_a_box_obstacle_is_passed_on_the_objects_side():
+    # A link 27 mm deep in a 50 mm table top under the can leaves by the top, the can's
+    # side, though the bottom is nearer.
+    problem = load_problem(CONFIG / "robot_cylinder_box_table.yaml")
+    model = CollisionModel.of_problem(problem)
+    table = model.targets["obstacles[0]"]
+    points = np.array([[0.8, 0.05, 0.6919 - 0.027], [0.82, 0.05, 0.6919 - 0.027]])
+    normal = table.separating_direction(points[0], points, model.targets["object"].centre)
+    assert np.allclose(normal, [0, 0, 1]) and table.support_value(normal) == \
+        pytest.approx(0.6919)
+    assert np.allclose(table.separating_direction(points[0], points), [0, 0, -1])
