@@ -21,6 +21,8 @@ from grasp_bmi_ros.planner import GraspPlanner, load_problem
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = [
     ("Fig. 21 can, table plane, 5 mm clearance", "robot_cylinder_table.yaml", {}),
+    ("Fig. 21 can, linearized cones (finger links cleared)",
+     "robot_cylinder_linearized.yaml", {}),
     ("soft pinch of a cube, nonlinear cones", "soft_pinch.yaml", {}),
     ("soft pinch of a cube, linearized cones", "soft_pinch.yaml", {"cone": "linearized"}),
 ]

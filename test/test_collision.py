@@ -157,7 +157,7 @@ def test_a_relaxation_infeasible_under_chosen_half_spaces_proves_nothing():
         assert result.min_clearance >= -1e-4
 
 
-def test_a_finger_link_inside_the_can_is_kept_behind_its_fingertips_face():
+def test_a_finger_link_inside_the_can_is_kept_behind_its_fingertips_face(tmp_path):
     # Seed 2's first posture has finger_1_link_2 3 mm and finger_2_link_2 0.3 mm inside the
     # can; behind their fingertips' face planes, the re-solve (warm-started from that
     # posture) is clear of it.
@@ -176,6 +176,11 @@ def test_a_finger_link_inside_the_can_is_kept_behind_its_fingertips_face():
     poses = problem.robot.model.forward_kinematics_yourdfpy(result.joint_positions)
     report = CollisionCheck(model).check(poses)
     assert report.failures == [] and report.min_clearance >= -1e-4
+    if COLLISIONCHECK.exists():
+        (tmp_path / "r.json").write_text(json.dumps(result.to_dict()))
+        second = subprocess.run([sys.executable, str(COLLISIONCHECK), str(tmp_path / "r.json")],
+                                capture_output=True, text=True)
+        assert second.returncode == 0, second.stdout
 
 
 def test_behind_face_rows_are_the_parent_links_distance_behind_the_face_plane():
