@@ -151,20 +151,8 @@ def residual(program, point):
         elif constraint.kind == "lorentz":
             worst = max(worst, float(np.linalg.norm(values[1:]) - values[0]))
         else:
-            worst = max(worst, -float(np.linalg.eigvalsh(_symmetric(values,
-                                                                     constraint.size))[0]))
+            raise ValueError("residual() knows no PSD rows")
     return worst
-
-
-def _symmetric(upper, size):
-    """The symmetric matrix of a PSD constraint's rows (its upper triangle, by columns)."""
-    matrix = np.zeros((size, size))
-    k = 0
-    for j in range(size):
-        for i in range(j + 1):
-            matrix[i, j] = matrix[j, i] = upper[k]
-            k += 1
-    return matrix
 
 
 def restore(program, point, tolerance=1e-8, max_steps=8):

@@ -17,19 +17,25 @@ conv(support points) + r ball (a cylinder inside the capsule of its end centres)
 is sound, if conservative. For a plane obstacle the half-space is the plane. For the
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
 h_B the support function of B, so the body lies on the other side: a is chosen from the
-posture that overlapped (the facet of a box or hull that the element's centre is most
-outside of; for a sphere, ellipsoid or cylinder the outward direction of its gauge at
-that centre) and then fixed, like the linearisation of a sequential convex program. A
+posture that overlapped and then fixed, like the linearisation of a sequential convex
+program. It is the direction (a facet normal of a box or hull; for a sphere, ellipsoid
+or cylinder the best of the gauge's outward direction at the element's centre and 500
+spread ones) that the element's support points are least far from leaving, so the
+least move clears it; a box obstacle takes only facets with the object outside. A
 non-convex object is replaced by its convex hull, which is sound. (A free separating
 plane per pair, with the link pose lifted into variables to keep a . v bilinear,
-converged on none of our table scenes.)
+converged on none of our table scenes.) The element of the link before a face-contact
+link gets, against a convex object, the face plane instead (``BehindFace``): it moves
+with the grasp, which no fixed half-space does.
 
 Pairs are modelled lazily (constraint generation): only those the exact check found
 closer than the clearance in an earlier solve. Algorithm 1 on a posture is fragile, and
 even inactive rows change its path: on the Fig. 21 can, the corners of all 20 links
 against a table far below kept t_k at 3e-6, above the rank tolerance, and one inactive
 half-space z >= h on one finger link converged for h = 0.2 m but not for 0.005 m or
-0.405 m.
+0.405 m. Modelling the face planes of all finger links before the first solve left
+robot_cylinder.yaml unconverged on the seeds tried, so they are lazy too; the planner
+re-solves from the colliding posture instead (``GraspPlanner.plan``).
 
 The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
 GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
@@ -268,7 +274,7 @@ class Body:
 
     @property
     def centre(self):
-        """A point inside the body: its pose's origin, or its vertices' mean."""
+        """Return a point inside the body: its pose's origin, or its vertices' mean."""
         if self.kind == "vertices":
             return np.mean(self.vertices, axis=0)
         return self.pose.position

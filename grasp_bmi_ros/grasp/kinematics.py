@@ -217,7 +217,7 @@ def _motion(program, rv, joint):
 
 
 def parent_point_in_child(program, rv, joint, point):
-    """A point fixed in ``joint``'s parent link, in its child link's frame: quadratic.
+    """Return a point fixed in ``joint``'s parent link in its child link's frame: quadratic.
 
     With the joint frame O and the axis frame A (Fig. 6), child = O A Rz(theta) A', so
     the point is A Rz(theta)' A' O^-1 v, with cos theta = c^2 - s^2 and sin theta = 2 c s

@@ -13,6 +13,8 @@ from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
 
+STATE_TOLERANCE = 1e-6
+
 
 class HandPosture:
     """Kinematic constraints for ``sos.quality_program`` and what reads them back."""
@@ -51,7 +53,11 @@ class HandPosture:
         point, determined = complete(self.program, point, known)
         if not determined.all():
             return None
-        return restore(self.program, point)
+        # A planned posture is already on the kinematics to the SDP's accuracy (9e-8 for
+        # one re-solved from a colliding posture), where restore's SOCP steps, accurate
+        # to ~1e-5, only move it off them; it is only the step's expansion point, and
+        # every step's grasp is checked by forward kinematics again.
+        return restore(self.program, point, tolerance=STATE_TOLERANCE)
 
     def restored(self, x):
         """Return (kinematic point, joint values) nearest the step's point x, or None."""

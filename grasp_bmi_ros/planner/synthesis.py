@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import BmiResult, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
-from ..bmi.linearization import carry_over, restore
+from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi.linearization import carry_over
 from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
@@ -76,10 +76,8 @@ class GraspPlanner:
                                                randomize_every_step=problem.robot is None,
                                                start=warm)
                 near = None
-                bmi = None if warm is None else _repaired(structure, warm)
-                if bmi is None:
-                    bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
-                    reporter.absorb(bmi)
+                bmi = solve_bmi(structure.relaxation, options, reporter, should_stop)
+                reporter.absorb(bmi)
                 if bmi.status == "infeasible":
                     _report_infeasible(result, bmi, problem, structure)
                     break
@@ -130,22 +128,6 @@ class GraspPlanner:
         if found:
             self._pairs[key] = {**known, **found}
         return bool(found)
-
-
-def _repaired(structure, point):
-    """Return a BmiResult at a solution of the BMI near ``point``, or None if none is found.
-
-    ``point`` solves all but the half-space rows just added (a posture whose links the
-    exact check found overlapping). Gauss-Newton steps (``restore``) move it onto every
-    row of the BMI: where that succeeds, the point solves the BMI (to 1e-8), which is
-    all a converged Algorithm 1 would give, and it is verified the same way after. The
-    links moved millimetres on the Fig. 21 can, where a fresh Algorithm 1 converged on
-    none of 6 seeds and one warm-started from the point stalled at t_k = 0.02.
-    """
-    repaired = restore(structure.relaxation.program, point)
-    if repaired is None:
-        return None
-    return BmiResult(status="converged", x=repaired)
 
 
 @dataclass
