@@ -95,9 +95,10 @@ class GraspPlanner:
                     break
                 # Overlaps the BMI did not model: model them and solve again (the set of
                 # pairs only grows, so this ends), without spending an attempt. The new
-                # solve starts from this posture, which solves all but the new rows: from
-                # scratch, Algorithm 1 rarely converged with them (0 of 6 seeds on the
-                # Fig. 21 can with two finger links' half-spaces).
+                # solve is linearised first at this posture, which solves all but the new
+                # rows. Measured on the Fig. 21 can (linearized, seed 2), the face-plane
+                # rows (collision.BehindFace) are what converges: 70 SDPs from this
+                # posture, 73 from scratch; with fixed half-spaces neither converged.
                 if self._learn_overlaps(problem, structure):
                     near = (structure.relaxation.program.variable_names, bmi.x)
                 else:
