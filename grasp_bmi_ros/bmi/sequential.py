@@ -8,7 +8,8 @@ exactly when every block has rank one, i.e. when x solves the BMI.
 
 Two additions of Section 2.3 and of our own prototype: x_lin is drawn from
 N(x_k, X_k - x_k x_k') (the randomisation step), and when t_k stalls the linearisation
-restarts from a fresh draw around the first relaxation's solution.
+restarts from a fresh draw around the first relaxation's solution. A caller that holds a
+near-solution (``SequentialSdpOptions.start``) may linearise the first step there instead.
 
 Without a cost, x_k is also polished (``polish``) once the rank gap is below
 ``polish_gap``: Gauss-Newton steps on the BMI itself from x_k and from a point drawn about
@@ -69,6 +70,12 @@ class SequentialSdpOptions:
     # first while the rank gap is above 1e-3 (their points only seed a polish and the next
     # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
     intermediate_tolerance: float = 1e-5
+    # A warm start: a point of the program's variables (a near-solution, such as the last
+    # x of a neighbouring program) at which the first step is linearised instead of the
+    # first relaxation's solution. It only moves where the iterations start: the first
+    # relaxation is still solved (its infeasibility still decides) and restarts return
+    # to it.
+    start: np.ndarray = None
 
 
 @dataclass
@@ -184,8 +191,12 @@ class _Run:
         if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
                 and self._polish(first.z, first_moments, self.options.polish_draws):
             return result
-        x_lin = self._linearization_point(first_moments,
-                                          self.options.randomize_every_step)
+        if self.options.start is None:
+            x_lin = self._linearization_point(first_moments,
+                                              self.options.randomize_every_step)
+        else:
+            x_lin = [np.asarray(self.options.start, dtype=float)[members]
+                     for members in self.relaxation.components]
         z = first.z
         best, best_at = np.inf, 0
         gap = self._rank_gap(first_moments)

@@ -17,19 +17,25 @@ conv(support points) + r ball (a cylinder inside the capsule of its end centres)
 is sound, if conservative. For a plane obstacle the half-space is the plane. For the
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
 h_B the support function of B, so the body lies on the other side: a is chosen from the
-posture that overlapped (the facet of a box or hull that the element's centre is most
-outside of; for a sphere, ellipsoid or cylinder the outward direction of its gauge at
-that centre) and then fixed, like the linearisation of a sequential convex program. A
+posture that overlapped and then fixed, like the linearisation of a sequential convex
+program. It is the direction (a facet normal of a box or hull; for a sphere, ellipsoid
+or cylinder the best of the gauge's outward direction at the element's centre and 500
+spread ones) that the element's support points are least far from leaving, so the
+least move clears it; a box obstacle takes only facets with the object outside. A
 non-convex object is replaced by its convex hull, which is sound. (A free separating
 plane per pair, with the link pose lifted into variables to keep a . v bilinear,
-converged on none of our table scenes.)
+converged on none of our table scenes.) The element of the link before a face-contact
+link gets, against a convex object, the face plane instead (``BehindFace``): it moves
+with the grasp, which no fixed half-space does.
 
 Pairs are modelled lazily (constraint generation): only those the exact check found
 closer than the clearance in an earlier solve. Algorithm 1 on a posture is fragile, and
 even inactive rows change its path: on the Fig. 21 can, the corners of all 20 links
 against a table far below kept t_k at 3e-6, above the rank tolerance, and one inactive
 half-space z >= h on one finger link converged for h = 0.2 m but not for 0.005 m or
-0.405 m.
+0.405 m. Modelling the face planes of all finger links before the first solve left
+robot_cylinder.yaml unconverged on the seeds tried, so they are lazy too; the planner
+re-solves from the colliding posture instead (``GraspPlanner.plan``).
 
 The exact check (``CollisionCheck``) computes signed distances with FCL (python-fcl:
 GJK/EPA on the primitives; the object is its real sphere, ellipsoid, cylinder or convex
@@ -41,19 +47,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from lxml import etree
 from scipy.spatial import ConvexHull, QhullError
-from scipy.spatial.transform import Rotation
 
 from ..bmi import dot
 from ..errors import InputError
-from .geometry import Cylinder, Ellipsoid, Pose, Sphere
+from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 
 # Solver and FK round-off: a distance this far below its bound still passes (metres; the
 # same tolerance as the posture check's contact points).
 DISTANCE_TOLERANCE = 1e-4
 # How deep the contact element may sink into the object at its contact point (metres).
 CONTACT_DEPTH_TOLERANCE = 1e-4
+# The objects whose every tangent plane supports them (``BehindFace``).
+CONVEX_SHAPES = (Sphere, Ellipsoid, Cylinder, Polyhedron)
 OBSTACLE_FIELDS = {"plane": ("point", "normal"), "box": ("size", "position", "orientation")}
 
 
@@ -125,28 +131,7 @@ def _fcl_convex(vertices):
     return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
 
 
-def _floats(text, count, where):
-    try:
-        values = [float(v) for v in (text or "").split()]
-    except ValueError:
-        values = []
-    if len(values) != count or not all(math.isfinite(v) for v in values):
-        raise InputError("robot.urdf", f"{where}: expected {count} numbers, got {text!r}")
-    return values
-
-
-def _origin(element, where):
-    matrix = np.eye(4)
-    origin = element.find("origin")
-    if origin is not None:
-        matrix[:3, 3] = _floats(origin.get("xyz", "0 0 0"), 3, where)
-        rpy = _floats(origin.get("rpy", "0 0 0"), 3, where)
-        matrix[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF: fixed axes
-    return matrix
-
-
-def _mesh_hull(geometry, where):
-    filename = geometry.get("filename", "")
+def _mesh_hull(filename, scale, where):
     path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
     if not path.is_absolute() or not path.is_file():
         raise InputError("robot.urdf", f"{where}: collision mesh {filename!r} is not an "
@@ -154,48 +139,35 @@ def _mesh_hull(geometry, where):
     import trimesh
     try:
         mesh = trimesh.load(path, force="mesh")
-        vertices = mesh.vertices * _floats(geometry.get("scale", "1 1 1"), 3, where)
+        vertices = mesh.vertices * np.asarray(scale)
         return vertices[ConvexHull(vertices).vertices]
     except (ValueError, QhullError, AttributeError) as error:
         raise InputError("robot.urdf", f"{where}: collision mesh {filename!r}: {error}") \
             from None
 
 
-def collision_elements(robot):
-    """Every collision element of the robot's tree links, read from its URDF XML.
+def _element(record):
+    """Return the ``Element`` of a ``RobotModel`` collision record (its sizes checked)."""
+    where = f"link {record.link!r} collision {record.index}"
+    origin = np.array(record.origin)
+    if record.type == "box":
+        return Element(record.link, "box", tuple(record.size), origin)
+    if record.type == "sphere":
+        return Element(record.link, "sphere", (record.radius,), origin)
+    if record.type in ("cylinder", "capsule"):
+        return Element(record.link, record.type, (record.radius, record.length), origin)
+    if record.type == "mesh":
+        return Element(record.link, "mesh", (), origin,
+                       _mesh_hull(record.mesh_file or "", record.mesh_scale, where))
+    if record.type == "empty":
+        raise InputError("robot.urdf", f"{where}: no geometry")
+    raise InputError("robot.urdf", f"{where}: unknown geometry <{record.type}>")
 
-    Read here rather than through yourdfpy, which drops capsules.
-    """
-    root = etree.fromstring(robot.urdf_xml)
-    links = set(robot.link_names)
-    elements = []
-    for link in root.iter("link"):
-        name = link.get("name")
-        if name not in links:
-            continue
-        for k, collision in enumerate(link.findall("collision")):
-            where = f"link {name!r} collision {k}"
-            geometry = collision.find("geometry")
-            shape = None if geometry is None or len(geometry) == 0 else geometry[0]
-            if shape is None:
-                raise InputError("robot.urdf", f"{where}: no geometry")
-            origin = _origin(collision, where)
-            if shape.tag == "box":
-                size = tuple(_floats(shape.get("size"), 3, where))
-            elif shape.tag == "sphere":
-                size = tuple(_floats(shape.get("radius"), 1, where))
-            elif shape.tag in ("cylinder", "capsule"):
-                size = (*_floats(shape.get("radius"), 1, where),
-                        *_floats(shape.get("length"), 1, where))
-            elif shape.tag == "mesh":
-                elements.append(Element(name, "mesh", (), origin, _mesh_hull(shape, where)))
-                continue
-            else:
-                raise InputError("robot.urdf", f"{where}: unknown geometry <{shape.tag}>")
-            if not all(s > 0 for s in size):
-                raise InputError("robot.urdf", f"{where}: sizes must be positive, got {size}")
-            elements.append(Element(name, shape.tag, size, origin))
-    return elements
+
+def collision_elements(robot):
+    """Every collision element of the robot's tree links, from its model's records."""
+    return [_element(record) for link in robot.link_names
+            for record in robot.collision_elements(link)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -279,6 +251,17 @@ def parse_obstacles(data):
     return tuple(obstacles)
 
 
+def _sphere_directions(count):
+    """``count`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    k = np.arange(count) + 0.5
+    polar, azimuth = np.arccos(1.0 - 2.0 * k / count), np.pi * (1.0 + 5.0**0.5) * k
+    return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar),
+                            np.cos(polar)])
+
+
+_DIRECTIONS = _sphere_directions(500)
+
+
 @dataclass(frozen=True, eq=False)
 class Body:
     """A convex body in the base frame: ``name``, its FCL geometry and its support function."""
@@ -288,6 +271,13 @@ class Body:
     pose: Pose
     size: tuple = ()
     vertices: np.ndarray = None
+
+    @property
+    def centre(self):
+        """Return a point inside the body: its pose's origin, or its vertices' mean."""
+        if self.kind == "vertices":
+            return np.mean(self.vertices, axis=0)
+        return self.pose.position
 
     def support_value(self, a):
         """h_B(a) = max over the body of a . y, for a unit direction a."""
@@ -303,14 +293,30 @@ class Body:
         return float(a @ centre + height / 2.0 * abs(a @ axis)
                      + radius * np.linalg.norm(a - (a @ axis) * axis))
 
-    def separating_direction(self, point):
+    def separating_direction(self, point, points=None, side=None):
         """Return a unit a whose half-space a . y >= h_B(a) should hold ``point`` (base frame).
 
+        For a polytope, a is a facet normal: the facet whose outside ``points`` (the
+        element's support points, default ``point``) are least far from leaving, among
+        the facets that have ``side`` outside when it is given. An obstacle gets the
+        object's centre as ``side``: the fingers reach the object, so they pass it on the
+        object's side. Without that, a finger 27 mm deep in a 50 mm table top was sent
+        through its bottom face, and the relaxation with those rows was infeasible.
         In closed form, not by FCL: its EPA can loop on a point deep inside a body.
         """
         if self.kind == "vertices":
             equations = ConvexHull(self.vertices).equations
-            return equations[int(np.argmax(equations[:, :3] @ point + equations[:, 3])), :3]
+            points = np.atleast_2d(point if points is None else points)
+            margins = np.min(points @ equations[:, :3].T + equations[:, 3], axis=0)
+            if side is not None and np.any(equations[:, :3] @ side + equations[:, 3] > 0):
+                margins[equations[:, :3] @ side + equations[:, 3] <= 0] = -np.inf
+            return equations[int(np.argmax(margins)), :3]
+        if points is not None:
+            # The direction, of the centre's and of a spread of others, that the points
+            # are least far from leaving: the least move of the element that separates.
+            candidates = np.vstack([self.separating_direction(point), _DIRECTIONS])
+            margins = [np.min(points @ a) - self.support_value(a) for a in candidates]
+            return candidates[int(np.argmax(margins))]
         rotation = self.pose.rotation
         local = rotation.T @ (point - self.pose.position)
         if self.kind == "sphere":
@@ -357,13 +363,48 @@ def object_body(shape, pose):
 
 
 @dataclass(frozen=True, eq=False)
+class BehindFace:
+    """The face plane of a contact: a link next to the contact link stays behind it.
+
+    A contact face touches the object at x with its outward normal n = -c, c the
+    object's outward normal there, so the face's plane is the object's tangent plane at
+    x. A convex object lies wholly in front of it (n . (y - x) >= 0), so an element of
+    the contact link's parent link whose support points keep n . (v - x) <=
+    -(r + clearance) is clear of the object, wherever the grasp is. Written in the
+    contact link's frame, where the face is fixed, the parent's points depend only on
+    the joint between the two: the rows are quadratic in that joint's half-angle pair
+    (``kinematics.parent_point_in_child``), and need no pose of the parent link.
+
+    Unlike a fixed half-space this one moves with the grasp. On the Fig. 21 can the
+    colliding finger_k_link_2 boxes had their contact faces on a corner of the
+    admissible face; no posture near it keeps them in any fixed half-space (the
+    linearised rows are infeasible there), and Algorithm 1, started afresh or from that
+    posture, converged on none of the seeds tried.
+    """
+
+    link: str  # the contact link, whose face it is
+    joint: object  # robot_model.Joint from the element's link to ``link``
+    normal: np.ndarray  # the face's outward normal, contact link frame
+    point: np.ndarray  # a point of the face plane, contact link frame
+
+    def rows(self, program, robot_vars, element, clearance):
+        """Return one row >= 0 per support point of ``element`` (on the joint's parent)."""
+        from .kinematics import parent_point_in_child
+        points, radius = element.support()
+        return [-dot(self.normal, parent_point_in_child(program, robot_vars, self.joint, v)
+                     - self.point) - radius - clearance for v in points]
+
+
+@dataclass(frozen=True, eq=False)
 class CollisionModel:
     """What the posture BMI keeps apart: elements, the object and obstacles, modelled pairs.
 
     ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
     ``exempt`` holds the indices of the contact elements (free to touch the object);
-    ``pairs`` maps the modelled (element index, target name) pairs to their half-space
-    (unit a, h): a . y >= h + r + clearance on the element's support points.
+    ``pairs`` maps the modelled (element index, target name) pairs to their half-space,
+    (unit a, h): a . y >= h + r + clearance on the element's support points, or a
+    ``BehindFace``; ``faces`` maps the parent link of a face contact's link to the
+    ``BehindFace`` that keeps it off a convex object.
     """
 
     elements: tuple
@@ -372,6 +413,7 @@ class CollisionModel:
     exempt: frozenset
     static_links: frozenset
     pairs: dict = field(default_factory=dict)
+    faces: dict = field(default_factory=dict)
 
     @classmethod
     def of_problem(cls, problem):
@@ -385,32 +427,63 @@ class CollisionModel:
                 else Body(name, "vertices", obstacle.pose, vertices=obstacle.vertices())
         exempt = frozenset(index for link, spec in problem.robot.contact_faces
                            for index in contact_elements(elements, link, spec))
+        faces = {}
+        if isinstance(problem.object.shape, CONVEX_SHAPES):
+            faces = behind_faces(robot, problem.robot.contact_faces)
         return cls(elements, targets, problem.clearance, exempt,
-                   frozenset(static_links(robot)))
+                   frozenset(static_links(robot)), faces=faces)
 
     def with_pairs(self, pairs):
         """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
         return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
-                              self.static_links, {**pairs, **self.pairs})
+                              self.static_links, {**pairs, **self.pairs}, self.faces)
 
     @property
     def links(self):
-        """Links whose poses the BMI needs: those of the modelled pairs.
+        """Links whose poses the BMI needs: those of the modelled fixed half-spaces.
 
         Modelling every link's pose from the start would grow the relaxation for rows
         that may never be needed, and it measurably hurts convergence.
         """
-        return sorted({self.elements[index].link for index, _ in self.pairs}
+        return sorted({self.elements[index].link for (index, _), half_space
+                       in self.pairs.items() if not isinstance(half_space, BehindFace)}
                       - self.static_links)
 
     def add_to(self, program, robot_vars):
         """One half-space constraint per support point of every modelled pair."""
-        for (index, _), (normal, offset) in sorted(self.pairs.items()):
+        for (index, _), half_space in sorted(self.pairs.items(), key=lambda item: item[0]):
             element = self.elements[index]
+            if isinstance(half_space, BehindFace):
+                program.add_inequality_constraint(
+                    half_space.rows(program, robot_vars, element, self.clearance))
+                continue
+            normal, offset = half_space
             points, radius = element.support()
             program.add_inequality_constraint(
                 [dot(normal, robot_vars.point(element.link, v)) - offset - radius
                  - self.clearance for v in points])
+
+
+def behind_faces(robot, contact_faces):
+    """Return {parent link: BehindFace} for the planar-face contacts' links.
+
+    A contact link on a fixed joint has no joint to bend: its parent gets no face plane,
+    and neither does a parent that two contact links share.
+    """
+    from .finger_contacts import FaceGeometry, finger_geometry
+    joints = {joint.child: joint for joint in robot.joints}
+    faces, shared = {}, set()
+    for link, spec in contact_faces:
+        geometry = finger_geometry(robot, link, spec)
+        joint = joints.get(link)
+        if not isinstance(geometry, FaceGeometry) or joint is None or joint.type == "fixed":
+            continue
+        face = geometry.face
+        if joint.parent in faces:
+            shared.add(joint.parent)
+        faces[joint.parent] = BehindFace(link, joint, np.asarray(face.normal, dtype=float),
+                                         np.mean(face.vertices, axis=0))
+    return {parent: face for parent, face in faces.items() if parent not in shared}
 
 
 def static_links(robot):
@@ -521,6 +594,11 @@ class CollisionCheck:
         """Return (a, h) of the pair's half-space, chosen at this posture (see the module)."""
         if isinstance(target, PlaneObstacle):
             return target.normal, target.offset
+        if name == "object" and element.link in self.model.faces:
+            return self.model.faces[element.link]
         centre = (pose @ element.origin)[:3, 3]
-        normal = target.separating_direction(centre)
+        points, _ = element.support()
+        points = points @ pose[:3, :3].T + pose[:3, 3]
+        side = None if name == "object" else self.model.targets["object"].centre
+        normal = target.separating_direction(centre, points, side)
         return normal, target.support_value(normal)
