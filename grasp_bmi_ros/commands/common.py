@@ -1,6 +1,7 @@
 """What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
 
 import json
+import os
 import signal
 import sys
 import threading
@@ -78,6 +79,46 @@ def read_json(path, flag):
         raise InputError(flag, f"{path} is not a text file (not UTF-8): expected JSON") from None
     except json.JSONDecodeError as error:
         raise InputError(flag, f"{path} is not JSON: {error}") from None
+
+
+def check_writable(path, flag):
+    """Raise InputError now, not after the solve, when the file ``path`` cannot be written.
+
+    It opens the file for writing (os.access allows everything to root) and removes it
+    again if it did not exist; an existing file is left as it was.
+    """
+    if path is None:
+        return
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a" if existed else "x"):
+            pass
+    except OSError as error:
+        raise InputError(flag, f"cannot write {path!r}: {error.strerror}") from None
+    if not existed:
+        os.remove(path)
+
+
+def check_writable_dir(path, names, flag):
+    """check_writable for the files ``names`` in the directory ``path``, made if missing.
+
+    Directories it had to make are removed again.
+    """
+    made, parent = [], os.path.abspath(path)
+    while not os.path.exists(parent):
+        made.append(parent)
+        parent = os.path.dirname(parent)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as error:
+        raise InputError(flag, f"cannot make the directory {path!r}: {error.strerror}") \
+            from None
+    try:
+        for name in names:
+            check_writable(os.path.join(path, name), flag)
+    finally:
+        for directory in made:
+            os.rmdir(directory)
 
 
 def write_json(data, path):

@@ -1,11 +1,10 @@
 """``grasp-bmi ik``: a point of a robot link reaches a target (Section 3.2 as a BMI)."""
 
-import os
 import sys
 
 from ..errors import InputError
 from ..robots import SHIPPED_ROBOTS
-from .common import EXIT_NO_RESULT, EXIT_OK, write_json
+from .common import EXIT_NO_RESULT, EXIT_OK, check_writable, write_json
 
 
 def parse_vector(text, flag):
@@ -17,12 +16,6 @@ def parse_vector(text, flag):
     except ValueError:
         raise InputError(flag, f"expected x,y,z, got {text!r}") from None
     return vector3(values, flag)
-
-
-def check_writable(path, flag):
-    """Raise InputError now, not after the solve, when ``path`` cannot be written."""
-    if path is not None and not os.access(os.path.dirname(os.path.abspath(path)), os.W_OK):
-        raise InputError(flag, f"cannot write {path!r}: no such writable directory")
 
 
 def write_result(data, path, flag="--out"):

@@ -2,8 +2,8 @@
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     describe_progress, read_json)
-from .ik import check_writable, write_result
+                     check_writable, describe_progress, read_json)
+from .ik import write_result
 
 
 def register(subparsers):

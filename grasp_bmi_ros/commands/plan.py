@@ -4,7 +4,7 @@ import dataclasses
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     describe_progress, write_json)
+                     check_writable, describe_progress, write_json)
 
 
 def register(subparsers):
@@ -20,6 +20,8 @@ def run(args):
     from ..planner.files import load_problem
     from ..planner.synthesis import plan
 
+    for path, flag in ((args.out, "--out"), (args.plot, "--plot")):
+        check_writable(path, flag)
     problem = load_problem(args.problem)
     if args.seed is not None:
         if args.seed < 0:

@@ -5,7 +5,7 @@ import sys
 import time
 
 from ..errors import InputError
-from .common import EXIT_OK, ProgressLine
+from .common import EXIT_OK, ProgressLine, check_writable_dir
 from .ik import add_robot_arguments, parse_vector
 
 _BAR_WIDTH = 30
@@ -46,7 +46,8 @@ class ProgressBar:
 
 def run(args):
     from ..planner.ik import IkOptions
-    from ..planner.reachability import ReachabilityJob, run_reachability, write_outputs
+    from ..planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
+                                        ReachabilityJob, run_reachability, write_outputs)
 
     if args.seed < 0:
         raise InputError("--seed", f"must be at least 0, got {args.seed}")
@@ -63,6 +64,7 @@ def run(args):
         ray_address=args.ray,
         options=IkOptions(),
     )
+    check_writable_dir(args.out, (CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME), "--out")
     bar = ProgressBar()
     reach_map = run_reachability(job, bar)
     try:

@@ -1,0 +1,63 @@
+"""The command line's own defects: outputs checked before solving, vectors, flags, Ctrl-C."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SPHERE = str(ROOT / "config" / "sphere.yaml")
+DIAMOND = str(ROOT / "config" / "diamond.yaml")
+
+
+def run_cli(*args, timeout=120):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}  # this tree, not an installed copy
+    return subprocess.run([sys.executable, "-m", "grasp_bmi_ros.cli", *args], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def one_line(done):
+    """The single stderr line of a bad-input exit."""
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("bad", ["{tmp}/missing/r.json", "/proc/x.json"])
+@pytest.mark.parametrize("command, flag", [
+    (["plan", "--problem", SPHERE], "--out"),
+    (["plan", "--problem", SPHERE], "--plot"),
+    (["optimize", "--problem", DIAMOND], "--out"),
+    (["optimize", "--problem", DIAMOND], "--plot"),
+    (["optimize", "--problem", DIAMOND], "--progress-plot"),
+    (["ik", "--target", "0.3,0.2,0.3"], "--out"),
+])
+def test_an_unwritable_output_is_refused_before_solving(tmp_path, command, flag, bad):
+    path = bad.format(tmp=tmp_path)
+    line = one_line(run_cli(*command, flag, path))
+    # Before solving: a solve would print its progress and result line first.
+    assert flag in line and path in line
+
+
+def test_reachability_checks_its_directory_before_solving(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    for out in (str(blocker / "maps"), "/proc/maps"):
+        line = one_line(run_cli("reachability", "--samples", "400", "--box-center",
+                                "0.5,0,0.4", "--out", out))
+        assert "--out" in line and out in line
+
+
+def test_a_probe_leaves_nothing_behind(tmp_path):
+    from grasp_bmi_ros.commands.common import check_writable, check_writable_dir
+
+    existing = tmp_path / "kept.json"
+    existing.write_text("old")
+    check_writable(str(existing), "--out")
+    check_writable(str(tmp_path / "new.json"), "--out")
+    check_writable_dir(str(tmp_path / "a" / "b"), ("x.csv", "y.png"), "--out")
+    assert existing.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.json"]
