@@ -5,6 +5,7 @@ Exit codes: 0 a verified result, 1 no result (infeasible, not converged, cancell
 """
 
 import argparse
+import re
 import sys
 
 from .commands import ik, optimize, plan, reachability
@@ -15,6 +16,10 @@ from .errors import InputError
 COMMANDS = (plan, optimize, ik, reachability)
 
 EXIT_BAD_INPUT = 2
+
+# argparse takes "-0.3,0.2,0.3" for an option (it knows only plain negative numbers), so
+# "--target -0.3,0.2,0.3" would lack its value; such a word after an option is its value.
+_NEGATIVE_VALUE = re.compile(r"-\.?[0-9]")
 
 
 class _OneLineParser(argparse.ArgumentParser):
@@ -33,8 +38,21 @@ def build_parser():
     return parser
 
 
+def glue_negative_values(argv):
+    """Join ``--flag -0.3,...`` into ``--flag=-0.3,...``, which argparse reads as meant."""
+    glued = []
+    for word in argv:
+        if glued and _NEGATIVE_VALUE.match(word) and glued[-1].startswith("--") \
+                and "=" not in glued[-1]:
+            glued[-1] = f"{glued[-1]}={word}"
+        else:
+            glued.append(word)
+    return glued
+
+
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(glue_negative_values(argv))
     try:
         return args.func(args)
     except InputError as error:

@@ -61,3 +61,26 @@ def test_a_probe_leaves_nothing_behind(tmp_path):
     check_writable_dir(str(tmp_path / "a" / "b"), ("x.csv", "y.png"), "--out")
     assert existing.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.json"]
+
+
+@pytest.mark.parametrize("argv, glued", [
+    (["ik", "--target", "-0.3,0.2,0.3"], ["ik", "--target=-0.3,0.2,0.3"]),
+    (["ik", "--point", "-.1,0,0", "--target", "1,2,3"], ["ik", "--point=-.1,0,0",
+                                                         "--target", "1,2,3"]),
+    (["reachability", "--box-center", "-0.5,0,0.4", "--box-size", "0.2"],
+     ["reachability", "--box-center=-0.5,0,0.4", "--box-size", "0.2"]),
+    (["ik", "--target=-1,0,0", "-2"], ["ik", "--target=-1,0,0", "-2"]),
+])
+def test_a_vector_may_start_with_a_minus_sign(argv, glued):
+    from grasp_bmi_ros.cli import build_parser, glue_negative_values
+
+    assert glue_negative_values(argv) == glued
+    if argv[1] == "--target":
+        assert build_parser().parse_args(glued).target == "-0.3,0.2,0.3"
+
+
+def test_ik_takes_a_target_with_a_negative_first_coordinate(tmp_path):
+    out = tmp_path / "ik.json"
+    done = run_cli("ik", "--target", "-0.3,0.2,0.3", "--point", "-0.0,0,0", "--out", str(out))
+    assert "expected one argument" not in done.stderr
+    assert done.returncode in (0, 1) and '"target": [\n    -0.3' in out.read_text()
