@@ -84,3 +84,15 @@ def test_ik_takes_a_target_with_a_negative_first_coordinate(tmp_path):
     done = run_cli("ik", "--target", "-0.3,0.2,0.3", "--point", "-0.0,0,0", "--out", str(out))
     assert "expected one argument" not in done.stderr
     assert done.returncode in (0, 1) and '"target": [\n    -0.3' in out.read_text()
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["--samples", "0"], "--samples: must be a positive integer"),
+    (["--samples", "5", "--box-size", "-1"], "--box-size: must be a positive number"),
+    (["--samples", "5", "--box-size", "nan"], "--box-size: must be a positive number"),
+    (["--samples", "5", "--workers", "0"], "--workers: must be a positive integer"),
+])
+def test_reachability_errors_name_the_flags(tmp_path, args, flag):
+    done = run_cli("reachability", *args, "--box-center", "0.9,0,0.35", "--out",
+                   str(tmp_path))
+    assert flag in one_line(done)

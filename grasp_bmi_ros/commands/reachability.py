@@ -9,6 +9,8 @@ from .common import EXIT_OK, ProgressLine, check_writable_dir
 from .ik import add_robot_arguments, parse_vector
 
 _BAR_WIDTH = 30
+_FLAGS = {"samples": "--samples", "workers": "--workers", "box_size": "--box-size",
+          "box_center": "--box-center"}
 
 
 def register(subparsers):
@@ -64,6 +66,12 @@ def run(args):
         ray_address=args.ray,
         options=IkOptions(),
     )
+    try:
+        job.validate()
+    except InputError as error:
+        # The job names its fields as the API does; here they came from these flags.
+        flag = _FLAGS.get(error.field, error.field)
+        raise InputError(flag, error.reason) from None
     check_writable_dir(args.out, (CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME), "--out")
     bar = ProgressBar()
     reach_map = run_reachability(job, bar)
