@@ -96,3 +96,19 @@ def test_reachability_errors_name_the_flags(tmp_path, args, flag):
     done = run_cli("reachability", *args, "--box-center", "0.9,0,0.35", "--out",
                    str(tmp_path))
     assert flag in one_line(done)
+
+
+ONE_JOINT = """<robot name="r"><link name="a"/>
+<link name="b"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+<joint name="j" type="revolute"><parent link="a"/><child link="b"/>
+<origin xyz="{xyz}" rpy="{rpy}"/><axis xyz="0 0 1"/>
+<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+
+
+@pytest.mark.parametrize("xyz, rpy", [("0 nan 0", "0 0 0"), ("0 0 0", "0 0 1e400"),
+                                      ("inf 0 0", "0 0 0")])
+def test_a_non_finite_joint_origin_is_bad_input(tmp_path, xyz, rpy):
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text(ONE_JOINT.format(xyz=xyz, rpy=rpy))
+    line = one_line(run_cli("ik", "--robot", str(urdf), "--link", "b", "--target", "0,0,0"))
+    assert "robot.urdf" in line and "joint 'j'" in line and "finite" in line

@@ -314,8 +314,10 @@ def _parse(xml):
         raise InputError("robot.urdf", f"root element is <{root.tag}>, not <robot>")
     try:
         # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
-        return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(xml)), build_scene_graph=False,
-                                  load_meshes=False)
+        # A non-finite origin warns in yourdfpy's transforms; _joint_record refuses it.
+        with np.errstate(invalid="ignore", over="ignore"):
+            return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(xml)),
+                                      build_scene_graph=False, load_meshes=False)
     except (KeyError, AttributeError, TypeError, ValueError) as error:
         reason = f"not a valid URDF: {type(error).__name__}: {error}"
         raise InputError("robot.urdf", reason) from error
@@ -368,6 +370,9 @@ def _joint_record(joint):
     if joint.type not in MOVABLE_TYPES + ("fixed",):
         raise InputError("robot.urdf", f"{where}: {joint.type} joints are not supported")
     origin = np.eye(4) if joint.origin is None else joint.origin
+    if not np.all(np.isfinite(origin)):
+        raise InputError("robot.urdf", f"{where}: <origin> xyz and rpy must be finite "
+                                       "numbers")
     axis, lower, upper = _Z, None, None
     if joint.type in MOVABLE_TYPES:
         norm = np.linalg.norm(joint.axis)
