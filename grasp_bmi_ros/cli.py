@@ -15,7 +15,7 @@ from .errors import InputError
 # --help and a sphere's plan do not pay for trimesh, yourdfpy or matplotlib.
 COMMANDS = (plan, optimize, ik, reachability)
 
-EXIT_BAD_INPUT = 2
+EXIT_NO_RESULT, EXIT_BAD_INPUT = 1, 2
 
 # argparse takes "-0.3,0.2,0.3" for an option (it knows only plain negative numbers), so
 # "--target -0.3,0.2,0.3" would lack its value; such a word after an option is its value.
@@ -58,6 +58,10 @@ def main(argv=None):
     except InputError as error:
         print(f"grasp-bmi: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        # Ctrl-C before there is anything to report (loading a mesh, a robot, ...).
+        print(f"grasp-bmi: {args.command}: cancelled (Ctrl-C)", file=sys.stderr)
+        return EXIT_NO_RESULT
 
 
 if __name__ == "__main__":

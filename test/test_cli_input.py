@@ -1,8 +1,12 @@
 """The command line's own defects: outputs checked before solving, vectors, flags, Ctrl-C."""
 
+import json
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -112,3 +116,86 @@ def test_a_non_finite_joint_origin_is_bad_input(tmp_path, xyz, rpy):
     urdf.write_text(ONE_JOINT.format(xyz=xyz, rpy=rpy))
     line = one_line(run_cli("ik", "--robot", str(urdf), "--link", "b", "--target", "0,0,0"))
     assert "robot.urdf" in line and "joint 'j'" in line and "finite" in line
+
+
+
+def interrupt(args, seconds=None, after=None, cwd=ROOT):
+    """Run the CLI; SIGINT ``seconds`` after the start or once stderr shows ``after``.
+
+    Returns (exit code, stdout, stderr, seconds from the signal to the exit).
+    """
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    process = subprocess.Popen([sys.executable, "-m", "grasp_bmi_ros.cli", *args], cwd=cwd,
+                               env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                               text=True)
+    lines = []
+    reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
+    reader.start()
+    started = time.monotonic()
+    while not (seconds is not None and time.monotonic() - started > seconds
+               or after is not None and any(after in line for line in lines)):
+        assert process.poll() is None, "".join(lines)
+        assert time.monotonic() - started < 120
+        time.sleep(0.02)
+    process.send_signal(signal.SIGINT)
+    sent = time.monotonic()
+    stdout = process.stdout.read()
+    process.wait(timeout=30)
+    reader.join(timeout=5)
+    return process.returncode, stdout, "".join(lines), time.monotonic() - sent
+
+
+def test_ctrl_c_while_a_big_mesh_loads_is_one_line_and_exit_1(tmp_path):
+    import trimesh
+
+    trimesh.creation.icosphere(subdivisions=6, radius=0.05).export(tmp_path / "big.stl")
+    (tmp_path / "p.yaml").write_text("object: {type: mesh, mesh_file: big.stl}\n")
+    code, stdout, stderr, seconds = interrupt(["plan", "--problem", "p.yaml"], seconds=1.5,
+                                              cwd=tmp_path)
+    assert code == 1 and "Traceback" not in stderr and seconds < 1.5, stderr
+    assert "synthesis" not in stderr  # it was still loading
+    assert stderr.strip().splitlines() == ["grasp-bmi: plan: cancelled (Ctrl-C)"]
+
+
+def test_ctrl_c_during_a_solve_reports_cancelled(tmp_path):
+    out = tmp_path / "r.json"
+    code, _, stderr, seconds = interrupt(
+        ["optimize", "--problem", DIAMOND, "--iterations", "50", "--out", str(out)],
+        after="optimization: iteration")
+    assert code == 1 and "Traceback" not in stderr and seconds < 2, stderr
+    result = json.loads(out.read_text())
+    assert result["status"] == "cancelled" and "cancelled" in result["message"]
+
+
+def slow_plan(polls):
+    """A plan() whose verification ignores should_stop for a minute, then converges."""
+    def plan(problem, progress=None, should_stop=None):
+        from grasp_bmi_ros.planner.synthesis import new_result
+
+        for _ in range(polls):
+            time.sleep(0.1)
+        result = new_result(problem)
+        result.status, result.message = "converged", "verified"
+        return result
+    return plan
+
+
+@pytest.mark.parametrize("polls, cancelled_message", [
+    (600, "before a verified result"),  # interrupted where it was after the grace
+    (3, "after: verified"),  # returned converged within the grace: cancelled all the same
+])
+def test_ctrl_c_in_a_phase_that_does_not_poll(monkeypatch, tmp_path, capsys, polls,
+                                              cancelled_message):
+    from grasp_bmi_ros import cli
+    from grasp_bmi_ros.planner import synthesis
+
+    monkeypatch.setattr(synthesis, "plan", slow_plan(polls))
+    out = tmp_path / "r.json"
+    timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
+    started = time.monotonic()
+    timer.start()
+    code = cli.main(["plan", "--problem", SPHERE, "--out", str(out)])
+    assert code == 1 and time.monotonic() - started < 2.5
+    result = json.loads(out.read_text())
+    assert result["status"] == "cancelled" and cancelled_message in result["message"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

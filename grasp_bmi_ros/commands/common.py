@@ -1,5 +1,6 @@
 """What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
 
+import _thread
 import json
 import os
 import signal
@@ -42,20 +43,60 @@ class ProgressLine:
 
 
 class CancelOnInterrupt:
-    """While active, Ctrl-C asks the solver to stop after its current SDP."""
+    """While active, Ctrl-C asks the solver to stop after its current SDP.
+
+    The solver polls only before each SDP; what runs between polls (a grasp's
+    verification: collision checks, exact Q1) would keep the run going for up to a minute.
+    So GRACE seconds after the first Ctrl-C, or at a second one, the run is interrupted
+    where it is: ``run`` then returns None.
+    """
+
+    GRACE = 1.0
 
     def __init__(self):
         self.requested = threading.Event()
+        self._timer = None
 
     def __enter__(self):
-        self._previous = signal.signal(signal.SIGINT, lambda *_: self.requested.set())
+        self._previous = signal.signal(signal.SIGINT, self._interrupt)
         return self
 
     def __exit__(self, *exc):
+        if self._timer is not None:
+            self._timer.cancel()
         signal.signal(signal.SIGINT, self._previous)
+
+    def _interrupt(self, *_):
+        if self.requested.is_set():
+            raise KeyboardInterrupt
+        self.requested.set()
+        self._timer = threading.Timer(self.GRACE, _thread.interrupt_main)
+        self._timer.daemon = True
+        self._timer.start()
 
     def should_stop(self):
         return self.requested.is_set()
+
+    def run(self, solve):
+        """Return ``solve()``, or None if Ctrl-C interrupted it before it returned."""
+        try:
+            return solve()
+        except KeyboardInterrupt:
+            return None
+
+    def finish(self, result):
+        """Mark a result that returned after Ctrl-C cancelled: never converged then."""
+        if self.requested.is_set() and result.status == "converged":
+            result.status = "cancelled"
+            result.message = f"cancelled on request (Ctrl-C), after: {result.message}"
+        return result
+
+
+def cancelled_result(result):
+    """``result`` (of nothing yet) as what Ctrl-C leaves when it interrupts the solve."""
+    result.status = "cancelled"
+    result.message = "cancelled on request (Ctrl-C) before a verified result"
+    return result
 
 
 def read_json(path, flag):

@@ -4,7 +4,7 @@ import sys
 
 from ..errors import InputError
 from ..robots import SHIPPED_ROBOTS
-from .common import EXIT_NO_RESULT, EXIT_OK, check_writable, write_json
+from .common import EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, check_writable, write_json
 
 
 def parse_vector(text, flag):
@@ -59,7 +59,13 @@ def run(args):
         point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
         options=IkOptions(seed=args.seed),
     )
-    result = solve_ik(problem)
+    with CancelOnInterrupt() as cancel:
+        result = cancel.run(lambda: solve_ik(problem, cancel.should_stop))
+    if result is None:  # Ctrl-C while the robot loaded or the program was built
+        raise KeyboardInterrupt
+    if cancel.requested.is_set():
+        result.status = "cancelled"
+        result.message = f"cancelled on request (Ctrl-C); {result.message}"
     print(f"ik: {result.status}, {result.sdp_calls} SDP calls, {result.seconds:.3f} s. "
           f"{result.message}", file=sys.stderr)
     write_result(result.to_dict(), args.out)

@@ -2,7 +2,7 @@
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     check_writable, describe_progress, read_json)
+                     cancelled_result, check_writable, describe_progress, read_json)
 from .ik import write_result
 
 
@@ -27,6 +27,7 @@ def run(args):
     from ..planner.files import load_problem
     from ..planner.optimization import optimize
     from ..planner.search import ALGORITHMS
+    from ..planner.synthesis import new_result
 
     if args.method not in ALGORITHMS:
         raise InputError("--method", f"must be one of {', '.join(ALGORITHMS)}, "
@@ -40,14 +41,17 @@ def run(args):
     start = None if args.start is None else read_json(args.start, "--start")
     line = ProgressLine()
     with CancelOnInterrupt() as cancel:
-        result = optimize(problem, args.method, args.iterations,
-                          lambda p: line.show(describe_progress(p)), cancel.should_stop,
-                          start)
+        result = cancel.run(lambda: optimize(problem, args.method, args.iterations,
+                                             lambda p: line.show(describe_progress(p)),
+                                             cancel.should_stop, start))
+    result = cancel.finish(result or cancelled_result(new_result(problem)))
     bound = (f", Q1 >= {result.q1_lower_bound:.4g}" if result.q1_lower_bound is not None
              else "")
     line.close(f"optimize: {result.status}{bound}, {result.sdp_calls} SDP calls, "
                f"{result.total_seconds:.2f} s. {result.message}")
     write_result(result.to_dict(), args.out)
+    if cancel.requested.is_set():
+        return EXIT_NO_RESULT
     if args.plot:
         from ..plotting import plot_grasp
         plot_grasp(problem, result, args.plot)

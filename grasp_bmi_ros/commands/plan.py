@@ -4,7 +4,7 @@ import dataclasses
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     check_writable, describe_progress, write_json)
+                     cancelled_result, check_writable, describe_progress, write_json)
 
 
 def register(subparsers):
@@ -18,7 +18,7 @@ def register(subparsers):
 
 def run(args):
     from ..planner.files import load_problem
-    from ..planner.synthesis import plan
+    from ..planner.synthesis import new_result, plan
 
     for path, flag in ((args.out, "--out"), (args.plot, "--plot")):
         check_writable(path, flag)
@@ -29,12 +29,14 @@ def run(args):
         problem = dataclasses.replace(problem, seed=args.seed)
     line = ProgressLine()
     with CancelOnInterrupt() as cancel:
-        result = plan(problem, lambda p: line.show(describe_progress(p)), cancel.should_stop)
+        result = cancel.run(lambda: plan(problem, lambda p: line.show(describe_progress(p)),
+                                         cancel.should_stop))
+    result = cancel.finish(result or cancelled_result(new_result(problem)))
     q1 = f", Q1 {result.q1:.4g}" if result.q1 is not None else ""
     line.close(f"plan: {result.status}{q1}, {result.sdp_calls} SDP calls, "
                f"{result.total_seconds:.2f} s. {result.message}")
     write_json(result.to_dict(), args.out)
-    if args.plot:
+    if args.plot and not cancel.requested.is_set():
         from ..plotting import plot_grasp
         plot_grasp(problem, result, args.plot)
     return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT
