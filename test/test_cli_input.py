@@ -199,3 +199,38 @@ def test_ctrl_c_in_a_phase_that_does_not_poll(monkeypatch, tmp_path, capsys, pol
     result = json.loads(out.read_text())
     assert result["status"] == "cancelled" and cancelled_message in result["message"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_optimize_progress_and_history_agree_and_end_with_the_result(tmp_path):
+    import re
+
+    out = tmp_path / "r.json"
+    done = run_cli("optimize", "--problem", DIAMOND, "--iterations", "4", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    history = result["history"]
+    lines = re.findall(r"optimization: iteration (\d+), SDP calls (\d+), Q1 >= ([\d.e+-]+)",
+                       done.stderr)
+    assert lines
+    for iteration, calls, bound in lines:
+        # Line k: the k iterations done (history[k]) and the SDPs of the next one.
+        entry = history[int(iteration)]
+        assert int(calls) >= entry["sdp_calls"]
+        assert float(bound) == pytest.approx(max(e["lower_bound"] for e in
+                                                 history[:int(iteration) + 1]), rel=1e-3)
+    assert history[-1]["lower_bound"] == pytest.approx(result["q1_lower_bound"], rel=1e-9)
+    assert history[-1]["q1"] == pytest.approx(result["q1"], rel=1e-9)
+    assert result["message"].startswith(f"{len(history) - 1} iterations")
+
+
+def test_optimize_with_a_robot_names_the_posture_checks(tmp_path):
+    # The start: `grasp-bmi plan` on this problem (26 s), verified again by optimize.
+    out, start = tmp_path / "r.json", Path(__file__).parent / "data" / \
+        "robot_cylinder_linearized_grasp.json"
+    done = run_cli("optimize", "--problem",
+                   str(ROOT / "config" / "robot_cylinder_linearized.yaml"), "--start",
+                   str(start), "--iterations", "1", "--out", str(out))
+    result = json.loads(out.read_text())
+    assert result["status"] == "converged", done.stderr
+    assert "posture by forward kinematics (yourdfpy)" in result["message"]
+    assert "exact distances (FCL)" in result["message"]

@@ -32,7 +32,8 @@ from .result import Progress
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
-from .synthesis import checked_by, edges_about, plan, record_grasp, verify_posture
+from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_grasp,
+                        verify_posture)
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
@@ -127,7 +128,7 @@ class Search:
         self.history = []
         self.current = self.evaluate(self._initial_grasp())
         if self.current is not None:
-            self.record(0, self.current)
+            self.record(self.current)
 
     # -- grasps ------------------------------------------------------------------------
 
@@ -205,20 +206,20 @@ class Search:
         self.solve_seconds += bound.seconds
         return bound
 
-    def solve_sdp(self, relaxation, iteration):
+    def solve_sdp(self, relaxation):
         """One SDP (a step of Algorithm 2), counted and reported; None if cancelled."""
         if self.stop_requested():
             return None
         solution = relaxation.solve(relaxation.lift(relaxation.program.cost)[0])
         self.sdp_calls += 1
         self.solve_seconds += solution.solver_seconds
-        self._report(iteration)
+        self._report()
         return solution
 
-    def solve(self, problem, iteration, options):
+    def solve(self, problem, options):
         """Algorithm 1 on a program or relaxation, reporting its SDPs as progress."""
         def report(step):
-            self._report(iteration, rank_residual=step.rank_residual,
+            self._report(rank_residual=step.rank_residual,
                          sdp_calls=self.sdp_calls + step.sdp_calls)
 
         bmi = solve_bmi(problem, options, report, self.stop_requested)
@@ -229,17 +230,25 @@ class Search:
 
     # -- reporting -----------------------------------------------------------------------
 
-    def record(self, iteration, evaluation):
+    def record(self, evaluation):
         """Append one iteration's current grasp to the history and report it."""
         self.current = evaluation
-        entry = {"lower_bound": min(evaluation.radius, evaluation.q1), "q1": evaluation.q1,
-                 "seconds": time.perf_counter() - self.start, "sdp_calls": self.sdp_calls}
-        self.history.append(entry)
-        self._report(iteration)
+        self.history.append(self._entry(evaluation))
+        self._report()
 
-    def _report(self, iteration, rank_residual=None, sdp_calls=None):
+    def _entry(self, evaluation):
+        return {"lower_bound": min(evaluation.radius, evaluation.q1), "q1": evaluation.q1,
+                "seconds": time.perf_counter() - self.start, "sdp_calls": self.sdp_calls}
+
+    def _report(self, rank_residual=None, sdp_calls=None):
+        """Report the iterations done so far (the history's last index) and the best grasp.
+
+        SDPs of the next iteration report it too, so each line matches the history entry
+        of its number.
+        """
         if self.progress is None:
             return
+        iteration = len(self.history) - 1
         # The best grasp so far, so the certified bound the caller sees never drops (an
         # iterate may be worse than an earlier one; the result keeps the best anyway).
         best = max(self.history, key=lambda entry: entry["lower_bound"])
@@ -249,16 +258,22 @@ class Search:
 
     def result(self):
         """plan()'s result with the best verified grasp, its bound and the history."""
-        # The start stands for itself (plan() verified it); others must beat it and verify.
+        # The start stands for itself (plan() verified it); others must beat its exact Q1
+        # and verify. The best is by the certified bound, what the algorithms raise and
+        # the history records: normally the last entry.
         start = self.evaluations[0] if self.evaluations else None
         result, evaluation = dataclasses.replace(self.initial), start
-        for candidate in sorted(self.evaluations[1:], key=lambda e: -e.q1):
+        iterations = len(self.history) - 1
+        for candidate in sorted(self.evaluations[1:], key=lambda e: (-e.radius, -e.q1)):
             if candidate.q1 <= self.initial.q1:
-                break
+                continue
             trial = dataclasses.replace(self.initial)
             if self._verified(candidate, trial):
                 result, evaluation = trial, candidate
                 break
+        if evaluation is not None and evaluation is not self.current:
+            # A better grasp did not verify: the history ends with the one returned.
+            self.history.append(self._entry(evaluation))
         result.initial_q1 = self.initial.q1
         result.history = self.history
         result.sdp_calls = self.sdp_calls
@@ -270,8 +285,9 @@ class Search:
                               "plan()'s grasp is returned")
             return result
         result.q1_lower_bound = min(evaluation.radius, result.q1)
-        result.message = (f"{len(self.history) - 1} iterations, Q1 {self.initial.q1:.4g} -> "
-                          f"{result.q1:.4g}, force closure verified by {checked_by(result)}")
+        result.message = (f"{iterations} iterations, Q1 {self.initial.q1:.4g} -> "
+                          f"{result.q1:.4g}, force closure verified by {checked_by(result)}"
+                          f"{POSTURE_CHECKED if self.posture is not None else ''}")
         if evaluation.radius > result.q1:
             result.message += (f"; the SOS bound exceeded the exact Q1 by "
                                f"{evaluation.radius - result.q1:.2g} (solver round-off), "

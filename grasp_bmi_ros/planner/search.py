@@ -51,23 +51,23 @@ def bilinear_alternation(search, iterations):
     iteration = 0
     while iteration < iterations:
         stalled = 0
-        for evaluation in step.climb(search.current, lambda: iteration + 1):
+        for evaluation in step.climb(search.current):
             previous = search.current
             if evaluation is not previous:
                 gain = (evaluation.radius - previous.radius) / abs(previous.radius)
                 stalled = stalled + 1 if gain < STEADY else 0
             iteration += 1
-            search.record(iteration, evaluation)
+            search.record(evaluation)
             if iteration >= iterations or stalled >= STALLED:
                 break
         if search.cancelled or iteration >= iterations:
             return
         moved = move_to_another_facet(
-            search, search.current, lambda evaluation: _climb(step, evaluation, iteration + 1))
+            search, search.current, lambda evaluation: _climb(step, evaluation))
         if moved is None:
             return
         iteration += 1
-        search.record(iteration, moved)
+        search.record(moved)
 
 
 class TrustRegionStep:
@@ -91,16 +91,15 @@ class TrustRegionStep:
         self.multipliers = variable_indices(
             self.certificate.multipliers[:, *np.triu_indices(7)])
 
-    def climb(self, evaluation, iteration):
+    def climb(self, evaluation):
         """Yield the current grasp after each step from ``evaluation``; stop if cancelled.
 
         The region grows after a step that raised the certified bound and shrinks after
-        one that did not; the climb ends once it is below TRUST_END. ``iteration()``
-        labels the progress reports of each step's SDP.
+        one that did not; the climb ends once it is below TRUST_END.
         """
         radius = TRUST_START
         while radius >= TRUST_END:
-            candidate = self.take(evaluation, radius, iteration())
+            candidate = self.take(evaluation, radius)
             if self.search.cancelled:
                 return
             if candidate is not None:
@@ -109,7 +108,7 @@ class TrustRegionStep:
                 radius *= TRUST_SHRINK
             yield evaluation
 
-    def take(self, current, radius, iteration):
+    def take(self, current, radius):
         """Return the certified grasp one step reaches if it beats ``current``, else None."""
         search = self.search
         point = _expansion_point(search, current, self.program, self.geometry,
@@ -119,7 +118,7 @@ class TrustRegionStep:
         size = np.linalg.norm(point[self.multipliers])
         expanded = linearize(self.program, point,
                              [(self.moving, radius), (self.multipliers, radius * size)])
-        solution = search.solve_sdp(SemidefiniteRelaxation(expanded), iteration)
+        solution = search.solve_sdp(SemidefiniteRelaxation(expanded))
         if solution is None or solution.status != "feasible":
             return None
         candidate = search.evaluate(search.grasp_at(solution.z, self.geometry),
@@ -129,10 +128,9 @@ class TrustRegionStep:
         return candidate
 
 
-def _climb(step, evaluation, iteration):
+def _climb(step, evaluation):
     """Run up to CLIMB_STEPS trust-region steps from a certified grasp; return the last."""
-    for evaluation in itertools.islice(step.climb(evaluation, lambda: iteration),
-                                       CLIMB_STEPS):
+    for evaluation in itertools.islice(step.climb(evaluation), CLIMB_STEPS):
         pass
     return evaluation
 
@@ -177,12 +175,12 @@ def binary_search(search, iterations):
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
     step = None
-    for iteration in range(1, iterations + 1):
+    for _ in range(iterations):
         radius = min(BRACKET_GROWTH * lower, ceiling) if upper is None \
             else 0.5 * (lower + upper)
         set_radius(relaxation, radius)
         program.set_cost(_anchor(search, best, geometry, certificate))
-        bmi = search.solve(relaxation, iteration, options)
+        bmi = search.solve(relaxation, options)
         if search.cancelled:
             return
         if bmi.status == "converged":
@@ -195,9 +193,9 @@ def binary_search(search, iterations):
             # the best grasp, may still reach a grasp certified at r.
             step = step or TrustRegionStep(search)
             moved = move_to_another_facet(
-                search, best, lambda evaluation: _climb(step, evaluation, iteration))
+                search, best, lambda evaluation: _climb(step, evaluation))
             if not search.cancelled:
-                best = _climb(step, moved or best, iteration)
+                best = _climb(step, moved or best)
         if search.cancelled:
             return
         if best.radius >= radius:
@@ -206,7 +204,7 @@ def binary_search(search, iterations):
             upper = radius
         if upper is not None and lower >= upper:
             upper = None  # a facet move went past the bracket: grow it again from there
-        search.record(iteration, best)
+        search.record(best)
         if upper is not None and upper - lower <= STEADY * upper:
             return
 

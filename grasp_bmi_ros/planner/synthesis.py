@@ -304,9 +304,13 @@ def _accept(problem, structure, x, result):
         return False
     result.status = "converged"
     result.message = "force closure verified by " + checked_by(result) + (
-        ", posture by forward kinematics (yourdfpy), its links clear of the object and "
-        "the obstacles by exact distances (FCL)" if structure.posture else "")
+        POSTURE_CHECKED if structure.posture else "")
     return True
+
+
+# What verified a robot's grasp besides force closure (verify_posture's checks).
+POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
+                   "object and the obstacles by exact distances (FCL)")
 
 
 def checked_by(result):
