@@ -234,3 +234,16 @@ def test_optimize_with_a_robot_names_the_posture_checks(tmp_path):
     assert result["status"] == "converged", done.stderr
     assert "posture by forward kinematics (yourdfpy)" in result["message"]
     assert "exact distances (FCL)" in result["message"]
+
+
+def test_the_shipped_fig15_sphere_is_the_benchs():
+    import yaml
+
+    source = (ROOT / "bench" / "bench_optimization.py").read_text()
+    assert "MU, EDGES = 0.5, 4\n" in source
+    assert 'SPHERE = {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,\n' \
+           '          "friction_coefficient": MU, "cone": "linearized", "cone_edges": EDGES}' \
+        in source
+    shipped = yaml.safe_load((ROOT / "config" / "sphere_fig15.yaml").read_text())
+    assert shipped == {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,
+                       "friction_coefficient": 0.5, "cone": "linearized", "cone_edges": 4}
