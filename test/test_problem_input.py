@@ -172,3 +172,13 @@ def test_a_start_file_with_a_key_given_twice_is_an_input_error(tmp_path):
     with pytest.raises(InputError) as error:
         read_json(path, "--start")
     assert error.value.field == "--start" and "'status'" in error.value.reason
+
+
+@pytest.mark.parametrize("text, field", [("\x1f", "problem"), ("{'': 1}", "''"),
+                                         ("object: {type: sphere, ' ': 1}", "object.' '")])
+def test_found_by_fuzzing(tmp_path, text, field):
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as error:
+        load_problem(path)
+    assert error.value.field == field

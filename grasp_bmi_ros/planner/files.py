@@ -27,8 +27,9 @@ StrictLoader.add_implicit_resolver(
 
 def load_yaml(text, what):
     """Parse YAML ``text`` with ``StrictLoader``; errors are InputErrors of ``what``."""
-    loader = StrictLoader(text)
+    loader = None
     try:
+        loader = StrictLoader(text)  # its reader refuses control characters already
         node = loader.get_single_node()
         if node is None:
             return None
@@ -37,7 +38,8 @@ def load_yaml(text, what):
     except yaml.YAMLError as error:
         raise InputError(what, f"is not valid YAML: {error}".splitlines()[0]) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _refuse_duplicates(node, prefix):

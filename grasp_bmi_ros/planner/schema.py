@@ -199,7 +199,7 @@ def _object(data, base_dir):
         if key not in allowed:
             reason = (f"is not used by type {kind}" if _is_object_field(key)
                       else "unknown key")
-            raise InputError(f"object.{key}", reason)
+            raise InputError(f"object.{_key_name(key)}", reason)
     fields = {k: data[k] for k in OBJECT_FIELDS[kind] if k in data}
     if kind in OBJECT_SOURCES:
         _require_one_source(kind, fields)
@@ -307,7 +307,12 @@ def _is_object_field(key):
 def _reject_unknown(data, allowed, prefix):
     for key in data:
         if key not in allowed:
-            raise InputError(f"{prefix}{key}", "unknown key")
+            raise InputError(f"{prefix}{_key_name(key)}", "unknown key")
+
+
+def _key_name(key):
+    """The key as a field name; an empty or blank one quoted, so the error names it."""
+    return key if isinstance(key, str) and key.strip() == key and key else repr(key)
 
 
 def _integer(value, name):
