@@ -23,7 +23,7 @@ def run_cli(*args, timeout=120):
 
 
 def one_line(done):
-    """The single stderr line of a bad-input exit."""
+    """Return the single stderr line of a bad-input exit."""
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1, done.stderr
@@ -118,7 +118,6 @@ def test_a_non_finite_joint_origin_is_bad_input(tmp_path, xyz, rpy):
     assert "robot.urdf" in line and "joint 'j'" in line and "finite" in line
 
 
-
 def interrupt(args, seconds=None, after=None, cwd=ROOT):
     """Run the CLI; SIGINT ``seconds`` after the start or once stderr shows ``after``.
 
@@ -168,7 +167,7 @@ def test_ctrl_c_during_a_solve_reports_cancelled(tmp_path):
 
 
 def slow_plan(polls):
-    """A plan() whose verification ignores should_stop for a minute, then converges."""
+    """Return a plan() whose verification ignores should_stop for a minute, then converges."""
     def plan(problem, progress=None, should_stop=None):
         from grasp_bmi_ros.planner.synthesis import new_result
 

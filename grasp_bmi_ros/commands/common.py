@@ -93,7 +93,7 @@ class CancelOnInterrupt:
 
 
 def cancelled_result(result):
-    """``result`` (of nothing yet) as what Ctrl-C leaves when it interrupts the solve."""
+    """Mark ``result`` (of nothing yet) as what Ctrl-C leaves when it interrupts the solve."""
     result.status = "cancelled"
     result.message = "cancelled on request (Ctrl-C) before a verified result"
     return result

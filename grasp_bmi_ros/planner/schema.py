@@ -311,7 +311,7 @@ def _reject_unknown(data, allowed, prefix):
 
 
 def _key_name(key):
-    """The key as a field name; an empty or blank one quoted, so the error names it."""
+    """Return the key as a field name; an empty or blank one quoted, so errors name it."""
     return key if isinstance(key, str) and key.strip() == key and key else repr(key)
 
 
