@@ -124,9 +124,10 @@ def interrupt(args, seconds=None, after=None, cwd=ROOT):
     Returns (exit code, stdout, stderr, seconds from the signal to the exit).
     """
     env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONUNBUFFERED": "1"}
+    # Its own process group, which the signal goes to, as a terminal's Ctrl-C does.
     process = subprocess.Popen([sys.executable, "-m", "grasp_bmi_ros.cli", *args], cwd=cwd,
                                env=env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
-                               text=True)
+                               text=True, start_new_session=True)
     lines = []
     reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
     reader.start()
@@ -136,7 +137,7 @@ def interrupt(args, seconds=None, after=None, cwd=ROOT):
         assert process.poll() is None, "".join(lines)
         assert time.monotonic() - started < 120
         time.sleep(0.02)
-    process.send_signal(signal.SIGINT)
+    os.killpg(process.pid, signal.SIGINT)
     sent = time.monotonic()
     stdout = process.stdout.read()
     process.wait(timeout=30)
@@ -164,6 +165,15 @@ def test_ctrl_c_during_a_solve_reports_cancelled(tmp_path):
     assert code == 1 and "Traceback" not in stderr and seconds < 2, stderr
     result = json.loads(out.read_text())
     assert result["status"] == "cancelled" and "cancelled" in result["message"]
+
+
+def test_ctrl_c_stops_the_reachability_workers(tmp_path):
+    code, _, stderr, seconds = interrupt(
+        ["reachability", "--samples", "4000", "--box-center", "0.9,0,0.35", "--workers",
+         "2", "--out", str(tmp_path)], after="reachability [")
+    assert code == 1 and seconds < 3, stderr
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == "grasp-bmi: reachability: cancelled (Ctrl-C)"
 
 
 def slow_plan(polls):

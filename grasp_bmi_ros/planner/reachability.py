@@ -8,6 +8,7 @@ histogram of SDP calls of the reachable samples (Fig. 14).
 
 import concurrent.futures
 import csv
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -138,6 +139,9 @@ _worker_solver = None
 
 def _start_worker(spec):
     global _worker_solver
+    # Ctrl-C reaches the whole process group: the parent alone handles it (it cancels
+    # the chunks not started), so a worker prints no traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_solver = spec.build()
 
 
@@ -163,8 +167,9 @@ def run_reachability(job, progress=None):
     # Fail on bad input here, with one clear error, rather than in every worker.
     solver = spec.build()
     targets = sample_box(job.box_center, float(job.box_size), job.samples, job.seed)
-    # Small chunks keep the workers balanced and the progress bar moving.
-    size = max(1, min(50, job.samples // (8 * job.workers)))
+    # Small chunks keep the workers balanced, the progress bar moving and Ctrl-C quick
+    # (the chunks under way are finished first: 16 targets take about 0.4 s).
+    size = max(1, min(16, job.samples // (8 * job.workers)))
     chunks = [targets[i:i + size] for i in range(0, job.samples, size)]
     start = time.perf_counter()
     if job.ray_address:
@@ -197,12 +202,19 @@ def _run_here(solver, chunks, progress):
 
 def _run_in_processes(job, spec, chunks, progress):
     total = sum(len(chunk) for chunk in chunks)
-    with concurrent.futures.ProcessPoolExecutor(job.workers, initializer=_start_worker,
-                                                initargs=(spec,)) as pool:
+    pool = concurrent.futures.ProcessPoolExecutor(job.workers, initializer=_start_worker,
+                                                  initargs=(spec,))
+    cancel = False
+    try:
         futures = {pool.submit(_solve_in_worker, chunk): i for i, chunk in enumerate(chunks)}
         finished = ((futures[f], f.result())
                     for f in concurrent.futures.as_completed(futures))
         return _collect(chunks, total, progress, finished)
+    except KeyboardInterrupt:
+        cancel = True  # wait for the chunks under way only, not for all the others
+        raise
+    finally:
+        pool.shutdown(cancel_futures=cancel)
 
 
 def _run_on_ray(job, spec, chunks, progress):
