@@ -1,6 +1,8 @@
 """What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
 
+import _thread
 import json
+import os
 import signal
 import sys
 import threading
@@ -41,20 +43,60 @@ class ProgressLine:
 
 
 class CancelOnInterrupt:
-    """While active, Ctrl-C asks the solver to stop after its current SDP."""
+    """While active, Ctrl-C asks the solver to stop after its current SDP.
+
+    The solver polls only before each SDP; what runs between polls (a grasp's
+    verification: collision checks, exact Q1) would keep the run going for up to a minute.
+    So GRACE seconds after the first Ctrl-C, or at a second one, the run is interrupted
+    where it is: ``run`` then returns None.
+    """
+
+    GRACE = 1.0
 
     def __init__(self):
         self.requested = threading.Event()
+        self._timer = None
 
     def __enter__(self):
-        self._previous = signal.signal(signal.SIGINT, lambda *_: self.requested.set())
+        self._previous = signal.signal(signal.SIGINT, self._interrupt)
         return self
 
     def __exit__(self, *exc):
+        if self._timer is not None:
+            self._timer.cancel()
         signal.signal(signal.SIGINT, self._previous)
+
+    def _interrupt(self, *_):
+        if self.requested.is_set():
+            raise KeyboardInterrupt
+        self.requested.set()
+        self._timer = threading.Timer(self.GRACE, _thread.interrupt_main)
+        self._timer.daemon = True
+        self._timer.start()
 
     def should_stop(self):
         return self.requested.is_set()
+
+    def run(self, solve):
+        """Return ``solve()``, or None if Ctrl-C interrupted it before it returned."""
+        try:
+            return solve()
+        except KeyboardInterrupt:
+            return None
+
+    def finish(self, result):
+        """Mark a result that returned after Ctrl-C cancelled: never converged then."""
+        if self.requested.is_set() and result.status == "converged":
+            result.status = "cancelled"
+            result.message = f"cancelled on request (Ctrl-C), after: {result.message}"
+        return result
+
+
+def cancelled_result(result):
+    """Mark ``result`` (of nothing yet) as what Ctrl-C leaves when it interrupts the solve."""
+    result.status = "cancelled"
+    result.message = "cancelled on request (Ctrl-C) before a verified result"
+    return result
 
 
 def read_json(path, flag):
@@ -78,6 +120,46 @@ def read_json(path, flag):
         raise InputError(flag, f"{path} is not a text file (not UTF-8): expected JSON") from None
     except json.JSONDecodeError as error:
         raise InputError(flag, f"{path} is not JSON: {error}") from None
+
+
+def check_writable(path, flag):
+    """Raise InputError now, not after the solve, when the file ``path`` cannot be written.
+
+    It opens the file for writing (os.access allows everything to root) and removes it
+    again if it did not exist; an existing file is left as it was.
+    """
+    if path is None:
+        return
+    existed = os.path.exists(path)
+    try:
+        with open(path, "a" if existed else "x"):
+            pass
+    except OSError as error:
+        raise InputError(flag, f"cannot write {path!r}: {error.strerror}") from None
+    if not existed:
+        os.remove(path)
+
+
+def check_writable_dir(path, names, flag):
+    """check_writable for the files ``names`` in the directory ``path``, made if missing.
+
+    Directories it had to make are removed again.
+    """
+    made, parent = [], os.path.abspath(path)
+    while not os.path.exists(parent):
+        made.append(parent)
+        parent = os.path.dirname(parent)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as error:
+        raise InputError(flag, f"cannot make the directory {path!r}: {error.strerror}") \
+            from None
+    try:
+        for name in names:
+            check_writable(os.path.join(path, name), flag)
+    finally:
+        for directory in made:
+            os.rmdir(directory)
 
 
 def write_json(data, path):

@@ -5,10 +5,12 @@ import sys
 import time
 
 from ..errors import InputError
-from .common import EXIT_OK, ProgressLine
+from .common import EXIT_OK, ProgressLine, check_writable_dir
 from .ik import add_robot_arguments, parse_vector
 
 _BAR_WIDTH = 30
+_FLAGS = {"samples": "--samples", "workers": "--workers", "box_size": "--box-size",
+          "box_center": "--box-center"}
 
 
 def register(subparsers):
@@ -46,7 +48,8 @@ class ProgressBar:
 
 def run(args):
     from ..planner.ik import IkOptions
-    from ..planner.reachability import ReachabilityJob, run_reachability, write_outputs
+    from ..planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
+                                        ReachabilityJob, run_reachability, write_outputs)
 
     if args.seed < 0:
         raise InputError("--seed", f"must be at least 0, got {args.seed}")
@@ -63,6 +66,13 @@ def run(args):
         ray_address=args.ray,
         options=IkOptions(),
     )
+    try:
+        job.validate()
+    except InputError as error:
+        # The job names its fields as the API does; here they came from these flags.
+        flag = _FLAGS.get(error.field, error.field)
+        raise InputError(flag, error.reason) from None
+    check_writable_dir(args.out, (CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME), "--out")
     bar = ProgressBar()
     reach_map = run_reachability(job, bar)
     try:
