@@ -782,8 +782,14 @@ def _rss_bytes():
         return int(stream.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
+@pytest.mark.skipif(os.environ.get("GRASP_BMI_SOAK") != "1",
+                    reason="run in a process of its own by test_node_soak.py")
 def test_soak_hundreds_of_plans_keep_the_memory_bounded(harness):
-    """A long-running node: every job's result, and no growth beyond the first jobs'."""
+    """A long-running node: every job's result, and no growth beyond the first jobs'.
+
+    In a process of its own, as a deployed node is: after the rest of the suite the
+    heap is so fragmented that RSS says little about the node.
+    """
     def run(count):
         for _ in range(count):
             assert harness.result(harness.start("plan"))["status"] == "converged"

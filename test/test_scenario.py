@@ -214,3 +214,36 @@ def test_the_picture_shows_the_points_every_pad_and_the_table(tmp_path):
     assert np.allclose(table[:, 2], 0.0) and np.allclose(table[:, :2].mean(axis=0), [0.45, 0.1])
     assert np.ptp(table[:, :2], axis=0) == pytest.approx([0.24, 0.24])
     plt.close("all")
+
+
+def test_a_cube_on_the_table_is_pinched_clear_of_cube_and_table(tmp_path):
+    # config/arm7_cube_table.yaml: the cube by formula (no cloud), the same arm and table.
+    from grasp_bmi_ros.planner import load_problem, plan
+
+    problem = load_problem(MESHES.parent / "arm7_cube_table.yaml")
+    result = plan(problem).to_dict()
+    assert result["status"] == "converged", result["message"]
+    assert result["min_clearance"] >= CLEARANCE - 1e-4
+    # Independently: FK puts each pad's -y face on its contact, against the cube's normal.
+    import yourdfpy
+
+    robot = yourdfpy.URDF.load(str(shipped_robot_path(ROBOT)), load_meshes=False,
+                               build_collision_scene_graph=False)
+    robot.update_cfg({k: v for k, v in result["joint_positions"].items()
+                      if k in robot.actuated_joint_names})
+    for contact in result["contacts"]:
+        pose = robot.get_transform(contact["link"], robot.base_link)
+        local = np.linalg.inv(pose) @ np.append(contact["position"], 1.0)
+        assert local[1] == pytest.approx(PAD_CENTRE[1] - PAD_SIZE[1] / 2, abs=1e-4)
+        face_normal = Rotation.from_matrix(pose[:3, :3]).apply([0.0, -1.0, 0.0])
+        assert face_normal @ contact["normal"] == pytest.approx(-1.0, abs=1e-4)
+    if TOOLS.is_dir():
+        path = tmp_path / "result.json"
+        path.write_text(json.dumps(result))
+        problem_file = str(MESHES.parent / "arm7_cube_table.yaml")
+        for tool, extra in (("graspcheck.py", ["--problem", problem_file]),
+                            ("collisioncheck.py", ["--urdf", str(shipped_robot_path(ROBOT)),
+                                                   "--table-z", "0.0"])):
+            checked = subprocess.run([sys.executable, TOOLS / tool, path, *extra],
+                                     capture_output=True, text=True, timeout=TIMEOUT)
+            assert checked.returncode == 0, checked.stdout + checked.stderr
