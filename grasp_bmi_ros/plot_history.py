@@ -4,6 +4,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 
 def plot_q1_history(history, path, title="Q1 per iteration"):
@@ -18,6 +19,7 @@ def plot_q1_history(history, path, title="Q1 per iteration"):
     axes.plot(iterations, [entry["lower_bound"] for entry in history], "s--",
               label="SOS lower bound (28a)-(28b)")
     axes.set_xlabel("iteration")
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
     axes.set_ylabel("Q1")
     axes.set_title(title)
     axes.grid(True, alpha=0.3)

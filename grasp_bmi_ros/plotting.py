@@ -13,6 +13,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
 from .grasp.collision import PlaneObstacle  # noqa: E402
+from .grasp.force_closure import wrench_scale  # noqa: E402
 from .grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Sphere  # noqa: E402
 from .grasp.surface_facets import FacetedSurface  # noqa: E402
 
@@ -31,13 +32,17 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
     """
     figure = plt.figure(figsize=(6 * len(views), 6))
     robot = problem.robot.model if problem.robot is not None else None
+    # Cone and force lines as long as the object is thick, not as it is long: on a pencil
+    # lines of half its length would hide it and tangle.
+    shape = problem.object.shape
+    line = 0.5 * min(shape.size, 6.0 * float(np.sqrt(wrench_scale(shape).reach.min())))
     for k, (elevation, azimuth) in enumerate(views):
         axes = figure.add_subplot(1, len(views), k + 1, projection="3d")
         # Painted in order (zorder), not by depth: mplot3d sorts whole collections by one
         # depth each, which puts a table over the object standing on it.
         axes.computed_zorder = False
         draw_object(axes, problem.object)
-        draw_contacts(axes, result, problem.object.shape.size)
+        draw_contacts(axes, result, line)
         half = problem.object.shape.size * 1.4
         centre = problem.object.pose.to_world(problem.object.shape.center)
         if robot is not None and result.link_poses:
@@ -207,9 +212,11 @@ def draw_planes(axes, obstacles, centre, half):
     return squares
 
 
-def draw_contacts(axes, result, size):
-    """Contacts (red), cone edges or a ring for nonlinear cones (blue), forces (green)."""
-    length = 0.5 * size
+def draw_contacts(axes, result, length):
+    """Contacts (red), cone edges or a ring for nonlinear cones (blue), forces (green).
+
+    ``length``: of the cone edges and the force arrows.
+    """
     mu = result.friction_coefficient
     for contact in result.contacts:
         p, n, f = (np.asarray(contact.position), np.asarray(contact.normal),

@@ -27,3 +27,25 @@ def test_segments_are_clipped_to_the_view_cube():
     inside = _clipped_segment(np.array([[-3.0, 0.0, 0.0], [3.0, 0.0, 0.0]]), centre, half)
     assert np.allclose(inside, [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     assert _clipped_segment(np.array([[2.0, 2.0, 0.0], [3.0, 2.0, 0.0]]), centre, half) is None
+
+
+def test_reachability_pictures_leave_out_empty_classes_and_mark_five_sdp_calls(monkeypatch):
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+
+    from grasp_bmi_ros.planner import reachability
+
+    figures = []
+    monkeypatch.setattr(Figure, "savefig", lambda figure, path, **_: figures.append(figure))
+    targets = np.random.default_rng(0).uniform(-0.3, 0.3, (200, 3))
+    reach = SimpleNamespace(targets=targets, statuses=["converged"] * 150 + ["infeasible"] * 50,
+                            sdp_calls=np.arange(200) % 9 + 1)
+    job = SimpleNamespace(box_center=(0.0, 0.0, 0.0), box_size=0.6)
+    reachability._plot_scatter(reach, job, "scatter.png")
+    reachability._plot_histogram(reach, "histogram.png")
+    scatter, histogram = (figure.axes[0] for figure in figures)
+    labels = [text.get_text() for text in scatter.get_legend().get_texts()]
+    assert labels == ["converged (150)", "infeasible (50)", "robot base"]  # no "(0)" entry
+    assert any(line.get_xdata()[0] == 5.5 for line in histogram.get_lines())
+    assert all(float(tick).is_integer() for tick in histogram.get_xticks())

@@ -1,5 +1,7 @@
 """``grasp-bmi optimize``: raise a grasp's certified Q1 by Algorithm 2 or 3 (Section 3.3)."""
 
+from pathlib import Path
+
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
                      cancelled_result, check_writable, describe_progress, read_json)
@@ -11,7 +13,7 @@ def register(subparsers):
                                                     "(SOS lower bound, exact Q1 per iteration)")
     parser.add_argument("--problem", required=True, help="problem YAML file (cone: linearized)")
     parser.add_argument("--method", default="alternation",
-                        help="alternation (Algorithm 3) or binary-search (Algorithm 2) "
+                        help="alternation (Algorithm 2) or binary-search (Algorithm 3) "
                              "(default: %(default)s)")
     parser.add_argument("--iterations", type=int, default=20,
                         help="iterations of the algorithm (default: %(default)s)")
@@ -57,5 +59,8 @@ def run(args):
         plot_grasp(problem, result, args.plot)
     if args.progress_plot and result.history:
         from ..plot_history import plot_q1_history
-        plot_q1_history(result.history, args.progress_plot)
+        # The title names the problem and the method: pictures get separated from runs.
+        plot_q1_history(result.history, args.progress_plot,
+                        f"{Path(args.problem).name}: {args.method}, "
+                        f"{problem.object.type}, {problem.contacts} contacts")
     return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from ..errors import InputError
 from ..grasp.robot_model import load_robot
@@ -23,8 +24,8 @@ from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
 
 # The paper's colours: reachable, proved unreachable, undecided.
 CLASS_COLOURS = {"converged": "green", "infeasible": "red", "not_converged": "blue"}
-# Marker areas: the rare undecided samples must stand out.
-CLASS_SIZES = {"converged": 1, "infeasible": 1, "not_converged": 8}
+# Marker areas: visible at 10000 samples; the rare undecided samples must stand out.
+CLASS_SIZES = {"converged": 4, "infeasible": 4, "not_converged": 16}
 CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp_calls.png"
 # The paper's Fig. 14 statistic: reachable samples solved within this many SDP calls.
 FEW_SDP_CALLS = 5
@@ -273,6 +274,8 @@ def _plot_scatter(reach_map, job, path):
     statuses = np.array(reach_map.statuses)
     for status, colour in CLASS_COLOURS.items():
         chosen = reach_map.targets[statuses == status]
+        if not len(chosen):
+            continue  # no empty entries in the legend
         # Flat colours without edges: the PNG of 10000 points stays small.
         axes.scatter(*chosen.T, s=CLASS_SIZES[status], c=colour, linewidths=0,
                      depthshade=False,
@@ -284,7 +287,7 @@ def _plot_scatter(reach_map, job, path):
     centre = ", ".join(f"{v:g}" for v in job.box_center)
     axes.set_title(f"Reachability of {len(statuses)} samples, {job.box_size:g} m box "
                    f"at ({centre})")
-    axes.legend(loc="upper left", markerscale=4)
+    axes.legend(loc="upper left", markerscale=2, fontsize=8, framealpha=0.8)
     figure.savefig(path, dpi=100)
 
 
@@ -296,9 +299,15 @@ def _plot_histogram(reach_map, path):
     if len(calls):
         axes.hist(calls, bins=np.arange(0.5, calls.max() + 1.5), color="green")
         share = np.mean(calls <= FEW_SDP_CALLS)
+        axes.axvline(FEW_SDP_CALLS + 0.5, color="black", linestyle="--", linewidth=1,
+                     label=f"{FEW_SDP_CALLS} SDP calls (the paper's Fig. 14 mark)")
+        axes.legend(fontsize=8)
         axes.set_title(f"{100 * share:.1f}% of {len(calls)} reachable samples within "
                        f"{FEW_SDP_CALLS} SDP calls")
     axes.set_xlabel("SDP calls")
     axes.set_ylabel("reachable samples")
+    # Counts and calls are whole numbers: no half-integer ticks.
+    axes.xaxis.set_major_locator(MaxNLocator(integer=True))
+    axes.yaxis.set_major_locator(MaxNLocator(integer=True))
     figure.tight_layout()
     figure.savefig(path, dpi=120)
