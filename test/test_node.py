@@ -761,20 +761,30 @@ def test_optimize_with_nonlinear_cones_is_refused_at_the_call(harness):
                                       "linearized")
 
 
-def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch, capfd):
+def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch):
     def instant_error(problem, progress=None, should_stop=None):
         raise InputError("object", "refused at once")
 
+    # The node's log lines as it writes them, in order: stderr's buffering (rcutils') is
+    # no part of what is tested.
+    log, logger = [], harness.node.get_logger()
+
+    class Recorder:
+        def __getattr__(self, level):
+            def write(message, *args, **kwargs):
+                log.append(message)
+                return getattr(logger, level)(message, *args, **kwargs)
+            return write
+
+    monkeypatch.setattr(harness.node, "get_logger", lambda: Recorder())
     monkeypatch.setattr(node_module, "plan", instant_error)
     for _ in range(5):
         job_id = harness.start("plan")
         assert harness.result(job_id)["status"] == "error"
-        log = []
         # The end is logged just after the result is published.
-        wait_until(lambda: log.append(capfd.readouterr().err) or
-                   f"job {job_id}: error" in "".join(log))
-        log = "".join(log)
-        assert log.index(f"job {job_id}: plan started") < log.index(f"job {job_id}: error")
+        wait_until(lambda: any(f"job {job_id}: error" in line for line in log))
+        lines = [line for line in log if f"job {job_id}:" in line]
+        assert "plan started" in lines[0] and "error" in lines[-1], lines
 
 
 def _rss_bytes():
