@@ -9,8 +9,9 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.mesh_surface import load_mesh_hull
 from grasp_bmi_ros.grasp.geometry import (
-    Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, load_mesh_polyhedron)
+    Cylinder, Ellipsoid, Polyhedron, Pose, Sphere)
 
 CUBE = np.array(list(itertools.product([-1.0, 1.0], repeat=3)))
 
@@ -248,12 +249,12 @@ def test_random_polyhedron_with_30_facets():
 def test_meshes_load_as_the_convex_hull_of_their_vertices(tmp_path):
     ico = tmp_path / "ico.stl"
     trimesh.creation.icosphere(subdivisions=0, radius=2.0).export(ico)
-    shape = load_mesh_polyhedron(str(ico), 0.6)
+    shape = load_mesh_hull(str(ico), 0.6)
     assert (len(shape.vertices), len(shape.facets), shape.facet_shrink) == (12, 20, 0.6)
     assert shape.size == pytest.approx(2.0, rel=1e-6)  # STL stores float32
     box = tmp_path / "box.obj"
     trimesh.creation.box(extents=[1.0, 2.0, 3.0]).export(box)
-    assert len(load_mesh_polyhedron(box).facets) == 6
+    assert len(load_mesh_hull(box).facets) == 6
 
 
 @pytest.mark.parametrize("name, content", [
@@ -267,7 +268,7 @@ def test_unreadable_mesh_files_raise_input_error(tmp_path, name, content):
     if content is not None:
         path.write_bytes(content)
     with pytest.raises(InputError) as error:
-        load_mesh_polyhedron(path)
+        load_mesh_hull(path)
     assert error.value.field == "object.mesh_file"
 
 
@@ -276,7 +277,7 @@ def test_flat_mesh_is_reported_as_a_mesh_file_error(tmp_path):
     trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], [[0, 1, 2], [1, 3, 2]]).export(
         path)
     with pytest.raises(InputError) as error:
-        load_mesh_polyhedron(path)
+        load_mesh_hull(path)
     assert error.value.field == "object.mesh_file" and "coplanar" in error.value.reason
 
 

@@ -115,10 +115,10 @@ def test_soft_finger_force_closure_by_the_independent_checker(scenario, tmp_path
     assert "force_closure=True rank=6" in checked.stdout, checked.stdout + checked.stderr
 
 
-def test_the_pads_are_posed_on_the_contacts(scenario):
+def assert_pads_on_contacts(result):
+    """By yourdfpy's FK, independently of the planner: each pad's face on its contact."""
     import yourdfpy
 
-    result = scenario[1][1]
     robot = yourdfpy.URDF.load(str(shipped_robot_path(ROBOT)), load_meshes=False,
                                build_collision_scene_graph=False)
     robot.update_cfg({k: v for k, v in result["joint_positions"].items()
@@ -132,6 +132,10 @@ def test_the_pads_are_posed_on_the_contacts(scenario):
         # The face's outward normal (-y) against the object's outward normal.
         face_normal = Rotation.from_matrix(pose[:3, :3]).apply([0.0, -1.0, 0.0])
         assert face_normal @ contact["normal"] == pytest.approx(-1.0, abs=1e-4)
+
+
+def test_the_pads_are_posed_on_the_contacts(scenario):
+    assert_pads_on_contacts(scenario[1][1])
 
 
 @needs_tools
@@ -224,19 +228,7 @@ def test_a_cube_on_the_table_is_pinched_clear_of_cube_and_table(tmp_path):
     result = plan(problem).to_dict()
     assert result["status"] == "converged", result["message"]
     assert result["min_clearance"] >= CLEARANCE - 1e-4
-    # Independently: FK puts each pad's -y face on its contact, against the cube's normal.
-    import yourdfpy
-
-    robot = yourdfpy.URDF.load(str(shipped_robot_path(ROBOT)), load_meshes=False,
-                               build_collision_scene_graph=False)
-    robot.update_cfg({k: v for k, v in result["joint_positions"].items()
-                      if k in robot.actuated_joint_names})
-    for contact in result["contacts"]:
-        pose = robot.get_transform(contact["link"], robot.base_link)
-        local = np.linalg.inv(pose) @ np.append(contact["position"], 1.0)
-        assert local[1] == pytest.approx(PAD_CENTRE[1] - PAD_SIZE[1] / 2, abs=1e-4)
-        face_normal = Rotation.from_matrix(pose[:3, :3]).apply([0.0, -1.0, 0.0])
-        assert face_normal @ contact["normal"] == pytest.approx(-1.0, abs=1e-4)
+    assert_pads_on_contacts(result)
     if TOOLS.is_dir():
         path = tmp_path / "result.json"
         path.write_text(json.dumps(result))

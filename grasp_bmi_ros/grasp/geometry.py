@@ -11,7 +11,6 @@ stored read-only, so shapes holding arrays compare by identity.
 """
 
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq
@@ -351,8 +350,24 @@ def _ordered_polygon(corners, normal):
     return corners[ConvexHull(corners @ _plane_basis(normal)[:, :2]).vertices]
 
 
+class _FacetRegion(_Region):
+    """A region that is the union of ``self.facets``' shrunk (admissible) polygons."""
+
+    def project(self, points_local):
+        """Nearest points on the union of shrunk facet polygons, and those facets' normals."""
+        points = _points(points_local)
+        candidates = np.array([_nearest_in_polygon(facet, points) for facet in self.facets])
+        best = np.argmin(np.linalg.norm(candidates - points, axis=2), axis=0)
+        normals = np.array([facet.normal for facet in self.facets])
+        return candidates[best, np.arange(len(points))], normals[best]
+
+    def nearest_on_facet(self, index, point):
+        """Return the nearest point of facet ``index``'s admissible polygon to ``point``."""
+        return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
+
+
 @dataclass(frozen=True, eq=False)
-class Polyhedron(_Region):
+class Polyhedron(_FacetRegion):
     """Convex hull of ``vertices``; admissible region: every facet shrunk by ``facet_shrink``.
 
     On construction ``vertices`` becomes the unique hull vertices. Derived for eq. 15-17
@@ -419,18 +434,6 @@ class Polyhedron(_Region):
         """Return the polyhedron moved by ``offset``, with the same facet_shrink."""
         return Polyhedron(self.vertices + _offset(offset), self.facet_shrink)
 
-    def project(self, points_local):
-        """Nearest points on the union of shrunk facet polygons, and those facets' normals."""
-        points = _points(points_local)
-        candidates = np.array([_nearest_in_polygon(facet, points) for facet in self.facets])
-        best = np.argmin(np.linalg.norm(candidates - points, axis=2), axis=0)
-        normals = np.array([facet.normal for facet in self.facets])
-        return candidates[best, np.arange(len(points))], normals[best]
-
-    def nearest_on_facet(self, index, point):
-        """Return the nearest point of facet ``index``'s admissible polygon to ``point``."""
-        return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
-
 
 def _hull_centroid(vertices, facets):
     """Volume centroid of a convex polyhedron: its cone of tetrahedra from an inner point.
@@ -459,25 +462,3 @@ def _nearest_in_polygon(facet, points):
     nearest_edge = np.argmin(np.linalg.norm(on_edges - in_plane[:, None], axis=2), axis=1)
     on_boundary = on_edges[np.arange(len(points)), nearest_edge]
     return np.where(inside[:, None], in_plane, on_boundary)
-
-
-def load_mesh_polyhedron(path, facet_shrink=0.8):
-    """Polyhedron from the convex hull of any mesh file trimesh can read (STL, OBJ, PLY...)."""
-    # Here, not at the top: trimesh takes 1.6 s to import and only meshes need it.
-    import trimesh
-
-    if not Path(path).is_file():
-        raise InputError("object.mesh_file", f"no such file: {path}")
-    try:
-        mesh = trimesh.load(path, force="mesh")
-    except Exception as error:  # trimesh raises many unrelated types for unreadable files
-        raise InputError("object.mesh_file", f"cannot read {path}: {error}") from None
-    vertices = np.asarray(getattr(mesh, "vertices", np.empty((0, 3))), dtype=float)
-    if len(vertices) == 0:
-        raise InputError("object.mesh_file", f"{path} holds no vertices")
-    try:
-        return Polyhedron(vertices, facet_shrink)
-    except InputError as error:
-        if error.field != "object.vertices":
-            raise
-        raise InputError("object.mesh_file", f"{path}: {error.reason}") from None

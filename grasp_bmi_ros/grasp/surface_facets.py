@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from .geometry import (Facet, _hull_planes, _nearest_in_polygon, _ordered_polygon,
+from .geometry import (Facet, _hull_planes, _ordered_polygon,
                        _plane_basis, _points, _polygon_centroid, _positive, _read_only,
-                       _Region, _scale_factor, _vector)
+                       _FacetRegion, _scale_factor, _vector)
 
 # A convex polygon counts as covered when at most this fraction of its area is uncovered:
 # the pieces it is tested against (triangles, grid cells) meet exactly, up to round-off.
@@ -35,7 +35,7 @@ MAX_CONTACT_FACETS = 64
 
 
 @dataclass(frozen=True, eq=False)
-class FacetedSurface(_Region):
+class FacetedSurface(_FacetRegion):
     """Admissible facets of the polytope conv(``vertices``) (see the module docstring).
 
     The Polyhedron interface eq. 15-17 and the facet moves use: ``vertices`` (eq. 16),
@@ -80,18 +80,6 @@ class FacetedSurface(_Region):
     def translated(self, offset):
         """Return the surface moved by ``offset`` (local frame)."""
         return self._mapped(1.0, _vector(offset, 3, "offset"))
-
-    def project(self, points_local):
-        """Nearest points on the union of shrunk admissible polygons, and their normals."""
-        points = _points(points_local)
-        candidates = np.array([_nearest_in_polygon(facet, points) for facet in self.facets])
-        best = np.argmin(np.linalg.norm(candidates - points, axis=2), axis=0)
-        normals = np.array([facet.normal for facet in self.facets])
-        return candidates[best, np.arange(len(points))], normals[best]
-
-    def nearest_on_facet(self, index, point):
-        """Return the nearest point of admissible facet ``index``'s polygon to ``point``."""
-        return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
 
 
 def shrink_factor(value):
