@@ -36,6 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .program import BilinearProgram
+from .relaxation import CLARABEL_CONES, fixed_structure_settings
 
 _SQRT2 = np.sqrt(2.0)
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
@@ -234,21 +235,11 @@ class Polisher:
         n, k = self.num_variables, self._num_zero
         A = sp.csc_matrix((data, self._indices, self._indptr), shape=(self.num_rows, n + k))
         cones = [clarabel.ZeroConeT(k)] if k else []
-        for kind, _, length, size in self._blocks:
-            if kind == "nonnegative":
-                cones.append(clarabel.NonnegativeConeT(length))
-            elif kind == "lorentz":
-                cones.append(clarabel.SecondOrderConeT(length))
-            elif kind == "psd":
-                cones.append(clarabel.PSDTriangleConeT(size))
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        # Both would change the problem Clarabel holds and forbid update().
-        settings.presolve_enable = False
-        settings.chordal_decomposition_enable = False
+        # The equality rows are the first k rows, one zero cone (above).
+        cones += [CLARABEL_CONES[kind](size if kind == "psd" else length)
+                  for kind, _, length, size in self._blocks if kind != "zero"]
+        settings = fixed_structure_settings()
         settings.input_sparse_dropzeros = False
-        settings.direct_solve_method = "faer"
-        settings.max_threads = 1
         settings.max_iter = 50
         settings.tol_gap_abs = settings.tol_gap_rel = self._gap = _FINE_GAP
         # Measured: 30% faster per QP on linearized cones, same steps.

@@ -22,12 +22,29 @@ _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
 _TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
-_CLARABEL_CONES = {
+CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
     "lorentz": clarabel.SecondOrderConeT,
     "psd": clarabel.PSDTriangleConeT,
 }
+
+
+def fixed_structure_settings():
+    """Clarabel settings for a problem built once and then only updated.
+
+    Presolve and chordal decomposition would change the problem Clarabel holds and
+    forbid update(). Measured on the SOS certificate (a 28 x 28 PSD block): faer on one
+    thread is 1.6x faster than the default (faer on every core, too many for fronts this
+    small) and 2.1x faster than qdldl.
+    """
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.presolve_enable = False
+    settings.chordal_decomposition_enable = False
+    settings.direct_solve_method = "faer"
+    settings.max_threads = 1
+    return settings
 
 
 @dataclass
@@ -65,21 +82,13 @@ class SemidefiniteRelaxation:
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
         self._assemble()
-        settings = clarabel.DefaultSettings()
-        settings.verbose = False
-        # Both would change the problem Clarabel holds and forbid update(q=...).
-        settings.presolve_enable = False
-        settings.chordal_decomposition_enable = False
+        settings = fixed_structure_settings()
         settings.max_iter = max_solver_iterations
-        # Measured on the SOS certificate (a 28 x 28 PSD block): faer on one thread is
-        # 1.6x faster than the default (faer on every core, too many for fronts this
-        # small) and 2.1x faster than qdldl. Iterative refinement stays on: without it
-        # the linearised posture steps of grasp optimisation end in InsufficientProgress.
-        settings.direct_solve_method = "faer"
-        settings.max_threads = 1
+        # Iterative refinement stays on: without it the linearised posture steps of grasp
+        # optimisation end in InsufficientProgress.
         self._solver = clarabel.DefaultSolver(
             sp.csc_matrix((offset, offset)), np.zeros(offset), self._A, self._b,
-            [_CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
+            [CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
         )
         self._tolerance = None
         self.build_seconds = time.perf_counter() - start
