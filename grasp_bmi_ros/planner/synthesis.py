@@ -110,8 +110,9 @@ class GraspPlanner:
 
     def _structure(self, problem):
         """Return the BMI and SDP of the problem's structure, built once."""
-        pairs = self._pairs.get(_structure_key(problem), {})
-        key = _structure_key(problem) + (tuple(sorted(pairs)),)
+        structure_key = _structure_key(problem)  # hashes every vertex and facet: once
+        pairs = self._pairs.get(structure_key, {})
+        key = structure_key + (tuple(sorted(pairs)),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
