@@ -44,6 +44,7 @@
       contact_faces: []              # one per link: +x | -x | +y | -y | +z | -z | ''
       contact_collisions: []         # per link: collision index, -1 default; []: defaults
       contact_margins: []            # per link: margin (0.1 default); []: defaults
+      package_paths: []              # NAME=FOLDER per package of package:// meshes
     optimize:
       method: alternation            # alternation | binary-search
       iterations: 20

@@ -173,6 +173,11 @@ PARAMETERS = {
     "robot.contact_margins": ([], _descriptor(
         "Fraction of each side of each contact face (of the length of a cylinder) kept "
         "free at either end; empty: 0.1 each.", dynamic=True)),
+    "robot.package_paths": ([], _descriptor(
+        "Where package:// meshes of the URDF are found first: NAME=FOLDER per package "
+        "(relative to the working directory); then AMENT_PREFIX_PATH and ROS_PACKAGE_PATH. "
+        "A URDF from robot_description is text: meshes relative to it cannot be found.",
+        dynamic=True)),
     "optimize.method": ("alternation", _descriptor(
         f"~/optimize algorithm: {', '.join(OPTIMIZE_METHODS)}.")),
     "optimize.iterations": (20, _descriptor("~/optimize iterations.", 1, 1000)),
@@ -236,6 +241,11 @@ def _faces(values):
     return f"unknown faces {wrong}; faces: {', '.join(FACES)}" if wrong else None
 
 
+def _package_entries(values):
+    wrong = [v for v in values if not v.partition("=")[0].strip() or "=" not in v]
+    return f"entries must be NAME=FOLDER, got {wrong}" if wrong else None
+
+
 CHECKS = {
     "object.type": _choice(tuple(PARAMETER_FIELDS)),
     "object.surface": _choice(MESH_SURFACES),
@@ -250,9 +260,10 @@ CHECKS = {
     "obstacles.boxes": _groups(10, "sx sy sz x y z qx qy qz qw"),
     "robot.contact_links": _names,
     "robot.contact_faces": _faces,
+    "robot.package_paths": _package_entries,
     "optimize.method": _choice(OPTIMIZE_METHODS),
 }
-_STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
+_STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.package_paths")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
                  "obstacles.planes": (int, float), "obstacles.boxes": (int, float)}
 
@@ -351,6 +362,8 @@ def robot_data(values, shipped_robot, topic_urdf=None):
     robot = {"urdf": urdf, "contact_faces": _contact_entries(values, links, faces)}
     if values["robot.base_link"]:
         robot["base_link"] = values["robot.base_link"]
+    if values["robot.package_paths"]:
+        robot["package_paths"] = list(values["robot.package_paths"])
     return robot, source
 
 

@@ -44,7 +44,6 @@ polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in cl
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -131,22 +130,19 @@ def _fcl_convex(vertices):
     return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
 
 
-def _mesh_hull(filename, scale, where):
-    path = Path(filename[len("file://"):] if filename.startswith("file://") else filename)
-    if not path.is_absolute() or not path.is_file():
-        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r} is not an "
-                                       "existing absolute path (or file:// URI)")
+def _mesh_hull(path, scale, where):
+    """The vertices of the convex hull of the mesh file ``path``, scaled, element frame."""
     import trimesh
     try:
         mesh = trimesh.load(path, force="mesh")
         vertices = mesh.vertices * np.asarray(scale)
         return vertices[ConvexHull(vertices).vertices]
     except (ValueError, QhullError, AttributeError) as error:
-        raise InputError("robot.urdf", f"{where}: collision mesh {filename!r}: {error}") \
+        raise InputError("robot.urdf", f"{where}: collision mesh {str(path)!r}: {error}") \
             from None
 
 
-def _element(record):
+def _element(record, robot):
     """Return the ``Element`` of a ``RobotModel`` collision record (its sizes checked)."""
     where = f"link {record.link!r} collision {record.index}"
     origin = np.array(record.origin)
@@ -158,7 +154,7 @@ def _element(record):
         return Element(record.link, record.type, (record.radius, record.length), origin)
     if record.type == "mesh":
         return Element(record.link, "mesh", (), origin,
-                       _mesh_hull(record.mesh_file or "", record.mesh_scale, where))
+                       _mesh_hull(robot.mesh_path(record), record.mesh_scale, where))
     if record.type == "empty":
         raise InputError("robot.urdf", f"{where}: no geometry")
     raise InputError("robot.urdf", f"{where}: unknown geometry <{record.type}>")
@@ -166,7 +162,7 @@ def _element(record):
 
 def collision_elements(robot):
     """Every collision element of the robot's tree links, from its model's records."""
-    return [_element(record) for link in robot.link_names
+    return [_element(record, robot) for link in robot.link_names
             for record in robot.collision_elements(link)]
 
 

@@ -20,6 +20,7 @@ from grasp_bmi_ros.robots import SHIPPED_ROBOTS, shipped_robot_path
 
 from .collision_elements import (describe_collisions, frozen, homogeneous, read_collisions,
                                  yourdfpy_xml)
+from .mesh_paths import MeshPaths
 
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic")
 FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
@@ -86,7 +87,7 @@ class RobotModel:
     ``collisions`` maps every link of the tree to its tuple of ``CollisionElement``
     (``collision_elements`` module); ``urdf_xml`` is the source, kept for the yourdfpy
     check. ``movable_joints`` are the actuated ones: mimic joints follow their leader and
-    have no value of their own.
+    have no value of their own. ``meshes`` finds the files the URDF's meshes name.
     """
 
     name: str
@@ -94,6 +95,19 @@ class RobotModel:
     joints: list
     collisions: dict
     urdf_xml: bytes
+    meshes: MeshPaths = MeshPaths()
+
+    def mesh_path(self, element):
+        """Return the file of a mesh ``CollisionElement``; InputError naming link and URI."""
+        return self.meshes.resolve(element.mesh_file,
+                                   f"link {element.link!r} collision {element.index}")
+
+    def check_collision_meshes(self):
+        """Raise InputError for the first collision mesh of the tree that cannot be found."""
+        for link in self.link_names:
+            for element in self.collisions[link]:
+                if element.type == "mesh":
+                    self.mesh_path(element)
 
     @property
     def collision_boxes(self):
@@ -231,7 +245,8 @@ class RobotModel:
         import yourdfpy  # 1.3 s to import: only robot problems load it
 
         return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(self.urdf_xml)),
-                                  build_scene_graph=build_scene_graph, load_meshes=False)
+                                  build_scene_graph=build_scene_graph, load_meshes=False,
+                                  filename_handler=self.meshes)
 
     def collision_box(self, link, field="robot.link", index=None):
         """Return (size (3,), 4x4 box origin in the link frame) of a box of the link.
@@ -287,10 +302,12 @@ class RobotModel:
 
 
 def _read_source(source):
+    """Return (the URDF's XML bytes, its file's folder or None for XML text)."""
     if isinstance(source, str) and source.lstrip().startswith("<"):
-        return source.encode("utf-8")
+        return source.encode("utf-8"), None
     if isinstance(source, str) and source in SHIPPED_ROBOTS:
-        return shipped_robot_path(source).read_bytes()
+        path = shipped_robot_path(source)
+        return path.read_bytes(), path.parent
     if not isinstance(source, (str, os.PathLike)):
         raise InputError("robot.urdf", f"expected a path, robot name or URDF XML, got {source!r}")
     path = pathlib.Path(source)
@@ -299,10 +316,10 @@ def _read_source(source):
             "robot.urdf",
             f"{str(source)!r} is no URDF XML, shipped robot {SHIPPED_ROBOTS} or existing file",
         )
-    return path.read_bytes()
+    return path.read_bytes(), path.resolve().parent
 
 
-def _parse(xml):
+def _parse(xml, meshes):
     import yourdfpy  # 1.3 s to import: only robot problems load it
 
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
@@ -316,8 +333,8 @@ def _parse(xml):
         # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
         # A non-finite origin warns in yourdfpy's transforms; _joint_record refuses it.
         with np.errstate(invalid="ignore", over="ignore"):
-            return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(xml)),
-                                      build_scene_graph=False, load_meshes=False)
+            return yourdfpy.URDF.load(io.BytesIO(yourdfpy_xml(xml)), build_scene_graph=False,
+                                      load_meshes=False, filename_handler=meshes)
     except (KeyError, AttributeError, TypeError, ValueError) as error:
         reason = f"not a valid URDF: {type(error).__name__}: {error}"
         raise InputError("robot.urdf", reason) from error
@@ -431,15 +448,18 @@ def _check_mimics(records):
             raise InputError("robot.urdf", f"{where} mimics {leader.name!r}, {kind}")
 
 
-def load_robot(source, base_link=None):
+def load_robot(source, base_link=None, package_paths=None):
     """Load a RobotModel from a URDF file path, a shipped robot name, or URDF XML text.
 
     The tree below ``base_link`` (default: the single root link) is kept. Meshes are never
-    loaded. Malformed XML, unknown links, kinematic loops, planar and floating joints and
-    mimic joints of joints outside the tree below the base raise InputError.
+    loaded; ``package_paths`` ({NAME: folder}, ``mesh_paths.package_paths``) is where
+    the package:// meshes it names are found first. Malformed XML, unknown links,
+    kinematic loops, planar and floating joints and mimic joints of joints outside the
+    tree below the base raise InputError.
     """
-    xml = _read_source(source)
-    robot = _parse(xml).robot
+    xml, urdf_dir = _read_source(source)
+    meshes = MeshPaths(dict(package_paths or {}), urdf_dir)
+    robot = _parse(xml, meshes).robot
     base_link, joints = _tree(robot, base_link)
     records = [_joint_record(joint) for joint in joints]
     _check_mimics(records)
@@ -450,4 +470,5 @@ def load_robot(source, base_link=None):
         joints=records,
         collisions=read_collisions(xml, tree_links),
         urdf_xml=xml,
+        meshes=meshes,
     )

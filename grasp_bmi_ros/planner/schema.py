@@ -17,6 +17,7 @@ from ..grasp.collision import parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
+from ..grasp.mesh_paths import package_paths
 from ..grasp.robot_model import load_robot
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
@@ -42,7 +43,7 @@ PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_ed
                   "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot",
                   "contact_model", "torsional_friction", "obstacles", "clearance")
 CONTACT_MODELS = ("point", "soft")
-ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
+ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override", "package_paths")
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
 # is a mistake rather than a request: 1e20 contacts would build a BMI of gigabytes, and
 # epsilon > 1 asks G G' for more than one contact's most along a principal wrench
@@ -101,6 +102,8 @@ class RobotSpec:
     joint_limits_override: dict
     model: object = field(repr=False, compare=False)
     limits: dict = field(repr=False, compare=False)
+    # robot.package_paths: (NAME, folder) pairs where package:// meshes are found first.
+    package_paths: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -292,12 +295,17 @@ def _robot(data, contacts, base_dir):
     override = data.get("joint_limits_override", {})
     if not isinstance(override, dict):
         raise InputError("robot.joint_limits_override", "must map joint names to [lower, upper]")
-    model = load_robot(urdf, data.get("base_link"))
+    # robot.package_paths (grasp.mesh_paths): relative folders are the problem file's.
+    packages = package_paths(data.get("package_paths", {}), base_dir)
+    model = load_robot(urdf, data.get("base_link"), packages)
     for k, (link, spec) in enumerate(parsed):
         finger_geometry(model, link, spec, field=f"robot.contact_faces[{k}]")
     check_mimics(model, [link for link, _ in parsed])
     limits = model.joint_limits(override)
-    return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits)
+    # Every grasp posture is collision-checked: each collision mesh must be found now.
+    model.check_collision_meshes()
+    return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
+                     tuple(sorted((name, str(path)) for name, path in packages.items())))
 
 
 def _is_object_field(key):

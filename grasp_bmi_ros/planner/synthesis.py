@@ -214,7 +214,7 @@ def _structure_key(problem):
         return key
     pose = problem.object.pose
     obstacles = tuple(repr(o.to_dict()) for o in problem.obstacles)
-    return key + (robot.urdf, robot.base_link, robot.contact_faces,
+    return key + (robot.urdf, robot.base_link, robot.contact_faces, robot.package_paths,
                   tuple(sorted(robot.limits.items())),
                   tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
                   round(shape.size, 12), tuple(np.round(shape.center, 12)),
