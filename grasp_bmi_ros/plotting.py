@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
@@ -20,6 +21,9 @@ from .grasp.surface_facets import FacetedSurface  # noqa: E402
 
 # Enough of a cloud's points to show its shape, few enough to be drawn quickly.
 MAX_POINTS = 3000
+# A robot's mesh with more triangles than this is drawn by its convex hull, to stay quick.
+MAX_MESH_FACES = 2000
+_LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
 _CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
 _BOX_FACES = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
               [1, 3, 7, 5]]
@@ -47,7 +51,7 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
         centre = problem.object.pose.to_world(problem.object.shape.center)
         if robot is not None and result.link_poses:
             if k == 0:
-                centre, half = np.array([0.4, 0.0, 0.5]), 0.6
+                centre, half = _whole_robot_view(result.link_poses, centre)
             else:
                 half = max(half, 0.12)
             # Clipped to the view: mplot3d draws what lies outside the axes over the labels.
@@ -73,6 +77,13 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
     plt.close(figure)
 
 
+def _whole_robot_view(link_poses, object_centre):
+    """(centre, half side) of a cube holding every link frame and the object, with room."""
+    points = np.array([pose["position"] for pose in link_poses.values()] + [object_centre])
+    low, high = points.min(axis=0), points.max(axis=0)
+    return (low + high) / 2.0, 0.6 * float(np.max(high - low)) + 0.05
+
+
 def _legend(problem, result):
     """Say what each colour is, for what this picture draws."""
     if not result.contacts:
@@ -90,7 +101,7 @@ def _legend(problem, result):
         handles.insert(1, Line2D([], [], color="0.4", marker=".", linestyle="",
                                  label="measured points"))
     if problem.robot is not None and result.link_poses:
-        handles.append(Patch(facecolor="tab:orange", alpha=0.5, label="robot collision boxes"))
+        handles.append(Patch(facecolor="tab:orange", alpha=0.5, label="robot collision geometry"))
         if any(isinstance(o, PlaneObstacle) for o in problem.obstacles):
             handles.append(Patch(facecolor="tab:green", alpha=0.3, label="plane obstacle"))
     return handles
@@ -143,9 +154,11 @@ def draw_object(axes, spec):
 
 
 def draw_robot(axes, robot, link_poses, view=None):
-    """Draw the kinematic chain as a skeleton, and every collision box of a link, as posed.
+    """Draw the kinematic chain as a skeleton, and every collision element of a link, as posed.
 
-    Every box: a finger's pad may be any of its boxes (a parallel gripper's is its last).
+    Every element: a finger's pad may be any of its boxes (a parallel gripper's is its
+    last). Boxes are drawn with their edges; spheres, cylinders, capsules and meshes as
+    shaded surfaces (a mesh of more than MAX_MESH_FACES triangles by its convex hull).
     ``view`` (centre, half side) clips the drawing to that cube.
     """
     for joint in robot.joints:
@@ -156,20 +169,61 @@ def draw_robot(axes, robot, link_poses, view=None):
             if ends is not None:
                 axes.plot(*ends.T, color="tab:brown", linewidth=2)
     for link, pose in link_poses.items():
-        rotation = Rotation.from_quat(pose["orientation"]).as_matrix()
-        for box in robot.collisions.get(link, ()):
-            if box.type != "box":
+        transform = np.eye(4)
+        transform[:3, :3] = Rotation.from_quat(pose["orientation"]).as_matrix()
+        transform[:3, 3] = pose["position"]
+        for element in robot.collisions.get(link, ()):
+            surface = _element_surface(robot, element)
+            if surface is None:
                 continue
-            local = (_CORNERS * box.size) @ box.origin[:3, :3].T + box.origin[:3, 3]
-            world = local @ rotation.T + np.asarray(pose["position"])
+            local, faces = surface
+            placed = transform @ element.origin
+            world = local @ placed[:3, :3].T + placed[:3, 3]
             if view is not None:
                 centre, half = view
                 world = np.clip(world, centre - half, centre + half)
                 if np.any(np.ptp(world, axis=0) == 0):
                     continue  # wholly outside the view: clamped flat onto its side
-            axes.add_collection3d(Poly3DCollection([world[f] for f in _BOX_FACES], alpha=0.35,
-                                                   facecolor="tab:orange", edgecolor="k",
-                                                   linewidths=0.3))
+            polygons = world[faces]
+            if element.type == "box":
+                style = dict(facecolor="tab:orange", edgecolor="k", linewidths=0.3)
+            else:
+                style = dict(facecolors=_shaded(polygons), edgecolors="none")
+            axes.add_collection3d(Poly3DCollection(polygons, alpha=0.35, **style))
+
+
+def _shaded(triangles):
+    """Orange, darker where a triangle faces away from a light above: round things look round."""
+    normals = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-15)
+    light = np.abs(normals @ _LIGHT)
+    return np.clip(np.outer(0.45 + 0.55 * light, matplotlib.colors.to_rgb("tab:orange")),
+                   0.0, 1.0)
+
+
+def _element_surface(robot, element):
+    """Return (vertices, faces) of a collision element in its own frame, or None (empty)."""
+    if element.type == "box":
+        return _CORNERS * element.size, np.array(_BOX_FACES)
+    import trimesh  # 1.6 s to import: only pictures of robots need it
+
+    if element.type == "sphere":
+        mesh = trimesh.creation.icosphere(subdivisions=2, radius=element.radius)
+    elif element.type == "cylinder":
+        mesh = trimesh.creation.cylinder(radius=element.radius, height=element.length,
+                                         sections=24)
+    elif element.type == "capsule":
+        # trimesh's height is the distance between the caps' centres: URDF's length.
+        mesh = trimesh.creation.capsule(height=element.length, radius=element.radius,
+                                        count=[24, 12])
+    elif element.type == "mesh":
+        mesh = trimesh.load(robot.mesh_path(element), force="mesh")
+        mesh.apply_scale(element.mesh_scale)
+        if len(mesh.faces) > MAX_MESH_FACES:
+            mesh = mesh.convex_hull
+    else:
+        return None
+    return np.asarray(mesh.vertices), np.asarray(mesh.faces)
 
 
 def _clipped_segment(ends, centre, half):
@@ -250,3 +304,5 @@ def _equal_axes(axes, centre, half):
     axes.set_ylim(centre[1] - half, centre[1] + half)
     axes.set_zlim(centre[2] - half, centre[2] + half)
     axes.set_box_aspect((1, 1, 1))
+    for axis in (axes.xaxis, axes.yaxis, axes.zaxis):
+        axis.set_major_locator(MaxNLocator(5))  # tick labels of 10 cm views do not overlap
