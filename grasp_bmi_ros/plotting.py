@@ -186,9 +186,9 @@ def draw_robot(axes, robot, link_poses, view=None):
                     continue  # wholly outside the view: clamped flat onto its side
             polygons = world[faces]
             if element.type == "box":
-                style = dict(facecolor="tab:orange", edgecolor="k", linewidths=0.3)
+                style = {"facecolor": "tab:orange", "edgecolor": "k", "linewidths": 0.3}
             else:
-                style = dict(facecolors=_shaded(polygons), edgecolors="none")
+                style = {"facecolors": _shaded(polygons), "edgecolors": "none"}
             axes.add_collection3d(Poly3DCollection(polygons, alpha=0.35, **style))
 
 

@@ -26,13 +26,13 @@ SEGMENT_BOX = '<box size="0.015 0.015 0.05"/>'
 
 @pytest.fixture(autouse=True)
 def no_ros_environment(monkeypatch):
-    """Packages are found only where a test puts them, not in the machine's ROS install."""
+    """Find packages only where a test puts them, not in the machine's ROS install."""
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
 
 
 def mesh_hand(mesh_file=MESH_URI):
-    """The four-finger hand with f0_link_1's box a mesh, its origin at the box's centre."""
+    """Return the four-finger hand with f0_link_1's box a mesh (origin: the box centre)."""
     urdf = four_finger_hand()
     first = urdf.index('<link name="f0_link_1">')
     before, after = urdf[:first], urdf[first:]
@@ -41,13 +41,13 @@ def mesh_hand(mesh_file=MESH_URI):
 
 
 def capsule_hand():
-    """The four-finger hand with 10 mm capsules, 3 cm between the caps, as fingertips."""
+    """Return the four-finger hand with 10 mm capsules, 3 cm between the caps, as tips."""
     return four_finger_hand().replace(f'<sphere radius="{TIP_RADIUS}"/>',
                                       '<capsule radius="0.01" length="0.03"/>')
 
 
 def make_package(root, name="tiny_hand", urdf=None):
-    """A ROS package checked out under ``root``: package.xml, meshes/, urdf/hand.urdf."""
+    """Check a ROS package out under ``root``: package.xml, meshes/, urdf/hand.urdf."""
     import trimesh
     package = root / name
     (package / "meshes").mkdir(parents=True)
@@ -184,7 +184,7 @@ def test_the_node_passes_package_paths_to_the_problem():
 
 
 def link_surface_points(robot, poses, link, count=300):
-    """Surface samples of every collision element of ``link`` at ``poses``, base frame."""
+    """Return surface samples of every collision element of ``link`` at ``poses`` (base)."""
     import trimesh
     points = []
     for element in robot.collision_elements(link):
@@ -204,7 +204,7 @@ def link_surface_points(robot, poses, link, count=300):
 
 
 def ball_depths(robot, joints, links):
-    """Deepest sampled point of each link inside the ball (m; negative: outside)."""
+    """Return the deepest sampled point of each link inside the ball (m; < 0: outside)."""
     poses = robot.forward_kinematics_yourdfpy(joints)
     centre = np.array(BALL["position"])
     return {link: float(np.max(BALL["radius"] - np.linalg.norm(

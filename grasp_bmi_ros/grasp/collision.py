@@ -131,7 +131,7 @@ def _fcl_convex(vertices):
 
 
 def _mesh_hull(path, scale, where):
-    """The vertices of the convex hull of the mesh file ``path``, scaled, element frame."""
+    """Return the convex hull vertices of the mesh file ``path``, scaled, element frame."""
     import trimesh
     try:
         mesh = trimesh.load(path, force="mesh")

@@ -54,7 +54,7 @@ def package_paths(value, base_dir=None, name="robot.package_paths"):
 
 
 def _environment_folders(name):
-    """The package folders AMENT_PREFIX_PATH and ROS_PACKAGE_PATH offer for ``name``."""
+    """Yield the package folders AMENT_PREFIX_PATH and ROS_PACKAGE_PATH offer for ``name``."""
     for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
         yield Path(prefix) / "share" / name
     for entry in filter(None, os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep)):
@@ -65,7 +65,7 @@ def _environment_folders(name):
 
 
 def _checkout_folders(name, start):
-    """Folders above ``start`` that are the package ``name`` (have its package.xml)."""
+    """Yield the folders above ``start`` that are the package ``name`` (with package.xml)."""
     for folder in (start, *start.parents):
         for candidate in ((folder,) if folder.name == name else ()) + (folder / name,):
             if (candidate / "package.xml").is_file():
@@ -108,7 +108,7 @@ class MeshPaths:
         return self.urdf_dir / path, f"relative to {self.urdf_dir}"
 
     def __call__(self, fname):
-        """The yourdfpy filename_handler: the resolved file, or ``fname`` itself."""
+        """Return the resolved file, or ``fname`` itself: a yourdfpy filename_handler."""
         path, _ = self.candidate(fname)
         return str(path) if path is not None and path.is_file() else fname
 
