@@ -158,7 +158,8 @@ def draw_robot(axes, robot, link_poses, view=None):
 
     Every element: a finger's pad may be any of its boxes (a parallel gripper's is its
     last). Boxes are drawn with their edges; spheres, cylinders, capsules and meshes as
-    shaded surfaces (a mesh of more than MAX_MESH_FACES triangles by its convex hull).
+    shaded surfaces (a mesh of more than MAX_MESH_FACES triangles by a hull of about
+    MAX_MESH_FACES / 4 of its vertices).
     ``view`` (centre, half side) clips the drawing to that cube.
     """
     for joint in robot.joints:
@@ -220,7 +221,10 @@ def _element_surface(robot, element):
         mesh = trimesh.load(robot.mesh_path(element), force="mesh")
         mesh.apply_scale(element.mesh_scale)
         if len(mesh.faces) > MAX_MESH_FACES:
-            mesh = mesh.convex_hull
+            # mplot3d draws tens of thousands of triangles slowly: the hull of a spread
+            # of the vertices shows the shape.
+            step = len(mesh.vertices) // (MAX_MESH_FACES // 4) + 1
+            mesh = trimesh.convex.convex_hull(mesh.vertices[::step])
     else:
         return None
     return np.asarray(mesh.vertices), np.asarray(mesh.faces)

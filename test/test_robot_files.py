@@ -304,6 +304,32 @@ def test_a_mesh_only_link_is_checked_by_its_hull_in_the_bmi_and_exactly(tmp_path
     assert depth["f0_link_1"] <= 1e-4
 
 
+def test_a_detailed_mesh_adds_few_bmi_rows_and_is_measured_whole(tmp_path):
+    import trimesh
+    from scipy.spatial import Delaunay
+    # A 10 mm knob of 2562 vertices where f0_link_1's segment was.
+    trimesh.creation.icosphere(subdivisions=4, radius=0.01).export(tmp_path / "knob.stl")
+    urdf = mesh_hand(str(tmp_path / "knob.stl"))
+    (element,) = [e for e in collision_elements(load_robot(urdf)) if e.link == "f0_link_1"]
+    assert len(element.vertices) == 2562 and len(element.outer) <= 48
+    # The BMI's support points span a polytope holding the whole hull: its rows are sound.
+    assert np.all(Delaunay(element.outer).find_simplex(element.vertices * (1 - 1e-9)) >= 0)
+    assert np.all(element.support()[0] == element.outer + [0, 0, 0.025])
+    # Loaded once per file version: a second model shares the arrays.
+    (again,) = [e for e in collision_elements(load_robot(urdf)) if e.link == "f0_link_1"]
+    assert again.vertices is element.vertices
+    # The exact check measures the whole hull: a 15 mm ball 30 mm from the knob's centre
+    # is 5 mm away (the 26-DOP, up to 13% larger, would say less).
+    data = {"object": {"type": "sphere", "radius": 0.015, "position": [0.08, 0.0, 0.025]},
+            "contacts": 4, "robot": {"urdf": urdf, "contact_faces": [{"link": f"f{k}_tip"}
+                                                                      for k in range(4)]}}
+    problem = problem_from_dict(data)
+    report = CollisionCheck(CollisionModel.of_problem(problem)).check(
+        problem.robot.model.forward_kinematics_yourdfpy({}))
+    assert report.min_clearance_link == "f0_link_1"
+    assert report.min_clearance == pytest.approx(0.005, abs=2e-5)
+
+
 def test_pictures_draw_every_collision_element(tmp_path):
     from matplotlib.figure import Figure
 
@@ -316,6 +342,13 @@ def test_pictures_draw_every_collision_element(tmp_path):
     np.testing.assert_allclose(np.ptp(vertices, axis=0), [0.02, 0.02, 0.05], atol=1e-3)
     vertices, faces = _element_surface(robot, robot.collision_elements("f0_link_1")[0])
     np.testing.assert_allclose(np.ptp(vertices, axis=0), [0.015, 0.015, 0.05], atol=1e-9)
+    # A detailed mesh is drawn by the hull of a spread of its vertices: its shape, quickly.
+    import trimesh
+    trimesh.creation.icosphere(subdivisions=4, radius=0.01).export(tmp_path / "knob.stl")
+    knob = load_robot(mesh_hand(str(tmp_path / "knob.stl")))
+    vertices, faces = _element_surface(knob, knob.collision_elements("f0_link_1")[0])
+    assert len(faces) <= 1000 and np.ptp(vertices, axis=0) == pytest.approx([0.02] * 3,
+                                                                            abs=1e-3)
     poses = {link: {"position": pose[:3, 3].tolist(), "orientation": _quat(pose)}
              for link, pose in robot.forward_kinematics({}).items()}
     axes = Figure().add_subplot(projection="3d")

@@ -11,8 +11,9 @@ business. Collisions between the robot's own links are not checked.
 In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
 is one half-space a . y >= h that the element must stay in, beyond its clearance: every
 support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule or
-cylinder end centres, hull vertices; quadratic in the coordinates, no new variables)
-keeps a . v >= h + r + clearance, r the element's radius. The element lies in
+cylinder end centres, a mesh's hull vertices or, past 48 of them, those of a 26-DOP
+holding the hull; quadratic in the coordinates, no new variables) keeps
+a . v >= h + r + clearance, r the element's radius. The element lies in
 conv(support points) + r ball (a cylinder inside the capsule of its end centres), so this
 is sound, if conservative. For a plane obstacle the half-space is the plane. For the
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
@@ -44,12 +45,14 @@ polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in cl
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property, lru_cache
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from ..bmi import dot
 from ..errors import InputError
+from .collision_elements import frozen
 from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 
 # Solver and FK round-off: a distance this far below its bound still passes (metres; the
@@ -67,7 +70,8 @@ class Element:
     """One collision element of ``link``: ``kind`` with ``size`` at ``origin`` (link frame).
 
     size: box (x, y, z); sphere (r,); cylinder and capsule (r, length) along their z;
-    mesh: () with ``vertices``, its convex hull's vertices in the element frame.
+    mesh: () with ``vertices``, its convex hull's vertices in the element frame, and
+    ``outer``, the few vertices of a polytope holding the hull: the BMI's support points.
     """
 
     link: str
@@ -75,6 +79,7 @@ class Element:
     size: tuple
     origin: np.ndarray
     vertices: np.ndarray = None
+    outer: np.ndarray = None
 
     def support(self):
         """(points in the link frame, radius r): the element lies in conv(points) + r ball."""
@@ -89,7 +94,7 @@ class Element:
             local = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]) * self.size[1]
             radius = self.size[0]
         else:
-            local, radius = self.vertices, 0.0
+            local, radius = self.outer, 0.0
         return local @ self.origin[:3, :3].T + self.origin[:3, 3], radius
 
     def plane_distance(self, pose, normal, offset):
@@ -120,6 +125,11 @@ class Element:
             return fcl.Cylinder(*self.size)
         if self.kind == "capsule":
             return fcl.Capsule(*self.size)
+        return self._convex
+
+    @cached_property
+    def _convex(self):
+        # Built once: qhull over a detailed mesh's hull takes most of a second.
         return _fcl_convex(self.vertices)
 
 
@@ -131,15 +141,47 @@ def _fcl_convex(vertices):
 
 
 def _mesh_hull(path, scale, where):
-    """Return the convex hull vertices of the mesh file ``path``, scaled, element frame."""
-    import trimesh
+    """Return (hull vertices, ``outer_polytope`` of them) of the mesh file ``path``, scaled."""
+    stat = path.stat()
     try:
-        mesh = trimesh.load(path, force="mesh")
-        vertices = mesh.vertices * np.asarray(scale)
-        return vertices[ConvexHull(vertices).vertices]
+        return _loaded_hull(str(path), stat.st_mtime_ns, stat.st_size, tuple(scale))
     except (ValueError, QhullError, AttributeError) as error:
         raise InputError("robot.urdf", f"{where}: collision mesh {str(path)!r}: {error}") \
             from None
+
+
+@lru_cache(maxsize=64)
+def _loaded_hull(path, mtime, size, scale):
+    # Cached by file and version: a plan, and every plan of the node, rebuilds its model.
+    import trimesh
+    vertices = trimesh.load(path, force="mesh").vertices * np.asarray(scale)
+    hull = vertices[ConvexHull(vertices).vertices]
+    return frozen(hull), frozen(outer_polytope(hull))
+
+
+# The 26 directions of a cube's faces, edges and corners: the normals of ``outer_polytope``.
+_DOP_DIRECTIONS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)]) - 1.0
+_DOP_DIRECTIONS /= np.linalg.norm(_DOP_DIRECTIONS, axis=1, keepdims=True)
+# A hull with more vertices than this is replaced, in the BMI, by its 26-DOP.
+MAX_SUPPORT_POINTS = 48
+
+
+def outer_polytope(vertices):
+    """Return the vertices of a polytope of few vertices that holds conv(``vertices``).
+
+    The hull itself when it has at most MAX_SUPPORT_POINTS vertices, else its 26-DOP:
+    the intersection of its supporting half-spaces along 26 fixed directions, which
+    contains it. Each support point is one BMI row per modelled pair, and a detailed mesh
+    has thousands of hull vertices; the 26-DOP keeps the rows sound (it holds the mesh)
+    and few.
+    """
+    if len(vertices) <= MAX_SUPPORT_POINTS:
+        return vertices
+    offsets = np.max(vertices @ _DOP_DIRECTIONS.T, axis=0)
+    halfspaces = np.column_stack([_DOP_DIRECTIONS, -offsets])
+    # The hull's centroid is strictly inside: qhull needs an interior point.
+    corners = HalfspaceIntersection(halfspaces, np.mean(vertices, axis=0)).intersections
+    return np.unique(np.round(corners, 12), axis=0)
 
 
 def _element(record, robot):
@@ -154,7 +196,7 @@ def _element(record, robot):
         return Element(record.link, record.type, (record.radius, record.length), origin)
     if record.type == "mesh":
         return Element(record.link, "mesh", (), origin,
-                       _mesh_hull(robot.mesh_path(record), record.mesh_scale, where))
+                       *_mesh_hull(robot.mesh_path(record), record.mesh_scale, where))
     if record.type == "empty":
         raise InputError("robot.urdf", f"{where}: no geometry")
     raise InputError("robot.urdf", f"{where}: unknown geometry <{record.type}>")
