@@ -347,8 +347,8 @@ def test_pictures_draw_every_collision_element(tmp_path):
     trimesh.creation.icosphere(subdivisions=4, radius=0.01).export(tmp_path / "knob.stl")
     knob = load_robot(mesh_hand(str(tmp_path / "knob.stl")))
     vertices, faces = _element_surface(knob, knob.collision_elements("f0_link_1")[0])
-    assert len(faces) <= 1000 and np.ptp(vertices, axis=0) == pytest.approx([0.02] * 3,
-                                                                            abs=1e-3)
+    assert len(faces) <= 1000
+    np.testing.assert_allclose(np.ptp(vertices, axis=0), 0.02, atol=1e-3)
     poses = {link: {"position": pose[:3, 3].tolist(), "orientation": _quat(pose)}
              for link, pose in robot.forward_kinematics({}).items()}
     axes = Figure().add_subplot(projection="3d")
