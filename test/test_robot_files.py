@@ -22,6 +22,7 @@ BALL = {"type": "sphere", "radius": 0.03, "position": [0.0, 0.0, 0.075]}
 MESH_URI = "package://tiny_hand/meshes/segment.obj"
 # f0's first finger segment: a 15 x 15 x 50 mm box, as a mesh file instead of a <box>.
 SEGMENT_BOX = '<box size="0.015 0.015 0.05"/>'
+TIPS = [{"link": f"f{k}_tip"} for k in range(4)]
 
 
 @pytest.fixture(autouse=True)
@@ -134,7 +135,7 @@ def test_an_unresolvable_mesh_is_an_error_only_where_it_is_needed(tmp_path):
     np.testing.assert_allclose(poses["f0_tip"], other["f0_tip"], atol=1e-12)
     # A grasp posture is collision-checked: the problem is refused when it is read.
     data = {"object": BALL, "contacts": 4, "robot": {
-        "urdf": mesh_hand(), "contact_faces": [{"link": f"f{k}_tip"} for k in range(4)]}}
+        "urdf": mesh_hand(), "contact_faces": TIPS}}
     with pytest.raises(InputError) as caught:
         problem_from_dict(data)
     assert caught.value.field == "robot.package_paths"
@@ -149,7 +150,7 @@ def test_package_paths_in_a_problem_file_are_relative_to_it(tmp_path):
     make_package(tmp_path / "src")
     problem = {"object": BALL, "contacts": 4, "robot": {
         "urdf": mesh_hand(), "package_paths": {"tiny_hand": "src/tiny_hand"},
-        "contact_faces": [{"link": f"f{k}_tip"} for k in range(4)]}}
+        "contact_faces": TIPS}}
     path = tmp_path / "problem.yaml"
     path.write_text(yaml.safe_dump(problem))
     robot = load_problem(path).robot
@@ -262,7 +263,7 @@ def _ball_body(radius):
 def test_a_capsule_fingertip_grasp_is_converged_verified_and_collision_free():
     data = {"object": BALL, "contacts": 4, "friction_coefficient": 0.6, "clearance": 0.002,
             "robot": {"urdf": capsule_hand(),
-                      "contact_faces": [{"link": f"f{k}_tip"} for k in range(4)]}}
+                      "contact_faces": TIPS}}
     problem, result, out = planned(data)
     robot = problem.robot.model
     assert out["min_clearance"] >= 0.002 - 1e-4
@@ -288,8 +289,7 @@ def test_a_mesh_only_link_is_checked_by_its_hull_in_the_bmi_and_exactly(tmp_path
     # overlaps it by 2.5 mm, and the link is named.
     data = {"object": {"type": "sphere", "radius": 0.015, "position": [0.07, 0.0, 0.025]},
             "contacts": 4, "robot": {"urdf": str(package / "urdf" / "hand.urdf"),
-                                     "contact_faces": [{"link": f"f{k}_tip"}
-                                                       for k in range(4)]}}
+                                     "contact_faces": TIPS}}
     check = CollisionCheck(CollisionModel.of_problem(problem_from_dict(data)))
     report = check.check(robot.forward_kinematics_yourdfpy({}))
     assert report.min_clearance_link == "f0_link_1"
@@ -298,7 +298,7 @@ def test_a_mesh_only_link_is_checked_by_its_hull_in_the_bmi_and_exactly(tmp_path
     # And a grasp of the ball keeps it clear, by trimesh's own samples of the mesh.
     data = {"object": BALL, "contacts": 4, "friction_coefficient": 0.6, "robot": {
         "urdf": str(package / "urdf" / "hand.urdf"),
-        "contact_faces": [{"link": f"f{k}_tip"} for k in range(4)]}}
+        "contact_faces": TIPS}}
     problem, _, out = planned(data)
     depth = ball_depths(problem.robot.model, out["joint_positions"], ["f0_link_1"])
     assert depth["f0_link_1"] <= 1e-4
@@ -321,8 +321,7 @@ def test_a_detailed_mesh_adds_few_bmi_rows_and_is_measured_whole(tmp_path):
     # The exact check measures the whole hull: a 15 mm ball 30 mm from the knob's centre
     # is 5 mm away (the 26-DOP, up to 13% larger, would say less).
     data = {"object": {"type": "sphere", "radius": 0.015, "position": [0.08, 0.0, 0.025]},
-            "contacts": 4, "robot": {"urdf": urdf, "contact_faces": [{"link": f"f{k}_tip"}
-                                                                      for k in range(4)]}}
+            "contacts": 4, "robot": {"urdf": urdf, "contact_faces": TIPS}}
     problem = problem_from_dict(data)
     report = CollisionCheck(CollisionModel.of_problem(problem)).check(
         problem.robot.model.forward_kinematics_yourdfpy({}))
@@ -356,7 +355,7 @@ def test_pictures_draw_every_collision_element(tmp_path):
     drawn = sum(len(robot.collision_elements(link)) for link in robot.link_names)
     assert len(axes.collections) == drawn == 1 + 4 * 3
     data = {"object": BALL, "contacts": 4, "friction_coefficient": 0.6, "robot": {
-        "urdf": capsule_hand(), "contact_faces": [{"link": f"f{k}_tip"} for k in range(4)]}}
+        "urdf": capsule_hand(), "contact_faces": TIPS}}
     problem, result, _ = planned(data)
     assert "robot collision geometry" in [h.get_label() for h in _legend(problem, result)]
     plot_grasp(problem, result, tmp_path / "capsules.png")
