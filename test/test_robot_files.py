@@ -125,6 +125,10 @@ def test_relative_and_file_uris_resolve_against_the_urdf_file(tmp_path):
     assert reason(caught).startswith("robot.urdf: link 'f0_link_1' collision 0: mesh "
                                      "'meshes/segment.stl' not found")
     assert "the URDF is text" in caught.value.reason
+    gazebo = load_robot(mesh_hand("model://hand/segment.stl"))
+    with pytest.raises(InputError) as caught:
+        gazebo.mesh_path(gazebo.collision_elements("f0_link_1")[0])
+    assert "model:// is not read (package:// and file:// are)" in caught.value.reason
 
 
 def test_an_unresolvable_mesh_is_an_error_only_where_it_is_needed(tmp_path):

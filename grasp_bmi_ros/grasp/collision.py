@@ -45,7 +45,7 @@ polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in cl
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
@@ -70,8 +70,9 @@ class Element:
     """One collision element of ``link``: ``kind`` with ``size`` at ``origin`` (link frame).
 
     size: box (x, y, z); sphere (r,); cylinder and capsule (r, length) along their z;
-    mesh: () with ``vertices``, its convex hull's vertices in the element frame, and
-    ``outer``, the few vertices of a polytope holding the hull: the BMI's support points.
+    mesh: () with ``vertices``, its convex hull's vertices in the element frame,
+    ``outer``, the few vertices of a polytope holding the hull (the BMI's support
+    points), and ``convex``, the hull as an FCL geometry.
     """
 
     link: str
@@ -80,6 +81,7 @@ class Element:
     origin: np.ndarray
     vertices: np.ndarray = None
     outer: np.ndarray = None
+    convex: object = None
 
     def support(self):
         """(points in the link frame, radius r): the element lies in conv(points) + r ball."""
@@ -125,23 +127,19 @@ class Element:
             return fcl.Cylinder(*self.size)
         if self.kind == "capsule":
             return fcl.Capsule(*self.size)
-        return self._convex
-
-    @cached_property
-    def _convex(self):
-        # Built once: qhull over a detailed mesh's hull takes most of a second.
-        return _fcl_convex(self.vertices)
+        return self.convex
 
 
-def _fcl_convex(vertices):
+def _fcl_convex(vertices, simplices=None):
+    """Return the FCL convex body of ``vertices``' hull (its triangles, if known)."""
     import fcl
-    hull = ConvexHull(vertices)
-    faces = np.hstack([np.full((len(hull.simplices), 1), 3), hull.simplices]).ravel()
-    return fcl.Convex(np.asarray(vertices, dtype=float), len(hull.simplices), faces)
+    simplices = ConvexHull(vertices).simplices if simplices is None else simplices
+    faces = np.hstack([np.full((len(simplices), 1), 3), simplices]).ravel()
+    return fcl.Convex(np.asarray(vertices, dtype=float), len(simplices), faces)
 
 
 def _mesh_hull(path, scale, where):
-    """Return (hull vertices, ``outer_polytope`` of them) of the mesh file ``path``, scaled."""
+    """Return (hull vertices, their ``outer_polytope``, FCL hull) of the mesh ``path``, scaled."""
     stat = path.stat()
     try:
         return _loaded_hull(str(path), stat.st_mtime_ns, stat.st_size, tuple(scale))
@@ -152,11 +150,16 @@ def _mesh_hull(path, scale, where):
 
 @lru_cache(maxsize=64)
 def _loaded_hull(path, mtime, size, scale):
-    # Cached by file and version: a plan, and every plan of the node, rebuilds its model.
+    # Cached by file and version: a plan, and every plan of the node, rebuilds its model,
+    # and qhull over a detailed mesh takes most of a second.
     import trimesh
     vertices = trimesh.load(path, force="mesh").vertices * np.asarray(scale)
-    hull = vertices[ConvexHull(vertices).vertices]
-    return frozen(hull), frozen(outer_polytope(hull))
+    hull = ConvexHull(vertices)
+    position = np.zeros(len(vertices), dtype=int)
+    position[hull.vertices] = np.arange(len(hull.vertices))
+    kept = vertices[hull.vertices]
+    return frozen(kept), frozen(outer_polytope(kept)), _fcl_convex(kept,
+                                                                   position[hull.simplices])
 
 
 # The 26 directions of a cube's faces, edges and corners: the normals of ``outer_polytope``.

@@ -99,6 +99,9 @@ class MeshPaths:
                     else " (the URDF is text, not a file: no folder above it is searched)"
                 return None, f"package {name!r} is in none of {where}"
             return folder / rest, f"package {name!r} is {folder}"
+        scheme, separator, _ = uri.partition("://")
+        if separator and not uri.startswith(FILE):
+            return None, f"{scheme}:// is not read (package:// and file:// are)"
         path = Path(uri[len(FILE):] if uri.startswith(FILE) else uri)
         if path.is_absolute():
             return path, "absolute path"
