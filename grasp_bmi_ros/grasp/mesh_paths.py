@@ -5,8 +5,8 @@ the URDF file. A ``package://`` URI is looked up, in this order, in
 
 1. ``robot.package_paths`` ({NAME: DIR}: DIR is the package's folder),
 2. ``AMENT_PREFIX_PATH`` (``<prefix>/share/NAME``, an installed ROS 2 package) and
-   ``ROS_PACKAGE_PATH`` (an entry that is the folder NAME, or holds NAME directly or one
-   folder down, as in a source checkout of several packages),
+   ``ROS_PACKAGE_PATH`` (an entry that is the folder NAME, or holds it directly, or one
+   folder down with a package.xml, as in a source checkout of several packages),
 3. the folders above the URDF file: one named NAME holding a package.xml, or holding a
    folder NAME with a package.xml (a package, or a workspace's src/, being checked out).
 
@@ -61,7 +61,8 @@ def _environment_folders(name):
         entry = Path(entry)
         yield entry if entry.name == name else entry / name
         if entry.is_dir():
-            yield from sorted(entry.glob(f"*/{name}"))
+            yield from sorted(folder for folder in entry.glob(f"*/{name}")
+                              if (folder / "package.xml").is_file())
 
 
 def _checkout_folders(name, start):
