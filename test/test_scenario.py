@@ -210,8 +210,10 @@ def test_the_picture_shows_the_points_every_pad_and_the_table(tmp_path):
     assert len(points._offsets3d[0]) >= 2000  # of 5857: enough to show the T
     before = len(axes.collections)
     draw_robot(axes, problem.robot.model, result.link_poses)
-    # The hand's box and all four boxes of each finger, pads included.
-    assert len(axes.collections) - before == 9
+    # Every collision element: the arm's 8 cylinders, the hand's box and all four boxes
+    # of each finger, pads included.
+    assert len(axes.collections) - before == 17 == sum(
+        len(problem.robot.model.collisions[link]) for link in result.link_poses)
     (table,) = draw_planes(axes, problem.obstacles, np.array([0.45, 0.1, 0.03]), 0.12)
     assert isinstance(axes.collections[-1], Poly3DCollection)
     # At z = 0, 24 cm square about the T-piece.
