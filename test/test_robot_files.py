@@ -148,6 +148,12 @@ def test_an_unresolvable_mesh_is_an_error_only_where_it_is_needed(tmp_path):
     package = make_package(tmp_path)
     data["robot"]["package_paths"] = {"tiny_hand": str(package)}
     assert problem_from_dict(data).robot.package_paths == (("tiny_hand", str(package)),)
+    # A file that is no mesh is refused when the problem is read too.
+    (package / "meshes" / "segment.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(InputError) as caught:
+        problem_from_dict(data)
+    assert reason(caught).startswith("robot.urdf: link 'f0_link_1' collision 0: collision "
+                                     "mesh")
 
 
 def test_package_paths_in_a_problem_file_are_relative_to_it(tmp_path):
@@ -331,6 +337,25 @@ def test_a_detailed_mesh_adds_few_bmi_rows_and_is_measured_whole(tmp_path):
         problem.robot.model.forward_kinematics_yourdfpy({}))
     assert report.min_clearance_link == "f0_link_1"
     assert report.min_clearance == pytest.approx(0.005, abs=2e-5)
+
+
+def test_a_flat_mesh_is_checked_as_the_plate_it_is(tmp_path):
+    # A 15 x 50 mm plate in the segment's x-z plane (a pad modelled as one surface).
+    (tmp_path / "plate.obj").write_text(
+        "v -0.0075 0 -0.025\nv 0.0075 0 -0.025\nv 0.0075 0 0.025\nv -0.0075 0 0.025\n"
+        "f 1 2 3\nf 1 3 4\n")
+    data = {"object": {"type": "sphere", "radius": 0.01, "position": [0.05, 0.02, 0.025]},
+            "contacts": 4, "robot": {"urdf": mesh_hand(str(tmp_path / "plate.obj")),
+                                     "contact_faces": TIPS}}
+    problem = problem_from_dict(data)
+    (element,) = [e for e in collision_elements(problem.robot.model)
+                  if e.link == "f0_link_1"]
+    assert len(element.vertices) == 4
+    report = CollisionCheck(CollisionModel.of_problem(problem)).check(
+        problem.robot.model.forward_kinematics_yourdfpy({}))
+    # 20 mm from the plate's face to the ball's centre, less its 10 mm radius.
+    assert report.min_clearance_link == "f0_link_1"
+    assert report.min_clearance == pytest.approx(0.01, abs=1e-5)
 
 
 def test_pictures_draw_every_collision_element(tmp_path):

@@ -144,8 +144,9 @@ def _mesh_hull(path, scale, where):
     try:
         return _loaded_hull(str(path), stat.st_mtime_ns, stat.st_size, tuple(scale))
     except (ValueError, QhullError, AttributeError) as error:
-        raise InputError("robot.urdf", f"{where}: collision mesh {str(path)!r}: {error}") \
-            from None
+        first_line = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
+        raise InputError("robot.urdf", f"{where}: collision mesh {str(path)!r}: "
+                                       f"{first_line}") from None
 
 
 @lru_cache(maxsize=64)
@@ -154,7 +155,12 @@ def _loaded_hull(path, mtime, size, scale):
     # and qhull over a detailed mesh takes most of a second.
     import trimesh
     vertices = trimesh.load(path, force="mesh").vertices * np.asarray(scale)
-    hull = ConvexHull(vertices)
+    try:
+        hull = ConvexHull(vertices)
+    except QhullError:
+        # A flat mesh (a plate, a pad): joggled, qhull still finds its extreme points,
+        # and the triangles over them span it.
+        hull = ConvexHull(vertices, qhull_options="QJ")
     position = np.zeros(len(vertices), dtype=int)
     position[hull.vertices] = np.arange(len(hull.vertices))
     kept = vertices[hull.vertices]
@@ -180,7 +186,8 @@ def outer_polytope(vertices):
     """
     if len(vertices) <= MAX_SUPPORT_POINTS:
         return vertices
-    offsets = np.max(vertices @ _DOP_DIRECTIONS.T, axis=0)
+    # 1 um wider on every side: a flat mesh's 26-DOP then still has an interior.
+    offsets = np.max(vertices @ _DOP_DIRECTIONS.T, axis=0) + 1e-6
     halfspaces = np.column_stack([_DOP_DIRECTIONS, -offsets])
     # The hull's centroid is strictly inside: qhull needs an interior point.
     corners = HalfspaceIntersection(halfspaces, np.mean(vertices, axis=0)).intersections

@@ -102,13 +102,6 @@ class RobotModel:
         return self.meshes.resolve(element.mesh_file,
                                    f"link {element.link!r} collision {element.index}")
 
-    def check_collision_meshes(self):
-        """Raise InputError for the first collision mesh of the tree that cannot be found."""
-        for link in self.link_names:
-            for element in self.collisions[link]:
-                if element.type == "mesh":
-                    self.mesh_path(element)
-
     @property
     def collision_boxes(self):
         """{link: (size (3,), 4x4 box origin in the link frame)} of each link's first box."""

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..grasp.collision import parse_obstacles
+from ..grasp.collision import collision_elements, parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
@@ -302,8 +302,9 @@ def _robot(data, contacts, base_dir):
         finger_geometry(model, link, spec, field=f"robot.contact_faces[{k}]")
     check_mimics(model, [link for link, _ in parsed])
     limits = model.joint_limits(override)
-    # Every grasp posture is collision-checked: each collision mesh must be found now.
-    model.check_collision_meshes()
+    # Every grasp posture is collision-checked: each collision mesh is found and loaded
+    # (once per file version) now, so that a bad one is reported when the problem is read.
+    collision_elements(model)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
                      tuple(sorted((name, str(path)) for name, path in packages.items())))
 
