@@ -20,7 +20,7 @@ setup(
         (f"share/{PACKAGE}/config/meshes", glob("config/meshes/*")),
         (f"share/{PACKAGE}/robots", glob(f"{PACKAGE}/robots/*.urdf")),
     ],
-    python_requires=">=3.10",
+    python_requires=">=3.11",  # enum.StrEnum (grasp_bmi_ros.status)
     install_requires=[
         "numpy",
         "scipy",

@@ -49,6 +49,7 @@ from .planner import GraspResult, optimize, plan, problem_from_dict
 from .planner.schema import (CONE_TYPES, CONTACT_MODELS, MESH_SURFACES, OBJECT_FIELDS,
                              OBJECT_TYPES)
 from .robots import shipped_robot_path
+from .status import Status
 
 PACKAGE = "grasp_bmi_ros"
 SHIPPED_ROBOT = "irb140_robotiq"
@@ -67,7 +68,7 @@ OPTIMIZE_CONE = ("~/optimize needs cone: linearized (the SOS bound of eq. 28 is 
 PROGRESS_DEPTH = 100
 _MARKER_TYPES = {"sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
                  "arrow": Marker.ARROW, "triangles": Marker.TRIANGLE_LIST}
-_STATUS_LEVELS = {"converged": DiagnosticStatus.OK, "error": DiagnosticStatus.ERROR}
+_STATUS_LEVELS = {Status.CONVERGED: DiagnosticStatus.OK, Status.ERROR: DiagnosticStatus.ERROR}
 # A 8 cm cube, so that switching object.type to polyhedron alone gives a valid object.
 _CUBE = [coordinate for x in (-0.04, 0.04) for y in (-0.04, 0.04) for z in (-0.04, 0.04)
          for coordinate in (x, y, z)]
@@ -610,7 +611,7 @@ class GraspPlannerNode(Node):
 
     def _abandon(self, job):
         """Publish a job's cancelled result if the worker has not reached a stop poll yet."""
-        result = GraspResult(status="cancelled", message=(
+        result = GraspResult(status=Status.CANCELLED, message=(
             f"cancelled on request; the worker did not stop within {CANCEL_GRACE} s (an "
             "uninterruptible SDP or problem build), so its outcome is dropped"),
             object=job.object_dict())
@@ -682,7 +683,7 @@ class GraspPlannerNode(Node):
             if job.problem is None:
                 job.problem = self._build(job.request)
             if should_stop():
-                result = GraspResult(status="cancelled", message="cancelled on request",
+                result = GraspResult(status=Status.CANCELLED, message="cancelled on request",
                                      object=job.object_dict())
             elif job.kind == "plan":
                 result = plan(job.problem, progress=progress, should_stop=should_stop)
@@ -691,20 +692,20 @@ class GraspPlannerNode(Node):
                                   iterations=job.request.values["optimize.iterations"],
                                   progress=progress, should_stop=should_stop)
         except InputError as error:
-            result = GraspResult(status="error", message=_ros_reason(error),
+            result = GraspResult(status=Status.ERROR, message=_ros_reason(error),
                                  object=job.object_dict())
         # A job must end with a result and leave the node serving, whatever went wrong.
         except Exception as error:
             if shutting_down():
                 # The node shutting down under the job (Ctrl-C) is no failure of the job.
-                result = GraspResult(status="cancelled", message="the node shut down",
+                result = GraspResult(status=Status.CANCELLED, message="the node shut down",
                                      object=job.object_dict())
             else:
                 self.get_logger().error(f"job {job.id} failed:\n{traceback.format_exc()}")
-                result = GraspResult(status="error",
+                result = GraspResult(status=Status.ERROR,
                                      message=f"{type(error).__name__}: {error}",
                                      object=job.object_dict())
-        if shutting_down() and result.status == "cancelled":
+        if shutting_down() and result.status == Status.CANCELLED:
             result.message = "the node shut down"
         self._finish(job, result)
 

@@ -12,6 +12,7 @@ import numpy as np
 from .polynomial import Quadratic, variable
 from .program import BilinearProgram, Constraint
 from .relaxation import SemidefiniteRelaxation
+from ..status import Status
 
 
 def first_order(expression, point):
@@ -174,7 +175,7 @@ def restore(program, point, tolerance=1e-8, max_steps=8):
         expanded.set_cost(distance)
         relaxation = SemidefiniteRelaxation(expanded)
         solution = relaxation.solve(relaxation.lift(expanded.cost)[0])
-        if solution.status != "feasible":
+        if solution.status != Status.FEASIBLE:
             return None
         current = solution.z[:len(target)]
     return current if residual(program, current) <= tolerance else None

@@ -17,6 +17,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..status import Status
+
 _SQRT2 = np.sqrt(2.0)
 _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
@@ -51,7 +53,7 @@ def fixed_structure_settings():
 class SdpSolution:
     """One SDP call: Clarabel's status, the lifted point, and its cost in time."""
 
-    status: str  # "feasible" | "infeasible" | "failed" | "cancelled"
+    status: Status  # FEASIBLE, INFEASIBLE, FAILED or CANCELLED
     solver_status: str
     z: np.ndarray
     solver_seconds: float
@@ -222,14 +224,14 @@ class SemidefiniteRelaxation:
         solver_status = str(result.status)
         z = np.array(result.x)
         if solver_status in _FEASIBLE:
-            status = "feasible"
+            status = Status.FEASIBLE
         elif solver_status in _INFEASIBLE:
-            status = "infeasible"
+            status = Status.INFEASIBLE
         elif solver_status == "CallbackTerminated":
-            status = "cancelled"
+            status = Status.CANCELLED
         else:
-            status = "failed"
-        certified = status == "infeasible" and self._certificate_holds(np.array(result.z))
+            status = Status.FAILED
+        certified = status == Status.INFEASIBLE and self._certificate_holds(np.array(result.z))
         return SdpSolution(status, solver_status, z, seconds, result.iterations, certified)
 
     def _certificate_holds(self, y, tol=1e-6):

@@ -29,6 +29,7 @@ import numpy as np
 from .polish import polisher_for
 from .polynomial import evaluate
 from .relaxation import SemidefiniteRelaxation
+from ..status import Status
 
 _TIGHT_BELOW_GAP = 1e-3
 
@@ -172,18 +173,18 @@ class _Run:
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
-        self.result = BmiResult(status="not_converged")
+        self.result = BmiResult(status=Status.NOT_CONVERGED)
 
     def execute(self):
         result = self.result
         if self.has_cost:
             first = self._call(self.cost_vector)
-            if first is None or first.status != "feasible":
+            if first is None or first.status != Status.FEASIBLE:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
         weight = self.options.rank_weight
         first = self._call(self.cost_vector * self.has_cost + weight * self.trace)
-        if first is None or first.status != "feasible":
+        if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
@@ -207,8 +208,8 @@ class _Run:
             solution = self._call(q, self.options.intermediate_tolerance if loose else None)
             if solution is None:
                 return result
-            if solution.status != "feasible":
-                result.status = "solver_failed"
+            if solution.status != Status.FEASIBLE:
+                result.status = Status.SOLVER_FAILED
                 break
             z = solution.z
             moments = self._moments(z)
@@ -221,7 +222,7 @@ class _Run:
             gap = self._rank_gap(moments)
             result.rank_gaps.append(gap)
             if gap <= self.options.rank_tolerance:
-                result.status = "converged"
+                result.status = Status.CONVERGED
                 return result
             if not self.has_cost and gap <= self.options.polish_gap \
                     and self._polish(z, moments, self.options.polish_draws):
@@ -250,7 +251,7 @@ class _Run:
         """
         result = self.result
         if self.should_stop():
-            result.status = "cancelled"
+            result.status = Status.CANCELLED
             return True
         polisher = polisher_for(self.relaxation.program)
         # Tagged constants may have been replaced in the relaxation since it was built.
@@ -274,7 +275,7 @@ class _Run:
             self.polish_successes += x is not None
             result.polish_seconds += time.perf_counter() - start
             if x is not None and (self.accept is None or self.accept(x)):
-                result.x, result.status, result.polished = x, "converged", True
+                result.x, result.status, result.polished = x, Status.CONVERGED, True
                 result.residual = polisher.violation(x)
                 return True
         return False
@@ -283,16 +284,16 @@ class _Run:
         result = self.result
         if solution is None:
             return result
-        if solution.status == "infeasible":
-            result.status = "infeasible"
+        if solution.status == Status.INFEASIBLE:
+            result.status = Status.INFEASIBLE
             result.infeasibility_certified = solution.infeasibility_certified
         else:
-            result.status = "solver_failed"
+            result.status = Status.SOLVER_FAILED
         return result
 
     def _call(self, q, tolerance=None):
         if self.should_stop():
-            self.result.status = "cancelled"
+            self.result.status = Status.CANCELLED
             return None
         solution = self.relaxation.solve(q, tolerance, self.should_stop)
         result = self.result
@@ -300,8 +301,8 @@ class _Run:
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
-        if solution.status == "cancelled":
-            result.status = "cancelled"
+        if solution.status == Status.CANCELLED:
+            result.status = Status.CANCELLED
             return None
         return solution
 

@@ -9,6 +9,7 @@ import threading
 import time
 
 from ..errors import InputError
+from ..status import Status
 
 EXIT_OK, EXIT_NO_RESULT = 0, 1
 
@@ -86,15 +87,15 @@ class CancelOnInterrupt:
 
     def finish(self, result):
         """Mark a result that returned after Ctrl-C cancelled: never converged then."""
-        if self.requested.is_set() and result.status == "converged":
-            result.status = "cancelled"
+        if self.requested.is_set() and result.status == Status.CONVERGED:
+            result.status = Status.CANCELLED
             result.message = f"cancelled on request (Ctrl-C), after: {result.message}"
         return result
 
 
 def cancelled_result(result):
     """Mark ``result`` (of nothing yet) as what Ctrl-C leaves when it interrupts the solve."""
-    result.status = "cancelled"
+    result.status = Status.CANCELLED
     result.message = "cancelled on request (Ctrl-C) before a verified result"
     return result
 

@@ -5,6 +5,7 @@ import sys
 from ..errors import InputError
 from ..robots import SHIPPED_ROBOTS
 from .common import EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, check_writable, write_json
+from ..status import Status
 
 
 def parse_vector(text, flag):
@@ -64,9 +65,9 @@ def run(args):
     if result is None:  # Ctrl-C while the robot loaded or the program was built
         raise KeyboardInterrupt
     if cancel.requested.is_set():
-        result.status = "cancelled"
+        result.status = Status.CANCELLED
         result.message = f"cancelled on request (Ctrl-C); {result.message}"
     print(f"ik: {result.status}, {result.sdp_calls} SDP calls, {result.seconds:.3f} s. "
           f"{result.message}", file=sys.stderr)
     write_result(result.to_dict(), args.out)
-    return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT
+    return EXIT_OK if result.status == Status.CONVERGED else EXIT_NO_RESULT

@@ -6,6 +6,7 @@ from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
                      cancelled_result, check_writable, describe_progress, read_json)
 from .ik import write_result
+from ..status import Status
 
 
 def register(subparsers):
@@ -63,4 +64,4 @@ def run(args):
         plot_q1_history(result.history, args.progress_plot,
                         f"{Path(args.problem).name}: {args.method}, "
                         f"{problem.object.type}, {problem.contacts} contacts")
-    return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT
+    return EXIT_OK if result.status == Status.CONVERGED else EXIT_NO_RESULT

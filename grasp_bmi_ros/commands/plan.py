@@ -5,6 +5,7 @@ import dataclasses
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
                      cancelled_result, check_writable, describe_progress, write_json)
+from ..status import Status
 
 
 def register(subparsers):
@@ -39,4 +40,4 @@ def run(args):
     if args.plot and not cancel.requested.is_set():
         from ..plotting import plot_grasp
         plot_grasp(problem, result, args.plot)
-    return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT
+    return EXIT_OK if result.status == Status.CONVERGED else EXIT_NO_RESULT

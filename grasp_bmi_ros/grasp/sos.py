@@ -44,6 +44,7 @@ from ..errors import InputError
 from .contact_regions import add_contact_region
 from .quality import canonical_cone_edges
 from .quaternion import rotation_matrix
+from ..status import Status
 
 WRENCH_DIMENSION = 6
 # Monomials of a as sorted index tuples: [1, a_1, ..., a_6] is the Gram basis of L2_k,
@@ -266,7 +267,7 @@ def _solve(program, certificate, start):
     relaxation = SemidefiniteRelaxation(program)
     solution = relaxation.solve(relaxation.lift(program.cost)[0])
     seconds = time.perf_counter() - start
-    if solution.status != "feasible":
+    if solution.status != Status.FEASIBLE:
         return SosBound(None, None, solution.solver_status, seconds)
     x = solution.z[:program.num_variables]
     return SosBound(float(evaluate([certificate.radius], x)[0]),

@@ -25,6 +25,7 @@ from ..errors import InputError
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.robot_model import load_robot
 from ..robots import SHIPPED_ROBOTS
+from ..status import Status
 
 DEFAULT_ROBOT = SHIPPED_ROBOTS[0]
 DEFAULT_LINK = "palm"
@@ -211,21 +212,21 @@ class IkSolver:
         start = time.perf_counter()
         target = vector3(target, "ik.target")
         self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
-        result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist())
+        result = IkResult(Status.NOT_CONVERGED, self.link, self.point.tolist(), target.tolist())
         for attempt in range(self.options.attempts):
             bmi = solve_bmi(self.relaxation, self.options.sequential(attempt),
                             should_stop=should_stop)
             result.sdp_calls += bmi.sdp_calls
             result.solver_seconds += bmi.solver_seconds
-            if bmi.status == "converged":
+            if bmi.status == Status.CONVERGED:
                 self._verify(bmi, target, result)
-            elif bmi.sdp_calls == 1 and bmi.status in ("infeasible", "solver_failed"):
+            elif bmi.sdp_calls == 1 and bmi.status in (Status.INFEASIBLE, Status.SOLVER_FAILED):
                 # The first SDP is the same in every attempt: decide here.
                 self._decide_relaxation(bmi, target, result)
                 break
             else:
                 result.message = f"sequential SDP ended {bmi.status}"
-            if result.status == "converged" or bmi.status == "cancelled":
+            if result.status == Status.CONVERGED or bmi.status == Status.CANCELLED:
                 break
         if self.point_kind == "link origin":
             result.message += (f" ({self.link} has no collision box: its point is the link "
@@ -235,7 +236,7 @@ class IkSolver:
 
     def _decide_relaxation(self, bmi, target, result):
         if bmi.infeasibility_certified and self.chain.offset == 0.0:
-            result.status, result.message = "infeasible", "the relaxation is infeasible"
+            result.status, result.message = Status.INFEASIBLE, "the relaxation is infeasible"
         else:
             # Also after a certificate when dropped joints could move the point a little.
             self._bound_distance(target, result)
@@ -251,7 +252,7 @@ class IkSolver:
         if failures:
             result.message = "forward kinematics check failed: " + "; ".join(failures)
         else:
-            result.status = "converged"
+            result.status = Status.CONVERGED
             result.message = (f"yourdfpy forward kinematics reaches the target to "
                               f"{result.position_error:.1e} m")
 
@@ -260,13 +261,13 @@ class IkSolver:
         solution = self.distance_relaxation.solve(self._distance_cost)
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
-        if solution.status != "feasible":
+        if solution.status != Status.FEASIBLE:
             result.message = f"the relaxation failed ({solution.solver_status})"
             return
         # The dropped joints reach up to 2 * offset beyond the reduced robot.
         bound = float(self._distance_cost @ solution.z) - 2.0 * self.chain.offset
         if bound > PROOF_DISTANCE:
-            result.status, result.distance_bound = "infeasible", bound
+            result.status, result.distance_bound = Status.INFEASIBLE, bound
             result.message = f"every posture is at least {bound:.3g} m from the target"
         else:
             result.message = f"the relaxation comes within {max(bound, 0.0):.1e} m of the target"

@@ -34,6 +34,7 @@ from .hand_posture import HandPosture
 from .start_grasp import verified_start
 from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_grasp,
                         verify_posture)
+from ..status import Status
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
@@ -60,7 +61,7 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
     started = time.perf_counter()
     initial = plan(problem, progress, should_stop) if start is None \
         else verified_start(problem, start)
-    if initial.status != "converged":
+    if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
     search = Search(problem, initial, progress, should_stop, started)
@@ -225,7 +226,7 @@ class Search:
         bmi = solve_bmi(problem, options, report, self.stop_requested)
         self.sdp_calls += bmi.sdp_calls
         self.solve_seconds += bmi.solver_seconds
-        self.cancelled = self.cancelled or bmi.status == "cancelled"
+        self.cancelled = self.cancelled or bmi.status == Status.CANCELLED
         return bmi
 
     # -- reporting -----------------------------------------------------------------------
@@ -279,7 +280,7 @@ class Search:
         result.sdp_calls = self.sdp_calls
         result.solve_seconds = self.solve_seconds
         result.total_seconds = time.perf_counter() - self.start
-        result.status = "cancelled" if self.cancelled else "converged"
+        result.status = Status.CANCELLED if self.cancelled else Status.CONVERGED
         if evaluation is None:
             result.message = ("no SOS bound for the start (cancelled or SDP failed); "
                               "plan()'s grasp is returned")

@@ -21,11 +21,12 @@ from matplotlib.ticker import MaxNLocator
 from ..errors import InputError
 from ..grasp.robot_model import load_robot
 from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
+from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
-CLASS_COLOURS = {"converged": "green", "infeasible": "red", "not_converged": "blue"}
+CLASS_COLOURS = {Status.CONVERGED: "green", Status.INFEASIBLE: "red", Status.NOT_CONVERGED: "blue"}
 # Marker areas: visible at 10000 samples; the rare undecided samples must stand out.
-CLASS_SIZES = {"converged": 4, "infeasible": 4, "not_converged": 16}
+CLASS_SIZES = {Status.CONVERGED: 4, Status.INFEASIBLE: 4, Status.NOT_CONVERGED: 16}
 CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp_calls.png"
 # The paper's Fig. 14 statistic: reachable samples solved within this many SDP calls.
 FEW_SDP_CALLS = 5
@@ -85,7 +86,7 @@ class ReachabilityMap:
     def summary(self):
         """Return counts and fractions of the classes, IK timing, the Fig. 14 statistic."""
         counts = {status: self.statuses.count(status) for status in CLASS_COLOURS}
-        reachable = self.sdp_calls[np.array(self.statuses) == "converged"]
+        reachable = self.sdp_calls[np.array(self.statuses) == Status.CONVERGED]
         total = len(self.statuses)
         return {
             "samples": total,
@@ -295,7 +296,7 @@ def _plot_histogram(reach_map, path):
     figure = Figure(figsize=(6, 4))
     FigureCanvasAgg(figure)
     axes = figure.add_subplot()
-    calls = reach_map.sdp_calls[np.array(reach_map.statuses) == "converged"]
+    calls = reach_map.sdp_calls[np.array(reach_map.statuses) == Status.CONVERGED]
     if len(calls):
         axes.hist(calls, bins=np.arange(0.5, calls.max() + 1.5), color="green")
         share = np.mean(calls <= FEW_SDP_CALLS)

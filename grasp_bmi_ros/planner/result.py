@@ -3,8 +3,6 @@
 import math
 from dataclasses import asdict, dataclass, field
 
-STATUSES = ("converged", "infeasible", "not_converged", "cancelled", "error")
-
 
 @dataclass
 class Contact:

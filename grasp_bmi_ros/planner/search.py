@@ -12,6 +12,7 @@ from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import assign, linearize, variable_indices
 from ..grasp.sos import quality_program, set_radius
 from .facet_moves import move_to_another_facet
+from ..status import Status
 
 # Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
 # region's radius over the contacts, cone axes and edges (on the unit-size object) starts
@@ -119,7 +120,7 @@ class TrustRegionStep:
         expanded = linearize(self.program, point,
                              [(self.moving, radius), (self.multipliers, radius * size)])
         solution = search.solve_sdp(SemidefiniteRelaxation(expanded))
-        if solution is None or solution.status != "feasible":
+        if solution is None or solution.status != Status.FEASIBLE:
             return None
         candidate = search.evaluate(search.grasp_at(solution.z, self.geometry),
                                     floor=current.radius)
@@ -183,7 +184,7 @@ def binary_search(search, iterations):
         bmi = search.solve(relaxation, options)
         if search.cancelled:
             return
-        if bmi.status == "converged":
+        if bmi.status == Status.CONVERGED:
             lower = radius
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is not None and candidate.radius > best.radius:
@@ -200,7 +201,7 @@ def binary_search(search, iterations):
             return
         if best.radius >= radius:
             lower = best.radius
-        elif bmi.status != "converged":
+        elif bmi.status != Status.CONVERGED:
             upper = radius
         if upper is not None and lower >= upper:
             upper = None  # a facet move went past the bracket: grow it again from there

@@ -14,6 +14,7 @@ from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck
 from .result import Contact, GraspResult
 from .synthesis import REGION_TOLERANCE, checked_by, new_result, record_grasp, verify_posture
+from ..status import Status
 
 
 def verified_start(problem, start):
@@ -68,6 +69,6 @@ def verified_start(problem, start):
     if result.verification["reasons"]:
         raise InputError("start", "is not a verified grasp of this problem: "
                          + "; ".join(result.verification["reasons"]))
-    result.status = "converged"
+    result.status = Status.CONVERGED
     result.message = "start grasp verified by " + checked_by(result)
     return result

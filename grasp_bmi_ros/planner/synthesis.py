@@ -26,6 +26,7 @@ from ..grasp.quality import (Q1_CONE_EDGES, canonical_cone_edges, verify_force_c
                              verify_on_surface)
 from ..grasp.unit_frame import UnitFrame
 from .result import Contact, GraspResult, Progress
+from ..status import Status
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
@@ -55,7 +56,7 @@ class GraspPlanner:
                                    problem.contact_model)
         if reason is not None:
             result = new_result(problem)
-            result.status = "infeasible"
+            result.status = Status.INFEASIBLE
             result.message = f"no force-closure grasp exists: {reason}"
             result.total_seconds = time.perf_counter() - start
             return result
@@ -80,14 +81,14 @@ class GraspPlanner:
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
                                 lambda x: _accept(problem, structure, x, result))
                 reporter.absorb(bmi)
-                if bmi.status == "infeasible":
+                if bmi.status == Status.INFEASIBLE:
                     _report_infeasible(result, bmi, problem, structure)
                     break
-                if bmi.status == "cancelled":
-                    result.status, result.message = "cancelled", "cancelled on request"
+                if bmi.status == Status.CANCELLED:
+                    result.status, result.message = Status.CANCELLED, "cancelled on request"
                     break
-                if bmi.status != "converged":
-                    result.status = "not_converged"
+                if bmi.status != Status.CONVERGED:
+                    result.status = Status.NOT_CONVERGED
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
                                       if bmi.rank_gaps else bmi.solver_status)
@@ -237,7 +238,7 @@ def new_result(problem):
     linearized = problem.cone == "linearized"
     soft = problem.contact_model == "soft"
     robot = problem.robot is not None
-    return GraspResult(status="not_converged", object=problem.object.to_dict(),
+    return GraspResult(status=Status.NOT_CONVERGED, object=problem.object.to_dict(),
                        friction_coefficient=problem.friction_coefficient, cone=problem.cone,
                        num_cone_edges=problem.cone_edges if linearized else None,
                        contact_model=problem.contact_model,
@@ -252,7 +253,7 @@ def _report_infeasible(result, bmi, problem, structure):
     if collisions is not None and collisions.model.pairs:
         # The half-spaces are sufficient for clearance, not necessary: the certificate
         # proves only that no grasp keeps these links in them.
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = ("no grasp keeps the links in the collision half-spaces chosen "
                           f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
                           "are sufficient, not necessary, so this proves nothing more")
@@ -266,7 +267,7 @@ def _report_infeasible(result, bmi, problem, structure):
         # for other fingers, or other faces of these.
         fingers = "" if problem.robot is None else (
             ", each on its robot.contact_faces entry at a posture within the joint limits,")
-        result.status = "infeasible"
+        result.status = Status.INFEASIBLE
         result.message = (
             f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
             f"{n} contacts on the admissible region{fingers} has G G' >= eps D (eq. 8a as "
@@ -275,7 +276,7 @@ def _report_infeasible(result, bmi, problem, structure):
             f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
     else:
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = ("Clarabel reported the relaxation infeasible but its certificate "
                           f"did not verify ({bmi.solver_status})")
 
@@ -292,7 +293,7 @@ def _accept(problem, structure, x, result):
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
     if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
         return False
@@ -316,10 +317,10 @@ def _accept(problem, structure, x, result):
         _verify_posture(structure, x, world_points, world_normals, result)
     reasons = result.verification["reasons"]
     if reasons:
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = "independent check failed: " + "; ".join(reasons)
         return False
-    result.status = "converged"
+    result.status = Status.CONVERGED
     result.message = "force closure verified by " + checked_by(result) + (
         POSTURE_CHECKED if structure.posture else "")
     return True
