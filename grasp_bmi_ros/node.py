@@ -45,9 +45,9 @@ from .grasp.geometry import QUATERNION_NORM_TOLERANCE
 from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
-from .planner import GraspResult, optimize, plan, problem_from_dict
-from .planner.schema import (CONE_TYPES, CONTACT_MODELS, MESH_SURFACES, OBJECT_FIELDS,
-                             OBJECT_TYPES)
+from .planner import GraspPlanner, GraspResult, optimize, problem_from_dict
+from .planner.schema import (CONE_TYPES, CONTACT_MODELS, DIRECT_SOLVER, MESH_SURFACES,
+                             OBJECT_FIELDS, OBJECT_TYPES, solver_name)
 from .robots import shipped_robot_path
 from .status import Status
 
@@ -147,6 +147,9 @@ PARAMETERS = {
                                             0.0, 1.0)),
     "clearance": (0.0, _descriptor("With a robot: the least distance [m] every link keeps "
                                    "from the object and the obstacles.", 0.0, 1.0)),
+    "solver": (DIRECT_SOLVER, _descriptor(
+        f"The SDPs' solver: {DIRECT_SOLVER} (Clarabel's own API, the fastest) or a cvxpy "
+        "conic solver that is installed (SCS, CLARABEL, MOSEK, ...).")),
     "obstacles.planes": ([], _descriptor(
         "With a robot: planes the links stay above, px py pz nx ny nz of each in turn "
         "(a point on it and its normal, towards the free side) [m].", dynamic=True)),
@@ -232,6 +235,14 @@ def _names(values):
     return None if all(v.strip() for v in values) else "link names must not be empty"
 
 
+def _solver(value):
+    try:
+        solver_name(value)
+    except InputError as error:
+        return error.reason
+    return None
+
+
 def _faces(values):
     wrong = [v for v in values if v not in FACES + ("",)]
     return f"unknown faces {wrong}; faces: {', '.join(FACES)}" if wrong else None
@@ -252,6 +263,7 @@ CHECKS = {
     "robot.contact_links": _names,
     "robot.contact_faces": _faces,
     "optimize.method": _choice(OPTIMIZE_METHODS),
+    "solver": _solver,
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
@@ -421,7 +433,8 @@ def _ros_reason(error):
     return f"{field_name}: {error.reason}"
 
 
-_PROBLEM_KEYS = ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed")
+_PROBLEM_KEYS = ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed",
+                 "solver")
 
 
 @dataclass(frozen=True)
@@ -525,6 +538,8 @@ class GraspPlannerNode(Node):
         self._topic_urdf = None
         self._last_built = None  # (request key, object message, problem): see _build
         self._closing = False
+        # The node's own: its jobs keep their built SDPs apart from the CLI's and the API's.
+        self._planner = GraspPlanner()
         rate = self.get_parameter("joint_states_rate").value
         if rate > 0:
             self.create_timer(1.0 / rate, self._republish_posture)
@@ -686,11 +701,12 @@ class GraspPlannerNode(Node):
                 result = GraspResult(status=Status.CANCELLED, message="cancelled on request",
                                      object=job.object_dict())
             elif job.kind == "plan":
-                result = plan(job.problem, progress=progress, should_stop=should_stop)
+                result = self._planner.plan(job.problem, progress, should_stop)
             else:
                 result = optimize(job.problem, method=job.request.values["optimize.method"],
                                   iterations=job.request.values["optimize.iterations"],
-                                  progress=progress, should_stop=should_stop)
+                                  progress=progress, should_stop=should_stop,
+                                  planner=self._planner)
         except InputError as error:
             result = GraspResult(status=Status.ERROR, message=_ros_reason(error),
                                  object=job.object_dict())

@@ -36,6 +36,7 @@ from grasp_bmi_ros.grasp.quality import verify_force_closure
 from grasp_bmi_ros.grasp.robot_model import load_robot
 from grasp_bmi_ros.markers import NAMESPACES
 from grasp_bmi_ros.node import GraspPlannerNode, PARAMETERS
+from grasp_bmi_ros.planner import synthesis
 from grasp_bmi_ros.planner.schema import OBJECT_TYPES
 from grasp_bmi_ros.robots import shipped_robot_path
 
@@ -268,13 +269,13 @@ def test_plan_with_linearized_cones_draws_pyramids(harness):
 
 def test_a_request_while_busy_is_refused_and_the_node_serves_after(harness, monkeypatch):
     gate = threading.Event()
-    real_plan = node_module.plan
+    real_plan = harness.node._planner.plan
 
     def gated_plan(problem, progress=None, should_stop=None):
         assert gate.wait(TIMEOUT)
         return real_plan(problem, progress, should_stop)
 
-    monkeypatch.setattr(node_module, "plan", gated_plan)
+    monkeypatch.setattr(harness.node._planner, "plan", gated_plan)
     job_id = harness.start("plan")
     for service in ("plan", "optimize"):
         refused = harness.trigger(service)
@@ -288,6 +289,19 @@ def test_a_request_while_busy_is_refused_and_the_node_serves_after(harness, monk
     assert harness.result(next_id)["status"] == "converged"
 
 
+def test_the_node_plans_with_its_own_planner_and_solver(harness):
+    shared = synthesis._DEFAULT_PLANNER._built
+    before = len(shared)
+    assert harness.result(harness.start("plan"))["status"] == "converged"
+    assert len(harness.node._planner._built) == 1 and len(shared) == before
+    # The same problem through cvxpy and SCS is another structure of the node's planner.
+    assert all(r.successful for r in harness.set_parameters(solver="SCS"))
+    result = harness.result(harness.start("plan"))
+    assert result["status"] == "converged" and independently_verified(result).ok
+    solvers = {built.relaxation.solver for built in harness.node._planner._built.values()}
+    assert solvers == {"clarabel-direct", "SCS"} and len(shared) == before
+
+
 def test_cancel_without_a_job_says_so(harness):
     response = harness.trigger("cancel")
     assert not response.success and "no job" in response.message
@@ -297,7 +311,7 @@ def test_a_failing_job_ends_with_a_result_saying_why(harness, monkeypatch):
     def broken_plan(problem, progress=None, should_stop=None):
         raise RuntimeError("solver exploded")
 
-    monkeypatch.setattr(node_module, "plan", broken_plan)
+    monkeypatch.setattr(harness.node._planner, "plan", broken_plan)
     result = harness.result(harness.start("plan"))
     assert result["status"] == "error"
     assert "solver exploded" in result["message"]
@@ -336,6 +350,7 @@ def test_a_request_that_breaks_the_problem_builder_is_answered(harness, monkeypa
     ("obstacles.planes", ["a"], "list of numbers"),
     ("contacts", 2.5, "Wrong parameter type"),
     ("joint_states_rate", 5.0, "read-only"),
+    ("solver", "NO_SUCH_SOLVER", "an installed cvxpy solver"),
 ])
 def test_a_bad_parameter_is_rejected_with_a_reason(harness, name, value, reason):
     before = harness.node.get_parameter(name).value
@@ -708,15 +723,15 @@ def test_a_robot_description_on_the_topic_is_the_robot_while_the_parameter_is_em
 PROMPT = 2.0
 
 
-def _gated(monkeypatch, name, gate):
-    """Make node_module.<name> wait for ``gate`` first, deaf to should_stop."""
-    real = getattr(node_module, name)
+def _gated(monkeypatch, owner, name, gate):
+    """Make owner.<name> wait for ``gate`` first, deaf to should_stop."""
+    real = getattr(owner, name)
 
     def slow(*args, **kwargs):
         assert gate.wait(TIMEOUT)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(node_module, name, slow)
+    monkeypatch.setattr(owner, name, slow)
 
 
 @overrides(object__type="mesh", object__mesh_file=os.path.join(
@@ -724,7 +739,7 @@ def _gated(monkeypatch, name, gate):
 def test_a_mesh_is_read_by_the_worker_and_a_cancel_during_the_read_is_prompt(
         harness, monkeypatch):
     gate = threading.Event()
-    _gated(monkeypatch, "problem_from_dict", gate)
+    _gated(monkeypatch, node_module, "problem_from_dict", gate)
     asked = time.monotonic()
     job_id = harness.start("plan", timeout=PROMPT)
     cancelled = harness.trigger("cancel", timeout=PROMPT)
@@ -741,7 +756,7 @@ def test_a_mesh_is_read_by_the_worker_and_a_cancel_during_the_read_is_prompt(
 def test_a_cancel_during_an_uninterruptible_solve_publishes_cancelled_at_once(
         harness, monkeypatch):
     gate = threading.Event()
-    _gated(monkeypatch, "plan", gate)
+    _gated(monkeypatch, harness.node._planner, "plan", gate)
     job_id = harness.start("plan")
     asked = time.monotonic()
     assert harness.trigger("cancel", timeout=PROMPT).success
@@ -777,7 +792,7 @@ def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch):
             return write
 
     monkeypatch.setattr(harness.node, "get_logger", lambda: Recorder())
-    monkeypatch.setattr(node_module, "plan", instant_error)
+    monkeypatch.setattr(harness.node._planner, "plan", instant_error)
     for _ in range(5):
         job_id = harness.start("plan")
         assert harness.result(job_id)["status"] == "error"

@@ -7,6 +7,8 @@ M_k = [[X_{I_k I_k}, x_{I_k}], [x_{I_k}', 1]] >= 0 instead of one big M.
 
 The SDP is handed to Clarabel once. Sequential iterations only change the linear cost,
 through ``clarabel.DefaultSolver.update(q=...)``, so the KKT structure is never rebuilt.
+With ``solver`` other than ``DIRECT_SOLVER`` the same cones, A and b go to a cvxpy
+problem instead (``cvxpy_relaxation``), solved by that conic solver.
 """
 
 import time
@@ -20,6 +22,8 @@ from scipy.sparse.csgraph import connected_components
 from ..status import Status
 
 _SQRT2 = np.sqrt(2.0)
+# The relaxation handed to Clarabel's own API; any other solver name is cvxpy's.
+DIRECT_SOLVER = "clarabel-direct"
 _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
@@ -69,7 +73,7 @@ def _triangle_index(row, col):
 class SemidefiniteRelaxation:
     """The SDP relaxation of a ``BilinearProgram``, built once, re-solved with new costs."""
 
-    def __init__(self, program, max_solver_iterations=200):
+    def __init__(self, program, max_solver_iterations=200, solver=DIRECT_SOLVER):
         start = time.perf_counter()
         self.program = program
         n = program.num_variables
@@ -84,6 +88,13 @@ class SemidefiniteRelaxation:
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
         self._assemble()
+        self.solver = solver
+        self._cvxpy = None
+        if solver != DIRECT_SOLVER:
+            from .cvxpy_relaxation import CvxpyRelaxation
+            self._cvxpy = CvxpyRelaxation(self._A, self._b, self._cone_specs, solver)
+            self.build_seconds = time.perf_counter() - start
+            return
         settings = fixed_structure_settings()
         settings.max_iter = max_solver_iterations
         # Iterative refinement stays on: without it the linearised posture steps of grasp
@@ -185,7 +196,10 @@ class SemidefiniteRelaxation:
         if len(constants) != len(rows):
             raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
         self._b[rows] = constants
-        self._solver.update(b=self._b)
+        if self._cvxpy is not None:
+            self._cvxpy.update_constants(self._b)
+        else:
+            self._solver.update(b=self._b)
 
     def tagged_constants(self):
         """{tag: the constant terms its constraints have now}, after update_constants."""
@@ -200,8 +214,11 @@ class SemidefiniteRelaxation:
         intermediate SDP whose point only seeds the next step); None keeps the defaults.
         ``should_stop`` is polled after every interior-point iteration: one SDP of a
         robot problem takes seconds, too long to wait for a cancel. Status ``cancelled``
-        when it stopped the solve.
+        when it stopped the solve. Through cvxpy, ``tolerance`` is not used (its
+        solvers' tolerances have no common names) and a stop is seen before the solve only.
         """
+        if self._cvxpy is not None:
+            return self._solve_cvxpy(q, should_stop)
         if tolerance != self._tolerance:
             settings = self._solver.get_settings()
             defaults = clarabel.DefaultSettings()
@@ -231,11 +248,21 @@ class SemidefiniteRelaxation:
             status = Status.CANCELLED
         else:
             status = Status.FAILED
-        certified = status == Status.INFEASIBLE and self._certificate_holds(np.array(result.z))
+        certified = status == Status.INFEASIBLE and self.certificate_holds(np.array(result.z))
         return SdpSolution(status, solver_status, z, seconds, result.iterations, certified)
 
-    def _certificate_holds(self, y, tol=1e-6):
-        """Check Clarabel's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
+    def _solve_cvxpy(self, q, should_stop):
+        if should_stop is not None and should_stop():
+            return SdpSolution(Status.CANCELLED, "cancelled before the solve",
+                               np.zeros(self.num_lifted), 0.0, 0)
+        status, solver_status, z, y, seconds, iterations = self._cvxpy.solve(q)
+        certified = status == Status.INFEASIBLE and y is not None \
+            and self.certificate_holds(y)
+        z = np.zeros(self.num_lifted) if z is None else np.asarray(z, dtype=float)
+        return SdpSolution(status, solver_status, z, seconds, iterations, certified)
+
+    def certificate_holds(self, y, tol=1e-6):
+        """Check a solver's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
 
         Such a y proves the relaxation (hence the BMI) infeasible, independent of the
         solver's word: for any feasible z, 0 <= y's = y'(b - A z) = b'y < 0 is absurd.

@@ -1,6 +1,7 @@
 """What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
 
 import _thread
+import dataclasses
 import json
 import os
 import signal
@@ -171,6 +172,23 @@ def write_json(data, path):
     else:
         with open(path, "w") as stream:
             stream.write(text)
+
+
+def add_solver_argument(parser):
+    parser.add_argument("--solver", help="overrides the problem's solver: clarabel-direct "
+                                         "(Clarabel's own API) or a cvxpy solver (SCS, "
+                                         "CLARABEL, MOSEK, ...)")
+
+
+def with_solver(problem, solver):
+    """Return the problem with ``--solver`` in place of its own solver, if one is given."""
+    if solver is None:
+        return problem
+    from ..planner.schema import solver_name
+    try:
+        return dataclasses.replace(problem, solver=solver_name(solver))
+    except InputError as error:
+        raise InputError("--solver", error.reason) from None
 
 
 def describe_progress(progress):

@@ -4,7 +4,8 @@ from pathlib import Path
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     cancelled_result, check_writable, describe_progress, read_json)
+                     add_solver_argument, cancelled_result, check_writable, describe_progress,
+                     read_json, with_solver)
 from .ik import write_result
 from ..status import Status
 
@@ -23,6 +24,7 @@ def register(subparsers):
     parser.add_argument("--out", help="result JSON file (default: stdout)")
     parser.add_argument("--plot", help="write a 3-D picture of the optimised grasp to this PNG")
     parser.add_argument("--progress-plot", help="write the Q1 history (Fig. 17) to this PNG")
+    add_solver_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -40,7 +42,7 @@ def run(args):
     for path, flag in ((args.out, "--out"), (args.plot, "--plot"),
                        (args.progress_plot, "--progress-plot")):
         check_writable(path, flag)
-    problem = load_problem(args.problem)
+    problem = with_solver(load_problem(args.problem), args.solver)
     start = None if args.start is None else read_json(args.start, "--start")
     line = ProgressLine()
     with CancelOnInterrupt() as cancel:

@@ -4,7 +4,8 @@ import dataclasses
 
 from ..errors import InputError
 from .common import (EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, ProgressLine,
-                     cancelled_result, check_writable, describe_progress, write_json)
+                     add_solver_argument, cancelled_result, check_writable, describe_progress,
+                     with_solver, write_json)
 from ..status import Status
 
 
@@ -14,6 +15,7 @@ def register(subparsers):
     parser.add_argument("--out", help="result JSON file (default: stdout)")
     parser.add_argument("--seed", type=int, help="overrides the problem's seed")
     parser.add_argument("--plot", help="write a 3-D picture of the grasp to this PNG")
+    add_solver_argument(parser)
     parser.set_defaults(func=run)
 
 
@@ -28,6 +30,7 @@ def run(args):
         if args.seed < 0:
             raise InputError("--seed", f"must be at least 0, got {args.seed}")
         problem = dataclasses.replace(problem, seed=args.seed)
+    problem = with_solver(problem, args.solver)
     line = ProgressLine()
     with CancelOnInterrupt() as cancel:
         result = cancel.run(lambda: plan(problem, lambda p: line.show(describe_progress(p)),

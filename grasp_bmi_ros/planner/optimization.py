@@ -38,14 +38,14 @@ from ..status import Status
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
-             start=None):
+             start=None, planner=None):
     """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
 
     Starts from ``start`` (a result of plan() or optimize(), or its JSON; verified for
     this problem) or else from plan()'s grasp. Returns the start's result with the best
     verified grasp, ``q1_lower_bound`` (its SOS bound, never above its exact Q1),
     ``initial_q1`` and ``history`` (the start, then one entry per iteration).
-    ``should_stop`` is polled before every SDP.
+    ``should_stop`` is polled before every SDP. ``planner``: as for ``plan()``.
     """
     if method not in ALGORITHMS:
         raise InputError("method", f"must be one of {', '.join(ALGORITHMS)}, got {method!r}")
@@ -59,7 +59,7 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
         raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
                          "of eq. 28 is over the cone edges of eq. 22)")
     started = time.perf_counter()
-    initial = plan(problem, progress, should_stop) if start is None \
+    initial = plan(problem, progress, should_stop, planner) if start is None \
         else verified_start(problem, start)
     if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"

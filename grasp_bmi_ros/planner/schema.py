@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..bmi.relaxation import DIRECT_SOLVER
 from ..errors import InputError
 from ..grasp.collision import parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
@@ -40,7 +41,7 @@ POSE_FIELDS = ("position", "orientation", "frame_id")
 CONE_TYPES = ("nonlinear", "linearized")
 PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
                   "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot",
-                  "contact_model", "torsional_friction", "obstacles", "clearance")
+                  "contact_model", "torsional_friction", "obstacles", "clearance", "solver")
 CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
@@ -125,6 +126,8 @@ class Problem:
     # With a robot: obstacles (grasp.collision) and the least distance every link keeps.
     obstacles: tuple = ()
     clearance: float = 0.0
+    # The SDPs' solver: DIRECT_SOLVER (Clarabel's own API), or a cvxpy solver's name.
+    solver: str = DIRECT_SOLVER
 
 
 def problem_from_dict(data, base_dir=None):
@@ -165,7 +168,25 @@ def problem_from_dict(data, base_dir=None):
         torsional_friction=gamma,
         obstacles=parse_obstacles(data.get("obstacles", [])),
         clearance=_number(data.get("clearance", 0.0), "clearance", minimum=0.0),
+        solver=solver_name(data.get("solver", DIRECT_SOLVER)),
     )
+
+
+def solver_name(value):
+    """Return the ``solver`` setting: DIRECT_SOLVER, or a cvxpy solver's name in capitals.
+
+    cvxpy (0.7 s to import) is imported only to check a name other than the default.
+    """
+    if value == DIRECT_SOLVER:
+        return value
+    if not isinstance(value, str):
+        raise InputError("solver", f"must be a string, got {value!r}")
+    from ..bmi.cvxpy_relaxation import sdp_solvers
+    installed = sdp_solvers()
+    if value.upper() not in installed:
+        raise InputError("solver", f"must be {DIRECT_SOLVER} or an installed cvxpy solver "
+                                   f"that takes SDPs ({', '.join(installed)}), got {value!r}")
+    return value.upper()
 
 
 def _contact_model(data):

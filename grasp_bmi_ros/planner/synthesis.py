@@ -154,21 +154,27 @@ def _build(problem, pairs=None):
                problem.torsional_friction / frame.size)
     if problem.robot is None:
         program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
-        return _Structure(frame.unit, grasp, SemidefiniteRelaxation(program))
+        return _Structure(frame.unit, grasp,
+                          SemidefiniteRelaxation(program, solver=problem.solver))
     robot = problem.robot
     model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(frame, robot.model, robot.limits,
                                              robot.contact_faces, *options, collisions=model)
-    return _Structure(frame.unit, posture.grasp, SemidefiniteRelaxation(program), posture,
+    return _Structure(frame.unit, posture.grasp,
+                      SemidefiniteRelaxation(program, solver=problem.solver), posture,
                       PostureCheck(robot.model, robot.limits), CollisionCheck(model))
 
 
 _DEFAULT_PLANNER = GraspPlanner()
 
 
-def plan(problem, progress=None, should_stop=None):
-    """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``)."""
-    return _DEFAULT_PLANNER.plan(problem, progress, should_stop)
+def plan(problem, progress=None, should_stop=None, planner=None):
+    """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``).
+
+    ``planner`` is the caller's own (a node keeps one, so that its jobs neither share the
+    module's cache nor wait for its lock); None: the module's.
+    """
+    return (planner or _DEFAULT_PLANNER).plan(problem, progress, should_stop)
 
 
 class _Reporter:
@@ -209,7 +215,7 @@ def _structure_key(problem):
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
            problem.epsilon, problem.contact_model,
-           round(problem.torsional_friction / shape.size, 12))
+           round(problem.torsional_friction / shape.size, 12), problem.solver)
     robot = problem.robot
     if robot is None:
         return key
@@ -277,8 +283,8 @@ def _report_infeasible(result, bmi, problem, structure):
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
     else:
         result.status = Status.NOT_CONVERGED
-        result.message = ("Clarabel reported the relaxation infeasible but its certificate "
-                          f"did not verify ({bmi.solver_status})")
+        result.message = (f"{problem.solver} reported the relaxation infeasible but its "
+                          f"certificate did not verify ({bmi.solver_status})")
 
 
 def _accept(problem, structure, x, result):
