@@ -35,6 +35,8 @@ setup(
         "python-fcl",
         "matplotlib",
     ],
+    # `grasp-bmi reachability --ray`: Ray is 246 MB that nothing else needs.
+    extras_require={"ray": ["ray"]},
     zip_safe=True,
     maintainer="grasp_bmi_ros maintainers",
     maintainer_email="maintainers@grasp-bmi-ros.invalid",

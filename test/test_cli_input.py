@@ -256,3 +256,26 @@ def test_the_shipped_fig15_sphere_is_the_benchs():
     shipped = yaml.safe_load((ROOT / "config" / "sphere_fig15.yaml").read_text())
     assert shipped == {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,
                        "friction_coefficient": 0.5, "cone": "linearized", "cone_edges": 4}
+
+
+def test_ray_without_the_extra_is_one_line_naming_it(tmp_path, monkeypatch, capsys):
+    from grasp_bmi_ros import cli
+
+    # As if the install had no [ray] extra: importlib finds no module "ray".
+    monkeypatch.setitem(sys.modules, "ray", None)
+    code = cli.main(["reachability", "--samples", "2", "--box-center", "0.9,0,0.35",
+                     "--ray", "auto", "--out", str(tmp_path / "map")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "--ray" in err and "pip install 'grasp_bmi_ros[ray]'" in err
+    assert not (tmp_path / "map").exists()
+
+
+def test_solver_flag_plans_through_cvxpy_and_refuses_what_is_not_installed(tmp_path):
+    out = tmp_path / "plan.json"
+    done = run_cli("plan", "--problem", SPHERE, "--solver", "SCS", "--out", str(out))
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())["status"] == "converged"
+    done = run_cli("plan", "--problem", SPHERE, "--solver", "NO_SUCH_SOLVER")
+    assert done.returncode == 2 and len(done.stderr.splitlines()) == 1
+    assert done.stderr.startswith("grasp-bmi: --solver: ") and "SCS" in done.stderr

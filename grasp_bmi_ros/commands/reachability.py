@@ -10,7 +10,7 @@ from .ik import add_robot_arguments, parse_vector
 
 _BAR_WIDTH = 30
 _FLAGS = {"samples": "--samples", "workers": "--workers", "box_size": "--box-size",
-          "box_center": "--box-center"}
+          "box_center": "--box-center", "ray_address": "--ray"}
 
 
 def register(subparsers):

@@ -7,6 +7,7 @@ histogram of SDP calls of the reachable samples (Fig. 14).
 """
 
 import concurrent.futures
+import importlib.util
 import csv
 import signal
 import time
@@ -24,6 +25,7 @@ from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
 from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
+RAY_MISSING = "needs Ray, which is an extra: pip install 'grasp_bmi_ros[ray]'"
 CLASS_COLOURS = {Status.CONVERGED: "green", Status.INFEASIBLE: "red", Status.NOT_CONVERGED: "blue"}
 # Marker areas: visible at 10000 samples; the rare undecided samples must stand out.
 CLASS_SIZES = {Status.CONVERGED: 4, Status.INFEASIBLE: 4, Status.NOT_CONVERGED: 16}
@@ -64,6 +66,9 @@ class ReachabilityJob:
         if not (np.isfinite(size) and size > 0):
             raise InputError("box_size", f"must be a positive number, got {self.box_size!r}")
         vector3(self.box_center, "box_center")
+        # Ray is an extra (246 MB): found now, not once the robot is loaded.
+        if self.ray_address and importlib.util.find_spec("ray") is None:
+            raise InputError("ray_address", RAY_MISSING)
 
 
 @dataclass
@@ -223,7 +228,7 @@ def _run_on_ray(job, spec, chunks, progress):
     try:
         import ray
     except ImportError:
-        raise InputError("ray_address", "Ray is not installed (pip install ray)") from None
+        raise InputError("ray_address", RAY_MISSING) from None
     ray.init(address=job.ray_address, ignore_reinit_error=True, log_to_driver=False)
     actors = [ray.remote(_RayWorker).remote(spec) for _ in range(job.workers)]
     total = sum(len(chunk) for chunk in chunks)
