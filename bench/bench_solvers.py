@@ -45,7 +45,7 @@ def relaxations():
 
 
 def costs(relaxation, count, rng):
-    """The trace heuristic, then Algorithm 1's linearised rank costs at random x_lin."""
+    """Yield the trace heuristic, then Algorithm 1's linearised rank costs at random x_lin."""
     trace = relaxation.trace_cost()
     yield trace
     n = relaxation.program.num_variables
@@ -78,9 +78,10 @@ def relaxation_rows(solves):
             build, seconds, values, statuses, gap = time_path(program, solver, solves,
                                                               reference)
             reference = values if reference is None else reference
+            gap = "-" if gap is None else f"{gap:.1e}"
             rows.append(f"| {name} | {solver} | {build * 1e3:.1f} | {seconds[0] * 1e3:.1f} "
-                        f"| {np.median(seconds[1:]) * 1e3:.2f} | "
-                        f"{'-' if gap is None else f'{gap:.1e}'} | {', '.join(sorted(statuses))} |")
+                        f"| {np.median(seconds[1:]) * 1e3:.2f} | {gap} | "
+                        f"{', '.join(sorted(statuses))} |")
             print(rows[-1], file=sys.stderr)
     return rows
 
