@@ -20,10 +20,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..status import Status
+from .relaxation import svec_scales
 
 _FEASIBLE = {cp.OPTIMAL, cp.OPTIMAL_INACCURATE}
 _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
-_SQRT2 = np.sqrt(2.0)
 
 
 def sdp_solvers():
@@ -125,16 +125,16 @@ def _cone_constraint(kind, dim, block):
         return block >= 0
     if kind == "lorentz":
         return cp.SOC(block[0], block[1:])
-    # svec, column-major upper triangle with off-diagonals times sqrt(2), to the matrix.
+    # svec (column-major upper triangle, off-diagonals times sqrt(2)) to the matrix.
     rows, cols, vals = [], [], []
+    scales = svec_scales(dim)
     t = 0
     for j in range(dim):
         for i in range(j + 1):
-            scale = 1.0 if i == j else 1.0 / _SQRT2
             for r in {i + j * dim, j + i * dim}:
                 rows.append(r)
                 cols.append(t)
-                vals.append(scale)
+                vals.append(1.0 / scales[t])
             t += 1
     unpack = sp.csr_matrix((vals, (rows, cols)), shape=(dim * dim, t))
     return cp.reshape(unpack @ block, (dim, dim), order="F") >> 0
@@ -142,5 +142,5 @@ def _cone_constraint(kind, dim, block):
 
 def _svec(matrix, dim):
     """Return svec of a symmetric matrix, the layout of the direct path's PSD rows."""
-    return np.array([matrix[i, j] * (1.0 if i == j else _SQRT2)
-                     for j in range(dim) for i in range(j + 1)])
+    return np.array([matrix[i, j] for j in range(dim) for i in range(j + 1)]) \
+        * svec_scales(dim)

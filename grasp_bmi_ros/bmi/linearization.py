@@ -174,8 +174,8 @@ def restore(program, point, tolerance=1e-8, max_steps=8):
             [distance] + [variable(i) - target[i] for i in range(len(target))])
         expanded.set_cost(distance)
         relaxation = SemidefiniteRelaxation(expanded)
-        solution = relaxation.solve(relaxation.lift(expanded.cost)[0])
+        solution = relaxation.minimize_cost()
         if solution.status != Status.FEASIBLE:
             return None
-        current = solution.z[:len(target)]
+        current = relaxation.variables(solution.z)[:len(target)]
     return current if residual(program, current) <= tolerance else None

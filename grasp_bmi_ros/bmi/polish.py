@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import CLARABEL_CONES, fixed_structure_settings
+from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_scales, svec_to_matrix
 
 _SQRT2 = np.sqrt(2.0)
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
@@ -67,7 +67,7 @@ class Polisher:
                     self._tagged_rows.setdefault(constraint.tag, []).extend(
                         range(first, first + len(constraint.rows)))
                 size = constraint.size
-                row_scales = (_svec_scales(size) if kind == "psd"
+                row_scales = (svec_scales(size) if kind == "psd"
                               else [1.0] * len(constraint.rows))
                 for row, scale in zip(constraint.rows, row_scales):
                     r = len(constants)
@@ -154,7 +154,7 @@ class Polisher:
                                   minlength=len(self._lorentz_heads))
             worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
         for first, length, size in self._psd:
-            matrix = _svec_matrix(values[first:first + length], size)
+            matrix = svec_to_matrix(values[first:first + length], size)
             worst.append(-np.linalg.eigvalsh(matrix)[0])
         return float(max(worst))
 
@@ -258,17 +258,3 @@ def polisher_for(program):
     if program not in _POLISHERS:
         _POLISHERS[program] = Polisher(program)
     return _POLISHERS[program]
-
-
-def _svec_scales(size):
-    return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
-
-
-def _svec_matrix(block, size):
-    matrix = np.zeros((size, size))
-    t = 0
-    for j in range(size):
-        for i in range(j + 1):
-            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
-            t += 1
-    return matrix

@@ -125,6 +125,10 @@ class SemidefiniteRelaxation:
             coefficients[self.lifted_column(i, j)] += c
         return coefficients, expression.constant
 
+    def variables(self, z):
+        """Return the program's variables x, read off a lifted point z = [x; ...]."""
+        return np.array(z[:self.program.num_variables], dtype=float)
+
     def _assemble(self):
         rows, cols, vals, b, cones = [], [], [], [], []
 
@@ -160,7 +164,7 @@ class SemidefiniteRelaxation:
             emit(constraint.rows)
             cones.append(("lorentz", len(constraint.rows)))
         for constraint in by_kind["psd"]:
-            emit(constraint.rows, _svec_scales(constraint.size))
+            emit(constraint.rows, svec_scales(constraint.size))
             cones.append(("psd", constraint.size))
         for k, members in enumerate(self.components):
             self._emit_moment_block(k, members, rows, cols, vals, b)
@@ -261,6 +265,10 @@ class SemidefiniteRelaxation:
         z = np.zeros(self.num_lifted) if z is None else np.asarray(z, dtype=float)
         return SdpSolution(status, solver_status, z, seconds, iterations, certified)
 
+    def minimize_cost(self, tolerance=None, should_stop=None):
+        """Solve the relaxation with the program's own cost (``solve`` of it, lifted)."""
+        return self.solve(self.lift(self.program.cost)[0], tolerance, should_stop)
+
     def certificate_holds(self, y, tol=1e-6):
         """Check a solver's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
 
@@ -297,7 +305,8 @@ class SemidefiniteRelaxation:
         return z[members], X
 
 
-def _svec_scales(size):
+def svec_scales(size):
+    """Row scales of svec: 1 on the diagonal, sqrt(2) off it (column-major upper triangle)."""
     return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
 
 
@@ -315,7 +324,8 @@ def _product_components(n, monomials):
     return [np.array(members) for members in groups.values()]
 
 
-def _svec_to_matrix(block, dim):
+def svec_to_matrix(block, dim):
+    """Return the symmetric dim x dim matrix whose svec is ``block``."""
     matrix = np.zeros((dim, dim))
     t = 0
     for j in range(dim):
@@ -333,7 +343,7 @@ def _dual_cone_violation(y, cone_specs):
         length = dim * (dim + 1) // 2 if kind == "psd" else dim
         block = y[start:start + length]
         if kind == "psd":
-            worst = max(worst, -float(np.linalg.eigvalsh(_svec_to_matrix(block, dim))[0]))
+            worst = max(worst, -float(np.linalg.eigvalsh(svec_to_matrix(block, dim))[0]))
         elif kind == "nonnegative":
             worst = max(worst, -float(np.min(block)))
         elif kind == "lorentz":

@@ -215,7 +215,7 @@ class _Run:
             moments = self._moments(z)
             t = self._rank_residual(moments, x_lin)
             result.rank_residuals.append(t)
-            result.x = z[: self.relaxation.program.num_variables].copy()
+            result.x = self.relaxation.variables(z)
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
@@ -239,7 +239,7 @@ class _Run:
             restarted = moments is first_moments
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
-        result.x = z[: self.relaxation.program.num_variables].copy()
+        result.x = self.relaxation.variables(z)
         return result
 
     def _polish(self, z, moments, draws):
@@ -257,7 +257,6 @@ class _Run:
         # Tagged constants may have been replaced in the relaxation since it was built.
         for tag, constants in self.relaxation.tagged_constants().items():
             polisher.update_constants(tag, constants)
-        n = self.relaxation.program.num_variables
         # Laplace's estimate of the chance that a polish succeeds, from this run only (so
         # that a seed gives the same grasp whatever was planned before).
         if (self.polish_successes + 1) / (result.polish_attempts + 2) \
@@ -265,7 +264,7 @@ class _Run:
             draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
         for k in range(draws + 1):
             start = time.perf_counter()
-            candidate = z[:n].copy()
+            candidate = self.relaxation.variables(z)
             if k:
                 for members, point in zip(self.relaxation.components,
                                           self._draw(moments, self.polish_rng)):
