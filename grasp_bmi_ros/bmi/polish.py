@@ -38,7 +38,6 @@ import scipy.sparse as sp
 from .program import BilinearProgram
 from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_scales, svec_to_matrix
 
-_SQRT2 = np.sqrt(2.0)
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 _FULL_STEP_PROGRESS = 0.25

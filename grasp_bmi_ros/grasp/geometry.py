@@ -11,6 +11,7 @@ stored read-only, so shapes holding arrays compare by identity.
 """
 
 from dataclasses import dataclass, field
+import reprlib
 
 import numpy as np
 from scipy.optimize import brentq
@@ -30,21 +31,33 @@ COPLANAR_TOLERANCE = 1e-6
 _X, _Z = np.eye(3)[0], np.eye(3)[2]
 
 
-def _array(value, field_name, shape_text):
+def finite_array(value, field_name, shape=None):
+    """Return ``value`` as a float array of ``shape`` with finite entries, or raise.
+
+    ``shape`` None takes any shape, an entry None any length. The InputError names
+    ``field_name``. The one check of numeric input arrays (shapes, poses, points, targets).
+    """
+    if shape is None:
+        wanted = "an array of numbers"
+    elif len(shape) == 1 and shape[0] is not None:
+        wanted = f"a list of {shape[0]} numbers"
+    else:
+        wanted = "an array of numbers of shape (" + ", ".join(
+            "n" if n is None else str(n) for n in shape) + ")"
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(field_name, f"must be {shape_text} of numbers, got {value!r}") from None
+        raise InputError(field_name, f"must be {wanted}, got {reprlib.repr(value)}") from None
+    if shape is not None and (array.ndim != len(shape) or any(
+            n is not None and n != m for n, m in zip(shape, array.shape))):
+        raise InputError(field_name, f"must be {wanted}, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
-        raise InputError(field_name, f"must be finite, got {value!r}")
+        raise InputError(field_name, f"must be finite, got {reprlib.repr(value)}")
     return array
 
 
 def _vector(value, length, field_name):
-    array = _array(value, field_name, f"a list of {length} numbers")
-    if array.shape != (length,):
-        raise InputError(field_name, f"must be a list of {length} numbers, got {value!r}")
-    return array
+    return finite_array(value, field_name, (length,))
 
 
 def _positive(value, field_name):
@@ -62,15 +75,12 @@ def _read_only(array):
 
 
 def _points(points, field_name="points"):
-    array = _array(points, field_name, "an (n, 3) array")
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise InputError(field_name, f"must be an (n, 3) array, got shape {array.shape}")
-    return array
+    return finite_array(points, field_name, (None, 3))
 
 
 def _xyz(points):
     """One point (3,) or several (n, 3), as given."""
-    array = _array(points, "points", "a (3,) or (n, 3) array")
+    array = finite_array(points, "points")
     if array.ndim not in (1, 2) or array.shape[-1] != 3:
         raise InputError("points", f"must be a (3,) or (n, 3) array, got shape {array.shape}")
     return array

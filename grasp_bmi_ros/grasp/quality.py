@@ -15,6 +15,7 @@ from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
 from ..errors import InputError
+from .geometry import finite_array
 
 # Singular values below this fraction of the largest count as zero (ranks of G and wrenches).
 RANK_TOLERANCE = 1e-9
@@ -45,21 +46,6 @@ for _i, _j, _l in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _LEVI_CIVITA[_i, _j, _l], _LEVI_CIVITA[_i, _l, _j] = 1.0, -1.0
 
 
-def _array(value, field_name, shape):
-    """``value`` as a finite float array of ``shape`` (None matches any length)."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(field_name, f"must be an array of numbers, got {value!r}") from None
-    wanted = "(" + ", ".join("n" if n is None else str(n) for n in shape) + ")"
-    if array.ndim != len(shape) or any(n is not None and n != m
-                                       for n, m in zip(shape, array.shape)):
-        raise InputError(field_name, f"must have shape {wanted}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise InputError(field_name, "must be finite")
-    return array
-
-
 def _friction(mu):
     if isinstance(mu, bool) or not isinstance(mu, (int, float, np.number)) \
             or not (np.isfinite(mu) and mu >= 0):
@@ -80,14 +66,14 @@ def _rank(matrix):
 
 def skew(v):
     """Return [v]x of eq. 9, the matrix that maps f to np.cross(v, f)."""
-    x, y, z = _array(v, "v", (3,))
+    x, y, z = finite_array(v, "v", (3,))
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def grasp_map(points, torque_origin):
     """G (6 x 3n) of eq. 9, with torques taken about ``torque_origin``."""
-    points = _array(points, "points", (None, 3))
-    arms = points - _array(torque_origin, "torque_origin", (3,))
+    points = finite_array(points, "points", (None, 3))
+    arms = points - finite_array(torque_origin, "torque_origin", (3,))
     forces = np.tile(np.eye(3), len(points))
     torques = np.hstack([skew(arm) for arm in arms]) if len(arms) else np.zeros((3, 0))
     return np.vstack([forces, torques])
@@ -115,14 +101,14 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
     normal: e^0 leans towards it. By default R is the smallest rotation taking +z to the
     normal.
     """
-    normal = _array(normal, "normal", (3,))
+    normal = finite_array(normal, "normal", (3,))
     if not np.linalg.norm(normal) > 0:
         raise InputError("normal", "must be non-zero")
     normal = normal / np.linalg.norm(normal)
     if first_tangent is None:
         rotation = Rotation.align_vectors([normal], [_AXES[2]])[0]
     else:
-        tangent = _array(first_tangent, "first_tangent", (3,))
+        tangent = finite_array(first_tangent, "first_tangent", (3,))
         if np.linalg.norm(np.cross(normal, tangent)) <= 1e-9 * np.linalg.norm(tangent):
             raise InputError("first_tangent", "must be non-zero and not parallel to the normal")
         # An infinite weight aligns the normal exactly, the tangent as closely as it can.
@@ -158,8 +144,8 @@ def object_tangents(normals, frame_rotation):
     The tangent is the object's local x axis (its y axis if the normal is near x) turned
     into the tangent plane, so rotating the object turns each contact's pyramid with it.
     """
-    rotation = np.eye(3) if frame_rotation is None else _array(frame_rotation,
-                                                               "frame_rotation", (3, 3))
+    rotation = np.eye(3) if frame_rotation is None else finite_array(
+        frame_rotation, "frame_rotation", (3, 3))
     local = normals @ rotation
     reference = np.where(np.abs(local[:, :1]) < 0.9, _AXES[0], _AXES[1])
     tangents = reference - np.sum(reference * local, axis=1, keepdims=True) * local
@@ -174,16 +160,16 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
     the two rows [e; (x - o) x e +- gamma (e . n) n]: the extreme rays of the cone
     {(f, tau): f in FC, |tau| <= gamma f . n}, mapped by the wrench [f; x x f + tau n].
     """
-    points = _array(points, "points", (None, 3))
+    points = finite_array(points, "points", (None, 3))
     if len(edges) != len(points):
         raise InputError("edges", f"need one array per contact ({len(points)}), "
                          f"got {len(edges)}")
-    origin = _array(torque_origin, "torque_origin", (3,))
+    origin = finite_array(torque_origin, "torque_origin", (3,))
     if torsional_friction > 0:
-        normals = _array(normals, "normals", (len(points), 3))
+        normals = finite_array(normals, "normals", (len(points), 3))
     rows = []
     for i, (point, contact_edges) in enumerate(zip(points, edges)):
-        contact_edges = _array(contact_edges, f"edges[{i}]", (None, 3))
+        contact_edges = finite_array(contact_edges, f"edges[{i}]", (None, 3))
         torques = np.cross(point - origin, contact_edges)
         if torsional_friction > 0:
             torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
@@ -212,7 +198,7 @@ def _weight_root(weight):
     """Q_w^(1/2) of a symmetric positive definite 6x6 weight (identity when None)."""
     if weight is None:
         return np.eye(6)
-    weight = _array(weight, "wrench_weights", (6, 6))
+    weight = finite_array(weight, "wrench_weights", (6, 6))
     if not np.allclose(weight, weight.T, rtol=0, atol=1e-9 * np.abs(weight).max()):
         raise InputError("wrench_weights", "must be symmetric")
     eigenvalues, eigenvectors = np.linalg.eigh((weight + weight.T) / 2)
@@ -232,7 +218,7 @@ def exact_q1(wrenches, weight=None):
     qhull reports a . v + c <= 0 inside, so b = -c. ``weight`` is Q_w (default identity).
     Never raises for a hull that misses the origin: returns a value <= 0 and the reason.
     """
-    wrenches = _array(wrenches, "wrenches", (None, 6))
+    wrenches = finite_array(wrenches, "wrenches", (None, 6))
     if len(wrenches) == 0:
         raise InputError("wrenches", "need at least one wrench")
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
@@ -264,7 +250,7 @@ def force_closure_lp(wrenches):
     convex combination with every weight positive) and the wrenches have rank 6. -inf
     when the LP is infeasible (the origin is not even in the affine hull) or HiGHS fails.
     """
-    wrenches = _array(wrenches, "wrenches", (None, 6))
+    wrenches = finite_array(wrenches, "wrenches", (None, 6))
     count = len(wrenches)
     if count == 0:
         raise InputError("wrenches", "need at least one wrench")
@@ -392,12 +378,12 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the torsion
     (``primitive_wrenches``).
     """
-    points = _array(points, "points", (None, 3))
+    points = finite_array(points, "points", (None, 3))
     count = len(points)
     if count == 0:
         raise InputError("points", "need at least one contact")
-    normals = _array(normals, "normals", (count, 3))
-    forces = _array(forces, "forces", (count, 3))
+    normals = finite_array(normals, "normals", (count, 3))
+    forces = finite_array(forces, "forces", (count, 3))
     mu = _friction(mu)
     if isinstance(tol, bool) or not isinstance(tol, (int, float, np.number)) or not tol > 0:
         raise InputError("tol", f"must be a positive number, got {tol!r}")
@@ -412,7 +398,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     grasp = grasp_map(points, torque_origin)
     imbalance = grasp @ forces.ravel()
     if gamma > 0:
-        torsions = _array(torsions, "torsions", (count,))
+        torsions = finite_array(torsions, "torsions", (count,))
         imbalance[3:] += torsions @ axes
         grasp = np.hstack([grasp, np.vstack([np.zeros((3, count)), axes.T])])
     rank = _rank(grasp)
@@ -432,7 +418,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     else:
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")
-        edges = [_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
+        edges = [finite_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
         violations = [_linearized_cone_violation(f, e, tol) for f, e in zip(forces, edges)]
     reasons += [f"force {i} is not strictly inside its friction cone (violation {v:.3g})"
                 for i, v in enumerate(violations) if not v < -tol]
@@ -451,7 +437,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     q1_upper = None
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
     if nonlinear and q1.value > 0 and gamma == 0:
-        origin = _array(torque_origin, "torque_origin", (3,))
+        origin = finite_array(torque_origin, "torque_origin", (3,))
         q1_upper = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
                                        frame_rotation)
     if q1.value <= 0:

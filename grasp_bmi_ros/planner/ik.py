@@ -22,6 +22,7 @@ import numpy as np
 
 from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..errors import InputError
+from ..grasp.geometry import finite_array
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.robot_model import load_robot
 from ..robots import SHIPPED_ROBOTS
@@ -104,15 +105,7 @@ class IkResult:
 
 def vector3(value, field_name):
     """Return ``value`` as a finite 3-vector, or raise InputError naming ``field_name``."""
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(field_name, f"must be 3 numbers, got {value!r}") from None
-    if array.shape != (3,):
-        raise InputError(field_name, f"must be 3 numbers, got {value!r}")
-    if not np.all(np.isfinite(array)):
-        raise InputError(field_name, f"must be finite, got {value!r}")
-    return array
+    return finite_array(value, field_name, (3,))
 
 
 def resolve_link(robot, link, point):
