@@ -48,11 +48,10 @@ from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, 
 from .planner import GraspPlanner, GraspResult, optimize, problem_from_dict
 from .planner.schema import (CONE_TYPES, CONTACT_MODELS, DIRECT_SOLVER, MESH_SURFACES,
                              OBJECT_FIELDS, OBJECT_TYPES, solver_name)
-from .robots import shipped_robot_path
+from .robots import DEFAULT_ROBOT, shipped_robot_path
 from .status import Status
 
 PACKAGE = "grasp_bmi_ros"
-SHIPPED_ROBOT = "irb140_robotiq"
 OPTIMIZE_METHODS = ("alternation", "binary-search")
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
@@ -419,12 +418,12 @@ def find_shipped_robot():
     """
     try:
         path = get_package_share_path(PACKAGE, print_warning=False) / "robots" / \
-            f"{SHIPPED_ROBOT}.urdf"
+            f"{DEFAULT_ROBOT}.urdf"
         if path.is_file():
             return path, "ament index"
     except (PackageNotFoundError, OSError):  # OSError: AMENT_PREFIX_PATH is not set
         pass
-    return shipped_robot_path(SHIPPED_ROBOT), "Python package data"
+    return shipped_robot_path(DEFAULT_ROBOT), "Python package data"
 
 
 def _ros_reason(error):

@@ -3,7 +3,7 @@
 import sys
 
 from ..errors import InputError
-from ..robots import SHIPPED_ROBOTS
+from ..robots import DEFAULT_ROBOT
 from .common import EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, check_writable, write_json
 from ..status import Status
 
@@ -29,7 +29,7 @@ def write_result(data, path, flag="--out"):
 
 def add_robot_arguments(parser):
     """--robot, --base-link, --link and --point, shared with ``reachability``."""
-    parser.add_argument("--robot", default=SHIPPED_ROBOTS[0],
+    parser.add_argument("--robot", default=DEFAULT_ROBOT,
                         help="URDF file or shipped robot name (default: %(default)s)")
     parser.add_argument("--base-link", help="root of the kinematic tree (default: the URDF's)")
     parser.add_argument("--link", help="link whose point must reach (default: palm)")

@@ -25,10 +25,9 @@ from ..errors import InputError
 from ..grasp.geometry import finite_array
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.robot_model import load_robot
-from ..robots import SHIPPED_ROBOTS
+from ..robots import DEFAULT_ROBOT
 from ..status import Status
 
-DEFAULT_ROBOT = SHIPPED_ROBOTS[0]
 DEFAULT_LINK = "palm"
 _TARGET_TAG = "ik.target"
 # Relaxed distances above this prove a target unreachable (Clarabel solves to ~1e-8).

@@ -19,6 +19,7 @@ from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
 from ..grasp.robot_model import load_robot
+from ..robots import DEFAULT_ROBOT
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
 # The shape fields each object type takes (besides position, orientation, frame_id).
@@ -297,7 +298,7 @@ def _robot(data, contacts, base_dir):
     if not isinstance(data, dict):
         raise InputError("robot", "must be a mapping")
     _reject_unknown(data, ROBOT_FIELDS, "robot.")
-    urdf = data.get("urdf", "irb140_robotiq")
+    urdf = data.get("urdf", DEFAULT_ROBOT)
     if not isinstance(urdf, str) or not urdf.strip():
         raise InputError("robot.urdf", "must be a path, a shipped robot name or URDF text")
     if base_dir is not None and not urdf.lstrip().startswith("<") and \

@@ -5,10 +5,12 @@ import pathlib
 
 from grasp_bmi_ros.errors import InputError
 
-SHIPPED_ROBOTS = ("irb140_robotiq", "arm7_parallel_gripper")
+# The paper's ABB IRB140 with a Robotiq 3-finger hand: what every robot setting defaults to.
+DEFAULT_ROBOT = "irb140_robotiq"
+SHIPPED_ROBOTS = (DEFAULT_ROBOT, "arm7_parallel_gripper")
 
 
-def shipped_robot_path(name="irb140_robotiq"):
+def shipped_robot_path(name=DEFAULT_ROBOT):
     """Return the path of the shipped URDF called ``name``.
 
     Located through importlib.resources so that it works from a source tree and from an
