@@ -1,4 +1,15 @@
-"""Robots shared by the test modules."""
+"""Robots shared by the test modules: URDF texts, their loaded models, random postures."""
+
+import numpy as np
+import pytest
+
+# The last joint of SKEW_URDF, a branch off link a.
+_BRANCH = """  <joint name="branch" type="revolute">
+    <parent link="a"/><child link="e"/>
+    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
+    <axis xyz="0 0 -1"/>
+    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
+  </joint>"""
 
 # Skewed and non-unit axes, rpy origins on every joint type, a branch, and a mesh that does
 # not exist (meshes must never be loaded).
@@ -41,28 +52,43 @@ SKEW_URDF = """<?xml version="1.0" encoding="utf-8"?>
     <origin xyz="0.2 0.1 0" rpy="0.5 1.0 -1.5"/>
     <axis xyz="0 0 0"/>
   </joint>
-  <joint name="branch" type="revolute">
-    <parent link="a"/><child link="e"/>
-    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
-    <axis xyz="0 0 -1"/>
-    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
-  </joint>
+""" + _BRANCH + """
 </robot>
 """
 
 # The kinematics variant: the last joint hangs below the fixed joint (a chain of every
 # joint type, skewed axes) and its range is wider than 2 pi.
-_BRANCH = """  <joint name="branch" type="revolute">
-    <parent link="a"/><child link="e"/>
-    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
-    <axis xyz="0 0 -1"/>
-    <limit lower="-0.5" upper="0.5" effort="1" velocity="1"/>
-  </joint>"""
-_WIDE = """  <joint name="wide" type="revolute">
-    <parent link="d"/><child link="e"/>
-    <origin xyz="-0.1 0 0.2" rpy="3.0 -0.1 0.2"/>
-    <axis xyz="0 0 -1"/>
-    <limit lower="-7.0" upper="5.0" effort="1" velocity="1"/>
-  </joint>"""
-assert _BRANCH in SKEW_URDF
+_WIDE = _BRANCH.replace('name="branch"', 'name="wide"').replace(
+    '<parent link="a"/>', '<parent link="d"/>').replace(
+    'lower="-0.5" upper="0.5"', 'lower="-7.0" upper="5.0"')
 SKEW_CHAIN_URDF = SKEW_URDF.replace(_BRANCH, _WIDE)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    """Return the shipped IRB140 + Robotiq model."""
+    from grasp_bmi_ros.grasp.robot_model import load_robot
+    return load_robot("irb140_robotiq")
+
+
+@pytest.fixture(scope="module")
+def skew():
+    """Return SKEW_URDF's model (a branch)."""
+    from grasp_bmi_ros.grasp.robot_model import load_robot
+    return load_robot(SKEW_URDF)
+
+
+@pytest.fixture(scope="module")
+def skew_chain():
+    """Return SKEW_CHAIN_URDF's model (one chain of every joint type)."""
+    from grasp_bmi_ros.grasp.robot_model import load_robot
+    return load_robot(SKEW_CHAIN_URDF)
+
+
+def random_postures(model, count, seed):
+    """Yield ``count`` postures drawn uniformly within the joint limits (+-pi without)."""
+    rng = np.random.default_rng(seed)
+    limits = model.joint_limits()
+    for _ in range(count):
+        yield {name: rng.uniform(-np.pi, np.pi) if lower is None else rng.uniform(lower, upper)
+               for name, (lower, upper) in limits.items()}

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import SKEW_CHAIN_URDF
+from conftest import random_postures
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.bmi import BilinearProgram, SequentialSdpOptions, evaluate, solve_bmi
@@ -13,23 +13,6 @@ from grasp_bmi_ros.grasp.kinematics import (PostureCheck, add_face_contact,
                                             HalfAngleArc)
 from grasp_bmi_ros.grasp.quaternion import hamilton_product
 from grasp_bmi_ros.grasp.robot_model import Face, load_robot
-
-
-@pytest.fixture(scope="module")
-def shipped():
-    return load_robot("irb140_robotiq")
-
-
-@pytest.fixture(scope="module")
-def skew():
-    return load_robot(SKEW_CHAIN_URDF)
-
-
-def random_postures(robot, count, seed):
-    rng = np.random.default_rng(seed)
-    for _ in range(count):
-        yield {name: rng.uniform(-np.pi, np.pi) if lower is None else rng.uniform(lower, upper)
-               for name, (lower, upper) in robot.joint_limits().items()}
 
 
 def index(expression):
@@ -96,7 +79,7 @@ def violations(program, x):
     return worst
 
 
-@pytest.mark.parametrize("model_name", ["shipped", "skew"])
+@pytest.mark.parametrize("model_name", ["shipped", "skew_chain"])
 def test_every_real_posture_satisfies_the_constraints_and_matches_yourdfpy(model_name,
                                                                            request):
     robot = request.getfixturevalue(model_name)
@@ -203,7 +186,7 @@ def test_fingertip_face_reaches_a_contact_by_sequential_sdp():
                                              normal)]) == []
 
 
-def test_bad_faces_are_refused(shipped, skew):
+def test_bad_faces_are_refused(shipped, skew_chain):
     program = BilinearProgram()
     rv = add_robot_kinematics(program, shipped, links=["finger_1_link_3"])
     point = program.new_variables(3, "x")
@@ -218,7 +201,7 @@ def test_bad_faces_are_refused(shipped, skew):
         assert caught.value.field == "robot.contact_faces"
         assert words in caught.value.reason
     with pytest.raises(InputError) as caught:
-        add_face_contact(BilinearProgram(), add_robot_kinematics(BilinearProgram(), skew),
+        add_face_contact(BilinearProgram(), add_robot_kinematics(BilinearProgram(), skew_chain),
                          "a", "+x", point, point)
     assert "no box" in caught.value.reason
 

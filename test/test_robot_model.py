@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import SKEW_URDF
+from conftest import random_postures, SKEW_URDF
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
@@ -23,26 +23,6 @@ for _finger in ("finger_1", "finger_2", "finger_middle"):
         f"{_finger}_joint_1": (0.0, 1.5708),
         f"{_finger}_joint_2": (-0.7854, 3.1416),
     })
-
-
-@pytest.fixture(scope="module")
-def shipped():
-    return load_robot("irb140_robotiq")
-
-
-@pytest.fixture(scope="module")
-def skew():
-    return load_robot(SKEW_URDF)
-
-
-def random_postures(model, count, seed):
-    rng = np.random.default_rng(seed)
-    limits = model.joint_limits()
-    for _ in range(count):
-        yield {
-            name: rng.uniform(-np.pi, np.pi) if lower is None else rng.uniform(lower, upper)
-            for name, (lower, upper) in limits.items()
-        }
 
 
 def hamilton(p, q):
