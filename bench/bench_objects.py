@@ -24,46 +24,13 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+# The objects shared with the tests (config/meshes/procedural_objects.py).
+sys.path.insert(0, str(ROOT / "config" / "meshes"))
+from procedural_objects import bowl, l_bracket, mug, torus  # noqa: E402, I100
 SEEDS = 3
 CLOUD_NOISE = 0.0005
 CLOUD_POINTS = 20000
 CLOUD_TOLERANCE = 0.002
-
-
-def torus():
-    import trimesh
-
-    return trimesh.creation.torus(0.05, 0.015, major_sections=32, minor_sections=16)
-
-
-def mug():
-    import trimesh
-
-    profile = [[0, 0], [0.04, 0], [0.04, 0.1], [0.035, 0.1], [0.035, 0.01], [0, 0.01]]
-    cup = trimesh.creation.revolve(profile, sections=48)
-    handle = trimesh.creation.torus(0.025, 0.006, major_sections=32, minor_sections=12)
-    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
-    handle.apply_translation([0.045, 0, 0.05])
-    return trimesh.boolean.union([cup, handle])
-
-
-def l_bracket():
-    import trimesh
-
-    a = trimesh.creation.box(extents=[0.10, 0.04, 0.01])
-    a.apply_translation([0.05, 0, 0.005])
-    b = trimesh.creation.box(extents=[0.01, 0.04, 0.06])
-    b.apply_translation([0.005, 0, 0.03])
-    return trimesh.boolean.union([a, b])
-
-
-def bowl():
-    import trimesh
-
-    angles = np.linspace(0, np.pi / 2, 12)
-    outer = np.column_stack([0.06 * np.sin(angles), -0.06 * np.cos(angles)])
-    inner = np.column_stack([0.056 * np.sin(angles), -0.056 * np.cos(angles)])[::-1]
-    return trimesh.creation.revolve(np.vstack([outer, inner]), sections=32)
 
 
 def annulus():

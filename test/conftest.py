@@ -1,7 +1,13 @@
-"""Robots shared by the test modules: URDF texts, their loaded models, random postures."""
+"""Shared by the test modules: robots (URDF texts, models, postures) and the objects' path."""
+
+from pathlib import Path
+import sys
 
 import numpy as np
 import pytest
+
+# The procedural objects (procedural_objects.py) live beside the meshes, for the benches too.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "config" / "meshes"))
 
 # The last joint of SKEW_URDF, a branch off link a.
 _BRANCH = """  <joint name="branch" type="revolute">

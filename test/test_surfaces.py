@@ -8,6 +8,7 @@ mesh, independently of the planner's own check.
 import time
 
 import numpy as np
+from procedural_objects import bowl, l_bracket, mug, torus
 import pytest
 import trimesh
 
@@ -22,36 +23,6 @@ from grasp_bmi_ros.grasp.point_files import read_points
 from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
 PLANNER = GraspPlanner()
-
-
-def torus():
-    return trimesh.creation.torus(0.05, 0.015, major_sections=32, minor_sections=16)
-
-
-def mug():
-    """Make a cup (revolved profile, 1 cm bottom, 5 mm wall) with a ring handle."""
-    profile = [[0, 0], [0.04, 0], [0.04, 0.1], [0.035, 0.1], [0.035, 0.01], [0, 0.01]]
-    cup = trimesh.creation.revolve(profile, sections=48)
-    handle = trimesh.creation.torus(0.025, 0.006, major_sections=32, minor_sections=12)
-    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
-    handle.apply_translation([0.045, 0, 0.05])
-    return trimesh.boolean.union([cup, handle])
-
-
-def l_bracket():
-    a = trimesh.creation.box(extents=[0.10, 0.04, 0.01])
-    a.apply_translation([0.05, 0, 0.005])
-    b = trimesh.creation.box(extents=[0.01, 0.04, 0.06])
-    b.apply_translation([0.005, 0, 0.03])
-    return trimesh.boolean.union([a, b])
-
-
-def bowl():
-    """Make a hemispherical shell, radius 6 cm, 4 mm wall, open at the top."""
-    angles = np.linspace(0, np.pi / 2, 12)
-    outer = np.column_stack([0.06 * np.sin(angles), -0.06 * np.cos(angles)])
-    inner = np.column_stack([0.056 * np.sin(angles), -0.056 * np.cos(angles)])[::-1]
-    return trimesh.creation.revolve(np.vstack([outer, inner]), sections=32)
 
 
 OBJECTS = {"torus": torus, "mug": mug, "l_bracket": l_bracket, "bowl": bowl}

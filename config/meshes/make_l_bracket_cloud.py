@@ -9,19 +9,11 @@ Run from the repository root: python config/meshes/make_l_bracket_cloud.py
 from pathlib import Path
 
 import numpy as np
+from procedural_objects import l_bracket
 import trimesh
 
 POINTS = 20000
 NOISE = 0.0005
-
-
-def l_bracket():
-    """Return the bracket as one watertight mesh."""
-    base = trimesh.creation.box(extents=[0.10, 0.04, 0.01])
-    base.apply_translation([0.05, 0, 0.005])
-    upright = trimesh.creation.box(extents=[0.01, 0.04, 0.06])
-    upright.apply_translation([0.005, 0, 0.03])
-    return trimesh.boolean.union([base, upright])
 
 
 def main():
