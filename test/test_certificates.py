@@ -11,7 +11,7 @@ import trimesh
 from grasp_bmi_ros.grasp.force_closure import proved_infeasible, wrench_scale
 from grasp_bmi_ros.grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from grasp_bmi_ros.grasp.quality import verify_force_closure
-from grasp_bmi_ros.grasp.unit_frame import UnitFrame
+from grasp_bmi_ros.grasp.unit_frame import Contacts, UnitFrame
 from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
 from grasp_bmi_ros.planner.synthesis import _report_infeasible, new_result
 from grasp_bmi_ros.plotting import _title
@@ -190,3 +190,22 @@ def test_a_polyhedrons_centre_is_its_hull_centroid_not_its_vertex_mean():
     crowded = np.vstack([CUBE, [[1.0, y, z] for y in (-0.5, 0.5) for z in (-0.5, 0.5)]])
     assert np.allclose(Polyhedron(crowded).center, 0, atol=1e-12)
     assert np.allclose(Polyhedron(np.array(CUBE) + 5).center, 5)
+
+
+def test_the_unit_frames_contact_map_inverts_and_agrees_with_its_wrench_map():
+    shape = Polyhedron(np.random.default_rng(0).normal(size=(12, 3)) * 0.05 + [0.3, -0.2, 0.1])
+    frame = UnitFrame(shape, Pose([0.5, 0.1, -0.2], [0.2, -0.3, 0.4, 0.843]))
+    rng = np.random.default_rng(1)
+    unit = Contacts(rng.normal(size=(3, 3)), rng.normal(size=(3, 3)), rng.normal(size=(3, 3)),
+                    [rng.normal(size=(4, 3)) for _ in range(3)], rng.normal(size=3))
+    world = frame.contacts_to_world(unit)
+    back = frame.contacts_to_unit(world)
+    for name in ("points", "normals", "forces", "torsions"):
+        assert np.allclose(getattr(back, name), getattr(unit, name)), name
+    assert all(np.allclose(a, b) for a, b in zip(back.edges, unit.edges))
+    # The world wrench (f, (p - position) x f) is wrench_map times the unit wrench.
+    for u, f_unit, p, f in zip(unit.points, unit.forces, world.points, world.forces):
+        wrench = np.concatenate([f, np.cross(p - frame.pose.position, f)])
+        assert np.allclose(wrench, frame.wrench_map() @ np.concatenate(
+            [f_unit, np.cross(u, f_unit)]))
+    assert world.torsions == pytest.approx(unit.torsions * frame.size)

@@ -7,11 +7,27 @@ linear map of wrench space) while SDP conditioning is not: an object 1 m from it
 origin posed about that origin gives torque arms of ~1 m against a ~0.1 m grasp.
 """
 
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
 from .quality import skew
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """A grasp's contacts in one frame: (n, 3) points and normals, and what else is known.
+
+    ``forces`` (n, 3), ``edges`` (one (n_e, 3) array per contact, linearized cones) and
+    ``torsions`` (n,) (soft contacts: torque about each normal) may be None.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    forces: np.ndarray | None = None
+    edges: list | None = None
+    torsions: np.ndarray | None = None
 
 
 class UnitFrame:
@@ -56,6 +72,28 @@ class UnitFrame:
         """Rotate world vectors into the unit (= local) frame's axes."""
         return self.pose.vector_to_local(vectors_world)
 
+    def contacts_to_world(self, contacts):
+        """Return unit-frame ``Contacts`` in the world: the inverse of ``contacts_to_unit``.
+
+        Points are placed, vectors rotated; a torsion of the unit-size object, times size,
+        is the N m of the same forces on the real one.
+        """
+        rotate = self.vector_to_world
+        return Contacts(self.to_world(contacts.points), rotate(contacts.normals),
+                        _mapped(rotate, contacts.forces),
+                        _mapped(lambda edges: [rotate(e) for e in edges], contacts.edges),
+                        _mapped(lambda torsions: np.asarray(torsions) * self.size,
+                                contacts.torsions))
+
+    def contacts_to_unit(self, contacts):
+        """Return world ``Contacts`` in the unit frame: the inverse of ``contacts_to_world``."""
+        rotate = self.vector_to_local
+        return Contacts(self.from_world(contacts.points), rotate(contacts.normals),
+                        _mapped(rotate, contacts.forces),
+                        _mapped(lambda edges: [rotate(e) for e in edges], contacts.edges),
+                        _mapped(lambda torsions: np.asarray(torsions) / self.size,
+                                contacts.torsions))
+
     def wrench_map(self):
         """Return M with w_world = M w_unit, world torques about ``pose.position``.
 
@@ -66,3 +104,8 @@ class UnitFrame:
         local = np.block([[np.eye(3), np.zeros((3, 3))],
                           [skew(self.center), self.size * np.eye(3)]])
         return rotation @ local
+
+
+def _mapped(function, value):
+    """Return function(value), or None for a quantity the contacts do not have."""
+    return None if value is None else function(value)

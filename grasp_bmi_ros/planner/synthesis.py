@@ -24,7 +24,7 @@ from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
 from ..grasp.quality import (Q1_CONE_EDGES, canonical_cone_edges, verify_force_closure,
                              verify_on_surface)
-from ..grasp.unit_frame import UnitFrame
+from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Contact, GraspResult, Progress
 from ..status import Status
 
@@ -303,24 +303,21 @@ def _accept(problem, structure, x, result):
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
         return False
-    forces = evaluate(grasp.forces, x)
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [frame.vector_to_world(edges_about(evaluate(cone.quaternion, x), normal, base))
+        edges = [edges_about(evaluate(cone.quaternion, x), normal, base)
                  for cone, normal in zip(grasp.cones, normals)]
-    world_points = frame.to_world(projected)
-    world_normals = frame.vector_to_world(normals)
-    world_forces = frame.vector_to_world(forces)
-    # tau of the unit-size object, times the size: N m for the same force scale.
-    torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x) * frame.size
+    torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x)
+    world = frame.contacts_to_world(Contacts(projected, normals, evaluate(grasp.forces, x),
+                                             edges, torsions))
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
-    record_grasp(problem, world_points, world_normals, world_forces, edges, result,
-                 off_region * frame.size, links, torsions)
+    record_grasp(problem, world.points, world.normals, world.forces, world.edges, result,
+                 off_region * frame.size, links, world.torsions)
     if structure.posture is not None:
-        _verify_posture(structure, x, world_points, world_normals, result)
+        _verify_posture(structure, x, world.points, world.normals, result)
     reasons = result.verification["reasons"]
     if reasons:
         result.status = Status.NOT_CONVERGED
