@@ -1,7 +1,6 @@
 """What every subcommand shares: progress on stderr, Ctrl-C as cancel, writing JSON."""
 
 import _thread
-import dataclasses
 import json
 import os
 import signal
@@ -184,6 +183,8 @@ def with_solver(problem, solver):
     """Return the problem with ``--solver`` in place of its own solver, if one is given."""
     if solver is None:
         return problem
+    import dataclasses
+
     from ..planner.schema import solver_name
     try:
         return dataclasses.replace(problem, solver=solver_name(solver))
