@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray")
+# cvxpy (0.7 s) only for a `solver` other than the direct path.
+HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray", "cvxpy")
 PROBE = """
 import json, sys
 from grasp_bmi_ros import cli
