@@ -30,6 +30,7 @@
     seed: 0
     contact_model: point             # point | soft (also resists torsion about the normal)
     torsional_friction: 0.0          # soft: gamma [m]; 0.0: not given (point)
+    solver: clarabel-direct          # or a cvxpy solver installed: SCS | CLARABEL | MOSEK
     # With a robot: obstacles the links keep clear of, by clearance [m].
     clearance: 0.0
     obstacles:
