@@ -26,7 +26,7 @@ _FEASIBLE = {cp.OPTIMAL, cp.OPTIMAL_INACCURATE}
 _INFEASIBLE = {cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE}
 
 
-def sdp_solvers():
+def sdp_solvers() -> list[str]:
     """Name the installed cvxpy solvers that take PSD constraints (the relaxation's blocks)."""
     from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
     return sorted(name for name in cp.installed_solvers() if name in SOLVER_MAP_CONIC
@@ -42,7 +42,8 @@ def _takes_psd(solver):
 class CvxpyRelaxation:
     """min q' z s.t. b - A z in K (cones as ``SemidefiniteRelaxation`` lists them)."""
 
-    def __init__(self, A, b, cone_specs, solver):
+    def __init__(self, A: sp.spmatrix, b: np.ndarray, cone_specs: list[tuple[str, int]],
+                 solver: str):
         if solver not in sdp_solvers():
             raise ValueError(f"{solver!r} is not an installed cvxpy solver that takes SDPs "
                              f"({', '.join(sdp_solvers())})")
@@ -59,11 +60,11 @@ class CvxpyRelaxation:
             start += length
         self._problem = cp.Problem(cp.Minimize(self._q @ self._z), self._constraints)
 
-    def update_constants(self, b):
+    def update_constants(self, b: np.ndarray) -> None:
         """Replace b (the rows tagged constants live in)."""
         self._b.value = np.asarray(b, dtype=float)
 
-    def solve(self, q):
+    def solve(self, q: np.ndarray) -> tuple:
         """Return (status, solver status, z, y, seconds, iterations) of min q' z.
 
         y is the dual in the direct path's layout (one entry per row of A, in K*): at an

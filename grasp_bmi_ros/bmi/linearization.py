@@ -15,7 +15,7 @@ from .relaxation import SemidefiniteRelaxation
 from ..status import Status
 
 
-def first_order(expression, point):
+def first_order(expression: Quadratic | float, point: np.ndarray) -> Quadratic | float:
     """Return the expansion of a Quadratic (or number) about ``point``, degree <= 1."""
     if not isinstance(expression, Quadratic) or not expression.quadratic:
         return expression
@@ -27,7 +27,8 @@ def first_order(expression, point):
     return Quadratic(constant, linear)
 
 
-def linearize(program, point, trust_regions=()):
+def linearize(program: BilinearProgram, point: np.ndarray,
+              trust_regions: tuple = ()) -> BilinearProgram:
     """Return the program expanded about ``point``, with (indices, radius) trust regions.
 
     Tags carry over, so tagged constants can still be replaced in the expanded SDP.
@@ -48,14 +49,14 @@ def linearize(program, point, trust_regions=()):
     return expanded
 
 
-def variable_indices(*arrays):
+def variable_indices(*arrays) -> list[int]:
     """Return the indices of the entries that are bare variables x_i; skip the others."""
     found = (_bare_variable(e) for array in arrays
              for e in np.ravel(np.asarray(array, dtype=object)))
     return [index for index in found if index is not None]
 
 
-def assign(point, expressions, values):
+def assign(point: np.ndarray, expressions, values) -> None:
     """Set point[i] = value for each entry of ``expressions`` that is a bare variable x_i."""
     for e, value in zip(np.ravel(np.asarray(expressions, dtype=object)), np.ravel(values)):
         index = _bare_variable(e)
@@ -72,7 +73,8 @@ def _bare_variable(expression):
     return None
 
 
-def complete(program, point, known):
+def complete(program: BilinearProgram, point: np.ndarray,
+             known) -> tuple[np.ndarray, np.ndarray]:
     """Fill in the variables that equality rows determine once ``known`` ones are set.
 
     Rows that are affine in the still unknown variables (given the known ones) are
@@ -107,7 +109,7 @@ def complete(program, point, known):
     return point, mask
 
 
-def carry_over(program, names, x):
+def carry_over(program: BilinearProgram, names: list[str], x: np.ndarray) -> np.ndarray:
     """Return ``x`` (values of the variables ``names`` of another program) for ``program``.
 
     Variables are matched by name; those ``program`` adds are filled in by ``complete``
@@ -140,7 +142,7 @@ def _affine_in_unknowns(row, point, mask):
     return {i: c for i, c in coefficients.items() if c != 0.0}, offset
 
 
-def residual(program, point):
+def residual(program: BilinearProgram, point: np.ndarray) -> float:
     """Largest violation of any equality or inequality row at ``point``."""
     worst = 0.0
     for constraint in program.constraints:
@@ -156,7 +158,8 @@ def residual(program, point):
     return worst
 
 
-def restore(program, point, tolerance=1e-8, max_steps=8):
+def restore(program: BilinearProgram, point: np.ndarray, tolerance: float = 1e-8,
+            max_steps: int = 8) -> np.ndarray | None:
     """Return a feasible point near ``point`` by Gauss-Newton steps on the constraints.
 
     Each step solves min |y - point| over the first-order expansion about the last y (an

@@ -52,7 +52,7 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 class Polisher:
     """Gauss-Newton steps with cones on one ``BilinearProgram``, set up once."""
 
-    def __init__(self, program):
+    def __init__(self, program: BilinearProgram):
         # No reference to the program is kept: polisher_for's cache is keyed weakly by it.
         self.num_variables = n = program.num_variables
         by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
@@ -102,7 +102,7 @@ class Polisher:
         self.num_jacobian_entries = len(unique)
         self._solver = None
 
-    def update_constants(self, tag, constants):
+    def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
         rows = self._tagged_rows[tag]
         constants = np.asarray(constants, dtype=float).ravel()
@@ -112,14 +112,14 @@ class Polisher:
 
     # -- evaluating the program --------------------------------------------------------
 
-    def values(self, x):
+    def values(self, x: np.ndarray) -> np.ndarray:
         """Every row of the program at x (PSD rows in scaled svec order)."""
         values = self._constants.copy()
         np.add.at(values, self._lin_r, self._lin_v * x[self._lin_i])
         np.add.at(values, self._q_r, self._q_v * x[self._q_i] * x[self._q_j])
         return values
 
-    def jacobian_entries(self, x):
+    def jacobian_entries(self, x: np.ndarray) -> np.ndarray:
         """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""
         entries = np.concatenate([self._lin_v, self._q_v * x[self._q_j],
                                   self._q_v * x[self._q_i]])
@@ -140,7 +140,7 @@ class Polisher:
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
 
-    def violation(self, x, values=None):
+    def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
         """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
         values = self.values(x) if values is None else values
         worst = [0.0]
@@ -159,7 +159,8 @@ class Polisher:
 
     # -- stepping ----------------------------------------------------------------------
 
-    def polish(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+    def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
+               min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
         """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
 
         Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
@@ -250,7 +251,7 @@ class Polisher:
 _POLISHERS = weakref.WeakKeyDictionary()
 
 
-def polisher_for(program):
+def polisher_for(program: BilinearProgram) -> Polisher:
     """Return the one ``Polisher`` of ``program`` (set up on first use, dropped with it)."""
     if not isinstance(program, BilinearProgram):
         raise TypeError("polisher_for needs a BilinearProgram")

@@ -19,13 +19,14 @@ class Quadratic:
     # numpy must hand ``float * Quadratic`` to our __rmul__, not wrap us in an array.
     __array_ufunc__ = None
 
-    def __init__(self, constant=0.0, linear=None, quadratic=None):
+    def __init__(self, constant: float = 0.0, linear: dict[int, float] | None = None,
+                 quadratic: dict[tuple[int, int], float] | None = None):
         self.constant = float(constant)
         self.linear = linear if linear is not None else {}
         self.quadratic = quadratic if quadratic is not None else {}
 
     @property
-    def degree(self):
+    def degree(self) -> int:
         if self.quadratic:
             return 2
         return 1 if self.linear else 0
@@ -88,7 +89,7 @@ class Quadratic:
     def __repr__(self):
         return f"Quadratic({self.constant}, {self.linear}, {self.quadratic})"
 
-    def evaluate(self, x):
+    def evaluate(self, x: np.ndarray) -> float:
         """Value at the point ``x`` (a 1-D array over all variables)."""
         value = self.constant
         for i, c in self.linear.items():
@@ -103,24 +104,24 @@ def _elementwise(array, operation):
     return np.array([operation(o) for o in array.flat], dtype=object).reshape(array.shape)
 
 
-def as_quadratic(value):
+def as_quadratic(value: Quadratic | float) -> Quadratic:
     """Wrap a number as a constant polynomial; leave polynomials alone."""
     return value if isinstance(value, Quadratic) else Quadratic(value)
 
 
-def variable(index):
+def variable(index: int) -> Quadratic:
     """Return the polynomial ``x_index``."""
     return Quadratic(0.0, {index: 1.0})
 
 
-def evaluate(expressions, x):
+def evaluate(expressions, x: np.ndarray) -> np.ndarray:
     """Evaluate an array of polynomials (or numbers) elementwise at ``x``."""
     expressions = np.asarray(expressions, dtype=object)
     flat = [e.evaluate(x) if isinstance(e, Quadratic) else float(e) for e in expressions.flat]
     return np.array(flat, dtype=float).reshape(expressions.shape)
 
 
-def dot(a, b):
+def dot(a, b) -> Quadratic:
     """Inner product of two vectors of polynomials or numbers (a Quadratic)."""
     total = Quadratic()
     for ai, bi in zip(a, b):
@@ -128,7 +129,7 @@ def dot(a, b):
     return total
 
 
-def cross(a, b):
+def cross(a, b) -> np.ndarray:
     """Cross product of two 3-vectors of polynomials or numbers (an object array)."""
     return np.array(
         [

@@ -5,6 +5,8 @@ writes it: equalities, inequalities, Lorentz cones and PSD matrices, each entry 
 ``Quadratic``. The program knows nothing of what its variables mean.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +26,7 @@ class Constraint:
     """
 
     kind: str
-    rows: tuple
+    rows: tuple[Quadratic, ...]
     size: int = 0
     tag: str = ""
 
@@ -38,31 +40,31 @@ class BilinearProgram:
         self.cost = Quadratic()
 
     @property
-    def num_variables(self):
+    def num_variables(self) -> int:
         return len(self.variable_names)
 
-    def new_variables(self, count, name):
+    def new_variables(self, count: int, name: str) -> np.ndarray:
         """``count`` new variables named ``name[k]``, as an object array of Quadratic."""
         start = self.num_variables
         self.variable_names.extend(f"{name}[{k}]" for k in range(count))
         return np.array([variable(start + k) for k in range(count)], dtype=object)
 
-    def add_equality_constraint(self, expressions, tag=""):
+    def add_equality_constraint(self, expressions, tag: str = "") -> None:
         """Each entry == 0."""
         self._add("zero", np.ravel(np.asarray(expressions, dtype=object)), tag=tag)
 
-    def add_inequality_constraint(self, expressions, tag=""):
+    def add_inequality_constraint(self, expressions, tag: str = "") -> None:
         """Each entry >= 0."""
         self._add("nonnegative", np.ravel(np.asarray(expressions, dtype=object)), tag=tag)
 
-    def add_lorentz_cone_constraint(self, expressions):
+    def add_lorentz_cone_constraint(self, expressions) -> None:
         """expressions[0] >= |expressions[1:]| (a second-order cone)."""
         rows = np.ravel(np.asarray(expressions, dtype=object))
         if len(rows) < 2:
             raise ValueError("a Lorentz cone needs at least two entries")
         self._add("lorentz", rows)
 
-    def add_psd_constraint(self, matrix):
+    def add_psd_constraint(self, matrix) -> None:
         """Constrain the symmetric matrix to be PSD (an LMI once lifted, eq. 4)."""
         matrix = np.asarray(matrix, dtype=object)
         size = matrix.shape[0]
@@ -71,7 +73,7 @@ class BilinearProgram:
         upper = [matrix[i, j] for j in range(size) for i in range(j + 1)]
         self._add("psd", upper, size)
 
-    def copy(self):
+    def copy(self) -> BilinearProgram:
         """Return a program with the variables, constraints and cost this one has now."""
         duplicate = BilinearProgram()
         duplicate.variable_names = list(self.variable_names)
@@ -79,7 +81,7 @@ class BilinearProgram:
         duplicate.cost = self.cost
         return duplicate
 
-    def set_cost(self, expression):
+    def set_cost(self, expression: Quadratic | float) -> None:
         """Minimise ``expression`` (linear or quadratic; quadratic terms are lifted)."""
         self.cost = as_quadratic(expression)
 
@@ -87,7 +89,7 @@ class BilinearProgram:
         rows = tuple(as_quadratic(r) for r in rows)
         self.constraints.append(Constraint(kind, rows, size, tag))
 
-    def quadratic_monomials(self):
+    def quadratic_monomials(self) -> set[tuple[int, int]]:
         """Every (i, j), i <= j, that some constraint or the cost multiplies."""
         monomials = set(self.cost.quadratic)
         for constraint in self.constraints:

@@ -11,6 +11,9 @@ With ``solver`` other than ``DIRECT_SOLVER`` the same cones, A and b go to a cvx
 problem instead (``cvxpy_relaxation``), solved by that conic solver.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import time
 from dataclasses import dataclass
 
@@ -20,6 +23,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..status import Status
+from .polynomial import Quadratic
+from .program import BilinearProgram
 
 _SQRT2 = np.sqrt(2.0)
 # The relaxation handed to Clarabel's own API; any other solver name is cvxpy's.
@@ -36,7 +41,7 @@ CLARABEL_CONES = {
 }
 
 
-def fixed_structure_settings():
+def fixed_structure_settings() -> clarabel.DefaultSettings:
     """Clarabel settings for a problem built once and then only updated.
 
     Presolve and chordal decomposition would change the problem Clarabel holds and
@@ -73,7 +78,8 @@ def _triangle_index(row, col):
 class SemidefiniteRelaxation:
     """The SDP relaxation of a ``BilinearProgram``, built once, re-solved with new costs."""
 
-    def __init__(self, program, max_solver_iterations=200, solver=DIRECT_SOLVER):
+    def __init__(self, program: BilinearProgram, max_solver_iterations: int = 200,
+                 solver: str = DIRECT_SOLVER):
         start = time.perf_counter()
         self.program = program
         n = program.num_variables
@@ -108,7 +114,7 @@ class SemidefiniteRelaxation:
 
     # -- lifting -----------------------------------------------------------------------
 
-    def lifted_column(self, i, j):
+    def lifted_column(self, i: int, j: int) -> int:
         """Column of X_ij in the lifted vector z = [x; svec-free entries of each X_k]."""
         ki, li = self._component_of[i]
         kj, lj = self._component_of[j]
@@ -116,7 +122,7 @@ class SemidefiniteRelaxation:
         lo, hi = (li, lj) if li <= lj else (lj, li)
         return self._offsets[ki] + _triangle_index(lo, hi)
 
-    def lift(self, expression):
+    def lift(self, expression: Quadratic) -> tuple[np.ndarray, float]:
         """(coefficients over z, constant) of a Quadratic with X_ij for x_i x_j."""
         coefficients = np.zeros(self.num_lifted)
         for i, c in expression.linear.items():
@@ -125,7 +131,7 @@ class SemidefiniteRelaxation:
             coefficients[self.lifted_column(i, j)] += c
         return coefficients, expression.constant
 
-    def variables(self, z):
+    def variables(self, z: np.ndarray) -> np.ndarray:
         """Return the program's variables x, read off a lifted point z = [x; ...]."""
         return np.array(z[:self.program.num_variables], dtype=float)
 
@@ -193,7 +199,7 @@ class SemidefiniteRelaxation:
                 else:
                     b.append(1.0)
 
-    def update_constants(self, tag, constants):
+    def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
         rows = self._tagged_rows[tag]
         constants = np.asarray(constants, dtype=float).ravel()
@@ -205,13 +211,14 @@ class SemidefiniteRelaxation:
         else:
             self._solver.update(b=self._b)
 
-    def tagged_constants(self):
+    def tagged_constants(self) -> dict[str, np.ndarray]:
         """{tag: the constant terms its constraints have now}, after update_constants."""
         return {tag: self._b[rows].copy() for tag, rows in self._tagged_rows.items()}
 
     # -- solving -----------------------------------------------------------------------
 
-    def solve(self, q, tolerance=None, should_stop=None):
+    def solve(self, q: np.ndarray, tolerance: float | None = None,
+              should_stop: Callable[[], bool] | None = None) -> SdpSolution:
         """Minimise q' z over the relaxation (only the cost changes between calls).
 
         ``tolerance`` loosens Clarabel's gap and feasibility tolerances for this call (an
@@ -265,11 +272,12 @@ class SemidefiniteRelaxation:
         z = np.zeros(self.num_lifted) if z is None else np.asarray(z, dtype=float)
         return SdpSolution(status, solver_status, z, seconds, iterations, certified)
 
-    def minimize_cost(self, tolerance=None, should_stop=None):
+    def minimize_cost(self, tolerance: float | None = None,
+                      should_stop: Callable[[], bool] | None = None) -> SdpSolution:
         """Solve the relaxation with the program's own cost (``solve`` of it, lifted)."""
         return self.solve(self.lift(self.program.cost)[0], tolerance, should_stop)
 
-    def certificate_holds(self, y, tol=1e-6):
+    def certificate_holds(self, y: np.ndarray, tol: float = 1e-6) -> bool:
         """Check a solver's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
 
         Such a y proves the relaxation (hence the BMI) infeasible, independent of the
@@ -285,7 +293,7 @@ class SemidefiniteRelaxation:
 
     # -- reading solutions -------------------------------------------------------------
 
-    def trace_cost(self):
+    def trace_cost(self) -> np.ndarray:
         """Cost vector of sum_k trace(X_k) (the trace heuristic of Algorithm 1)."""
         q = np.zeros(self.num_lifted)
         for k, members in enumerate(self.components):
@@ -293,7 +301,7 @@ class SemidefiniteRelaxation:
                 q[self._offsets[k] + _triangle_index(local, local)] = 1.0
         return q
 
-    def component_moments(self, z, k):
+    def component_moments(self, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
         members = self.components[k]
         m = len(members)
@@ -305,7 +313,7 @@ class SemidefiniteRelaxation:
         return z[members], X
 
 
-def svec_scales(size):
+def svec_scales(size: int) -> list[float]:
     """Row scales of svec: 1 on the diagonal, sqrt(2) off it (column-major upper triangle)."""
     return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
 
@@ -324,7 +332,7 @@ def _product_components(n, monomials):
     return [np.array(members) for members in groups.values()]
 
 
-def svec_to_matrix(block, dim):
+def svec_to_matrix(block: np.ndarray, dim: int) -> np.ndarray:
     """Return the symmetric dim x dim matrix whose svec is ``block``."""
     matrix = np.zeros((dim, dim))
     t = 0

@@ -21,6 +21,9 @@ cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not clo
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import time
 from dataclasses import dataclass, field
 
@@ -28,6 +31,7 @@ import numpy as np
 
 from .polish import polisher_for
 from .polynomial import evaluate
+from .program import BilinearProgram
 from .relaxation import SemidefiniteRelaxation
 from ..status import Status
 
@@ -76,7 +80,7 @@ class SequentialSdpOptions:
     # first relaxation's solution. It only moves where the iterations start: the first
     # relaxation is still solved (its infeasibility still decides) and restarts return
     # to it.
-    start: np.ndarray = None
+    start: np.ndarray | None = None
 
 
 @dataclass
@@ -99,42 +103,46 @@ class BmiResult:
     ``not_converged`` (nothing can be inferred), ``cancelled`` or ``solver_failed``.
     """
 
-    status: str
-    x: np.ndarray = None
-    rank_residuals: list = field(default_factory=list)
+    status: Status
+    x: np.ndarray | None = None
+    rank_residuals: list[float] = field(default_factory=list)
     sdp_calls: int = 0
     build_seconds: float = 0.0
     solver_seconds: float = 0.0
     total_seconds: float = 0.0
-    solver_iterations: list = field(default_factory=list)
+    solver_iterations: list[int] = field(default_factory=list)
     solver_status: str = ""
     infeasibility_certified: bool = False
-    relaxation_lower_bound: float = None
-    cost: float = None
+    relaxation_lower_bound: float | None = None
+    cost: float | None = None
     restarts: int = 0
     # Converged by polishing x_k (and accepted by the caller's check), not by rank gap.
     polished: bool = False
-    residual: float = None  # the program's largest violation at a polished x
+    residual: float | None = None  # the program's largest violation at a polished x
     polish_attempts: int = 0
     polish_seconds: float = 0.0
     # trace(X) - x'x per iteration, summed over blocks: what convergence is judged on
     # (t_k also counts the distance to the randomised linearisation point).
-    rank_gaps: list = field(default_factory=list)
+    rank_gaps: list[float] = field(default_factory=list)
 
     @property
-    def rank_residual(self):
+    def rank_residual(self) -> float | None:
         return self.rank_residuals[-1] if self.rank_residuals else None
 
     @property
-    def rank_gap(self):
+    def rank_gap(self) -> float | None:
         return self.rank_gaps[-1] if self.rank_gaps else None
 
-    def value(self, expressions):
+    def value(self, expressions) -> np.ndarray:
         """Evaluate polynomials of the program's variables at the solution."""
         return evaluate(expressions, self.x)
 
 
-def solve_bmi(problem, options=None, progress=None, should_stop=None, accept=None):
+def solve_bmi(problem: BilinearProgram | SemidefiniteRelaxation,
+              options: SequentialSdpOptions | None = None,
+              progress: Callable[[IterationReport], None] | None = None,
+              should_stop: Callable[[], bool] | None = None,
+              accept: Callable[[np.ndarray], bool] | None = None) -> BmiResult:
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
