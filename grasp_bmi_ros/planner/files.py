@@ -12,7 +12,7 @@ from pathlib import Path
 import yaml
 
 from ..errors import InputError
-from .schema import problem_from_dict
+from .schema import Problem, problem_from_dict
 
 
 class StrictLoader(yaml.SafeLoader):
@@ -25,7 +25,7 @@ StrictLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-def load_yaml(text, what):
+def load_yaml(text: str, what: str):
     """Parse YAML ``text`` with ``StrictLoader``; errors are InputErrors of ``what``."""
     loader = None
     try:
@@ -57,7 +57,7 @@ def _refuse_duplicates(node, prefix):
             _refuse_duplicates(item, f"{prefix.rstrip('.')}[{k}].")
 
 
-def load_problem(path):
+def load_problem(path: str | Path) -> Problem:
     """Parse and validate a problem YAML file."""
     path = Path(path)
     try:

@@ -1,19 +1,23 @@
 """The one result schema, shared by JSON output, the ROS result topic and the API."""
 
+from __future__ import annotations
+
 import math
 from dataclasses import asdict, dataclass, field
+
+from ..status import Status
 
 
 @dataclass
 class Contact:
     """One contact in the world (or robot base) frame."""
 
-    position: list
-    normal: list
-    force: list
-    cone_edges: list = None
-    link: str = None
-    torsion: float = None  # soft fingers: the torque about the normal [N m]
+    position: list[float]
+    normal: list[float]
+    force: list[float]
+    cone_edges: list[list[float]] | None = None
+    link: str | None = None
+    torsion: float | None = None  # soft fingers: the torque about the normal [N m]
 
 
 @dataclass
@@ -23,8 +27,8 @@ class Progress:
     phase: str
     iteration: int
     sdp_calls: int
-    rank_residual: float = None
-    lower_bound: float = None
+    rank_residual: float | None = None
+    lower_bound: float | None = None
     q1: float = None
     elapsed_seconds: float = 0.0
 
@@ -33,42 +37,42 @@ class Progress:
 class GraspResult:
     """Outcome of plan() or optimize(); ``converged`` only after independent verification."""
 
-    status: str
+    status: Status
     message: str = ""
-    object: dict = None
-    friction_coefficient: float = None
-    cone: str = None
-    num_cone_edges: int = None
-    contacts: list = field(default_factory=list)
+    object: dict | None = None
+    friction_coefficient: float | None = None
+    cone: str | None = None
+    num_cone_edges: int | None = None
+    contacts: list[Contact] = field(default_factory=list)
     q1: float = None
     q1_upper: float = None
     q1_bound: str = None
     q1_lower_bound: float = None
     initial_q1: float = None
     sdp_calls: int = 0
-    rank_gap: float = None
-    rank_gaps: list = field(default_factory=list)
+    rank_gap: float | None = None
+    rank_gaps: list[float] = field(default_factory=list)
     # Converged by polishing an SDP point (bmi.polish) rather than on the rank gap: then
     # what convergence was judged on is bmi_residual, the BMI's largest violation there.
     polished: bool = False
-    bmi_residual: float = None
-    rank_residuals: list = field(default_factory=list)
+    bmi_residual: float | None = None
+    rank_residuals: list[float] = field(default_factory=list)
     solve_seconds: float = 0.0
     build_seconds: float = 0.0
     total_seconds: float = 0.0
     attempts: int = 0
-    verification: dict = None
-    joint_positions: dict = None
-    link_poses: dict = None
-    history: list = None
-    contact_model: str = None
-    torsional_friction: float = None
-    clearance: float = None
-    obstacles: list = None
-    min_clearance: float = None  # with a robot: the least link distance (exact)
-    min_clearance_link: str = None
+    verification: dict | None = None
+    joint_positions: dict[str, float] | None = None
+    link_poses: dict | None = None
+    history: list[dict] | None = None
+    contact_model: str | None = None
+    torsional_friction: float | None = None
+    clearance: float | None = None
+    obstacles: list[dict] | None = None
+    min_clearance: float | None = None  # with a robot: the least link distance (exact)
+    min_clearance_link: str | None = None
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""
         data = asdict(self)
         data["contacts"] = [{k: v for k, v in c.items() if v is not None}

@@ -6,9 +6,12 @@ silently dropped or altered: unknown keys and keys that the object type does not
 errors too.
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +23,11 @@ from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
 from ..grasp.robot_model import load_robot
 from ..robots import DEFAULT_ROBOT
+
+if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.collision import BoxObstacle, PlaneObstacle
+    from ..grasp.finger_contacts import ContactSpec
+    from ..grasp.robot_model import RobotModel
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
 # The shape fields each object type takes (besides position, orientation, frame_id).
@@ -75,11 +83,11 @@ class ObjectSpec:
 
     type: str
     fields: dict
-    shape: object
+    shape: object  # a grasp.geometry shape, MeshSurface or cloud surface
     pose: Pose
     frame_id: str = "world"
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         data = {"type": self.type, **self.fields}
         data["position"] = self.pose.position.tolist()
         data["orientation"] = self.pose.orientation.tolist()
@@ -99,10 +107,10 @@ class RobotSpec:
 
     urdf: str
     base_link: str
-    contact_faces: tuple
-    joint_limits_override: dict
-    model: object = field(repr=False, compare=False)
-    limits: dict = field(repr=False, compare=False)
+    contact_faces: tuple[tuple[str, ContactSpec], ...]
+    joint_limits_override: dict[str, tuple[float, float]]
+    model: RobotModel = field(repr=False, compare=False)
+    limits: dict[str, tuple[float | None, float | None]] = field(repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -118,20 +126,20 @@ class Problem:
     seed: int
     max_iterations: int
     attempts: int
-    wrench_weights: np.ndarray = None
-    robot: RobotSpec = None
+    wrench_weights: np.ndarray | None = None
+    robot: RobotSpec | None = None
     # Soft fingers (contact_model "soft") resist a torsion |tau| <= gamma f_n about the
     # normal; gamma = torsional_friction, in metres (N m per N of normal force).
     contact_model: str = "point"
     torsional_friction: float = 0.0
     # With a robot: obstacles (grasp.collision) and the least distance every link keeps.
-    obstacles: tuple = ()
+    obstacles: tuple[PlaneObstacle | BoxObstacle, ...] = ()
     clearance: float = 0.0
     # The SDPs' solver: DIRECT_SOLVER (Clarabel's own API), or a cvxpy solver's name.
     solver: str = DIRECT_SOLVER
 
 
-def problem_from_dict(data, base_dir=None):
+def problem_from_dict(data: dict, base_dir: str | Path | None = None) -> Problem:
     """Validate plain problem data (a parsed YAML mapping) into a ``Problem``."""
     if not isinstance(data, dict):
         raise InputError("problem", f"must be a mapping, got {type(data).__name__}")
@@ -173,7 +181,7 @@ def problem_from_dict(data, base_dir=None):
     )
 
 
-def solver_name(value):
+def solver_name(value: str) -> str:
     """Return the ``solver`` setting: DIRECT_SOLVER, or a cvxpy solver's name in capitals.
 
     cvxpy (0.7 s to import) is imported only to check a name other than the default.

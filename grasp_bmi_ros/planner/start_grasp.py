@@ -6,6 +6,10 @@ the problem's pyramid, in force closure by LP and qhull, and with a robot, in a 
 that forward kinematics puts on the contacts. It is never moved onto the region silently.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import InputError
@@ -16,8 +20,11 @@ from .result import Contact, GraspResult
 from .synthesis import REGION_TOLERANCE, checked_by, new_result, record_grasp, verify_posture
 from ..status import Status
 
+if TYPE_CHECKING:  # names used in annotations only
+    from .schema import Problem
 
-def verified_start(problem, start):
+
+def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
     """Return ``start`` re-verified for ``problem`` as a converged ``GraspResult``."""
     data = start.to_dict() if isinstance(start, GraspResult) else start
     if not isinstance(data, dict):

@@ -8,10 +8,14 @@ on this object can have. Results are mapped back to the world frame and checked 
 ``verify_force_closure`` (an LP and a qhull hull, no SDP).
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -28,6 +32,11 @@ from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Contact, GraspResult, Progress
 from ..status import Status
 
+if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.force_closure import GraspVariables
+    from ..grasp.posture import PostureVariables
+    from .schema import Problem
+
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
 VERIFY_TOLERANCE = 1e-5
@@ -40,7 +49,7 @@ class GraspPlanner:
     long-running node that sees many objects does not grow without bound.
     """
 
-    def __init__(self, cache_size=16):
+    def __init__(self, cache_size: int = 16):
         self._built = OrderedDict()
         # Link-target pairs the exact check found overlapping, per problem, and their
         # half-spaces: every later build keeps them apart (grasp.collision).
@@ -48,7 +57,8 @@ class GraspPlanner:
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
-    def plan(self, problem, progress=None, should_stop=None):
+    def plan(self, problem: Problem, progress: Callable[[Progress], None] | None = None,
+             should_stop: Callable[[], bool] | None = None) -> GraspResult:
         """Synthesize a force-closure grasp; ``converged`` only if verified."""
         start = time.perf_counter()
         reason = proved_infeasible(problem.contacts, problem.friction_coefficient,
@@ -140,11 +150,11 @@ class _Structure:
     """What one problem structure is built into; the robot fields only with a robot."""
 
     shape: object  # the shape the BMI is posed on: the first problem's UnitFrame.unit
-    grasp: object  # GraspVariables
-    relaxation: object
-    posture: object = None  # PostureVariables
-    posture_check: object = None
-    collisions: object = None  # CollisionCheck
+    grasp: GraspVariables
+    relaxation: SemidefiniteRelaxation
+    posture: PostureVariables | None = None
+    posture_check: PostureCheck | None = None
+    collisions: CollisionCheck | None = None
 
 
 def _build(problem, pairs=None):
@@ -168,7 +178,9 @@ def _build(problem, pairs=None):
 _DEFAULT_PLANNER = GraspPlanner()
 
 
-def plan(problem, progress=None, should_stop=None, planner=None):
+def plan(problem: Problem, progress: Callable[[Progress], None] | None = None,
+         should_stop: Callable[[], bool] | None = None,
+         planner: GraspPlanner | None = None) -> GraspResult:
     """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``).
 
     ``planner`` is the caller's own (a node keeps one, so that its jobs neither share the
@@ -240,7 +252,7 @@ def _shape_numbers(shape):
         yield from np.ravel(facet.shrunk_polygon - shape.center)
 
 
-def new_result(problem):
+def new_result(problem: Problem) -> GraspResult:
     linearized = problem.cone == "linearized"
     soft = problem.contact_model == "soft"
     robot = problem.robot is not None
@@ -334,7 +346,7 @@ POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear 
                    "object and the obstacles by exact distances (FCL)")
 
 
-def checked_by(result):
+def checked_by(result: GraspResult) -> str:
     """Say what verified the recorded grasp's force closure (the LP runs near the boundary)."""
     lp = result.verification.get("lp_margin") is not None
     return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
@@ -420,7 +432,7 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
     result.verification["reasons"].extend(failures)
 
 
-def edges_about(quaternion, normal, base):
+def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) -> np.ndarray:
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
     w, x, y, z = quaternion / np.linalg.norm(quaternion)
     rotation = Rotation.from_quat([x, y, z, w])
