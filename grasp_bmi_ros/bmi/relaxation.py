@@ -60,7 +60,7 @@ def fixed_structure_settings() -> clarabel.DefaultSettings:
 
 @dataclass
 class SdpSolution:
-    """One SDP call: Clarabel's status, the lifted point, and its cost in time."""
+    """One SDP call: the solver's status, the lifted point, and its cost in time."""
 
     status: Status  # FEASIBLE, INFEASIBLE, FAILED or CANCELLED
     solver_status: str
@@ -225,8 +225,9 @@ class SemidefiniteRelaxation:
         intermediate SDP whose point only seeds the next step); None keeps the defaults.
         ``should_stop`` is polled after every interior-point iteration: one SDP of a
         robot problem takes seconds, too long to wait for a cancel. Status ``cancelled``
-        when it stopped the solve. Through cvxpy, ``tolerance`` is not used (its
-        solvers' tolerances have no common names) and a stop is seen before the solve only.
+        when it stopped the solve. Through cvxpy, ``tolerance`` and
+        ``max_solver_iterations`` are not used (its solvers' settings have no common
+        names: each keeps its defaults) and a stop is seen before the solve only.
         """
         if self._cvxpy is not None:
             return self._solve_cvxpy(q, should_stop)
