@@ -20,7 +20,7 @@ setup(
         (f"share/{PACKAGE}/config/meshes", glob("config/meshes/*")),
         (f"share/{PACKAGE}/robots", glob(f"{PACKAGE}/robots/*.urdf")),
     ],
-    python_requires=">=3.10",
+    python_requires=">=3.11",  # enum.StrEnum (grasp_bmi_ros.status)
     install_requires=[
         "numpy",
         "scipy",
@@ -35,6 +35,8 @@ setup(
         "python-fcl",
         "matplotlib",
     ],
+    # `grasp-bmi reachability --ray`: Ray is 246 MB that nothing else needs.
+    extras_require={"ray": ["ray"]},
     zip_safe=True,
     maintainer="grasp_bmi_ros maintainers",
     maintainer_email="maintainers@grasp-bmi-ros.invalid",

@@ -45,13 +45,13 @@ from .grasp.geometry import QUATERNION_NORM_TOLERANCE
 from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
-from .planner import GraspResult, optimize, plan, problem_from_dict
-from .planner.schema import (CONE_TYPES, CONTACT_MODELS, MESH_SURFACES, OBJECT_FIELDS,
-                             OBJECT_TYPES)
-from .robots import shipped_robot_path
+from .planner import GraspPlanner, GraspResult, optimize, problem_from_dict
+from .planner.schema import (CONE_TYPES, CONTACT_MODELS, DIRECT_SOLVER, MESH_SURFACES,
+                             OBJECT_FIELDS, OBJECT_TYPES, solver_name)
+from .robots import DEFAULT_ROBOT, shipped_robot_path
+from .status import Status
 
 PACKAGE = "grasp_bmi_ros"
-SHIPPED_ROBOT = "irb140_robotiq"
 OPTIMIZE_METHODS = ("alternation", "binary-search")
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
@@ -67,7 +67,7 @@ OPTIMIZE_CONE = ("~/optimize needs cone: linearized (the SOS bound of eq. 28 is 
 PROGRESS_DEPTH = 100
 _MARKER_TYPES = {"sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
                  "arrow": Marker.ARROW, "triangles": Marker.TRIANGLE_LIST}
-_STATUS_LEVELS = {"converged": DiagnosticStatus.OK, "error": DiagnosticStatus.ERROR}
+_STATUS_LEVELS = {Status.CONVERGED: DiagnosticStatus.OK, Status.ERROR: DiagnosticStatus.ERROR}
 # A 8 cm cube, so that switching object.type to polyhedron alone gives a valid object.
 _CUBE = [coordinate for x in (-0.04, 0.04) for y in (-0.04, 0.04) for z in (-0.04, 0.04)
          for coordinate in (x, y, z)]
@@ -146,6 +146,9 @@ PARAMETERS = {
                                             0.0, 1.0)),
     "clearance": (0.0, _descriptor("With a robot: the least distance [m] every link keeps "
                                    "from the object and the obstacles.", 0.0, 1.0)),
+    "solver": (DIRECT_SOLVER, _descriptor(
+        f"The SDPs' solver: {DIRECT_SOLVER} (Clarabel's own API, the fastest) or a cvxpy "
+        "conic solver that is installed (SCS, CLARABEL, MOSEK, ...).")),
     "obstacles.planes": ([], _descriptor(
         "With a robot: planes the links stay above, px py pz nx ny nz of each in turn "
         "(a point on it and its normal, towards the free side) [m].", dynamic=True)),
@@ -236,6 +239,14 @@ def _names(values):
     return None if all(v.strip() for v in values) else "link names must not be empty"
 
 
+def _solver(value):
+    try:
+        solver_name(value)
+    except InputError as error:
+        return error.reason
+    return None
+
+
 def _faces(values):
     wrong = [v for v in values if v not in FACES + ("",)]
     return f"unknown faces {wrong}; faces: {', '.join(FACES)}" if wrong else None
@@ -262,6 +273,7 @@ CHECKS = {
     "robot.contact_faces": _faces,
     "robot.package_paths": _package_entries,
     "optimize.method": _choice(OPTIMIZE_METHODS),
+    "solver": _solver,
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.package_paths")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
@@ -419,12 +431,12 @@ def find_shipped_robot():
     """
     try:
         path = get_package_share_path(PACKAGE, print_warning=False) / "robots" / \
-            f"{SHIPPED_ROBOT}.urdf"
+            f"{DEFAULT_ROBOT}.urdf"
         if path.is_file():
             return path, "ament index"
     except (PackageNotFoundError, OSError):  # OSError: AMENT_PREFIX_PATH is not set
         pass
-    return shipped_robot_path(SHIPPED_ROBOT), "Python package data"
+    return shipped_robot_path(DEFAULT_ROBOT), "Python package data"
 
 
 def _ros_reason(error):
@@ -433,7 +445,8 @@ def _ros_reason(error):
     return f"{field_name}: {error.reason}"
 
 
-_PROBLEM_KEYS = ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed")
+_PROBLEM_KEYS = ("contacts", "friction_coefficient", "cone", "cone_edges", "epsilon", "seed",
+                 "solver")
 
 
 @dataclass(frozen=True)
@@ -537,6 +550,8 @@ class GraspPlannerNode(Node):
         self._topic_urdf = None
         self._last_built = None  # (request key, object message, problem): see _build
         self._closing = False
+        # The node's own: its jobs keep their built SDPs apart from the CLI's and the API's.
+        self._planner = GraspPlanner()
         rate = self.get_parameter("joint_states_rate").value
         if rate > 0:
             self.create_timer(1.0 / rate, self._republish_posture)
@@ -623,7 +638,7 @@ class GraspPlannerNode(Node):
 
     def _abandon(self, job):
         """Publish a job's cancelled result if the worker has not reached a stop poll yet."""
-        result = GraspResult(status="cancelled", message=(
+        result = GraspResult(status=Status.CANCELLED, message=(
             f"cancelled on request; the worker did not stop within {CANCEL_GRACE} s (an "
             "uninterruptible SDP or problem build), so its outcome is dropped"),
             object=job.object_dict())
@@ -695,29 +710,30 @@ class GraspPlannerNode(Node):
             if job.problem is None:
                 job.problem = self._build(job.request)
             if should_stop():
-                result = GraspResult(status="cancelled", message="cancelled on request",
+                result = GraspResult(status=Status.CANCELLED, message="cancelled on request",
                                      object=job.object_dict())
             elif job.kind == "plan":
-                result = plan(job.problem, progress=progress, should_stop=should_stop)
+                result = self._planner.plan(job.problem, progress, should_stop)
             else:
                 result = optimize(job.problem, method=job.request.values["optimize.method"],
                                   iterations=job.request.values["optimize.iterations"],
-                                  progress=progress, should_stop=should_stop)
+                                  progress=progress, should_stop=should_stop,
+                                  planner=self._planner)
         except InputError as error:
-            result = GraspResult(status="error", message=_ros_reason(error),
+            result = GraspResult(status=Status.ERROR, message=_ros_reason(error),
                                  object=job.object_dict())
         # A job must end with a result and leave the node serving, whatever went wrong.
         except Exception as error:
             if shutting_down():
                 # The node shutting down under the job (Ctrl-C) is no failure of the job.
-                result = GraspResult(status="cancelled", message="the node shut down",
+                result = GraspResult(status=Status.CANCELLED, message="the node shut down",
                                      object=job.object_dict())
             else:
                 self.get_logger().error(f"job {job.id} failed:\n{traceback.format_exc()}")
-                result = GraspResult(status="error",
+                result = GraspResult(status=Status.ERROR,
                                      message=f"{type(error).__name__}: {error}",
                                      object=job.object_dict())
-        if shutting_down() and result.status == "cancelled":
+        if shutting_down() and result.status == Status.CANCELLED:
             result.message = "the node shut down"
         self._finish(job, result)
 

@@ -12,9 +12,10 @@ import numpy as np
 from .polynomial import Quadratic, variable
 from .program import BilinearProgram, Constraint
 from .relaxation import SemidefiniteRelaxation
+from ..status import Status
 
 
-def first_order(expression, point):
+def first_order(expression: Quadratic | float, point: np.ndarray) -> Quadratic | float:
     """Return the expansion of a Quadratic (or number) about ``point``, degree <= 1."""
     if not isinstance(expression, Quadratic) or not expression.quadratic:
         return expression
@@ -26,7 +27,8 @@ def first_order(expression, point):
     return Quadratic(constant, linear)
 
 
-def linearize(program, point, trust_regions=()):
+def linearize(program: BilinearProgram, point: np.ndarray,
+              trust_regions: tuple = ()) -> BilinearProgram:
     """Return the program expanded about ``point``, with (indices, radius) trust regions.
 
     Tags carry over, so tagged constants can still be replaced in the expanded SDP.
@@ -47,14 +49,14 @@ def linearize(program, point, trust_regions=()):
     return expanded
 
 
-def variable_indices(*arrays):
+def variable_indices(*arrays) -> list[int]:
     """Return the indices of the entries that are bare variables x_i; skip the others."""
     found = (_bare_variable(e) for array in arrays
              for e in np.ravel(np.asarray(array, dtype=object)))
     return [index for index in found if index is not None]
 
 
-def assign(point, expressions, values):
+def assign(point: np.ndarray, expressions, values) -> None:
     """Set point[i] = value for each entry of ``expressions`` that is a bare variable x_i."""
     for e, value in zip(np.ravel(np.asarray(expressions, dtype=object)), np.ravel(values)):
         index = _bare_variable(e)
@@ -71,7 +73,8 @@ def _bare_variable(expression):
     return None
 
 
-def complete(program, point, known):
+def complete(program: BilinearProgram, point: np.ndarray,
+             known) -> tuple[np.ndarray, np.ndarray]:
     """Fill in the variables that equality rows determine once ``known`` ones are set.
 
     Rows that are affine in the still unknown variables (given the known ones) are
@@ -106,7 +109,7 @@ def complete(program, point, known):
     return point, mask
 
 
-def carry_over(program, names, x):
+def carry_over(program: BilinearProgram, names: list[str], x: np.ndarray) -> np.ndarray:
     """Return ``x`` (values of the variables ``names`` of another program) for ``program``.
 
     Variables are matched by name; those ``program`` adds are filled in by ``complete``
@@ -139,7 +142,7 @@ def _affine_in_unknowns(row, point, mask):
     return {i: c for i, c in coefficients.items() if c != 0.0}, offset
 
 
-def residual(program, point):
+def residual(program: BilinearProgram, point: np.ndarray) -> float:
     """Largest violation of any equality or inequality row at ``point``."""
     worst = 0.0
     for constraint in program.constraints:
@@ -155,7 +158,8 @@ def residual(program, point):
     return worst
 
 
-def restore(program, point, tolerance=1e-8, max_steps=8):
+def restore(program: BilinearProgram, point: np.ndarray, tolerance: float = 1e-8,
+            max_steps: int = 8) -> np.ndarray | None:
     """Return a feasible point near ``point`` by Gauss-Newton steps on the constraints.
 
     Each step solves min |y - point| over the first-order expansion about the last y (an
@@ -173,8 +177,8 @@ def restore(program, point, tolerance=1e-8, max_steps=8):
             [distance] + [variable(i) - target[i] for i in range(len(target))])
         expanded.set_cost(distance)
         relaxation = SemidefiniteRelaxation(expanded)
-        solution = relaxation.solve(relaxation.lift(expanded.cost)[0])
-        if solution.status != "feasible":
+        solution = relaxation.minimize_cost()
+        if solution.status != Status.FEASIBLE:
             return None
-        current = solution.z[:len(target)]
+        current = relaxation.variables(solution.z)[:len(target)]
     return current if residual(program, current) <= tolerance else None

@@ -36,9 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import CLARABEL_CONES, fixed_structure_settings
+from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_scales, svec_to_matrix
 
-_SQRT2 = np.sqrt(2.0)
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 _FULL_STEP_PROGRESS = 0.25
@@ -53,7 +52,7 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 class Polisher:
     """Gauss-Newton steps with cones on one ``BilinearProgram``, set up once."""
 
-    def __init__(self, program):
+    def __init__(self, program: BilinearProgram):
         # No reference to the program is kept: polisher_for's cache is keyed weakly by it.
         self.num_variables = n = program.num_variables
         by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
@@ -67,7 +66,7 @@ class Polisher:
                     self._tagged_rows.setdefault(constraint.tag, []).extend(
                         range(first, first + len(constraint.rows)))
                 size = constraint.size
-                row_scales = (_svec_scales(size) if kind == "psd"
+                row_scales = (svec_scales(size) if kind == "psd"
                               else [1.0] * len(constraint.rows))
                 for row, scale in zip(constraint.rows, row_scales):
                     r = len(constants)
@@ -103,7 +102,7 @@ class Polisher:
         self.num_jacobian_entries = len(unique)
         self._solver = None
 
-    def update_constants(self, tag, constants):
+    def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
         rows = self._tagged_rows[tag]
         constants = np.asarray(constants, dtype=float).ravel()
@@ -113,14 +112,14 @@ class Polisher:
 
     # -- evaluating the program --------------------------------------------------------
 
-    def values(self, x):
+    def values(self, x: np.ndarray) -> np.ndarray:
         """Every row of the program at x (PSD rows in scaled svec order)."""
         values = self._constants.copy()
         np.add.at(values, self._lin_r, self._lin_v * x[self._lin_i])
         np.add.at(values, self._q_r, self._q_v * x[self._q_i] * x[self._q_j])
         return values
 
-    def jacobian_entries(self, x):
+    def jacobian_entries(self, x: np.ndarray) -> np.ndarray:
         """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""
         entries = np.concatenate([self._lin_v, self._q_v * x[self._q_j],
                                   self._q_v * x[self._q_i]])
@@ -141,7 +140,7 @@ class Polisher:
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
 
-    def violation(self, x, values=None):
+    def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
         """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
         values = self.values(x) if values is None else values
         worst = [0.0]
@@ -154,13 +153,14 @@ class Polisher:
                                   minlength=len(self._lorentz_heads))
             worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
         for first, length, size in self._psd:
-            matrix = _svec_matrix(values[first:first + length], size)
+            matrix = svec_to_matrix(values[first:first + length], size)
             worst.append(-np.linalg.eigvalsh(matrix)[0])
         return float(max(worst))
 
     # -- stepping ----------------------------------------------------------------------
 
-    def polish(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+    def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
+               min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
         """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
 
         Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
@@ -251,24 +251,10 @@ class Polisher:
 _POLISHERS = weakref.WeakKeyDictionary()
 
 
-def polisher_for(program):
+def polisher_for(program: BilinearProgram) -> Polisher:
     """Return the one ``Polisher`` of ``program`` (set up on first use, dropped with it)."""
     if not isinstance(program, BilinearProgram):
         raise TypeError("polisher_for needs a BilinearProgram")
     if program not in _POLISHERS:
         _POLISHERS[program] = Polisher(program)
     return _POLISHERS[program]
-
-
-def _svec_scales(size):
-    return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
-
-
-def _svec_matrix(block, size):
-    matrix = np.zeros((size, size))
-    t = 0
-    for j in range(size):
-        for i in range(j + 1):
-            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
-            t += 1
-    return matrix

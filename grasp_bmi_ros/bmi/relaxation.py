@@ -7,8 +7,13 @@ M_k = [[X_{I_k I_k}, x_{I_k}], [x_{I_k}', 1]] >= 0 instead of one big M.
 
 The SDP is handed to Clarabel once. Sequential iterations only change the linear cost,
 through ``clarabel.DefaultSolver.update(q=...)``, so the KKT structure is never rebuilt.
+With ``solver`` other than ``DIRECT_SOLVER`` the same cones, A and b go to a cvxpy
+problem instead (``cvxpy_relaxation``), solved by that conic solver.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import time
 from dataclasses import dataclass
 
@@ -17,7 +22,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from ..status import Status
+from .polynomial import Quadratic
+from .program import BilinearProgram
+
 _SQRT2 = np.sqrt(2.0)
+# The relaxation handed to Clarabel's own API; any other solver name is cvxpy's.
+DIRECT_SOLVER = "clarabel-direct"
 _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
@@ -30,7 +41,7 @@ CLARABEL_CONES = {
 }
 
 
-def fixed_structure_settings():
+def fixed_structure_settings() -> clarabel.DefaultSettings:
     """Clarabel settings for a problem built once and then only updated.
 
     Presolve and chordal decomposition would change the problem Clarabel holds and
@@ -49,9 +60,9 @@ def fixed_structure_settings():
 
 @dataclass
 class SdpSolution:
-    """One SDP call: Clarabel's status, the lifted point, and its cost in time."""
+    """One SDP call: the solver's status, the lifted point, and its cost in time."""
 
-    status: str  # "feasible" | "infeasible" | "failed" | "cancelled"
+    status: Status  # FEASIBLE, INFEASIBLE, FAILED or CANCELLED
     solver_status: str
     z: np.ndarray
     solver_seconds: float
@@ -67,7 +78,8 @@ def _triangle_index(row, col):
 class SemidefiniteRelaxation:
     """The SDP relaxation of a ``BilinearProgram``, built once, re-solved with new costs."""
 
-    def __init__(self, program, max_solver_iterations=200):
+    def __init__(self, program: BilinearProgram, max_solver_iterations: int = 200,
+                 solver: str = DIRECT_SOLVER):
         start = time.perf_counter()
         self.program = program
         n = program.num_variables
@@ -82,6 +94,13 @@ class SemidefiniteRelaxation:
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
         self._assemble()
+        self.solver = solver
+        self._cvxpy = None
+        if solver != DIRECT_SOLVER:
+            from .cvxpy_relaxation import CvxpyRelaxation
+            self._cvxpy = CvxpyRelaxation(self._A, self._b, self._cone_specs, solver)
+            self.build_seconds = time.perf_counter() - start
+            return
         settings = fixed_structure_settings()
         settings.max_iter = max_solver_iterations
         # Iterative refinement stays on: without it the linearised posture steps of grasp
@@ -95,7 +114,7 @@ class SemidefiniteRelaxation:
 
     # -- lifting -----------------------------------------------------------------------
 
-    def lifted_column(self, i, j):
+    def lifted_column(self, i: int, j: int) -> int:
         """Column of X_ij in the lifted vector z = [x; svec-free entries of each X_k]."""
         ki, li = self._component_of[i]
         kj, lj = self._component_of[j]
@@ -103,7 +122,7 @@ class SemidefiniteRelaxation:
         lo, hi = (li, lj) if li <= lj else (lj, li)
         return self._offsets[ki] + _triangle_index(lo, hi)
 
-    def lift(self, expression):
+    def lift(self, expression: Quadratic) -> tuple[np.ndarray, float]:
         """(coefficients over z, constant) of a Quadratic with X_ij for x_i x_j."""
         coefficients = np.zeros(self.num_lifted)
         for i, c in expression.linear.items():
@@ -111,6 +130,10 @@ class SemidefiniteRelaxation:
         for (i, j), c in expression.quadratic.items():
             coefficients[self.lifted_column(i, j)] += c
         return coefficients, expression.constant
+
+    def variables(self, z: np.ndarray) -> np.ndarray:
+        """Return the program's variables x, read off a lifted point z = [x; ...]."""
+        return np.array(z[:self.program.num_variables], dtype=float)
 
     def _assemble(self):
         rows, cols, vals, b, cones = [], [], [], [], []
@@ -147,7 +170,7 @@ class SemidefiniteRelaxation:
             emit(constraint.rows)
             cones.append(("lorentz", len(constraint.rows)))
         for constraint in by_kind["psd"]:
-            emit(constraint.rows, _svec_scales(constraint.size))
+            emit(constraint.rows, svec_scales(constraint.size))
             cones.append(("psd", constraint.size))
         for k, members in enumerate(self.components):
             self._emit_moment_block(k, members, rows, cols, vals, b)
@@ -176,30 +199,38 @@ class SemidefiniteRelaxation:
                 else:
                     b.append(1.0)
 
-    def update_constants(self, tag, constants):
+    def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
         rows = self._tagged_rows[tag]
         constants = np.asarray(constants, dtype=float).ravel()
         if len(constants) != len(rows):
             raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
         self._b[rows] = constants
-        self._solver.update(b=self._b)
+        if self._cvxpy is not None:
+            self._cvxpy.update_constants(self._b)
+        else:
+            self._solver.update(b=self._b)
 
-    def tagged_constants(self):
+    def tagged_constants(self) -> dict[str, np.ndarray]:
         """{tag: the constant terms its constraints have now}, after update_constants."""
         return {tag: self._b[rows].copy() for tag, rows in self._tagged_rows.items()}
 
     # -- solving -----------------------------------------------------------------------
 
-    def solve(self, q, tolerance=None, should_stop=None):
+    def solve(self, q: np.ndarray, tolerance: float | None = None,
+              should_stop: Callable[[], bool] | None = None) -> SdpSolution:
         """Minimise q' z over the relaxation (only the cost changes between calls).
 
         ``tolerance`` loosens Clarabel's gap and feasibility tolerances for this call (an
         intermediate SDP whose point only seeds the next step); None keeps the defaults.
         ``should_stop`` is polled after every interior-point iteration: one SDP of a
         robot problem takes seconds, too long to wait for a cancel. Status ``cancelled``
-        when it stopped the solve.
+        when it stopped the solve. Through cvxpy, ``tolerance`` and
+        ``max_solver_iterations`` are not used (its solvers' settings have no common
+        names: each keeps its defaults) and a stop is seen before the solve only.
         """
+        if self._cvxpy is not None:
+            return self._solve_cvxpy(q, should_stop)
         if tolerance != self._tolerance:
             settings = self._solver.get_settings()
             defaults = clarabel.DefaultSettings()
@@ -222,18 +253,33 @@ class SemidefiniteRelaxation:
         solver_status = str(result.status)
         z = np.array(result.x)
         if solver_status in _FEASIBLE:
-            status = "feasible"
+            status = Status.FEASIBLE
         elif solver_status in _INFEASIBLE:
-            status = "infeasible"
+            status = Status.INFEASIBLE
         elif solver_status == "CallbackTerminated":
-            status = "cancelled"
+            status = Status.CANCELLED
         else:
-            status = "failed"
-        certified = status == "infeasible" and self._certificate_holds(np.array(result.z))
+            status = Status.FAILED
+        certified = status == Status.INFEASIBLE and self.certificate_holds(np.array(result.z))
         return SdpSolution(status, solver_status, z, seconds, result.iterations, certified)
 
-    def _certificate_holds(self, y, tol=1e-6):
-        """Check Clarabel's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
+    def _solve_cvxpy(self, q, should_stop):
+        if should_stop is not None and should_stop():
+            return SdpSolution(Status.CANCELLED, "cancelled before the solve",
+                               np.zeros(self.num_lifted), 0.0, 0)
+        status, solver_status, z, y, seconds, iterations = self._cvxpy.solve(q)
+        certified = status == Status.INFEASIBLE and y is not None \
+            and self.certificate_holds(y)
+        z = np.zeros(self.num_lifted) if z is None else np.asarray(z, dtype=float)
+        return SdpSolution(status, solver_status, z, seconds, iterations, certified)
+
+    def minimize_cost(self, tolerance: float | None = None,
+                      should_stop: Callable[[], bool] | None = None) -> SdpSolution:
+        """Solve the relaxation with the program's own cost (``solve`` of it, lifted)."""
+        return self.solve(self.lift(self.program.cost)[0], tolerance, should_stop)
+
+    def certificate_holds(self, y: np.ndarray, tol: float = 1e-6) -> bool:
+        """Check a solver's Farkas certificate ourselves: A'y = 0, b'y < 0, y in K*.
 
         Such a y proves the relaxation (hence the BMI) infeasible, independent of the
         solver's word: for any feasible z, 0 <= y's = y'(b - A z) = b'y < 0 is absurd.
@@ -248,7 +294,7 @@ class SemidefiniteRelaxation:
 
     # -- reading solutions -------------------------------------------------------------
 
-    def trace_cost(self):
+    def trace_cost(self) -> np.ndarray:
         """Cost vector of sum_k trace(X_k) (the trace heuristic of Algorithm 1)."""
         q = np.zeros(self.num_lifted)
         for k, members in enumerate(self.components):
@@ -256,7 +302,7 @@ class SemidefiniteRelaxation:
                 q[self._offsets[k] + _triangle_index(local, local)] = 1.0
         return q
 
-    def component_moments(self, z, k):
+    def component_moments(self, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
         members = self.components[k]
         m = len(members)
@@ -268,7 +314,8 @@ class SemidefiniteRelaxation:
         return z[members], X
 
 
-def _svec_scales(size):
+def svec_scales(size: int) -> list[float]:
+    """Row scales of svec: 1 on the diagonal, sqrt(2) off it (column-major upper triangle)."""
     return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]
 
 
@@ -286,7 +333,8 @@ def _product_components(n, monomials):
     return [np.array(members) for members in groups.values()]
 
 
-def _svec_to_matrix(block, dim):
+def svec_to_matrix(block: np.ndarray, dim: int) -> np.ndarray:
+    """Return the symmetric dim x dim matrix whose svec is ``block``."""
     matrix = np.zeros((dim, dim))
     t = 0
     for j in range(dim):
@@ -304,7 +352,7 @@ def _dual_cone_violation(y, cone_specs):
         length = dim * (dim + 1) // 2 if kind == "psd" else dim
         block = y[start:start + length]
         if kind == "psd":
-            worst = max(worst, -float(np.linalg.eigvalsh(_svec_to_matrix(block, dim))[0]))
+            worst = max(worst, -float(np.linalg.eigvalsh(svec_to_matrix(block, dim))[0]))
         elif kind == "nonnegative":
             worst = max(worst, -float(np.min(block)))
         elif kind == "lorentz":

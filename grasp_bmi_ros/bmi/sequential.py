@@ -21,6 +21,9 @@ cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not clo
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import time
 from dataclasses import dataclass, field
 
@@ -28,7 +31,9 @@ import numpy as np
 
 from .polish import polisher_for
 from .polynomial import evaluate
+from .program import BilinearProgram
 from .relaxation import SemidefiniteRelaxation
+from ..status import Status
 
 _TIGHT_BELOW_GAP = 1e-3
 
@@ -75,7 +80,7 @@ class SequentialSdpOptions:
     # first relaxation's solution. It only moves where the iterations start: the first
     # relaxation is still solved (its infeasibility still decides) and restarts return
     # to it.
-    start: np.ndarray = None
+    start: np.ndarray | None = None
 
 
 @dataclass
@@ -98,42 +103,46 @@ class BmiResult:
     ``not_converged`` (nothing can be inferred), ``cancelled`` or ``solver_failed``.
     """
 
-    status: str
-    x: np.ndarray = None
-    rank_residuals: list = field(default_factory=list)
+    status: Status
+    x: np.ndarray | None = None
+    rank_residuals: list[float] = field(default_factory=list)
     sdp_calls: int = 0
     build_seconds: float = 0.0
     solver_seconds: float = 0.0
     total_seconds: float = 0.0
-    solver_iterations: list = field(default_factory=list)
+    solver_iterations: list[int] = field(default_factory=list)
     solver_status: str = ""
     infeasibility_certified: bool = False
-    relaxation_lower_bound: float = None
-    cost: float = None
+    relaxation_lower_bound: float | None = None
+    cost: float | None = None
     restarts: int = 0
     # Converged by polishing x_k (and accepted by the caller's check), not by rank gap.
     polished: bool = False
-    residual: float = None  # the program's largest violation at a polished x
+    residual: float | None = None  # the program's largest violation at a polished x
     polish_attempts: int = 0
     polish_seconds: float = 0.0
     # trace(X) - x'x per iteration, summed over blocks: what convergence is judged on
     # (t_k also counts the distance to the randomised linearisation point).
-    rank_gaps: list = field(default_factory=list)
+    rank_gaps: list[float] = field(default_factory=list)
 
     @property
-    def rank_residual(self):
+    def rank_residual(self) -> float | None:
         return self.rank_residuals[-1] if self.rank_residuals else None
 
     @property
-    def rank_gap(self):
+    def rank_gap(self) -> float | None:
         return self.rank_gaps[-1] if self.rank_gaps else None
 
-    def value(self, expressions):
+    def value(self, expressions) -> np.ndarray:
         """Evaluate polynomials of the program's variables at the solution."""
         return evaluate(expressions, self.x)
 
 
-def solve_bmi(problem, options=None, progress=None, should_stop=None, accept=None):
+def solve_bmi(problem: BilinearProgram | SemidefiniteRelaxation,
+              options: SequentialSdpOptions | None = None,
+              progress: Callable[[IterationReport], None] | None = None,
+              should_stop: Callable[[], bool] | None = None,
+              accept: Callable[[np.ndarray], bool] | None = None) -> BmiResult:
     """Run Algorithm 1 on a ``BilinearProgram`` or an already built relaxation.
 
     Passing a ``SemidefiniteRelaxation`` reuses its SDP (only costs change), which is
@@ -172,18 +181,18 @@ class _Run:
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
-        self.result = BmiResult(status="not_converged")
+        self.result = BmiResult(status=Status.NOT_CONVERGED)
 
     def execute(self):
         result = self.result
         if self.has_cost:
             first = self._call(self.cost_vector)
-            if first is None or first.status != "feasible":
+            if first is None or first.status != Status.FEASIBLE:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
         weight = self.options.rank_weight
         first = self._call(self.cost_vector * self.has_cost + weight * self.trace)
-        if first is None or first.status != "feasible":
+        if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
@@ -207,21 +216,21 @@ class _Run:
             solution = self._call(q, self.options.intermediate_tolerance if loose else None)
             if solution is None:
                 return result
-            if solution.status != "feasible":
-                result.status = "solver_failed"
+            if solution.status != Status.FEASIBLE:
+                result.status = Status.SOLVER_FAILED
                 break
             z = solution.z
             moments = self._moments(z)
             t = self._rank_residual(moments, x_lin)
             result.rank_residuals.append(t)
-            result.x = z[: self.relaxation.program.num_variables].copy()
+            result.x = self.relaxation.variables(z)
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
             gap = self._rank_gap(moments)
             result.rank_gaps.append(gap)
             if gap <= self.options.rank_tolerance:
-                result.status = "converged"
+                result.status = Status.CONVERGED
                 return result
             if not self.has_cost and gap <= self.options.polish_gap \
                     and self._polish(z, moments, self.options.polish_draws):
@@ -238,7 +247,7 @@ class _Run:
             restarted = moments is first_moments
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
-        result.x = z[: self.relaxation.program.num_variables].copy()
+        result.x = self.relaxation.variables(z)
         return result
 
     def _polish(self, z, moments, draws):
@@ -250,13 +259,12 @@ class _Run:
         """
         result = self.result
         if self.should_stop():
-            result.status = "cancelled"
+            result.status = Status.CANCELLED
             return True
         polisher = polisher_for(self.relaxation.program)
         # Tagged constants may have been replaced in the relaxation since it was built.
         for tag, constants in self.relaxation.tagged_constants().items():
             polisher.update_constants(tag, constants)
-        n = self.relaxation.program.num_variables
         # Laplace's estimate of the chance that a polish succeeds, from this run only (so
         # that a seed gives the same grasp whatever was planned before).
         if (self.polish_successes + 1) / (result.polish_attempts + 2) \
@@ -264,7 +272,7 @@ class _Run:
             draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
         for k in range(draws + 1):
             start = time.perf_counter()
-            candidate = z[:n].copy()
+            candidate = self.relaxation.variables(z)
             if k:
                 for members, point in zip(self.relaxation.components,
                                           self._draw(moments, self.polish_rng)):
@@ -274,7 +282,7 @@ class _Run:
             self.polish_successes += x is not None
             result.polish_seconds += time.perf_counter() - start
             if x is not None and (self.accept is None or self.accept(x)):
-                result.x, result.status, result.polished = x, "converged", True
+                result.x, result.status, result.polished = x, Status.CONVERGED, True
                 result.residual = polisher.violation(x)
                 return True
         return False
@@ -283,16 +291,16 @@ class _Run:
         result = self.result
         if solution is None:
             return result
-        if solution.status == "infeasible":
-            result.status = "infeasible"
+        if solution.status == Status.INFEASIBLE:
+            result.status = Status.INFEASIBLE
             result.infeasibility_certified = solution.infeasibility_certified
         else:
-            result.status = "solver_failed"
+            result.status = Status.SOLVER_FAILED
         return result
 
     def _call(self, q, tolerance=None):
         if self.should_stop():
-            self.result.status = "cancelled"
+            self.result.status = Status.CANCELLED
             return None
         solution = self.relaxation.solve(q, tolerance, self.should_stop)
         result = self.result
@@ -300,8 +308,8 @@ class _Run:
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
-        if solution.status == "cancelled":
-            result.status = "cancelled"
+        if solution.status == Status.CANCELLED:
+            result.status = Status.CANCELLED
             return None
         return solution
 

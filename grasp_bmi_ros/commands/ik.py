@@ -3,8 +3,9 @@
 import sys
 
 from ..errors import InputError
-from ..robots import SHIPPED_ROBOTS
+from ..robots import DEFAULT_ROBOT
 from .common import EXIT_NO_RESULT, EXIT_OK, CancelOnInterrupt, check_writable, write_json
+from ..status import Status
 
 
 def parse_vector(text, flag):
@@ -28,7 +29,7 @@ def write_result(data, path, flag="--out"):
 
 def add_robot_arguments(parser):
     """--robot, --base-link, --link and --point, shared with ``reachability``."""
-    parser.add_argument("--robot", default=SHIPPED_ROBOTS[0],
+    parser.add_argument("--robot", default=DEFAULT_ROBOT,
                         help="URDF file or shipped robot name (default: %(default)s)")
     parser.add_argument("--base-link", help="root of the kinematic tree (default: the URDF's)")
     parser.add_argument("--link", help="link whose point must reach (default: palm)")
@@ -64,9 +65,9 @@ def run(args):
     if result is None:  # Ctrl-C while the robot loaded or the program was built
         raise KeyboardInterrupt
     if cancel.requested.is_set():
-        result.status = "cancelled"
+        result.status = Status.CANCELLED
         result.message = f"cancelled on request (Ctrl-C); {result.message}"
     print(f"ik: {result.status}, {result.sdp_calls} SDP calls, {result.seconds:.3f} s. "
           f"{result.message}", file=sys.stderr)
     write_result(result.to_dict(), args.out)
-    return EXIT_OK if result.status == "converged" else EXIT_NO_RESULT
+    return EXIT_OK if result.status == Status.CONVERGED else EXIT_NO_RESULT

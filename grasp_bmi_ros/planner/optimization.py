@@ -34,17 +34,18 @@ from .hand_posture import HandPosture
 from .start_grasp import verified_start
 from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_grasp,
                         verify_posture)
+from ..status import Status
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
-             start=None):
+             start=None, planner=None):
     """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
 
     Starts from ``start`` (a result of plan() or optimize(), or its JSON; verified for
     this problem) or else from plan()'s grasp. Returns the start's result with the best
     verified grasp, ``q1_lower_bound`` (its SOS bound, never above its exact Q1),
     ``initial_q1`` and ``history`` (the start, then one entry per iteration).
-    ``should_stop`` is polled before every SDP.
+    ``should_stop`` is polled before every SDP. ``planner``: as for ``plan()``.
     """
     if method not in ALGORITHMS:
         raise InputError("method", f"must be one of {', '.join(ALGORITHMS)}, got {method!r}")
@@ -58,9 +59,9 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
         raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
                          "of eq. 28 is over the cone edges of eq. 22)")
     started = time.perf_counter()
-    initial = plan(problem, progress, should_stop) if start is None \
+    initial = plan(problem, progress, should_stop, planner) if start is None \
         else verified_start(problem, start)
-    if initial.status != "converged":
+    if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
     search = Search(problem, initial, progress, should_stop, started)
@@ -225,7 +226,7 @@ class Search:
         bmi = solve_bmi(problem, options, report, self.stop_requested)
         self.sdp_calls += bmi.sdp_calls
         self.solve_seconds += bmi.solver_seconds
-        self.cancelled = self.cancelled or bmi.status == "cancelled"
+        self.cancelled = self.cancelled or bmi.status == Status.CANCELLED
         return bmi
 
     # -- reporting -----------------------------------------------------------------------
@@ -279,7 +280,7 @@ class Search:
         result.sdp_calls = self.sdp_calls
         result.solve_seconds = self.solve_seconds
         result.total_seconds = time.perf_counter() - self.start
-        result.status = "cancelled" if self.cancelled else "converged"
+        result.status = Status.CANCELLED if self.cancelled else Status.CONVERGED
         if evaluation is None:
             result.message = ("no SOS bound for the start (cancelled or SDP failed); "
                               "plan()'s grasp is returned")

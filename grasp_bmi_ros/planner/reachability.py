@@ -7,6 +7,7 @@ histogram of SDP calls of the reachable samples (Fig. 14).
 """
 
 import concurrent.futures
+import importlib.util
 import csv
 import signal
 import time
@@ -21,11 +22,13 @@ from matplotlib.ticker import MaxNLocator
 from ..errors import InputError
 from ..grasp.robot_model import load_robot
 from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
+from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
-CLASS_COLOURS = {"converged": "green", "infeasible": "red", "not_converged": "blue"}
+RAY_MISSING = "needs Ray, which is an extra: pip install 'grasp_bmi_ros[ray]'"
+CLASS_COLOURS = {Status.CONVERGED: "green", Status.INFEASIBLE: "red", Status.NOT_CONVERGED: "blue"}
 # Marker areas: visible at 10000 samples; the rare undecided samples must stand out.
-CLASS_SIZES = {"converged": 4, "infeasible": 4, "not_converged": 16}
+CLASS_SIZES = {Status.CONVERGED: 4, Status.INFEASIBLE: 4, Status.NOT_CONVERGED: 16}
 CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp_calls.png"
 # The paper's Fig. 14 statistic: reachable samples solved within this many SDP calls.
 FEW_SDP_CALLS = 5
@@ -63,6 +66,9 @@ class ReachabilityJob:
         if not (np.isfinite(size) and size > 0):
             raise InputError("box_size", f"must be a positive number, got {self.box_size!r}")
         vector3(self.box_center, "box_center")
+        # Ray is an extra (246 MB): found now, not once the robot is loaded.
+        if self.ray_address and importlib.util.find_spec("ray") is None:
+            raise InputError("ray_address", RAY_MISSING)
 
 
 @dataclass
@@ -85,7 +91,7 @@ class ReachabilityMap:
     def summary(self):
         """Return counts and fractions of the classes, IK timing, the Fig. 14 statistic."""
         counts = {status: self.statuses.count(status) for status in CLASS_COLOURS}
-        reachable = self.sdp_calls[np.array(self.statuses) == "converged"]
+        reachable = self.sdp_calls[np.array(self.statuses) == Status.CONVERGED]
         total = len(self.statuses)
         return {
             "samples": total,
@@ -222,7 +228,7 @@ def _run_on_ray(job, spec, chunks, progress):
     try:
         import ray
     except ImportError:
-        raise InputError("ray_address", "Ray is not installed (pip install ray)") from None
+        raise InputError("ray_address", RAY_MISSING) from None
     ray.init(address=job.ray_address, ignore_reinit_error=True, log_to_driver=False)
     actors = [ray.remote(_RayWorker).remote(spec) for _ in range(job.workers)]
     total = sum(len(chunk) for chunk in chunks)
@@ -295,7 +301,7 @@ def _plot_histogram(reach_map, path):
     figure = Figure(figsize=(6, 4))
     FigureCanvasAgg(figure)
     axes = figure.add_subplot()
-    calls = reach_map.sdp_calls[np.array(reach_map.statuses) == "converged"]
+    calls = reach_map.sdp_calls[np.array(reach_map.statuses) == Status.CONVERGED]
     if len(calls):
         axes.hist(calls, bins=np.arange(0.5, calls.max() + 1.5), color="green")
         share = np.mean(calls <= FEW_SDP_CALLS)

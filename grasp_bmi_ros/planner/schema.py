@@ -6,12 +6,16 @@ silently dropped or altered: unknown keys and keys that the object type does not
 errors too.
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..bmi.relaxation import DIRECT_SOLVER
 from ..errors import InputError
 from ..grasp.collision import collision_elements, parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
@@ -19,6 +23,12 @@ from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
 from ..grasp.mesh_paths import package_paths
 from ..grasp.robot_model import load_robot
+from ..robots import DEFAULT_ROBOT
+
+if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.collision import BoxObstacle, PlaneObstacle
+    from ..grasp.finger_contacts import ContactSpec
+    from ..grasp.robot_model import RobotModel
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
 # The shape fields each object type takes (besides position, orientation, frame_id).
@@ -41,7 +51,7 @@ POSE_FIELDS = ("position", "orientation", "frame_id")
 CONE_TYPES = ("nonlinear", "linearized")
 PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_edges",
                   "epsilon", "seed", "wrench_weights", "max_iterations", "attempts", "robot",
-                  "contact_model", "torsional_friction", "obstacles", "clearance")
+                  "contact_model", "torsional_friction", "obstacles", "clearance", "solver")
 CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override", "package_paths")
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
@@ -74,11 +84,11 @@ class ObjectSpec:
 
     type: str
     fields: dict
-    shape: object
+    shape: object  # a grasp.geometry shape, MeshSurface or cloud surface
     pose: Pose
     frame_id: str = "world"
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         data = {"type": self.type, **self.fields}
         data["position"] = self.pose.position.tolist()
         data["orientation"] = self.pose.orientation.tolist()
@@ -98,12 +108,12 @@ class RobotSpec:
 
     urdf: str
     base_link: str
-    contact_faces: tuple
-    joint_limits_override: dict
-    model: object = field(repr=False, compare=False)
-    limits: dict = field(repr=False, compare=False)
+    contact_faces: tuple[tuple[str, ContactSpec], ...]
+    joint_limits_override: dict[str, tuple[float, float]]
+    model: RobotModel = field(repr=False, compare=False)
+    limits: dict[str, tuple[float | None, float | None]] = field(repr=False, compare=False)
     # robot.package_paths: (NAME, folder) pairs where package:// meshes are found first.
-    package_paths: tuple = ()
+    package_paths: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -119,18 +129,20 @@ class Problem:
     seed: int
     max_iterations: int
     attempts: int
-    wrench_weights: np.ndarray = None
-    robot: RobotSpec = None
+    wrench_weights: np.ndarray | None = None
+    robot: RobotSpec | None = None
     # Soft fingers (contact_model "soft") resist a torsion |tau| <= gamma f_n about the
     # normal; gamma = torsional_friction, in metres (N m per N of normal force).
     contact_model: str = "point"
     torsional_friction: float = 0.0
     # With a robot: obstacles (grasp.collision) and the least distance every link keeps.
-    obstacles: tuple = ()
+    obstacles: tuple[PlaneObstacle | BoxObstacle, ...] = ()
     clearance: float = 0.0
+    # The SDPs' solver: DIRECT_SOLVER (Clarabel's own API), or a cvxpy solver's name.
+    solver: str = DIRECT_SOLVER
 
 
-def problem_from_dict(data, base_dir=None):
+def problem_from_dict(data: dict, base_dir: str | Path | None = None) -> Problem:
     """Validate plain problem data (a parsed YAML mapping) into a ``Problem``."""
     if not isinstance(data, dict):
         raise InputError("problem", f"must be a mapping, got {type(data).__name__}")
@@ -168,7 +180,25 @@ def problem_from_dict(data, base_dir=None):
         torsional_friction=gamma,
         obstacles=parse_obstacles(data.get("obstacles", [])),
         clearance=_number(data.get("clearance", 0.0), "clearance", minimum=0.0),
+        solver=solver_name(data.get("solver", DIRECT_SOLVER)),
     )
+
+
+def solver_name(value: str) -> str:
+    """Return the ``solver`` setting: DIRECT_SOLVER, or a cvxpy solver's name in capitals.
+
+    cvxpy (0.7 s to import) is imported only to check a name other than the default.
+    """
+    if value == DIRECT_SOLVER:
+        return value
+    if not isinstance(value, str):
+        raise InputError("solver", f"must be a string, got {value!r}")
+    from ..bmi.cvxpy_relaxation import sdp_solvers
+    installed = sdp_solvers()
+    if value.upper() not in installed:
+        raise InputError("solver", f"must be {DIRECT_SOLVER} or an installed cvxpy solver "
+                                   f"that takes SDPs ({', '.join(installed)}), got {value!r}")
+    return value.upper()
 
 
 def _contact_model(data):
@@ -279,7 +309,7 @@ def _robot(data, contacts, base_dir):
     if not isinstance(data, dict):
         raise InputError("robot", "must be a mapping")
     _reject_unknown(data, ROBOT_FIELDS, "robot.")
-    urdf = data.get("urdf", "irb140_robotiq")
+    urdf = data.get("urdf", DEFAULT_ROBOT)
     if not isinstance(urdf, str) or not urdf.strip():
         raise InputError("robot.urdf", "must be a path, a shipped robot name or URDF text")
     if base_dir is not None and not urdf.lstrip().startswith("<") and \

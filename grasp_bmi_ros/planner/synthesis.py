@@ -8,10 +8,14 @@ on this object can have. Results are mapped back to the world frame and checked 
 ``verify_force_closure`` (an LP and a qhull hull, no SDP).
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
 import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -24,8 +28,14 @@ from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
 from ..grasp.quality import (Q1_CONE_EDGES, canonical_cone_edges, verify_force_closure,
                              verify_on_surface)
-from ..grasp.unit_frame import UnitFrame
+from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Contact, GraspResult, Progress
+from ..status import Status
+
+if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.force_closure import GraspVariables
+    from ..grasp.posture import PostureVariables
+    from .schema import Problem
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
@@ -39,7 +49,7 @@ class GraspPlanner:
     long-running node that sees many objects does not grow without bound.
     """
 
-    def __init__(self, cache_size=16):
+    def __init__(self, cache_size: int = 16):
         self._built = OrderedDict()
         # Link-target pairs the exact check found overlapping, per problem, and their
         # half-spaces: every later build keeps them apart (grasp.collision).
@@ -47,7 +57,8 @@ class GraspPlanner:
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
-    def plan(self, problem, progress=None, should_stop=None):
+    def plan(self, problem: Problem, progress: Callable[[Progress], None] | None = None,
+             should_stop: Callable[[], bool] | None = None) -> GraspResult:
         """Synthesize a force-closure grasp; ``converged`` only if verified."""
         start = time.perf_counter()
         reason = proved_infeasible(problem.contacts, problem.friction_coefficient,
@@ -55,7 +66,7 @@ class GraspPlanner:
                                    problem.contact_model)
         if reason is not None:
             result = new_result(problem)
-            result.status = "infeasible"
+            result.status = Status.INFEASIBLE
             result.message = f"no force-closure grasp exists: {reason}"
             result.total_seconds = time.perf_counter() - start
             return result
@@ -80,14 +91,14 @@ class GraspPlanner:
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
                                 lambda x: _accept(problem, structure, x, result))
                 reporter.absorb(bmi)
-                if bmi.status == "infeasible":
+                if bmi.status == Status.INFEASIBLE:
                     _report_infeasible(result, bmi, problem, structure)
                     break
-                if bmi.status == "cancelled":
-                    result.status, result.message = "cancelled", "cancelled on request"
+                if bmi.status == Status.CANCELLED:
+                    result.status, result.message = Status.CANCELLED, "cancelled on request"
                     break
-                if bmi.status != "converged":
-                    result.status = "not_converged"
+                if bmi.status != Status.CONVERGED:
+                    result.status = Status.NOT_CONVERGED
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
                                       if bmi.rank_gaps else bmi.solver_status)
@@ -139,11 +150,11 @@ class _Structure:
     """What one problem structure is built into; the robot fields only with a robot."""
 
     shape: object  # the shape the BMI is posed on: the first problem's UnitFrame.unit
-    grasp: object  # GraspVariables
-    relaxation: object
-    posture: object = None  # PostureVariables
-    posture_check: object = None
-    collisions: object = None  # CollisionCheck
+    grasp: GraspVariables
+    relaxation: SemidefiniteRelaxation
+    posture: PostureVariables | None = None
+    posture_check: PostureCheck | None = None
+    collisions: CollisionCheck | None = None
 
 
 def _build(problem, pairs=None):
@@ -153,21 +164,29 @@ def _build(problem, pairs=None):
                problem.torsional_friction / frame.size)
     if problem.robot is None:
         program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
-        return _Structure(frame.unit, grasp, SemidefiniteRelaxation(program))
+        return _Structure(frame.unit, grasp,
+                          SemidefiniteRelaxation(program, solver=problem.solver))
     robot = problem.robot
     model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(frame, robot.model, robot.limits,
                                              robot.contact_faces, *options, collisions=model)
-    return _Structure(frame.unit, posture.grasp, SemidefiniteRelaxation(program), posture,
+    return _Structure(frame.unit, posture.grasp,
+                      SemidefiniteRelaxation(program, solver=problem.solver), posture,
                       PostureCheck(robot.model, robot.limits), CollisionCheck(model))
 
 
 _DEFAULT_PLANNER = GraspPlanner()
 
 
-def plan(problem, progress=None, should_stop=None):
-    """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``)."""
-    return _DEFAULT_PLANNER.plan(problem, progress, should_stop)
+def plan(problem: Problem, progress: Callable[[Progress], None] | None = None,
+         should_stop: Callable[[], bool] | None = None,
+         planner: GraspPlanner | None = None) -> GraspResult:
+    """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``).
+
+    ``planner`` is the caller's own (a node keeps one, so that its jobs neither share the
+    module's cache nor wait for its lock); None: the module's.
+    """
+    return (planner or _DEFAULT_PLANNER).plan(problem, progress, should_stop)
 
 
 class _Reporter:
@@ -208,7 +227,7 @@ def _structure_key(problem):
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
            problem.epsilon, problem.contact_model,
-           round(problem.torsional_friction / shape.size, 12))
+           round(problem.torsional_friction / shape.size, 12), problem.solver)
     robot = problem.robot
     if robot is None:
         return key
@@ -233,11 +252,11 @@ def _shape_numbers(shape):
         yield from np.ravel(facet.shrunk_polygon - shape.center)
 
 
-def new_result(problem):
+def new_result(problem: Problem) -> GraspResult:
     linearized = problem.cone == "linearized"
     soft = problem.contact_model == "soft"
     robot = problem.robot is not None
-    return GraspResult(status="not_converged", object=problem.object.to_dict(),
+    return GraspResult(status=Status.NOT_CONVERGED, object=problem.object.to_dict(),
                        friction_coefficient=problem.friction_coefficient, cone=problem.cone,
                        num_cone_edges=problem.cone_edges if linearized else None,
                        contact_model=problem.contact_model,
@@ -252,7 +271,7 @@ def _report_infeasible(result, bmi, problem, structure):
     if collisions is not None and collisions.model.pairs:
         # The half-spaces are sufficient for clearance, not necessary: the certificate
         # proves only that no grasp keeps these links in them.
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = ("no grasp keeps the links in the collision half-spaces chosen "
                           f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
                           "are sufficient, not necessary, so this proves nothing more")
@@ -266,7 +285,7 @@ def _report_infeasible(result, bmi, problem, structure):
         # for other fingers, or other faces of these.
         fingers = "" if problem.robot is None else (
             ", each on its robot.contact_faces entry at a posture within the joint limits,")
-        result.status = "infeasible"
+        result.status = Status.INFEASIBLE
         result.message = (
             f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
             f"{n} contacts on the admissible region{fingers} has G G' >= eps D (eq. 8a as "
@@ -275,9 +294,9 @@ def _report_infeasible(result, bmi, problem, structure):
             f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
     else:
-        result.status = "not_converged"
-        result.message = ("Clarabel reported the relaxation infeasible but its certificate "
-                          f"did not verify ({bmi.solver_status})")
+        result.status = Status.NOT_CONVERGED
+        result.message = (f"{problem.solver} reported the relaxation infeasible but its "
+                          f"certificate did not verify ({bmi.solver_status})")
 
 
 def _accept(problem, structure, x, result):
@@ -292,34 +311,31 @@ def _accept(problem, structure, x, result):
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
     if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
         return False
-    forces = evaluate(grasp.forces, x)
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [frame.vector_to_world(edges_about(evaluate(cone.quaternion, x), normal, base))
+        edges = [edges_about(evaluate(cone.quaternion, x), normal, base)
                  for cone, normal in zip(grasp.cones, normals)]
-    world_points = frame.to_world(projected)
-    world_normals = frame.vector_to_world(normals)
-    world_forces = frame.vector_to_world(forces)
-    # tau of the unit-size object, times the size: N m for the same force scale.
-    torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x) * frame.size
+    torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x)
+    world = frame.contacts_to_world(Contacts(projected, normals, evaluate(grasp.forces, x),
+                                             edges, torsions))
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
-    record_grasp(problem, world_points, world_normals, world_forces, edges, result,
-                 off_region * frame.size, links, torsions)
+    record_grasp(problem, world.points, world.normals, world.forces, world.edges, result,
+                 off_region * frame.size, links, world.torsions)
     if structure.posture is not None:
-        _verify_posture(structure, x, world_points, world_normals, result)
+        _verify_posture(structure, x, world.points, world.normals, result)
     reasons = result.verification["reasons"]
     if reasons:
-        result.status = "not_converged"
+        result.status = Status.NOT_CONVERGED
         result.message = "independent check failed: " + "; ".join(reasons)
         return False
-    result.status = "converged"
+    result.status = Status.CONVERGED
     result.message = "force closure verified by " + checked_by(result) + (
         POSTURE_CHECKED if structure.posture else "")
     return True
@@ -330,7 +346,7 @@ POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear 
                    "object and the obstacles by exact distances (FCL)")
 
 
-def checked_by(result):
+def checked_by(result: GraspResult) -> str:
     """Say what verified the recorded grasp's force closure (the LP runs near the boundary)."""
     lp = result.verification.get("lp_margin") is not None
     return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
@@ -416,7 +432,7 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
     result.verification["reasons"].extend(failures)
 
 
-def edges_about(quaternion, normal, base):
+def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) -> np.ndarray:
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
     w, x, y, z = quaternion / np.linalg.norm(quaternion)
     rotation = Rotation.from_quat([x, y, z, w])
