@@ -211,12 +211,11 @@ class Polisher:
         data = np.concatenate([-self.jacobian_entries(x), -np.ones(k)])
         # Row r of the step is values[r] + J[r] d: A (d, e) + s = b, s in the cone.
         b = self.values(x)
-        P = sp.diags(np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2,
-                     format="csc")
+        diagonal = np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2
         if self._solver is None:
-            self._setup(P, data, b)
+            self._setup(sp.diags(diagonal, format="csc"), data, b)
         else:
-            self._solver.update(P=P.data, A=data, b=b)
+            self._solver.update(P=diagonal, A=data, b=b)  # P's nonzeros: its diagonal
         # Far from feasible a rough step does as well as an exact one (the next violation
         # is ~worst^2 either way); only the last steps need the tight gap.
         self._set_gap(_ROUGH_GAP if worst > _ROUGH_ABOVE else _FINE_GAP)
@@ -229,6 +228,10 @@ class Polisher:
         if gap != self._gap:
             settings = self._solver.get_settings()
             settings.tol_gap_abs = settings.tol_gap_rel = self._gap = gap
+            # Rough steps need no iterative refinement: measured 15-30% faster per QP and
+            # the same steps on the peers problems. Fine ones do (a 1e-9 polish fails
+            # without it).
+            settings.iterative_refinement_enable = gap == _FINE_GAP
             self._solver.update(settings=settings)
 
     def _setup(self, P, data, b):

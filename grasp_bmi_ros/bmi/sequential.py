@@ -182,7 +182,12 @@ class _Run:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
         weight = self.options.rank_weight
-        first = self._call(self.cost_vector * self.has_cost + weight * self.trace)
+        first_cost = self.cost_vector * self.has_cost + weight * self.trace
+        # Feasibility: the first relaxation is solved loosely too (its point only seeds
+        # the polish and the linearisation); _call re-solves it tightly unless Clarabel
+        # calls it solved, and _confirm_infeasibility does at the end of a failed run.
+        first = self._call(first_cost, None if self.has_cost
+                           else self.options.intermediate_tolerance)
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
@@ -239,7 +244,21 @@ class _Run:
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
         result.x = z[: self.relaxation.program.num_variables].copy()
+        if not self.has_cost:
+            self._confirm_infeasibility(first_cost)
         return result
+
+    def _confirm_infeasibility(self, first_cost):
+        """Solve the first relaxation tightly after a run that failed from a loose one.
+
+        A loose solve may call a relaxation solved that is infeasible by less than its
+        tolerance; the tight one then gives the Farkas certificate a tight first solve
+        would have given (the feasible set is the same for every cost).
+        """
+        solution = self._call(first_cost)
+        if solution is not None and solution.status == "infeasible":
+            self.result.status = "infeasible"
+            self.result.infeasibility_certified = solution.infeasibility_certified
 
     def _polish(self, z, moments, draws):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
@@ -291,19 +310,32 @@ class _Run:
         return result
 
     def _call(self, q, tolerance=None):
+        """Solve the relaxation with cost q, again tightly if a loose solve did not end solved.
+
+        A loose solve's infeasibility is kept only with a certificate that verifies
+        (``relaxation`` checks it to its own tolerance, whatever Clarabel's): failure and
+        unproved infeasibility are only ever a tight solve's word.
+        """
         if self.should_stop():
             self.result.status = "cancelled"
             return None
         solution = self.relaxation.solve(q, tolerance, self.should_stop)
+        self._count(solution)
+        if tolerance is not None and solution.status in ("infeasible", "failed") \
+                and not solution.infeasibility_certified:
+            solution = self.relaxation.solve(q, None, self.should_stop)
+            self._count(solution)
+        if solution.status == "cancelled":
+            self.result.status = "cancelled"
+            return None
+        return solution
+
+    def _count(self, solution):
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
-        if solution.status == "cancelled":
-            result.status = "cancelled"
-            return None
-        return solution
 
     def _cost_at(self, z):
         return float(self.cost_vector @ z + self.cost_constant)

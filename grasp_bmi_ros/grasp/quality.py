@@ -10,6 +10,7 @@ in the cone about it. Flipping every force and normal changes neither Gf = 0 nor
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import linprog, minimize, nnls
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
@@ -125,9 +126,13 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
         tangent = _array(first_tangent, "first_tangent", (3,))
         if np.linalg.norm(np.cross(normal, tangent)) <= 1e-9 * np.linalg.norm(tangent):
             raise InputError("first_tangent", "must be non-zero and not parallel to the normal")
-        # An infinite weight aligns the normal exactly, the tangent as closely as it can.
-        rotation = Rotation.align_vectors([normal, tangent], [_AXES[2], _AXES[0]],
-                                          weights=[np.inf, 1])[0]
+        # R e_z = normal and R e_x = the tangent's unit part across the normal: the
+        # rotation that aligns the normal exactly and the tangent as closely as it can
+        # (Rotation.align_vectors with an infinite weight, in closed form: 20x faster).
+        across = tangent - (tangent @ normal) * normal
+        across /= np.linalg.norm(across)
+        return canonical_cone_edges(mu, n_edges) @ np.array(
+            [across, np.cross(normal, across), normal])
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
@@ -143,13 +148,42 @@ def disk_support(points, normals, mu, torque_origin, directions):
     of ``directions`` (k, 6) gives an upper bound of the nonlinear cones' Q1 (one per row
     returned).
     """
-    arms = points - torque_origin
-    # g = d_f + d_tau x arm for every (direction, contact), (k, n, 3).
-    g = directions[:, None, :3] + np.einsum("kj,ijl,nl->kni", directions[:, 3:],
-                                            _LEVI_CIVITA, arms)
-    along = np.einsum("kni,ni->kn", g, normals)
-    across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
-    return np.max((along + mu * across) / np.sqrt(1 + mu**2), axis=1)
+    return _DiskSupport(points, normals, mu, torque_origin)(directions)
+
+
+class _DiskSupport:
+    """``disk_support`` for fixed contacts: g of every contact is one matrix product."""
+
+    def __init__(self, points, normals, mu, torque_origin):
+        arms = points - torque_origin
+        # g_n = d_f + d_tau x arm_n = [I, -[arm_n]x] d, stacked over contacts (3n, 6).
+        self.map = np.hstack([np.tile(np.eye(3), (len(arms), 1)),
+                              np.einsum("ijl,nl->nij", _LEVI_CIVITA, arms).reshape(-1, 3)])
+        self.normals = normals
+        self.mu = mu
+
+    def __call__(self, directions):
+        g = (directions @ self.map.T).reshape(len(directions), -1, 3)
+        along = np.einsum("kni,ni->kn", g, self.normals)
+        across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
+        return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
+
+    def ratio_function(self, inverse):
+        """d -> support(d / sqrt(d' inverse d)) for one d, in as few numpy calls as can be.
+
+        The local search calls it ~170 times per grasp; the batched form costs 2x.
+        """
+        count = len(self.normals)
+        along_map = np.einsum("ni,nij->nj", self.normals, self.map.reshape(count, 3, 6))
+        mu, rim = self.mu, 1.0 / np.sqrt(1 + self.mu**2)
+
+        def ratio(d):
+            g = self.map @ d
+            along = along_map @ d
+            across = np.sqrt(np.maximum((g * g).reshape(count, 3).sum(axis=1) - along**2, 0.0))
+            return float((along + mu * across).max()) * rim / np.sqrt(max(d @ inverse @ d,
+                                                                            1e-300))
+        return ratio
 
 
 def object_tangents(normals, frame_rotation):
@@ -293,11 +327,9 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     origin, directions = np.zeros(3), directions @ turn
     inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
 
-    def ratio(d):
-        scale = np.sqrt(max(d @ inverse @ d, 1e-300))
-        return disk_support(points, normals, mu, origin, d[None] / scale)[0]
-
-    supports = disk_support(points, normals, mu, origin, directions)
+    support = _DiskSupport(points, normals, mu, origin)
+    ratio = support.ratio_function(inverse)
+    supports = support(directions)
     best = float(supports.min())
     found = minimize(ratio, directions[np.argmin(supports)], method="Nelder-Mead",
                      options={"xatol": 1e-10, "fatol": 1e-12 * best,
@@ -344,28 +376,47 @@ def _nonlinear_cone_violations(forces, axes, mu):
     return np.divide(slack, lengths, out=np.zeros_like(slack), where=lengths > 0)
 
 
-def _linearized_cone_violation(force, edges, tol):
-    """How far f is from being a combination of the edges with every weight positive (eq. 14).
+def _linearized_cone_violations(forces, edges, tol):
+    """How far each f_i is from a combination of its edges with every weight positive (eq. 14).
 
     Positive: the NNLS residual |E w - f| / |f| of the best nonnegative combination (f is
     outside the cone). Otherwise minus the largest t such that f / |f| = sum_j w_j e^j with
-    every w_j >= t: negative iff f is in the cone's relative interior.
+    every w_j >= t: negative iff f is in the cone's relative interior. The contacts'
+    LPs share no variable, so one LP maximising the sum of their t gives every t its own
+    maximum (a separable LP: HiGHS is set up once, not once per contact).
     """
-    length = np.linalg.norm(force)
-    if length == 0:
-        return 0.0
-    direction = force / length
-    residual = nnls(edges.T, direction)[1]
-    if residual > tol:
-        return float(residual)
-    count = len(edges)
-    cost = np.zeros(count + 1)
-    cost[-1] = -1.0
-    result = linprog(cost, A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
-                     b_ub=np.zeros(count), A_eq=np.hstack([edges.T, np.zeros((3, 1))]),
-                     b_eq=direction, bounds=[(None, None)] * count + [(None, 1.0)],
+    violations = np.zeros(len(forces))
+    inside = []  # (contact, unit direction, edges) of forces within tol of their cone
+    for i, (force, contact_edges) in enumerate(zip(forces, edges)):
+        length = np.linalg.norm(force)
+        if length == 0:
+            continue  # at the apex, on the cone's boundary: violation 0
+        direction = force / length
+        violations[i] = nnls(contact_edges.T, direction)[1]
+        if violations[i] <= tol:
+            inside.append((i, direction, contact_edges))
+    if not inside:
+        return violations
+    # Variables per contact: its edge weights w, then its t.
+    sizes = [len(e) + 1 for _, _, e in inside]
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    cost = np.zeros(starts[-1])
+    cost[starts[1:] - 1] = -1.0
+    bounds_on_t, equalities = [], []
+    for (_, _, e), size in zip(inside, sizes):
+        bounds_on_t.append(np.hstack([-np.eye(len(e)), np.ones((len(e), 1))]))  # t <= w_j
+        equalities.append(np.hstack([e.T, np.zeros((3, 1))]))  # E w = f / |f|
+    bounds = [(None, 1.0) if k in starts[1:] - 1 else (None, None)
+              for k in range(starts[-1])]
+    result = linprog(cost, A_ub=sp.block_diag(bounds_on_t, format="csr"),
+                     b_ub=np.zeros(starts[-1] - len(inside)),
+                     A_eq=sp.block_diag(equalities, format="csr"),
+                     b_eq=np.concatenate([d for _, d, _ in inside]), bounds=bounds,
                      method="highs")
-    return float(result.fun) if result.status == 0 else float(residual)
+    if result.status == 0:
+        for (i, _, _), last in zip(inside, starts[1:] - 1):
+            violations[i] = -result.x[last]
+    return violations
 
 
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
@@ -433,7 +484,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")
         edges = [_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
-        violations = [_linearized_cone_violation(f, e, tol) for f, e in zip(forces, edges)]
+        violations = _linearized_cone_violations(forces, edges, tol)
     reasons += [f"force {i} is not strictly inside its friction cone (violation {v:.3g})"
                 for i, v in enumerate(violations) if not v < -tol]
     violations = list(violations)
