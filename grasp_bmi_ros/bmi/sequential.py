@@ -194,7 +194,8 @@ class _Run:
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
         self._report(0, self._rank_gap(first_moments))
         if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
-                and self._polish(first.z, first_moments, self.options.polish_draws):
+                and self._polish(first.z, first_moments, self.options.polish_draws,
+                                 first=True):
             return result
         if self.options.start is None:
             x_lin = self._linearization_point(first_moments,
@@ -260,9 +261,10 @@ class _Run:
             self.result.status = "infeasible"
             self.result.infeasibility_certified = solution.infeasibility_certified
 
-    def _polish(self, z, moments, draws):
+    def _polish(self, z, moments, draws, first=False):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
 
+        ``first``: z is the first relaxation's, whose x_k itself is not polished (below).
         The draws come from N(x_k, X_k - x_k x_k') like the randomisation step, but from
         their own generator, so Algorithm 1's own sequence is the same with or without.
         Also True, with status ``cancelled``, if a stop is asked for before polishing.
@@ -281,7 +283,10 @@ class _Run:
         if (self.polish_successes + 1) / (result.polish_attempts + 2) \
                 < self.options.polish_draw_rate:
             draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
-        for k in range(draws + 1):
+        # The first relaxation's x_k is the trace heuristic's centre (x = 0 on a sphere):
+        # measured on the peers problems, its polish failed 48 times in 48 (its first QP
+        # has no solution), while the draws about it succeed on smooth shapes.
+        for k in range(1 if first and draws else 0, draws + 1):
             start = time.perf_counter()
             candidate = z[:n].copy()
             if k:

@@ -8,7 +8,6 @@ what ``collision: K`` of a contact names), and yourdfpy gets capsules as cylinde
 from dataclasses import dataclass
 
 import numpy as np
-from lxml import etree
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
@@ -67,6 +66,8 @@ def yourdfpy_xml(xml):
     """
     if b"capsule" not in xml:
         return xml
+    from lxml import etree  # 50 ms to import: not for a plan without a robot
+
     root = etree.fromstring(xml)
     for capsule in root.iter("capsule"):
         capsule.tag = "cylinder"
@@ -123,6 +124,8 @@ def read_collisions(xml, links):
 
     yourdfpy refuses geometry it does not know, such as capsules.
     """
+    from lxml import etree  # 50 ms to import: not for a plan without a robot
+
     root = etree.fromstring(xml)
     found = {link: () for link in links}
     for element in root.findall("link"):

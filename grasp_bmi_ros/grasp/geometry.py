@@ -13,7 +13,6 @@ stored read-only, so shapes holding arrays compare by identity.
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
@@ -252,6 +251,8 @@ def _nearest_on_ellipsoid(axes, point):
         # F(lower) > 3 from term j alone; F(upper) <= |a p|^2 / (upper + a_j^2)^2 - 1 = 0.
         lower = -axes[j] ** 2 + axes[j] * p[j] / 2
         upper = np.linalg.norm(axes[active] * p[active]) - axes[j] ** 2
+        from scipy.optimize import brentq  # 0.1-0.2 s to import: not for a sphere
+
         t = brentq(excess, lower, upper, xtol=1e-14 * axes.max() ** 2)
     nearest[active] = axes[active] ** 2 * p[active] / (axes[active] ** 2 + t)
     return signs * nearest

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import linprog, minimize, nnls
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
@@ -298,6 +297,8 @@ def force_closure_lp(wrenches):
     convex combination with every weight positive) and the wrenches have rank 6. -inf
     when the LP is infeasible (the origin is not even in the affine hull) or HiGHS fails.
     """
+    from scipy.optimize import linprog  # 0.1-0.2 s to import: only near the boundary
+
     wrenches = _array(wrenches, "wrenches", (None, 6))
     count = len(wrenches)
     if count == 0:
@@ -330,11 +331,56 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     support = _DiskSupport(points, normals, mu, origin)
     ratio = support.ratio_function(inverse)
     supports = support(directions)
-    best = float(supports.min())
-    found = minimize(ratio, directions[np.argmin(supports)], method="Nelder-Mead",
-                     options={"xatol": 1e-10, "fatol": 1e-12 * best,
-                              "maxiter": UPPER_BOUND_STEPS})
-    return min(best, float(found.fun))
+    return min(float(supports.min()),
+               _nelder_mead(ratio, directions[np.argmin(supports)], UPPER_BOUND_STEPS))
+
+
+def _nelder_mead(function, start, iterations):
+    """The least value Nelder-Mead meets in ``iterations`` steps from ``start``.
+
+    scipy.optimize.minimize's method (same coefficients, first simplex and stopping
+    test), written out so that a sphere's plan needs no scipy.optimize (0.1-0.2 s to
+    import).
+    """
+    size = len(start)
+    simplex = np.tile(np.asarray(start, dtype=float), (size + 1, 1))
+    for k in range(size):
+        simplex[k + 1, k] = 1.05 * simplex[k + 1, k] if simplex[k + 1, k] != 0 else 0.00025
+    values = np.array([function(v) for v in simplex])
+    least = values.min()
+    for _ in range(iterations):
+        order = np.argsort(values)
+        simplex, values = simplex[order], values[order]
+        if np.max(np.abs(simplex[1:] - simplex[0])) <= 1e-10 \
+                and values[-1] - values[0] <= 1e-12 * values[0]:
+            break  # collapsed (scipy's xatol and fatol as the search used them)
+        centroid = simplex[:-1].sum(axis=0) / size
+        worst = simplex[-1]
+        reflected = 2.0 * centroid - worst
+        f_reflected = function(reflected)
+        least = min(least, f_reflected)
+        if f_reflected < values[0]:
+            expanded = 3.0 * centroid - 2.0 * worst
+            f_expanded = function(expanded)
+            least = min(least, f_expanded)
+            simplex[-1], values[-1] = ((expanded, f_expanded) if f_expanded < f_reflected
+                                       else (reflected, f_reflected))
+            continue
+        if f_reflected < values[-2]:
+            simplex[-1], values[-1] = reflected, f_reflected
+            continue
+        # Contract outside the simplex if the reflection helped a little, else inside.
+        outside = f_reflected < values[-1]
+        contracted = 1.5 * centroid - 0.5 * worst if outside else 0.5 * (centroid + worst)
+        f_contracted = function(contracted)
+        least = min(least, f_contracted)
+        if f_contracted <= f_reflected if outside else f_contracted < values[-1]:
+            simplex[-1], values[-1] = contracted, f_contracted
+            continue
+        simplex[1:] = simplex[0] + 0.5 * (simplex[1:] - simplex[0])  # shrink
+        values[1:] = [function(v) for v in simplex[1:]]
+        least = min(least, values[1:].min())
+    return float(least)
 
 
 @dataclass(frozen=True)
@@ -385,6 +431,8 @@ def _linearized_cone_violations(forces, edges, tol):
     LPs share no variable, so one LP maximising the sum of their t gives every t its own
     maximum (a separable LP: HiGHS is set up once, not once per contact).
     """
+    from scipy.optimize import linprog, nnls  # 0.1-0.2 s to import: not on a sphere's plan
+
     violations = np.zeros(len(forces))
     inside = []  # (contact, unit direction, edges) of forces within tol of their cone
     for i, (force, contact_edges) in enumerate(zip(forces, edges)):

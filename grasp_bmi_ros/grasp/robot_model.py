@@ -12,7 +12,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from lxml import etree
 from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
@@ -304,6 +303,7 @@ def _read_source(source):
 
 def _parse(xml):
     import yourdfpy  # 1.3 s to import: only robot problems load it
+    from lxml import etree  # 50 ms: not for a plan without a robot
 
     # yourdfpy silently "recovers" broken XML, so check well-formedness first.
     try:

@@ -1,7 +1,6 @@
 """The planner API: plain dataclasses in (``Problem``), plain dataclasses out (``GraspResult``)."""
 
 from .files import load_problem
-from .optimization import optimize
 from .result import Contact, GraspResult, Progress
 from .schema import Problem, problem_from_dict
 from .synthesis import GraspPlanner, plan
@@ -17,3 +16,11 @@ __all__ = [
     "plan",
     "problem_from_dict",
 ]
+
+
+def __getattr__(name):
+    # optimize() needs scipy.optimize (0.1-0.2 s to import): loaded when first asked for.
+    if name == "optimize":
+        from .optimization import optimize
+        return optimize
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
