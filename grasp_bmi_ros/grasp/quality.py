@@ -10,7 +10,6 @@ in the cone about it. Flipping every force and normal changes neither Gf = 0 nor
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
@@ -445,24 +444,26 @@ def _linearized_cone_violations(forces, edges, tol):
             inside.append((i, direction, contact_edges))
     if not inside:
         return violations
-    # Variables per contact: its edge weights w, then its t.
+    # Variables per contact: its edge weights w, then its t (a few dozen: dense).
     sizes = [len(e) + 1 for _, _, e in inside]
     starts = np.concatenate([[0], np.cumsum(sizes)])
+    lasts = starts[1:] - 1
     cost = np.zeros(starts[-1])
-    cost[starts[1:] - 1] = -1.0
-    bounds_on_t, equalities = [], []
-    for (_, _, e), size in zip(inside, sizes):
-        bounds_on_t.append(np.hstack([-np.eye(len(e)), np.ones((len(e), 1))]))  # t <= w_j
-        equalities.append(np.hstack([e.T, np.zeros((3, 1))]))  # E w = f / |f|
-    bounds = [(None, 1.0) if k in starts[1:] - 1 else (None, None)
-              for k in range(starts[-1])]
-    result = linprog(cost, A_ub=sp.block_diag(bounds_on_t, format="csr"),
-                     b_ub=np.zeros(starts[-1] - len(inside)),
-                     A_eq=sp.block_diag(equalities, format="csr"),
-                     b_eq=np.concatenate([d for _, d, _ in inside]), bounds=bounds,
-                     method="highs")
+    cost[lasts] = -1.0
+    bounds_on_t = np.zeros((starts[-1] - len(inside), starts[-1]))  # t - w_j <= 0
+    equalities = np.zeros((3 * len(inside), starts[-1]))  # E w = f / |f|
+    for k, ((_, _, e), first) in enumerate(zip(inside, starts)):
+        rows = np.arange(len(e)) + first - k
+        bounds_on_t[rows, first + np.arange(len(e))] = -1.0
+        bounds_on_t[rows, lasts[k]] = 1.0
+        equalities[3 * k:3 * k + 3, first:lasts[k]] = e.T
+    bounds = np.full((starts[-1], 2), None)
+    bounds[lasts, 1] = 1.0
+    result = linprog(cost, A_ub=bounds_on_t, b_ub=np.zeros(len(bounds_on_t)),
+                     A_eq=equalities, b_eq=np.concatenate([d for _, d, _ in inside]),
+                     bounds=bounds, method="highs")
     if result.status == 0:
-        for (i, _, _), last in zip(inside, starts[1:] - 1):
+        for (i, _, _), last in zip(inside, lasts):
             violations[i] = -result.x[last]
     return violations
 
