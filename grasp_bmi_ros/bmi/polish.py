@@ -48,6 +48,11 @@ MIN_DAMPING = 1e-8
 MAX_DAMPING = 1e-1
 # Clarabel's gap tolerance of a step's QP: rough while the violation is above _ROUGH_ABOVE.
 _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
+# After this many QPs a polish still above this fraction of its first violation is not
+# in Gauss-Newton's quadratic phase, and gives up. Measured on 404 polishes of the peers
+# problems (16 seeds each): every one that succeeded was below these marks, and they cut
+# 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
+_PROGRESS_MARKS = {5: 0.3, 6: 0.1}
 
 
 class Polisher:
@@ -168,19 +173,19 @@ class Polisher:
         the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
         does not is retried with ten times the damping (a shorter, steepest-descent-like
         step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
-        QP fails (Clarabel does not solve it: the expanded cones are infeasible), or
-        ``max_steps`` QPs are spent.
+        QP fails (Clarabel does not solve it: the expanded cones are infeasible),
+        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
-        worst = self.violation(x)
+        worst = first = self.violation(x)
         damping = INITIAL_DAMPING
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
-            if step == max_steps:
+            if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
             target = self._step(x, worst, damping)
             if target is None:
