@@ -245,3 +245,48 @@ def test_a_programs_polisher_goes_with_the_program():
     del program
     gc.collect()
     assert polisher() is None
+
+
+def test_a_loose_first_relaxation_whose_polish_fails_still_converges_on_rank():
+    # The first SDP is solved to the loose intermediate tolerance; with every polish
+    # refused, Algorithm 1 must still close the rank gap, its last SDPs tight.
+    program, x = circle_program(0.4)
+    tried = []
+    result = solve_bmi(program, accept=lambda point: tried.append(point) and False)
+    assert tried and result.status == "converged" and not result.polished
+    assert result.rank_gap <= SequentialSdpOptions().rank_tolerance
+    value = result.value(x)
+    assert value @ value == pytest.approx(1.0, abs=1e-5)
+    assert value[0] * value[1] == pytest.approx(0.4, abs=1e-5)
+
+
+def test_infeasibility_within_the_loose_tolerance_is_still_proved():
+    # x y = 0.5 + 1e-6 on the unit circle: infeasible by less than the loose solves'
+    # feasibility tolerance, which call it solved. The run cannot converge, and the
+    # tight solve at its end gives the certificate a tight first solve would have.
+    program, _ = circle_program(0.5 + 1e-6)
+    relaxation = SemidefiniteRelaxation(program)
+    loose = relaxation.solve(relaxation.trace_cost(),
+                             SequentialSdpOptions().intermediate_tolerance)
+    assert loose.status == "feasible"
+    result = solve_bmi(program, SequentialSdpOptions(max_iterations=3))
+    assert result.status == "infeasible" and result.infeasibility_certified
+
+
+def test_a_loose_solve_that_fails_is_solved_again_tightly():
+    program, _ = circle_program(0.6)
+    relaxation = SemidefiniteRelaxation(program)
+    calls = []
+    solve = relaxation.solve
+
+    def flaky(q, tolerance=None, should_stop=None):
+        calls.append(tolerance)
+        solution = solve(q, tolerance, should_stop)
+        if tolerance is not None:  # as if the loose solve had stalled
+            solution.status, solution.infeasibility_certified = "failed", False
+        return solution
+
+    relaxation.solve = flaky
+    result = solve_bmi(relaxation)
+    assert calls == [SequentialSdpOptions().intermediate_tolerance, None]
+    assert result.status == "infeasible" and result.infeasibility_certified

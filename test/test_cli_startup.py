@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray")
+HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray", "scipy.optimize", "lxml")
 PROBE = """
 import json, sys
 from grasp_bmi_ros import cli

@@ -356,3 +356,46 @@ def test_disk_support_is_the_support_of_the_cones_unit_force_disks():
     wrenches = primitive_wrenches(points, rims, ORIGIN)
     assert np.allclose(disk_support(points, normals, mu, ORIGIN, directions),
                        np.max(directions @ wrenches.T, axis=1), rtol=1e-4)
+
+
+def test_one_lp_for_every_cone_gives_each_force_its_own_margin():
+    # The contacts' cone margins share one separable LP; each must equal the margin of
+    # its own LP (max t: f / |f| = E w, w_j >= t, t <= 1), and a force outside its cone
+    # keeps its NNLS residual.
+    from scipy.optimize import linprog
+
+    from grasp_bmi_ros.grasp.quality import _linearized_cone_violations
+
+    rng = np.random.default_rng(4)
+    edges = [linearized_cone_edges(rng.normal(size=3), 0.5, int(k)) for k in (3, 4, 6, 8)]
+    forces = np.array([e.T @ rng.uniform(0.1, 1.0, len(e)) for e in edges])
+    forces[2] = -forces[2]  # outside its cone
+    violations = _linearized_cone_violations(forces, edges, 1e-6)
+    for i in (0, 1, 3):
+        count = len(edges[i])
+        alone = linprog(np.append(np.zeros(count), -1.0),
+                        A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
+                        b_ub=np.zeros(count), A_eq=np.hstack([edges[i].T, np.zeros((3, 1))]),
+                        b_eq=forces[i] / np.linalg.norm(forces[i]),
+                        bounds=[(None, None)] * count + [(None, 1.0)])
+        assert violations[i] == pytest.approx(alone.fun, abs=1e-9) and violations[i] < 0
+    assert violations[2] > 0.1
+
+
+def test_q1_upper_search_is_as_tight_as_scipys_nelder_mead():
+    # The local search is scipy's Nelder-Mead written out: from the same start it ends
+    # no higher (it keeps the least value it met, every one an upper bound).
+    from grasp_bmi_ros.grasp.quality import UPPER_BOUND_STEPS, _DiskSupport, _nelder_mead
+
+    rng = np.random.default_rng(2)
+    points = unit_rows(rng.normal(size=(4, 3)))
+    support = _DiskSupport(points, points, 0.5, ORIGIN)
+    ratio = support.ratio_function(np.eye(6))
+    for start in unit_rows(rng.normal(size=(3, 6))):
+        ours = _nelder_mead(ratio, start, UPPER_BOUND_STEPS)
+        theirs = minimize(ratio, start, method="Nelder-Mead",
+                          options={"xatol": 1e-10, "fatol": 1e-12 * ratio(start),
+                                   "maxiter": UPPER_BOUND_STEPS}).fun
+        assert ours <= theirs * (1 + 1e-12) and ours >= 0.8 * theirs
+        assert ratio(start) == pytest.approx(disk_support(points, points, 0.5, ORIGIN,
+                                                          start[None])[0])

@@ -14,7 +14,14 @@ near-solution (``SequentialSdpOptions.start``) may linearise the first step ther
 Without a cost, x_k is also polished (``polish``) once the rank gap is below
 ``polish_gap``: Gauss-Newton steps on the BMI itself from x_k and from a point drawn about
 it. A polished point that satisfies the program and the caller's ``accept`` check ends the
-run as ``converged`` (``polished`` set); otherwise the iterations go on as above.
+run as ``converged`` (``polished`` set); otherwise the iterations go on as above. Where
+most polishes fail, the next waits for the rank gap to halve (``polish_backoff``).
+
+Without a cost, the SDPs whose points only seed a polish or the next step (the first
+relaxation too) are solved to ``intermediate_tolerance``. A loose solve's word is never
+final: one that fails, or is infeasible without a certificate that verifies, is solved
+again tightly, and a run that ends without converging solves the first relaxation
+tightly once more, so that an infeasibility within the loose tolerance is still proved.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -66,9 +73,17 @@ class SequentialSdpOptions:
     # than the SDPs they save; on smooth shapes most succeed.
     polish_draws: int = 2
     polish_draw_rate: float = 0.3
-    # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
-    # first while the rank gap is above 1e-3 (their points only seed a polish and the next
-    # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
+    # Below that rate, the next polish waits for the rank gap to fall below this fraction
+    # of the last failed one's. Measured: on config/torus.yaml 57 polishes in 58 failed,
+    # one per step of a slow descent, 60% of the plan's time; with the wait 7 were
+    # tried (1.4 s of CPU instead of 3.1 s; 61 SDPs instead of 57). On the peers' cube and mesh
+    # (24 seeds) 40% and 18% fewer QPs for 0.6 more SDPs.
+    polish_backoff: float = 0.5
+    # Feasibility only: Clarabel's gap and feasibility tolerances on the first SDP and
+    # those after it while the rank gap is above 1e-3 (their points only seed a polish and
+    # the next linearisation); tight again below, where Algorithm 1 may converge on rank
+    # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
+    # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
     # A warm start: a point of the program's variables (a near-solution, such as the last
     # x of a neighbouring program) at which the first step is linearised instead of the
@@ -169,6 +184,7 @@ class _Run:
         self.rng = np.random.default_rng(options.seed)
         self.polish_rng = np.random.default_rng([options.seed, 1])
         self.polish_successes = 0
+        self.polish_below = np.inf  # no polish above this rank gap (_polish)
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
@@ -229,8 +245,8 @@ class _Run:
             if gap <= self.options.rank_tolerance:
                 result.status = "converged"
                 return result
-            if not self.has_cost and gap <= self.options.polish_gap \
-                    and self._polish(z, moments, self.options.polish_draws):
+            if not self.has_cost and gap <= min(self.options.polish_gap, self.polish_below) \
+                    and self._polish(z, moments, self.options.polish_draws, gap=gap):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
@@ -261,7 +277,7 @@ class _Run:
             self.result.status = "infeasible"
             self.result.infeasibility_certified = solution.infeasibility_certified
 
-    def _polish(self, z, moments, draws, first=False):
+    def _polish(self, z, moments, draws, first=False, gap=np.inf):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
 
         ``first``: z is the first relaxation's, whose x_k itself is not polished (below).
@@ -301,6 +317,9 @@ class _Run:
                 result.x, result.status, result.polished = x, "converged", True
                 result.residual = polisher.violation(x)
                 return True
+        if (self.polish_successes + 1) / (result.polish_attempts + 2) \
+                < self.options.polish_draw_rate:
+            self.polish_below = self.options.polish_backoff * gap
         return False
 
     def _finish_first(self, solution):

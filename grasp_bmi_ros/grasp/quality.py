@@ -167,7 +167,7 @@ class _DiskSupport:
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
 
     def ratio_function(self, inverse):
-        """d -> support(d / sqrt(d' inverse d)) for one d, in as few numpy calls as can be.
+        """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
 
         The local search calls it ~170 times per grasp; the batched form costs 2x.
         """
@@ -179,8 +179,8 @@ class _DiskSupport:
             g = self.map @ d
             along = along_map @ d
             across = np.sqrt(np.maximum((g * g).reshape(count, 3).sum(axis=1) - along**2, 0.0))
-            return float((along + mu * across).max()) * rim / np.sqrt(max(d @ inverse @ d,
-                                                                            1e-300))
+            scale = np.sqrt(max(d @ inverse @ d, 1e-300))
+            return float((along + mu * across).max()) * rim / scale
         return ratio
 
 
@@ -335,7 +335,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
 
 
 def _nelder_mead(function, start, iterations):
-    """The least value Nelder-Mead meets in ``iterations`` steps from ``start``.
+    """Return the least value Nelder-Mead meets in ``iterations`` steps from ``start``.
 
     scipy.optimize.minimize's method (same coefficients, first simplex and stopping
     test), written out so that a sphere's plan needs no scipy.optimize (0.1-0.2 s to
