@@ -16,7 +16,8 @@ The peers need pydrake, which lives outside the project's venv:
     PYTHONPATH=. .venv/bin/python bench/bench_peers.py [--seeds 10] [--baseline TREE]
 
 ``--baseline TREE`` also times the project in another checkout (a git worktree of an
-older commit, say) for a before/after table; CLI start-up is timed for both.
+older commit, say) for a before/after table; CLI start-up, and one plan of each
+LONG_PLANS problem (too slow for seeds and peers), are timed for both.
 """
 
 import argparse
@@ -129,6 +130,29 @@ def measure_peers(python, directory, seeds, time_limit):
     return runs, data["drake_version"]
 
 
+# -- one long plan ---------------------------------------------------------------------
+
+# Plans too slow for seeds x trees x peers, timed once per tree: (config, what it shows).
+LONG_PLANS = (("config/torus.yaml", "a non-convex mesh: most polishes fail"),)
+LONG_PLAN = """
+import json, sys, time
+from grasp_bmi_ros.planner import GraspPlanner, load_problem
+problem = load_problem(sys.argv[1])
+cpu = time.process_time()
+result = GraspPlanner().plan(problem)
+print(json.dumps({"status": result.status, "sdp_calls": result.sdp_calls,
+                  "cpu_s": time.process_time() - cpu}))
+"""
+
+
+def long_plan(tree, config):
+    """{status, sdp_calls, cpu_s} of one plan of ``config`` in the checkout at ``tree``."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, "-c", LONG_PLAN, config], env=env, cwd=tree,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 # -- start-up --------------------------------------------------------------------------
 
 def cli_seconds(tree, argv, repeats=5):
@@ -178,7 +202,7 @@ def geometric_mean(values):
     return product ** (1 / len(finite))
 
 
-def report(project, baseline, peers, seeds, startup, argv, started, load_start):
+def report(project, baseline, peers, seeds, startup, argv, started, load_start, long=()):
     out = ["## The project against SNOPT and IPOPT, per verified grasp (issue 11)\n"]
     out.append(f"Command: `PYTHONPATH=. {shlex.join([os.path.relpath(sys.executable)] + argv)}`  ")
     out.append(f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
@@ -240,6 +264,15 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start):
         out.append(f"\nPeers not run: no pydrake at {PEERS_PYTHON}. Make one with `python3 -m "
                    "venv ~/peers-venv && ~/peers-venv/bin/pip install drake==1.51.1 scipy "
                    "pyyaml trimesh yourdfpy numpy`, or pass --peers-python.")
+    if long:
+        out.append("\nOne plan each (the seed in the file), CPU time of plan() in a fresh "
+                   "process:\n")
+        out.append("| problem | " + " | ".join(f"{label}: status, SDPs, CPU s"
+                                              for label, _ in long[0][1]) + " |")
+        out.append("|---|" + "---|" * len(long[0][1]))
+        for (config, why), runs in long:
+            out.append(f"| `{config}` ({why}) | " + " | ".join(
+                f"{r['status']}, {r['sdp_calls']}, {r['cpu_s']:.2f}" for _, r in runs) + " |")
     out.append("\nCLI start-up (median wall time of 5 runs, fresh interpreter, "
                "`python -m grasp_bmi_ros.cli`):\n")
     out.append("| command | " + " | ".join(label for label, _ in startup) + " |")
@@ -273,6 +306,11 @@ def main(argv=None):
         baseline = (project_in(Path(args.baseline).resolve(), directory, args.seeds)
                     if args.baseline else None)
         peers = measure_peers(args.peers_python, directory, args.seeds, args.time_limit)
+    trees = [("this tree", ROOT)]
+    if args.baseline:
+        trees.insert(0, ("before", Path(args.baseline).resolve()))
+    long = [((config, why), [(label, long_plan(tree, config)) for label, tree in trees])
+            for config, why in LONG_PLANS]
     startup = [("this tree", [cli_seconds(ROOT, ["--help"]),
                               cli_seconds(ROOT, ["plan", "--problem", "config/sphere.yaml"])])]
     if args.baseline:
@@ -281,7 +319,7 @@ def main(argv=None):
                                       cli_seconds(tree, ["plan", "--problem",
                                                          "config/sphere.yaml"])]))
     body = report(project, baseline, peers, args.seeds, startup,
-                  ["bench/bench_peers.py"] + argv, started, load_start)
+                  ["bench/bench_peers.py"] + argv, started, load_start, long)
     if args.out == "-":
         print(body)
     else:

@@ -18,7 +18,7 @@ run as ``converged`` (``polished`` set); otherwise the iterations go on as above
 most polishes fail, the next waits for the rank gap to halve (``polish_backoff``).
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
-relaxation too) are solved to ``intermediate_tolerance``. A loose solve's word is never
+relaxation too, unless ``loose_first_relaxation`` is off) are solved to ``intermediate_tolerance``. A loose solve's word is never
 final: one that fails, or is infeasible without a certificate that verifies, is solved
 again tightly, and a run that ends without converging solves the first relaxation
 tightly once more, so that an infeasibility within the loose tolerance is still proved.
@@ -85,6 +85,11 @@ class SequentialSdpOptions:
     # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
     # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
+    # Feasibility only: the first relaxation at intermediate_tolerance too. Off for grasp
+    # postures, which linearise at the first relaxation's x_k itself and restart from its
+    # moments: measured, a loose one there turned config/robot_cylinder_linearized.yaml
+    # from converged (in 208 SDPs) to not converged.
+    loose_first_relaxation: bool = True
     # A warm start: a point of the program's variables (a near-solution, such as the last
     # x of a neighbouring program) at which the first step is linearised instead of the
     # first relaxation's solution. It only moves where the iterations start: the first
@@ -202,8 +207,8 @@ class _Run:
         # Feasibility: the first relaxation is solved loosely too (its point only seeds
         # the polish and the linearisation); _call re-solves it tightly unless Clarabel
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
-        first = self._call(first_cost, None if self.has_cost
-                           else self.options.intermediate_tolerance)
+        loose = not self.has_cost and self.options.loose_first_relaxation
+        first = self._call(first_cost, self.options.intermediate_tolerance if loose else None)
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
@@ -261,7 +266,7 @@ class _Run:
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
         result.x = z[: self.relaxation.program.num_variables].copy()
-        if not self.has_cost:
+        if loose:
             self._confirm_infeasibility(first_cost)
         return result
 

@@ -75,6 +75,7 @@ class GraspPlanner:
                 options = SequentialSdpOptions(max_iterations=problem.max_iterations,
                                                seed=problem.seed + attempt,
                                                randomize_every_step=problem.robot is None,
+                                               loose_first_relaxation=problem.robot is None,
                                                start=warm)
                 near = None
                 # A polished point ends Algorithm 1 only once it passes _accept.
