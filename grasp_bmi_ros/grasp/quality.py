@@ -122,15 +122,17 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
         rotation = Rotation.align_vectors([normal], [_AXES[2]])[0]
     else:
         tangent = _array(first_tangent, "first_tangent", (3,))
-        if np.linalg.norm(np.cross(normal, tangent)) <= 1e-9 * np.linalg.norm(tangent):
-            raise InputError("first_tangent", "must be non-zero and not parallel to the normal")
-        # R e_z = normal and R e_x = the tangent's unit part across the normal: the
-        # rotation that aligns the normal exactly and the tangent as closely as it can
-        # (Rotation.align_vectors with an infinite weight, in closed form: 20x faster).
+        # |t - (t . n) n| = |n x t|: the tangent's part across the unit normal.
         across = tangent - (tangent @ normal) * normal
-        across /= np.linalg.norm(across)
+        length = np.sqrt(across @ across)
+        if length <= 1e-9 * np.sqrt(tangent @ tangent):
+            raise InputError("first_tangent", "must be non-zero and not parallel to the normal")
+        # R e_z = normal and R e_x = across / |across|: the rotation that aligns the normal
+        # exactly and the tangent as closely as it can (Rotation.align_vectors with an
+        # infinite weight, in closed form: 20x faster; np.cross alone costs 3x this).
+        (a, b, c), (x, y, z) = normal, across / length
         return canonical_cone_edges(mu, n_edges) @ np.array(
-            [across, np.cross(normal, across), normal])
+            [[x, y, z], [b * z - c * y, c * x - a * z, a * y - b * x], [a, b, c]])
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
