@@ -39,8 +39,8 @@ import yaml
 from benchmarks_file import machine_text, write_section
 
 ROOT = Path(__file__).resolve().parents[1]
-PEERS = Path(__file__).resolve().parents[2] / "shared" / "peers" / "nlp_force_closure.py"
-CHECKER = Path(__file__).resolve().parents[2] / "shared" / "tools"
+# ../shared beside the checkout (as in CI), or --shared DIR (a git worktree elsewhere).
+SHARED = Path(__file__).resolve().parents[2] / "shared"
 PEERS_PYTHON = Path.home() / "peers-venv" / "bin" / "python"
 SOLVERS = ("snopt", "ipopt")
 
@@ -75,7 +75,7 @@ PROBLEMS = {
 
 def measure_project(directory, seeds):
     """{problem: runs}, each run {seed, status, ms, cpu_ms, sdp_calls, passed} (graspcheck)."""
-    sys.path.insert(0, str(CHECKER))
+    sys.path.insert(0, str(SHARED / "tools"))
     import graspcheck
     from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
@@ -108,7 +108,8 @@ def project_in(tree, directory, seeds):
     out = Path(directory) / f"project_{abs(hash(str(tree)))}.json"
     env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{ROOT / 'bench'}"}
     subprocess.run([sys.executable, __file__, "--project-only", str(out), "--seeds", str(seeds),
-                    "--problems-dir", str(directory)], env=env, check=True, cwd=tree)
+                    "--problems-dir", str(directory), "--shared", str(SHARED)], env=env,
+                   check=True, cwd=tree)
     return json.loads(out.read_text())
 
 
@@ -119,7 +120,8 @@ def measure_peers(python, directory, seeds, time_limit):
     if not Path(python).exists():
         return None
     out = Path(directory) / "peers.json"
-    subprocess.run([str(python), str(PEERS), "--problems", str(Path(directory) / "*.yaml"),
+    script = SHARED / "peers" / "nlp_force_closure.py"
+    subprocess.run([str(python), str(script), "--problems", str(Path(directory) / "*.yaml"),
                     "--starts", str(seeds), "--solvers", ",".join(SOLVERS),
                     "--time-limit", str(time_limit), "--out", str(out)],
                    check=True, cwd=directory, stdout=subprocess.DEVNULL)
@@ -291,9 +293,13 @@ def main(argv=None):
     parser.add_argument("--time-limit", type=float, default=10.0, help="per peer solve (s)")
     parser.add_argument("--baseline", help="another checkout to time the project in too")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="'-' to print")
+    parser.add_argument("--shared", help="the peers and checkers (default ../shared beside "
+                        "the checkout)")
     parser.add_argument("--project-only", help=argparse.SUPPRESS)
     parser.add_argument("--problems-dir", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    global SHARED
+    SHARED = Path(args.shared).resolve() if args.shared else SHARED
     if args.project_only:
         Path(args.project_only).write_text(json.dumps(measure_project(args.problems_dir,
                                                                       args.seeds)))
