@@ -269,8 +269,8 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start, 
     if long:
         out.append("\nOne plan each (the seed in the file), CPU time of plan() in a fresh "
                    "process:\n")
-        out.append("| problem | " + " | ".join(f"{label}: status, SDPs, CPU s"
-                                              for label, _ in long[0][1]) + " |")
+        labels = [f"{label}: status, SDPs, CPU s" for label, _ in long[0][1]]
+        out.append("| problem | " + " | ".join(labels) + " |")
         out.append("|---|" + "---|" * len(long[0][1]))
         for (config, why), runs in long:
             out.append(f"| `{config}` ({why}) | " + " | ".join(

@@ -18,10 +18,11 @@ run as ``converged`` (``polished`` set); otherwise the iterations go on as above
 most polishes fail, the next waits for the rank gap to halve (``polish_backoff``).
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
-relaxation too, unless ``loose_first_relaxation`` is off) are solved to ``intermediate_tolerance``. A loose solve's word is never
-final: one that fails, or is infeasible without a certificate that verifies, is solved
-again tightly, and a run that ends without converging solves the first relaxation
-tightly once more, so that an infeasibility within the loose tolerance is still proved.
+relaxation too, unless ``loose_first_relaxation`` is off) are solved to
+``intermediate_tolerance``. A loose solve's word is never final: one that fails, or is
+infeasible without a certificate that verifies, is solved again tightly, and a run that
+ends without converging from a loose first relaxation solves it tightly once more, so
+that an infeasibility within the loose tolerance is still proved.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -207,8 +208,9 @@ class _Run:
         # Feasibility: the first relaxation is solved loosely too (its point only seeds
         # the polish and the linearisation); _call re-solves it tightly unless Clarabel
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
-        loose = not self.has_cost and self.options.loose_first_relaxation
-        first = self._call(first_cost, self.options.intermediate_tolerance if loose else None)
+        loose_first = not self.has_cost and self.options.loose_first_relaxation
+        first = self._call(first_cost,
+                           self.options.intermediate_tolerance if loose_first else None)
         if first is None or first.status != "feasible":
             return self._finish_first(first)
         first_moments = self._moments(first.z)
@@ -266,7 +268,7 @@ class _Run:
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
         result.x = z[: self.relaxation.program.num_variables].copy()
-        if loose:
+        if loose_first:
             self._confirm_infeasibility(first_cost)
         return result
 
