@@ -16,7 +16,8 @@ The peers need pydrake, which lives outside the project's venv:
     PYTHONPATH=. .venv/bin/python bench/bench_peers.py [--seeds 10] [--baseline TREE]
 
 ``--baseline TREE`` also times the project in another checkout (a git worktree of an
-older commit, say) for a before/after table; CLI start-up is timed for both.
+older commit, say) for a before/after table; CLI start-up, and one plan of each
+LONG_PLANS problem (too slow for seeds and peers), are timed for both.
 """
 
 import argparse
@@ -38,8 +39,8 @@ import yaml
 from benchmarks_file import machine_text, write_section
 
 ROOT = Path(__file__).resolve().parents[1]
-PEERS = Path(__file__).resolve().parents[2] / "shared" / "peers" / "nlp_force_closure.py"
-CHECKER = Path(__file__).resolve().parents[2] / "shared" / "tools"
+# ../shared beside the checkout (as in CI), or --shared DIR (a git worktree elsewhere).
+SHARED = Path(__file__).resolve().parents[2] / "shared"
 PEERS_PYTHON = Path.home() / "peers-venv" / "bin" / "python"
 SOLVERS = ("snopt", "ipopt")
 
@@ -74,7 +75,7 @@ PROBLEMS = {
 
 def measure_project(directory, seeds):
     """{problem: runs}, each run {seed, status, ms, cpu_ms, sdp_calls, passed} (graspcheck)."""
-    sys.path.insert(0, str(CHECKER))
+    sys.path.insert(0, str(SHARED / "tools"))
     import graspcheck
     from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
@@ -107,7 +108,8 @@ def project_in(tree, directory, seeds):
     out = Path(directory) / f"project_{abs(hash(str(tree)))}.json"
     env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{ROOT / 'bench'}"}
     subprocess.run([sys.executable, __file__, "--project-only", str(out), "--seeds", str(seeds),
-                    "--problems-dir", str(directory)], env=env, check=True, cwd=tree)
+                    "--problems-dir", str(directory), "--shared", str(SHARED)], env=env,
+                   check=True, cwd=tree)
     return json.loads(out.read_text())
 
 
@@ -118,7 +120,8 @@ def measure_peers(python, directory, seeds, time_limit):
     if not Path(python).exists():
         return None
     out = Path(directory) / "peers.json"
-    subprocess.run([str(python), str(PEERS), "--problems", str(Path(directory) / "*.yaml"),
+    script = SHARED / "peers" / "nlp_force_closure.py"
+    subprocess.run([str(python), str(script), "--problems", str(Path(directory) / "*.yaml"),
                     "--starts", str(seeds), "--solvers", ",".join(SOLVERS),
                     "--time-limit", str(time_limit), "--out", str(out)],
                    check=True, cwd=directory, stdout=subprocess.DEVNULL)
@@ -127,6 +130,29 @@ def measure_peers(python, directory, seeds, time_limit):
     for record in data["records"]:
         runs.setdefault((record["problem"], record["solver"]), []).append(record)
     return runs, data["drake_version"]
+
+
+# -- one long plan ---------------------------------------------------------------------
+
+# Plans too slow for seeds x trees x peers, timed once per tree: (config, what it shows).
+LONG_PLANS = (("config/torus.yaml", "a non-convex mesh: most polishes fail"),)
+LONG_PLAN = """
+import json, sys, time
+from grasp_bmi_ros.planner import GraspPlanner, load_problem
+problem = load_problem(sys.argv[1])
+cpu = time.process_time()
+result = GraspPlanner().plan(problem)
+print(json.dumps({"status": result.status, "sdp_calls": result.sdp_calls,
+                  "cpu_s": time.process_time() - cpu}))
+"""
+
+
+def long_plan(tree, config):
+    """{status, sdp_calls, cpu_s} of one plan of ``config`` in the checkout at ``tree``."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    done = subprocess.run([sys.executable, "-c", LONG_PLAN, config], env=env, cwd=tree,
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 # -- start-up --------------------------------------------------------------------------
@@ -178,7 +204,7 @@ def geometric_mean(values):
     return product ** (1 / len(finite))
 
 
-def report(project, baseline, peers, seeds, startup, argv, started, load_start):
+def report(project, baseline, peers, seeds, startup, argv, started, load_start, long=()):
     out = ["## The project against SNOPT and IPOPT, per verified grasp (issue 11)\n"]
     out.append(f"Command: `PYTHONPATH=. {shlex.join([os.path.relpath(sys.executable)] + argv)}`  ")
     out.append(f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
@@ -240,6 +266,15 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start):
         out.append(f"\nPeers not run: no pydrake at {PEERS_PYTHON}. Make one with `python3 -m "
                    "venv ~/peers-venv && ~/peers-venv/bin/pip install drake==1.51.1 scipy "
                    "pyyaml trimesh yourdfpy numpy`, or pass --peers-python.")
+    if long:
+        out.append("\nOne plan each (the seed in the file), CPU time of plan() in a fresh "
+                   "process:\n")
+        labels = [f"{label}: status, SDPs, CPU s" for label, _ in long[0][1]]
+        out.append("| problem | " + " | ".join(labels) + " |")
+        out.append("|---|" + "---|" * len(long[0][1]))
+        for (config, why), runs in long:
+            out.append(f"| `{config}` ({why}) | " + " | ".join(
+                f"{r['status']}, {r['sdp_calls']}, {r['cpu_s']:.2f}" for _, r in runs) + " |")
     out.append("\nCLI start-up (median wall time of 5 runs, fresh interpreter, "
                "`python -m grasp_bmi_ros.cli`):\n")
     out.append("| command | " + " | ".join(label for label, _ in startup) + " |")
@@ -258,9 +293,13 @@ def main(argv=None):
     parser.add_argument("--time-limit", type=float, default=10.0, help="per peer solve (s)")
     parser.add_argument("--baseline", help="another checkout to time the project in too")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"), help="'-' to print")
+    parser.add_argument("--shared", help="the peers and checkers (default ../shared beside "
+                        "the checkout)")
     parser.add_argument("--project-only", help=argparse.SUPPRESS)
     parser.add_argument("--problems-dir", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    global SHARED
+    SHARED = Path(args.shared).resolve() if args.shared else SHARED
     if args.project_only:
         Path(args.project_only).write_text(json.dumps(measure_project(args.problems_dir,
                                                                       args.seeds)))
@@ -273,6 +312,11 @@ def main(argv=None):
         baseline = (project_in(Path(args.baseline).resolve(), directory, args.seeds)
                     if args.baseline else None)
         peers = measure_peers(args.peers_python, directory, args.seeds, args.time_limit)
+    trees = [("this tree", ROOT)]
+    if args.baseline:
+        trees.insert(0, ("before", Path(args.baseline).resolve()))
+    long = [((config, why), [(label, long_plan(tree, config)) for label, tree in trees])
+            for config, why in LONG_PLANS]
     startup = [("this tree", [cli_seconds(ROOT, ["--help"]),
                               cli_seconds(ROOT, ["plan", "--problem", "config/sphere.yaml"])])]
     if args.baseline:
@@ -281,7 +325,7 @@ def main(argv=None):
                                       cli_seconds(tree, ["plan", "--problem",
                                                          "config/sphere.yaml"])]))
     body = report(project, baseline, peers, args.seeds, startup,
-                  ["bench/bench_peers.py"] + argv, started, load_start)
+                  ["bench/bench_peers.py"] + argv, started, load_start, long)
     if args.out == "-":
         print(body)
     else:

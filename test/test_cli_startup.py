@@ -10,7 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # cvxpy (0.7 s) only for a `solver` other than the direct path.
-HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray", "cvxpy")
+HEAVY = ("trimesh", "matplotlib", "yourdfpy", "ray", "cvxpy", "scipy.optimize", "lxml")
 PROBE = """
 import json, sys
 from grasp_bmi_ros import cli

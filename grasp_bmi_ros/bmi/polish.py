@@ -47,6 +47,11 @@ MIN_DAMPING = 1e-8
 MAX_DAMPING = 1e-1
 # Clarabel's gap tolerance of a step's QP: rough while the violation is above _ROUGH_ABOVE.
 _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
+# After this many QPs a polish still above this fraction of its first violation is not
+# in Gauss-Newton's quadratic phase, and gives up. Measured on 404 polishes of the peers
+# problems (16 seeds each): every one that succeeded was below these marks, and they cut
+# 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
+_PROGRESS_MARKS = {5: 0.3, 6: 0.1}
 
 
 class Polisher:
@@ -168,19 +173,19 @@ class Polisher:
         the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
         does not is retried with ten times the damping (a shorter, steepest-descent-like
         step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
-        QP fails (Clarabel does not solve it: the expanded cones are infeasible), or
-        ``max_steps`` QPs are spent.
+        QP fails (Clarabel does not solve it: the expanded cones are infeasible),
+        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
-        worst = self.violation(x)
+        worst = first = self.violation(x)
         damping = INITIAL_DAMPING
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
-            if step == max_steps:
+            if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
             target = self._step(x, worst, damping)
             if target is None:
@@ -211,12 +216,11 @@ class Polisher:
         data = np.concatenate([-self.jacobian_entries(x), -np.ones(k)])
         # Row r of the step is values[r] + J[r] d: A (d, e) + s = b, s in the cone.
         b = self.values(x)
-        P = sp.diags(np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2,
-                     format="csc")
+        diagonal = np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2
         if self._solver is None:
-            self._setup(P, data, b)
+            self._setup(sp.diags(diagonal, format="csc"), data, b)
         else:
-            self._solver.update(P=P.data, A=data, b=b)
+            self._solver.update(P=diagonal, A=data, b=b)  # P's nonzeros: its diagonal
         # Far from feasible a rough step does as well as an exact one (the next violation
         # is ~worst^2 either way); only the last steps need the tight gap.
         self._set_gap(_ROUGH_GAP if worst > _ROUGH_ABOVE else _FINE_GAP)
@@ -229,6 +233,10 @@ class Polisher:
         if gap != self._gap:
             settings = self._solver.get_settings()
             settings.tol_gap_abs = settings.tol_gap_rel = self._gap = gap
+            # Rough steps need no iterative refinement: measured 15-30% faster per QP and
+            # the same steps on the peers problems. Fine ones do (a 1e-9 polish fails
+            # without it).
+            settings.iterative_refinement_enable = gap == _FINE_GAP
             self._solver.update(settings=settings)
 
     def _setup(self, P, data, b):

@@ -14,7 +14,15 @@ near-solution (``SequentialSdpOptions.start``) may linearise the first step ther
 Without a cost, x_k is also polished (``polish``) once the rank gap is below
 ``polish_gap``: Gauss-Newton steps on the BMI itself from x_k and from a point drawn about
 it. A polished point that satisfies the program and the caller's ``accept`` check ends the
-run as ``converged`` (``polished`` set); otherwise the iterations go on as above.
+run as ``converged`` (``polished`` set); otherwise the iterations go on as above. Where
+most polishes fail, the next waits for the rank gap to halve (``polish_backoff``).
+
+Without a cost, the SDPs whose points only seed a polish or the next step (the first
+relaxation too, unless ``loose_first_relaxation`` is off) are solved to
+``intermediate_tolerance``. A loose solve's word is never final: one that fails, or is
+infeasible without a certificate that verifies, is solved again tightly, and a run that
+ends without converging from a loose first relaxation solves it tightly once more, so
+that an infeasibility within the loose tolerance is still proved.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -71,10 +79,23 @@ class SequentialSdpOptions:
     # than the SDPs they save; on smooth shapes most succeed.
     polish_draws: int = 2
     polish_draw_rate: float = 0.3
-    # Feasibility only: Clarabel's gap and feasibility tolerances on the SDPs after the
-    # first while the rank gap is above 1e-3 (their points only seed a polish and the next
-    # linearisation); tight again below, where Algorithm 1 may converge on rank alone.
+    # Below that rate, the next polish waits for the rank gap to fall below this fraction
+    # of the last failed one's. Measured: on config/torus.yaml 57 polishes in 58 failed,
+    # one per step of a slow descent, 60% of the plan's time; with the wait 7 were
+    # tried (1.4 s of CPU instead of 3.1 s; 61 SDPs instead of 57). On the peers' cube and mesh
+    # (24 seeds) 40% and 18% fewer QPs for 0.6 more SDPs.
+    polish_backoff: float = 0.5
+    # Feasibility only: Clarabel's gap and feasibility tolerances on the first SDP and
+    # those after it while the rank gap is above 1e-3 (their points only seed a polish and
+    # the next linearisation); tight again below, where Algorithm 1 may converge on rank
+    # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
+    # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
+    # Feasibility only: the first relaxation at intermediate_tolerance too. Off for grasp
+    # postures, which linearise at the first relaxation's x_k itself and restart from its
+    # moments: measured, a loose one there turned config/robot_cylinder_linearized.yaml
+    # from converged (in 208 SDPs) to not converged.
+    loose_first_relaxation: bool = True
     # A warm start: a point of the program's variables (a near-solution, such as the last
     # x of a neighbouring program) at which the first step is linearised instead of the
     # first relaxation's solution. It only moves where the iterations start: the first
@@ -178,6 +199,7 @@ class _Run:
         self.rng = np.random.default_rng(options.seed)
         self.polish_rng = np.random.default_rng([options.seed, 1])
         self.polish_successes = 0
+        self.polish_below = np.inf  # no polish above this rank gap (_polish)
         self.trace = relaxation.trace_cost()
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
@@ -191,14 +213,21 @@ class _Run:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
         weight = self.options.rank_weight
-        first = self._call(self.cost_vector * self.has_cost + weight * self.trace)
+        first_cost = self.cost_vector * self.has_cost + weight * self.trace
+        # Feasibility: the first relaxation is solved loosely too (its point only seeds
+        # the polish and the linearisation); _call re-solves it tightly unless Clarabel
+        # calls it solved, and _confirm_infeasibility does at the end of a failed run.
+        loose_first = not self.has_cost and self.options.loose_first_relaxation
+        first = self._call(first_cost,
+                           self.options.intermediate_tolerance if loose_first else None)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
         self._report(0, self._rank_gap(first_moments))
         if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
-                and self._polish(first.z, first_moments, self.options.polish_draws):
+                and self._polish(first.z, first_moments, self.options.polish_draws,
+                                 first=True):
             return result
         if self.options.start is None:
             x_lin = self._linearization_point(first_moments,
@@ -232,8 +261,8 @@ class _Run:
             if gap <= self.options.rank_tolerance:
                 result.status = Status.CONVERGED
                 return result
-            if not self.has_cost and gap <= self.options.polish_gap \
-                    and self._polish(z, moments, self.options.polish_draws):
+            if not self.has_cost and gap <= min(self.options.polish_gap, self.polish_below) \
+                    and self._polish(z, moments, self.options.polish_draws, gap=gap):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
@@ -248,11 +277,26 @@ class _Run:
             x_lin = self._linearization_point(
                 moments, restarted or self.options.randomize_every_step)
         result.x = self.relaxation.variables(z)
+        if loose_first:
+            self._confirm_infeasibility(first_cost)
         return result
 
-    def _polish(self, z, moments, draws):
+    def _confirm_infeasibility(self, first_cost):
+        """Solve the first relaxation tightly after a run that failed from a loose one.
+
+        A loose solve may call a relaxation solved that is infeasible by less than its
+        tolerance; the tight one then gives the Farkas certificate a tight first solve
+        would have given (the feasible set is the same for every cost).
+        """
+        solution = self._call(first_cost)
+        if solution is not None and solution.status == Status.INFEASIBLE:
+            self.result.status = Status.INFEASIBLE
+            self.result.infeasibility_certified = solution.infeasibility_certified
+
+    def _polish(self, z, moments, draws, first=False, gap=np.inf):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
 
+        ``first``: z is the first relaxation's, whose x_k itself is not polished (below).
         The draws come from N(x_k, X_k - x_k x_k') like the randomisation step, but from
         their own generator, so Algorithm 1's own sequence is the same with or without.
         Also True, with status ``cancelled``, if a stop is asked for before polishing.
@@ -270,7 +314,10 @@ class _Run:
         if (self.polish_successes + 1) / (result.polish_attempts + 2) \
                 < self.options.polish_draw_rate:
             draws = 0  # most polishes of this problem fail: only x_k is worth its QPs
-        for k in range(draws + 1):
+        # The first relaxation's x_k is the trace heuristic's centre (x = 0 on a sphere):
+        # measured on the peers problems, its polish failed 48 times in 48 (its first QP
+        # has no solution), while the draws about it succeed on smooth shapes.
+        for k in range(1 if first and draws else 0, draws + 1):
             start = time.perf_counter()
             candidate = self.relaxation.variables(z)
             if k:
@@ -285,6 +332,9 @@ class _Run:
                 result.x, result.status, result.polished = x, Status.CONVERGED, True
                 result.residual = polisher.violation(x)
                 return True
+        if (self.polish_successes + 1) / (result.polish_attempts + 2) \
+                < self.options.polish_draw_rate:
+            self.polish_below = self.options.polish_backoff * gap
         return False
 
     def _finish_first(self, solution):
@@ -299,19 +349,32 @@ class _Run:
         return result
 
     def _call(self, q, tolerance=None):
+        """Solve the relaxation with cost q, again tightly if a loose solve did not end solved.
+
+        A loose solve's infeasibility is kept only with a certificate that verifies
+        (``relaxation`` checks it to its own tolerance, whatever Clarabel's): failure and
+        unproved infeasibility are only ever a tight solve's word.
+        """
         if self.should_stop():
             self.result.status = Status.CANCELLED
             return None
         solution = self.relaxation.solve(q, tolerance, self.should_stop)
+        self._count(solution)
+        if tolerance is not None and solution.status in (Status.INFEASIBLE, Status.FAILED) \
+                and not solution.infeasibility_certified:
+            solution = self.relaxation.solve(q, None, self.should_stop)
+            self._count(solution)
+        if solution.status == Status.CANCELLED:
+            self.result.status = Status.CANCELLED
+            return None
+        return solution
+
+    def _count(self, solution):
         result = self.result
         result.sdp_calls += 1
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
-        if solution.status == Status.CANCELLED:
-            result.status = Status.CANCELLED
-            return None
-        return solution
 
     def _cost_at(self, z):
         return float(self.cost_vector @ z + self.cost_constant)

@@ -10,7 +10,6 @@ in the cone about it. Flipping every force and normal changes neither Gf = 0 nor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog, minimize, nnls
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
@@ -109,11 +108,17 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
         rotation = Rotation.align_vectors([normal], [_AXES[2]])[0]
     else:
         tangent = finite_array(first_tangent, "first_tangent", (3,))
-        if np.linalg.norm(np.cross(normal, tangent)) <= 1e-9 * np.linalg.norm(tangent):
+        # |t - (t . n) n| = |n x t|: the tangent's part across the unit normal.
+        across = tangent - (tangent @ normal) * normal
+        length = np.sqrt(across @ across)
+        if length <= 1e-9 * np.sqrt(tangent @ tangent):
             raise InputError("first_tangent", "must be non-zero and not parallel to the normal")
-        # An infinite weight aligns the normal exactly, the tangent as closely as it can.
-        rotation = Rotation.align_vectors([normal, tangent], [_AXES[2], _AXES[0]],
-                                          weights=[np.inf, 1])[0]
+        # R e_z = normal and R e_x = across / |across|: the rotation that aligns the normal
+        # exactly and the tangent as closely as it can (Rotation.align_vectors with an
+        # infinite weight, in closed form: 20x faster; np.cross alone costs 3x this).
+        (a, b, c), (x, y, z) = normal, across / length
+        return canonical_cone_edges(mu, n_edges) @ np.array(
+            [[x, y, z], [b * z - c * y, c * x - a * z, a * y - b * x], [a, b, c]])
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
@@ -129,13 +134,42 @@ def disk_support(points, normals, mu, torque_origin, directions):
     of ``directions`` (k, 6) gives an upper bound of the nonlinear cones' Q1 (one per row
     returned).
     """
-    arms = points - torque_origin
-    # g = d_f + d_tau x arm for every (direction, contact), (k, n, 3).
-    g = directions[:, None, :3] + np.einsum("kj,ijl,nl->kni", directions[:, 3:],
-                                            _LEVI_CIVITA, arms)
-    along = np.einsum("kni,ni->kn", g, normals)
-    across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
-    return np.max((along + mu * across) / np.sqrt(1 + mu**2), axis=1)
+    return _DiskSupport(points, normals, mu, torque_origin)(directions)
+
+
+class _DiskSupport:
+    """``disk_support`` for fixed contacts: g of every contact is one matrix product."""
+
+    def __init__(self, points, normals, mu, torque_origin):
+        arms = points - torque_origin
+        # g_n = d_f + d_tau x arm_n = [I, -[arm_n]x] d, stacked over contacts (3n, 6).
+        self.map = np.hstack([np.tile(np.eye(3), (len(arms), 1)),
+                              np.einsum("ijl,nl->nij", _LEVI_CIVITA, arms).reshape(-1, 3)])
+        self.normals = normals
+        self.mu = mu
+
+    def __call__(self, directions):
+        g = (directions @ self.map.T).reshape(len(directions), -1, 3)
+        along = np.einsum("kni,ni->kn", g, self.normals)
+        across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
+        return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
+
+    def ratio_function(self, inverse):
+        """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
+
+        The local search calls it ~170 times per grasp; the batched form costs 2x.
+        """
+        count = len(self.normals)
+        along_map = np.einsum("ni,nij->nj", self.normals, self.map.reshape(count, 3, 6))
+        mu, rim = self.mu, 1.0 / np.sqrt(1 + self.mu**2)
+
+        def ratio(d):
+            g = self.map @ d
+            along = along_map @ d
+            across = np.sqrt(np.maximum((g * g).reshape(count, 3).sum(axis=1) - along**2, 0.0))
+            scale = np.sqrt(max(d @ inverse @ d, 1e-300))
+            return float((along + mu * across).max()) * rim / scale
+        return ratio
 
 
 def object_tangents(normals, frame_rotation):
@@ -250,6 +284,8 @@ def force_closure_lp(wrenches):
     convex combination with every weight positive) and the wrenches have rank 6. -inf
     when the LP is infeasible (the origin is not even in the affine hull) or HiGHS fails.
     """
+    from scipy.optimize import linprog  # 0.1-0.2 s to import: only near the boundary
+
     wrenches = finite_array(wrenches, "wrenches", (None, 6))
     count = len(wrenches)
     if count == 0:
@@ -279,16 +315,59 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     origin, directions = np.zeros(3), directions @ turn
     inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
 
-    def ratio(d):
-        scale = np.sqrt(max(d @ inverse @ d, 1e-300))
-        return disk_support(points, normals, mu, origin, d[None] / scale)[0]
+    support = _DiskSupport(points, normals, mu, origin)
+    ratio = support.ratio_function(inverse)
+    supports = support(directions)
+    return min(float(supports.min()),
+               _nelder_mead(ratio, directions[np.argmin(supports)], UPPER_BOUND_STEPS))
 
-    supports = disk_support(points, normals, mu, origin, directions)
-    best = float(supports.min())
-    found = minimize(ratio, directions[np.argmin(supports)], method="Nelder-Mead",
-                     options={"xatol": 1e-10, "fatol": 1e-12 * best,
-                              "maxiter": UPPER_BOUND_STEPS})
-    return min(best, float(found.fun))
+
+def _nelder_mead(function, start, iterations):
+    """Return the least value Nelder-Mead meets in ``iterations`` steps from ``start``.
+
+    scipy.optimize.minimize's method (same coefficients, first simplex and stopping
+    test), written out so that a sphere's plan needs no scipy.optimize (0.1-0.2 s to
+    import).
+    """
+    size = len(start)
+    simplex = np.tile(np.asarray(start, dtype=float), (size + 1, 1))
+    for k in range(size):
+        simplex[k + 1, k] = 1.05 * simplex[k + 1, k] if simplex[k + 1, k] != 0 else 0.00025
+    values = np.array([function(v) for v in simplex])
+    least = values.min()
+    for _ in range(iterations):
+        order = np.argsort(values)
+        simplex, values = simplex[order], values[order]
+        if np.max(np.abs(simplex[1:] - simplex[0])) <= 1e-10 \
+                and values[-1] - values[0] <= 1e-12 * values[0]:
+            break  # collapsed (scipy's xatol and fatol as the search used them)
+        centroid = simplex[:-1].sum(axis=0) / size
+        worst = simplex[-1]
+        reflected = 2.0 * centroid - worst
+        f_reflected = function(reflected)
+        least = min(least, f_reflected)
+        if f_reflected < values[0]:
+            expanded = 3.0 * centroid - 2.0 * worst
+            f_expanded = function(expanded)
+            least = min(least, f_expanded)
+            simplex[-1], values[-1] = ((expanded, f_expanded) if f_expanded < f_reflected
+                                       else (reflected, f_reflected))
+            continue
+        if f_reflected < values[-2]:
+            simplex[-1], values[-1] = reflected, f_reflected
+            continue
+        # Contract outside the simplex if the reflection helped a little, else inside.
+        outside = f_reflected < values[-1]
+        contracted = 1.5 * centroid - 0.5 * worst if outside else 0.5 * (centroid + worst)
+        f_contracted = function(contracted)
+        least = min(least, f_contracted)
+        if f_contracted <= f_reflected if outside else f_contracted < values[-1]:
+            simplex[-1], values[-1] = contracted, f_contracted
+            continue
+        simplex[1:] = simplex[0] + 0.5 * (simplex[1:] - simplex[0])  # shrink
+        values[1:] = [function(v) for v in simplex[1:]]
+        least = min(least, values[1:].min())
+    return float(least)
 
 
 @dataclass(frozen=True)
@@ -330,28 +409,51 @@ def _nonlinear_cone_violations(forces, axes, mu):
     return np.divide(slack, lengths, out=np.zeros_like(slack), where=lengths > 0)
 
 
-def _linearized_cone_violation(force, edges, tol):
-    """How far f is from being a combination of the edges with every weight positive (eq. 14).
+def _linearized_cone_violations(forces, edges, tol):
+    """How far each f_i is from a combination of its edges with every weight positive (eq. 14).
 
     Positive: the NNLS residual |E w - f| / |f| of the best nonnegative combination (f is
     outside the cone). Otherwise minus the largest t such that f / |f| = sum_j w_j e^j with
-    every w_j >= t: negative iff f is in the cone's relative interior.
+    every w_j >= t: negative iff f is in the cone's relative interior. The contacts'
+    LPs share no variable, so one LP maximising the sum of their t gives every t its own
+    maximum (a separable LP: HiGHS is set up once, not once per contact).
     """
-    length = np.linalg.norm(force)
-    if length == 0:
-        return 0.0
-    direction = force / length
-    residual = nnls(edges.T, direction)[1]
-    if residual > tol:
-        return float(residual)
-    count = len(edges)
-    cost = np.zeros(count + 1)
-    cost[-1] = -1.0
-    result = linprog(cost, A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
-                     b_ub=np.zeros(count), A_eq=np.hstack([edges.T, np.zeros((3, 1))]),
-                     b_eq=direction, bounds=[(None, None)] * count + [(None, 1.0)],
-                     method="highs")
-    return float(result.fun) if result.status == 0 else float(residual)
+    from scipy.optimize import linprog, nnls  # 0.1-0.2 s to import: not on a sphere's plan
+
+    violations = np.zeros(len(forces))
+    inside = []  # (contact, unit direction, edges) of forces within tol of their cone
+    for i, (force, contact_edges) in enumerate(zip(forces, edges)):
+        length = np.linalg.norm(force)
+        if length == 0:
+            continue  # at the apex, on the cone's boundary: violation 0
+        direction = force / length
+        violations[i] = nnls(contact_edges.T, direction)[1]
+        if violations[i] <= tol:
+            inside.append((i, direction, contact_edges))
+    if not inside:
+        return violations
+    # Variables per contact: its edge weights w, then its t (a few dozen: dense).
+    sizes = [len(e) + 1 for _, _, e in inside]
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    lasts = starts[1:] - 1
+    cost = np.zeros(starts[-1])
+    cost[lasts] = -1.0
+    bounds_on_t = np.zeros((starts[-1] - len(inside), starts[-1]))  # t - w_j <= 0
+    equalities = np.zeros((3 * len(inside), starts[-1]))  # E w = f / |f|
+    for k, ((_, _, e), first) in enumerate(zip(inside, starts)):
+        rows = np.arange(len(e)) + first - k
+        bounds_on_t[rows, first + np.arange(len(e))] = -1.0
+        bounds_on_t[rows, lasts[k]] = 1.0
+        equalities[3 * k:3 * k + 3, first:lasts[k]] = e.T
+    bounds = np.full((starts[-1], 2), None)
+    bounds[lasts, 1] = 1.0
+    result = linprog(cost, A_ub=bounds_on_t, b_ub=np.zeros(len(bounds_on_t)),
+                     A_eq=equalities, b_eq=np.concatenate([d for _, d, _ in inside]),
+                     bounds=bounds, method="highs")
+    if result.status == 0:
+        for (i, _, _), last in zip(inside, lasts):
+            violations[i] = -result.x[last]
+    return violations
 
 
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
@@ -419,7 +521,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")
         edges = [finite_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
-        violations = [_linearized_cone_violation(f, e, tol) for f, e in zip(forces, edges)]
+        violations = _linearized_cone_violations(forces, edges, tol)
     reasons += [f"force {i} is not strictly inside its friction cone (violation {v:.3g})"
                 for i, v in enumerate(violations) if not v < -tol]
     violations = list(violations)
