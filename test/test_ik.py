@@ -5,10 +5,12 @@ import json
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 from conftest import SKEW_CHAIN_URDF
 
 from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
+from grasp_bmi_ros.grasp.point_chain import PointChain, ReachBound
 from grasp_bmi_ros.grasp.robot_model import load_robot
 from grasp_bmi_ros.planner.ik import IkOptions, IkProblem, IkSolver, solve_ik
 from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
@@ -85,18 +87,87 @@ def test_a_target_at_joint_limit_corners_is_decided_by_restarts(robot):
     np.testing.assert_allclose(pose[:3, :3] @ point + pose[:3, 3], target, atol=1e-3)
 
 
-def test_a_far_target_is_proved_unreachable(robot, solver):
+def test_a_target_beyond_the_reach_bound_is_proved_without_an_sdp(robot, solver):
+    target = np.array([5.0, 0.0, 0.0])
+    result = solver.solve(target)
+    assert result.status == "infeasible" and "at least" in result.message
+    assert result.joint_positions is None and result.sdp_calls == 0
+    # The bound is a lower bound on the distance of every posture, and a close one: the
+    # outstretched arm (found by bounded least squares) gets within 1 cm of it.
+    chain = solver.point_chain
+    closest = least_squares(lambda v: chain(v)[0] - target, np.zeros(len(chain.names)),
+                            jac=lambda v: chain(v)[1], bounds=(chain.lower, chain.upper))
+    distance = np.linalg.norm(closest.fun)
+    assert distance - 0.01 < result.distance_bound <= distance
+    for reached in reachable_targets(robot, solver.point, 100, seed=2):
+        assert result.distance_bound <= np.linalg.norm(reached - target)
+
+
+def test_reach_bound_holds_for_random_postures_of_a_skewed_chain():
+    skew = load_robot(SKEW_CHAIN_URDF)
+    point = np.array([0.05, 0.02, 0.01])
+    bound = ReachBound.of(skew, "e", point, skew.joint_limits())
+    rng = np.random.default_rng(1)
+    targets = rng.normal(size=(50, 3))
+    for _ in range(100):
+        posture = {name: rng.uniform(-np.pi, np.pi) if lower is None
+                   else rng.uniform(lower, upper)
+                   for name, (lower, upper) in skew.joint_limits().items()}
+        pose = skew.forward_kinematics(posture)["e"]
+        reached = pose[:3, :3] @ point + pose[:3, 3]
+        for target in targets:
+            assert bound.distance(target) <= np.linalg.norm(reached - target) + 1e-12
+
+
+def test_point_chain_matches_forward_kinematics_and_its_jacobian():
+    skew = load_robot(SKEW_CHAIN_URDF)
+    point = np.array([0.05, 0.02, 0.01])
+    chain = PointChain(skew, "e", point, skew.joint_limits())
+    rng = np.random.default_rng(4)
+    values = rng.uniform(-1.0, 1.0, len(chain.names))
+    pose = skew.forward_kinematics(dict(zip(chain.names, values)))["e"]
+    reached, jacobian = chain(values)
+    np.testing.assert_allclose(reached, pose[:3, :3] @ point + pose[:3, 3], atol=1e-12)
+    for k in range(len(values)):
+        step = np.zeros(len(values))
+        step[k] = 1e-6
+        numeric = (chain(values + step)[0] - chain(values - step)[0]) / 2e-6
+        np.testing.assert_allclose(jacobian[:, k], numeric, atol=1e-8)
+
+
+def test_reachable_targets_take_the_fast_path_and_its_fallback_still_converges(
+        robot, solver, monkeypatch):
+    targets = list(reachable_targets(robot, solver.point, 5, seed=11))
+    for target in targets:
+        result = solver.solve(target)
+        assert result.status == "converged" and result.sdp_calls == 1, result.message
+    # Without the joint-space polish, Algorithm 1 decides as before.
+    monkeypatch.setattr(solver.point_chain, "polish", lambda *args: None)
+    result = solver.solve(targets[0])
+    assert result.status == "converged" and result.sdp_calls > 1, result.message
+    pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
+    np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], targets[0],
+                               atol=1e-3)
+
+
+def test_an_unreachable_target_within_reach_is_proved_by_the_relaxations(robot):
+    # joint1 in [0, 1] cannot turn the arm to -y; the target is well within its reach.
+    limits = robot.joint_limits({"joint1": [0.0, 1.0]})
+    target = (0.0, -0.8, 0.35)
+    solver = IkSolver(robot, limits=limits)
+    assert solver.reach.distance(target) < 0
     # The palm centre is 3e-7 m off joint6's axis: joint6 stays out of the SDP, and the
     # proof is the relaxed distance, which must beat twice that offset.
     assert solver.chain.dropped == ("joint6",) and 0 < solver.chain.offset < 1e-6
-    result = solver.solve([5.0, 0.0, 0.0])
+    result = solver.solve(target)
     assert result.status == "infeasible" and "at least" in result.message
     assert result.joint_positions is None and result.sdp_calls == 2
-    # With every joint in the SDP the infeasible relaxation (a Farkas certificate) is proof.
-    off_axis = IkSolver(robot, "link_6", (0.05, 0.01, 0.0))
+    assert result.distance_bound > 0.1
+    # With every joint in the SDP an infeasible relaxation (a Farkas certificate) or the
+    # distance relaxation proves it.
+    off_axis = IkSolver(robot, "link_6", (0.05, 0.01, 0.0), limits=limits)
     assert off_axis.chain.dropped == ()
-    result = off_axis.solve([5.0, 0.0, 0.0])
-    assert result.status == "infeasible" and result.sdp_calls == 1
+    assert off_axis.solve(target).status == "infeasible"
 
 
 def test_solve_ik_with_another_link_point_and_limits():

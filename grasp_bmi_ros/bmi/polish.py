@@ -272,3 +272,23 @@ def _svec_matrix(block, size):
             matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
             t += 1
     return matrix
+
+
+def draw_program_points(relaxation, z, count, rng):
+    """Yield ``count`` points of the program's variables drawn about a relaxation's point.
+
+    Each block's variables come from N(x_k, X_k - x_k x_k'), its moments in ``z`` (the
+    randomisation step of Section 2.3), the others keep z's values: starts for a polish
+    when z's own x is not enough.
+    """
+    n = relaxation.program.num_variables
+    roots = []
+    for k, members in enumerate(relaxation.components):
+        x, X = relaxation.component_moments(z, k)
+        values, vectors = np.linalg.eigh(X - np.outer(x, x))
+        roots.append((members, x, vectors * np.sqrt(np.clip(values, 0.0, None))))
+    for _ in range(count):
+        point = z[:n].copy()
+        for members, x, root in roots:
+            point[members] = x + root @ rng.standard_normal(len(x))
+        yield point

@@ -455,10 +455,15 @@ class PostureCheck:
         self.limits = robot.joint_limits() if limits is None else limits
         self.tolerance = tolerance
         self._urdf = robot.yourdfpy_urdf()
+        self._cfg = None
 
     def poses(self, joint_values, links=None):
         """{link: 4x4 pose in the base frame} computed by yourdfpy."""
-        self._urdf.update_cfg(dict(joint_values))
+        cfg = dict(joint_values)
+        # update_cfg is most of an FK check (0.3 ms for 15 joints): once per posture.
+        if cfg != self._cfg:
+            self._urdf.update_cfg(cfg)
+            self._cfg = cfg
         return {link: self._urdf.get_transform(frame_to=link, frame_from=self.robot.base_link)
                 for link in (links or self.robot.link_names)}
 

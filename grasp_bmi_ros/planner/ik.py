@@ -13,6 +13,14 @@ and a positive minimum is a lower bound on the target's distance from every post
 Trailing joints whose axes pass through the point (a wrist roll and the palm centre)
 cannot move it: they stay at their rest value and out of the SDP, which then solves for
 the point as a point of the last link that moves it.
+
+Two fast paths come first. A target beyond the chain's reach (``ReachBound``: the sum
+of link lengths from the circle the first joint sweeps) is proved unreachable without an
+SDP. Otherwise the first relaxation is solved to a loose tolerance (its infeasibility
+tolerances and the certificate check are unchanged) and its point, read as joint values,
+is polished on the target rows in joint space (``PointChain.polish``: every kinematic
+row of eq. 18-19 holds on that chart). A polished posture that yourdfpy confirms is the
+answer; otherwise Algorithm 1 runs as before, from the tight first relaxation.
 """
 
 import time
@@ -21,8 +29,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
+from ..bmi.polish import draw_program_points
 from ..errors import InputError
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
+from ..grasp.point_chain import PointChain, ReachBound
 from ..grasp.robot_model import load_robot
 from ..robots import SHIPPED_ROBOTS
 
@@ -33,6 +43,15 @@ _TARGET_TAG = "ik.target"
 PROOF_DISTANCE = 1e-6
 # A joint whose axis passes this close to the point moves it by at most twice as much.
 AXIS_TOLERANCE = 1e-6
+# Clarabel's gap and feasibility tolerances on the first relaxation of the fast path: its
+# point only seeds the joint-space polish (measured on the IRB140: 1.7 ms tight, 1.1 ms at
+# 1e-2; read as joint values the point is 0.5-1 m from the target either way).
+FIRST_TOLERANCE = 1e-2
+# The polish aims this far inside the FK check's tolerance (one more step at most).
+POLISH_FRACTION = 1e-2
+# Polishes from points drawn about the relaxation's when its own fails. Measured on 300
+# targets of random IRB140 postures: 37 polishes from the mean failed, 4 draws saved 36.
+POLISH_DRAWS = 4
 
 
 @dataclass(frozen=True)
@@ -205,43 +224,86 @@ class IkSolver:
         self.distance_relaxation = SemidefiniteRelaxation(program)
         self._distance_cost, _ = self.distance_relaxation.lift(distance)
         self.check = PostureCheck(robot, self.limits, self.options.position_tolerance)
+        self.point_chain = PointChain(robot, self.link, self.point, self.limits)
+        self.reach = ReachBound.of(robot, self.link, self.point, self.limits)
+        self._trace = self.relaxation.trace_cost()
 
     def solve(self, target, should_stop=None):
         """Solve IK for one base-frame target; return an ``IkResult``."""
         start = time.perf_counter()
         target = vector3(target, "ik.target")
-        self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
         result = IkResult("not_converged", self.link, self.point.tolist(), target.tolist())
-        for attempt in range(self.options.attempts):
-            bmi = solve_bmi(self.relaxation, self.options.sequential(attempt),
-                            should_stop=should_stop)
-            result.sdp_calls += bmi.sdp_calls
-            result.solver_seconds += bmi.solver_seconds
-            if bmi.status == "converged":
-                self._verify(bmi, target, result)
-            elif bmi.sdp_calls == 1 and bmi.status in ("infeasible", "solver_failed"):
-                # The first SDP is the same in every attempt: decide here.
-                self._decide_relaxation(bmi, target, result)
-                break
-            else:
-                result.message = f"sequential SDP ended {bmi.status}"
-            if result.status == "converged" or bmi.status == "cancelled":
-                break
+        bound = self.reach.distance(target)
+        if bound > PROOF_DISTANCE:
+            result.status, result.distance_bound = "infeasible", bound
+            result.message = (f"every posture is at least {bound:.3g} m from the target "
+                              "(beyond the sum of the chain's link lengths)")
+        else:
+            self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
+            if not self._fast_path(target, result, should_stop):
+                self._sequential(target, result, should_stop)
         if self.point_kind == "link origin":
             result.message += (f" ({self.link} has no collision box: its point is the link "
                                "frame's origin)")
         result.seconds = time.perf_counter() - start
         return result
 
-    def _decide_relaxation(self, bmi, target, result):
-        if bmi.infeasibility_certified and self.chain.offset == 0.0:
+    def _fast_path(self, target, result, should_stop):
+        """Loose first relaxation, then the joint-space polish; True once decided."""
+        if should_stop is not None and should_stop():
+            return False  # Algorithm 1 reports the cancel
+        solution = self.relaxation.solve(self._trace, FIRST_TOLERANCE, should_stop)
+        result.sdp_calls += 1
+        result.solver_seconds += solution.solver_seconds
+        if solution.status in ("infeasible", "failed"):
+            # The first SDP of every attempt: its certificate (re-checked) or the distance
+            # relaxation decides, as in ``_sequential``. After a numerical failure an
+            # unproved case still gets Algorithm 1 (the tight relaxation may solve).
+            self._decide_relaxation(solution.infeasibility_certified, target, result)
+            return solution.status == "infeasible" or result.status == "infeasible"
+        if solution.status != "feasible":
+            return False
+        n = self.relaxation.program.num_variables
+        rng = np.random.default_rng(self.options.seed)
+        starts = [solution.z[:n], *draw_program_points(self.relaxation, solution.z,
+                                                       POLISH_DRAWS, rng)]
+        names, tolerance = self.point_chain.names, POLISH_FRACTION * self.options.position_tolerance
+        for start in starts:
+            values = joint_positions(start, self.robot_vars)
+            polished = self.point_chain.polish(target, [values[name] for name in names],
+                                               tolerance)
+            if polished is not None:
+                values.update(zip(names, polished.tolist()))
+                self._verify(values, target, result)
+                return result.status == "converged"
+        return False
+
+    def _sequential(self, target, result, should_stop):
+        """Algorithm 1 with restarts (the seed changes per attempt)."""
+        for attempt in range(self.options.attempts):
+            bmi = solve_bmi(self.relaxation, self.options.sequential(attempt),
+                            should_stop=should_stop)
+            result.sdp_calls += bmi.sdp_calls
+            result.solver_seconds += bmi.solver_seconds
+            if bmi.status == "converged":
+                self._verify(joint_positions(bmi.x, self.robot_vars), target, result)
+            elif bmi.sdp_calls == 1 and bmi.status in ("infeasible", "solver_failed"):
+                # The first SDP is the same in every attempt: decide here.
+                self._decide_relaxation(bmi.infeasibility_certified, target, result)
+                break
+            else:
+                result.message = f"sequential SDP ended {bmi.status}"
+            if result.status == "converged" or bmi.status == "cancelled":
+                break
+
+    def _decide_relaxation(self, certified, target, result):
+        if certified and self.chain.offset == 0.0:
             result.status, result.message = "infeasible", "the relaxation is infeasible"
         else:
             # Also after a certificate when dropped joints could move the point a little.
             self._bound_distance(target, result)
 
-    def _verify(self, bmi, target, result):
-        values = joint_positions(bmi.x, self.robot_vars)
+    def _verify(self, values, target, result):
         pose = self.check.poses(values, [self.link])[self.link]
         reached = pose[:3, :3] @ self.point + pose[:3, 3]
         failures = self.check.failures(values, points=[(self.link, self.point, target)])
