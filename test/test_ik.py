@@ -47,7 +47,7 @@ def test_reachable_targets_converge_to_postures_that_yourdfpy_confirms(robot, so
         np.testing.assert_allclose(result.reached_point, reached, atol=1e-12)
         for name, (lower, upper) in robot.joint_limits().items():
             assert lower <= result.joint_positions[name] <= upper, name
-        assert result.sdp_calls >= 1 and result.seconds > 0
+        assert result.seconds > 0
 
 
 def test_ik_on_a_robot_with_skewed_prismatic_and_continuous_joints():
@@ -135,19 +135,30 @@ def test_point_chain_matches_forward_kinematics_and_its_jacobian():
         np.testing.assert_allclose(jacobian[:, k], numeric, atol=1e-8)
 
 
-def test_reachable_targets_take_the_fast_path_and_its_fallback_still_converges(
-        robot, solver, monkeypatch):
-    targets = list(reachable_targets(robot, solver.point, 5, seed=11))
-    for target in targets:
-        result = solver.solve(target)
-        assert result.status == "converged" and result.sdp_calls == 1, result.message
+def test_every_path_to_a_reachable_target_ends_in_a_confirmed_posture(robot, monkeypatch):
+    targets = list(reachable_targets(robot, np.array([0.0, 0.046, 0.0]), 5, seed=11))
+    local_first, relaxation_first = IkSolver(robot), IkSolver(
+        robot, options=IkOptions(local_first=False))
+    calls = {}
+    for name, solver in [("local", local_first), ("relaxation", relaxation_first)]:
+        results = [solver.solve(target) for target in targets]
+        calls[name] = [result.sdp_calls for result in results]
+        for target, result in zip(targets, results):
+            assert result.status == "converged", result.message
+            pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
+            np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target,
+                                       atol=1e-4)
+    # From the rest posture 3 of these 5 need no SDP, the others (and every one when the
+    # relaxation comes first) the loose first relaxation and a polish about its point.
+    assert calls["local"].count(0) >= 3 and calls["relaxation"] == [1] * 5
+    assert max(calls["local"]) == 1
     # Without the joint-space polish, Algorithm 1 decides as before.
-    monkeypatch.setattr(solver.point_chain, "polish", lambda *args: None)
-    result = solver.solve(targets[0])
+    monkeypatch.setattr(relaxation_first.point_chain, "polish", lambda *args: None)
+    result = relaxation_first.solve(targets[0])
     assert result.status == "converged" and result.sdp_calls > 1, result.message
     pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
-    np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], targets[0],
-                               atol=1e-3)
+    np.testing.assert_allclose(pose[:3, :3] @ relaxation_first.point + pose[:3, 3],
+                               targets[0], atol=1e-3)
 
 
 def test_an_unreachable_target_within_reach_is_proved_by_the_relaxations(robot):

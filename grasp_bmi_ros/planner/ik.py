@@ -14,13 +14,15 @@ Trailing joints whose axes pass through the point (a wrist roll and the palm cen
 cannot move it: they stay at their rest value and out of the SDP, which then solves for
 the point as a point of the last link that moves it.
 
-Two fast paths come first. A target beyond the chain's reach (``ReachBound``: the sum
-of link lengths from the circle the first joint sweeps) is proved unreachable without an
-SDP. Otherwise the first relaxation is solved to a loose tolerance (its infeasibility
-tolerances and the certificate check are unchanged) and its point, read as joint values,
-is polished on the target rows in joint space (``PointChain.polish``: every kinematic
-row of eq. 18-19 holds on that chart). A polished posture that yourdfpy confirms is the
-answer; otherwise Algorithm 1 runs as before, from the tight first relaxation.
+Fast paths come first; each answer is still a yourdfpy-confirmed posture or a proof.
+A target beyond the chain's reach (``ReachBound``: the sum of link lengths from the
+circle the first joint sweeps) is proved unreachable without an SDP. Otherwise the
+target rows are polished in joint space (``PointChain.polish``: on that chart every
+kinematic row of eq. 18-19 holds by construction) from the rest posture
+(``IkOptions.local_first``), then, when that fails, from the point of the first
+relaxation solved to a loose tolerance (its infeasibility tolerances and the
+certificate check are unchanged: infeasible there is proof as before) and from points
+drawn about it. Only then does Algorithm 1 run, from the tight first relaxation.
 """
 
 import time
@@ -69,6 +71,10 @@ class IkOptions:
     seed: int = 0
     attempts: int = 4
     position_tolerance: float = 1e-4
+    # Polish from the rest posture before any SDP (measured on 300 targets of random
+    # IRB140 postures: 282 reached, 0.6 ms each; the first relaxation's point, read as
+    # joint values, is no closer to the target than the rest posture, and costs 1-2 ms).
+    local_first: bool = True
 
     def sequential(self, attempt=0):
         return SequentialSdpOptions(max_iterations=self.max_iterations,
@@ -227,6 +233,7 @@ class IkSolver:
         self.point_chain = PointChain(robot, self.link, self.point, self.limits)
         self.reach = ReachBound.of(robot, self.link, self.point, self.limits)
         self._trace = self.relaxation.trace_cost()
+        self._rest = {name: rest_value(*bounds) for name, bounds in self.limits.items()}
 
     def solve(self, target, should_stop=None):
         """Solve IK for one base-frame target; return an ``IkResult``."""
@@ -240,7 +247,8 @@ class IkSolver:
                               "(beyond the sum of the chain's link lengths)")
         else:
             self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
-            if not self._fast_path(target, result, should_stop):
+            if not (self.options.local_first and self._polish([self._rest], target, result)) \
+                    and not self._fast_path(target, result, should_stop):
                 self._sequential(target, result, should_stop)
         if self.point_kind == "link origin":
             result.message += (f" ({self.link} has no collision box: its point is the link "
@@ -265,15 +273,20 @@ class IkSolver:
             return False
         n = self.relaxation.program.num_variables
         rng = np.random.default_rng(self.options.seed)
-        starts = [solution.z[:n], *draw_program_points(self.relaxation, solution.z,
+        points = [solution.z[:n], *draw_program_points(self.relaxation, solution.z,
                                                        POLISH_DRAWS, rng)]
-        names, tolerance = self.point_chain.names, POLISH_FRACTION * self.options.position_tolerance
-        for start in starts:
-            values = joint_positions(start, self.robot_vars)
+        return self._polish((joint_positions(x, self.robot_vars) for x in points), target,
+                            result)
+
+    def _polish(self, starts, target, result):
+        """Polish from each posture of ``starts`` in turn; True once yourdfpy confirms one."""
+        names = self.point_chain.names
+        tolerance = POLISH_FRACTION * self.options.position_tolerance
+        for values in starts:
             polished = self.point_chain.polish(target, [values[name] for name in names],
                                                tolerance)
             if polished is not None:
-                values.update(zip(names, polished.tolist()))
+                values = dict(values, **dict(zip(names, polished.tolist())))
                 self._verify(values, target, result)
                 return result.status == "converged"
         return False
