@@ -455,17 +455,23 @@ class PostureCheck:
         self.limits = robot.joint_limits() if limits is None else limits
         self.tolerance = tolerance
         self._urdf = robot.yourdfpy_urdf()
-        self._cfg = None
+        self._cfg, self._poses = {}, {}
 
     def poses(self, joint_values, links=None):
         """{link: 4x4 pose in the base frame} computed by yourdfpy."""
-        cfg = dict(joint_values)
-        # update_cfg is most of an FK check (0.3 ms for 15 joints): once per posture.
-        if cfg != self._cfg:
-            self._urdf.update_cfg(cfg)
-            self._cfg = cfg
-        return {link: self._urdf.get_transform(frame_to=link, frame_from=self.robot.base_link)
-                for link in (links or self.robot.link_names)}
+        # update_cfg is most of an FK check (0.3 ms for 15 joints): it gets only the joints
+        # whose values changed since the last posture, and the poses are kept until then.
+        changed = {name: value for name, value in dict(joint_values).items()
+                   if self._cfg.get(name) != value}
+        if changed:
+            self._urdf.update_cfg(changed)
+            self._cfg.update(changed)
+            self._poses = {}
+        for link in links or self.robot.link_names:
+            if link not in self._poses:
+                self._poses[link] = self._urdf.get_transform(frame_to=link,
+                                                             frame_from=self.robot.base_link)
+        return {link: self._poses[link].copy() for link in links or self.robot.link_names}
 
     def failures(self, joint_values, points=(), contacts=()):
         """Return what is wrong with a posture: empty when it passes.

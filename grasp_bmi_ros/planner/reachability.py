@@ -297,7 +297,8 @@ def _plot_histogram(reach_map, path):
     axes = figure.add_subplot()
     calls = reach_map.sdp_calls[np.array(reach_map.statuses) == "converged"]
     if len(calls):
-        axes.hist(calls, bins=np.arange(0.5, calls.max() + 1.5), color="green")
+        # From 0: most reachable samples need no SDP (the joint-space polish reaches them).
+        axes.hist(calls, bins=np.arange(-0.5, calls.max() + 1.5), color="green")
         share = np.mean(calls <= FEW_SDP_CALLS)
         axes.axvline(FEW_SDP_CALLS + 0.5, color="black", linestyle="--", linewidth=1,
                      label=f"{FEW_SDP_CALLS} SDP calls (the paper's Fig. 14 mark)")
