@@ -86,7 +86,7 @@ def peer_run(targets, restarts, seed, point):
 
 
 def judge(check, point, targets, run):
-    """Per target: does the side's posture pass the project's yourdfpy check?"""
+    """Return per target whether the side's posture passes the project's yourdfpy check."""
     passed = []
     for target, row in zip(targets, run["targets"]):
         posture = row["posture"]
@@ -125,6 +125,7 @@ def box_rows(name, targets, runs, reachable, proved):
         lambda run: stats_ms(times(run, reachable, "cpu_seconds")))
     row("proved unreachable: ms per target, wall, median / mean",
         lambda run: stats_ms(times(run, proved)))
+
     def verdict(run):
         if "status" not in run["targets"][0]:  # the peer cannot prove anything
             return f"gave up after {np.median(times(run, proved, 'solves')):g} starts" \
@@ -141,12 +142,48 @@ def box_rows(name, targets, runs, reachable, proved):
     return lines
 
 
+def map_race(args, check, point):
+    """Rows of the map race: both sides on ``args.map_samples`` targets of each cube."""
+    lines = [f"**The map race**: {args.map_samples} targets of each cube, this tree and "
+             f"SNOPT (up to {args.restarts} starts) one after the other, one process each; "
+             "every posture judged by the same yourdfpy check.", "",
+             "| cube | side | solved (check passed) | proved unreachable | neither | "
+             "wrong answers | wall (s) | CPU (s) |", "|---|---|---|---|---|---|---|---|"]
+    for name, (centre, size) in BOXES.items():
+        targets = sample_box_of(centre, size, args.map_samples, args.seed)
+        runs = {"this tree": project_run(targets),
+                "SNOPT": peer_run(targets, args.restarts, args.seed, point.tolist())}
+        print(f"map race {name}: solved", file=sys.stderr)
+        passed = {side: judge(check, point, targets, run) for side, run in runs.items()}
+        reachable = np.any(list(passed.values()), axis=0)
+        for side, run in runs.items():
+            statuses = [r.get("status") for r in run["targets"]]
+            proved = np.array([status == "infeasible" for status in statuses])
+            claimed = np.array([r.get("status", "converged" if r.get("reported") else "")
+                                == "converged" for r in run["targets"]])
+            wrong = int(np.sum(claimed & ~passed[side]) + np.sum(proved & reachable))
+            lines.append(
+                f"| {name} | {side} | {int(passed[side].sum())} | {int(proved.sum())} | "
+                f"{len(targets) - int(passed[side].sum()) - int(proved.sum())} | {wrong} | "
+                f"{sum(r['seconds'] for r in run['targets']):.2f} | "
+                f"{sum(r['cpu_seconds'] for r in run['targets']):.2f} |")
+    return lines + [""]
+
+
+def sample_box_of(centre, size, count, seed):
+    from grasp_bmi_ros.planner.reachability import sample_box
+    return sample_box(centre, size, count, seed)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--baseline", help="another checkout of the project, timed too")
+    parser.add_argument("--map-samples", type=int, default=10000,
+                        help="the map race: this tree and SNOPT only, on this many targets "
+                             "of each cube (0: none)")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
                         help="markdown file whose section is rewritten; '-' prints only")
     parser.add_argument("--project-only", nargs=2, metavar=("TARGETS", "OUT"),
@@ -159,14 +196,13 @@ def main():
     from grasp_bmi_ros.grasp.kinematics import PostureCheck
     from grasp_bmi_ros.grasp.robot_model import load_robot
     from grasp_bmi_ros.planner.ik import IkSolver
-    from grasp_bmi_ros.planner.reachability import sample_box
     robot = load_robot("irb140_robotiq")
     point = IkSolver(robot).point
     check = PostureCheck(robot, robot.joint_limits(), TOLERANCE)
     load_start, start = os.getloadavg()[0], time.perf_counter()
     sections, ratios = [], []
     for name, (centre, size) in BOXES.items():
-        targets = sample_box(centre, size, args.samples, args.seed)
+        targets = sample_box_of(centre, size, args.samples, args.seed)
         runs = {"this tree": project_run(targets)}
         if args.baseline:
             runs["before"] = baseline_run(args.baseline, targets)
@@ -190,6 +226,7 @@ def main():
                       for run in (runs["this tree"], list(runs.values())[-1]))
         ratios.append((name, np.median(ours[reachable]) / np.median(peer[reachable]),
                        ours.sum() / peer.sum()))
+    maps = map_race(args, check, point) if args.map_samples else []
     command = "PYTHONPATH=. .venv/bin/python bench/bench_ik_peers.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:])
     lines = [
@@ -202,10 +239,10 @@ def main():
         f"{time.perf_counter() - start:.0f} s.", "",
         __doc__.split("\n\n")[1].replace("\n", " "), "",
         *sections,
+        *maps,
         "This tree ÷ SNOPT: " + "; ".join(
             f"{name} cube: reachable median {r:.2f}, map wall {m:.2f}" for name, r, m in ratios)
-        + f" (goals: <= 2 and <= 1). The map wall times are measured on the N = "
-        f"{args.samples} targets of each cube, not extrapolated.",
+        + " (goals: <= 2 and <= 1). Map times are measured, not extrapolated.",
     ]
     section = "\n".join(lines) + "\n"
     print(section)
