@@ -189,12 +189,16 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         "0.352 m above the base). Only the arm joints move the palm, and joint6's axis "
         "passes 3e-7 m from the palm centre, so joint6 stays at 0 and out of the SDP: "
         "the SDP holds the maximal coordinates of joints 1-5 (5 PSD blocks of size <= 7) "
-        f"and is built once per worker; {job.workers} worker processes. Green = "
+        f"and is built once per worker; {job.workers} worker processes. Before any SDP a "
+        "target beyond the chain's reach bound (the link lengths from the circle joint1 "
+        "sweeps joint2's origin along) is proved unreachable, and the target rows are "
+        "polished in joint space from the rest posture; the loose first relaxation's "
+        "point and draws about it seed the polish next, Algorithm 1 comes last. Green = "
         "`converged` and confirmed by yourdfpy forward kinematics to 1e-4 m within the "
-        "joint limits; red = proved unreachable: the relaxed minimum distance to the "
-        "target exceeds twice joint6's offset plus 1e-6 m (where no joint is left out, "
-        "an infeasible relaxation with its Farkas certificate re-checked is proof "
-        "enough); blue = undecided.",
+        "joint limits; red = proved unreachable: by the reach bound, or the relaxed "
+        "minimum distance to the target exceeds twice joint6's offset plus 1e-6 m (where "
+        "no joint is left out, an infeasible relaxation with its Farkas certificate "
+        "re-checked is proof enough); blue = undecided.",
         "",
         "| quantity | this implementation | paper (MOSEK, Intel i7) | goal |",
         "|---|---|---|---|",
@@ -205,9 +209,12 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         f"| undecided (blue) | {counts['not_converged']} "
         f"({percent(counts['not_converged'], total)}) | a thin layer | < 2%: "
         f"{verdict[counts['not_converged'] < GOALS['undecided'] * total]} |",
-        f"| reachable solved within {FEW_SDP_CALLS} SDP calls (Fig. 14) | "
+        f"| reachable solved within {FEW_SDP_CALLS} SDP calls (Fig. 14, 0 included) | "
         f"{percent(np.sum(calls <= FEW_SDP_CALLS), len(calls))} | "
         f"{100 * PAPER['within_5']:.2f}% | |",
+        f"| reachable samples that needed no SDP / red samples proved without one | "
+        f"{int(np.sum(calls == 0))} / "
+        f"{int(np.sum((statuses == 'infeasible') & (reach_map.sdp_calls == 0)))} | - | |",
         f"| SDP calls of reachable samples: median / mean / max | "
         f"{np.median(calls):g} / {np.mean(calls):.2f} / {np.max(calls)} | - | |",
         f"| time per IK, wall: median / mean (ms) | {median_ms:.1f} / "

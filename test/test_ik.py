@@ -119,13 +119,16 @@ def test_reach_bound_holds_for_random_postures_of_a_skewed_chain():
             assert bound.distance(target) <= np.linalg.norm(reached - target) + 1e-12
 
 
-def test_point_chain_matches_forward_kinematics_and_its_jacobian():
-    skew = load_robot(SKEW_CHAIN_URDF)
+@pytest.mark.parametrize("source, link", [(SKEW_CHAIN_URDF, "e"),
+                                          ("arm7_parallel_gripper", "right_finger")])
+def test_point_chain_matches_forward_kinematics_and_its_jacobian(source, link):
+    # The gripper's right finger mimics the left one: its column adds into the leader's.
+    robot = load_robot(source)
     point = np.array([0.05, 0.02, 0.01])
-    chain = PointChain(skew, "e", point, skew.joint_limits())
+    chain = PointChain(robot, link, point, robot.joint_limits())
     rng = np.random.default_rng(4)
-    values = rng.uniform(-1.0, 1.0, len(chain.names))
-    pose = skew.forward_kinematics(dict(zip(chain.names, values)))["e"]
+    values = rng.uniform(np.maximum(chain.lower, -1.0), np.minimum(chain.upper, 1.0))
+    pose = robot.forward_kinematics(dict(zip(chain.names, values)))[link]
     reached, jacobian = chain(values)
     np.testing.assert_allclose(reached, pose[:3, :3] @ point + pose[:3, 3], atol=1e-12)
     for k in range(len(values)):
@@ -133,6 +136,17 @@ def test_point_chain_matches_forward_kinematics_and_its_jacobian():
         step[k] = 1e-6
         numeric = (chain(values + step)[0] - chain(values - step)[0]) / 2e-6
         np.testing.assert_allclose(jacobian[:, k], numeric, atol=1e-8)
+
+
+def test_ik_of_a_mimic_finger_is_confirmed_by_yourdfpy():
+    gripper = load_robot("arm7_parallel_gripper")
+    solver = IkSolver(gripper, "right_finger", (0.0, 0.0, 0.05))
+    assert "left_finger_joint" in solver.point_chain.names
+    (target,) = reachable_targets(gripper, solver.point, 1, seed=3, link="right_finger")
+    result = solver.solve(target)
+    assert result.status == "converged", result.message
+    pose = gripper.forward_kinematics_yourdfpy(result.joint_positions)["right_finger"]
+    np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target, atol=1e-4)
 
 
 def test_every_path_to_a_reachable_target_ends_in_a_confirmed_posture(robot, monkeypatch):
