@@ -42,6 +42,7 @@ PEERS_PYTHON = Path.home() / "peers-venv" / "bin" / "python"
 BOXES = {"boundary": ((0.9, 0.0, 0.35), 0.6), "inside": ((0.45, 0.0, 0.5), 0.6)}
 TOLERANCE = 1e-4
 BOX = 5e-5  # the peer's box half-width: within it, |error| < 1e-4 m
+CERTIFICATE = 1e-7  # a posture this close contradicts an infeasible relaxation
 
 
 def project_run(targets):
@@ -57,7 +58,8 @@ def project_run(targets):
         result = solver.solve(target)
         rows.append({"seconds": time.perf_counter() - wall,
                      "cpu_seconds": time.process_time() - cpu, "status": result.status,
-                     "sdp_calls": result.sdp_calls, "posture": result.joint_positions})
+                     "sdp_calls": result.sdp_calls, "posture": result.joint_positions,
+                     "distance_bound": result.distance_bound})
     return {"build_seconds": build, "targets": rows}
 
 
@@ -85,14 +87,34 @@ def peer_run(targets, restarts, seed, point):
         return json.loads(out.read_text())
 
 
-def judge(check, point, targets, run):
-    """Return per target whether the side's posture passes the project's yourdfpy check."""
-    passed = []
-    for target, row in zip(targets, run["targets"]):
-        posture = row["posture"]
-        passed.append(posture is not None and row.get("status", "converged") != "infeasible"
-                      and not check.failures(posture, points=[("palm", point, target)]))
-    return np.array(passed)
+def judge(check, point, targets, runs):
+    """Judge every side's postures by the project's yourdfpy check; count wrong answers.
+
+    Sets ``passed`` and ``error`` (metres from the target, inf without a posture) per
+    target, and ``wrong``: claims of a posture that fails the check, plus proofs that a
+    passing posture of any side contradicts (it comes closer than the proved distance,
+    or than CERTIFICATE for a Farkas certificate; a target proved 1e-5 m out of reach
+    may still have postures within the check's 1e-4 m).
+    """
+    for run in runs.values():
+        run["passed"], run["error"] = np.zeros(len(targets), bool), np.full(len(targets), np.inf)
+        for k, (target, row) in enumerate(zip(targets, run["targets"])):
+            if row["posture"] is None or row.get("status") == "infeasible":
+                continue
+            pose = check.poses(row["posture"], ["palm"])["palm"]
+            run["error"][k] = np.linalg.norm(pose[:3, :3] @ point + pose[:3, 3] - target)
+            run["passed"][k] = not check.failures(row["posture"],
+                                                  points=[("palm", point, target)])
+    closest = np.min([np.where(run["passed"], run["error"], np.inf) for run in runs.values()],
+                     axis=0)
+    for run in runs.values():
+        claimed = np.array([r.get("status", "converged" if r.get("reported") else "")
+                            == "converged" for r in run["targets"]])
+        bounds = np.array([CERTIFICATE if r.get("distance_bound") is None
+                           else r["distance_bound"] for r in run["targets"]])
+        proved = np.array([r.get("status") == "infeasible" for r in run["targets"]])
+        run["wrong"] = int(np.sum(claimed & ~run["passed"]) + np.sum(proved & (closest < bounds)))
+    return np.any([run["passed"] for run in runs.values()], axis=0)
 
 
 def stats_ms(values):
@@ -106,7 +128,7 @@ def box_rows(name, targets, runs, reachable, proved):
     """Markdown rows of one cube: one column per side."""
     n = len(targets)
     lines = [f"**{name} cube** (centre {BOXES[name][0]}, {n} targets): "
-             f"{int(reachable.sum())} reachable (a posture of some side passes), "
+             f"{int(reachable.sum())} reachable (a posture of some side passes the check), "
              f"{int(proved.sum())} proved unreachable by this tree, "
              f"{n - int(reachable.sum()) - int(proved.sum())} neither.", "",
              "| | " + " | ".join(runs) + " |", "|---|" + "---|" * len(runs)]
@@ -133,8 +155,12 @@ def box_rows(name, targets, runs, reachable, proved):
         return f"{sum(r['status'] == 'infeasible' for r in run['targets'])} proved"
 
     row("unreachable: what the side says", verdict)
-    row("wrong answers (reported reachable but fails the check / proved but reached)",
+    row("wrong answers (a posture claimed that fails the check, or a proof contradicted)",
         lambda run: str(run["wrong"]))
+    row("proofs with a margin below the check's 1e-4 m",
+        lambda run: str(sum(r.get("status") == "infeasible"
+                            and (r.get("distance_bound") or 1.0) < TOLERANCE
+                            for r in run["targets"])) if "status" in run["targets"][0] else "-")
     row(f"map: wall time of all {n} targets, one process (s)",
         lambda run: f"{sum(r['seconds'] for r in run['targets']):.2f}")
     row("map: CPU time (s)",
@@ -154,17 +180,13 @@ def map_race(args, check, point):
         runs = {"this tree": project_run(targets),
                 "SNOPT": peer_run(targets, args.restarts, args.seed, point.tolist())}
         print(f"map race {name}: solved", file=sys.stderr)
-        passed = {side: judge(check, point, targets, run) for side, run in runs.items()}
-        reachable = np.any(list(passed.values()), axis=0)
+        judge(check, point, targets, runs)
         for side, run in runs.items():
-            statuses = [r.get("status") for r in run["targets"]]
-            proved = np.array([status == "infeasible" for status in statuses])
-            claimed = np.array([r.get("status", "converged" if r.get("reported") else "")
-                                == "converged" for r in run["targets"]])
-            wrong = int(np.sum(claimed & ~passed[side]) + np.sum(proved & reachable))
+            proved = sum(r.get("status") == "infeasible" for r in run["targets"])
+            solved = int(run["passed"].sum())
             lines.append(
-                f"| {name} | {side} | {int(passed[side].sum())} | {int(proved.sum())} | "
-                f"{len(targets) - int(passed[side].sum()) - int(proved.sum())} | {wrong} | "
+                f"| {name} | {side} | {solved} | {proved} | "
+                f"{len(targets) - solved - proved} | {run['wrong']} | "
                 f"{sum(r['seconds'] for r in run['targets']):.2f} | "
                 f"{sum(r['cpu_seconds'] for r in run['targets']):.2f} |")
     return lines + [""]
@@ -209,18 +231,8 @@ def main():
         runs[f"SNOPT, up to {args.restarts} starts"] = peer_run(
             targets, args.restarts, args.seed, point.tolist())
         print(f"{name}: solved", file=sys.stderr)
-        for run in runs.values():
-            run["passed"] = judge(check, point, targets, run)
-        reachable = np.any([run["passed"] for run in runs.values()], axis=0)
-        statuses = np.array([r["status"] for r in runs["this tree"]["targets"]])
-        proved = statuses == "infeasible"
-        for run in runs.values():
-            claimed = np.array([r.get("status", "converged" if r.get("reported") else "")
-                                == "converged" for r in run["targets"]])
-            run["wrong"] = int(np.sum(claimed & ~run["passed"]))
-            if "status" in run["targets"][0]:
-                run["wrong"] += int(np.sum(np.array([r["status"] == "infeasible"
-                                                     for r in run["targets"]]) & reachable))
+        reachable = judge(check, point, targets, runs)
+        proved = np.array([r["status"] == "infeasible" for r in runs["this tree"]["targets"]])
         sections += box_rows(name, targets, runs, reachable, proved) + [""]
         ours, peer = (np.array([r["seconds"] for r in run["targets"]])
                       for run in (runs["this tree"], list(runs.values())[-1]))
