@@ -46,8 +46,9 @@ PROOF_DISTANCE = 1e-6
 # A joint whose axis passes this close to the point moves it by at most twice as much.
 AXIS_TOLERANCE = 1e-6
 # Clarabel's gap and feasibility tolerances on the first relaxation of the fast path: its
-# point only seeds the joint-space polish (measured on the IRB140: 1.7 ms tight, 1.1 ms at
-# 1e-2; read as joint values the point is 0.5-1 m from the target either way).
+# point only seeds the joint-space polish (measured on the IRB140: 1.7 ms and 6 interior-
+# point iterations tight, 0.8 ms and 3 at 1e-2; read as joint values the point is 0.5-1 m
+# from the target either way, no closer than the rest posture).
 FIRST_TOLERANCE = 1e-2
 # The polish aims this far inside the FK check's tolerance (one more step at most).
 POLISH_FRACTION = 1e-2
