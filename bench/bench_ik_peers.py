@@ -203,6 +203,8 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--restarts", type=int, default=10)
     parser.add_argument("--baseline", help="another checkout of the project, timed too")
+    parser.add_argument("--baseline-name", help="what --baseline holds, for the text "
+                                                "(default: its path)")
     parser.add_argument("--map-samples", type=int, default=10000,
                         help="the map race: this tree and SNOPT only, on this many targets "
                              "of each cube (0: none)")
@@ -249,7 +251,9 @@ def main():
         f"Load average at start {load_start:.2f}, at end {os.getloadavg()[0]:.2f} (the 2 "
         f"cores are shared: CPU times are each process's own). Run time "
         f"{time.perf_counter() - start:.0f} s.", "",
-        __doc__.split("\n\n")[1].replace("\n", " "), "",
+        __doc__.split("\n\n")[1].replace("\n", " ")
+        + (f" Before = the project of {args.baseline_name or args.baseline}, on the same "
+           "targets." if args.baseline else ""), "",
         *sections,
         *maps,
         "This tree ÷ SNOPT: " + "; ".join(

@@ -269,7 +269,7 @@ def main():
     print(reach_map.summary(), file=sys.stderr)
     unsolved = np.array(reach_map.statuses) != "converged"
     robot = load_robot(job.robot)
-    link, point = resolve_link(robot, job.link, job.point)
+    link, point, _ = resolve_link(robot, job.link, job.point)
     print(f"cross-checking {int(np.sum(unsolved))} samples by least squares",
           file=sys.stderr)
     distances = cross_check(reach_map.targets[unsolved], contradiction(reach_map)[unsolved],
