@@ -26,6 +26,8 @@ from .quaternion import rotation_matrix
 _INITIAL_DAMPING = 1e-4
 _MIN_DAMPING = 1e-12
 _MAX_DAMPING = 1e2
+# A step that lowers the error by less than this fraction makes no headway.
+_STALL = 0.01
 _IDENTITY = np.eye(3)
 
 
@@ -114,14 +116,15 @@ class PointChain:
         Bounded Levenberg-Marquardt from ``start`` (values over ``names``, clipped into
         the limits): a joint at a limit that the gradient pushes outwards is held there
         for the step. A step that lowers the error is taken and the damping drops tenfold;
-        one that does not is retried with ten times the damping, up to _MAX_DAMPING.
+        one that does not is retried with ten times the damping, up to _MAX_DAMPING. Two
+        steps in a row that gain less than _STALL of the error end it (a local minimum).
         """
         target = np.asarray(target, dtype=float)
         x = np.clip(np.asarray(start, dtype=float), self.lower, self.upper)
         point, jacobian = self(x)
         error = point - target
         norm = np.linalg.norm(error)
-        damping = _INITIAL_DAMPING
+        damping, stalls = _INITIAL_DAMPING, 0
         for _ in range(max_steps):
             if norm <= tolerance:
                 return x
@@ -135,8 +138,13 @@ class PointChain:
             trial_error = trial_point - target
             trial_norm = np.linalg.norm(trial_error)
             if trial_norm < norm:
+                # Two steps in a row that gain less than _STALL: a local minimum (or a
+                # limit) away from the target, where more steps would only crawl.
+                stalls = stalls + 1 if trial_norm > (1.0 - _STALL) * norm else 0
                 x, jacobian, error, norm = trial, trial_jacobian, trial_error, trial_norm
                 damping = max(damping / 10.0, _MIN_DAMPING)
+                if stalls == 2:
+                    break
             elif damping < _MAX_DAMPING:
                 damping *= 10.0
             else:
