@@ -10,8 +10,9 @@ peer is bench/peer_snopt_ik.py, pydrake's InverseKinematics on the same URDF and
 random starts in the joint limits, stopping at the first that drake's forward kinematics
 puts within 1e-4 m. Every posture of either side is judged by the same check, the
 project's ``PostureCheck`` (yourdfpy FK, joint limits, 1e-4 m), run after the timing.
-Map wall time = all N targets in one process. Rewrites the ``ik_peers`` section of
-BENCHMARKS.md.
+Map wall time = all N targets in one process. "This tree, relaxation first" is
+IkOptions(local_first=False): no polish from the rest posture, the loose first
+relaxation's point seeds it. Rewrites the ``ik_peers`` section of BENCHMARKS.md.
 
 The peer needs pydrake, outside the project's venv:
 
@@ -45,12 +46,15 @@ BOX = 5e-5  # the peer's box half-width: within it, |error| < 1e-4 m
 CERTIFICATE = 1e-7  # a posture this close contradicts an infeasible relaxation
 
 
-def project_run(targets):
-    """Solve every target with one IkSolver; per target status, wall, CPU, SDPs, posture."""
+def project_run(targets, **options):
+    """Solve every target with one IkSolver; per target status, wall, CPU, SDPs, posture.
+
+    ``options`` go to IkOptions (none for a baseline tree, which may not know them).
+    """
     from grasp_bmi_ros.grasp.robot_model import load_robot
-    from grasp_bmi_ros.planner.ik import IkSolver
+    from grasp_bmi_ros.planner.ik import IkOptions, IkSolver
     build = time.perf_counter()
-    solver = IkSolver(load_robot("irb140_robotiq"))
+    solver = IkSolver(load_robot("irb140_robotiq"), options=IkOptions(**options))
     build = time.perf_counter() - build
     rows = []
     for target in targets:
@@ -227,7 +231,8 @@ def main():
     sections, ratios = [], []
     for name, (centre, size) in BOXES.items():
         targets = sample_box_of(centre, size, args.samples, args.seed)
-        runs = {"this tree": project_run(targets)}
+        runs = {"this tree": project_run(targets),
+                "this tree, relaxation first": project_run(targets, local_first=False)}
         if args.baseline:
             runs["before"] = baseline_run(args.baseline, targets)
         runs[f"SNOPT, up to {args.restarts} starts"] = peer_run(
