@@ -266,3 +266,22 @@ def polisher_for(program: BilinearProgram) -> Polisher:
     if program not in _POLISHERS:
         _POLISHERS[program] = Polisher(program)
     return _POLISHERS[program]
+
+
+def draw_program_points(relaxation, z, count, rng):
+    """Yield ``count`` points of the program's variables drawn about a relaxation's point.
+
+    Each block's variables come from N(x_k, X_k - x_k x_k'), its moments in ``z`` (the
+    randomisation step of Section 2.3), the others keep z's values: starts for a polish
+    when z's own x is not enough.
+    """
+    roots = []
+    for k, members in enumerate(relaxation.components):
+        x, X = relaxation.component_moments(z, k)
+        values, vectors = np.linalg.eigh(X - np.outer(x, x))
+        roots.append((members, x, vectors * np.sqrt(np.clip(values, 0.0, None))))
+    for _ in range(count):
+        point = relaxation.variables(z)
+        for members, x, root in roots:
+            point[members] = x + root @ rng.standard_normal(len(x))
+        yield point
