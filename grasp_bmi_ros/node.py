@@ -173,6 +173,12 @@ PARAMETERS = {
     "robot.contact_margins": ([], _descriptor(
         "Fraction of each side of each contact face (of the length of a cylinder) kept "
         "free at either end; empty: 0.1 each.", dynamic=True)),
+    "robot.self_collision": (True, _descriptor(
+        "Check, and keep apart, the robot's own links: every pair but adjacent ones, those "
+        "touching at the zero posture and robot.allowed_collisions.")),
+    "robot.allowed_collisions": ([], _descriptor(
+        "Link pairs never checked for self-collision, their names two by two "
+        "(a1 b1 a2 b2 ...).", dynamic=True)),
     "optimize.method": ("alternation", _descriptor(
         f"~/optimize algorithm: {', '.join(OPTIMIZE_METHODS)}.")),
     "optimize.iterations": (20, _descriptor("~/optimize iterations.", 1, 1000)),
@@ -250,9 +256,11 @@ CHECKS = {
     "obstacles.boxes": _groups(10, "sx sy sz x y z qx qy qz qw"),
     "robot.contact_links": _names,
     "robot.contact_faces": _faces,
+    "robot.allowed_collisions": lambda values: _names(values) or (
+        None if len(values) % 2 == 0 else "must name links two by two (pairs)"),
     "optimize.method": _choice(OPTIMIZE_METHODS),
 }
-_STRING_LISTS = ("robot.contact_links", "robot.contact_faces")
+_STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.allowed_collisions")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
                  "obstacles.planes": (int, float), "obstacles.boxes": (int, float)}
 
@@ -351,6 +359,9 @@ def robot_data(values, shipped_robot, topic_urdf=None):
     robot = {"urdf": urdf, "contact_faces": _contact_entries(values, links, faces)}
     if values["robot.base_link"]:
         robot["base_link"] = values["robot.base_link"]
+    allowed = values["robot.allowed_collisions"]
+    robot["self_collision"] = values["robot.self_collision"]
+    robot["allowed_collisions"] = [allowed[k:k + 2] for k in range(0, len(allowed), 2)]
     return robot, source
 
 

@@ -43,7 +43,7 @@ polyhedron) at forward-kinematics poses from yourdfpy, and plane distances in cl
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +52,8 @@ from scipy.spatial import ConvexHull, QhullError
 from ..bmi import dot
 from ..errors import InputError
 from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
+from .self_collision import (SPREAD_DIRECTIONS, SelfSeparation, placed, self_collision_pairs,
+                             signed_distance)
 
 # Solver and FK round-off: a distance this far below its bound still passes (metres; the
 # same tolerance as the posture check's contact points).
@@ -251,17 +253,6 @@ def parse_obstacles(data):
     return tuple(obstacles)
 
 
-def _sphere_directions(count):
-    """``count`` unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
-    k = np.arange(count) + 0.5
-    polar, azimuth = np.arccos(1.0 - 2.0 * k / count), np.pi * (1.0 + 5.0**0.5) * k
-    return np.column_stack([np.cos(azimuth) * np.sin(polar), np.sin(azimuth) * np.sin(polar),
-                            np.cos(polar)])
-
-
-_DIRECTIONS = _sphere_directions(500)
-
-
 @dataclass(frozen=True, eq=False)
 class Body:
     """A convex body in the base frame: ``name``, its FCL geometry and its support function."""
@@ -314,7 +305,7 @@ class Body:
         if points is not None:
             # The direction, of the centre's and of a spread of others, that the points
             # are least far from leaving: the least move of the element that separates.
-            candidates = np.vstack([self.separating_direction(point), _DIRECTIONS])
+            candidates = np.vstack([self.separating_direction(point), SPREAD_DIRECTIONS])
             margins = [np.min(points @ a) - self.support_value(a) for a in candidates]
             return candidates[int(np.argmax(margins))]
         rotation = self.pose.rotation
@@ -403,8 +394,11 @@ class CollisionModel:
     ``exempt`` holds the indices of the contact elements (free to touch the object);
     ``pairs`` maps the modelled (element index, target name) pairs to their half-space,
     (unit a, h): a . y >= h + r + clearance on the element's support points, or a
-    ``BehindFace``; ``faces`` maps the parent link of a face contact's link to the
-    ``BehindFace`` that keeps it off a convex object.
+    ``BehindFace``, or for (index, "self[j]") a ``SelfSeparation`` from element j;
+    ``faces`` maps the parent link of a face contact's link to the ``BehindFace`` that
+    keeps it off a convex object. ``self_pairs`` are the element pairs (i, j) checked
+    for self-collision, ``disabled`` the link pairs (a, b, reason) that are not
+    (``self_collision``).
     """
 
     elements: tuple
@@ -414,6 +408,8 @@ class CollisionModel:
     static_links: frozenset
     pairs: dict = field(default_factory=dict)
     faces: dict = field(default_factory=dict)
+    self_pairs: tuple = ()
+    disabled: tuple = ()
 
     @classmethod
     def of_problem(cls, problem):
@@ -430,13 +426,17 @@ class CollisionModel:
         faces = {}
         if isinstance(problem.object.shape, CONVEX_SHAPES):
             faces = behind_faces(robot, problem.robot.contact_faces)
+        self_pairs, disabled = (), ()
+        if problem.robot.self_collision:
+            self_pairs, disabled = self_collision_pairs(robot, elements,
+                                                        problem.robot.allowed_collisions)
         return cls(elements, targets, problem.clearance, exempt,
-                   frozenset(static_links(robot)), faces=faces)
+                   frozenset(static_links(robot)), faces=faces,
+                   self_pairs=tuple(self_pairs), disabled=tuple(disabled))
 
     def with_pairs(self, pairs):
         """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
-        return CollisionModel(self.elements, self.targets, self.clearance, self.exempt,
-                              self.static_links, {**pairs, **self.pairs}, self.faces)
+        return replace(self, pairs={**pairs, **self.pairs})
 
     @property
     def links(self):
@@ -445,14 +445,21 @@ class CollisionModel:
         Modelling every link's pose from the start would grow the relaxation for rows
         that may never be needed, and it measurably hurts convergence.
         """
-        return sorted({self.elements[index].link for (index, _), half_space
-                       in self.pairs.items() if not isinstance(half_space, BehindFace)}
-                      - self.static_links)
+        links = set()
+        for (index, _), half_space in self.pairs.items():
+            if isinstance(half_space, SelfSeparation):
+                links.add(self.elements[half_space.second].link)
+            if not isinstance(half_space, BehindFace):
+                links.add(self.elements[index].link)
+        return sorted(links - self.static_links)
 
     def add_to(self, program, robot_vars):
         """One half-space constraint per support point of every modelled pair."""
         for (index, _), half_space in sorted(self.pairs.items(), key=lambda item: item[0]):
             element = self.elements[index]
+            if isinstance(half_space, SelfSeparation):
+                program.add_inequality_constraint(half_space.rows(self.elements, robot_vars))
+                continue
             if isinstance(half_space, BehindFace):
                 program.add_inequality_constraint(
                     half_space.rows(program, robot_vars, element, self.clearance))
@@ -518,19 +525,6 @@ def contact_elements(elements, link, spec):
     return [own[position]]
 
 
-def _placed(element, pose):
-    import fcl
-    transform = pose @ element.origin
-    return fcl.CollisionObject(element.fcl_geometry(),
-                               fcl.Transform(transform[:3, :3], transform[:3, 3]))
-
-
-def _signed_distance(first, second):
-    import fcl
-    request = fcl.DistanceRequest(enable_nearest_points=False, enable_signed_distance=True)
-    return float(fcl.distance(first, second, request, fcl.DistanceResult()))
-
-
 @dataclass
 class CollisionReport:
     """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
@@ -538,13 +532,17 @@ class CollisionReport:
     ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
     (negative: penetration) and its link; ``overlapping`` maps the (element index,
     target name) pairs closer than the clearance to a half-space (a, h) that would keep
-    them apart.
+    them apart, and the overlapping self pairs (i, "self[j]") to a ``SelfSeparation``.
+    ``min_self_clearance``/``min_self_clearance_pair`` are the least distance of a
+    self-collision pair and its two links (None when no pair is checked).
     """
 
     failures: list
     min_clearance: float
     min_clearance_link: str
     overlapping: dict
+    min_self_clearance: float = None
+    min_self_clearance_pair: tuple = None
 
 
 class CollisionCheck:
@@ -567,7 +565,7 @@ class CollisionCheck:
         bound = model.clearance - DISTANCE_TOLERANCE
         for index, element in enumerate(model.elements):
             pose = poses[element.link]
-            placed = _placed(element, pose)
+            placed_element = placed(element, pose)
             for name, target in model.targets.items():
                 # A link welded to the base cannot avoid anything: only the object counts.
                 if element.link in model.static_links and name != "object":
@@ -575,7 +573,7 @@ class CollisionCheck:
                 if isinstance(target, PlaneObstacle):
                     distance = element.plane_distance(pose, target.normal, target.offset)
                 else:
-                    distance = _signed_distance(placed, self._bodies[name])
+                    distance = signed_distance(placed_element, self._bodies[name])
                 if name == "object" and index in model.exempt:
                     if distance < -CONTACT_DEPTH_TOLERANCE:
                         failures.append(f"{element.link} sinks {-distance:.3g} m into the "
@@ -587,8 +585,32 @@ class CollisionCheck:
                                                                   name)
                     failures.append(f"{element.link} is {distance:.3g} m from {name} "
                                     f"(clearance {model.clearance:g})")
-        self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping)
+        self_least = self._check_self(poses, failures, overlapping)
+        self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping,
+                                           *self_least)
         return self.last_report
+
+    def _check_self(self, poses, failures, overlapping):
+        """Check the self-collision pairs; return (least distance, its link pair)."""
+        model = self.model
+        if not model.self_pairs:
+            return None, None
+        objects = {}
+        least = (np.inf, None)
+        for i, j in model.self_pairs:
+            for k in (i, j):
+                if k not in objects:
+                    element = model.elements[k]
+                    objects[k] = placed(element, poses[element.link])
+            distance = signed_distance(objects[i], objects[j])
+            links = (model.elements[i].link, model.elements[j].link)
+            least = min(least, (distance, links), key=lambda t: t[0])
+            if distance < -DISTANCE_TOLERANCE:
+                overlapping[(i, f"self[{j}]")] = SelfSeparation.at(
+                    model.elements, i, j, poses, model.static_links)
+                failures.append(f"{links[0]} is {distance:.3g} m from {links[1]} "
+                                "(self-collision)")
+        return float(least[0]), least[1]
 
     def _half_space(self, element, pose, target, name):
         """Return (a, h) of the pair's half-space, chosen at this posture (see the module)."""

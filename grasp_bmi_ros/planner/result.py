@@ -69,6 +69,11 @@ class GraspResult:
     obstacles: list = None
     min_clearance: float = None  # with a robot: the least link distance (exact)
     min_clearance_link: str = None
+    # Self-collision (grasp.self_collision): the least distance between two checked links
+    # and their names, and the link pairs not checked, each [a, b, reason].
+    min_self_clearance: float = None
+    min_self_clearance_pair: list = None
+    self_collision_disabled: list = None
 
     def to_dict(self):
         """JSON-able dict; keys that do not apply to this result are left out."""
@@ -77,7 +82,8 @@ class GraspResult:
                             for c in data["contacts"]]
         optional = ("q1_upper", "q1_bound", "q1_lower_bound", "initial_q1", "joint_positions",
                     "link_poses", "history", "torsional_friction", "clearance", "obstacles",
-                    "min_clearance", "min_clearance_link")
+                    "min_clearance", "min_clearance_link", "min_self_clearance",
+                    "min_self_clearance_pair", "self_collision_disabled")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
 

@@ -18,6 +18,7 @@ from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
 from ..grasp.robot_model import load_robot
+from ..grasp.self_collision import allowed_pairs
 
 OBJECT_TYPES = ("sphere", "ellipsoid", "cylinder", "polyhedron", "mesh", "point_cloud")
 # The shape fields each object type takes (besides position, orientation, frame_id).
@@ -43,6 +44,8 @@ PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_ed
                   "contact_model", "torsional_friction", "obstacles", "clearance")
 CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override")
+# Self-collision between the robot's links (grasp.self_collision): on by default.
+ROBOT_FIELDS += ("self_collision", "allowed_collisions")
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
 # is a mistake rather than a request: 1e20 contacts would build a BMI of gigabytes, and
 # epsilon > 1 asks G G' for more than one contact's most along a principal wrench
@@ -101,6 +104,10 @@ class RobotSpec:
     joint_limits_override: dict
     model: object = field(repr=False, compare=False)
     limits: dict = field(repr=False, compare=False)
+    # Self-collision checked (grasp.self_collision), but not between the sorted link
+    # pairs of allowed_collisions.
+    self_collision: bool = True
+    allowed_collisions: frozenset = frozenset()
 
 
 @dataclass(frozen=True)
@@ -297,7 +304,12 @@ def _robot(data, contacts, base_dir):
         finger_geometry(model, link, spec, field=f"robot.contact_faces[{k}]")
     check_mimics(model, [link for link, _ in parsed])
     limits = model.joint_limits(override)
-    return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits)
+    self_collision = data.get("self_collision", True)
+    if not isinstance(self_collision, bool):
+        raise InputError("robot.self_collision", f"must be true or false, got {self_collision!r}")
+    allowed = allowed_pairs(data.get("allowed_collisions", []), model.link_names)
+    return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
+                     self_collision, allowed)
 
 
 def _is_object_field(key):

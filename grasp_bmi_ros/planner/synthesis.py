@@ -218,7 +218,8 @@ def _structure_key(problem):
                   tuple(sorted(robot.limits.items())),
                   tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
                   round(shape.size, 12), tuple(np.round(shape.center, 12)),
-                  obstacles, problem.clearance)
+                  obstacles, problem.clearance,
+                  robot.self_collision, tuple(sorted(robot.allowed_collisions)))
 
 
 def _shape_numbers(shape):
@@ -327,7 +328,8 @@ def _accept(problem, structure, x, result):
 
 # What verified a robot's grasp besides force closure (verify_posture's checks).
 POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
-                   "object and the obstacles by exact distances (FCL)")
+                   "object, the obstacles and each other (unless robot.self_collision is "
+                   "false) by exact distances (FCL)")
 
 
 def checked_by(result):
@@ -396,8 +398,8 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
 
     ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
     the world contacts; records the joints, the link poses and the verdict in ``result``.
-    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object
-    and the obstacles are checked too, and the least is recorded.
+    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object,
+    the obstacles and each other are checked too, and the least are recorded.
     """
     contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
     failures = check.failures(joints, contacts=contacts)
@@ -407,6 +409,10 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
         failures += report.failures
         result.min_clearance = report.min_clearance
         result.min_clearance_link = report.min_clearance_link
+        result.min_self_clearance = report.min_self_clearance
+        result.min_self_clearance_pair = report.min_self_clearance_pair and \
+            list(report.min_self_clearance_pair)
+        result.self_collision_disabled = [list(pair) for pair in collisions.model.disabled]
     result.joint_positions = joints
     result.link_poses = {link: {"position": pose[:3, 3].tolist(),
                                 "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()
