@@ -170,7 +170,8 @@ def test_a_finger_link_inside_the_can_is_kept_behind_its_fingertips_face(tmp_pat
     model = CollisionModel.of_problem(problem)
     # Which postures the polish and Algorithm 1 meet first depends on the path: when the
     # first one collided, what was learned is the fingertips' face planes.
-    for pairs in planner._pairs.values():
+    for structure in planner._built.values():
+        pairs = structure.collisions.model.pairs
         behind = {model.elements[index].link for (index, _), half_space in pairs.items()
                   if isinstance(half_space, BehindFace)}
         assert behind <= {"finger_1_link_2", "finger_2_link_2", "finger_middle_link_2"}
@@ -221,3 +222,34 @@ def test_a_box_obstacle_is_passed_on_the_objects_side():
     assert np.allclose(normal, [0, 0, 1]) and table.support_value(normal) == \
         pytest.approx(0.6919)
     assert np.allclose(table.separating_direction(points[0], points), [0, 0, -1])
+
+
+def test_fig21_can_on_a_box_table_is_clear_of_can_table_and_itself(tmp_path):
+    import fcl
+    problem = load_problem(CONFIG / "robot_cylinder_box_table.yaml")
+    result = GraspPlanner().plan(problem)
+    assert result.status == "converged", result.message
+    assert result.min_clearance >= 0.002 - 1e-4 and result.min_self_clearance >= -1e-4
+    # Re-measured here with FCL objects of our own, at yourdfpy's poses of the reported
+    # joints: every link 2 mm from the table top (a finger passes under the can) ...
+    robot = problem.robot.model
+    poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
+    table = problem.obstacles[0]
+    table_object = fcl.CollisionObject(fcl.Box(*table.size),
+                                       fcl.Transform(np.eye(3), table.pose.position))
+    request = fcl.DistanceRequest(enable_signed_distance=True)
+    least = {}
+    for link, (size, origin) in robot.collision_boxes.items():
+        transform = poses[link] @ origin
+        box = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(transform[:3, :3],
+                                                                transform[:3, 3]))
+        least[link] = fcl.distance(box, table_object, request, fcl.DistanceResult())
+    lowest = min(least, key=least.get)
+    assert least[lowest] >= 0.002 - 1e-4 and lowest.startswith("finger_"), (lowest, least)
+    assert least[lowest] < 0.004  # the table is what shapes this grasp
+    # ... and the can, by the shared checker.
+    if COLLISIONCHECK.exists():
+        (tmp_path / "r.json").write_text(json.dumps(result.to_dict()))
+        second = subprocess.run([sys.executable, str(COLLISIONCHECK), str(tmp_path / "r.json")],
+                                capture_output=True, text=True)
+        assert second.returncode == 0 and "collision-free" in second.stdout, second.stdout

@@ -172,3 +172,17 @@ def test_the_shipped_robots_disable_only_adjacent_links_and_the_closed_jaws():
     # The parallel jaws touch when closed (joint 0), as MoveIt would find them.
     assert reasons == {"irb140_robotiq": [], "arm7_parallel_gripper": [
         ("left_finger", "right_finger", "default in collision")]}
+
+
+def test_a_camera_deep_in_the_finger_is_never_converged_through(camera_scene):
+    data = dict(camera_scene, max_iterations=10)
+    problem = problem_from_dict(data)
+    poses = problem.robot.model.forward_kinematics_yourdfpy(
+        GraspPlanner().plan(with_robot(data, self_collision=False)).joint_positions)
+    data["robot"] = dict(data["robot"], urdf=camera_urdf(poses, problem.robot.model, 0.012))
+    problem = problem_from_dict(data)
+    result = GraspPlanner().plan(problem)
+    if result.status == "converged":
+        assert camera_penetration(problem, result.joint_positions) >= -1e-4
+    else:
+        assert "palm_camera (self-collision)" in result.message, result.message

@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
-from ..grasp.collision import CollisionCheck, CollisionModel
+from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
@@ -41,9 +41,6 @@ class GraspPlanner:
 
     def __init__(self, cache_size=16):
         self._built = OrderedDict()
-        # Link-target pairs the exact check found overlapping, per problem, and their
-        # half-spaces: every later build keeps them apart (grasp.collision).
-        self._pairs = {}
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
@@ -62,10 +59,17 @@ class GraspPlanner:
         with self._lock:
             result = new_result(problem)
             reporter = _Reporter(progress, result, start)
-            attempt, near = 0, None
+            attempt, near, collided = 0, None, []
+            # Link-target pairs the exact check found overlapping in this call, and their
+            # half-spaces: every later build of the call keeps them apart
+            # (grasp.collision). Learned anew by each call: a build that starts with the
+            # rows of another call's postures converged on none of the seeds tried on
+            # the can on a box table, where the lazy path converges on every one. The
+            # builds along the path stay cached.
+            pairs = {}
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
-                structure = self._structure(problem)
+                structure = self._structure(problem, pairs)
                 warm = None if near is None else carry_over(structure.relaxation.program,
                                                             *near)
                 result.build_seconds += time.perf_counter() - build_start
@@ -91,6 +95,7 @@ class GraspPlanner:
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
                                       if bmi.rank_gaps else bmi.solver_status)
+                    result.message += _collision_note(collided)
                     attempt += 1
                     continue
                 if bmi.polished or _accept(problem, structure, bmi.x, result):
@@ -101,18 +106,18 @@ class GraspPlanner:
                 # rows. Measured on the Fig. 21 can (linearized, seed 2), the face-plane
                 # rows (collision.BehindFace) are what converges: 70 SDPs from this
                 # posture, 73 from scratch; with fixed half-spaces neither converged.
-                if self._learn_overlaps(problem, structure):
+                if _learn_overlaps(structure, pairs):
                     near = (structure.relaxation.program.variable_names, bmi.x)
+                    collided = structure.collisions.last_report.failures
                 else:
                     attempt += 1
         result.total_seconds = time.perf_counter() - start
         return result
 
-    def _structure(self, problem):
-        """Return the BMI and SDP of the problem's structure, built once."""
+    def _structure(self, problem, pairs):
+        """Return the BMI and SDP of the problem's structure with ``pairs``, built once."""
         structure_key = _structure_key(problem)  # hashes every vertex and facet: once
-        pairs = self._pairs.get(structure_key, {})
-        key = structure_key + (tuple(sorted(pairs)),)
+        key = structure_key + (_pairs_key(pairs),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
@@ -121,17 +126,29 @@ class GraspPlanner:
             self._built[key] = _build(problem, pairs)
         return self._built[key]
 
-    def _learn_overlaps(self, problem, structure):
-        """Add the pairs the last exact check found overlapping; True if any was new."""
-        if structure.collisions is None or structure.collisions.last_report is None:
-            return False
-        key = _structure_key(problem)
-        known = self._pairs.get(key, {})
-        found = {pair: half_space for pair, half_space
-                 in structure.collisions.last_report.overlapping.items() if pair not in known}
-        if found:
-            self._pairs[key] = {**known, **found}
-        return bool(found)
+
+
+def _learn_overlaps(structure, pairs):
+    """Add to ``pairs`` those the last exact check found overlapping; True if any was new."""
+    if structure.collisions is None or structure.collisions.last_report is None:
+        return False
+    found = {pair: half_space for pair, half_space
+             in structure.collisions.last_report.overlapping.items() if pair not in pairs}
+    pairs.update(found)
+    return bool(found)
+
+
+def _pairs_key(pairs):
+    """A hashable key of modelled pairs and their rows (the same pair may get other rows)."""
+    def rows(half_space):
+        if isinstance(half_space, BehindFace):
+            return half_space.link
+        if isinstance(half_space, SelfSeparation):
+            half_space = (half_space.normal, half_space.offset)
+        normal, offset = half_space
+        return tuple(np.round(normal, 12)), round(float(offset), 12)
+    return tuple((pair, rows(half_space)) for pair, half_space in sorted(pairs.items(),
+                                                                          key=lambda p: p[0]))
 
 
 @dataclass
@@ -247,6 +264,16 @@ def new_result(problem):
                        obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
 
 
+def _collision_note(failures):
+    """Say which collisions of an earlier posture the unconverged solve had rows against."""
+    if not failures:
+        return ""
+    more = f" and {len(failures) - 1} more" if len(failures) > 1 else ""
+    return f", solving with rows against the collisions of an earlier posture: " \
+        f"{failures[0]}{more}"
+
+
+
 def _report_infeasible(result, bmi, problem, structure):
     """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more."""
     collisions = structure.collisions
@@ -255,7 +282,7 @@ def _report_infeasible(result, bmi, problem, structure):
         # proves only that no grasp keeps these links in them.
         result.status = "not_converged"
         result.message = ("no grasp keeps the links in the collision half-spaces chosen "
-                          f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
+                          f"(for {len(collisions.model.pairs)} link-target pairs); they "
                           "are sufficient, not necessary, so this proves nothing more")
     elif bmi.infeasibility_certified:
         frame = UnitFrame(problem.object.shape, problem.object.pose)
