@@ -10,6 +10,7 @@ would. Times are wall clock of ``GraspPlanner.plan``, verification included.
 
 import argparse
 import dataclasses
+import os
 import statistics
 import time
 from pathlib import Path
@@ -21,6 +22,8 @@ from grasp_bmi_ros.planner import GraspPlanner, load_problem
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = [
     ("Fig. 21 can, table plane, 5 mm clearance", "robot_cylinder_table.yaml", {}),
+    ("Fig. 21 can on a box table 15 mm below it, 2 mm clearance",
+     "robot_cylinder_box_table.yaml", {}),
     ("Fig. 21 can, linearized cones (finger links cleared)",
      "robot_cylinder_linearized.yaml", {}),
     ("soft pinch of a cube, nonlinear cones", "soft_pinch.yaml", {}),
@@ -49,14 +52,17 @@ def main():
         converged = sum(r.status == "converged" for _, r in warm)
         clearance = "" if result.min_clearance is None else \
             f"{result.min_clearance * 1000:.1f} mm ({result.min_clearance_link})"
+        own = "" if result.min_self_clearance is None else \
+            f"{result.min_self_clearance * 1000:.1f} mm ({' / '.join(result.min_self_clearance_pair)})"
         rows.append(f"| {title} | {result.status} | {cold:.2f} | "
                     f"{statistics.median(t for t, _ in warm):.2f} | "
-                    f"{converged}/{len(warm)} | {clearance} |")
+                    f"{converged}/{len(warm)} | {clearance} | {own} |")
         print(rows[-1], flush=True)
     body = "\n".join([
         "## Scenes: collision-free posture with a table, soft-finger pinch",
         "",
-        f"Machine: {machine_text(ROOT)}.",
+        f"Machine: {machine_text(ROOT)}; load average {os.getloadavg()[0]:.1f} at the start "
+        "(other jobs share the cores).",
         "",
         "    PYTHONPATH=. .venv/bin/python bench/bench_scenes.py "
         f"--repeats {args.repeats}",
@@ -64,8 +70,8 @@ def main():
         "Goal: the collision-free grasp posture with a table in under 2 s.",
         "",
         "| problem | cold status | cold [s] | warm median [s] | warm converged | "
-        "least link clearance (cold) |",
-        "|---|---|---|---|---|---|",
+        "least link clearance (cold) | least self-clearance (cold) |",
+        "|---|---|---|---|---|---|---|",
         *rows,
     ])
     write_section(args.out, "scenes", body)
