@@ -53,7 +53,8 @@ def main():
         clearance = "" if result.min_clearance is None else \
             f"{result.min_clearance * 1000:.1f} mm ({result.min_clearance_link})"
         own = "" if result.min_self_clearance is None else \
-            f"{result.min_self_clearance * 1000:.1f} mm ({' / '.join(result.min_self_clearance_pair)})"
+            f"{result.min_self_clearance * 1000:.1f} mm " \
+            f"({' / '.join(result.min_self_clearance_pair)})"
         rows.append(f"| {title} | {result.status} | {cold:.2f} | "
                     f"{statistics.median(t for t, _ in warm):.2f} | "
                     f"{converged}/{len(warm)} | {clearance} | {own} |")

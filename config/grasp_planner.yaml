@@ -44,6 +44,8 @@
       contact_faces: []              # one per link: +x | -x | +y | -y | +z | -z | ''
       contact_collisions: []         # per link: collision index, -1 default; []: defaults
       contact_margins: []            # per link: margin (0.1 default); []: defaults
+      self_collision: true           # check and avoid collisions between the links
+      allowed_collisions: []         # link pairs never checked: [a1, b1, a2, b2, ...]
     optimize:
       method: alternation            # alternation | binary-search
       iterations: 20

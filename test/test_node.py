@@ -409,6 +409,18 @@ def test_contact_collisions_and_margins_reach_the_problem():
         {"link": FINGERS[2], "face": "-y", "collision": 0, "margin": 0.3}]
 
 
+def test_self_collision_parameters_reach_the_problem():
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update({"contacts": 3, "robot.contact_links": FINGERS,
+                   "robot.contact_faces": ["+y"] * 3, "robot.self_collision": False,
+                   "robot.allowed_collisions": ["palm", FINGERS[0], "link_1", "link_3"]})
+    data, _ = node_module.robot_data(values, shipped_robot_path())
+    assert data["self_collision"] is False
+    assert data["allowed_collisions"] == [["palm", FINGERS[0]], ["link_1", "link_3"]]
+    check = node_module.CHECKS["robot.allowed_collisions"]
+    assert check(["palm", "link_1"]) is None and "pairs" in check(["palm"])
+
+
 def test_contact_model_and_obstacle_parameters_become_the_problem_keys():
     values = {name: default for name, (default, _) in PARAMETERS.items()}
     values.update({"contact_model": "soft", "torsional_friction": 0.008, "clearance": 0.003,

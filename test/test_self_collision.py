@@ -20,8 +20,11 @@ FINGER = "finger_middle_link_2"
 
 
 def camera_urdf(poses, robot, overlap):
-    """The shipped robot with a 12 mm camera cube fixed to the palm, ``overlap`` m into
-    the middle finger's second phalanx as it is at ``poses`` (its box's +y side)."""
+    """Return the shipped robot with a 12 mm camera cube fixed to the palm.
+
+    The cube sits ``overlap`` m into the middle finger's second phalanx (its box's +y
+    side) as it is at ``poses``.
+    """
     box = robot.first_box(FINGER)
     shift = np.eye(4)
     shift[1, 3] = box.size[1] / 2 + 0.006 - overlap
@@ -37,7 +40,7 @@ def camera_urdf(poses, robot, overlap):
 
 @pytest.fixture(scope="module")
 def camera_scene():
-    """The Fig. 21 can, with a camera on the palm where its grasp puts a finger."""
+    """Return the Fig. 21 can problem, a camera on the palm where its grasp puts a finger."""
     problem = load_problem(CONFIG / "robot_cylinder.yaml")
     result = GraspPlanner().plan(problem)
     assert result.status == "converged", result.message
@@ -114,8 +117,10 @@ def test_a_self_collision_is_reported_with_its_links_and_a_separating_plane(came
 
 def test_pairs_exclude_adjacent_allowed_and_default_overlapping_links():
     urdf = """<robot name="r">
-      <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
-      <link name="a"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+      <link name="base"><collision><geometry><box size="0.1 0.1 0.1"/></geometry>
+        </collision></link>
+      <link name="a"><collision><geometry><box size="0.1 0.1 0.1"/></geometry>
+        </collision></link>
       <link name="b"><collision><origin xyz="0.3 0 0"/><geometry><sphere radius="0.02"/>
         </geometry></collision></link>
       <link name="c"><collision><origin xyz="0 0.3 0"/><geometry><sphere radius="0.02"/>

@@ -6,7 +6,7 @@ against every obstacle (a plane, every link on the side its normal points to, or
 each at least ``clearance`` away. Exceptions: the element that makes a contact touches
 the object at its contact point (it may not penetrate it); links welded to the base
 cannot move, so the obstacles they touch (the table the robot stands on) are the scene's
-business. Collisions between the robot's own links are not checked.
+business. Collisions between the robot's own links: ``self_collision``.
 
 In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
 is one half-space a . y >= h that the element must stay in, beyond its clearance: every

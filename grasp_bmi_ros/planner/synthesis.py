@@ -62,10 +62,9 @@ class GraspPlanner:
             attempt, near, collided = 0, None, []
             # Link-target pairs the exact check found overlapping in this call, and their
             # half-spaces: every later build of the call keeps them apart
-            # (grasp.collision). Learned anew by each call: a build that starts with the
-            # rows of another call's postures converged on none of the seeds tried on
-            # the can on a box table, where the lazy path converges on every one. The
-            # builds along the path stay cached.
+            # (grasp.collision). Learned anew by each call: on the can on a box table 15
+            # or 20 mm below it, seed 1 started with the rows seed 0 learned did not
+            # converge, and learned per call seeds 0-3 do. The builds stay cached.
             pairs = {}
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
@@ -127,7 +126,6 @@ class GraspPlanner:
         return self._built[key]
 
 
-
 def _learn_overlaps(structure, pairs):
     """Add to ``pairs`` those the last exact check found overlapping; True if any was new."""
     if structure.collisions is None or structure.collisions.last_report is None:
@@ -139,7 +137,7 @@ def _learn_overlaps(structure, pairs):
 
 
 def _pairs_key(pairs):
-    """A hashable key of modelled pairs and their rows (the same pair may get other rows)."""
+    """Return a hashable key of pairs and their rows (a pair may get other rows elsewhere)."""
     def rows(half_space):
         if isinstance(half_space, BehindFace):
             return half_space.link
@@ -147,8 +145,8 @@ def _pairs_key(pairs):
             half_space = (half_space.normal, half_space.offset)
         normal, offset = half_space
         return tuple(np.round(normal, 12)), round(float(offset), 12)
-    return tuple((pair, rows(half_space)) for pair, half_space in sorted(pairs.items(),
-                                                                          key=lambda p: p[0]))
+    ordered = sorted(pairs.items(), key=lambda item: item[0])
+    return tuple((pair, rows(half_space)) for pair, half_space in ordered)
 
 
 @dataclass
@@ -271,7 +269,6 @@ def _collision_note(failures):
     more = f" and {len(failures) - 1} more" if len(failures) > 1 else ""
     return f", solving with rows against the collisions of an earlier posture: " \
         f"{failures[0]}{more}"
-
 
 
 def _report_infeasible(result, bmi, problem, structure):
