@@ -41,6 +41,9 @@ class GraspPlanner:
 
     def __init__(self, cache_size=16):
         self._built = OrderedDict()
+        # The face-plane pairs (collision.BehindFace) learned per problem structure, which
+        # later calls start with (see plan); as many structures as _built.
+        self._faces = OrderedDict()
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
@@ -60,15 +63,19 @@ class GraspPlanner:
             result = new_result(problem)
             reporter = _Reporter(progress, result, start)
             attempt, near, collided = 0, None, []
-            # Link-target pairs the exact check found overlapping in this call, and their
-            # half-spaces: every later build of the call keeps them apart
-            # (grasp.collision). Learned anew by each call: on the can on a box table 15
-            # or 20 mm below it, seed 1 started with the rows seed 0 learned did not
-            # converge, and learned per call seeds 0-3 do. The builds stay cached.
-            pairs = {}
+            # Link-target pairs the exact check found overlapping, and their rows: every
+            # later build of the call keeps them apart (grasp.collision). A fixed
+            # half-space or self-separation plane is chosen at one posture of one call's
+            # path, so each call learns those anew: on the can on a box table 15 or 20 mm
+            # below it, seed 1 started with the planes seed 0 learned did not converge;
+            # learned per call, seeds 0-3 do. A face plane follows the grasp wherever it
+            # is, so a call starts with those earlier calls learned (the linearized can
+            # converges warm with them). The builds stay cached.
+            structure_key = _structure_key(problem)  # hashes every vertex and facet: once
+            pairs = dict(self._faces.get(structure_key, {}))
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
-                structure = self._structure(problem, pairs)
+                structure = self._structure(problem, pairs, structure_key)
                 warm = None if near is None else carry_over(structure.relaxation.program,
                                                             *near)
                 result.build_seconds += time.perf_counter() - build_start
@@ -110,13 +117,22 @@ class GraspPlanner:
                     collided = structure.collisions.last_report.failures
                 else:
                     attempt += 1
+            self._keep_faces(structure_key, pairs)
         result.total_seconds = time.perf_counter() - start
         return result
 
-    def _structure(self, problem, pairs):
+    def _keep_faces(self, structure_key, pairs):
+        faces = {pair: rows for pair, rows in pairs.items() if isinstance(rows, BehindFace)}
+        self._faces[structure_key] = faces
+        self._faces.move_to_end(structure_key)
+        if len(self._faces) > self._cache_size:
+            self._faces.popitem(last=False)
+
+    def _structure(self, problem, pairs=None, structure_key=None):
         """Return the BMI and SDP of the problem's structure with ``pairs``, built once."""
-        structure_key = _structure_key(problem)  # hashes every vertex and facet: once
-        key = structure_key + (_pairs_key(pairs),)
+        if structure_key is None:
+            structure_key = _structure_key(problem)
+        key = structure_key + (_pairs_key(pairs or {}),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
