@@ -560,12 +560,12 @@ class CollisionCheck:
     def check(self, poses):
         """Check the link ``poses`` ({link: 4x4 in the base frame}, from yourdfpy)."""
         model = self.model
-        failures, overlapping = [], {}
+        failures, overlapping, objects = [], {}, {}
         least = (np.inf, None)
         bound = model.clearance - DISTANCE_TOLERANCE
         for index, element in enumerate(model.elements):
             pose = poses[element.link]
-            placed_element = placed(element, pose)
+            placed_element = objects[index] = placed(element, pose)
             for name, target in model.targets.items():
                 # A link welded to the base cannot avoid anything: only the object counts.
                 if element.link in model.static_links and name != "object":
@@ -585,23 +585,21 @@ class CollisionCheck:
                                                                   name)
                     failures.append(f"{element.link} is {distance:.3g} m from {name} "
                                     f"(clearance {model.clearance:g})")
-        self_least = self._check_self(poses, failures, overlapping)
+        self_least = self._check_self(poses, objects, failures, overlapping)
         self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping,
                                            *self_least)
         return self.last_report
 
-    def _check_self(self, poses, failures, overlapping):
-        """Check the self-collision pairs; return (least distance, its link pair)."""
+    def _check_self(self, poses, objects, failures, overlapping):
+        """Check the self-collision pairs (``objects``: the placed elements).
+
+        Return (least distance, its link pair).
+        """
         model = self.model
         if not model.self_pairs:
             return None, None
-        objects = {}
         least = (np.inf, None)
         for i, j in model.self_pairs:
-            for k in (i, j):
-                if k not in objects:
-                    element = model.elements[k]
-                    objects[k] = placed(element, poses[element.link])
             distance = signed_distance(objects[i], objects[j])
             links = (model.elements[i].link, model.elements[j].link)
             least = min(least, (distance, links), key=lambda t: t[0])
