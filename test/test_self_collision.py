@@ -133,17 +133,25 @@ def test_pairs_exclude_adjacent_allowed_and_default_overlapping_links():
       <joint name="j3" type="revolute"><parent link="base"/><child link="c"/>
         <axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint>
       <joint name="j4" type="fixed"><parent link="b"/><child link="d"/></joint>
+      <link name="flange"/>
+      <link name="e"><collision><origin xyz="0.3 0.3 0"/><geometry><sphere radius="0.02"/>
+        </geometry></collision></link>
+      <joint name="j5" type="fixed"><parent link="c"/><child link="flange"/></joint>
+      <joint name="j6" type="revolute"><parent link="flange"/><child link="e"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1"/></joint>
     </robot>"""
     robot = load_robot(urdf)
     elements = collision_elements(robot)
     checked, disabled = self_collision_pairs(robot, elements, frozenset({("b", "c")}))
-    # d's sphere sits in the boxes of base and a at the zero posture (every joint 0).
+    # d's sphere sits in the boxes of base and a at the zero posture (every joint 0); c
+    # and e are neighbours through the flange, which has no collision element.
     assert disabled == [("a", "b", "adjacent"), ("a", "base", "adjacent"),
                         ("a", "d", "default in collision"), ("b", "c", "allowed"),
                         ("b", "d", "adjacent"), ("base", "c", "adjacent"),
-                        ("base", "d", "default in collision")]
+                        ("base", "d", "default in collision"), ("c", "e", "adjacent")]
     assert {frozenset((elements[i].link, elements[j].link)) for i, j in checked} == {
-        frozenset(pair) for pair in (("base", "b"), ("a", "c"), ("c", "d"))}
+        frozenset(pair) for pair in (("base", "b"), ("a", "c"), ("c", "d"), ("base", "e"),
+                                     ("a", "e"), ("b", "e"), ("d", "e"))}
 
 
 @pytest.mark.parametrize("value, field", [

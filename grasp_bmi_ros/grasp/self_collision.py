@@ -1,7 +1,8 @@
 """Self-collision: which pairs of the robot's own links are checked, and how they are kept apart.
 
 Checked: every pair of collision elements of two links that are neither adjacent (one
-the other's parent by a joint, of any type), nor allowed by the problem
+the other's parent by a joint, of any type, or through links without collision
+elements), nor allowed by the problem
 (``robot.allowed_collisions``), nor overlapping in the robot's zero posture (every joint
 0, yourdfpy's default). The last rule is MoveIt setup assistant's "default in
 collision": such links touch by design (a finger's base inside the palm), so no posture
@@ -63,13 +64,29 @@ def allowed_pairs(value, links, field="robot.allowed_collisions"):
     return frozenset(pairs)
 
 
+def _adjacent_links(robot):
+    """Sorted parent-child link pairs, a link without collision elements passed over.
+
+    As in MoveIt's setup assistant: a flange or tool frame between two links makes them
+    no less neighbours.
+    """
+    parent = {joint.child: joint.parent for joint in robot.joints}
+    pairs = set()
+    for child, link in parent.items():
+        pairs.add(tuple(sorted((child, link))))
+        while link in parent and not robot.collisions.get(link):
+            link = parent[link]
+            pairs.add(tuple(sorted((child, link))))
+    return pairs
+
+
 def self_collision_pairs(robot, elements, allowed=frozenset()):
     """Return (checked element pairs (i, j), disabled link pairs [(a, b, reason)]).
 
     ``elements`` are the robot's collision ``Element``s; ``allowed`` holds sorted link
     pairs (``allowed_pairs``). Reasons: "adjacent", "allowed", "default in collision".
     """
-    adjacent = {tuple(sorted((joint.parent, joint.child))) for joint in robot.joints}
+    adjacent = _adjacent_links(robot)
     poses = robot.forward_kinematics()
     objects = [placed(element, poses[element.link]) for element in elements]
     candidates, disabled = {}, {}
