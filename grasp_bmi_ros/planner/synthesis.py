@@ -122,6 +122,7 @@ class GraspPlanner:
         return result
 
     def _keep_faces(self, structure_key, pairs):
+        """Keep the face-plane pairs of ``pairs`` for later calls on this structure."""
         faces = {pair: rows for pair, rows in pairs.items() if isinstance(rows, BehindFace)}
         self._faces[structure_key] = faces
         self._faces.move_to_end(structure_key)
