@@ -181,6 +181,12 @@ PARAMETERS = {
         "(relative to the working directory); then AMENT_PREFIX_PATH and ROS_PACKAGE_PATH. "
         "A URDF from robot_description is text: meshes relative to it cannot be found.",
         dynamic=True)),
+    "robot.self_collision": (True, _descriptor(
+        "Check, and keep apart, the robot's own links: every pair but adjacent ones, those "
+        "touching at the zero posture and robot.allowed_collisions.")),
+    "robot.allowed_collisions": ([], _descriptor(
+        "Link pairs never checked for self-collision, their names two by two "
+        "(a1 b1 a2 b2 ...).", dynamic=True)),
     "optimize.method": ("alternation", _descriptor(
         f"~/optimize algorithm: {', '.join(OPTIMIZE_METHODS)}.")),
     "optimize.iterations": (20, _descriptor("~/optimize iterations.", 1, 1000)),
@@ -272,10 +278,13 @@ CHECKS = {
     "robot.contact_links": _names,
     "robot.contact_faces": _faces,
     "robot.package_paths": _package_entries,
+    "robot.allowed_collisions": lambda values: _names(values) or (
+        None if len(values) % 2 == 0 else "must name links two by two (pairs)"),
     "optimize.method": _choice(OPTIMIZE_METHODS),
     "solver": _solver,
 }
-_STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.package_paths")
+_STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.package_paths",
+                 "robot.allowed_collisions")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
                  "obstacles.planes": (int, float), "obstacles.boxes": (int, float)}
 
@@ -376,6 +385,9 @@ def robot_data(values, shipped_robot, topic_urdf=None):
         robot["base_link"] = values["robot.base_link"]
     if values["robot.package_paths"]:
         robot["package_paths"] = list(values["robot.package_paths"])
+    allowed = values["robot.allowed_collisions"]
+    robot["self_collision"] = values["robot.self_collision"]
+    robot["allowed_collisions"] = [allowed[k:k + 2] for k in range(0, len(allowed), 2)]
     return robot, source
 
 

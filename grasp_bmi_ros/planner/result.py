@@ -71,6 +71,11 @@ class GraspResult:
     obstacles: list[dict] | None = None
     min_clearance: float | None = None  # with a robot: the least link distance (exact)
     min_clearance_link: str | None = None
+    # Self-collision (grasp.self_collision): the least distance between two checked links
+    # and their names, and the link pairs not checked, each [a, b, reason].
+    min_self_clearance: float | None = None
+    min_self_clearance_pair: list[str] | None = None
+    self_collision_disabled: list[list[str]] | None = None
 
     def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""
@@ -79,7 +84,8 @@ class GraspResult:
                             for c in data["contacts"]]
         optional = ("q1_upper", "q1_bound", "q1_lower_bound", "initial_q1", "joint_positions",
                     "link_poses", "history", "torsional_friction", "clearance", "obstacles",
-                    "min_clearance", "min_clearance_link")
+                    "min_clearance", "min_clearance_link", "min_self_clearance",
+                    "min_self_clearance_pair", "self_collision_disabled")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
 

@@ -23,6 +23,7 @@ from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
 from ..grasp.mesh_paths import package_paths
 from ..grasp.robot_model import load_robot
+from ..grasp.self_collision import allowed_pairs
 from ..robots import DEFAULT_ROBOT
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -54,6 +55,8 @@ PROBLEM_FIELDS = ("object", "contacts", "friction_coefficient", "cone", "cone_ed
                   "contact_model", "torsional_friction", "obstacles", "clearance", "solver")
 CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override", "package_paths")
+# Self-collision between the robot's links (grasp.self_collision): on by default.
+ROBOT_FIELDS += ("self_collision", "allowed_collisions")
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
 # is a mistake rather than a request: 1e20 contacts would build a BMI of gigabytes, and
 # epsilon > 1 asks G G' for more than one contact's most along a principal wrench
@@ -114,6 +117,10 @@ class RobotSpec:
     limits: dict[str, tuple[float | None, float | None]] = field(repr=False, compare=False)
     # robot.package_paths: (NAME, folder) pairs where package:// meshes are found first.
     package_paths: tuple[tuple[str, str], ...] = ()
+    # Self-collision checked (grasp.self_collision), but not between the sorted link
+    # pairs of allowed_collisions.
+    self_collision: bool = True
+    allowed_collisions: frozenset[tuple[str, str]] = frozenset()
 
 
 @dataclass(frozen=True)
@@ -335,8 +342,13 @@ def _robot(data, contacts, base_dir):
     # Every grasp posture is collision-checked: each collision mesh is found and loaded
     # (once per file version) now, so that a bad one is reported when the problem is read.
     collision_elements(model)
+    self_collision = data.get("self_collision", True)
+    if not isinstance(self_collision, bool):
+        raise InputError("robot.self_collision", f"must be true or false, got {self_collision!r}")
+    allowed = allowed_pairs(data.get("allowed_collisions", []), model.link_names)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
-                     tuple(sorted((name, str(path)) for name, path in packages.items())))
+                     tuple(sorted((name, str(path)) for name, path in packages.items())),
+                     self_collision, allowed)
 
 
 def _is_object_field(key):

@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
-from ..grasp.collision import CollisionCheck, CollisionModel
+from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
@@ -52,9 +52,9 @@ class GraspPlanner:
 
     def __init__(self, cache_size: int = 16):
         self._built = OrderedDict()
-        # Link-target pairs the exact check found overlapping, per problem, and their
-        # half-spaces: every later build keeps them apart (grasp.collision).
-        self._pairs = {}
+        # The face-plane pairs (collision.BehindFace) learned per problem structure, which
+        # later calls start with (see plan); as many structures as _built.
+        self._faces = OrderedDict()
         self._cache_size = cache_size
         self._lock = threading.Lock()
 
@@ -74,10 +74,20 @@ class GraspPlanner:
         with self._lock:
             result = new_result(problem)
             reporter = _Reporter(progress, result, start)
-            attempt, near = 0, None
+            attempt, near, collided = 0, None, []
+            # Link-target pairs the exact check found overlapping, and their rows: every
+            # later build of the call keeps them apart (grasp.collision). A fixed
+            # half-space or self-separation plane is chosen at one posture of one call's
+            # path, so each call learns those anew: on the can on a box table 15 or 20 mm
+            # below it, seed 1 started with the planes seed 0 learned did not converge;
+            # learned per call, seeds 0-3 do. A face plane follows the grasp wherever it
+            # is, so a call starts with those earlier calls learned (the linearized can
+            # converges warm with them). The builds stay cached.
+            structure_key = _structure_key(problem)  # hashes every vertex and facet: once
+            pairs = dict(self._faces.get(structure_key, {}))
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
-                structure = self._structure(problem)
+                structure = self._structure(problem, pairs, structure_key)
                 warm = None if near is None else carry_over(structure.relaxation.program,
                                                             *near)
                 result.build_seconds += time.perf_counter() - build_start
@@ -104,6 +114,7 @@ class GraspPlanner:
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
                                       if bmi.rank_gaps else bmi.solver_status)
+                    result.message += _collision_note(collided)
                     attempt += 1
                     continue
                 if bmi.polished or _accept(problem, structure, bmi.x, result):
@@ -114,18 +125,28 @@ class GraspPlanner:
                 # rows. Measured on the Fig. 21 can (linearized, seed 2), the face-plane
                 # rows (collision.BehindFace) are what converges: 70 SDPs from this
                 # posture, 73 from scratch; with fixed half-spaces neither converged.
-                if self._learn_overlaps(problem, structure):
+                if _learn_overlaps(structure, pairs):
                     near = (structure.relaxation.program.variable_names, bmi.x)
+                    collided = structure.collisions.last_report.failures
                 else:
                     attempt += 1
+            self._keep_faces(structure_key, pairs)
         result.total_seconds = time.perf_counter() - start
         return result
 
-    def _structure(self, problem):
-        """Return the BMI and SDP of the problem's structure, built once."""
-        structure_key = _structure_key(problem)  # hashes every vertex and facet: once
-        pairs = self._pairs.get(structure_key, {})
-        key = structure_key + (tuple(sorted(pairs)),)
+    def _keep_faces(self, structure_key, pairs):
+        """Keep the face-plane pairs of ``pairs`` for later calls on this structure."""
+        faces = {pair: rows for pair, rows in pairs.items() if isinstance(rows, BehindFace)}
+        self._faces[structure_key] = faces
+        self._faces.move_to_end(structure_key)
+        if len(self._faces) > self._cache_size:
+            self._faces.popitem(last=False)
+
+    def _structure(self, problem, pairs=None, structure_key=None):
+        """Return the BMI and SDP of the problem's structure with ``pairs``, built once."""
+        if structure_key is None:
+            structure_key = _structure_key(problem)
+        key = structure_key + (_pairs_key(pairs or {}),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
@@ -134,17 +155,28 @@ class GraspPlanner:
             self._built[key] = _build(problem, pairs)
         return self._built[key]
 
-    def _learn_overlaps(self, problem, structure):
-        """Add the pairs the last exact check found overlapping; True if any was new."""
-        if structure.collisions is None or structure.collisions.last_report is None:
-            return False
-        key = _structure_key(problem)
-        known = self._pairs.get(key, {})
-        found = {pair: half_space for pair, half_space
-                 in structure.collisions.last_report.overlapping.items() if pair not in known}
-        if found:
-            self._pairs[key] = {**known, **found}
-        return bool(found)
+
+def _learn_overlaps(structure, pairs):
+    """Add to ``pairs`` those the last exact check found overlapping; True if any was new."""
+    if structure.collisions is None or structure.collisions.last_report is None:
+        return False
+    found = {pair: half_space for pair, half_space
+             in structure.collisions.last_report.overlapping.items() if pair not in pairs}
+    pairs.update(found)
+    return bool(found)
+
+
+def _pairs_key(pairs):
+    """Return a hashable key of pairs and their rows (a pair may get other rows elsewhere)."""
+    def rows(half_space):
+        if isinstance(half_space, BehindFace):
+            return half_space.link
+        if isinstance(half_space, SelfSeparation):
+            half_space = (half_space.normal, half_space.offset)
+        normal, offset = half_space
+        return tuple(np.round(normal, 12)), round(float(offset), 12)
+    ordered = sorted(pairs.items(), key=lambda item: item[0])
+    return tuple((pair, rows(half_space)) for pair, half_space in ordered)
 
 
 @dataclass
@@ -239,7 +271,8 @@ def _structure_key(problem):
                   tuple(sorted(robot.limits.items())),
                   tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
                   round(shape.size, 12), tuple(np.round(shape.center, 12)),
-                  obstacles, problem.clearance)
+                  obstacles, problem.clearance,
+                  robot.self_collision, tuple(sorted(robot.allowed_collisions)))
 
 
 def _shape_numbers(shape):
@@ -267,6 +300,15 @@ def new_result(problem: Problem) -> GraspResult:
                        obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
 
 
+def _collision_note(failures):
+    """Say which collisions of an earlier posture the unconverged solve had rows against."""
+    if not failures:
+        return ""
+    more = f" and {len(failures) - 1} more" if len(failures) > 1 else ""
+    return f", solving with rows against the collisions of an earlier posture: " \
+        f"{failures[0]}{more}"
+
+
 def _report_infeasible(result, bmi, problem, structure):
     """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more."""
     collisions = structure.collisions
@@ -275,7 +317,7 @@ def _report_infeasible(result, bmi, problem, structure):
         # proves only that no grasp keeps these links in them.
         result.status = Status.NOT_CONVERGED
         result.message = ("no grasp keeps the links in the collision half-spaces chosen "
-                          f"(for {len(collisions.model.pairs)} link-obstacle pairs); they "
+                          f"(for {len(collisions.model.pairs)} link-target pairs); they "
                           "are sufficient, not necessary, so this proves nothing more")
     elif bmi.infeasibility_certified:
         frame = UnitFrame(problem.object.shape, problem.object.pose)
@@ -345,7 +387,8 @@ def _accept(problem, structure, x, result):
 
 # What verified a robot's grasp besides force closure (verify_posture's checks).
 POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
-                   "object and the obstacles by exact distances (FCL)")
+                   "object, the obstacles and each other (unless robot.self_collision is "
+                   "false) by exact distances (FCL)")
 
 
 def checked_by(result: GraspResult) -> str:
@@ -414,8 +457,8 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
 
     ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
     the world contacts; records the joints, the link poses and the verdict in ``result``.
-    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object
-    and the obstacles are checked too, and the least is recorded.
+    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object,
+    the obstacles and each other are checked too, and the least are recorded.
     """
     contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
     failures = check.failures(joints, contacts=contacts)
@@ -425,6 +468,10 @@ def verify_posture(check, faces, joints, points, normals, result, collisions=Non
         failures += report.failures
         result.min_clearance = report.min_clearance
         result.min_clearance_link = report.min_clearance_link
+        result.min_self_clearance = report.min_self_clearance
+        result.min_self_clearance_pair = report.min_self_clearance_pair and \
+            list(report.min_self_clearance_pair)
+        result.self_collision_disabled = [list(pair) for pair in collisions.model.disabled]
     result.joint_positions = joints
     result.link_poses = {link: {"position": pose[:3, 3].tolist(),
                                 "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()
