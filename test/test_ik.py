@@ -12,7 +12,7 @@ from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.point_chain import PointChain, ReachBound
 from grasp_bmi_ros.grasp.robot_model import load_robot
-from grasp_bmi_ros.planner.ik import IkOptions, IkProblem, IkSolver, solve_ik
+from grasp_bmi_ros.planner.ik import IkMethod, IkOptions, IkProblem, IkSolver, solve_ik
 from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
                                                 ReachabilityJob, run_reachability,
                                                 write_outputs)
@@ -92,6 +92,7 @@ def test_a_target_beyond_the_reach_bound_is_proved_without_an_sdp(robot, solver)
     result = solver.solve(target)
     assert result.status == "infeasible" and "at least" in result.message
     assert result.joint_positions is None and result.sdp_calls == 0
+    assert result.method == IkMethod.REACH_BOUND
     # The bound is a lower bound on the distance of every posture, and a close one: the
     # outstretched arm (found by bounded least squares) gets within 1 cm of it.
     chain = solver.point_chain
@@ -159,6 +160,10 @@ def test_every_path_to_a_reachable_target_ends_in_a_confirmed_posture(robot, mon
         calls[name] = [result.sdp_calls for result in results]
         for target, result in zip(targets, results):
             assert result.status == "converged", result.message
+            # The method matches the SDP calls: none from the rest posture, one (the loose
+            # first relaxation) for a polish from its point.
+            assert result.method == {0: IkMethod.REST_POLISH,
+                                     1: IkMethod.RELAXATION_POLISH}[result.sdp_calls]
             pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
             np.testing.assert_allclose(pose[:3, :3] @ solver.point + pose[:3, 3], target,
                                        atol=1e-4)
@@ -170,6 +175,7 @@ def test_every_path_to_a_reachable_target_ends_in_a_confirmed_posture(robot, mon
     monkeypatch.setattr(relaxation_first.point_chain, "polish", lambda *args: None)
     result = relaxation_first.solve(targets[0])
     assert result.status == "converged" and result.sdp_calls > 1, result.message
+    assert result.method == IkMethod.SEQUENTIAL_SDP
     pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
     np.testing.assert_allclose(pose[:3, :3] @ relaxation_first.point + pose[:3, 3],
                                targets[0], atol=1e-3)
@@ -187,12 +193,14 @@ def test_an_unreachable_target_within_reach_is_proved_by_the_relaxations(robot):
     result = solver.solve(target)
     assert result.status == "infeasible" and "at least" in result.message
     assert result.joint_positions is None and result.sdp_calls == 2
-    assert result.distance_bound > 0.1
+    assert result.distance_bound > 0.1 and result.method == IkMethod.DISTANCE_RELAXATION
     # With every joint in the SDP an infeasible relaxation (a Farkas certificate) or the
     # distance relaxation proves it.
     off_axis = IkSolver(robot, "link_6", (0.05, 0.01, 0.0), limits=limits)
     assert off_axis.chain.dropped == ()
-    assert off_axis.solve(target).status == "infeasible"
+    proof = off_axis.solve(target)
+    assert proof.status == "infeasible" and proof.method in (
+        IkMethod.RELAXATION_CERTIFICATE, IkMethod.DISTANCE_RELAXATION)
 
 
 def test_solve_ik_with_another_link_point_and_limits():
@@ -258,6 +266,9 @@ def test_small_reachability_map_writes_csv_and_pictures(tmp_path):
         rows = list(csv.DictReader(stream))
     assert len(rows) == 20
     assert {row["status"] for row in rows} <= {"converged", "infeasible", "not_converged"}
+    for row in rows:
+        # A decided sample names its method, an undecided one none.
+        assert (row["method"] in set(IkMethod)) == (row["status"] != "not_converged"), row
     summary = reach_map.summary()
     assert summary["counts"]["converged"] > 0 and summary["counts"]["infeasible"] > 0
     for name in (SCATTER_NAME, HISTOGRAM_NAME):
@@ -287,9 +298,17 @@ def test_ik_command_exit_codes_and_json(main, tmp_path, capsys):
     assert main(["ik", "--target", "0.6,0.1,0.5", "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["status"] == "converged" and data["link"] == "palm"
+    assert data["method"] == "rest_polish" and data["sdp_calls"] == 0
+    # The paper's path: the first relaxation before any local solve.
+    assert main(["ik", "--target", "0.6,0.1,0.5", "--relaxation-first", "--out",
+                 str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["status"] == "converged" and data["sdp_calls"] >= 1
+    assert data["method"] in ("relaxation_polish", "sequential_sdp")
     assert set(data["joint_positions"]) == set(load_robot("irb140_robotiq").movable_joints)
     assert main(["ik", "--target", "5,0,0", "--out", str(out)]) == 1
     assert json.loads(out.read_text())["status"] == "infeasible"
+    assert json.loads(out.read_text())["method"] == "reach_bound"
     capsys.readouterr()
     for argv, field in [(["ik", "--target", "nan,0,0"], "--target"),
                         (["ik", "--target", "1,0"], "--target"),
@@ -308,6 +327,16 @@ def test_reachability_command(main, tmp_path, capsys):
                  "--out", str(tmp_path)]) == 0
     assert json.loads(capsys.readouterr().out)["samples"] == 6
     assert (tmp_path / CSV_NAME).exists()
+    assert main(["reachability", "--samples", "6", "--box-center", "0.9,0,0.35",
+                 "--relaxation-first", "--out", str(tmp_path)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    # Relaxation first, no sample is polished from the rest posture.
+    assert summary["methods"]["rest_polish"] == 0
+    assert sum(summary["methods"].values()) == 6 - summary["counts"]["not_converged"]
+    with open(tmp_path / CSV_NAME) as stream:
+        rows = list(csv.DictReader(stream))
+    reachable = [row for row in rows if row["status"] == "converged"]
+    assert reachable and all(int(row["sdp_calls"]) >= 1 for row in reachable)
     assert main(["reachability", "--samples", "0", "--box-center", "0.9,0,0.35",
                  "--out", str(tmp_path)]) == 2
     assert "samples" in capsys.readouterr().err

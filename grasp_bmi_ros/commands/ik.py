@@ -37,11 +37,19 @@ def add_robot_arguments(parser):
                                         "(default: the centre of its collision box)")
 
 
+def add_relaxation_first_argument(parser):
+    """--relaxation-first, shared with ``reachability``."""
+    parser.add_argument("--relaxation-first", action="store_true",
+                        help="the paper's path: the first relaxation before any local "
+                             "solve (default: polish from the rest posture first)")
+
+
 def register(subparsers):
     parser = subparsers.add_parser("ik", help="inverse kinematics by sequential SDP")
     add_robot_arguments(parser)
     parser.add_argument("--target", required=True, help="x,y,z in the base frame (metres)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the randomisation step")
+    add_relaxation_first_argument(parser)
     parser.add_argument("--out", help="result JSON file (default: stdout)")
     parser.set_defaults(func=run)
 
@@ -58,14 +66,14 @@ def run(args):
         base_link=args.base_link,
         link=args.link,
         point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
-        options=IkOptions(seed=args.seed),
+        options=IkOptions(seed=args.seed, local_first=not args.relaxation_first),
     )
     with CancelOnInterrupt() as cancel:
         result = cancel.run(lambda: solve_ik(problem, cancel.should_stop))
     if result is None:  # Ctrl-C while the robot loaded or the program was built
         raise KeyboardInterrupt
     if cancel.requested.is_set():
-        result.status = Status.CANCELLED
+        result.status, result.method = Status.CANCELLED, None
         result.message = f"cancelled on request (Ctrl-C); {result.message}"
     print(f"ik: {result.status}, {result.sdp_calls} SDP calls, {result.seconds:.3f} s. "
           f"{result.message}", file=sys.stderr)

@@ -6,7 +6,7 @@ import time
 
 from ..errors import InputError
 from .common import EXIT_OK, ProgressLine, check_writable_dir
-from .ik import add_robot_arguments, parse_vector
+from .ik import add_relaxation_first_argument, add_robot_arguments, parse_vector
 
 _BAR_WIDTH = 30
 _FLAGS = {"samples": "--samples", "workers": "--workers", "box_size": "--box-size",
@@ -23,6 +23,7 @@ def register(subparsers):
     parser.add_argument("--workers", type=int, default=1,
                         help="parallel processes (Ray actors with --ray)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the samples")
+    add_relaxation_first_argument(parser)
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="run the workers as actors on this Ray cluster ('auto', "
                              "'local', host:port)")
@@ -64,7 +65,7 @@ def run(args):
         seed=args.seed,
         workers=args.workers,
         ray_address=args.ray,
-        options=IkOptions(),
+        options=IkOptions(local_first=not args.relaxation_first),
     )
     try:
         job.validate()

@@ -23,8 +23,10 @@ kinematic row of eq. 18-19 holds by construction) from the rest posture
 relaxation solved to a loose tolerance (its infeasibility tolerances and the
 certificate check are unchanged: infeasible there is proof as before) and from points
 drawn about it. Only then does Algorithm 1 run, from the tight first relaxation.
+``IkResult.method`` names the step that decided (``IkMethod``).
 """
 
+import enum
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -56,6 +58,21 @@ POLISH_FRACTION = 1e-2
 # Polishes from points drawn about the relaxation's when its own fails. Measured on 300
 # targets of random IRB140 postures: 37 polishes from the mean failed, 4 draws saved 36.
 POLISH_DRAWS = 4
+
+
+class IkMethod(enum.StrEnum):
+    """The step of ``IkSolver.solve`` that decided a result (None while undecided)."""
+
+    # Proofs of unreachability: the chain's reach bound (no SDP), the relaxation's
+    # re-checked Farkas certificate, the distance relaxation's positive minimum.
+    REACH_BOUND = "reach_bound"
+    RELAXATION_CERTIFICATE = "relaxation_certificate"
+    DISTANCE_RELAXATION = "distance_relaxation"
+    # Confirmed postures: the joint-space polish from the rest posture (no SDP), from the
+    # loose first relaxation's point or a draw about it, and Algorithm 1.
+    REST_POLISH = "rest_polish"
+    RELAXATION_POLISH = "relaxation_polish"
+    SEQUENTIAL_SDP = "sequential_sdp"
 
 
 @dataclass(frozen=True)
@@ -109,6 +126,7 @@ class IkResult:
 
     An ``infeasible`` result proved by the distance relaxation carries
     ``distance_bound``: no posture comes closer to the target than that (metres).
+    ``method`` is the ``IkMethod`` that decided, None if nothing did.
     """
 
     status: str
@@ -119,6 +137,7 @@ class IkResult:
     reached_point: list = None
     position_error: float = None
     distance_bound: float = None
+    method: str = None
     sdp_calls: int = 0
     seconds: float = 0.0
     solver_seconds: float = 0.0
@@ -237,11 +256,13 @@ class IkSolver:
         bound = self.reach.distance(target)
         if bound > PROOF_DISTANCE:
             result.status, result.distance_bound = Status.INFEASIBLE, bound
+            result.method = IkMethod.REACH_BOUND
             result.message = (f"every posture is at least {bound:.3g} m from the target "
                               "(beyond the sum of the chain's link lengths)")
         else:
             self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
-            if not (self.options.local_first and self._polish([self._rest], target, result)) \
+            if not (self.options.local_first
+                    and self._polish([self._rest], target, result, IkMethod.REST_POLISH)) \
                     and not self._fast_path(target, result, should_stop):
                 self._sequential(target, result, should_stop)
         if self.point_kind == "link origin":
@@ -269,9 +290,9 @@ class IkSolver:
         points = [self.relaxation.variables(solution.z),
                   *draw_program_points(self.relaxation, solution.z, POLISH_DRAWS, rng)]
         return self._polish((joint_positions(x, self.robot_vars) for x in points), target,
-                            result)
+                            result, IkMethod.RELAXATION_POLISH)
 
-    def _polish(self, starts, target, result):
+    def _polish(self, starts, target, result, method):
         """Polish from each posture of ``starts`` in turn; True once yourdfpy confirms one."""
         names = self.point_chain.names
         tolerance = POLISH_FRACTION * self.options.position_tolerance
@@ -280,7 +301,7 @@ class IkSolver:
                                                tolerance)
             if polished is not None:
                 values = dict(values, **dict(zip(names, polished.tolist())))
-                self._verify(values, target, result)
+                self._verify(values, target, result, method)
                 return result.status == Status.CONVERGED
         return False
 
@@ -292,7 +313,8 @@ class IkSolver:
             result.sdp_calls += bmi.sdp_calls
             result.solver_seconds += bmi.solver_seconds
             if bmi.status == Status.CONVERGED:
-                self._verify(joint_positions(bmi.x, self.robot_vars), target, result)
+                self._verify(joint_positions(bmi.x, self.robot_vars), target, result,
+                             IkMethod.SEQUENTIAL_SDP)
             elif bmi.sdp_calls == 1 and bmi.status in (Status.INFEASIBLE, Status.SOLVER_FAILED):
                 # The first SDP is the same in every attempt: decide here.
                 self._decide_relaxation(bmi.infeasibility_certified, target, result)
@@ -305,11 +327,12 @@ class IkSolver:
     def _decide_relaxation(self, certified, target, result):
         if certified and self.chain.offset == 0.0:
             result.status, result.message = Status.INFEASIBLE, "the relaxation is infeasible"
+            result.method = IkMethod.RELAXATION_CERTIFICATE
         else:
             # Also after a certificate when dropped joints could move the point a little.
             self._bound_distance(target, result)
 
-    def _verify(self, values, target, result):
+    def _verify(self, values, target, result, method):
         pose = self.check.poses(values, [self.link])[self.link]
         reached = pose[:3, :3] @ self.point + pose[:3, 3]
         failures = self.check.failures(values, points=[(self.link, self.point, target)])
@@ -319,7 +342,7 @@ class IkSolver:
         if failures:
             result.message = "forward kinematics check failed: " + "; ".join(failures)
         else:
-            result.status = Status.CONVERGED
+            result.status, result.method = Status.CONVERGED, method
             result.message = (f"yourdfpy forward kinematics reaches the target to "
                               f"{result.position_error:.1e} m")
 
@@ -335,6 +358,7 @@ class IkSolver:
         bound = float(self._distance_cost @ solution.z) - 2.0 * self.chain.offset
         if bound > PROOF_DISTANCE:
             result.status, result.distance_bound = Status.INFEASIBLE, bound
+            result.method = IkMethod.DISTANCE_RELAXATION
             result.message = f"every posture is at least {bound:.3g} m from the target"
         else:
             result.message = f"the relaxation comes within {max(bound, 0.0):.1e} m of the target"

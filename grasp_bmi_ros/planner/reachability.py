@@ -21,7 +21,7 @@ from matplotlib.ticker import MaxNLocator
 
 from ..errors import InputError
 from ..grasp.robot_model import load_robot
-from .ik import DEFAULT_ROBOT, IkOptions, IkSolver, vector3
+from .ik import DEFAULT_ROBOT, IkMethod, IkOptions, IkSolver, vector3
 from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
@@ -73,15 +73,17 @@ class ReachabilityJob:
 
 @dataclass
 class ReachabilityMap:
-    """Every sample's target, status, SDP calls, wall and CPU seconds; the job's wall time.
+    """Every sample's target, status, deciding method, SDP calls, wall and CPU seconds.
 
     CPU seconds are the worker process's own: other jobs on the machine inflate the wall
     clock of an IK, not its CPU time. ``distance_bounds`` are the proven distances of
-    unreachable samples from every posture (``IkResult.distance_bound``), NaN if none.
+    unreachable samples from every posture (``IkResult.distance_bound``), NaN if none;
+    ``methods`` the ``IkMethod`` that decided each sample (None if undecided).
     """
 
     targets: np.ndarray
     statuses: list
+    methods: list
     sdp_calls: np.ndarray
     seconds: np.ndarray
     cpu_seconds: np.ndarray
@@ -96,6 +98,7 @@ class ReachabilityMap:
         return {
             "samples": total,
             "counts": counts,
+            "methods": {method: self.methods.count(method) for method in IkMethod},
             "fractions": {status: count / total for status, count in counts.items()},
             "median_ik_seconds": float(np.median(self.seconds)),
             "mean_ik_seconds": float(np.mean(self.seconds)),
@@ -136,7 +139,7 @@ def _solve_chunk(solver, targets):
         cpu = time.process_time()
         result = solver.solve(target)
         bound = np.nan if result.distance_bound is None else result.distance_bound
-        rows.append((result.status, result.sdp_calls, result.seconds,
+        rows.append((result.status, result.method, result.sdp_calls, result.seconds,
                      time.process_time() - cpu, bound))
     return rows
 
@@ -186,9 +189,9 @@ def run_reachability(job, progress=None):
     else:
         rows = _run_in_processes(job, spec, chunks, progress)
     wall = time.perf_counter() - start
-    statuses, calls, seconds, cpu, bounds = zip(*rows)
-    return ReachabilityMap(targets, list(statuses), np.array(calls), np.array(seconds),
-                           np.array(cpu), np.array(bounds), wall)
+    statuses, methods, calls, seconds, cpu, bounds = zip(*rows)
+    return ReachabilityMap(targets, list(statuses), list(methods), np.array(calls),
+                           np.array(seconds), np.array(cpu), np.array(bounds), wall)
 
 
 def _collect(chunks, total, progress, results_in_order):
@@ -260,12 +263,13 @@ def write_outputs(reach_map, job, out_dir):
              "histogram": out / HISTOGRAM_NAME}
     with open(paths["csv"], "w", newline="") as stream:
         writer = csv.writer(stream)
-        writer.writerow(["x", "y", "z", "status", "sdp_calls", "seconds", "cpu_seconds",
-                         "distance_bound"])
-        for target, status, calls, seconds, cpu, bound in zip(
-                reach_map.targets, reach_map.statuses, reach_map.sdp_calls,
-                reach_map.seconds, reach_map.cpu_seconds, reach_map.distance_bounds):
-            writer.writerow([*(f"{v:.6f}" for v in target), status, int(calls),
+        writer.writerow(["x", "y", "z", "status", "method", "sdp_calls", "seconds",
+                         "cpu_seconds", "distance_bound"])
+        for target, status, method, calls, seconds, cpu, bound in zip(
+                reach_map.targets, reach_map.statuses, reach_map.methods,
+                reach_map.sdp_calls, reach_map.seconds, reach_map.cpu_seconds,
+                reach_map.distance_bounds):
+            writer.writerow([*(f"{v:.6f}" for v in target), status, method or "", int(calls),
                              f"{seconds:.6f}", f"{cpu:.6f}",
                              "" if np.isnan(bound) else f"{bound:.3e}"])
     _plot_scatter(reach_map, job, paths["scatter"])
