@@ -4,14 +4,21 @@
 Classifies samples of a 0.6 m box that straddles the workspace boundary with the IK BMI
 (``grasp-bmi reachability``), then cross-checks every sample the BMI did not solve with
 a least-squares IK from several random starts: a least-squares posture that reaches a
-sample proved unreachable would be a false proof. Rewrites its section of BENCHMARKS.md
-and the PNGs fig13_reachability.png and fig14_sdp_calls.png in bench/out/.
+sample proved unreachable would be a false proof. Fig. 14's statistic (SDP calls of the
+reachable samples) is trivial on that default path (no SDP), so the first
+``--fig14-samples`` of the same samples are solved again relaxation first
+(``IkOptions(local_first=False)``) and by Algorithm 1 alone (``IkOptions(polish=False)``,
+the paper's method). Rewrites its section of BENCHMARKS.md and the PNGs
+fig13_reachability.png, fig14_sdp_calls.png (Algorithm 1 alone) and
+fig14_relaxation_first.png in bench/out/.
 
-    PYTHONPATH=. .venv/bin/python bench/bench_reachability.py [--samples N] [--workers K]
+    PYTHONPATH=. .venv/bin/python bench/bench_reachability.py [--samples N]
+        [--fig14-samples M] [--workers K]
 """
 
 import argparse
 import concurrent.futures
+import dataclasses
 import datetime
 import os
 import shlex
@@ -28,7 +35,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.commands.reachability import ProgressBar
 from grasp_bmi_ros.grasp.robot_model import load_robot
-from grasp_bmi_ros.planner.ik import resolve_link
+from grasp_bmi_ros.planner.ik import IkOptions, resolve_link
 from grasp_bmi_ros.planner.reachability import (FEW_SDP_CALLS, HISTOGRAM_NAME, SCATTER_NAME,
                                                 ReachabilityJob, run_reachability,
                                                 write_outputs)
@@ -43,6 +50,10 @@ GOALS = {"median_ms": 25.0, "undecided": 0.02, "wall_s": 240.0}
 REACHED = 1e-4
 # Closer than this to a sample whose relaxation is infeasible would contradict the proof.
 CERTIFICATE_CONTRADICTED = 1e-7
+# The Fig. 14 runs: the paper's order (the relaxation before any local solve) and the
+# paper's method alone (no joint-space polish anywhere).
+FIG14_PATHS = {"relaxation first": IkOptions(local_first=False),
+               "Algorithm 1 alone": IkOptions(polish=False)}
 
 
 class ChainPoint:
@@ -146,8 +157,36 @@ def percent(part, whole):
     return f"{100.0 * part / whole:.2f}%" if whole else "n/a"
 
 
-def report(args, job, point, reach_map, distances, load, elapsed):
-    """Return the markdown section; ``distances`` are the unsolved samples', in order."""
+def fig14_rows(paths):
+    """Table rows comparing the SDP calls of each path's reachable samples ({name: map})."""
+    rows = []
+    for name, reach_map in paths.items():
+        summary = reach_map.summary()
+        calls = reach_map.sdp_calls[np.array(reach_map.statuses) == "converged"]
+        methods = ", ".join(f"{method} {count}" for method, count in
+                            summary["methods"].items() if count)
+        counts = summary["counts"]
+        rows += [
+            f"| {name}, {summary['samples']} samples: reachable within {FEW_SDP_CALLS} SDP "
+            f"calls (Fig. 14) | {percent(np.sum(calls <= FEW_SDP_CALLS), len(calls))} | "
+            f"{100 * PAPER['within_5']:.2f}% | |",
+            f"| {name}: SDP calls of reachable samples, median / mean / max | "
+            f"{np.median(calls):g} / {np.mean(calls):.2f} / {np.max(calls)} | - | |",
+            f"| {name}: green / red / blue; decided by | {counts['converged']} / "
+            f"{counts['infeasible']} / {counts['not_converged']}; {methods} | - | |",
+            f"| {name}: time per IK, wall / CPU median (ms); wall time of all (s) | "
+            f"{1e3 * summary['median_ik_seconds']:.1f} / "
+            f"{1e3 * summary['median_ik_cpu_seconds']:.1f}; "
+            f"{summary['wall_seconds']:.1f} | mean {1e3 * PAPER['seconds']:.0f} | |",
+        ]
+    return rows
+
+
+def report(args, job, point, reach_map, distances, fig14, load, elapsed):
+    """Return the markdown section; ``distances`` are the unsolved samples', in order.
+
+    ``fig14`` maps the name of each Fig. 14 path to its map.
+    """
     summary = reach_map.summary()
     counts, total = summary["counts"], summary["samples"]
     statuses = np.array(reach_map.statuses)
@@ -163,6 +202,9 @@ def report(args, job, point, reach_map, distances, load, elapsed):
     spread = " / ".join(f"{v:.4f}" for v in np.percentile(tightness, [0, 50, 100])) \
         if len(tightness) else "n/a"
     calls = reach_map.sdp_calls[statuses == "converged"]
+    methods = ", ".join(f"{method} {count}" for method, count in summary["methods"].items()
+                        if count)
+    fig14_samples = {m.summary()["samples"] for m in fig14.values()}
     median_ms = 1e3 * summary["median_ik_seconds"]
     command = "PYTHONPATH=. .venv/bin/python bench/bench_reachability.py " + " ".join(
         shlex.quote(a) for a in sys.argv[1:])
@@ -200,6 +242,18 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         "no joint is left out, an infeasible relaxation with its Farkas certificate "
         "re-checked is proof enough); blue = undecided.",
         "",
+        f"On this default path the reachable samples need no SDP, and Fig. 14's "
+        f"statistic is trivial. The first {'/'.join(map(str, sorted(fig14_samples)))} "
+        f"samples (same seed: the {total} above are the first of them) are therefore "
+        "solved again, without the least-squares cross-check, on two more paths: "
+        "*relaxation first* (`IkOptions(local_first=False)`, `--relaxation-first`: the "
+        "paper's order, the relaxation before any local solve; the loose first "
+        "relaxation's point then seeds the joint-space polish, Algorithm 1 comes last) "
+        "and *Algorithm 1 alone* (`IkOptions(polish=False)`: no polish at all, the "
+        "paper's method and the statistic its Fig. 14 counts; the reach bound still "
+        "proves far targets without an SDP). The 'decided by' rows count "
+        "`IkResult.method`.",
+        "",
         "| quantity | this implementation | paper (MOSEK, Intel i7) | goal |",
         "|---|---|---|---|",
         f"| reachable (green) | {counts['converged']} ({percent(counts['converged'], total)})"
@@ -209,9 +263,9 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         f"| undecided (blue) | {counts['not_converged']} "
         f"({percent(counts['not_converged'], total)}) | a thin layer | < 2%: "
         f"{verdict[counts['not_converged'] < GOALS['undecided'] * total]} |",
-        f"| reachable solved within {FEW_SDP_CALLS} SDP calls (Fig. 14, 0 included) | "
-        f"{percent(np.sum(calls <= FEW_SDP_CALLS), len(calls))} | "
-        f"{100 * PAPER['within_5']:.2f}% | |",
+        f"| default path: reachable solved within {FEW_SDP_CALLS} SDP calls (0 included) | "
+        f"{percent(np.sum(calls <= FEW_SDP_CALLS), len(calls))} | - | |",
+        f"| default path: decided by (`IkResult.method`) | {methods} | - | |",
         f"| reachable samples that needed no SDP / red samples proved without one | "
         f"{int(np.sum(calls == 0))} / "
         f"{int(np.sum((statuses == 'infeasible') & (reach_map.sdp_calls == 0)))} | - | |",
@@ -243,9 +297,11 @@ def report(args, job, point, reach_map, distances, load, elapsed):
         "| <= 1 |",
         f"| blue samples a least-squares IK reaches | {blue_reached} of {counts['not_converged']}"
         " | - | |",
+        *fig14_rows(fig14),
         "",
         "![Fig. 13](bench/out/fig13_reachability.png) "
-        "![Fig. 14](bench/out/fig14_sdp_calls.png)",
+        "![Fig. 14, Algorithm 1 alone](bench/out/fig14_sdp_calls.png) "
+        "![Fig. 14, relaxation first](bench/out/fig14_relaxation_first.png)",
     ]
     return "\n".join(lines) + "\n"
 
@@ -253,6 +309,8 @@ def report(args, job, point, reach_map, distances, load, elapsed):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=10000)
+    parser.add_argument("--fig14-samples", type=int,
+                        help="samples of the Fig. 14 paths (default: --samples)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--starts", type=int, default=8,
@@ -267,6 +325,12 @@ def main():
     load_start, start = os.getloadavg()[0], time.perf_counter()
     reach_map = run_reachability(job, ProgressBar())
     print(reach_map.summary(), file=sys.stderr)
+    fig14 = {}
+    for name, options in FIG14_PATHS.items():
+        print(f"Fig. 14 path: {name}", file=sys.stderr)
+        fig14[name] = run_reachability(
+            dataclasses.replace(job, samples=args.fig14_samples or args.samples,
+                                options=options), ProgressBar())
     unsolved = np.array(reach_map.statuses) != "converged"
     robot = load_robot(job.robot)
     link, point, _ = resolve_link(robot, job.link, job.point)
@@ -274,7 +338,7 @@ def main():
           file=sys.stderr)
     distances = cross_check(reach_map.targets[unsolved], contradiction(reach_map)[unsolved],
                             job.robot, link, point, args.starts, args.workers)
-    section = report(args, job, point, reach_map, distances,
+    section = report(args, job, point, reach_map, distances, fig14,
                      (load_start, os.getloadavg()[0]), time.perf_counter() - start)
     print(section)
     if args.figures != "-":
@@ -283,7 +347,10 @@ def main():
         with tempfile.TemporaryDirectory() as scratch:
             write_outputs(reach_map, job, scratch)
             shutil.copy(Path(scratch) / SCATTER_NAME, figures / "fig13_reachability.png")
-            shutil.copy(Path(scratch) / HISTOGRAM_NAME, figures / "fig14_sdp_calls.png")
+            for name, png in [("Algorithm 1 alone", "fig14_sdp_calls.png"),
+                              ("relaxation first", "fig14_relaxation_first.png")]:
+                write_outputs(fig14[name], job, scratch)
+                shutil.copy(Path(scratch) / HISTOGRAM_NAME, figures / png)
     if args.out != "-":
         write_section(args.out, "reachability", section)
 

@@ -94,6 +94,9 @@ class IkOptions:
     # IRB140 postures: 282 reached, 0.6 ms each; the first relaxation's point, read as
     # joint values, is no closer to the target than the rest posture, and costs 1-2 ms).
     local_first: bool = True
+    # False: no joint-space polish at all, Algorithm 1 alone after the reach bound (the
+    # paper's method, whose SDP calls its Fig. 14 counts); local_first is then moot.
+    polish: bool = True
 
     def sequential(self, attempt=0):
         return SequentialSdpOptions(max_iterations=self.max_iterations,
@@ -261,9 +264,10 @@ class IkSolver:
                               "(beyond the sum of the chain's link lengths)")
         else:
             self.relaxation.update_constants(_TARGET_TAG, self._reach_constant - target)
-            if not (self.options.local_first
+            polish = self.options.polish
+            if not (polish and self.options.local_first
                     and self._polish([self._rest], target, result, IkMethod.REST_POLISH)) \
-                    and not self._fast_path(target, result, should_stop):
+                    and not (polish and self._fast_path(target, result, should_stop)):
                 self._sequential(target, result, should_stop)
         if self.point_kind == "link origin":
             result.message += (f" ({self.link} has no collision box: its point is the link "
