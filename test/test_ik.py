@@ -176,6 +176,10 @@ def test_every_path_to_a_reachable_target_ends_in_a_confirmed_posture(robot, mon
     result = relaxation_first.solve(targets[0])
     assert result.status == "converged" and result.sdp_calls > 1, result.message
     assert result.method == IkMethod.SEQUENTIAL_SDP
+    # polish=False is that path, without the wasted loose relaxation: one SDP fewer.
+    alone = IkSolver(robot, options=IkOptions(polish=False)).solve(targets[0])
+    assert alone.method == IkMethod.SEQUENTIAL_SDP
+    assert alone.sdp_calls == result.sdp_calls - 1, (alone.sdp_calls, result.sdp_calls)
     pose = robot.forward_kinematics_yourdfpy(result.joint_positions)["palm"]
     np.testing.assert_allclose(pose[:3, :3] @ relaxation_first.point + pose[:3, 3],
                                targets[0], atol=1e-3)
