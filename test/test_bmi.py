@@ -37,6 +37,29 @@ def test_infeasible_relaxation_is_reported_with_a_checked_certificate():
     assert result.sdp_calls == 1
 
 
+def test_a_solver_panic_is_a_failed_sdp_and_the_next_one_runs_on_a_new_solver():
+    # pyo3 raises a Rust panic as a BaseException that is no Exception; afterwards that
+    # Clarabel solver panics on every call.
+    class Panic(BaseException):
+        pass
+
+    program, _ = circle_program(0.4)
+    relaxation = SemidefiniteRelaxation(program)
+    cost = relaxation.lift(program.cost)[0]
+
+    class PanickingSolver:
+        def update(self, **_):
+            pass
+
+        def solve(self):
+            raise Panic("called `Option::unwrap()` on a `None` value")
+
+    relaxation._solver = PanickingSolver()
+    failed = relaxation.solve(cost)
+    assert failed.status == "failed" and "panicked" in failed.solver_status
+    assert relaxation.solve(cost).status == "feasible"
+
+
 def test_infeasible_bmi_whose_relaxation_is_feasible_is_never_converged():
     # x in {-1, 1}^3 (x_i^2 = 1) with x0 x1 = x1 x2 = x0 x2 = -1 has no solution, but its
     # relaxation does (X = 1.5 I - 0.5 11' is PSD with unit diagonal).

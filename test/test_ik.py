@@ -207,6 +207,38 @@ def test_an_unreachable_target_within_reach_is_proved_by_the_relaxations(robot):
         IkMethod.RELAXATION_CERTIFICATE, IkMethod.DISTANCE_RELAXATION)
 
 
+def test_an_almost_solved_distance_relaxation_bounds_less(robot, monkeypatch):
+    # AlmostSolved meets only Clarabel's reduced tolerances: its duality gap (5e-5 absolute
+    # and relative) comes off the proved distance.
+    limits = robot.joint_limits({"joint1": [0.0, 1.0]})
+    target = (0.0, -0.8, 0.35)
+    solved = IkSolver(robot, limits=limits).solve(target)
+    solver = IkSolver(robot, limits=limits)
+    solve = solver.distance_relaxation.solve
+
+    def almost(q, *args, **kwargs):
+        solution = solve(q, *args, **kwargs)
+        assert solution.solver_status == "Solved"
+        solution.solver_status = "AlmostSolved"
+        return solution
+
+    monkeypatch.setattr(solver.distance_relaxation, "solve", almost)
+    almost_result = solver.solve(target)
+    assert solved.status == almost_result.status == "infeasible"
+    assert almost_result.distance_bound == pytest.approx(
+        solved.distance_bound - 5e-5 * (1 + solved.distance_bound), abs=1e-9)
+
+
+def test_a_target_just_past_the_relaxations_boundary_is_proved_by_a_tight_sdp(robot):
+    # The fast path's loose first relaxation does not decide; the tight one in Algorithm 1
+    # (or the distance relaxation) does, within a few SDPs and without restarts.
+    limits = robot.joint_limits({"joint1": [0.0, 1.0]})
+    direction = np.array([0.6, -0.3, 0.5]) / np.linalg.norm([0.6, -0.3, 0.5])
+    result = IkSolver(robot, limits=limits).solve(1.104 * direction)
+    assert result.status == "infeasible" and result.sdp_calls <= 4
+    assert result.method in (IkMethod.RELAXATION_CERTIFICATE, IkMethod.DISTANCE_RELAXATION)
+
+
 def test_solve_ik_with_another_link_point_and_limits():
     problem = IkProblem(target=(0.4, 0.2, 0.6), link="link_6", point=(0.05, 0, 0),
                         joint_limits_override={"joint1": [0.0, 1.0]})

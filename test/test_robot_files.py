@@ -154,6 +154,15 @@ def test_an_unresolvable_mesh_is_an_error_only_where_it_is_needed(tmp_path):
         problem_from_dict(data)
     assert reason(caught).startswith("robot.urdf: link 'f0_link_1' collision 0: collision "
                                      "mesh")
+    # A malformed OBJ and an unknown format: trimesh's own errors, reported the same way.
+    (package / "meshes" / "segment.obj").write_text("v 1 2\nf 1 2 3\n")
+    (package / "meshes" / "segment.unknownext").write_text("solid\n")
+    for uri in (MESH_URI, "package://tiny_hand/meshes/segment.unknownext"):
+        data["robot"]["urdf"] = mesh_hand(uri)
+        with pytest.raises(InputError) as caught:
+            problem_from_dict(data)
+        assert reason(caught).startswith("robot.urdf: link 'f0_link_1' collision 0: "
+                                         "collision mesh")
 
 
 def test_package_paths_in_a_problem_file_are_relative_to_it(tmp_path):

@@ -68,6 +68,9 @@ class SdpSolution:
     solver_seconds: float
     solver_iterations: int
     infeasibility_certified: bool = False
+    # The dual objective (Clarabel's -b'y): with status "Solved", a lower bound of the
+    # minimum to the solver's tolerances, which the primal value q'z need not be.
+    dual_objective: float | None = None
 
 
 def _triangle_index(row, col):
@@ -101,16 +104,21 @@ class SemidefiniteRelaxation:
             self._cvxpy = CvxpyRelaxation(self._A, self._b, self._cone_specs, solver)
             self.build_seconds = time.perf_counter() - start
             return
+        self._max_solver_iterations = max_solver_iterations
+        self._build_solver()
+        self.build_seconds = time.perf_counter() - start
+
+    def _build_solver(self):
         settings = fixed_structure_settings()
-        settings.max_iter = max_solver_iterations
+        settings.max_iter = self._max_solver_iterations
         # Iterative refinement stays on: without it the linearised posture steps of grasp
         # optimisation end in InsufficientProgress.
+        size = self.num_lifted
         self._solver = clarabel.DefaultSolver(
-            sp.csc_matrix((offset, offset)), np.zeros(offset), self._A, self._b,
+            sp.csc_matrix((size, size)), np.zeros(size), self._A, self._b,
             [CLARABEL_CONES[kind](dim) for kind, dim in self._cone_specs], settings,
         )
         self._tolerance = None
-        self.build_seconds = time.perf_counter() - start
 
     # -- lifting -----------------------------------------------------------------------
 
@@ -250,6 +258,13 @@ class SemidefiniteRelaxation:
         start = time.perf_counter()
         try:
             result = self._solver.solve()
+        except BaseException as error:  # a Rust panic is a BaseException (pyo3)
+            if isinstance(error, (KeyboardInterrupt, SystemExit)):
+                raise
+            # The panicked solver panics on every later call: build a new one.
+            self._build_solver()
+            return SdpSolution(Status.FAILED, f"Clarabel panicked: {error}",
+                               np.zeros(self.num_lifted), time.perf_counter() - start, 0)
         finally:
             if should_stop is not None:
                 self._solver.unset_termination_callback()
@@ -265,7 +280,8 @@ class SemidefiniteRelaxation:
         else:
             status = Status.FAILED
         certified = status == Status.INFEASIBLE and self.certificate_holds(np.array(result.z))
-        return SdpSolution(status, solver_status, z, seconds, result.iterations, certified)
+        return SdpSolution(status, solver_status, z, seconds, result.iterations, certified,
+                           float(result.obj_val_dual))
 
     def _solve_cvxpy(self, q, should_stop):
         if should_stop is not None and should_stop():

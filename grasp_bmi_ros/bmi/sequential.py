@@ -317,7 +317,7 @@ class _Run:
         # The first relaxation's x_k is the trace heuristic's centre (x = 0 on a sphere):
         # measured on the peers problems, its polish failed 48 times in 48 (its first QP
         # has no solution), while the draws about it succeed on smooth shapes.
-        for k in range(1 if first and draws else 0, draws + 1):
+        for k in range(1 if first else 0, draws + 1):
             start = time.perf_counter()
             candidate = self.relaxation.variables(z)
             if k:

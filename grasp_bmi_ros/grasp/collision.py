@@ -145,7 +145,9 @@ def _mesh_hull(path, scale, where):
     stat = path.stat()
     try:
         return _loaded_hull(str(path), stat.st_mtime_ns, stat.st_size, tuple(scale))
-    except (ValueError, QhullError, AttributeError) as error:
+    # trimesh raises whatever its parser meets (ValueError, NotImplementedError for an
+    # unknown format, IndexError for a malformed OBJ, OSError, ...): all mean a bad file.
+    except Exception as error:
         first_line = str(error).strip().splitlines()[0] if str(error).strip() else "unreadable"
         raise InputError("robot.urdf", f"{where}: collision mesh {str(path)!r}: "
                                        f"{first_line}") from None

@@ -67,8 +67,9 @@ def allowed_pairs(value, links, field="robot.allowed_collisions"):
 def _adjacent_links(robot):
     """Sorted parent-child link pairs, a link without collision elements passed over.
 
-    As in MoveIt's setup assistant: a flange or tool frame between two links makes them
-    no less neighbours.
+    Like MoveIt's setup assistant, a flange or tool frame between two links makes them
+    no less neighbours; unlike it, only a link's ancestors are walked up, so two siblings
+    under such a frame stay checked (stricter, never less sound).
     """
     parent = {joint.child: joint.parent for joint in robot.joints}
     pairs = set()

@@ -22,7 +22,7 @@ kinematic row of eq. 18-19 holds by construction) from the rest posture
 (``IkOptions.local_first``), then, when that fails, from the point of the first
 relaxation solved to a loose tolerance (its infeasibility tolerances and the
 certificate check are unchanged: infeasible there is proof as before) and from points
-drawn about it. Only then does Algorithm 1 run, from the tight first relaxation.
+drawn about it. Only then does Algorithm 1 run, from the first relaxation solved tightly.
 ``IkResult.method`` names the step that decided (``IkMethod``).
 """
 
@@ -44,6 +44,8 @@ from ..status import Status
 
 DEFAULT_LINK = "palm"
 _TARGET_TAG = "ik.target"
+# Clarabel's reduced_tol_gap_abs and _rel (an AlmostSolved SDP's duality gap).
+_REDUCED_GAP = 5e-5
 # Relaxed distances above this prove a target unreachable (Clarabel solves to ~1e-8).
 PROOF_DISTANCE = 1e-6
 # A joint whose axis passes this close to the point moves it by at most twice as much.
@@ -102,7 +104,10 @@ class IkOptions:
         return SequentialSdpOptions(max_iterations=self.max_iterations,
                                     rank_tolerance=self.rank_tolerance,
                                     stall_iterations=self.stall_iterations,
-                                    seed=self.seed + attempt)
+                                    seed=self.seed + attempt,
+                                    # Tight: the first relaxation decides a target in
+                                    # _sequential (the fast path already solved it loosely).
+                                    loose_first_relaxation=False)
 
 
 @dataclass(frozen=True)
@@ -286,8 +291,9 @@ class IkSolver:
             # The first SDP of every attempt: its certificate (re-checked) or the distance
             # relaxation decides, as in ``_sequential``. After a numerical failure an
             # unproved case still gets Algorithm 1 (the tight relaxation may solve).
+            # A loose solve's unproved "infeasible" is only a hint: Algorithm 1 decides then.
             self._decide_relaxation(solution.infeasibility_certified, target, result)
-            return solution.status == Status.INFEASIBLE or result.status == Status.INFEASIBLE
+            return result.status == Status.INFEASIBLE
         if solution.status != Status.FEASIBLE:
             return False
         rng = np.random.default_rng(self.options.seed)
@@ -319,7 +325,7 @@ class IkSolver:
             if bmi.status == Status.CONVERGED:
                 self._verify(joint_positions(bmi.x, self.robot_vars), target, result,
                              IkMethod.SEQUENTIAL_SDP)
-            elif bmi.sdp_calls == 1 and bmi.status in (Status.INFEASIBLE, Status.SOLVER_FAILED):
+            elif not bmi.rank_gaps and bmi.status in (Status.INFEASIBLE, Status.SOLVER_FAILED):
                 # The first SDP is the same in every attempt: decide here.
                 self._decide_relaxation(bmi.infeasibility_certified, target, result)
                 break
@@ -358,8 +364,14 @@ class IkSolver:
         if solution.status != Status.FEASIBLE:
             result.message = f"the relaxation failed ({solution.solver_status})"
             return
+        # A minimisation's primal value is not a lower bound; the dual one is, to the
+        # solver's tolerances (1e-8). AlmostSolved meets only Clarabel's reduced ones: its
+        # duality gap may be 5e-5 absolute plus 5e-5 relative, taken off the bound here.
+        relaxed = min(float(self._distance_cost @ solution.z), solution.dual_objective)
+        if solution.solver_status != "Solved":
+            relaxed -= _REDUCED_GAP * (1.0 + abs(relaxed))
         # The dropped joints reach up to 2 * offset beyond the reduced robot.
-        bound = float(self._distance_cost @ solution.z) - 2.0 * self.chain.offset
+        bound = relaxed - 2.0 * self.chain.offset
         if bound > PROOF_DISTANCE:
             result.status, result.distance_bound = Status.INFEASIBLE, bound
             result.method = IkMethod.DISTANCE_RELAXATION

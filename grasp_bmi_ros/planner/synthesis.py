@@ -387,7 +387,8 @@ def _accept(problem, structure, x, result):
 
 # What verified a robot's grasp besides force closure (verify_posture's checks).
 POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
-                   "object, the obstacles and each other (unless robot.self_collision is "
+                   "object, the obstacles and each other (bar the pairs listed in "
+                   "self_collision_disabled, and not at all with robot.self_collision "
                    "false) by exact distances (FCL)")
 
 
