@@ -61,8 +61,6 @@ JOIN_SECONDS = 10.0
 CANCEL_GRACE = 0.5
 # The topic robot_state_publisher publishes the URDF on (latched).
 DESCRIPTION_TOPIC = "robot_description"
-OPTIMIZE_CONE = ("~/optimize needs cone: linearized (the SOS bound of eq. 28 is over the "
-                 "cone edges of eq. 22)")
 # Keep every progress message of a fast job: each SDP iteration of a sphere takes ~1 ms.
 PROGRESS_DEPTH = 100
 _MARKER_TYPES = {"sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
@@ -661,8 +659,6 @@ class GraspPlannerNode(Node):
         Called with the lock held.
         """
         values = {p.name: _list_value(p) for p in self.get_parameters(list(PARAMETERS))}
-        if kind == "optimize" and values["cone"] != "linearized":
-            raise InputError("cone", f"{OPTIMIZE_CONE}, got {values['cone']}")
         robot, robot_source = robot_data(values, self._shipped_robot, self._topic_urdf)
         topic, message = self._object or (None, None)
         return _Request(values, robot, robot_source, topic, message)

@@ -754,11 +754,13 @@ def test_a_cancel_during_an_uninterruptible_solve_publishes_cancelled_at_once(
     assert [r["status"] for r in harness.results(job_id)] == ["cancelled"]
 
 
-def test_optimize_with_nonlinear_cones_is_refused_at_the_call(harness):
-    refused = harness.trigger("optimize")
-    assert not refused.success
-    assert refused.message.startswith("invalid parameters: cone: ~/optimize needs cone: "
-                                      "linearized")
+@overrides(contacts=3, optimize__iterations=2)
+def test_optimize_with_nonlinear_cones_brackets_the_cones_q1(harness):
+    result = harness.result(harness.start("optimize"))
+    assert result["status"] == "converged", result["message"]
+    assert result["cone"] == "nonlinear"
+    assert independently_verified(result).ok
+    assert 0 < result["q1_lower_bound"] <= result["q1"] <= result["q1_upper"]
 
 
 def test_a_job_is_logged_as_started_before_its_end(harness, monkeypatch):

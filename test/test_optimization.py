@@ -71,6 +71,36 @@ def test_alternation_spreads_three_contacts_evenly_on_a_great_circle(sphere_resu
     assert sphere_result.q1_lower_bound > 0.9 * sphere_result.q1
 
 
+def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below():
+    data = {key: value for key, value in SPHERE.items() if key != "cone_edges"}
+    problem = problem_from_dict({**data, "cone": "nonlinear"})
+    result = optimize(problem, "alternation", iterations=20)
+    data = json.loads(json.dumps(result.to_dict()))
+    assert data["status"] == "converged", data["message"]
+    points, normals, forces = (np.array([c[key] for c in data["contacts"]])
+                               for key in ("position", "normal", "force"))
+    # Independently: the circular cones hold the forces, and plan()'s 8-edge pyramids for
+    # the same contacts give no more than the reported lower value.
+    check = verify_force_closure(points, normals, forces, 0.5, problem.object.pose.position,
+                                 tol=1e-5, frame_rotation=problem.object.pose.rotation)
+    assert check.ok, check.reasons
+    assert check.q1 <= data["q1"] + 1e-9
+    # At or above the best grasp of any 4-edge pyramids, below the cones' upper bound.
+    assert BEST_Q1 <= data["q1"] <= data["q1_upper"] < 1.02 * data["q1"]
+    assert 0 < data["q1_lower_bound"] < data["q1"]
+    assert data["q1_lower_bound"] > 0.9 * BEST_Q1
+    assert all(0 < entry["lower_bound"] <= entry["q1"] for entry in data["history"])
+    assert data["history"][0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-9)
+
+
+def test_inscribed_edges_outside_a_cone_are_refused():
+    points = np.array([[1.0, 0, 0], [-0.5, 0.866, 0], [-0.5, -0.866, 0]])
+    outside = [linearized_cone_edges(-p, 0.8, 4) for p in points]
+    check = verify_force_closure(points, points, -points, 0.5, np.zeros(3),
+                                 inscribed_edges=outside)
+    assert any("inscribed edge" in reason for reason in check.reasons)
+
+
 def test_binary_search_never_ends_below_its_start(monkeypatch):
     # One bisection step with a short Algorithm 1 keeps this test fast.
     monkeypatch.setattr(search_module, "SEARCH_ITERATIONS", 4)
@@ -130,12 +160,10 @@ def test_unit_weight_makes_the_unit_frame_q1_the_world_q1(obj):
     ({}, {"method": "gradient"}, "method"),
     ({}, {"iterations": 0}, "iterations"),
     ({}, {"iterations": 2.5}, "iterations"),
-    ({"cone": "nonlinear"}, {}, "cone"),
+    ({"contact_model": "soft", "torsional_friction": 0.1}, {}, "contact_model"),
 ])
 def test_bad_input_names_the_field(changes, kwargs, field):
     data = {**SPHERE, **changes}
-    if data["cone"] == "nonlinear":
-        del data["cone_edges"]  # the schema refuses edges for nonlinear cones
     with pytest.raises(InputError) as error:
         optimize(problem_from_dict(data), **kwargs)
     assert error.value.field == field

@@ -11,7 +11,7 @@ from .ik import write_result
 def register(subparsers):
     parser = subparsers.add_parser("optimize", help="optimise a verified grasp's Q1 "
                                                     "(SOS lower bound, exact Q1 per iteration)")
-    parser.add_argument("--problem", required=True, help="problem YAML file (cone: linearized)")
+    parser.add_argument("--problem", required=True, help="problem YAML file")
     parser.add_argument("--method", default="alternation",
                         help="alternation (Algorithm 2) or binary-search (Algorithm 3) "
                              "(default: %(default)s)")

@@ -39,6 +39,25 @@ def add_nonlinear_cone(program, force, axis, mu):
     program.add_inequality_constraint([normal_force - 1.0])
 
 
+def add_rotated_edges(program, quaternion, axis, mu, n_edges, name):
+    """Eq. 12a-13: new edges e^j = R(z) e_0^j of the pyramid turned by the unit quaternion z.
+
+    Returns the (n_e, 3) edge variables. The axis is R(z)'s third column (eq. 12b, c_0 = z).
+    """
+    edges = program.new_variables(3 * n_edges, f"{name}.e").reshape(n_edges, 3)
+    rotation = rotation_matrix(quaternion)
+    program.add_equality_constraint([dot(quaternion, quaternion) - 1.0])  # eq. 12a
+    program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
+    base = canonical_cone_edges(mu, n_edges)
+    for j in range(n_edges):
+        program.add_equality_constraint(edges[j] - rotation @ base[j])  # eq. 13
+    # Valid redundant rows |e^j| = 1 (a rotation keeps lengths): they tighten the
+    # relaxation of the edge block a great deal. Only the lengths: the products e^j . e^k
+    # of different edges are not kept.
+    program.add_equality_constraint([dot(e, e) - 1.0 for e in edges])
+    return edges
+
+
 def add_linearized_cone(program, force, axis, mu, n_edges, name):
     """Eq. 12a-14: edges R(z) e_0^j of a cone rotated by a free unit quaternion z.
 
@@ -47,18 +66,7 @@ def add_linearized_cone(program, force, axis, mu, n_edges, name):
     """
     quaternion = program.new_variables(4, f"{name}.z")
     weights = program.new_variables(n_edges, f"{name}.w")
-    edges = program.new_variables(3 * n_edges, f"{name}.e").reshape(n_edges, 3)
-    rotation = rotation_matrix(quaternion)
-    program.add_equality_constraint([dot(quaternion, quaternion) - 1.0])  # eq. 12a
-    program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
-    base = canonical_cone_edges(mu, n_edges)
-    for j in range(n_edges):
-        program.add_equality_constraint(edges[j] - rotation @ base[j])  # eq. 13
-    # Valid redundant constraints: a rotation keeps every e^j . e^k; they tighten the
-    # relaxation of the edge block a great deal.
-    gram = base @ base.T
-    program.add_equality_constraint([dot(edges[j], edges[k]) - gram[j, k]
-                                     for j in range(n_edges) for k in range(j, j + 1)])
+    edges = add_rotated_edges(program, quaternion, axis, mu, n_edges, name)
     program.add_equality_constraint(force - sum(weights[j] * edges[j] for j in range(n_edges)))
     w_min = INTERIOR_MARGIN / n_edges
     program.add_inequality_constraint(weights - w_min)

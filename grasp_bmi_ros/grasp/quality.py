@@ -264,6 +264,15 @@ def force_closure_lp(wrenches):
     convex combination with every weight positive) and the wrenches have rank 6. -inf
     when the LP is infeasible (the origin is not even in the affine hull) or HiGHS fails.
     """
+    return balancing_weights(wrenches)[0]
+
+
+def balancing_weights(wrenches):
+    """Return (margin, lam) of ``force_closure_lp``'s LP; lam is None when it fails.
+
+    lam puts every force sum_j lam_ij e_ij strictly inside its cone when the margin is
+    positive, with a total weight of 1: forces of a grasp in equilibrium.
+    """
     wrenches = _array(wrenches, "wrenches", (None, 6))
     count = len(wrenches)
     if count == 0:
@@ -276,7 +285,9 @@ def force_closure_lp(wrenches):
     bounds_on_s = np.hstack([-np.eye(count), np.ones((count, 1))])  # s - lam_k <= 0
     result = linprog(cost, A_ub=bounds_on_s, b_ub=np.zeros(count), A_eq=equalities,
                      b_eq=np.hstack([np.zeros(6), 1.0]), bounds=(None, None), method="highs")
-    return float(-result.fun) if result.status == 0 else -np.inf
+    if result.status != 0:
+        return -np.inf, None
+    return float(-result.fun), result.x[:-1]
 
 
 def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
@@ -344,6 +355,20 @@ def _nonlinear_cone_violations(forces, axes, mu):
     return np.divide(slack, lengths, out=np.zeros_like(slack), where=lengths > 0)
 
 
+def _outside_cones(inscribed_edges, axes, mu, tol):
+    """Reasons for every ray of ``inscribed_edges`` outside its contact's circular cone."""
+    if len(inscribed_edges) != len(axes):
+        raise InputError("inscribed_edges", f"need one array per contact ({len(axes)}), got "
+                         f"{len(inscribed_edges)}")
+    reasons = []
+    for i, (rays, axis) in enumerate(zip(inscribed_edges, axes)):
+        rays = _array(rays, f"inscribed_edges[{i}]", (None, 3))
+        slack = _nonlinear_cone_violations(rays, np.tile(axis, (len(rays), 1)), mu)
+        if np.any(slack > tol) or not np.all(np.linalg.norm(rays, axis=1) > 0):
+            reasons.append(f"an inscribed edge of contact {i} is outside its friction cone")
+    return reasons
+
+
 def _linearized_cone_violation(force, edges, tol):
     """How far f is from being a combination of the edges with every weight positive (eq. 14).
 
@@ -370,7 +395,7 @@ def _linearized_cone_violation(force, edges, tol):
 
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
                          weight=None, frame_rotation=None, torsional_friction=0.0,
-                         torsions=None):
+                         torsions=None, inscribed_edges=None):
     """Check a grasp's claim of force closure (eq. 8) without any SDP.
 
     ``points``, ``normals`` (outward cone axes c_i) and ``forces`` are (n, 3). With
@@ -378,8 +403,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded below
     by Q1_CONE_EDGES-edge pyramids inscribed in each cone, turned about the normal as
     ``object_tangents`` says for the object's ``frame_rotation`` (local to world), so the
-    bounds do not change when the object is rotated, and above by ``disk_support``. ``weight``
-    is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
+    bounds do not change when the object is rotated, and above by ``disk_support``.
+    ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
+    the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
+    the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
+    a lower bound, and at least that of either set alone. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
     |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
     < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
     hull. The hull's facets (qhull's H-representation) give that and the exact Q1
@@ -429,6 +457,10 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         violations = _nonlinear_cone_violations(forces, axes, mu)
         tangents = object_tangents(axes, frame_rotation)
         edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(axes, tangents)]
+        if inscribed_edges is not None:
+            reasons += _outside_cones(inscribed_edges, axes, mu, tol)
+            edges = [np.vstack([e, _array(extra, f"inscribed_edges[{i}]", (None, 3))])
+                     for i, (e, extra) in enumerate(zip(edges, inscribed_edges))]
     else:
         if len(edges) != count:
             raise InputError("edges", f"need one array per contact ({count}), got {len(edges)}")

@@ -31,7 +31,7 @@ matched coefficient by coefficient over the monomials of a of degree <= 2 and <=
 ``add_certificate`` writes these rows into a ``BilinearProgram``: with fixed V they form
 the SDP of Algorithm 2, step 1 (``certified_radius``); with V = [e; x x e] the BMI of
 Algorithm 3, which step 2 of our Algorithm 2 linearises (planner/search.py).
-``quality_program`` puts the grasp geometry of Section 3.1 under them.
+``grasp_program`` builds the grasp geometry of Section 3.1 that goes under them.
 """
 
 import time
@@ -42,8 +42,7 @@ import numpy as np
 from ..bmi import BilinearProgram, Quadratic, SemidefiniteRelaxation, cross, dot, evaluate
 from ..errors import InputError
 from .contact_regions import add_contact_region
-from .quality import canonical_cone_edges
-from .quaternion import rotation_matrix
+from .friction import add_rotated_edges
 
 WRENCH_DIMENSION = 6
 # Monomials of a as sorted index tuples: [1, a_1, ..., a_6] is the Gram basis of L2_k,
@@ -65,6 +64,8 @@ class Certificate:
     lagrange: np.ndarray  # L1_a's coefficients over QUADRATIC_BASIS (28), then l_b
     gram: np.ndarray  # S, (28, 28): sigma = m(a)' S m(a) over QUADRATIC_BASIS
     vertex_variables: object = None  # V_k as variables (m, 6), when V and H_k are both free
+    # The program's variables before this index are the caller's (a grasp's, a robot's).
+    first_variable: int = 0
 
 
 @dataclass
@@ -198,6 +199,7 @@ def add_certificate(program, vertices, weight_inverse, radius=None, for_relaxati
     then multiplies its own copy of V_k (see ``_row_copies``) if ``for_relaxation``; a
     program that is only ever linearised (``bmi.linearize``) needs one variable V_k.
     """
+    first_variable = program.num_variables
     vertices = np.asarray(vertices, dtype=object)
     size = len(LINEAR_BASIS)
     vertex_entries = [[[vertex] * size] * size for vertex in vertices]
@@ -235,7 +237,7 @@ def add_certificate(program, vertices, weight_inverse, radius=None, for_relaxati
     # Only the constant coefficient holds r: tagged alone, its constant -r can be replaced.
     program.add_equality_constraint([rows.pop(())], tag=RADIUS_TAG if tagged else "")
     program.add_equality_constraint(list(rows.values()))
-    return Certificate(radius, multipliers, lagrange, gram, hubs)
+    return Certificate(radius, multipliers, lagrange, gram, hubs, first_variable)
 
 
 def set_radius(relaxation, radius):
@@ -311,14 +313,21 @@ class GraspGeometry:
     axes: np.ndarray  # c_i, (n, 3)
     quaternions: np.ndarray  # z_i, (n, 4)
     edges: np.ndarray  # e_i^j, (n, n_e, 3)
-    # Variables 0 .. num_variables - 1 are the grasp's and those of quality_program's
-    # add_constraints (a robot's); the certificate's come after them.
-    num_variables: int = None
 
     def vertices(self):
         """V_i^j = [e_i^j; x_i x e_i^j] of eq. 22, (n n_e, 6), bilinear in x and e."""
         return np.array([np.concatenate([e, cross(x, e)])
                          for x, edges in zip(self.points, self.edges) for e in edges])
+
+
+def grasp_program(shape, contacts, mu, n_edges):
+    """A new program with the grasp of Section 3.1 (``add_grasp_geometry``); (program, geometry).
+
+    The caller adds its own constraints on the contacts (a robot's kinematics, eq. 18-21)
+    and then the certificate: ``add_certificate(program, geometry.vertices(), ...)``.
+    """
+    program = BilinearProgram()
+    return program, add_grasp_geometry(program, shape, contacts, mu, n_edges)
 
 
 def add_grasp_geometry(program, shape, contacts, mu, n_edges):
@@ -327,42 +336,14 @@ def add_grasp_geometry(program, shape, contacts, mu, n_edges):
     No forces: a certified r > 0 puts a ball about the origin inside the wrench hull,
     which is force closure by itself.
     """
-    base = canonical_cone_edges(mu, n_edges)
     points, axes, quaternions, edges = [], [], [], []
     for i in range(contacts):
         x = program.new_variables(3, f"x{i}")
         axis = add_contact_region(program, shape, x, f"contact{i}")
         z = program.new_variables(4, f"cone{i}.z")
-        e = program.new_variables(3 * n_edges, f"cone{i}.e").reshape(n_edges, 3)
-        rotation = rotation_matrix(z)
-        program.add_equality_constraint([dot(z, z) - 1.0])  # eq. 12a
-        program.add_equality_constraint(axis - rotation[:, 2])  # eq. 12b, c_0 = z
-        for j in range(n_edges):
-            program.add_equality_constraint(e[j] - rotation @ base[j])  # eq. 13
-        # Valid and redundant (rotations keep lengths); they tighten the edge block.
-        program.add_equality_constraint([dot(e[j], e[j]) - 1.0 for j in range(n_edges)])
+        edges.append(add_rotated_edges(program, z, axis, mu, n_edges, f"cone{i}"))
         points.append(x)
         axes.append(axis)
         quaternions.append(z)
-        edges.append(e)
     return GraspGeometry(np.array(points), np.array(axes, dtype=object), np.array(quaternions),
                          np.array(edges))
-
-
-def quality_program(shape, contacts, mu, n_edges, weight_inverse=None, radius=None,
-                    add_constraints=None, for_relaxation=True):
-    """Build the BMI of Algorithm 3 over the grasp's contacts, axes and cone edges.
-
-    Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
-    ``add_certificate``.
-    ``add_constraints(program, geometry)`` adds constraints of the caller's on the contacts
-    before the certificate: a robot's kinematics (eq. 18-21) plug in there.
-    """
-    program = BilinearProgram()
-    geometry = add_grasp_geometry(program, shape, contacts, mu, n_edges)
-    if add_constraints is not None:
-        add_constraints(program, geometry)
-    geometry.num_variables = program.num_variables
-    certificate = add_certificate(program, geometry.vertices(), _weight_inverse(weight_inverse),
-                                  radius, for_relaxation)
-    return program, geometry, certificate

@@ -17,26 +17,20 @@ STATE_TOLERANCE = 1e-6
 
 
 class HandPosture:
-    """Kinematic constraints for ``sos.quality_program`` and what reads them back."""
+    """Kinematic constraints on a grasp program's contacts and what reads them back."""
 
-    def __init__(self, problem, frame):
-        self.problem = problem
-        self.frame = frame  # the object's UnitFrame
+    def __init__(self, problem, frame, program, geometry):
+        """Add eq. 18-21 for ``geometry``'s contacts to ``program`` (``sos.grasp_program``)."""
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
         # Exact distances only: the optimisation BMI does not model collisions.
         self.collisions = CollisionCheck(CollisionModel.of_problem(problem))
         self.faces = [(link, finger_geometry(problem.robot.model, link, spec))
                       for link, spec in problem.robot.contact_faces]
-        self.variables = None
-        self.program = None  # the grasp geometry and kinematics, without the certificate
-
-    def add_constraints(self, program, geometry):
-        """Eq. 18-21 for the geometry's contacts (``quality_program``'s add_constraints)."""
-        robot = self.problem.robot
+        robot = problem.robot
         self.variables, _ = add_posture(
-            program, geometry.points, geometry.axes, self.frame, robot.model, robot.limits,
+            program, geometry.points, geometry.axes, frame, robot.model, robot.limits,
             robot.contact_faces)
-        self.program = program.copy()
+        self.program = program.copy()  # the grasp and its kinematics, no certificate
 
     def state(self, grasp, geometry, base):
         """Return the grasp's point of the kinematic program: its own, or one from its joints."""

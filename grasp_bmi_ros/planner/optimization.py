@@ -11,8 +11,17 @@ result is the best of these grasps by exact Q1 that verifies (forces from an LP,
 ``synthesis.record_grasp``); the start is one of them. With a robot, the hand's posture
 moves with the grasp (``hand_posture``).
 
-Only linearized cones: the certificate is over the cone edges of eq. 22, so a problem
-with nonlinear cones is refused rather than silently optimised as another problem.
+Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
+it is over the ``cone_edges``-edge pyramids inscribed in them (unit edges at atan(mu) from
+the normal), which turn with the contact: their rotation z_i is a variable of the BMI
+like a linearized cone's. Each pyramid's wrench hull lies inside its circular cone's, so
+a ball certified inside the pyramids' hull lies inside the true cones' hull: the bound
+is a lower bound of the true cones' Q1. The grasp's value reported beside it is the
+exact Q1 of the union of those pyramids and the Q1_CONE_EDGES-edge pyramids that
+verification inscribes for every nonlinear-cone plan (``quality.verify_force_closure``'s
+``inscribed_edges``): still a lower bound of the true Q1, never below what either pyramid
+alone gives for the same contacts, and with ``q1_upper`` (``quality.disk_support``) it
+brackets the true Q1.
 """
 
 import dataclasses
@@ -20,13 +29,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
 from ..bmi import evaluate, solve_bmi
 from ..errors import InputError
-from ..grasp.quality import canonical_cone_edges, exact_q1, primitive_wrenches
-from ..grasp.sos import certified_radius
+from ..grasp.quality import (Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, exact_q1,
+                             linearized_cone_edges, object_tangents, primitive_wrenches)
+from ..grasp.sos import certified_radius, grasp_program
 from ..grasp.unit_frame import UnitFrame
 from .result import Progress
 from .search import ALGORITHMS
@@ -34,6 +43,10 @@ from .hand_posture import HandPosture
 from .start_grasp import verified_start
 from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_grasp,
                         verify_posture)
+
+# Edges of the pyramids inscribed in the nonlinear cones about the final grasp's optimised
+# edges, for its reported bracket (qhull: ~0.1 s for 3 contacts).
+FINAL_PYRAMID_EDGES = 32
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
@@ -54,9 +67,6 @@ def optimize(problem, method="alternation", iterations=20, progress=None, should
     if problem.contact_model != "point":
         raise InputError("contact_model", "grasp optimisation supports point contacts only "
                                           "(the SOS certificate of eq. 28 has no torsion)")
-    if problem.cone != "linearized":
-        raise InputError("cone", "grasp optimisation needs cone: linearized (the SOS bound "
-                         "of eq. 28 is over the cone edges of eq. 22)")
     started = time.perf_counter()
     initial = plan(problem, progress, should_stop) if start is None \
         else verified_start(problem, start)
@@ -120,10 +130,16 @@ class Search:
         self.frame = UnitFrame(problem.object.shape, problem.object.pose)
         self.size = self.frame.size
         self.shape = self.frame.unit
+        self.nonlinear = problem.cone != "linearized"
         self.base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
         self.weight = _unit_weight(problem.wrench_weights, self.frame)
         self.weight_inverse = np.linalg.inv(self.weight)
-        self.posture = HandPosture(problem, self.frame) if problem.robot is not None else None
+        # The grasp (and a robot's kinematics) once; each algorithm copies it and adds the
+        # certificate (``new_program``).
+        self._program, self._geometry = grasp_program(
+            self.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges)
+        self.posture = None if problem.robot is None else HandPosture(
+            problem, self.frame, self._program, self._geometry)
         self.evaluations = []
         self.history = []
         self.current = self.evaluate(self._initial_grasp())
@@ -136,13 +152,25 @@ class Search:
         frame = self.frame
         points = frame.from_world([c.position for c in self.initial.contacts])
         points, normals = self.shape.project(points)
-        edges = [frame.vector_to_local(np.array(c.cone_edges)) for c in self.initial.contacts]
+        if self.nonlinear:
+            # Edges of the verification's pyramids (object_tangents), so that the start's
+            # measure (``exact_q1``) is the start's q1.
+            world = frame.vector_to_world(normals)
+            tangents = object_tangents(world, self.problem.object.pose.rotation)
+            edges = [frame.vector_to_local(linearized_cone_edges(
+                n, self.problem.friction_coefficient, self.problem.cone_edges, t))
+                for n, t in zip(world, tangents)]
+        else:
+            edges = [frame.vector_to_local(np.array(c.cone_edges))
+                     for c in self.initial.contacts]
         return Grasp(points, normals, np.array(edges), self.initial.joint_positions)
 
-    @property
-    def add_constraints(self):
-        """Return the robot's kinematics for ``sos.quality_program`` (None without a robot)."""
-        return None if self.posture is None else self.posture.add_constraints
+    def new_program(self):
+        """Return (program, geometry): a copy of the grasp program, certificate to add.
+
+        Its variables 0 .. program.num_variables - 1 are the grasp's and a robot's.
+        """
+        return self._program.copy(), self._geometry
 
     def grasp_at(self, x, geometry):
         """Snap the contacts at the point x onto the region, turn their edges onto the normals.
@@ -174,8 +202,18 @@ class Search:
         return self.cancelled
 
     def exact_q1(self, grasp):
-        """Return the grasp's exact Q1 in the world frame (qhull, the Appendix)."""
-        points, _, edges = self.world(grasp)
+        """Return the grasp's exact Q1 in the world frame (qhull, the Appendix).
+
+        With nonlinear cones, that of the grasp's pyramids together with the
+        verification's (module docstring): a lower bound of the cones' Q1, and at least
+        the Q1 of the pyramids the SOS bound is over.
+        """
+        points, normals, edges = self.world(grasp)
+        if self.nonlinear:
+            mu = self.problem.friction_coefficient
+            tangents = object_tangents(normals, self.problem.object.pose.rotation)
+            edges = [np.vstack([e, linearized_cone_edges(n, mu, Q1_CONE_EDGES, t)])
+                     for e, n, t in zip(edges, normals, tangents)]
         wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
         return exact_q1(wrenches, self.problem.wrench_weights).value
 
@@ -284,6 +322,12 @@ class Search:
             result.message = ("no SOS bound for the start (cancelled or SDP failed); "
                               "plan()'s grasp is returned")
             return result
+        if self.nonlinear:
+            # The verification's own pyramids, with the optimised ones (``exact_q1``).
+            result.q1_bound = (f"inscribed {Q1_CONE_EDGES}-edge pyramids and "
+                               f"{FINAL_PYRAMID_EDGES}-edge ones about the optimised "
+                               f"{self.problem.cone_edges}-edge pyramids: a lower bound of the "
+                               "cones' Q1 (q1_upper: an upper bound)")
         result.q1_lower_bound = min(evaluation.radius, result.q1)
         result.message = (f"{iterations} iterations, Q1 {self.initial.q1:.4g} -> "
                           f"{result.q1:.4g}, force closure verified by {checked_by(result)}"
@@ -303,8 +347,18 @@ class Search:
             return False
         region_distance = float(np.max(self.shape.region_distance(evaluation.grasp.points)))
         links = None if self.posture is None else [link for link, _ in self.posture.faces]
-        record_grasp(self.problem, points, normals, forces, edges, result,
-                     region_distance * self.size, links)
+        if self.nonlinear:
+            # The result's bracket only: finer pyramids about the optimised edges tighten
+            # both ends (each is sound however many edges).
+            mu = self.problem.friction_coefficient
+            inscribed = [np.vstack([e, linearized_cone_edges(n, mu, FINAL_PYRAMID_EDGES,
+                                                             e[0] - (e[0] @ n) * n)])
+                         for e, n in zip(edges, normals)]
+            record_grasp(self.problem, points, normals, forces, None, result,
+                         region_distance * self.size, links, inscribed_edges=inscribed)
+        else:
+            record_grasp(self.problem, points, normals, forces, edges, result,
+                         region_distance * self.size, links)
         if self.posture is not None:
             verify_posture(self.posture.check, self.posture.faces, evaluation.grasp.joints,
                            points, normals, result, self.posture.collisions)
@@ -319,20 +373,13 @@ def _unit_weight(weight, frame):
 
 
 def _balanced_forces(vertices, edges):
-    """Return forces f_i = sum_j l_ij e_ij in equilibrium, the least l_ij as large as can be.
+    """Return forces f_i = sum_j l_ij e_ij in equilibrium, every l_ij > 0; None if none.
 
-    max s s.t. sum_k l_k V_k = 0, sum_k l_k = 1, l_k >= s: the LP of force closure; its
-    weights put every force strictly inside its cone (eq. 14) with a total of 1.
+    The weights of the force-closure LP (``quality.balancing_weights``): every force
+    strictly inside its cone (eq. 14), with a total of 1.
     """
-    count = len(vertices)
-    cost = np.zeros(count + 1)
-    cost[-1] = -1.0
-    equalities = np.vstack([np.hstack([vertices.T, np.zeros((6, 1))]),
-                            np.hstack([np.ones(count), 0.0])])
-    solution = linprog(cost, A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
-                       b_ub=np.zeros(count), A_eq=equalities, b_eq=np.r_[np.zeros(6), 1.0],
-                       bounds=(None, None), method="highs")
-    if solution.status != 0 or solution.x[-1] <= 0:
+    margin, weights = balancing_weights(vertices)
+    if not margin > 0:
         return None
-    weights = solution.x[:-1].reshape(len(edges), -1)
+    weights = weights.reshape(len(edges), -1)
     return np.array([w @ e for w, e in zip(weights, edges)])

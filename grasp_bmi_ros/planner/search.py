@@ -10,7 +10,7 @@ import numpy as np
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import assign, linearize, variable_indices
-from ..grasp.sos import quality_program, set_radius
+from ..grasp.sos import add_certificate, set_radius
 from .facet_moves import move_to_another_facet
 
 # Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
@@ -80,14 +80,11 @@ class TrustRegionStep:
     """
 
     def __init__(self, search):
-        problem = search.problem
         self.search = search
         self.program, self.geometry, self.certificate = quality_program(
-            search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-            search.weight_inverse, add_constraints=search.add_constraints,
-            for_relaxation=False)
+            search, for_relaxation=False)
         self.program.set_cost(-self.certificate.radius)
-        self.moving = range(self.geometry.num_variables)
+        self.moving = range(self.certificate.first_variable)
         self.multipliers = variable_indices(
             self.certificate.multipliers[:, *np.triu_indices(7)])
 
@@ -128,6 +125,18 @@ class TrustRegionStep:
         return candidate
 
 
+def quality_program(search, radius=None, for_relaxation=True):
+    """The BMI of Algorithm 3: the search's grasp program under the certificate (eq. 28).
+
+    Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
+    ``sos.add_certificate``.
+    """
+    program, geometry = search.new_program()
+    certificate = add_certificate(program, geometry.vertices(), search.weight_inverse, radius,
+                                  for_relaxation)
+    return program, geometry, certificate
+
+
 def _climb(step, evaluation):
     """Run up to CLIMB_STEPS trust-region steps from a certified grasp; return the last."""
     for evaluation in itertools.islice(step.climb(evaluation), CLIMB_STEPS):
@@ -165,11 +174,8 @@ def binary_search(search, iterations):
     on a polyhedron, a facet move (``facet_moves``) reach a grasp certified at r: either
     way a grasp shows it.
     """
-    problem = search.problem
     best = search.current
-    program, geometry, certificate = quality_program(
-        search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-        search.weight_inverse, radius=best.radius, add_constraints=search.add_constraints)
+    program, geometry, certificate = quality_program(search, radius=best.radius)
     relaxation = SemidefiniteRelaxation(program)
     lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,

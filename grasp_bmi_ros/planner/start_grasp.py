@@ -2,7 +2,7 @@
 
 The start is a result of plan() or optimize() (a ``GraspResult`` or its JSON). It is
 taken only if it is a grasp of this problem: on the contact region, with cone edges of
-the problem's pyramid, in force closure by LP and qhull, and with a robot, in a posture
+the problem's pyramid (linearized cones), in force closure by LP and qhull, and with a robot, in a posture
 that forward kinematics puts on the contacts. It is never moved onto the region silently.
 """
 
@@ -28,12 +28,14 @@ def verified_start(problem, start):
         contacts = [Contact(**c) for c in contacts]
         points, normals, forces = (np.array([getattr(c, key) for c in contacts], dtype=float)
                                    for key in ("position", "normal", "force"))
-        edges = [np.array(c.cone_edges, dtype=float) for c in contacts]
+        linearized = problem.cone == "linearized"
+        edges = [np.array(c.cone_edges, dtype=float) for c in contacts] if linearized \
+            else None
     except (TypeError, ValueError) as error:
         raise InputError("start.contacts", f"each needs position, normal, force and "
                          f"cone_edges as numbers ({error})") from None
-    if points.shape != (problem.contacts, 3) or any(e.shape != (problem.cone_edges, 3)
-                                                    for e in edges):
+    if points.shape != (problem.contacts, 3) or linearized and any(
+            e.shape != (problem.cone_edges, 3) for e in edges):
         raise InputError("start.contacts", f"need 3-vectors and {problem.cone_edges} cone "
                          "edges each")
     result = new_result(problem)

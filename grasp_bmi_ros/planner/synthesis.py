@@ -337,20 +337,21 @@ def checked_by(result):
 
 
 def record_grasp(problem, points, normals, forces, edges, result, region_distance,
-                 links=None, torsions=None):
+                 links=None, torsions=None, inscribed_edges=None):
     """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
 
     ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None;
     ``torsions`` one torque about the normal per soft contact, or None. The
     status is the caller's to set, from ``result.verification["reasons"]``, once it has
-    added its own checks.
+    added its own checks. ``inscribed_edges``: rays in the nonlinear cones that join the
+    pyramids of Q1's lower bound (``verify_force_closure``).
     """
     pose = problem.object.pose
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
                                  pose.position, edges=edges, tol=VERIFY_TOLERANCE,
                                  weight=problem.wrench_weights, frame_rotation=pose.rotation,
                                  torsional_friction=problem.torsional_friction,
-                                 torsions=torsions)
+                                 torsions=torsions, inscribed_edges=inscribed_edges)
     result.verification = {
         "force_closure": check.ok,
         "reasons": list(check.reasons),
