@@ -44,8 +44,6 @@ ROOT = Path(__file__).resolve().parents[1]
 MU, EDGES = 0.5, 4
 SPHERE = {"object": {"type": "sphere", "radius": 1.0}, "contacts": 3,
           "friction_coefficient": MU, "cone": "linearized", "cone_edges": EDGES}
-PAPER_SPHERE_SECONDS, PAPER_DIAMOND_SECONDS, PAPER_ROBOT_SECONDS = 172.0, 3600.0, 1200.0
-GOAL_SPHERE_SECONDS, GOAL_DIAMOND_SECONDS, GOAL_ROBOT_SECONDS = 17.0, 360.0, 120.0
 
 
 def diamond():
@@ -54,8 +52,9 @@ def diamond():
 
 
 # The best 3-contact grasp of the diamond we know of, on facets 0, 9, 11: found by a
-# differential-evolution search of the exact Q1 over all facet triples (33 minutes, not
-# rerun here). Points in the diamond's frame; spin of each pyramid about its normal.
+# differential-evolution search of the exact Q1 (qhull, no SOS) over all facet triples
+# (33 minutes, not rerun here), independently of the optimiser. Points in the diamond's
+# frame; spin of each pyramid about its normal.
 DIAMOND_REFERENCE_POINTS = [[-0.15838, -0.06621, -0.73277], [0.69593, -0.58333, 0.05401],
                             [0.07989, 0.90420, 0.05423]]
 DIAMOND_REFERENCE_SPINS = [0.3936, 1.5134, 0.8443]
@@ -132,11 +131,11 @@ def _angles_between(points):
 
 # -- runs ----------------------------------------------------------------------------------
 
-def run(name, data, method, iterations, figures, start_data=None):
-    """Optimise; the start is plan()'s grasp of ``start_data`` (default: of ``data``)."""
+def run(name, data, method, iterations, figures, start_data=None, seed=0):
+    """Optimise from plan()'s grasp of ``start_data`` (default: ``data``) with ``seed``."""
     problem = problem_from_dict(data, base_dir=ROOT / "config")
-    start_problem = problem if start_data is None else problem_from_dict(
-        start_data, base_dir=ROOT / "config")
+    start_problem = problem_from_dict({**(start_data or data), "seed": seed},
+                                      base_dir=ROOT / "config")
     initial = plan(start_problem)
     start = time.perf_counter()
     result = optimize(problem, method, iterations, start=initial)
@@ -166,55 +165,57 @@ def _millimetres(values):
     return ", ".join(f"{1e3 * v:.0f}" for v in values)
 
 
-def _degrees(result):
-    return ", ".join(f"{a:.1f}" for a in _angles_between(
-        np.array([c.position for c in result.contacts])))
+def table(runs, robot, reference, searched, command):
+    """Return the section's markdown.
 
-
-def table(sphere, diamond_run, diamond_alternation, robot, reference, searched, command):
-    _, s_initial, s, s_seconds = sphere
-    d_problem, d_initial, d, d_seconds = diamond_run
-    _, _, a, a_seconds = diamond_alternation
+    ``runs``: (experiment, method, seed, reference, (problem, initial, result, seconds)).
+    """
     r_problem, r_initial, r, r_seconds = robot
     best, angles = searched
-    gap = 1 - s.q1_lower_bound / s.q1
-    rows = [("3 contacts, unit sphere (Fig. 15-17)", "alternation", s, s_seconds,
-             f"{PAPER_SPHERE_SECONDS:.0f} s", f"< {GOAL_SPHERE_SECONDS:.0f} s"),
-            ("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", d, d_seconds,
-             f"~{PAPER_DIAMOND_SECONDS / 60:.0f} min", f"< {GOAL_DIAMOND_SECONDS / 60:.0f} min"),
-            ("the same diamond, for comparison", "alternation", a, a_seconds, "-", "-"),
-            ("IRB140 + 3-finger hand, 4 cm can (Fig. 21-23)", "alternation", r, r_seconds,
-             f"~{PAPER_ROBOT_SECONDS / 60:.0f} min", f"< {GOAL_ROBOT_SECONDS / 60:.0f} min")]
     lines = [
         "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
-        f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7.", "",
-        "| experiment | method | iterations | SDP calls | time | paper | goal "
-        "| Q1 start -> end | SOS bound (end) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7 (sphere 172 s, diamond "
+        "~1 h, robot ~20 min).", "",
+        "Each row starts from plan()'s grasp with the given seed. 'reference' is the best "
+        "grasp an independent search found (below); '% ref' is the end Q1 over it. With "
+        "nonlinear cones Q1 is the bracket [q1, q1_upper] of the true circular cones.", "",
+        "| experiment | method | start seed | iterations | SDP calls | time | Q1 start -> end "
+        "| SOS bound (end) | reference | % ref |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, method, result, seconds, paper, goal in rows:
-        lines.append(f"| {name} | {method} | {len(result.history) - 1} | {result.sdp_calls} "
-                     f"| {seconds:.1f} s | {paper} | {goal} "
-                     f"| {result.initial_q1:.4f} -> {result.q1:.4f} "
-                     f"| {result.q1_lower_bound:.4f} |")
+    for name, method, seed, ref, (_, _, result, seconds) in runs:
+        end = f"{result.q1:.4f}"
+        if result.q1_upper is not None:
+            end = f"[{result.q1:.4f}, {result.q1_upper:.4f}]"
+        lines.append(f"| {name} | {method} | {seed} | {len(result.history) - 1} "
+                     f"| {result.sdp_calls} | {seconds:.1f} s "
+                     f"| {result.initial_q1:.4f} -> {end} | {result.q1_lower_bound:.4f} "
+                     f"| {ref:.4f} | {100 * result.q1 / ref:.1f}% |")
+    lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation | 0 (tip) "
+                 f"| {len(r.history) - 1} | {r.sdp_calls} | {r_seconds:.1f} s "
+                 f"| {r.initial_q1:.4f} -> {r.q1:.4f} | {r.q1_lower_bound:.4f} | - | - |")
+    diamond_runs = [(seed, run) for name, _, seed, _, run in runs if "diamond" in name]
+    d_problem = diamond_runs[0][1][0]
+    facets = "; ".join(f"seed {seed}: {facets_of(problem, initial)} -> "
+                       f"{facets_of(problem, result)}"
+                       for seed, (problem, initial, result, _) in diamond_runs)
     lines += [
         "",
-        f"Best 3-contact grasp of the sphere (mu {MU}, {EDGES}-edge cones): the symmetric "
-        f"candidate (120 degrees apart on a great circle, an edge of each pyramid across "
-        f"it) has exact Q1 {reference:.6f}; differential evolution of the exact Q1 over all "
-        f"nine contact angles, polished by Nelder-Mead, finds {best:.6f} with the contacts "
-        f"{', '.join(f'{a:.2f}' for a in angles)} degrees apart.", "",
-        f"Sphere: the final exact Q1 is {100 * s.q1 / max(reference, best):.1f}% of the best "
-        f"(goal: within 2%); the SOS bound is {100 * gap:.1f}% below the exact Q1 (goal: "
-        f"within 10%); the contacts are {_degrees(s)} degrees apart (start: "
-        f"{_degrees(s_initial)}).", "",
-        f"Diamond: contact facets {facets_of(d_problem, d_initial)} at the start, "
-        f"{facets_of(d_problem, d)} at the end of the binary search, "
-        f"{facets_of(d_problem, a)} at the end of the alternation. The best grasp we know "
-        f"of (facets 0, 9, 11, from a 33-minute differential-evolution search over facet "
-        f"triples, not rerun here) has exact Q1 {diamond_reference_q1(d_problem):.4f}: "
-        f"the binary search ends at {100 * d.q1 / diamond_reference_q1(d_problem):.0f}% "
-        f"of it, the alternation at {100 * a.q1 / diamond_reference_q1(d_problem):.0f}%.", "",
+        "References, each from a search independent of the optimiser (exact Q1 by qhull, "
+        "no SOS, no BMI):",
+        f"- Sphere (mu {MU}, {EDGES}-edge cones): the symmetric candidate (120 degrees apart "
+        f"on a great circle, an edge of each pyramid across it) has exact Q1 {reference:.6f}; "
+        "differential evolution of the exact Q1 over all nine contact angles, polished by "
+        f"Nelder-Mead (run here), finds {best:.6f} with the contacts "
+        f"{', '.join(f'{a:.2f}' for a in angles)} degrees apart. The nonlinear-cone sphere "
+        "has the same reference: the best 4-edge-pyramid grasp, a lower bound of the best "
+        "circular-cone grasp.",
+        f"- Diamond: {diamond_reference_q1(d_problem):.4f}, on facets 0, 9, 11: a "
+        "differential-evolution search of the exact Q1 (scipy, points on each facet and "
+        "the pyramids' spins as its variables) over every facet triple, 33 minutes, "
+        "run once outside this bench; its grasp is stored in the bench "
+        "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.", "",
+        f"Diamond contact facets, start -> end: {facets}.", "",
         f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))} mm "
         f"along the can's axis at the start (centroid "
         f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) and "
@@ -222,8 +223,9 @@ def table(sphere, diamond_run, diamond_alternation, robot, reference, searched, 
         f"{1e3 * np.mean(axial_positions(r_problem, r)):.0f} mm); the can spans +-100 mm. "
         f"Posture verified by forward kinematics (yourdfpy): "
         f"{r.verification.get('posture')}.", "",
-        "Times are optimize() alone, from the start grasp (its plan() is not counted). "
-        "Pictures: bench/out/optimization_{sphere,diamond,robot}_{initial,optimized,q1}.png.",
+        "Times are optimize() alone, from the start grasp (its plan() is not counted; the "
+        "facet search's own plans with other seeds are). Pictures: "
+        "bench/out/optimization_{sphere,diamond,robot}_{initial,optimized,q1}.png.",
     ]
     return "\n".join(lines)
 
@@ -232,10 +234,12 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=20,
                         help="alternation iterations on the sphere (default %(default)s)")
-    parser.add_argument("--search-iterations", type=int, default=8,
+    parser.add_argument("--search-iterations", type=int, default=6,
                         help="bisection steps on the diamond (default %(default)s)")
-    parser.add_argument("--diamond-iterations", type=int, default=60,
+    parser.add_argument("--diamond-iterations", type=int, default=30,
                         help="alternation iterations on the diamond (default %(default)s)")
+    parser.add_argument("--diamond-seeds", default="0,1,2",
+                        help="plan() seeds of the diamond's starts (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
@@ -246,14 +250,27 @@ def main(argv=None):
     figures = None if args.figures == "-" else Path(args.figures)
     command = "PYTHONPATH=. .venv/bin/python bench/bench_optimization.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    sphere = run("sphere", SPHERE, "alternation", args.iterations, figures)
-    diamond_run = run("diamond", diamond(), "binary-search", args.search_iterations, figures)
-    alternation = run("diamond_alternation", diamond(), "alternation",
-                      args.diamond_iterations, None)
+    reference, searched = symmetric_q1(), searched_q1()
+    sphere_best = max(reference, searched[0])
+    nonlinear = {k: v for k, v in SPHERE.items() if k != "cone_edges"}
+    nonlinear["cone"] = "nonlinear"
+    runs = [("3 contacts, unit sphere (Fig. 15-17)", "alternation", 0, sphere_best,
+             run("sphere", SPHERE, "alternation", args.iterations, figures)),
+            ("the same sphere, nonlinear cones", "alternation", 0, sphere_best,
+             run("sphere_nonlinear", nonlinear, "alternation", args.iterations, None))]
+    d_problem = problem_from_dict(diamond())
+    d_reference = diamond_reference_q1(d_problem)
+    seeds = [int(s) for s in args.diamond_seeds.split(",")]
+    runs.append(("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", seeds[0],
+                 d_reference, run("diamond", diamond(), "binary-search",
+                                  args.search_iterations, figures, seed=seeds[0])))
+    for seed in seeds:
+        runs.append(("the same diamond", "alternation", seed, d_reference,
+                     run("diamond_alternation", diamond(), "alternation",
+                         args.diamond_iterations, None, seed=seed)))
     can, tip = robot_can()
     robot = run("robot", can, "alternation", args.robot_iterations, figures, start_data=tip)
-    body = table(sphere, diamond_run, alternation, robot, symmetric_q1(), searched_q1(),
-                 command.strip())
+    body = table(runs, robot, reference, searched, command.strip())
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization", body)

@@ -46,13 +46,14 @@ from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
 from .planner import GraspResult, optimize, plan, problem_from_dict
+from .planner.search import ALGORITHMS
 from .planner.schema import (CONE_TYPES, CONTACT_MODELS, MESH_SURFACES, OBJECT_FIELDS,
                              OBJECT_TYPES)
 from .robots import shipped_robot_path
 
 PACKAGE = "grasp_bmi_ros"
 SHIPPED_ROBOT = "irb140_robotiq"
-OPTIMIZE_METHODS = ("alternation", "binary-search")
+OPTIMIZE_METHODS = tuple(ALGORITHMS)
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
 # How long ~/cancel lets a job reach its next should_stop poll before it publishes the

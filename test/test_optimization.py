@@ -275,7 +275,8 @@ def test_facet_moves_put_one_contact_on_each_other_facet():
 
 def test_alternation_moves_contacts_across_facets_of_the_diamond():
     problem = load_problem(CONFIG / "diamond.yaml")
-    result = optimize(problem, "alternation", iterations=40)
+    # The facet search runs before the first climb: a few iterations move the contacts.
+    result = optimize(problem, "alternation", iterations=6)
     check_result(problem, result)
     shape = problem.object.shape
     before = facets_of(shape, [c.normal for c in plan(problem).contacts])

@@ -407,11 +407,12 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
     the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
     the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
-    a lower bound, and at least that of either set alone. ``weight`` is Q_w for Q1. ok requires G of rank 6 (eq. 8a),
-    |G f| / sum |f_i| <= tol (eq. 8b), every force strictly inside its cone (violation
-    < -tol, eq. 8c), unit normals, and the origin strictly inside the primitive wrench
-    hull. The hull's facets (qhull's H-representation) give that and the exact Q1
-    together: Q1 > 0 is the origin strictly inside a full-dimensional hull. Only when
+    a lower bound, and at least that of either set alone. ``weight`` is Q_w for Q1.
+    ok requires G of rank 6 (eq. 8a), |G f| / sum |f_i| <= tol (eq. 8b), every force
+    strictly inside its cone (violation < -tol, eq. 8c), unit normals, and the origin
+    strictly inside the primitive wrench hull. The hull's facets (qhull's
+    H-representation) give that and the exact Q1 together: Q1 > 0 is the origin strictly
+    inside a full-dimensional hull. Only when
     Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
     could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
     force closure).

@@ -7,6 +7,12 @@ does not converge (rank gaps of 15-18 after 15 SDPs on the diamond of Fig. 18-20
 when the search stalls, each contact is tried on every other facet (``moved_grasps``).
 The FACET_TRIALS moves of highest exact Q1 are each climbed by trust-region steps, and the
 best climb is kept if its certified bound beats the current one.
+
+Those moves alone are greedy: which facets they reach depends on the start (on the
+diamond of Fig. 18-20 the alternation ended at 67-98% of the best grasp from four
+starts). So the first stall also climbs from RESTARTS grasps that plan() finds with
+other seeds (``Search.restart_grasps``), whatever the start: every start then competes
+with the same diverse climbs, and the best certified one is kept.
 """
 
 import dataclasses
@@ -14,8 +20,6 @@ import dataclasses
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..grasp.geometry import Polyhedron
-from ..grasp.surface_facets import FacetedSurface
 
 FACET_TRIALS = 3
 
@@ -27,10 +31,12 @@ def move_to_another_facet(search, current, climb):
     steps from a certified grasp and returns the certified grasp it ends at. Only for
     polyhedra without a robot: a hand's posture cannot jump with its contact.
     """
-    if not facet_moves_apply(search):
+    if not search.faceted:
         return None
     shape = search.shape
-    moves = sorted(moved_grasps(shape, current.grasp), key=search.exact_q1, reverse=True)
+    # The moves and the restarts compete by exact Q1; only the best are climbed.
+    moves = sorted(list(moved_grasps(shape, current.grasp)) + search.restart_grasps(),
+                   key=search.exact_q1, reverse=True)
     best = current
     for grasp in moves[:FACET_TRIALS]:
         start = search.evaluate(grasp)
@@ -44,11 +50,6 @@ def move_to_another_facet(search, current, climb):
         if search.cancelled:
             break
     return None if best is current else best
-
-
-def facet_moves_apply(search):
-    """Say whether the search's object is faceted (polyhedron, mesh, cloud), robot-free."""
-    return isinstance(search.shape, (Polyhedron, FacetedSurface)) and search.posture is None
 
 
 def moved_grasps(shape, grasp):

@@ -32,10 +32,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import evaluate, solve_bmi
+from ..bmi.linearization import assign
 from ..errors import InputError
 from ..grasp.quality import (Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, exact_q1,
                              linearized_cone_edges, object_tangents, primitive_wrenches)
+from ..grasp.geometry import Polyhedron
 from ..grasp.sos import certified_radius, grasp_program
+from ..grasp.surface_facets import FacetedSurface
 from ..grasp.unit_frame import UnitFrame
 from .result import Progress
 from .search import ALGORITHMS
@@ -47,6 +50,8 @@ from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_g
 # Edges of the pyramids inscribed in the nonlinear cones about the final grasp's optimised
 # edges, for its reported bracket (qhull: ~0.1 s for 3 contacts).
 FINAL_PYRAMID_EDGES = 32
+# Plans with this many other seeds give the facet search its diverse starts.
+RESTARTS = 3
 
 
 def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
@@ -142,15 +147,17 @@ class Search:
             problem, self.frame, self._program, self._geometry)
         self.evaluations = []
         self.history = []
-        self.current = self.evaluate(self._initial_grasp())
+        self._restarts = None
+        self.current = self.evaluate(self._grasp_of(initial))
         if self.current is not None:
             self.record(self.current)
 
     # -- grasps ------------------------------------------------------------------------
 
-    def _initial_grasp(self):
+    def _grasp_of(self, result):
+        """The grasp of a verified result (plan()'s or the start) in the unit frame."""
         frame = self.frame
-        points = frame.from_world([c.position for c in self.initial.contacts])
+        points = frame.from_world([c.position for c in result.contacts])
         points, normals = self.shape.project(points)
         if self.nonlinear:
             # Edges of the verification's pyramids (object_tangents), so that the start's
@@ -161,9 +168,27 @@ class Search:
                 n, self.problem.friction_coefficient, self.problem.cone_edges, t))
                 for n, t in zip(world, tangents)]
         else:
-            edges = [frame.vector_to_local(np.array(c.cone_edges))
-                     for c in self.initial.contacts]
-        return Grasp(points, normals, np.array(edges), self.initial.joint_positions)
+            edges = [frame.vector_to_local(np.array(c.cone_edges)) for c in result.contacts]
+        return Grasp(points, normals, np.array(edges), result.joint_positions)
+
+    def restart_grasps(self):
+        """Grasps of plan() with RESTARTS other seeds, on the first call only (else []).
+
+        Diverse starts for the facet search (``facet_moves``); their SDPs are counted.
+        """
+        if self._restarts is not None:
+            return []
+        self._restarts = []
+        for seed in range(1, RESTARTS + 1):
+            if self.stop_requested():
+                break
+            planned = plan(dataclasses.replace(self.problem, seed=self.problem.seed + seed),
+                           should_stop=self.should_stop)
+            self.sdp_calls += planned.sdp_calls
+            self.solve_seconds += planned.solve_seconds
+            if planned.status == "converged":
+                self._restarts.append(self._grasp_of(planned))
+        return self._restarts
 
     def new_program(self):
         """Return (program, geometry): a copy of the grasp program, certificate to add.
@@ -171,6 +196,35 @@ class Search:
         Its variables 0 .. program.num_variables - 1 are the grasp's and a robot's.
         """
         return self._program.copy(), self._geometry
+
+    @property
+    def faceted(self):
+        """Say whether the object is faceted (polyhedron, mesh, cloud) and robot-free."""
+        return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is None
+
+    def grasp_values(self, grasp, geometry):
+        """(variables, values) pairs of the grasp on the program's geometry."""
+        return [(geometry.points, grasp.points), (geometry.axes, grasp.normals),
+                (geometry.quaternions, grasp.quaternions(self.base)),
+                (geometry.edges, grasp.edges)]
+
+    def point_of(self, evaluation, program, geometry, certificate):
+        """Return a certified grasp and its multipliers as a point of ``program``.
+
+        None when a robot's posture has no kinematic point for the grasp.
+        """
+        grasp = evaluation.grasp
+        point = np.zeros(program.num_variables)
+        if self.posture is not None:
+            grasp.state = self.posture.state(grasp, geometry, self.base)  # cached
+            if grasp.state is None:
+                return None
+            point[:len(grasp.state)] = grasp.state
+        for variables, values in self.grasp_values(grasp, geometry):
+            assign(point, variables, values)
+        assign(point, certificate.vertex_variables, grasp.vertices())
+        assign(point, certificate.multipliers, evaluation.bound.multipliers)
+        return point
 
     def grasp_at(self, x, geometry):
         """Snap the contacts at the point x onto the region, turn their edges onto the normals.

@@ -1,7 +1,11 @@
 """Algorithms 2 and 3 of Section 3.3 on a ``optimization.Search``.
 
 Both move a grasp on the unit-size object; the search certifies every grasp they
-produce (step 1 of Algorithm 2) and keeps the history and the best.
+produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
+through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
+``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
+``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``exact_q1``,
+``restart_grasps``).
 """
 
 import itertools
@@ -9,7 +13,7 @@ import itertools
 import numpy as np
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
-from ..bmi.linearization import assign, linearize, variable_indices
+from ..bmi.linearization import linearize, variable_indices
 from ..grasp.sos import add_certificate, set_radius
 from .facet_moves import move_to_another_facet
 
@@ -22,6 +26,9 @@ from .facet_moves import move_to_another_facet
 TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
+# On a faceted object, steps that gain less than this (relative) count as stalled for
+# the facet search: a climb on poor facets can gain ~1% a step for dozens of steps.
+FACET_STEADY = 1e-2
 # A contact moved onto another facet (facet_moves) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -48,24 +55,39 @@ def bilinear_alternation(search, iterations):
     other facets; each accepted move counts as an iteration.
     """
     step = TrustRegionStep(search)
+
+    def climb(evaluation):
+        return _climb(step, evaluation)
+
     iteration = 0
-    while iteration < iterations:
+    # On a faceted object the facet search runs first, and again whenever the climb
+    # gains less than FACET_STEADY per step; once it finds nothing, the climb goes on to
+    # STEADY.
+    steady = FACET_STEADY if search.faceted else STEADY
+    if search.faceted:
+        moved = move_to_another_facet(search, search.current, climb)
+        if moved is not None:
+            iteration += 1
+            search.record(moved)
+    while iteration < iterations and not search.cancelled:
         stalled = 0
         for evaluation in step.climb(search.current):
             previous = search.current
             if evaluation is not previous:
                 gain = (evaluation.radius - previous.radius) / abs(previous.radius)
-                stalled = stalled + 1 if gain < STEADY else 0
+                stalled = stalled + 1 if gain < steady else 0
             iteration += 1
             search.record(evaluation)
             if iteration >= iterations or stalled >= STALLED:
                 break
         if search.cancelled or iteration >= iterations:
             return
-        moved = move_to_another_facet(
-            search, search.current, lambda evaluation: _climb(step, evaluation))
+        moved = move_to_another_facet(search, search.current, climb)
         if moved is None:
-            return
+            if steady == STEADY or stalled < STALLED:
+                return
+            steady = STEADY
+            continue
         iteration += 1
         search.record(moved)
 
@@ -108,8 +130,7 @@ class TrustRegionStep:
     def take(self, current, radius):
         """Return the certified grasp one step reaches if it beats ``current``, else None."""
         search = self.search
-        point = _expansion_point(search, current, self.program, self.geometry,
-                                 self.certificate)
+        point = search.point_of(current, self.program, self.geometry, self.certificate)
         if point is None:
             return None
         size = np.linalg.norm(point[self.multipliers])
@@ -142,24 +163,6 @@ def _climb(step, evaluation):
     for evaluation in itertools.islice(step.climb(evaluation), CLIMB_STEPS):
         pass
     return evaluation
-
-
-def _expansion_point(search, evaluation, program, geometry, certificate):
-    """Return the certified grasp and its multipliers as a point of the step-2 program."""
-    grasp = evaluation.grasp
-    point = np.zeros(program.num_variables)
-    if search.posture is not None:
-        grasp.state = search.posture.state(grasp, geometry, search.base)
-        if grasp.state is None:
-            return None
-        point[:len(grasp.state)] = grasp.state
-    assign(point, geometry.points, grasp.points)
-    assign(point, geometry.axes, grasp.normals)
-    assign(point, geometry.quaternions, grasp.quaternions(search.base))
-    assign(point, geometry.edges, grasp.edges)
-    assign(point, certificate.vertex_variables, grasp.vertices())
-    assign(point, certificate.multipliers, evaluation.bound.multipliers)
-    return point
 
 
 def binary_search(search, iterations):
@@ -227,10 +230,7 @@ def _radius_ceiling(weight_inverse):
 
 def _anchor(search, evaluation, geometry, certificate):
     """ANCHOR_WEIGHT |y - y_best|^2 over the grasp's variables and the multipliers."""
-    grasp = evaluation.grasp
-    pairs = [(geometry.points, grasp.points), (geometry.axes, grasp.normals),
-             (geometry.quaternions, grasp.quaternions(search.base)),
-             (geometry.edges, grasp.edges)]
+    pairs = search.grasp_values(evaluation.grasp, geometry)
     upper = np.triu_indices(certificate.multipliers.shape[1])
     pairs += [(h[upper], v[upper]) for h, v in zip(certificate.multipliers,
                                                    evaluation.bound.multipliers)]
