@@ -134,9 +134,13 @@ def _angles_between(points):
 def run(name, data, method, iterations, figures, start_data=None, seed=0):
     """Optimise from plan()'s grasp of ``start_data`` (default: ``data``) with ``seed``."""
     problem = problem_from_dict(data, base_dir=ROOT / "config")
-    start_problem = problem_from_dict({**(start_data or data), "seed": seed},
-                                      base_dir=ROOT / "config")
-    initial = plan(start_problem)
+    initial = None
+    # The robot's tip plan may not converge with the first seed: the next ones are tried.
+    for attempt in range(seed, seed + 6):
+        initial = plan(problem_from_dict({**(start_data or data), "seed": attempt},
+                                         base_dir=ROOT / "config"))
+        if initial.status == "converged":
+            break
     start = time.perf_counter()
     result = optimize(problem, method, iterations, start=initial)
     seconds = time.perf_counter() - start
@@ -146,7 +150,7 @@ def run(name, data, method, iterations, figures, start_data=None, seed=0):
         plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
         plot_q1_history(result.history, figures / f"optimization_{name}_q1.png",
                         title=f"{name}, {method}: Q1 per iteration")
-    return problem, initial, result, seconds
+    return problem, initial, result, seconds, attempt
 
 
 def facets_of(problem, result):
@@ -170,7 +174,7 @@ def table(runs, robot, reference, searched, command):
 
     ``runs``: (experiment, method, seed, reference, (problem, initial, result, seconds)).
     """
-    r_problem, r_initial, r, r_seconds = robot
+    r_problem, r_initial, r, r_seconds, r_seed = robot
     best, angles = searched
     lines = [
         "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
@@ -183,7 +187,7 @@ def table(runs, robot, reference, searched, command):
         "| SOS bound (end) | reference | % ref |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, method, seed, ref, (_, _, result, seconds) in runs:
+    for name, method, _, ref, (_, _, result, seconds, seed) in runs:
         end = f"{result.q1:.4f}"
         if result.q1_upper is not None:
             end = f"[{result.q1:.4f}, {result.q1_upper:.4f}]"
@@ -191,14 +195,15 @@ def table(runs, robot, reference, searched, command):
                      f"| {result.sdp_calls} | {seconds:.1f} s "
                      f"| {result.initial_q1:.4f} -> {end} | {result.q1_lower_bound:.4f} "
                      f"| {ref:.4f} | {100 * result.q1 / ref:.1f}% |")
-    lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation | 0 (tip) "
+    lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation "
+                 f"| {r_seed} (tip) "
                  f"| {len(r.history) - 1} | {r.sdp_calls} | {r_seconds:.1f} s "
                  f"| {r.initial_q1:.4f} -> {r.q1:.4f} | {r.q1_lower_bound:.4f} | - | - |")
-    diamond_runs = [(seed, run) for name, _, seed, _, run in runs if "diamond" in name]
+    diamond_runs = [(run[4], run) for name, _, _, _, run in runs if "diamond" in name]
     d_problem = diamond_runs[0][1][0]
     facets = "; ".join(f"seed {seed}: {facets_of(problem, initial)} -> "
                        f"{facets_of(problem, result)}"
-                       for seed, (problem, initial, result, _) in diamond_runs)
+                       for seed, (problem, initial, result, _, _) in diamond_runs)
     lines += [
         "",
         "References, each from a search independent of the optimiser (exact Q1 by qhull, "

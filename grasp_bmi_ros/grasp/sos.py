@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bmi import BilinearProgram, Quadratic, SemidefiniteRelaxation, cross, dot, evaluate
+from ..bmi import BilinearProgram, Quadratic, SemidefiniteRelaxation, cross, evaluate
 from ..errors import InputError
 from .contact_regions import add_contact_region
 from .friction import add_rotated_edges
@@ -321,7 +321,7 @@ class GraspGeometry:
 
 
 def grasp_program(shape, contacts, mu, n_edges):
-    """A new program with the grasp of Section 3.1 (``add_grasp_geometry``); (program, geometry).
+    """Return (program, geometry): a new program with the grasp of Section 3.1.
 
     The caller adds its own constraints on the contacts (a robot's kinematics, eq. 18-21)
     and then the certificate: ``add_certificate(program, geometry.vertices(), ...)``.

@@ -155,7 +155,7 @@ class Search:
     # -- grasps ------------------------------------------------------------------------
 
     def _grasp_of(self, result):
-        """The grasp of a verified result (plan()'s or the start) in the unit frame."""
+        """Return the grasp of a verified result (plan()'s or the start), unit frame."""
         frame = self.frame
         points = frame.from_world([c.position for c in result.contacts])
         points, normals = self.shape.project(points)
@@ -199,7 +199,7 @@ class Search:
 
     @property
     def faceted(self):
-        """Say whether the object is faceted (polyhedron, mesh, cloud) and robot-free."""
+        """Say whether the object has facets (a polyhedron, mesh or cloud) and no robot."""
         return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is None
 
     def grasp_values(self, grasp, geometry):

@@ -4,7 +4,7 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
-``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``exact_q1``,
+``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
 ``restart_grasps``).
 """
 
@@ -147,7 +147,7 @@ class TrustRegionStep:
 
 
 def quality_program(search, radius=None, for_relaxation=True):
-    """The BMI of Algorithm 3: the search's grasp program under the certificate (eq. 28).
+    """Build the BMI of Algorithm 3: the search's grasp program under eq. 28's certificate.
 
     Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
     ``sos.add_certificate``.
@@ -175,11 +175,16 @@ def binary_search(search, iterations):
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
     converges, or when trust-region steps from the best grasp (``TrustRegionStep``) or,
     on a polyhedron, a facet move (``facet_moves``) reach a grasp certified at r: either
-    way a grasp shows it.
+    way a grasp shows it. With a robot there is no Algorithm 1 step (see the code).
     """
     best = search.current
-    program, geometry, certificate = quality_program(search, radius=best.radius)
-    relaxation = SemidefiniteRelaxation(program)
+    # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
+    # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
+    # the climb alone, and r counts as feasible when it reaches a grasp certified at r.
+    with_bmi = search.posture is None
+    if with_bmi:
+        program, geometry, certificate = quality_program(search, radius=best.radius)
+        relaxation = SemidefiniteRelaxation(program)
     lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
@@ -187,12 +192,15 @@ def binary_search(search, iterations):
     for _ in range(iterations):
         radius = min(BRACKET_GROWTH * lower, ceiling) if upper is None \
             else 0.5 * (lower + upper)
-        set_radius(relaxation, radius)
-        program.set_cost(_anchor(search, best, geometry, certificate))
-        bmi = search.solve(relaxation, options)
-        if search.cancelled:
-            return
-        if bmi.status == "converged":
+        bmi = None
+        if with_bmi:
+            set_radius(relaxation, radius)
+            program.set_cost(_anchor(search, best, geometry, certificate))
+            bmi = search.solve(relaxation, options)
+            if search.cancelled:
+                return
+        converged = bmi is not None and bmi.status == "converged"
+        if converged:
             lower = radius
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is not None and candidate.radius > best.radius:
@@ -209,7 +217,7 @@ def binary_search(search, iterations):
             return
         if best.radius >= radius:
             lower = best.radius
-        elif bmi.status != "converged":
+        elif not converged:
             upper = radius
         if upper is not None and lower >= upper:
             upper = None  # a facet move went past the bracket: grow it again from there

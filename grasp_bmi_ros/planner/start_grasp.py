@@ -2,8 +2,9 @@
 
 The start is a result of plan() or optimize() (a ``GraspResult`` or its JSON). It is
 taken only if it is a grasp of this problem: on the contact region, with cone edges of
-the problem's pyramid (linearized cones), in force closure by LP and qhull, and with a robot, in a posture
-that forward kinematics puts on the contacts. It is never moved onto the region silently.
+the problem's pyramid (linearized cones), in force closure by LP and qhull, and with a
+robot, in a posture that forward kinematics puts on the contacts. It is never moved
+onto the region silently.
 """
 
 import numpy as np
