@@ -12,16 +12,18 @@ result is the best of these grasps by exact Q1 that verifies (forces from an LP,
 moves with the grasp (``hand_posture``).
 
 Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
-it is over the ``cone_edges``-edge pyramids inscribed in them (unit edges at atan(mu) from
-the normal), which turn with the contact: their rotation z_i is a variable of the BMI
-like a linearized cone's. Each pyramid's wrench hull lies inside its circular cone's, so
-a ball certified inside the pyramids' hull lies inside the true cones' hull: the bound
-is a lower bound of the true cones' Q1. The grasp's value reported beside it is the
+it is over the ``cone_edges``-edge pyramids inscribed in them (the schema's default 4;
+nonlinear problems cannot set it), unit edges at atan(mu) from the normal that turn
+with the contact: their rotation z_i is a variable of the BMI like a linearized cone's.
+Each pyramid's wrench hull lies inside its circular cone's, so a ball certified inside
+the pyramids' hull lies inside the true cones' hull: the bound is a lower bound of the
+true cones' Q1. The grasp's value reported beside it is the
 exact Q1 of the union of those pyramids and the Q1_CONE_EDGES-edge pyramids that
 verification inscribes for every nonlinear-cone plan (``quality.verify_force_closure``'s
-``inscribed_edges``): still a lower bound of the true Q1, never below what either pyramid
-alone gives for the same contacts, and with ``q1_upper`` (``quality.disk_support``) it
-brackets the true Q1.
+``inscribed_edges``), and for the result also FINAL_PYRAMID_EDGES-edge pyramids about the
+optimised edges: still a lower bound of the true Q1, never below what any of these
+pyramids alone gives for the same contacts, and with ``q1_upper``
+(``quality.disk_support``) it brackets the true Q1.
 """
 
 import dataclasses
