@@ -1,6 +1,7 @@
 """optimize(): Algorithms 2 and 3 never end below their start, bounds stay below Q1."""
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -273,13 +274,18 @@ def test_facet_moves_put_one_contact_on_each_other_facet():
         assert np.allclose(move.edges[i] @ move.normals[i], edges[i] @ normals[i])
 
 
-def test_alternation_moves_contacts_across_facets_of_the_diamond():
+# The best grasp of the diamond an independent search found (bench/bench_optimization.py:
+# differential evolution of the exact Q1 over every facet triple, not the optimiser).
+DIAMOND_REFERENCE = 0.1491
+
+
+@pytest.mark.parametrize("seed", [0, 2, 5])
+def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(seed):
     problem = load_problem(CONFIG / "diamond.yaml")
-    # The facet search runs before the first climb: a few iterations move the contacts.
-    result = optimize(problem, "alternation", iterations=6)
+    start = plan(dataclasses.replace(problem, seed=seed))
+    result = optimize(problem, "alternation", iterations=12, start=start)
     check_result(problem, result)
+    assert result.q1 >= 0.98 * DIAMOND_REFERENCE, (seed, result.q1)
     shape = problem.object.shape
-    before = facets_of(shape, [c.normal for c in plan(problem).contacts])
-    after = facets_of(shape, [c.normal for c in result.contacts])
-    assert before != after
-    assert result.q1 > 1.5 * result.initial_q1
+    assert facets_of(shape, [c.normal for c in start.contacts]) != \
+        facets_of(shape, [c.normal for c in result.contacts])

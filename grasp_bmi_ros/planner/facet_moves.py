@@ -10,9 +10,10 @@ best climb is kept if its certified bound beats the current one.
 
 Those moves alone are greedy: which facets they reach depends on the start (on the
 diamond of Fig. 18-20 the alternation ended at 67-98% of the best grasp from four
-starts). So the first stall also climbs from RESTARTS grasps that plan() finds with
-other seeds (``Search.restart_grasps``), whatever the start: every start then competes
-with the same diverse climbs, and the best certified one is kept.
+starts). So the moves are also made from RESTARTS grasps that plan() finds with other
+seeds (``Search.restart_grasps``), whatever the start, and those grasps compete too:
+every start then competes with the same diverse candidates (on the diamond, 98% of the
+best grasp from five starts), and the best certified climb is kept.
 """
 
 import dataclasses
@@ -34,8 +35,11 @@ def move_to_another_facet(search, current, climb):
     if not search.faceted:
         return None
     shape = search.shape
-    # The moves and the restarts compete by exact Q1; only the best are climbed.
-    moves = sorted(list(moved_grasps(shape, current.grasp)) + search.restart_grasps(),
+    # The moves of the current grasp and of the restarts, and the restarts, compete by
+    # exact Q1; only the best are climbed.
+    restarts = search.restart_grasps()
+    moves = sorted([moved for grasp in [current.grasp] + restarts
+                    for moved in moved_grasps(shape, grasp)] + restarts,
                    key=search.exact_q1, reverse=True)
     best = current
     for grasp in moves[:FACET_TRIALS]:
