@@ -178,6 +178,17 @@ def binary_search(search, iterations):
     way a grasp shows it. With a robot there is no Algorithm 1 step (see the code).
     """
     best = search.current
+    step = None
+    if search.faceted:
+        # As in the alternation, the facet search first: the bracket then starts from the
+        # best facets it finds rather than from the start's.
+        step = TrustRegionStep(search)
+        moved = move_to_another_facet(search, best, lambda evaluation: _climb(step, evaluation))
+        if search.cancelled:
+            return
+        if moved is not None:
+            best = moved
+            search.record(best)
     # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
     # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
     # the climb alone, and r counts as feasible when it reaches a grasp certified at r.
@@ -188,7 +199,6 @@ def binary_search(search, iterations):
     lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
-    step = None
     for _ in range(iterations):
         radius = min(BRACKET_GROWTH * lower, ceiling) if upper is None \
             else 0.5 * (lower + upper)
