@@ -46,13 +46,14 @@ from .grasp.robot_model import FACES
 from .markers import grasp_markers
 from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, TOPIC_TYPES
 from .planner import GraspPlanner, GraspResult, optimize, problem_from_dict
+from .planner.search import ALGORITHMS
 from .planner.schema import (CONE_TYPES, CONTACT_MODELS, DIRECT_SOLVER, MESH_SURFACES,
                              OBJECT_FIELDS, OBJECT_TYPES, solver_name)
 from .robots import DEFAULT_ROBOT, shipped_robot_path
 from .status import Status
 
 PACKAGE = "grasp_bmi_ros"
-OPTIMIZE_METHODS = ("alternation", "binary-search")
+OPTIMIZE_METHODS = tuple(ALGORITHMS)
 # How long destroy_node waits for a cancelled job to reach its next should_stop poll.
 JOIN_SECONDS = 10.0
 # How long ~/cancel lets a job reach its next should_stop poll before it publishes the
@@ -61,8 +62,6 @@ JOIN_SECONDS = 10.0
 CANCEL_GRACE = 0.5
 # The topic robot_state_publisher publishes the URDF on (latched).
 DESCRIPTION_TOPIC = "robot_description"
-OPTIMIZE_CONE = ("~/optimize needs cone: linearized (the SOS bound of eq. 28 is over the "
-                 "cone edges of eq. 22)")
 # Keep every progress message of a fast job: each SDP iteration of a sphere takes ~1 ms.
 PROGRESS_DEPTH = 100
 _MARKER_TYPES = {"sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER,
@@ -701,8 +700,6 @@ class GraspPlannerNode(Node):
         Called with the lock held.
         """
         values = {p.name: _list_value(p) for p in self.get_parameters(list(PARAMETERS))}
-        if kind == "optimize" and values["cone"] != "linearized":
-            raise InputError("cone", f"{OPTIMIZE_CONE}, got {values['cone']}")
         robot, robot_source = robot_data(values, self._shipped_robot, self._topic_urdf)
         topic, message = self._object or (None, None)
         return _Request(values, robot, robot_source, topic, message)

@@ -1,7 +1,11 @@
 """Algorithms 2 and 3 of Section 3.3 on a ``optimization.Search``.
 
 Both move a grasp on the unit-size object; the search certifies every grasp they
-produce (step 1 of Algorithm 2) and keeps the history and the best.
+produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
+through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
+``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
+``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
+``restart_grasps``).
 """
 
 import itertools
@@ -9,8 +13,8 @@ import itertools
 import numpy as np
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
-from ..bmi.linearization import assign, linearize, variable_indices
-from ..grasp.sos import quality_program, set_radius
+from ..bmi.linearization import linearize, variable_indices
+from ..grasp.sos import add_certificate, set_radius
 from .facet_moves import move_to_another_facet
 from ..status import Status
 
@@ -23,6 +27,9 @@ from ..status import Status
 TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
+# On a faceted object, steps that gain less than this (relative) count as stalled for
+# the facet search: a climb on poor facets can gain ~1% a step for dozens of steps.
+FACET_STEADY = 1e-2
 # A contact moved onto another facet (facet_moves) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -49,24 +56,39 @@ def bilinear_alternation(search, iterations):
     other facets; each accepted move counts as an iteration.
     """
     step = TrustRegionStep(search)
+
+    def climb(evaluation):
+        return _climb(step, evaluation)
+
     iteration = 0
-    while iteration < iterations:
+    # On a faceted object the facet search runs first, and again whenever the climb
+    # gains less than FACET_STEADY per step; once it finds nothing, the climb goes on to
+    # STEADY.
+    steady = FACET_STEADY if search.faceted else STEADY
+    if search.faceted:
+        moved = move_to_another_facet(search, search.current, climb)
+        if moved is not None:
+            iteration += 1
+            search.record(moved)
+    while iteration < iterations and not search.cancelled:
         stalled = 0
         for evaluation in step.climb(search.current):
             previous = search.current
             if evaluation is not previous:
                 gain = (evaluation.radius - previous.radius) / abs(previous.radius)
-                stalled = stalled + 1 if gain < STEADY else 0
+                stalled = stalled + 1 if gain < steady else 0
             iteration += 1
             search.record(evaluation)
             if iteration >= iterations or stalled >= STALLED:
                 break
         if search.cancelled or iteration >= iterations:
             return
-        moved = move_to_another_facet(
-            search, search.current, lambda evaluation: _climb(step, evaluation))
+        moved = move_to_another_facet(search, search.current, climb)
         if moved is None:
-            return
+            if steady == STEADY or stalled < STALLED:
+                return
+            steady = STEADY
+            continue
         iteration += 1
         search.record(moved)
 
@@ -81,14 +103,11 @@ class TrustRegionStep:
     """
 
     def __init__(self, search):
-        problem = search.problem
         self.search = search
         self.program, self.geometry, self.certificate = quality_program(
-            search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-            search.weight_inverse, add_constraints=search.add_constraints,
-            for_relaxation=False)
+            search, for_relaxation=False)
         self.program.set_cost(-self.certificate.radius)
-        self.moving = range(self.geometry.num_variables)
+        self.moving = range(self.certificate.first_variable)
         self.multipliers = variable_indices(
             self.certificate.multipliers[:, *np.triu_indices(7)])
 
@@ -112,8 +131,7 @@ class TrustRegionStep:
     def take(self, current, radius):
         """Return the certified grasp one step reaches if it beats ``current``, else None."""
         search = self.search
-        point = _expansion_point(search, current, self.program, self.geometry,
-                                 self.certificate)
+        point = search.point_of(current, self.program, self.geometry, self.certificate)
         if point is None:
             return None
         size = np.linalg.norm(point[self.multipliers])
@@ -129,29 +147,23 @@ class TrustRegionStep:
         return candidate
 
 
+def quality_program(search, radius=None, for_relaxation=True):
+    """Build the BMI of Algorithm 3: the search's grasp program under eq. 28's certificate.
+
+    Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
+    ``sos.add_certificate``.
+    """
+    program, geometry = search.new_program()
+    certificate = add_certificate(program, geometry.vertices(), search.weight_inverse, radius,
+                                  for_relaxation)
+    return program, geometry, certificate
+
+
 def _climb(step, evaluation):
     """Run up to CLIMB_STEPS trust-region steps from a certified grasp; return the last."""
     for evaluation in itertools.islice(step.climb(evaluation), CLIMB_STEPS):
         pass
     return evaluation
-
-
-def _expansion_point(search, evaluation, program, geometry, certificate):
-    """Return the certified grasp and its multipliers as a point of the step-2 program."""
-    grasp = evaluation.grasp
-    point = np.zeros(program.num_variables)
-    if search.posture is not None:
-        grasp.state = search.posture.state(grasp, geometry, search.base)
-        if grasp.state is None:
-            return None
-        point[:len(grasp.state)] = grasp.state
-    assign(point, geometry.points, grasp.points)
-    assign(point, geometry.axes, grasp.normals)
-    assign(point, geometry.quaternions, grasp.quaternions(search.base))
-    assign(point, geometry.edges, grasp.edges)
-    assign(point, certificate.vertex_variables, grasp.vertices())
-    assign(point, certificate.multipliers, evaluation.bound.multipliers)
-    return point
 
 
 def binary_search(search, iterations):
@@ -164,27 +176,42 @@ def binary_search(search, iterations):
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
     converges, or when trust-region steps from the best grasp (``TrustRegionStep``) or,
     on a polyhedron, a facet move (``facet_moves``) reach a grasp certified at r: either
-    way a grasp shows it.
+    way a grasp shows it. With a robot there is no Algorithm 1 step (see the code).
     """
-    problem = search.problem
     best = search.current
-    program, geometry, certificate = quality_program(
-        search.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges,
-        search.weight_inverse, radius=best.radius, add_constraints=search.add_constraints)
-    relaxation = SemidefiniteRelaxation(program)
+    step = None
+    if search.faceted:
+        # As in the alternation, the facet search first: the bracket then starts from the
+        # best facets it finds rather than from the start's.
+        step = TrustRegionStep(search)
+        moved = move_to_another_facet(search, best, lambda evaluation: _climb(step, evaluation))
+        if search.cancelled:
+            return
+        if moved is not None:
+            best = moved
+            search.record(best)
+    # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
+    # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
+    # the climb alone, and r counts as feasible when it reaches a grasp certified at r.
+    with_bmi = search.posture is None
+    if with_bmi:
+        program, geometry, certificate = quality_program(search, radius=best.radius)
+        relaxation = SemidefiniteRelaxation(program)
     lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
-    step = None
     for _ in range(iterations):
         radius = min(BRACKET_GROWTH * lower, ceiling) if upper is None \
             else 0.5 * (lower + upper)
-        set_radius(relaxation, radius)
-        program.set_cost(_anchor(search, best, geometry, certificate))
-        bmi = search.solve(relaxation, options)
-        if search.cancelled:
-            return
-        if bmi.status == Status.CONVERGED:
+        bmi = None
+        if with_bmi:
+            set_radius(relaxation, radius)
+            program.set_cost(_anchor(search, best, geometry, certificate))
+            bmi = search.solve(relaxation, options)
+            if search.cancelled:
+                return
+        converged = bmi is not None and bmi.status == Status.CONVERGED
+        if converged:
             lower = radius
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is not None and candidate.radius > best.radius:
@@ -201,7 +228,7 @@ def binary_search(search, iterations):
             return
         if best.radius >= radius:
             lower = best.radius
-        elif bmi.status != Status.CONVERGED:
+        elif not converged:
             upper = radius
         if upper is not None and lower >= upper:
             upper = None  # a facet move went past the bracket: grow it again from there
@@ -222,10 +249,7 @@ def _radius_ceiling(weight_inverse):
 
 def _anchor(search, evaluation, geometry, certificate):
     """ANCHOR_WEIGHT |y - y_best|^2 over the grasp's variables and the multipliers."""
-    grasp = evaluation.grasp
-    pairs = [(geometry.points, grasp.points), (geometry.axes, grasp.normals),
-             (geometry.quaternions, grasp.quaternions(search.base)),
-             (geometry.edges, grasp.edges)]
+    pairs = search.grasp_values(evaluation.grasp, geometry)
     upper = np.triu_indices(certificate.multipliers.shape[1])
     pairs += [(h[upper], v[upper]) for h, v in zip(certificate.multipliers,
                                                    evaluation.bound.multipliers)]
