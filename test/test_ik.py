@@ -2,6 +2,7 @@
 
 import csv
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ from grasp_bmi_ros import cli
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.point_chain import PointChain, ReachBound
 from grasp_bmi_ros.grasp.robot_model import load_robot
-from grasp_bmi_ros.planner.ik import IkMethod, IkOptions, IkProblem, IkSolver, solve_ik
+from grasp_bmi_ros.planner.ik import (IkMethod, IkOptions, IkProblem, IkSolver, RobotPoint,
+                                      solve_ik)
 from grasp_bmi_ros.planner.reachability import (CSV_NAME, HISTOGRAM_NAME, SCATTER_NAME,
                                                 ReachabilityJob, run_reachability,
                                                 write_outputs)
@@ -278,6 +280,19 @@ def test_small_reachability_map_writes_csv_and_pictures(tmp_path):
     for name in (SCATTER_NAME, HISTOGRAM_NAME):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert set(paths) == {"csv", "scatter", "histogram"}
+
+
+def test_a_problem_and_a_job_are_the_robot_point_their_solvers_are_built_from():
+    point = RobotPoint(link="link_6", point=(0.05, 0.0, 0.0),
+                       joint_limits_override={"joint1": [0.0, 1.0]})
+    problem = IkProblem(target=(0.4, 0.2, 0.6), **vars(point))
+    job = ReachabilityJob(samples=1, box_center=(0.9, 0.0, 0.35), box_size=0.6, **vars(point))
+    # A worker process or Ray actor receives the pickled job and builds its own solver.
+    for spec in (problem, pickle.loads(pickle.dumps(job))):
+        assert isinstance(spec, RobotPoint)
+        solver = spec.build()
+        assert solver.link == "link_6" and solver.point.tolist() == [0.05, 0.0, 0.0]
+        assert solver.limits["joint1"] == (0.0, 1.0)
 
 
 def test_reachability_runs_on_a_local_ray_instance(tmp_path):

@@ -37,6 +37,12 @@ def add_robot_arguments(parser):
                                         "(default: the centre of its collision box)")
 
 
+def robot_point_fields(args):
+    """The ``RobotPoint`` fields that ``add_robot_arguments`` read, as keywords."""
+    return {"robot": args.robot, "base_link": args.base_link, "link": args.link,
+            "point": None if args.point is None else tuple(parse_vector(args.point, "--point"))}
+
+
 def add_relaxation_first_argument(parser):
     """--relaxation-first, shared with ``reachability``."""
     parser.add_argument("--relaxation-first", action="store_true",
@@ -62,11 +68,8 @@ def run(args):
     check_writable(args.out, "--out")
     problem = IkProblem(
         target=tuple(parse_vector(args.target, "--target")),
-        robot=args.robot,
-        base_link=args.base_link,
-        link=args.link,
-        point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
         options=IkOptions(seed=args.seed, local_first=not args.relaxation_first),
+        **robot_point_fields(args),
     )
     with CancelOnInterrupt() as cancel:
         result = cancel.run(lambda: solve_ik(problem, cancel.should_stop))

@@ -6,7 +6,8 @@ import time
 
 from ..errors import InputError
 from .common import EXIT_OK, ProgressLine, check_writable_dir
-from .ik import add_relaxation_first_argument, add_robot_arguments, parse_vector
+from .ik import (add_relaxation_first_argument, add_robot_arguments, parse_vector,
+                 robot_point_fields)
 
 _BAR_WIDTH = 30
 _FLAGS = {"samples": "--samples", "workers": "--workers", "box_size": "--box-size",
@@ -58,14 +59,11 @@ def run(args):
         samples=args.samples,
         box_center=tuple(parse_vector(args.box_center, "--box-center")),
         box_size=args.box_size,
-        robot=args.robot,
-        base_link=args.base_link,
-        link=args.link,
-        point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
         seed=args.seed,
         workers=args.workers,
         ray_address=args.ray,
         options=IkOptions(local_first=not args.relaxation_first),
+        **robot_point_fields(args),
     )
     try:
         job.validate()

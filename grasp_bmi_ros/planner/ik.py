@@ -106,21 +106,34 @@ class IkOptions:
 
 
 @dataclass(frozen=True)
-class IkProblem:
-    """Which point of which link must reach ``target`` (robot base frame, metres).
+class RobotPoint:
+    """Which point of which link of which robot, its joint limits and IK options.
 
     ``robot`` is a URDF path, URDF text or shipped robot name; ``link`` defaults to
     ``palm`` and ``point`` (link frame) to the centre of the link's first collision box,
     or to the link frame's origin when it has no box (the result's message says which).
+    ``build`` loads the robot and builds its ``IkSolver`` (the spec is picklable, so a
+    worker process or Ray actor builds its own).
     """
 
-    target: tuple
     robot: str = DEFAULT_ROBOT
-    base_link: str = None
-    link: str = None
-    point: tuple = None
-    joint_limits_override: dict = None
+    base_link: str | None = None
+    link: str | None = None
+    point: tuple | None = None
+    joint_limits_override: dict | None = None
     options: IkOptions = field(default_factory=IkOptions)
+
+    def build(self) -> "IkSolver":
+        robot = load_robot(self.robot, self.base_link)
+        limits = robot.joint_limits(self.joint_limits_override)
+        return IkSolver(robot, self.link, self.point, limits, self.options)
+
+
+@dataclass(frozen=True, kw_only=True)
+class IkProblem(RobotPoint):
+    """A ``RobotPoint`` that must reach ``target`` (robot base frame, metres)."""
+
+    target: tuple
 
 
 @dataclass
@@ -375,9 +388,6 @@ def solve_ik(problem, should_stop=None):
     """
     start = time.perf_counter()
     target = vector3(problem.target, "ik.target")
-    robot = load_robot(problem.robot, problem.base_link)
-    limits = robot.joint_limits(problem.joint_limits_override)
-    solver = IkSolver(robot, problem.link, problem.point, limits, problem.options)
-    result = solver.solve(target, should_stop)
+    result = problem.build().solve(target, should_stop)
     result.seconds = time.perf_counter() - start
     return result

@@ -11,7 +11,7 @@ import importlib.util
 import csv
 import signal
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,7 @@ from matplotlib.ticker import MaxNLocator
 
 from ..errors import InputError
 from ..grasp.robot_model import load_robot
-from .ik import DEFAULT_ROBOT, IkMethod, IkOptions, IkSolver, vector3
+from .ik import IkMethod, RobotPoint, vector3
 from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
@@ -34,22 +34,19 @@ CSV_NAME, SCATTER_NAME, HISTOGRAM_NAME = "samples.csv", "reachability.png", "sdp
 FEW_SDP_CALLS = 5
 
 
-@dataclass(frozen=True)
-class ReachabilityJob:
-    """Which robot point to test, where (a cube in the base frame) and with what."""
+@dataclass(frozen=True, kw_only=True)
+class ReachabilityJob(RobotPoint):
+    """Which ``RobotPoint`` to test, where (a cube in the base frame) and with what.
+
+    Workers receive the job itself as their ``RobotPoint`` and build their own solver.
+    """
 
     samples: int
     box_center: tuple
     box_size: float
-    robot: str = DEFAULT_ROBOT
-    base_link: str = None
-    link: str = None
-    point: tuple = None
-    joint_limits_override: dict = None
     seed: int = 0
     workers: int = 1
-    ray_address: str = None
-    options: IkOptions = field(default_factory=IkOptions)
+    ray_address: str | None = None
 
     def validate(self):
         """Raise InputError naming the first bad field, if any."""
@@ -116,23 +113,6 @@ def sample_box(center, size, count, seed):
     return np.asarray(center, dtype=float) + size * (rng.random((count, 3)) - 0.5)
 
 
-@dataclass(frozen=True)
-class _SolverSpec:
-    """What a worker needs to build its own ``IkSolver`` (picklable)."""
-
-    robot: str
-    base_link: str
-    link: str
-    point: tuple
-    joint_limits_override: dict
-    options: IkOptions
-
-    def build(self):
-        robot = load_robot(self.robot, self.base_link)
-        limits = robot.joint_limits(self.joint_limits_override)
-        return IkSolver(robot, self.link, self.point, limits, self.options)
-
-
 def _solve_chunk(solver, targets):
     rows = []
     for target in targets:
@@ -172,10 +152,8 @@ class _RayWorker:
 def run_reachability(job, progress=None):
     """Classify ``job.samples`` targets; ``progress(done, total)`` after every chunk."""
     job.validate()
-    spec = _SolverSpec(job.robot, job.base_link, job.link, job.point,
-                       job.joint_limits_override, job.options)
     # Fail on bad input here, with one clear error, rather than in every worker.
-    solver = spec.build()
+    solver = job.build()
     targets = sample_box(job.box_center, float(job.box_size), job.samples, job.seed)
     # Small chunks keep the workers balanced, the progress bar moving and Ctrl-C quick
     # (the chunks under way are finished first: 16 targets take about 0.4 s).
@@ -183,11 +161,11 @@ def run_reachability(job, progress=None):
     chunks = [targets[i:i + size] for i in range(0, job.samples, size)]
     start = time.perf_counter()
     if job.ray_address:
-        rows = _run_on_ray(job, spec, chunks, progress)
+        rows = _run_on_ray(job, chunks, progress)
     elif job.workers == 1:
         rows = _run_here(solver, chunks, progress)
     else:
-        rows = _run_in_processes(job, spec, chunks, progress)
+        rows = _run_in_processes(job, chunks, progress)
     wall = time.perf_counter() - start
     statuses, methods, calls, seconds, cpu, bounds = zip(*rows)
     return ReachabilityMap(targets, list(statuses), list(methods), np.array(calls),
@@ -210,10 +188,10 @@ def _run_here(solver, chunks, progress):
                     ((i, _solve_chunk(solver, chunk)) for i, chunk in enumerate(chunks)))
 
 
-def _run_in_processes(job, spec, chunks, progress):
+def _run_in_processes(job, chunks, progress):
     total = sum(len(chunk) for chunk in chunks)
     pool = concurrent.futures.ProcessPoolExecutor(job.workers, initializer=_start_worker,
-                                                  initargs=(spec,))
+                                                  initargs=(job,))
     cancel = False
     try:
         futures = {pool.submit(_solve_in_worker, chunk): i for i, chunk in enumerate(chunks)}
@@ -227,13 +205,13 @@ def _run_in_processes(job, spec, chunks, progress):
         pool.shutdown(cancel_futures=cancel)
 
 
-def _run_on_ray(job, spec, chunks, progress):
+def _run_on_ray(job, chunks, progress):
     try:
         import ray
     except ImportError:
         raise InputError("ray_address", RAY_MISSING) from None
     ray.init(address=job.ray_address, ignore_reinit_error=True, log_to_driver=False)
-    actors = [ray.remote(_RayWorker).remote(spec) for _ in range(job.workers)]
+    actors = [ray.remote(_RayWorker).remote(job) for _ in range(job.workers)]
     total = sum(len(chunk) for chunk in chunks)
 
     def finished():
