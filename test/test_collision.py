@@ -127,6 +127,19 @@ def test_bad_obstacles_name_their_field(obstacles, field):
     assert error.value.field == field
 
 
+@pytest.mark.parametrize("obstacles, field, words", [
+    ([{"type": "plane", "point": [0, 0], "normal": [0, 0, 1]}], "obstacles[0].point",
+     "3 numbers"),
+    ([{"type": "box", "size": [1, 1, 1], "position": [0, float("nan"), 0]}],
+     "obstacles[0].position", "finite"),
+    ([{"type": "box", "size": "big"}], "obstacles[0].size", "3 numbers"),
+])
+def test_bad_obstacle_vectors_say_why(obstacles, field, words):
+    with pytest.raises(InputError) as error:
+        scene(obstacles=obstacles)
+    assert error.value.field == field and words in error.value.reason
+
+
 @pytest.mark.parametrize("key, value", [("obstacles", []), ("clearance", 0.01)])
 def test_obstacles_and_clearance_need_a_robot(key, value):
     with pytest.raises(InputError) as error:

@@ -302,6 +302,20 @@ def test_a_mimic_with_multiplier_two_is_refused_where_it_is_used():
             assert problem_from_dict(data).robot.contact_faces[0][0] == "c"
 
 
+@pytest.mark.parametrize("pad, field, words", [
+    ({"center": [0, 0, 0], "normal": [0, 0, 1], "size": [1]}, "robot.contact_faces.pad.size",
+     "2 numbers"),
+    ({"center": "here", "normal": [0, 0, 1], "size": [1, 1]},
+     "robot.contact_faces.pad.center", "3 numbers"),
+    ({"center": [0, 0, 0], "normal": [0, 0, 1], "size": [1, 1], "axis": [1, float("inf"), 0]},
+     "robot.contact_faces.pad.axis", "finite"),
+])
+def test_bad_pad_vectors_say_why(pad, field, words):
+    with pytest.raises(InputError) as caught:
+        contact_spec({"link": "left_finger", "pad": pad})
+    assert caught.value.field == field and words in caught.value.reason
+
+
 @pytest.mark.parametrize("entry, field, words", [
     ({"link": "left_finger", "face": "-y", "collision": 9}, "robot.contact_faces",
      "no index 9"),

@@ -10,13 +10,13 @@ from ..status import Status
 
 def parse_vector(text, flag):
     """``x,y,z`` from the command line as a finite 3-vector, or InputError naming ``flag``."""
-    from ..planner.ik import vector3
+    from ..grasp.geometry import vector
 
     try:
         values = [float(part) for part in text.split(",")]
     except ValueError:
         raise InputError(flag, f"expected x,y,z, got {text!r}") from None
-    return vector3(values, flag)
+    return vector(values, 3, flag)
 
 
 def write_result(data, path, flag="--out"):
@@ -38,7 +38,7 @@ def add_robot_arguments(parser):
 
 
 def robot_point_fields(args):
-    """The ``RobotPoint`` fields that ``add_robot_arguments`` read, as keywords."""
+    """Return the ``RobotPoint`` fields that ``add_robot_arguments`` read, as keywords."""
     return {"robot": args.robot, "base_link": args.base_link, "link": args.link,
             "point": None if args.point is None else tuple(parse_vector(args.point, "--point"))}
 

@@ -53,7 +53,7 @@ from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 from ..bmi import dot
 from ..errors import InputError
 from .collision_elements import frozen
-from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
+from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, vector
 from .self_collision import (SPREAD_DIRECTIONS, SelfSeparation, placed, self_collision_pairs,
                              signed_distance)
 
@@ -253,16 +253,6 @@ class BoxObstacle:
                 "orientation": self.pose.orientation.tolist()}
 
 
-def _vector(value, length, name):
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(name, f"must be {length} numbers, got {value!r}") from None
-    if array.shape != (length,) or not np.all(np.isfinite(array)):
-        raise InputError(name, f"must be {length} finite numbers, got {value!r}")
-    return array
-
-
 def parse_obstacles(data):
     """Validate the problem's ``obstacles`` list into PlaneObstacle / BoxObstacle records."""
     if not isinstance(data, list):
@@ -282,22 +272,22 @@ def parse_obstacles(data):
             for key in ("point", "normal"):
                 if key not in entry:
                     raise InputError(f"{name}.{key}", "is required for type plane")
-            normal = _vector(entry["normal"], 3, f"{name}.normal")
+            normal = vector(entry["normal"], 3, f"{name}.normal")
             if not np.linalg.norm(normal) > 1e-9:
                 raise InputError(f"{name}.normal", "must be non-zero")
-            obstacles.append(PlaneObstacle(_vector(entry["point"], 3, f"{name}.point"),
+            obstacles.append(PlaneObstacle(vector(entry["point"], 3, f"{name}.point"),
                                            normal / np.linalg.norm(normal)))
             continue
         if "size" not in entry:
             raise InputError(f"{name}.size", "is required for type box")
-        size = _vector(entry["size"], 3, f"{name}.size")
+        size = vector(entry["size"], 3, f"{name}.size")
         if not np.all(size > 0):
             raise InputError(f"{name}.size", f"must be positive, got {entry['size']!r}")
-        orientation = _vector(entry.get("orientation", [0, 0, 0, 1]), 4, f"{name}.orientation")
+        orientation = vector(entry.get("orientation", [0, 0, 0, 1]), 4, f"{name}.orientation")
         if abs(np.linalg.norm(orientation) - 1.0) > 1e-6:
             raise InputError(f"{name}.orientation", "must be a unit quaternion (x, y, z, w)")
-        obstacles.append(BoxObstacle(size, Pose(_vector(entry.get("position", [0, 0, 0]), 3,
-                                                        f"{name}.position"), orientation)))
+        obstacles.append(BoxObstacle(size, Pose(vector(entry.get("position", [0, 0, 0]), 3,
+                                                       f"{name}.position"), orientation)))
     return tuple(obstacles)
 
 

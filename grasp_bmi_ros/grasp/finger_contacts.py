@@ -22,6 +22,7 @@ import numpy as np
 
 from ..bmi import dot
 from ..errors import InputError
+from .geometry import vector
 from .kinematics import add_face_contact, face_failures
 from .robot_model import FACES, Face
 
@@ -48,14 +49,9 @@ class ContactSpec:
     margin: float = DEFAULT_MARGIN
 
 
-def _vector(value, count, field):
-    try:
-        array = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        array = np.array([])
-    if array.shape != (count,) or not np.all(np.isfinite(array)):
-        raise InputError(field, f"must be {count} finite numbers, got {value!r}")
-    return tuple(float(v) for v in array)
+def _tuple(value, count, field):
+    """Return ``vector`` as a tuple: pads are parts of a hashable ``ContactSpec``."""
+    return tuple(vector(value, count, field).tolist())
 
 
 def _pad(data, field):
@@ -63,18 +59,18 @@ def _pad(data, field):
             or not set(data) <= set(PAD_KEYS):
         raise InputError(field, "must be {center: [x, y, z], normal: [nx, ny, nz], "
                                 "size: [w, h]} (optional axis: the direction of w)")
-    normal = _vector(data["normal"], 3, field + ".normal")
-    size = _vector(data["size"], 2, field + ".size")
+    normal = _tuple(data["normal"], 3, field + ".normal")
+    size = _tuple(data["size"], 2, field + ".size")
     if np.linalg.norm(normal) < 1e-9:
         raise InputError(field + ".normal", "must not be zero")
     if min(size) <= 0:
         raise InputError(field + ".size", f"must be positive, got {list(size)}")
     axis = None
     if data.get("axis") is not None:
-        axis = _vector(data["axis"], 3, field + ".axis")
+        axis = _tuple(data["axis"], 3, field + ".axis")
         if np.linalg.norm(np.cross(axis, normal)) < 1e-9 * np.linalg.norm(normal):
             raise InputError(field + ".axis", "must not be parallel to the normal")
-    return _vector(data["center"], 3, field + ".center"), normal, size, axis
+    return _tuple(data["center"], 3, field + ".center"), normal, size, axis
 
 
 def contact_spec(data, field="robot.contact_faces"):

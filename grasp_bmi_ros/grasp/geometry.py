@@ -55,7 +55,8 @@ def finite_array(value, field_name, shape=None):
     return array
 
 
-def _vector(value, length, field_name):
+def vector(value, length: int, field_name: str) -> np.ndarray:
+    """Return ``value`` as a finite float vector of ``length`` entries (``finite_array``)."""
     return finite_array(value, field_name, (length,))
 
 
@@ -109,8 +110,8 @@ class Pose:
     orientation: np.ndarray = (0.0, 0.0, 0.0, 1.0)
 
     def __post_init__(self):
-        position = _vector(self.position, 3, "object.position")
-        quaternion = _vector(self.orientation, 4, "object.orientation")
+        position = vector(self.position, 3, "object.position")
+        quaternion = vector(self.orientation, 4, "object.orientation")
         norm = np.linalg.norm(quaternion)
         if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
             raise InputError("object.orientation",
@@ -146,11 +147,11 @@ def _scale_factor(factor):
 
 def _center(value):
     """Return a centre as floats in a tuple, so primitive shapes still compare by value."""
-    return tuple(float(c) for c in _vector(value, 3, "center"))
+    return tuple(float(c) for c in vector(value, 3, "center"))
 
 
 def _offset(offset):
-    return _vector(offset, 3, "offset")
+    return vector(offset, 3, "offset")
 
 
 class _Region:
@@ -205,7 +206,7 @@ class Ellipsoid(_Region):
     center: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        axes = _vector(self.semi_axes, 3, "object.semi_axes")
+        axes = vector(self.semi_axes, 3, "object.semi_axes")
         if not np.all(axes > 0):
             raise InputError("object.semi_axes", f"must be positive, got {self.semi_axes!r}")
         object.__setattr__(self, "semi_axes", _read_only(axes))

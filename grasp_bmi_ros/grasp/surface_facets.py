@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError
 from .geometry import (Facet, _hull_planes, _ordered_polygon,
                        _plane_basis, _points, _polygon_centroid, _positive, _read_only,
-                       _FacetRegion, _scale_factor, _vector)
+                       _FacetRegion, _scale_factor, vector)
 
 # A convex polygon counts as covered when at most this fraction of its area is uncovered:
 # the pieces it is tested against (triangles, grid cells) meet exactly, up to round-off.
@@ -79,7 +79,7 @@ class FacetedSurface(_FacetRegion):
 
     def translated(self, offset):
         """Return the surface moved by ``offset`` (local frame)."""
-        return self._mapped(1.0, _vector(offset, 3, "offset"))
+        return self._mapped(1.0, vector(offset, 3, "offset"))
 
 
 def shrink_factor(value):

@@ -35,7 +35,7 @@ import numpy as np
 from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..bmi.polish import draw_program_points
 from ..errors import InputError
-from ..grasp.geometry import finite_array
+from ..grasp.geometry import vector
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.point_chain import PointChain, ReachBound
 from ..grasp.robot_model import load_robot
@@ -163,11 +163,6 @@ class IkResult:
         return asdict(self)
 
 
-def vector3(value, field_name):
-    """Return ``value`` as a finite 3-vector, or raise InputError naming ``field_name``."""
-    return finite_array(value, field_name, (3,))
-
-
 def resolve_link(robot, link, point):
     """Return (link, point in the link frame, what the point is), as ``IkProblem`` says."""
     if link is None:
@@ -180,7 +175,7 @@ def resolve_link(robot, link, point):
     if point is None:
         point, what = robot.link_point_default(link, field="ik.link")
         return link, np.array(point), what
-    return link, vector3(point, "ik.point"), "given point"
+    return link, vector(point, 3, "ik.point"), "given point"
 
 
 @dataclass(frozen=True)
@@ -267,7 +262,7 @@ class IkSolver:
     def solve(self, target, should_stop=None):
         """Solve IK for one base-frame target; return an ``IkResult``."""
         start = time.perf_counter()
-        target = vector3(target, "ik.target")
+        target = vector(target, 3, "ik.target")
         result = IkResult(Status.NOT_CONVERGED, self.link, self.point.tolist(), target.tolist())
         bound = self.reach.distance(target)
         if bound > PROOF_DISTANCE:
@@ -387,7 +382,7 @@ def solve_ik(problem, should_stop=None):
     ``seconds`` of the result includes loading and building.
     """
     start = time.perf_counter()
-    target = vector3(problem.target, "ik.target")
+    target = vector(problem.target, 3, "ik.target")
     result = problem.build().solve(target, should_stop)
     result.seconds = time.perf_counter() - start
     return result

@@ -20,8 +20,8 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from ..errors import InputError
-from ..grasp.robot_model import load_robot
-from .ik import IkMethod, RobotPoint, vector3
+from ..grasp.geometry import vector
+from .ik import IkMethod, RobotPoint
 from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
@@ -62,7 +62,7 @@ class ReachabilityJob(RobotPoint):
             size = np.nan
         if not (np.isfinite(size) and size > 0):
             raise InputError("box_size", f"must be a positive number, got {self.box_size!r}")
-        vector3(self.box_center, "box_center")
+        vector(self.box_center, 3, "box_center")
         # Ray is an extra (246 MB): found now, not once the robot is loaded.
         if self.ray_address and importlib.util.find_spec("ray") is None:
             raise InputError("ray_address", RAY_MISSING)
