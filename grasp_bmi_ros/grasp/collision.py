@@ -54,6 +54,7 @@ from ..bmi import dot
 from ..errors import InputError
 from .collision_elements import frozen
 from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, vector
+from .robot_model import Joint
 from .self_collision import (SPREAD_DIRECTIONS, SelfSeparation, placed, self_collision_pairs,
                              signed_distance)
 
@@ -81,9 +82,9 @@ class Element:
     kind: str
     size: tuple
     origin: np.ndarray
-    vertices: np.ndarray = None
-    outer: np.ndarray = None
-    convex: object = None
+    vertices: np.ndarray | None = None
+    outer: np.ndarray | None = None
+    convex: object | None = None  # fcl.Convex
 
     def support(self):
         """(points in the link frame, radius r): the element lies in conv(points) + r ball."""
@@ -253,7 +254,7 @@ class BoxObstacle:
                 "orientation": self.pose.orientation.tolist()}
 
 
-def parse_obstacles(data):
+def parse_obstacles(data: list) -> tuple[PlaneObstacle | BoxObstacle, ...]:
     """Validate the problem's ``obstacles`` list into PlaneObstacle / BoxObstacle records."""
     if not isinstance(data, list):
         raise InputError("obstacles", "must be a list of {type: plane | box, ...}")
@@ -299,7 +300,7 @@ class Body:
     kind: str  # sphere | ellipsoid | cylinder | vertices
     pose: Pose
     size: tuple = ()
-    vertices: np.ndarray = None
+    vertices: np.ndarray | None = None
 
     @property
     def centre(self):
@@ -412,7 +413,7 @@ class BehindFace:
     """
 
     link: str  # the contact link, whose face it is
-    joint: object  # robot_model.Joint from the element's link to ``link``
+    joint: Joint  # from the element's link to ``link``
     normal: np.ndarray  # the face's outward normal, contact link frame
     point: np.ndarray  # a point of the face plane, contact link frame
 
@@ -579,8 +580,8 @@ class CollisionReport:
     min_clearance: float
     min_clearance_link: str
     overlapping: dict
-    min_self_clearance: float = None
-    min_self_clearance_pair: tuple = None
+    min_self_clearance: float | None = None
+    min_self_clearance_pair: tuple[str, str] | None = None
 
 
 class CollisionCheck:

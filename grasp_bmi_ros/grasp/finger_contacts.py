@@ -43,18 +43,18 @@ class ContactSpec:
     """
 
     link: str
-    face: str = None
-    collision: int = None
-    pad: tuple = None
+    face: str | None = None
+    collision: int | None = None
+    pad: tuple | None = None
     margin: float = DEFAULT_MARGIN
 
 
-def _tuple(value, count, field):
+def _tuple(value: object, count: int, field: str) -> tuple[float, ...]:
     """Return ``vector`` as a tuple: pads are parts of a hashable ``ContactSpec``."""
     return tuple(vector(value, count, field).tolist())
 
 
-def _pad(data, field):
+def _pad(data: object, field: str) -> tuple:
     if not isinstance(data, Mapping) or not {"center", "normal", "size"} <= set(data) \
             or not set(data) <= set(PAD_KEYS):
         raise InputError(field, "must be {center: [x, y, z], normal: [nx, ny, nz], "
@@ -73,7 +73,7 @@ def _pad(data, field):
     return _tuple(data["center"], 3, field + ".center"), normal, size, axis
 
 
-def contact_spec(data, field="robot.contact_faces"):
+def contact_spec(data: object, field: str = "robot.contact_faces") -> ContactSpec:
     """Validate one ``robot.contact_faces`` entry (a mapping) into a ``ContactSpec``."""
     if not isinstance(data, Mapping) or "link" not in data or not set(data) <= set(SPEC_KEYS):
         raise InputError(field, "must be {link: NAME, face: +x|-x|...} with optional "

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import reprlib
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
@@ -30,7 +31,8 @@ COPLANAR_TOLERANCE = 1e-6
 _X, _Z = np.eye(3)[0], np.eye(3)[2]
 
 
-def finite_array(value, field_name, shape=None):
+def finite_array(value: ArrayLike, field_name: str,
+                 shape: tuple[int | None, ...] | None = None) -> np.ndarray:
     """Return ``value`` as a float array of ``shape`` with finite entries, or raise.
 
     ``shape`` None takes any shape, an entry None any length. The InputError names
@@ -55,7 +57,7 @@ def finite_array(value, field_name, shape=None):
     return array
 
 
-def vector(value, length: int, field_name: str) -> np.ndarray:
+def vector(value: ArrayLike, length: int, field_name: str) -> np.ndarray:
     """Return ``value`` as a finite float vector of ``length`` entries (``finite_array``)."""
     return finite_array(value, field_name, (length,))
 

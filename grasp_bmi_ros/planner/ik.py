@@ -28,9 +28,11 @@ drawn about it. Only then does Algorithm 1 run, from the tight first relaxation.
 
 import enum
 import time
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..bmi import BilinearProgram, SemidefiniteRelaxation, SequentialSdpOptions, solve_bmi
 from ..bmi.polish import draw_program_points
@@ -38,7 +40,7 @@ from ..errors import InputError
 from ..grasp.geometry import vector
 from ..grasp.kinematics import PostureCheck, add_robot_kinematics, joint_positions, rest_value
 from ..grasp.point_chain import PointChain, ReachBound
-from ..grasp.robot_model import load_robot
+from ..grasp.robot_model import RobotModel, load_robot
 from ..robots import DEFAULT_ROBOT
 from ..status import Status
 
@@ -98,7 +100,7 @@ class IkOptions:
     # paper's method, whose SDP calls its Fig. 14 counts); local_first is then moot.
     polish: bool = True
 
-    def sequential(self, attempt=0):
+    def sequential(self, attempt: int = 0) -> SequentialSdpOptions:
         return SequentialSdpOptions(max_iterations=self.max_iterations,
                                     rank_tolerance=self.rank_tolerance,
                                     stall_iterations=self.stall_iterations,
@@ -119,8 +121,8 @@ class RobotPoint:
     robot: str = DEFAULT_ROBOT
     base_link: str | None = None
     link: str | None = None
-    point: tuple | None = None
-    joint_limits_override: dict | None = None
+    point: tuple[float, float, float] | None = None
+    joint_limits_override: dict[str, Sequence[float]] | None = None
     options: IkOptions = field(default_factory=IkOptions)
 
     def build(self) -> "IkSolver":
@@ -133,7 +135,7 @@ class RobotPoint:
 class IkProblem(RobotPoint):
     """A ``RobotPoint`` that must reach ``target`` (robot base frame, metres)."""
 
-    target: tuple
+    target: tuple[float, float, float]
 
 
 @dataclass
@@ -145,25 +147,26 @@ class IkResult:
     ``method`` is the ``IkMethod`` that decided, None if nothing did.
     """
 
-    status: str
+    status: Status
     link: str
-    link_point: list
-    target: list
-    joint_positions: dict = None
-    reached_point: list = None
-    position_error: float = None
-    distance_bound: float = None
-    method: str = None
+    link_point: list[float]
+    target: list[float]
+    joint_positions: dict[str, float] | None = None
+    reached_point: list[float] | None = None
+    position_error: float | None = None
+    distance_bound: float | None = None
+    method: IkMethod | None = None
     sdp_calls: int = 0
     seconds: float = 0.0
     solver_seconds: float = 0.0
     message: str = ""
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
         return asdict(self)
 
 
-def resolve_link(robot, link, point):
+def resolve_link(robot: RobotModel, link: str | None,
+                 point: ArrayLike | None) -> tuple[str, np.ndarray, str]:
     """Return (link, point in the link frame, what the point is), as ``IkProblem`` says."""
     if link is None:
         if DEFAULT_LINK not in robot.link_names:
@@ -188,11 +191,12 @@ class MovingChain:
 
     link: str
     point: np.ndarray
-    dropped: tuple
+    dropped: tuple[str, ...]
     offset: float
 
 
-def moving_chain(robot, link, point, limits):
+def moving_chain(robot: RobotModel, link: str, point: np.ndarray,
+                 limits: dict[str, tuple[float, float]]) -> MovingChain:
     """Walk from ``link`` up past fixed joints and joints whose axis holds the point."""
     parent_joint = {joint.child: joint for joint in robot.joints}
     movable_above = {robot.base_link: False}
@@ -219,7 +223,8 @@ def moving_chain(robot, link, point, limits):
     return MovingChain(link, np.asarray(point, dtype=float), tuple(dropped), float(offset))
 
 
-def _program(robot, link, point, limits, slack):
+def _program(robot: RobotModel, link: str, point: np.ndarray,
+             limits: dict[str, tuple[float, float]], slack: bool) -> tuple:
     """Build the chain to ``link`` and its point == target (+ slack e, when asked).
 
     The target rows are tagged with constant 0; ``IkSolver`` writes the target in.
@@ -240,7 +245,10 @@ def _program(robot, link, point, limits, slack):
 class IkSolver:
     """The IK relaxations of one robot, link and link point, built once, solved often."""
 
-    def __init__(self, robot, link=None, point=None, limits=None, options=None):
+    def __init__(self, robot: RobotModel, link: str | None = None,
+                 point: ArrayLike | None = None,
+                 limits: dict[str, tuple[float, float]] | None = None,
+                 options: IkOptions | None = None) -> None:
         self.robot = robot
         self.limits = robot.joint_limits() if limits is None else limits
         self.link, self.point, self.point_kind = resolve_link(robot, link, point)
@@ -259,7 +267,8 @@ class IkSolver:
         self._trace = self.relaxation.trace_cost()
         self._rest = {name: rest_value(*bounds) for name, bounds in self.limits.items()}
 
-    def solve(self, target, should_stop=None):
+    def solve(self, target: ArrayLike,
+              should_stop: Callable[[], bool] | None = None) -> IkResult:
         """Solve IK for one base-frame target; return an ``IkResult``."""
         start = time.perf_counter()
         target = vector(target, 3, "ik.target")
@@ -283,7 +292,8 @@ class IkSolver:
         result.seconds = time.perf_counter() - start
         return result
 
-    def _fast_path(self, target, result, should_stop):
+    def _fast_path(self, target: np.ndarray, result: IkResult,
+                   should_stop: Callable[[], bool] | None) -> bool:
         """Loose first relaxation, then the joint-space polish; True once decided."""
         if should_stop is not None and should_stop():
             return False  # Algorithm 1 reports the cancel
@@ -304,7 +314,8 @@ class IkSolver:
         return self._polish((joint_positions(x, self.robot_vars) for x in points), target,
                             result, IkMethod.RELAXATION_POLISH)
 
-    def _polish(self, starts, target, result, method):
+    def _polish(self, starts: Iterable[dict[str, float]], target: np.ndarray,
+                result: IkResult, method: IkMethod) -> bool:
         """Polish from each posture of ``starts`` in turn; True once yourdfpy confirms one."""
         names = self.point_chain.names
         tolerance = POLISH_FRACTION * self.options.position_tolerance
@@ -317,7 +328,8 @@ class IkSolver:
                 return result.status == Status.CONVERGED
         return False
 
-    def _sequential(self, target, result, should_stop):
+    def _sequential(self, target: np.ndarray, result: IkResult,
+                    should_stop: Callable[[], bool] | None) -> None:
         """Algorithm 1 with restarts (the seed changes per attempt)."""
         for attempt in range(self.options.attempts):
             bmi = solve_bmi(self.relaxation, self.options.sequential(attempt),
@@ -336,7 +348,8 @@ class IkSolver:
             if result.status == Status.CONVERGED or bmi.status == Status.CANCELLED:
                 break
 
-    def _decide_relaxation(self, certified, target, result):
+    def _decide_relaxation(self, certified: bool, target: np.ndarray,
+                           result: IkResult) -> None:
         if certified and self.chain.offset == 0.0:
             result.status, result.message = Status.INFEASIBLE, "the relaxation is infeasible"
             result.method = IkMethod.RELAXATION_CERTIFICATE
@@ -344,7 +357,8 @@ class IkSolver:
             # Also after a certificate when dropped joints could move the point a little.
             self._bound_distance(target, result)
 
-    def _verify(self, values, target, result, method):
+    def _verify(self, values: dict[str, float], target: np.ndarray, result: IkResult,
+                method: IkMethod) -> None:
         pose = self.check.poses(values, [self.link])[self.link]
         reached = pose[:3, :3] @ self.point + pose[:3, 3]
         failures = self.check.failures(values, points=[(self.link, self.point, target)])
@@ -358,7 +372,7 @@ class IkSolver:
             result.message = (f"yourdfpy forward kinematics reaches the target to "
                               f"{result.position_error:.1e} m")
 
-    def _bound_distance(self, target, result):
+    def _bound_distance(self, target: np.ndarray, result: IkResult) -> None:
         self.distance_relaxation.update_constants(_TARGET_TAG, self._slack_constant - target)
         solution = self.distance_relaxation.solve(self._distance_cost)
         result.sdp_calls += 1
@@ -376,7 +390,7 @@ class IkSolver:
             result.message = f"the relaxation comes within {max(bound, 0.0):.1e} m of the target"
 
 
-def solve_ik(problem, should_stop=None):
+def solve_ik(problem: IkProblem, should_stop: Callable[[], bool] | None = None) -> IkResult:
     """Load the robot of an ``IkProblem``, build its ``IkSolver`` and solve the target.
 
     ``seconds`` of the result includes loading and building.

@@ -11,17 +11,19 @@ import importlib.util
 import csv
 import signal
 import time
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from ..errors import InputError
 from ..grasp.geometry import vector
-from .ik import IkMethod, RobotPoint
+from .ik import IkMethod, IkSolver, RobotPoint
 from ..status import Status
 
 # The paper's colours: reachable, proved unreachable, undecided.
@@ -42,13 +44,13 @@ class ReachabilityJob(RobotPoint):
     """
 
     samples: int
-    box_center: tuple
+    box_center: tuple[float, float, float]
     box_size: float
     seed: int = 0
     workers: int = 1
     ray_address: str | None = None
 
-    def validate(self):
+    def validate(self) -> None:
         """Raise InputError naming the first bad field, if any."""
         if isinstance(self.samples, bool) or not isinstance(self.samples, int) \
                 or self.samples < 1:
@@ -79,15 +81,15 @@ class ReachabilityMap:
     """
 
     targets: np.ndarray
-    statuses: list
-    methods: list
+    statuses: list[Status]
+    methods: list[IkMethod | None]
     sdp_calls: np.ndarray
     seconds: np.ndarray
     cpu_seconds: np.ndarray
     distance_bounds: np.ndarray
     wall_seconds: float
 
-    def summary(self):
+    def summary(self) -> dict:
         """Return counts and fractions of the classes, IK timing, the Fig. 14 statistic."""
         counts = {status: self.statuses.count(status) for status in CLASS_COLOURS}
         reachable = self.sdp_calls[np.array(self.statuses) == Status.CONVERGED]
@@ -107,13 +109,13 @@ class ReachabilityMap:
         }
 
 
-def sample_box(center, size, count, seed):
+def sample_box(center: ArrayLike, size: float, count: int, seed: int) -> np.ndarray:
     """``count`` targets uniform in the cube of edge ``size`` about ``center``."""
     rng = np.random.default_rng(seed)
     return np.asarray(center, dtype=float) + size * (rng.random((count, 3)) - 0.5)
 
 
-def _solve_chunk(solver, targets):
+def _solve_chunk(solver: IkSolver, targets: np.ndarray) -> list[tuple]:
     rows = []
     for target in targets:
         cpu = time.process_time()
@@ -127,7 +129,7 @@ def _solve_chunk(solver, targets):
 _worker_solver = None
 
 
-def _start_worker(spec):
+def _start_worker(spec: RobotPoint) -> None:
     global _worker_solver
     # Ctrl-C reaches the whole process group: the parent alone handles it (it cancels
     # the chunks not started), so a worker prints no traceback.
@@ -135,21 +137,22 @@ def _start_worker(spec):
     _worker_solver = spec.build()
 
 
-def _solve_in_worker(targets):
+def _solve_in_worker(targets: np.ndarray) -> list[tuple]:
     return _solve_chunk(_worker_solver, targets)
 
 
 class _RayWorker:
     """A Ray actor holding one IkSolver (made a remote class only when Ray is used)."""
 
-    def __init__(self, spec):
+    def __init__(self, spec: RobotPoint) -> None:
         self.solver = spec.build()
 
-    def solve(self, targets):
+    def solve(self, targets: np.ndarray) -> list[tuple]:
         return _solve_chunk(self.solver, targets)
 
 
-def run_reachability(job, progress=None):
+def run_reachability(job: ReachabilityJob,
+                     progress: Callable[[int, int], None] | None = None) -> ReachabilityMap:
     """Classify ``job.samples`` targets; ``progress(done, total)`` after every chunk."""
     job.validate()
     # Fail on bad input here, with one clear error, rather than in every worker.
@@ -172,7 +175,8 @@ def run_reachability(job, progress=None):
                            np.array(seconds), np.array(cpu), np.array(bounds), wall)
 
 
-def _collect(chunks, total, progress, results_in_order):
+def _collect(chunks: list[np.ndarray], total: int, progress: Callable[[int, int], None] | None,
+             results_in_order: Iterable[tuple[int, list[tuple]]]) -> list[tuple]:
     rows, done = [None] * len(chunks), 0
     for index, chunk_rows in results_in_order:
         rows[index] = chunk_rows
@@ -182,13 +186,15 @@ def _collect(chunks, total, progress, results_in_order):
     return [row for chunk_rows in rows for row in chunk_rows]
 
 
-def _run_here(solver, chunks, progress):
+def _run_here(solver: IkSolver, chunks: list[np.ndarray],
+              progress: Callable[[int, int], None] | None) -> list[tuple]:
     total = sum(len(chunk) for chunk in chunks)
     return _collect(chunks, total, progress,
                     ((i, _solve_chunk(solver, chunk)) for i, chunk in enumerate(chunks)))
 
 
-def _run_in_processes(job, chunks, progress):
+def _run_in_processes(job: ReachabilityJob, chunks: list[np.ndarray],
+                      progress: Callable[[int, int], None] | None) -> list[tuple]:
     total = sum(len(chunk) for chunk in chunks)
     pool = concurrent.futures.ProcessPoolExecutor(job.workers, initializer=_start_worker,
                                                   initargs=(job,))
@@ -205,7 +211,8 @@ def _run_in_processes(job, chunks, progress):
         pool.shutdown(cancel_futures=cancel)
 
 
-def _run_on_ray(job, chunks, progress):
+def _run_on_ray(job: ReachabilityJob, chunks: list[np.ndarray],
+                progress: Callable[[int, int], None] | None) -> list[tuple]:
     try:
         import ray
     except ImportError:
@@ -214,7 +221,7 @@ def _run_on_ray(job, chunks, progress):
     actors = [ray.remote(_RayWorker).remote(job) for _ in range(job.workers)]
     total = sum(len(chunk) for chunk in chunks)
 
-    def finished():
+    def finished() -> Iterator[tuple[int, list[tuple]]]:
         # Every actor holds one chunk at a time; a finished actor takes the next.
         queue = list(enumerate(chunks))
         pending = {}
@@ -233,7 +240,8 @@ def _run_on_ray(job, chunks, progress):
     return _collect(chunks, total, progress, finished())
 
 
-def write_outputs(reach_map, job, out_dir):
+def write_outputs(reach_map: ReachabilityMap, job: ReachabilityJob,
+                  out_dir: str | Path) -> dict[str, Path]:
     """CSV, Fig. 13 scatter and Fig. 14 histogram in ``out_dir``: {kind: path}."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -255,7 +263,7 @@ def write_outputs(reach_map, job, out_dir):
     return paths
 
 
-def _plot_scatter(reach_map, job, path):
+def _plot_scatter(reach_map: ReachabilityMap, job: ReachabilityJob, path: Path) -> None:
     figure = Figure(figsize=(7, 6))
     FigureCanvasAgg(figure)
     axes = figure.add_subplot(projection="3d")
@@ -279,7 +287,7 @@ def _plot_scatter(reach_map, job, path):
     figure.savefig(path, dpi=100)
 
 
-def _plot_histogram(reach_map, path):
+def _plot_histogram(reach_map: ReachabilityMap, path: Path) -> None:
     figure = Figure(figsize=(6, 4))
     FigureCanvasAgg(figure)
     axes = figure.add_subplot()
