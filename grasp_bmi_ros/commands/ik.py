@@ -10,13 +10,13 @@ from ..status import Status
 
 def parse_vector(text, flag):
     """``x,y,z`` from the command line as a finite 3-vector, or InputError naming ``flag``."""
-    from ..planner.ik import vector3
+    from ..grasp.geometry import vector
 
     try:
         values = [float(part) for part in text.split(",")]
     except ValueError:
         raise InputError(flag, f"expected x,y,z, got {text!r}") from None
-    return vector3(values, flag)
+    return vector(values, 3, flag)
 
 
 def write_result(data, path, flag="--out"):
@@ -35,6 +35,12 @@ def add_robot_arguments(parser):
     parser.add_argument("--link", help="link whose point must reach (default: palm)")
     parser.add_argument("--point", help="x,y,z of that point in the link frame "
                                         "(default: the centre of its collision box)")
+
+
+def robot_point_fields(args):
+    """Return the ``RobotPoint`` fields that ``add_robot_arguments`` read, as keywords."""
+    return {"robot": args.robot, "base_link": args.base_link, "link": args.link,
+            "point": None if args.point is None else tuple(parse_vector(args.point, "--point"))}
 
 
 def add_relaxation_first_argument(parser):
@@ -62,11 +68,8 @@ def run(args):
     check_writable(args.out, "--out")
     problem = IkProblem(
         target=tuple(parse_vector(args.target, "--target")),
-        robot=args.robot,
-        base_link=args.base_link,
-        link=args.link,
-        point=None if args.point is None else tuple(parse_vector(args.point, "--point")),
         options=IkOptions(seed=args.seed, local_first=not args.relaxation_first),
+        **robot_point_fields(args),
     )
     with CancelOnInterrupt() as cancel:
         result = cancel.run(lambda: solve_ik(problem, cancel.should_stop))
