@@ -548,7 +548,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(axes, tangents)]
         if inscribed_edges is not None:
             reasons += _outside_cones(inscribed_edges, axes, mu, tol)
-            edges = [np.vstack([e, _array(extra, f"inscribed_edges[{i}]", (None, 3))])
+            edges = [np.vstack([e, finite_array(extra, f"inscribed_edges[{i}]", (None, 3))])
                      for i, (e, extra) in enumerate(zip(edges, inscribed_edges))]
     else:
         if len(edges) != count:

@@ -267,11 +267,11 @@ def _vertex_array(vertices):
 
 def _solve(program, certificate, start):
     relaxation = SemidefiniteRelaxation(program)
-    solution = relaxation.solve(relaxation.lift(program.cost)[0])
+    solution = relaxation.minimize_cost()
     seconds = time.perf_counter() - start
     if solution.status != Status.FEASIBLE:
         return SosBound(None, None, solution.solver_status, seconds)
-    x = solution.z[:program.num_variables]
+    x = relaxation.variables(solution.z)
     return SosBound(float(evaluate([certificate.radius], x)[0]),
                     evaluate(certificate.multipliers, x), solution.solver_status, seconds)
 

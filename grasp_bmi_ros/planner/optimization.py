@@ -41,7 +41,7 @@ from ..grasp.quality import (Q1_CONE_EDGES, balancing_weights, canonical_cone_ed
 from ..grasp.geometry import Polyhedron
 from ..grasp.sos import certified_radius, grasp_program
 from ..grasp.surface_facets import FacetedSurface
-from ..grasp.unit_frame import UnitFrame
+from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Progress
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
@@ -248,9 +248,9 @@ class Search:
 
     def world(self, grasp):
         """(points, normals, edges) of the grasp in the world frame."""
-        frame = self.frame
-        return (frame.to_world(grasp.points), frame.vector_to_world(grasp.normals),
-                [frame.vector_to_world(e) for e in grasp.edges])
+        world = self.frame.contacts_to_world(Contacts(grasp.points, grasp.normals,
+                                                      edges=list(grasp.edges)))
+        return world.points, world.normals, world.edges
 
     # -- SDPs ----------------------------------------------------------------------------
 
@@ -305,7 +305,7 @@ class Search:
         """One SDP (a step of Algorithm 2), counted and reported; None if cancelled."""
         if self.stop_requested():
             return None
-        solution = relaxation.solve(relaxation.lift(relaxation.program.cost)[0])
+        solution = relaxation.minimize_cost()
         self.sdp_calls += 1
         self.solve_seconds += solution.solver_seconds
         self._report()
