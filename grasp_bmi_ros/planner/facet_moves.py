@@ -17,15 +17,24 @@ best grasp from five starts), and the best certified climb is kept.
 """
 
 import dataclasses
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.geometry import Polyhedron
+    from ..grasp.surface_facets import FacetedSurface
+    from .optimization import Evaluation, Grasp, Search
 
 
 FACET_TRIALS = 3
 
 
-def move_to_another_facet(search, current, climb):
+def move_to_another_facet(search: "Search", current: "Evaluation",
+                          climb: Callable[["Evaluation"], "Evaluation"]
+                          ) -> "Evaluation | None":
     """Return the best certified grasp reached by moving a contact of ``current``, or None.
 
     None also when no move beats ``current``. ``climb(evaluation)`` runs trust-region
@@ -56,7 +65,7 @@ def move_to_another_facet(search, current, climb):
     return None if best is current else best
 
 
-def moved_grasps(shape, grasp):
+def moved_grasps(shape: "Polyhedron | FacetedSurface", grasp: "Grasp") -> Iterator["Grasp"]:
     """Yield the grasp with one contact moved onto another facet (nearest point, centre).
 
     The pyramid turns with the normal. (Also trying each corner of the admissible polygon

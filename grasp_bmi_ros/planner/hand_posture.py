@@ -5,6 +5,8 @@ its point is restored onto them (``bmi.restore``) before the grasp is read off; 
 posture is then checked by forward kinematics through yourdfpy like every planned one.
 """
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..bmi.linearization import assign, complete, restore, variable_indices
@@ -13,13 +15,21 @@ from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
 
+if TYPE_CHECKING:  # names used in annotations only
+    from ..bmi import BilinearProgram
+    from ..grasp.sos import GraspGeometry
+    from ..grasp.unit_frame import UnitFrame
+    from .optimization import Grasp
+    from .schema import Problem
+
 STATE_TOLERANCE = 1e-6
 
 
 class HandPosture:
     """Kinematic constraints on a grasp program's contacts and what reads them back."""
 
-    def __init__(self, problem, frame, program, geometry):
+    def __init__(self, problem: "Problem", frame: "UnitFrame", program: "BilinearProgram",
+                 geometry: "GraspGeometry"):
         """Add eq. 18-21 for ``geometry``'s contacts to ``program`` (``sos.grasp_program``)."""
         self.check = PostureCheck(problem.robot.model, problem.robot.limits)
         # Exact distances only: the optimisation BMI does not model collisions.
@@ -32,7 +42,8 @@ class HandPosture:
             robot.contact_faces)
         self.program = program.copy()  # the grasp and its kinematics, no certificate
 
-    def state(self, grasp, geometry, base):
+    def state(self, grasp: "Grasp", geometry: "GraspGeometry", base: np.ndarray
+              ) -> np.ndarray | None:
         """Return the grasp's point of the kinematic program: its own, or one from its joints."""
         if grasp.state is not None:
             return grasp.state
@@ -53,14 +64,15 @@ class HandPosture:
         # every step's grasp is checked by forward kinematics again.
         return restore(self.program, point, tolerance=STATE_TOLERANCE)
 
-    def restored(self, x):
+    def restored(self, x: np.ndarray) -> tuple[np.ndarray, dict[str, float]] | None:
         """Return (kinematic point, joint values) nearest the step's point x, or None."""
         state = restore(self.program, x[:self.program.num_variables])
         if state is None:
             return None
         return state, joint_positions(state, self.variables)
 
-    def failures(self, joints, points, normals):
+    def failures(self, joints: dict[str, float], points: np.ndarray, normals: np.ndarray
+                 ) -> list[str]:
         """Return what forward kinematics finds wrong with the posture at world contacts."""
         contacts = [(link, face, x, c) for (link, face), x, c in zip(self.faces, points, normals)]
         return self.check.failures(joints, contacts=contacts)

@@ -28,7 +28,9 @@ pyramids alone gives for the same contacts, and with ``q1_upper``
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -50,6 +52,14 @@ from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_g
                         verify_posture)
 from ..status import Status
 
+if TYPE_CHECKING:  # names used in annotations only
+    from ..bmi import BilinearProgram, BmiResult, SemidefiniteRelaxation, SequentialSdpOptions
+    from ..bmi.relaxation import SdpSolution
+    from ..grasp.sos import Certificate, GraspGeometry, SosBound
+    from .result import GraspResult
+    from .schema import Problem
+    from .synthesis import GraspPlanner
+
 # Edges of the pyramids inscribed in the nonlinear cones about the final grasp's optimised
 # edges, for its reported bracket (qhull: ~0.1 s for 3 contacts).
 FINAL_PYRAMID_EDGES = 32
@@ -57,8 +67,11 @@ FINAL_PYRAMID_EDGES = 32
 RESTARTS = 3
 
 
-def optimize(problem, method="alternation", iterations=20, progress=None, should_stop=None,
-             start=None, planner=None):
+def optimize(problem: "Problem", method: str = "alternation", iterations: int = 20,
+             progress: Callable[[Progress], None] | None = None,
+             should_stop: Callable[[], bool] | None = None,
+             start: "GraspResult | dict | None" = None,
+             planner: "GraspPlanner | None" = None) -> "GraspResult":
     """Optimise the grasp of ``problem`` by Algorithm 2 (alternation) or 3 (binary search).
 
     Starts from ``start`` (a result of plan() or optimize(), or its JSON; verified for
@@ -94,14 +107,14 @@ class Grasp:
     points: np.ndarray  # x_i, (n, 3), on the admissible region
     normals: np.ndarray  # c_i, (n, 3)
     edges: np.ndarray  # e_i^j, (n, n_e, 3), about the normals
-    joints: dict = None  # with a robot: the hand's posture
-    state: np.ndarray = None  # with a robot: the point of the kinematic program, once known
+    joints: dict[str, float] | None = None  # with a robot: the hand's posture
+    state: np.ndarray | None = None  # with a robot: the point of the kinematic program, once known
 
-    def vertices(self):
+    def vertices(self) -> np.ndarray:
         """V_i^j = [e; x x e] of eq. 22, torques about the unit frame's origin."""
         return primitive_wrenches(self.points, list(self.edges), np.zeros(3))
 
-    def quaternions(self, base):
+    def quaternions(self, base: np.ndarray) -> np.ndarray:
         """Return the rotations (w, x, y, z) taking the canonical edges to these (eq. 13)."""
         quaternions = []
         for edges in self.edges:
@@ -115,18 +128,20 @@ class Evaluation:
     """A grasp with its certified bound (``SosBound``) and its exact world-frame Q1."""
 
     grasp: Grasp
-    bound: object
+    bound: "SosBound"
     q1: float
 
     @property
-    def radius(self):
+    def radius(self) -> float:
         return self.bound.radius
 
 
 class Search:
     """What both algorithms share: the frame, SDP counting, evaluation, history, result."""
 
-    def __init__(self, problem, initial, progress, should_stop, start):
+    def __init__(self, problem: "Problem", initial: "GraspResult",
+                 progress: Callable[[Progress], None] | None,
+                 should_stop: Callable[[], bool] | None, start: float):
         self.problem = problem
         self.initial = initial
         self.progress = progress
@@ -157,7 +172,7 @@ class Search:
 
     # -- grasps ------------------------------------------------------------------------
 
-    def _grasp_of(self, result):
+    def _grasp_of(self, result: "GraspResult") -> Grasp:
         """Return the grasp of a verified result (plan()'s or the start), unit frame."""
         frame = self.frame
         points = frame.from_world([c.position for c in result.contacts])
@@ -174,7 +189,7 @@ class Search:
             edges = [frame.vector_to_local(np.array(c.cone_edges)) for c in result.contacts]
         return Grasp(points, normals, np.array(edges), result.joint_positions)
 
-    def restart_grasps(self):
+    def restart_grasps(self) -> list[Grasp]:
         """Grasps of plan() with RESTARTS other seeds, on the first call only (else []).
 
         Diverse starts for the facet search (``facet_moves``); their SDPs are counted.
@@ -193,7 +208,7 @@ class Search:
                 self._restarts.append(self._grasp_of(planned))
         return self._restarts
 
-    def new_program(self):
+    def new_program(self) -> tuple["BilinearProgram", "GraspGeometry"]:
         """Return (program, geometry): a copy of the grasp program, certificate to add.
 
         Its variables 0 .. program.num_variables - 1 are the grasp's and a robot's.
@@ -201,17 +216,19 @@ class Search:
         return self._program.copy(), self._geometry
 
     @property
-    def faceted(self):
+    def faceted(self) -> bool:
         """Say whether the object has facets (a polyhedron, mesh or cloud) and no robot."""
         return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is None
 
-    def grasp_values(self, grasp, geometry):
+    def grasp_values(self, grasp: Grasp, geometry: "GraspGeometry"
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """(variables, values) pairs of the grasp on the program's geometry."""
         return [(geometry.points, grasp.points), (geometry.axes, grasp.normals),
                 (geometry.quaternions, grasp.quaternions(self.base)),
                 (geometry.edges, grasp.edges)]
 
-    def point_of(self, evaluation, program, geometry, certificate):
+    def point_of(self, evaluation: Evaluation, program: "BilinearProgram",
+                 geometry: "GraspGeometry", certificate: "Certificate") -> np.ndarray | None:
         """Return a certified grasp and its multipliers as a point of ``program``.
 
         None when a robot's posture has no kinematic point for the grasp.
@@ -229,7 +246,7 @@ class Search:
         assign(point, certificate.multipliers, evaluation.bound.multipliers)
         return point
 
-    def grasp_at(self, x, geometry):
+    def grasp_at(self, x: np.ndarray, geometry: "GraspGeometry") -> Grasp | None:
         """Snap the contacts at the point x onto the region, turn their edges onto the normals.
 
         With a robot, x is first restored onto the kinematics (None if that fails).
@@ -246,7 +263,7 @@ class Search:
                  for z, c in zip(geometry.quaternions, normals)]
         return Grasp(points, normals, np.array(edges), joints, state)
 
-    def world(self, grasp):
+    def world(self, grasp: Grasp) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
         """(points, normals, edges) of the grasp in the world frame."""
         world = self.frame.contacts_to_world(Contacts(grasp.points, grasp.normals,
                                                       edges=list(grasp.edges)))
@@ -254,11 +271,11 @@ class Search:
 
     # -- SDPs ----------------------------------------------------------------------------
 
-    def stop_requested(self):
+    def stop_requested(self) -> bool:
         self.cancelled = self.cancelled or bool(self.should_stop())
         return self.cancelled
 
-    def exact_q1(self, grasp):
+    def exact_q1(self, grasp: Grasp) -> float:
         """Return the grasp's exact Q1 in the world frame (qhull, the Appendix).
 
         With nonlinear cones, that of the grasp's pyramids together with the
@@ -274,7 +291,7 @@ class Search:
         wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
         return exact_q1(wrenches, self.problem.wrench_weights).value
 
-    def evaluate(self, grasp, floor=None):
+    def evaluate(self, grasp: Grasp | None, floor: float | None = None) -> Evaluation | None:
         """Measure the grasp's exact Q1 and certify it (step 1 of Algorithm 2).
 
         None if there is no grasp, if cancelled, if the SDP fails, if the exact Q1 is not
@@ -301,7 +318,7 @@ class Search:
         self.solve_seconds += bound.seconds
         return bound
 
-    def solve_sdp(self, relaxation):
+    def solve_sdp(self, relaxation: "SemidefiniteRelaxation") -> "SdpSolution | None":
         """One SDP (a step of Algorithm 2), counted and reported; None if cancelled."""
         if self.stop_requested():
             return None
@@ -311,7 +328,8 @@ class Search:
         self._report()
         return solution
 
-    def solve(self, problem, options):
+    def solve(self, problem: "BilinearProgram | SemidefiniteRelaxation",
+              options: "SequentialSdpOptions") -> "BmiResult":
         """Algorithm 1 on a program or relaxation, reporting its SDPs as progress."""
         def report(step):
             self._report(rank_residual=step.rank_residual,
@@ -325,7 +343,7 @@ class Search:
 
     # -- reporting -----------------------------------------------------------------------
 
-    def record(self, evaluation):
+    def record(self, evaluation: Evaluation) -> None:
         """Append one iteration's current grasp to the history and report it."""
         self.current = evaluation
         self.history.append(self._entry(evaluation))
@@ -351,7 +369,7 @@ class Search:
                                rank_residual=rank_residual, lower_bound=best["lower_bound"],
                                q1=best["q1"], elapsed_seconds=time.perf_counter() - self.start))
 
-    def result(self):
+    def result(self) -> "GraspResult":
         """plan()'s result with the best verified grasp, its bound and the history."""
         # The start stands for itself (plan() verified it); others must beat its exact Q1
         # and verify. The best is by the certified bound, what the algorithms raise and

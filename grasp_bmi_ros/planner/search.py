@@ -9,6 +9,8 @@ through a narrow interface only: ``current``, ``weight_inverse``, ``new_program`
 """
 
 import itertools
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +19,11 @@ from ..bmi.linearization import linearize, variable_indices
 from ..grasp.sos import add_certificate, set_radius
 from .facet_moves import move_to_another_facet
 from ..status import Status
+
+if TYPE_CHECKING:  # names used in annotations only
+    from ..bmi import BilinearProgram
+    from ..grasp.sos import Certificate, GraspGeometry
+    from .optimization import Evaluation, Search
 
 # Algorithm 2, step 2: a trust-region step on the first-order model of the BMI. The
 # region's radius over the contacts, cone axes and edges (on the unit-size object) starts
@@ -43,7 +50,7 @@ ANCHOR_WEIGHT = 0.1
 BRACKET_GROWTH = 1.25
 
 
-def bilinear_alternation(search, iterations):
+def bilinear_alternation(search: "Search", iterations: int) -> None:
     """Algorithm 2: step 1 certifies V (search.evaluate), step 2 moves V.
 
     The paper's step 2 fixes the multipliers L2 of step 1 and solves the BMI in V. We
@@ -57,7 +64,7 @@ def bilinear_alternation(search, iterations):
     """
     step = TrustRegionStep(search)
 
-    def climb(evaluation):
+    def climb(evaluation: "Evaluation") -> "Evaluation":
         return _climb(step, evaluation)
 
     iteration = 0
@@ -102,7 +109,7 @@ class TrustRegionStep:
     snapped onto the contact region and certified by step 1 again.
     """
 
-    def __init__(self, search):
+    def __init__(self, search: "Search"):
         self.search = search
         self.program, self.geometry, self.certificate = quality_program(
             search, for_relaxation=False)
@@ -111,7 +118,7 @@ class TrustRegionStep:
         self.multipliers = variable_indices(
             self.certificate.multipliers[:, *np.triu_indices(7)])
 
-    def climb(self, evaluation):
+    def climb(self, evaluation: "Evaluation") -> Iterator["Evaluation"]:
         """Yield the current grasp after each step from ``evaluation``; stop if cancelled.
 
         The region grows after a step that raised the certified bound and shrinks after
@@ -128,7 +135,7 @@ class TrustRegionStep:
                 radius *= TRUST_SHRINK
             yield evaluation
 
-    def take(self, current, radius):
+    def take(self, current: "Evaluation", radius: float) -> "Evaluation | None":
         """Return the certified grasp one step reaches if it beats ``current``, else None."""
         search = self.search
         point = search.point_of(current, self.program, self.geometry, self.certificate)
@@ -147,7 +154,8 @@ class TrustRegionStep:
         return candidate
 
 
-def quality_program(search, radius=None, for_relaxation=True):
+def quality_program(search: "Search", radius: float | None = None, for_relaxation: bool = True
+                    ) -> tuple["BilinearProgram", "GraspGeometry", "Certificate"]:
     """Build the BMI of Algorithm 3: the search's grasp program under eq. 28's certificate.
 
     Returns (program, geometry, certificate); ``radius`` and ``for_relaxation`` as in
@@ -166,7 +174,7 @@ def _climb(step, evaluation):
     return evaluation
 
 
-def binary_search(search, iterations):
+def binary_search(search: "Search", iterations: int) -> None:
     """Algorithm 3: bisect r; at each r one BMI over L1, L2, V, x, e, c together.
 
     The BMI is built once with r as a replaceable constant. The bracket starts at the

@@ -34,6 +34,7 @@ from .result import Contact, GraspResult, Progress
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
+    from ..grasp.finger_contacts import CylinderGeometry, FaceGeometry, SphereGeometry
     from ..grasp.force_closure import GraspVariables
     from ..grasp.posture import PostureVariables
     from .schema import Problem
@@ -398,8 +399,11 @@ def checked_by(result: GraspResult) -> str:
     return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
 
 
-def record_grasp(problem, points, normals, forces, edges, result, region_distance,
-                 links=None, torsions=None, inscribed_edges=None):
+def record_grasp(problem: Problem, points: np.ndarray, normals: np.ndarray,
+                 forces: np.ndarray, edges: list[np.ndarray] | None, result: GraspResult,
+                 region_distance: float, links: list[str | None] | None = None,
+                 torsions: np.ndarray | None = None,
+                 inscribed_edges: list[np.ndarray] | None = None) -> None:
     """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
 
     ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None;
@@ -454,7 +458,10 @@ def _verify_posture(structure, x, points, normals, result):
                    structure.collisions)
 
 
-def verify_posture(check, faces, joints, points, normals, result, collisions=None):
+def verify_posture(check: PostureCheck,
+                   faces: list[tuple[str, FaceGeometry | SphereGeometry | CylinderGeometry]],
+                   joints: dict[str, float], points: np.ndarray, normals: np.ndarray,
+                   result: GraspResult, collisions: CollisionCheck | None = None) -> None:
     """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
 
     ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
