@@ -1,5 +1,7 @@
 """The planner API: plain dataclasses in (``Problem``), plain dataclasses out (``GraspResult``)."""
 
+from collections.abc import Callable
+
 from .files import load_problem
 from .result import Contact, GraspResult, Progress
 from .schema import Problem, problem_from_dict
@@ -18,7 +20,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> Callable[..., GraspResult]:
     # optimize() needs scipy.optimize (0.1-0.2 s to import): loaded when first asked for.
     if name == "optimize":
         from .optimization import optimize

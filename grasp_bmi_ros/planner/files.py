@@ -8,6 +8,7 @@ numbers such as ``1e-3`` are floats as in YAML 1.2 (YAML 1.1 wants ``1.0e-3`` an
 
 import re
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -25,7 +26,7 @@ StrictLoader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-def load_yaml(text: str, what: str):
+def load_yaml(text: str, what: str) -> Any:
     """Parse YAML ``text`` with ``StrictLoader``; errors are InputErrors of ``what``."""
     loader = None
     try:

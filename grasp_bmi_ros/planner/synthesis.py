@@ -10,7 +10,7 @@ on this object can have. Results are mapped back to the world frame and checked 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 import threading
 import time
 from collections import OrderedDict
@@ -401,7 +401,7 @@ def checked_by(result: GraspResult) -> str:
 
 def record_grasp(problem: Problem, points: np.ndarray, normals: np.ndarray,
                  forces: np.ndarray, edges: list[np.ndarray] | None, result: GraspResult,
-                 region_distance: float, links: list[str | None] | None = None,
+                 region_distance: float, links: Sequence[str | None] | None = None,
                  torsions: np.ndarray | None = None,
                  inscribed_edges: list[np.ndarray] | None = None) -> None:
     """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
