@@ -8,7 +8,7 @@ contact region with exact cone edges, certified by the SDP of step 1
 (``sos.certified_radius``) and measured by the exact Q1 in the world frame
 (``quality.exact_q1``, qhull): neither number depends on how well a BMI converged. The
 result is the best of these grasps by exact Q1 that verifies (forces from an LP, then
-``synthesis.record_grasp``); the start is one of them. With a robot, the hand's posture
+``verification.verify_grasp``); the start is one of them. With a robot, the hand's posture
 moves with the grasp (``hand_posture``).
 
 Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
@@ -48,8 +48,8 @@ from .result import Progress
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
-from .synthesis import (POSTURE_CHECKED, checked_by, edges_about, plan, record_grasp,
-                        verify_posture)
+from .synthesis import edges_about, plan
+from .verification import POSTURE_CHECKED, checked_by, verify_grasp, verify_posture
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -429,14 +429,17 @@ class Search:
             inscribed = [np.vstack([e, linearized_cone_edges(n, mu, FINAL_PYRAMID_EDGES,
                                                              e[0] - (e[0] @ n) * n)])
                          for e, n in zip(edges, normals)]
-            record_grasp(self.problem, points, normals, forces, None, result,
-                         region_distance * self.size, links, inscribed_edges=inscribed)
+            grasp = verify_grasp(self.problem, points, normals, forces, None,
+                                 region_distance * self.size, links, inscribed_edges=inscribed)
         else:
-            record_grasp(self.problem, points, normals, forces, edges, result,
-                         region_distance * self.size, links)
+            grasp = verify_grasp(self.problem, points, normals, forces, edges,
+                                 region_distance * self.size, links)
+        posture = None
         if self.posture is not None:
-            verify_posture(self.posture.check, self.posture.faces, evaluation.grasp.joints,
-                           points, normals, result, self.posture.collisions)
+            posture = verify_posture(self.posture.check, self.posture.faces,
+                                     evaluation.grasp.joints, points, normals,
+                                     self.posture.collisions)
+        result.record(grasp, posture)
         return not result.verification["reasons"]
 
 

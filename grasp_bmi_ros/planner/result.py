@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
 
 from ..status import Status
+
+if TYPE_CHECKING:  # names used in annotations only
+    from .verification import GraspVerdict, PostureVerdict
 
 
 @dataclass
@@ -76,6 +80,23 @@ class GraspResult:
     min_self_clearance: float | None = None
     min_self_clearance_pair: list[str] | None = None
     self_collision_disabled: list[list[str]] | None = None
+
+    def record(self, grasp: GraspVerdict, posture: PostureVerdict | None = None) -> None:
+        """Set what ``verify_grasp`` (and with a robot ``verify_posture``) computed."""
+        self.verification = dict(grasp.verification, reasons=list(grasp.verification["reasons"]))
+        self.q1 = grasp.q1
+        if not grasp.exact:
+            self.q1_upper = grasp.q1_upper
+        self.q1_bound = grasp.q1_bound
+        self.contacts = list(grasp.contacts)
+        if posture is None:
+            return
+        for name, value in posture.clearances.items():
+            setattr(self, name, value)
+        self.joint_positions = posture.joint_positions
+        self.link_poses = posture.link_poses
+        self.verification["posture"] = not posture.failures
+        self.verification["reasons"].extend(posture.failures)
 
     def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""

@@ -18,7 +18,8 @@ from ..grasp.collision import CollisionCheck, CollisionModel
 from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck
 from .result import Contact, GraspResult
-from .synthesis import REGION_TOLERANCE, checked_by, new_result, record_grasp, verify_posture
+from .synthesis import REGION_TOLERANCE, new_result
+from .verification import checked_by, verify_grasp, verify_posture
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -64,8 +65,9 @@ def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
     links = None
     if problem.robot is not None:
         links = [link for link, _ in problem.robot.contact_faces]
-    record_grasp(problem, points, normals, forces, edges, result, float(off_region.max()),
-                 links)
+    grasp = verify_grasp(problem, points, normals, forces, edges, float(off_region.max()),
+                         links)
+    posture = None
     if problem.robot is not None:
         joints = data.get("joint_positions")
         if not isinstance(joints, dict) or set(joints) != set(problem.robot.limits):
@@ -73,9 +75,10 @@ def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
         robot = problem.robot
         faces = [(link, finger_geometry(robot.model, link, spec))
                  for link, spec in robot.contact_faces]
-        verify_posture(PostureCheck(robot.model, robot.limits), faces,
-                       {k: float(v) for k, v in joints.items()}, points, normals, result,
-                       CollisionCheck(CollisionModel.of_problem(problem)))
+        posture = verify_posture(PostureCheck(robot.model, robot.limits), faces,
+                                 {k: float(v) for k, v in joints.items()}, points, normals,
+                                 CollisionCheck(CollisionModel.of_problem(problem)))
+    result.record(grasp, posture)
     if result.verification["reasons"]:
         raise InputError("start", "is not a verified grasp of this problem: "
                          + "; ".join(result.verification["reasons"]))

@@ -10,7 +10,7 @@ on this object can have. Results are mapped back to the world frame and checked 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 import threading
 import time
 from collections import OrderedDict
@@ -26,22 +26,20 @@ from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSe
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
-from ..grasp.quality import (Q1_CONE_EDGES, canonical_cone_edges, skew, verify_force_closure,
-                             verify_on_surface)
+from ..grasp.quality import canonical_cone_edges, skew
 from ..grasp.quaternion import rotation_matrix
 from ..grasp.unit_frame import Contacts, UnitFrame
-from .result import Contact, GraspResult, Progress
+from .result import GraspResult, Progress
+from .verification import POSTURE_CHECKED, checked_by, verify_grasp, verify_posture
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
-    from ..grasp.finger_contacts import CylinderGeometry, FaceGeometry, SphereGeometry
     from ..grasp.force_closure import GraspVariables
     from ..grasp.posture import PostureVariables
     from .schema import Problem
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
-VERIFY_TOLERANCE = 1e-5
 
 
 class GraspPlanner:
@@ -371,10 +369,15 @@ def _accept(problem, structure, x, result):
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
-    record_grasp(problem, world.points, world.normals, world.forces, world.edges, result,
-                 off_region * frame.size, links, world.torsions)
+    grasp_verdict = verify_grasp(problem, world.points, world.normals, world.forces,
+                                 world.edges, off_region * frame.size, links, world.torsions)
+    posture_verdict = None
     if structure.posture is not None:
-        _verify_posture(structure, x, world.points, world.normals, result)
+        posture_verdict = verify_posture(
+            structure.posture_check, structure.posture.faces,
+            joint_positions(x, structure.posture.robot), world.points, world.normals,
+            structure.collisions)
+    result.record(grasp_verdict, posture_verdict)
     reasons = result.verification["reasons"]
     if reasons:
         result.status = Status.NOT_CONVERGED
@@ -384,110 +387,6 @@ def _accept(problem, structure, x, result):
     result.message = "force closure verified by " + checked_by(result) + (
         POSTURE_CHECKED if structure.posture else "")
     return True
-
-
-# What verified a robot's grasp besides force closure (verify_posture's checks).
-POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
-                   "object, the obstacles and each other (bar the pairs listed in "
-                   "self_collision_disabled, and not at all with robot.self_collision "
-                   "false) by exact distances (FCL)")
-
-
-def checked_by(result: GraspResult) -> str:
-    """Say what verified the recorded grasp's force closure (the LP runs near the boundary)."""
-    lp = result.verification.get("lp_margin") is not None
-    return "LP and qhull" if lp else "qhull (its wrench-hull facets)"
-
-
-def record_grasp(problem: Problem, points: np.ndarray, normals: np.ndarray,
-                 forces: np.ndarray, edges: list[np.ndarray] | None, result: GraspResult,
-                 region_distance: float, links: Sequence[str | None] | None = None,
-                 torsions: np.ndarray | None = None,
-                 inscribed_edges: list[np.ndarray] | None = None) -> None:
-    """Verify a world-frame grasp by LP and qhull; record contacts, q1 and verification.
-
-    ``edges`` holds one (n_e, 3) array per contact (linearized cones) or is None;
-    ``torsions`` one torque about the normal per soft contact, or None. The
-    status is the caller's to set, from ``result.verification["reasons"]``, once it has
-    added its own checks. ``inscribed_edges``: rays in the nonlinear cones that join the
-    pyramids of Q1's lower bound (``verify_force_closure``).
-    """
-    pose = problem.object.pose
-    check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
-                                 pose.position, edges=edges, tol=VERIFY_TOLERANCE,
-                                 weight=problem.wrench_weights, frame_rotation=pose.rotation,
-                                 torsional_friction=problem.torsional_friction,
-                                 torsions=torsions, inscribed_edges=inscribed_edges)
-    result.verification = {
-        "force_closure": check.ok,
-        "reasons": list(check.reasons),
-        "grasp_map_rank": check.rank,
-        "wrench_rank": check.wrench_rank,
-        "equilibrium_residual": check.equilibrium_residual,
-        "worst_cone_violation": check.worst_cone_violation,
-        "lp_margin": check.lp_margin,
-        "max_region_distance": region_distance,
-    }
-    # Meshes and point clouds: each contact on the measured surface itself, checked here
-    # against the mesh or cloud rather than the admissible facets it was planned on.
-    distance, angle, reasons = verify_on_surface(problem.object.shape, pose.to_local(points),
-                                                 pose.vector_to_local(normals))
-    if distance is not None:
-        result.verification["max_surface_distance"] = distance
-        result.verification["max_surface_angle"] = angle
-        result.verification["reasons"] += reasons
-    result.q1 = check.q1
-    if edges is None:
-        result.q1_upper = check.q1_upper
-        result.q1_bound = (f"inscribed {Q1_CONE_EDGES}-edge pyramids: a lower bound of the "
-                           "cones' Q1 (q1_upper: an upper bound)")
-    else:
-        result.q1_bound = "exact for the linearized cones"
-    links = links or [None] * len(points)
-    result.contacts = [
-        Contact(p.tolist(), n.tolist(), f.tolist(),
-                None if edges is None else edges[i].tolist(), links[i],
-                None if torsions is None else float(torsions[i]))
-        for i, (p, n, f) in enumerate(zip(points, normals, forces))
-    ]
-
-
-def _verify_posture(structure, x, points, normals, result):
-    verify_posture(structure.posture_check, structure.posture.faces,
-                   joint_positions(x, structure.posture.robot), points, normals, result,
-                   structure.collisions)
-
-
-def verify_posture(check: PostureCheck,
-                   faces: list[tuple[str, FaceGeometry | SphereGeometry | CylinderGeometry]],
-                   joints: dict[str, float], points: np.ndarray, normals: np.ndarray,
-                   result: GraspResult, collisions: CollisionCheck | None = None) -> None:
-    """Forward kinematics through yourdfpy: joint limits, and every face on its contact.
-
-    ``faces`` holds one (link, finger geometry) per contact, ``points`` and ``normals``
-    the world contacts; records the joints, the link poses and the verdict in ``result``.
-    With ``collisions`` (a ``CollisionCheck``) the links' exact distances to the object,
-    the obstacles and each other are checked too, and the least are recorded.
-    """
-    contacts = [(link, face, x, c) for (link, face), x, c in zip(faces, points, normals)]
-    failures = check.failures(joints, contacts=contacts)
-    poses = check.poses(joints)
-    if collisions is not None:
-        report = collisions.check(poses)
-        failures += report.failures
-        result.min_clearance = report.min_clearance
-        result.min_clearance_link = report.min_clearance_link
-        result.min_self_clearance = report.min_self_clearance
-        result.min_self_clearance_pair = report.min_self_clearance_pair and \
-            list(report.min_self_clearance_pair)
-        result.self_collision_disabled = [list(pair) for pair in collisions.model.disabled]
-    result.joint_positions = joints
-    result.link_poses = {link: {"position": pose[:3, 3].tolist(),
-                                "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat()
-                                .tolist()}
-                         for link, pose in poses.items()}
-    result.verification["posture"] = not failures
-    result.verification["reasons"].extend(failures)
 
 
 def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) -> np.ndarray:
