@@ -134,13 +134,13 @@ def test_result_json_has_the_contract_fields():
 def test_a_polished_grasp_that_fails_verification_is_never_reported(monkeypatch):
     import dataclasses
 
-    import grasp_bmi_ros.planner.synthesis as synthesis
-    real = synthesis.verify_force_closure
+    import grasp_bmi_ros.planner.verification as verification
+    real = verification.verify_force_closure
 
     def failing(*args, **kwargs):
         return dataclasses.replace(real(*args, **kwargs), ok=False, reasons=["refused"])
 
-    monkeypatch.setattr(synthesis, "verify_force_closure", failing)
+    monkeypatch.setattr(verification, "verify_force_closure", failing)
     problem = problem_from_dict({"object": OBJECTS["sphere"], "max_iterations": 4,
                                  "attempts": 1})
     result = GraspPlanner().plan(problem)
