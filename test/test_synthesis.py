@@ -146,3 +146,23 @@ def test_a_polished_grasp_that_fails_verification_is_never_reported(monkeypatch)
     result = GraspPlanner().plan(problem)
     assert result.status == "not_converged"
     assert result.message == "independent check failed: refused"
+
+
+def test_recording_verdicts_copies_reasons_and_keeps_what_they_did_not_check():
+    from grasp_bmi_ros.planner.result import Contact, GraspResult
+    from grasp_bmi_ros.planner.verification import GraspVerdict, PostureVerdict
+
+    grasp = GraspVerdict({"force_closure": True, "reasons": [], "lp_margin": None}, 0.5,
+                         "exact for the linearized cones", [Contact([0, 0, 1], [0, 0, 1],
+                                                                    [0, 0, -1])], exact=True)
+    posture = PostureVerdict({"j": 0.1}, {}, ["link l1 penetrates the object"])
+    result = GraspResult(status="not_converged", q1_upper=0.9, min_clearance=0.02)
+    result.record(grasp, posture)
+    assert result.q1 == 0.5 and result.q1_upper == 0.9 and result.min_clearance == 0.02
+    assert list(result.verification) == ["force_closure", "reasons", "lp_margin", "posture"]
+    assert result.verification["posture"] is False
+    assert result.verification["reasons"] == ["link l1 penetrates the object"]
+    assert grasp.verification["reasons"] == []  # the verdict is not changed by recording
+    result.record(GraspVerdict(grasp.verification, 0.4, "bound", [], exact=False,
+                               q1_upper=0.6))
+    assert result.q1_upper == 0.6 and "posture" not in result.verification
