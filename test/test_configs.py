@@ -4,6 +4,7 @@ That is a converged, verified grasp, or (the two no-grasp examples) a proof that
 exists.
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -40,3 +41,14 @@ def test_each_shipped_problem_plans_as_documented(name):
                                  torsions=torsions)
     assert check.ok, check.reasons
     assert np.isclose(check.q1, result.q1)
+
+
+def test_warm_plans_of_the_linearized_can_keep_converging():
+    # A node serves one problem with many seeds from one planner. These postures are
+    # sensitive to the last bit of the cone rows (friction.add_rotated_edges): the
+    # regression this guards against left seeds 1-3 not converged after 100 iterations.
+    problem = load_problem(CONFIG / "robot_cylinder_linearized.yaml")
+    planner = GraspPlanner()
+    for seed in range(4):
+        result = planner.plan(dataclasses.replace(problem, seed=seed))
+        assert result.status == "converged", (seed, result.message)

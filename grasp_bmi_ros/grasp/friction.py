@@ -51,10 +51,12 @@ def add_rotated_edges(program, quaternion, axis, mu, n_edges, name):
     base = canonical_cone_edges(mu, n_edges)
     for j in range(n_edges):
         program.add_equality_constraint(edges[j] - rotation @ base[j])  # eq. 13
-    # Valid redundant rows |e^j| = 1 (a rotation keeps lengths): they tighten the
-    # relaxation of the edge block a great deal. Only the lengths: the products e^j . e^k
-    # of different edges are not kept.
-    program.add_equality_constraint([dot(e, e) - 1.0 for e in edges])
+    # Valid redundant rows |e^j|^2 = |e_0^j|^2 (a rotation keeps lengths): they tighten
+    # the relaxation of the edge block a great deal. Only the lengths: the products
+    # e^j . e^k of different edges are not kept. |e_0^j|^2 is 1 - 1 ulp here, and the
+    # rows must agree with eq. 13 to the last bit: with 1.0 the linearized can's warm
+    # plans (config/robot_cylinder_linearized.yaml, seeds 1-3) stopped converging.
+    program.add_equality_constraint([dot(e, e) - b @ b for e, b in zip(edges, base)])
     return edges
 
 
