@@ -36,7 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_scales, svec_to_matrix
+from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
+                         svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -272,16 +273,12 @@ def draw_program_points(relaxation, z, count, rng):
     """Yield ``count`` points of the program's variables drawn about a relaxation's point.
 
     Each block's variables come from N(x_k, X_k - x_k x_k'), its moments in ``z`` (the
-    randomisation step of Section 2.3), the others keep z's values: starts for a polish
-    when z's own x is not enough.
+    randomisation step of Section 2.3, ``draw_about``), the others keep z's values:
+    starts for a polish when z's own x is not enough.
     """
-    roots = []
-    for k, members in enumerate(relaxation.components):
-        x, X = relaxation.component_moments(z, k)
-        values, vectors = np.linalg.eigh(X - np.outer(x, x))
-        roots.append((members, x, vectors * np.sqrt(np.clip(values, 0.0, None))))
+    moments = [relaxation.component_moments(z, k) for k in range(len(relaxation.components))]
     for _ in range(count):
         point = relaxation.variables(z)
-        for members, x, root in roots:
-            point[members] = x + root @ rng.standard_normal(len(x))
+        for members, drawn in zip(relaxation.components, draw_about(moments, rng)):
+            point[members] = drawn
         yield point

@@ -334,6 +334,17 @@ class SemidefiniteRelaxation:
         return z[members], X
 
 
+def draw_about(moments: list[tuple[np.ndarray, np.ndarray]],
+               rng: np.random.Generator) -> list[np.ndarray]:
+    """One draw per block from N(x_k, X_k - x_k x_k') (the randomisation of Section 2.3)."""
+    points = []
+    for x, X in moments:
+        values, vectors = np.linalg.eigh(X - np.outer(x, x))
+        root = vectors * np.sqrt(np.clip(values, 0.0, None))
+        points.append(x + root @ rng.standard_normal(len(x)))
+    return points
+
+
 def svec_scales(size: int) -> list[float]:
     """Row scales of svec: 1 on the diagonal, sqrt(2) off it (column-major upper triangle)."""
     return [1.0 if i == j else _SQRT2 for j in range(size) for i in range(j + 1)]

@@ -40,7 +40,7 @@ import numpy as np
 from .polish import polisher_for
 from .polynomial import evaluate
 from .program import BilinearProgram
-from .relaxation import SemidefiniteRelaxation
+from .relaxation import SemidefiniteRelaxation, draw_about
 from ..status import Status
 
 _TIGHT_BELOW_GAP = 1e-3
@@ -322,7 +322,7 @@ class _Run:
             candidate = self.relaxation.variables(z)
             if k:
                 for members, point in zip(self.relaxation.components,
-                                          self._draw(moments, self.polish_rng)):
+                                          draw_about(moments, self.polish_rng)):
                     candidate[members] = point
             result.polish_attempts += 1
             x, _ = polisher.polish(candidate, self.options.polish_tolerance)
@@ -387,16 +387,7 @@ class _Run:
         """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
         if not (self.options.randomize and draw):
             return [x for x, _ in moments]
-        return self._draw(moments, self.rng)
-
-    @staticmethod
-    def _draw(moments, rng):
-        points = []
-        for x, X in moments:
-            values, vectors = np.linalg.eigh(X - np.outer(x, x))
-            root = vectors * np.sqrt(np.clip(values, 0.0, None))
-            points.append(x + root @ rng.standard_normal(len(x)))
-        return points
+        return draw_about(moments, self.rng)
 
     def _spread(self, points):
         """Place per-block linearisation points into a vector over the lifted z."""

@@ -94,7 +94,7 @@ def optimize(problem: "Problem", method: str = "alternation", iterations: int = 
     if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
-    search = Search(problem, initial, progress, should_stop, started)
+    search = Search(problem, initial, progress, should_stop, started, planner)
     if search.current is not None:
         ALGORITHMS[method](search, int(iterations))
     return search.result()
@@ -141,8 +141,10 @@ class Search:
 
     def __init__(self, problem: "Problem", initial: "GraspResult",
                  progress: Callable[[Progress], None] | None,
-                 should_stop: Callable[[], bool] | None, start: float):
+                 should_stop: Callable[[], bool] | None, start: float,
+                 planner: "GraspPlanner | None" = None):
         self.problem = problem
+        self.planner = planner  # the caller's, for the restarts' plans (as for plan())
         self.initial = initial
         self.progress = progress
         self.should_stop = should_stop or (lambda: False)
@@ -201,7 +203,7 @@ class Search:
             if self.stop_requested():
                 break
             planned = plan(dataclasses.replace(self.problem, seed=self.problem.seed + seed),
-                           should_stop=self.should_stop)
+                           should_stop=self.should_stop, planner=self.planner)
             self.sdp_calls += planned.sdp_calls
             self.solve_seconds += planned.solve_seconds
             if planned.status == Status.CONVERGED:
