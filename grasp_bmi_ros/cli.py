@@ -9,6 +9,7 @@ import re
 import sys
 
 from .commands import ik, optimize, plan, reachability
+from .commands.common import StickyInterrupt
 from .errors import InputError
 
 # Each registers its arguments only; what it runs is imported when it runs, so that
@@ -53,15 +54,17 @@ def glue_negative_values(argv):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(glue_negative_values(argv))
-    try:
-        return args.func(args)
-    except InputError as error:
-        print(f"grasp-bmi: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        # Ctrl-C before there is anything to report (loading a mesh, a robot, ...).
-        print(f"grasp-bmi: {args.command}: cancelled (Ctrl-C)", file=sys.stderr)
-        return EXIT_NO_RESULT
+    with StickyInterrupt() as interrupt:
+        try:
+            return args.func(args)
+        except InputError as error:
+            print(f"grasp-bmi: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            interrupt.caught()
+            # Ctrl-C before there is anything to report (loading a mesh, a robot, ...).
+            print(f"grasp-bmi: {args.command}: cancelled (Ctrl-C)", file=sys.stderr)
+            return EXIT_NO_RESULT
 
 
 if __name__ == "__main__":

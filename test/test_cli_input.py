@@ -279,3 +279,24 @@ def test_solver_flag_plans_through_cvxpy_and_refuses_what_is_not_installed(tmp_p
     done = run_cli("plan", "--problem", SPHERE, "--solver", "NO_SUCH_SOLVER")
     assert done.returncode == 2 and len(done.stderr.splitlines()) == 1
     assert done.stderr.startswith("grasp-bmi: --solver: ") and "SCS" in done.stderr
+
+
+def test_a_ctrl_c_swallowed_by_except_baseexception_is_raised_again():
+    # trimesh's imports catch BaseException: the Ctrl-C of a mesh load must not vanish.
+    from grasp_bmi_ros.commands.common import StickyInterrupt
+
+    before, seen = signal.getsignal(signal.SIGINT), []
+    with StickyInterrupt() as interrupt:
+        try:
+            try:
+                signal.raise_signal(signal.SIGINT)
+            except BaseException:
+                seen.append("swallowed")
+            deadline = time.monotonic() + 2
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
+        except KeyboardInterrupt:
+            interrupt.caught()
+            seen.append(("raised again", time.monotonic() < deadline - 1.5))
+    assert seen == ["swallowed", ("raised again", True)]
+    assert signal.getsignal(signal.SIGINT) is before

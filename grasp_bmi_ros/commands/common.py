@@ -43,6 +43,42 @@ class ProgressLine:
             self.stream.flush()
 
 
+class StickyInterrupt:
+    """The SIGINT handler outside a solve: a Ctrl-C that cannot be lost.
+
+    trimesh's imports and some of its methods catch BaseException, so a KeyboardInterrupt
+    raised inside them vanishes and a mesh load would go on for seconds. Until ``caught``
+    is called (or the context ends), the interrupt is raised again every RETRY seconds.
+    """
+
+    RETRY = 0.1
+
+    def __init__(self):
+        self.pending = threading.Event()
+
+    def __enter__(self):
+        self._previous = signal.signal(signal.SIGINT, self)
+        return self
+
+    def __exit__(self, *exc):
+        self.pending.clear()
+        signal.signal(signal.SIGINT, self._previous)
+
+    def __call__(self, *_):
+        self.pending.set()
+        timer = threading.Timer(self.RETRY, self._again)
+        timer.daemon = True
+        timer.start()
+        raise KeyboardInterrupt
+
+    def _again(self):
+        if self.pending.is_set():
+            _thread.interrupt_main()
+
+    def caught(self):
+        self.pending.clear()
+
+
 class CancelOnInterrupt:
     """While active, Ctrl-C asks the solver to stop after its current SDP.
 
