@@ -33,11 +33,12 @@ import weakref
 
 import clarabel
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
-                         svec_to_matrix)
+from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
+                         svec_scales, svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -53,6 +54,8 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
+# The dense step (_dense_step) keeps inequalities this close to their bound to first order.
+_NEAR_ACTIVE = 1e-2
 
 
 class Polisher:
@@ -97,16 +100,41 @@ class Polisher:
         cols = np.concatenate([self._lin_i, self._q_i, self._q_j])
         keys = cols * m + rows  # CSC order: by column, then by row
         unique, self._slot = np.unique(keys, return_inverse=True)
-        self._jac_rows, jac_cols = unique % m, unique // m
+        self._jac_rows, self._jac_cols = unique % m, unique // m
         # A = [-J, -[I; 0]] in CSC, built by hand so that explicit zeros stay in the
         # pattern (Clarabel's update() needs the same nonzeros every step).
         k = self._num_zero
-        per_column = np.bincount(jac_cols, minlength=n)
+        per_column = np.bincount(self._jac_cols, minlength=n)
         self._indptr = np.concatenate([[0], np.cumsum(per_column),
                                        len(unique) + np.arange(1, k + 1)])
         self._indices = np.concatenate([self._jac_rows, np.arange(k)])
         self.num_jacobian_entries = len(unique)
+        self._index_normal_equations()
         self._solver = None
+
+    def _index_normal_equations(self):
+        """Pairs of Jacobian entries that share a row, for J'J without BLAS (_dense_step).
+
+        Only the equality and nonnegative rows: Lorentz cones and PSD matrices enter the
+        dense step through a few combined rows, whose entries are kept per cone.
+        """
+        n = self.num_variables
+        plain = np.zeros(self.num_rows, dtype=bool)
+        plain[self._zero_rows] = plain[self._nonnegative_rows] = True
+        by_row = {}
+        for entry, row in enumerate(self._jac_rows):
+            if plain[row]:
+                by_row.setdefault(row, []).append(entry)
+        pairs = [(a, b) for entries in by_row.values() for a in entries for b in entries]
+        pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+        self._pair_a, self._pair_b = pairs[:, 0], pairs[:, 1]
+        self._pair_keys = self._jac_cols[self._pair_a] * n + self._jac_cols[self._pair_b]
+        self._cone_entries = {}
+        for first, length in self._lorentz + [(f, length) for f, length, _ in self._psd]:
+            entries = np.flatnonzero((self._jac_rows >= first)
+                                     & (self._jac_rows < first + length))
+            self._cone_entries[first] = (entries, self._jac_rows[entries] - first,
+                                         self._jac_cols[entries])
 
     def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
@@ -120,10 +148,10 @@ class Polisher:
 
     def values(self, x: np.ndarray) -> np.ndarray:
         """Every row of the program at x (PSD rows in scaled svec order)."""
-        values = self._constants.copy()
-        np.add.at(values, self._lin_r, self._lin_v * x[self._lin_i])
-        np.add.at(values, self._q_r, self._q_v * x[self._q_i] * x[self._q_j])
-        return values
+        m = self.num_rows
+        return (self._constants
+                + np.bincount(self._lin_r, self._lin_v * x[self._lin_i], minlength=m)
+                + np.bincount(self._q_r, self._q_v * x[self._q_i] * x[self._q_j], minlength=m))
 
     def jacobian_entries(self, x: np.ndarray) -> np.ndarray:
         """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""
@@ -137,7 +165,8 @@ class Polisher:
             return np.array([r for k, first, length, _ in self._blocks if k == kind
                              for r in range(first, first + length)], dtype=int)
         self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
-        lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
+        self._lorentz = lorentz = [(first, length) for k, first, length, _ in self._blocks
+                                   if k == "lorentz"]
         self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
         self._lorentz_tails = np.array([r for first, length in lorentz
                                         for r in range(first + 1, first + length)], dtype=int)
@@ -188,24 +217,96 @@ class Polisher:
                 return x, step
             if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
-            target = self._step(x, worst, damping)
-            if target is None:
-                break
-            trials, violations = [], []
-            for fraction in _STEP_FRACTIONS:
-                trials.append(x + fraction * (target - x))
-                violations.append(self.violation(trials[-1]))
-                if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                    break  # the quadratic phase: no need to look at shorter steps
-            best = int(np.argmin(violations))
-            if violations[best] <= min_progress * worst:
-                x, worst = trials[best], violations[best]
+            # The dense step first; the QP only where it does not make the progress asked.
+            trial, violation = self._line_search(x, worst, self._dense_step(x, damping))
+            if trial is None or violation > min_progress * worst:
+                trial, violation = self._line_search(x, worst, self._step(x, worst, damping))
+                if trial is None:
+                    break
+            if violation <= min_progress * worst:
+                x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
             elif damping < MAX_DAMPING:
                 damping *= 10.0
             else:
                 break
         return None, step
+
+    def _line_search(self, x, worst, target):
+        """(x + fraction (target - x), its violation) for the best of _STEP_FRACTIONS."""
+        if target is None:
+            return None, np.inf
+        trials, violations = [], []
+        for fraction in _STEP_FRACTIONS:
+            trials.append(x + fraction * (target - x))
+            violations.append(self.violation(trials[-1]))
+            if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                break  # the quadratic phase: no need to look at shorter steps
+        best = int(np.argmin(violations))
+        return trials[best], violations[best]
+
+    def _dense_step(self, x, damping):
+        """The Gauss-Newton step by the normal equations, inequalities as least squares.
+
+        Rows are the equalities and every inequality within _NEAR_ACTIVE of its bound
+        (a nonnegative row, t - |u| of a Lorentz cone, an eigenvalue of a PSD matrix),
+        each asked to reach its bound if it is past it and to stay where it is if not:
+        (J'J + damping I) d = -J'r. Where no inequality is active at the solution this is
+        the QP's step; where one is, its first-order row keeps it (the line search and
+        the QP behind it judge). A dense solve of n x n, not an interior-point QP: 10-20x
+        less time per step on the grasp programs (n ~ 30-120).
+        """
+        n = self.num_variables
+        values = self.values(x)
+        entries = self.jacobian_entries(x)
+        # r per plain row (0 on rows left out), and J'J and J'r from the entry pairs:
+        # bincount, not BLAS. OpenBLAS threads a dense J'J of this size, which measured
+        # 20x slower (7 ms) on a loaded 2-core machine.
+        residual = np.zeros(self.num_rows)
+        residual[self._zero_rows] = values[self._zero_rows]
+        kept = np.zeros(self.num_rows)
+        kept[self._zero_rows] = 1.0
+        near = self._nonnegative_rows[values[self._nonnegative_rows] < _NEAR_ACTIVE]
+        residual[near], kept[near] = np.minimum(values[near], 0.0), 1.0
+        pair_rows = self._jac_rows[self._pair_a]
+        normal = np.bincount(self._pair_keys, minlength=n * n, weights=(
+            entries[self._pair_a] * entries[self._pair_b] * kept[pair_rows])).reshape(n, n)
+        gradient = np.bincount(self._jac_cols, weights=entries * residual[self._jac_rows],
+                               minlength=n)
+        rows, targets = [], []  # the few active Lorentz and PSD conditions, dense
+        for first, length in self._lorentz:
+            u = values[first + 1:first + length]
+            norm = np.linalg.norm(u)
+            margin = values[first] - norm
+            if margin < _NEAR_ACTIVE and norm > 0:
+                rows.append(np.concatenate([[1.0], -u / norm]) @ self._cone_jacobian(
+                    first, length, entries))
+                targets.append(min(margin, 0.0))
+        for first, length, size in self._psd:
+            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
+                                                                 size))
+            low = eigenvalues < _NEAR_ACTIVE
+            if np.any(low):
+                # d(v'Mv) = sum_ij v_i v_j dM_ij, in svec's scaled rows.
+                rows.extend(_svec_weights(vectors[:, low], size)
+                            @ self._cone_jacobian(first, length, entries))
+                targets.extend(np.minimum(eigenvalues[low], 0.0))
+        for row, target in zip(rows, targets):
+            normal += np.outer(row, row)
+            gradient += target * row
+        normal[np.diag_indices(n)] += damping
+        try:
+            factor = scipy.linalg.cho_factor(normal)
+        except np.linalg.LinAlgError:
+            return None
+        return x - scipy.linalg.cho_solve(factor, gradient)
+
+    def _cone_jacobian(self, first, length, entries):
+        """The dense rows first..first + length of the Jacobian, from its entries."""
+        indices, local_rows, cols = self._cone_entries[first]
+        block = np.zeros((length, self.num_variables))
+        block[local_rows, cols] = entries[indices]
+        return block
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -255,6 +356,12 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+def _svec_weights(vectors, size):
+    """Rows w_k with w_k . svec(M) = v_k' M v_k, for the columns v_k of ``vectors``."""
+    rows, cols, scales = svec_indices(size)
+    return (vectors[rows] * vectors[cols] * scales[:, None]).T
 
 
 _POLISHERS = weakref.WeakKeyDictionary()

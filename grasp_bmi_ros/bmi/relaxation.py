@@ -14,6 +14,7 @@ problem instead (``cvxpy_relaxation``), solved by that conic solver.
 from __future__ import annotations
 
 from collections.abc import Callable
+import functools
 import time
 from dataclasses import dataclass
 
@@ -366,13 +367,18 @@ def _product_components(n, monomials):
 
 def svec_to_matrix(block: np.ndarray, dim: int) -> np.ndarray:
     """Return the symmetric dim x dim matrix whose svec is ``block``."""
-    matrix = np.zeros((dim, dim))
-    t = 0
-    for j in range(dim):
-        for i in range(j + 1):
-            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
-            t += 1
+    rows, cols, scales = svec_indices(dim)
+    matrix = np.empty((dim, dim))
+    matrix[rows, cols] = matrix[cols, rows] = block / scales
     return matrix
+
+
+@functools.lru_cache(maxsize=None)
+def svec_indices(dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, scales) of svec's entries: the upper triangle column by column."""
+    rows = np.array([i for j in range(dim) for i in range(j + 1)], dtype=int)
+    cols = np.array([j for j in range(dim) for _ in range(j + 1)], dtype=int)
+    return rows, cols, np.where(rows == cols, 1.0, _SQRT2)
 
 
 def _dual_cone_violation(y, cone_specs):
