@@ -37,8 +37,8 @@ import scipy.linalg
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
-                         svec_scales, svec_to_matrix)
+from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
+                         svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -54,8 +54,6 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
-# The dense step (_dense_step) keeps inequalities this close to their bound to first order.
-_NEAR_ACTIVE = 1e-2
 
 
 class Polisher:
@@ -113,28 +111,16 @@ class Polisher:
         self._solver = None
 
     def _index_normal_equations(self):
-        """Pairs of Jacobian entries that share a row, for J'J without BLAS (_dense_step).
-
-        Only the equality and nonnegative rows: Lorentz cones and PSD matrices enter the
-        dense step through a few combined rows, whose entries are kept per cone.
-        """
+        """Pairs of Jacobian entries in one equality row, for J'J without BLAS (_dense_step)."""
         n = self.num_variables
-        plain = np.zeros(self.num_rows, dtype=bool)
-        plain[self._zero_rows] = plain[self._nonnegative_rows] = True
         by_row = {}
         for entry, row in enumerate(self._jac_rows):
-            if plain[row]:
+            if row < self._num_zero:  # the equality rows come first
                 by_row.setdefault(row, []).append(entry)
         pairs = [(a, b) for entries in by_row.values() for a in entries for b in entries]
         pairs = np.array(pairs, dtype=int).reshape(-1, 2)
         self._pair_a, self._pair_b = pairs[:, 0], pairs[:, 1]
         self._pair_keys = self._jac_cols[self._pair_a] * n + self._jac_cols[self._pair_b]
-        self._cone_entries = {}
-        for first, length in self._lorentz + [(f, length) for f, length, _ in self._psd]:
-            entries = np.flatnonzero((self._jac_rows >= first)
-                                     & (self._jac_rows < first + length))
-            self._cone_entries[first] = (entries, self._jac_rows[entries] - first,
-                                         self._jac_cols[entries])
 
     def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
@@ -165,8 +151,7 @@ class Polisher:
             return np.array([r for k, first, length, _ in self._blocks if k == kind
                              for r in range(first, first + length)], dtype=int)
         self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
-        self._lorentz = lorentz = [(first, length) for k, first, length, _ in self._blocks
-                                   if k == "lorentz"]
+        lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
         self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
         self._lorentz_tails = np.array([r for first, length in lorentz
                                         for r in range(first + 1, first + length)], dtype=int)
@@ -217,12 +202,13 @@ class Polisher:
                 return x, step
             if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
-            # The dense step first; the QP only where it does not make the progress asked.
-            trial, violation = self._line_search(x, worst, self._dense_step(x, damping))
-            if trial is None or violation > min_progress * worst:
-                trial, violation = self._line_search(x, worst, self._step(x, worst, damping))
-                if trial is None:
-                    break
+            # The QP's step, by a dense solve where no cone is active in it.
+            target = self._dense_step(x, damping)
+            if target is None:
+                target = self._step(x, worst, damping)
+            trial, violation = self._line_search(x, worst, target)
+            if trial is None:
+                break
             if violation <= min_progress * worst:
                 x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
@@ -246,67 +232,48 @@ class Polisher:
         return trials[best], violations[best]
 
     def _dense_step(self, x, damping):
-        """The Gauss-Newton step by the normal equations, inequalities as least squares.
+        """The QP's step where no inequality is active in it, else None; no QP solved.
 
-        Rows are the equalities and every inequality within _NEAR_ACTIVE of its bound
-        (a nonnegative row, t - |u| of a Lorentz cone, an eigenvalue of a PSD matrix),
-        each asked to reach its bound if it is past it and to stay where it is if not:
-        (J'J + damping I) d = -J'r. Where no inequality is active at the solution this is
-        the QP's step; where one is, its first-order row keeps it (the line search and
-        the QP behind it judge). A dense solve of n x n, not an interior-point QP: 10-20x
-        less time per step on the grasp programs (n ~ 30-120).
+        Without the cones the QP is least squares: (J'J + damping I) d = -J'e over the
+        equality rows. When x + d keeps every first-order row (nonnegative rows, Lorentz
+        cones, PSD matrices) in its cone, that d solves the QP too (the QP is convex and
+        its unconstrained minimum is feasible), so the step is the QP's to round-off,
+        for a dense n x n solve: measured 3-5x less time than Clarabel's QP on the grasp
+        programs (n ~ 25-120). Where a cone would be left, the QP decides.
         """
-        n = self.num_variables
+        n, m = self.num_variables, self.num_rows
         values = self.values(x)
         entries = self.jacobian_entries(x)
-        # r per plain row (0 on rows left out), and J'J and J'r from the entry pairs:
-        # bincount, not BLAS. OpenBLAS threads a dense J'J of this size, which measured
-        # 20x slower (7 ms) on a loaded 2-core machine.
-        residual = np.zeros(self.num_rows)
+        # J'J and J'e from the pairs of entries of equality rows, by bincount, not BLAS:
+        # OpenBLAS threads a dense J'J of this size, measured 20x slower (7 ms) under load.
+        normal = np.bincount(self._pair_keys, minlength=n * n,
+                             weights=entries[self._pair_a] * entries[self._pair_b])
+        normal = normal.reshape(n, n)
+        normal[np.diag_indices(n)] += damping
+        residual = np.zeros(m)
         residual[self._zero_rows] = values[self._zero_rows]
-        kept = np.zeros(self.num_rows)
-        kept[self._zero_rows] = 1.0
-        near = self._nonnegative_rows[values[self._nonnegative_rows] < _NEAR_ACTIVE]
-        residual[near], kept[near] = np.minimum(values[near], 0.0), 1.0
-        pair_rows = self._jac_rows[self._pair_a]
-        normal = np.bincount(self._pair_keys, minlength=n * n, weights=(
-            entries[self._pair_a] * entries[self._pair_b] * kept[pair_rows])).reshape(n, n)
         gradient = np.bincount(self._jac_cols, weights=entries * residual[self._jac_rows],
                                minlength=n)
-        rows, targets = [], []  # the few active Lorentz and PSD conditions, dense
-        for first, length in self._lorentz:
-            u = values[first + 1:first + length]
-            norm = np.linalg.norm(u)
-            margin = values[first] - norm
-            if margin < _NEAR_ACTIVE and norm > 0:
-                rows.append(np.concatenate([[1.0], -u / norm]) @ self._cone_jacobian(
-                    first, length, entries))
-                targets.append(min(margin, 0.0))
-        for first, length, size in self._psd:
-            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
-                                                                 size))
-            low = eigenvalues < _NEAR_ACTIVE
-            if np.any(low):
-                # d(v'Mv) = sum_ij v_i v_j dM_ij, in svec's scaled rows.
-                rows.extend(_svec_weights(vectors[:, low], size)
-                            @ self._cone_jacobian(first, length, entries))
-                targets.extend(np.minimum(eigenvalues[low], 0.0))
-        for row, target in zip(rows, targets):
-            normal += np.outer(row, row)
-            gradient += target * row
-        normal[np.diag_indices(n)] += damping
         try:
-            factor = scipy.linalg.cho_factor(normal)
+            factor = scipy.linalg.cho_factor(normal, check_finite=False)
         except np.linalg.LinAlgError:
             return None
-        return x - scipy.linalg.cho_solve(factor, gradient)
+        step = -scipy.linalg.cho_solve(factor, gradient, check_finite=False)
+        predicted = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
+                                         minlength=m)
+        return x + step if self._in_cones(predicted) else None
 
-    def _cone_jacobian(self, first, length, entries):
-        """The dense rows first..first + length of the Jacobian, from its entries."""
-        indices, local_rows, cols = self._cone_entries[first]
-        block = np.zeros((length, self.num_variables))
-        block[local_rows, cols] = entries[indices]
-        return block
+    def _in_cones(self, values):
+        """True if every inequality row, Lorentz cone and PSD matrix holds at ``values``."""
+        if np.any(values[self._nonnegative_rows] < 0):
+            return False
+        if len(self._lorentz_heads):
+            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
+                                  minlength=len(self._lorentz_heads))
+            if np.any(squares > np.maximum(values[self._lorentz_heads], 0.0) ** 2):
+                return False
+        return all(np.linalg.eigvalsh(svec_to_matrix(values[first:first + length], size))[0]
+                   >= 0 for first, length, size in self._psd)
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -356,12 +323,6 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
-
-
-def _svec_weights(vectors, size):
-    """Rows w_k with w_k . svec(M) = v_k' M v_k, for the columns v_k of ``vectors``."""
-    rows, cols, scales = svec_indices(size)
-    return (vectors[rows] * vectors[cols] * scales[:, None]).T
 
 
 _POLISHERS = weakref.WeakKeyDictionary()
