@@ -29,12 +29,15 @@ eigenvalues of every PSD matrix), and the caller still judges it by its own inde
 check.
 """
 
+import contextlib
+import functools
 import weakref
 
 import clarabel
 import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
+from threadpoolctl import ThreadpoolController
 
 from .program import BilinearProgram
 from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
@@ -54,6 +57,11 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
+# The dense step's active set: changes it may make, and how far past its bound a
+# first-order row may be and still count as on it (round-off of rows in the set).
+_ACTIVE_ROUNDS, _ACTIVE_SLACK = 4, 1e-12
+# A polish stops trying the dense step after this many failures (polish's docstring).
+_DENSE_FAILURES = 2
 
 
 class Polisher:
@@ -108,6 +116,12 @@ class Polisher:
         self._indices = np.concatenate([self._jac_rows, np.arange(k)])
         self.num_jacobian_entries = len(unique)
         self._index_normal_equations()
+        # Where the nonnegative rows' entries go in their dense Jacobian (_dense_step).
+        local = np.full(m, -1)
+        local[self._nonnegative_rows] = np.arange(len(self._nonnegative_rows))
+        self._nonnegative_entries = np.flatnonzero(local[self._jac_rows] >= 0)
+        self._nonnegative_local = local[self._jac_rows[self._nonnegative_entries]]
+        self._nonnegative_cols = self._jac_cols[self._nonnegative_entries]
         self._solver = None
 
     def _index_normal_equations(self):
@@ -181,7 +195,7 @@ class Polisher:
 
     def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
                min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
-        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
 
         Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
         violates least. A step that cuts the violation by ``min_progress`` is taken and
@@ -189,21 +203,31 @@ class Polisher:
         does not is retried with ten times the damping (a shorter, steepest-descent-like
         step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
         QP fails (Clarabel does not solve it: the expanded cones are infeasible),
-        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
+        ``max_steps`` steps are spent, or progress is too slow (``_PROGRESS_MARKS``).
+        Each step is the QP's; ``_dense_step`` finds it without Clarabel where it can,
+        until it has failed _DENSE_FAILURES times in this polish (on polyhedra it mostly
+        fails: scores of facet rows are active).
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
+        with one_blas_thread():
+            return self._polish(x, tolerance, max_steps, min_progress)
+
+    def _polish(self, x, tolerance, max_steps, min_progress):
         worst = first = self.violation(x)
         damping = INITIAL_DAMPING
+        dense_failures = 0
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
             if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
-            # The QP's step, by a dense solve where no cone is active in it.
-            target = self._dense_step(x, damping)
+            target = None
+            if dense_failures < _DENSE_FAILURES:
+                target = self._dense_step(x, damping)
+                dense_failures += target is None
             if target is None:
                 target = self._step(x, worst, damping)
             trial, violation = self._line_search(x, worst, target)
@@ -232,14 +256,18 @@ class Polisher:
         return trials[best], violations[best]
 
     def _dense_step(self, x, damping):
-        """The QP's step where no inequality is active in it, else None; no QP solved.
+        """The QP's step by dense linear algebra, or None where that cannot be shown.
 
-        Without the cones the QP is least squares: (J'J + damping I) d = -J'e over the
-        equality rows. When x + d keeps every first-order row (nonnegative rows, Lorentz
-        cones, PSD matrices) in its cone, that d solves the QP too (the QP is convex and
-        its unconstrained minimum is feasible), so the step is the QP's to round-off,
-        for a dense n x n solve: measured 3-5x less time than Clarabel's QP on the grasp
-        programs (n ~ 25-120). Where a cone would be left, the QP decides.
+        The QP without cones is least squares, H d = -J'e with H = J'J + damping I over
+        the equality rows. Nonnegative rows the step would cross join an active set A
+        as equalities g_A + J_A d = 0 (d from H's Cholesky factor and the Schur
+        complement J_A H^-1 J_A'); rows whose multiplier comes out negative leave it.
+        Once the multipliers are >= 0 and x + d keeps every first-order row, Lorentz
+        cone and PSD matrix in its cone, d satisfies the QP's KKT conditions: it is the
+        QP's step (the QP is convex), to round-off. Measured 3-10x less time than
+        Clarabel's QP on the grasp programs (n ~ 25-120). None (the QP decides) when A
+        does not settle in _ACTIVE_ROUNDS solves or a Lorentz cone or PSD matrix would
+        be left.
         """
         n, m = self.num_variables, self.num_rows
         values = self.values(x)
@@ -258,15 +286,35 @@ class Polisher:
             factor = scipy.linalg.cho_factor(normal, check_finite=False)
         except np.linalg.LinAlgError:
             return None
-        step = -scipy.linalg.cho_solve(factor, gradient, check_finite=False)
+        free = -scipy.linalg.cho_solve(factor, gradient, check_finite=False)
+        bounds = values[self._nonnegative_rows]
+        rows = np.zeros((len(bounds), n))  # the nonnegative rows' Jacobian, dense
+        rows[self._nonnegative_local, self._nonnegative_cols] = \
+            entries[self._nonnegative_entries]
+        active, multipliers, step = np.zeros(len(bounds), dtype=bool), np.zeros(len(bounds)), free
+        for _ in range(_ACTIVE_ROUNDS + 1):
+            crossing = (bounds + rows @ step < -_ACTIVE_SLACK) & ~active
+            leaving = active & (multipliers < 0)  # a row pushing the wrong way leaves
+            if not (np.any(crossing) or np.any(leaving)):
+                break
+            active = (active & ~leaving) | crossing
+            J = rows[active]
+            solved = scipy.linalg.cho_solve(factor, J.T, check_finite=False)
+            try:
+                pushes = np.linalg.solve(J @ solved, bounds[active] + J @ free)
+            except np.linalg.LinAlgError:
+                return None
+            step = free - solved @ pushes
+            multipliers[:] = 0.0
+            multipliers[active] = -pushes  # nu >= 0 of g + J d >= 0 at the QP's optimum
+        else:
+            return None
         predicted = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
                                          minlength=m)
-        return x + step if self._in_cones(predicted) else None
+        return x + step if self._in_curved_cones(predicted) else None
 
-    def _in_cones(self, values):
-        """True if every inequality row, Lorentz cone and PSD matrix holds at ``values``."""
-        if np.any(values[self._nonnegative_rows] < 0):
-            return False
+    def _in_curved_cones(self, values):
+        """Say whether every Lorentz cone and PSD matrix holds at ``values``."""
         if len(self._lorentz_heads):
             squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
                                   minlength=len(self._lorentz_heads))
@@ -323,6 +371,23 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+@functools.lru_cache(maxsize=1)
+def _threadpools() -> ThreadpoolController:
+    return ThreadpoolController()  # finds the BLAS libraries loaded: once, some ms
+
+
+def one_blas_thread() -> contextlib.AbstractContextManager:
+    """A context in which BLAS and LAPACK run on one thread (8 us to enter).
+
+    Every matrix of the planner is small (n ~ 10-200): a second BLAS thread saves
+    nothing, and under load it costs a great deal. Measured on this 2-core machine with
+    other processes running: J'J of a 180 x 116 J took 1.4-7.7 ms of CPU with OpenBLAS's
+    threads (they spin waiting for a core), 0.07 ms on one. The limit is the process's
+    while the context lasts: it speeds other threads' BLAS too, and changes no result.
+    """
+    return _threadpools().limit(limits=1, user_api="blas")
 
 
 _POLISHERS = weakref.WeakKeyDictionary()
