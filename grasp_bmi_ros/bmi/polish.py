@@ -29,15 +29,11 @@ eigenvalues of every PSD matrix), and the caller still judges it by its own inde
 check.
 """
 
-import contextlib
-import functools
 import weakref
 
 import clarabel
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
-from threadpoolctl import ThreadpoolController
 
 from .program import BilinearProgram
 from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
@@ -57,11 +53,6 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
-# The dense step's active set: changes it may make, and how far past its bound a
-# first-order row may be and still count as on it (round-off of rows in the set).
-_ACTIVE_ROUNDS, _ACTIVE_SLACK = 4, 1e-12
-# A polish stops trying the dense step after this many failures (polish's docstring).
-_DENSE_FAILURES = 2
 
 
 class Polisher:
@@ -106,35 +97,16 @@ class Polisher:
         cols = np.concatenate([self._lin_i, self._q_i, self._q_j])
         keys = cols * m + rows  # CSC order: by column, then by row
         unique, self._slot = np.unique(keys, return_inverse=True)
-        self._jac_rows, self._jac_cols = unique % m, unique // m
+        self._jac_rows, jac_cols = unique % m, unique // m
         # A = [-J, -[I; 0]] in CSC, built by hand so that explicit zeros stay in the
         # pattern (Clarabel's update() needs the same nonzeros every step).
         k = self._num_zero
-        per_column = np.bincount(self._jac_cols, minlength=n)
+        per_column = np.bincount(jac_cols, minlength=n)
         self._indptr = np.concatenate([[0], np.cumsum(per_column),
                                        len(unique) + np.arange(1, k + 1)])
         self._indices = np.concatenate([self._jac_rows, np.arange(k)])
         self.num_jacobian_entries = len(unique)
-        self._index_normal_equations()
-        # Where the nonnegative rows' entries go in their dense Jacobian (_dense_step).
-        local = np.full(m, -1)
-        local[self._nonnegative_rows] = np.arange(len(self._nonnegative_rows))
-        self._nonnegative_entries = np.flatnonzero(local[self._jac_rows] >= 0)
-        self._nonnegative_local = local[self._jac_rows[self._nonnegative_entries]]
-        self._nonnegative_cols = self._jac_cols[self._nonnegative_entries]
         self._solver = None
-
-    def _index_normal_equations(self):
-        """Pairs of Jacobian entries in one equality row, for J'J without BLAS (_dense_step)."""
-        n = self.num_variables
-        by_row = {}
-        for entry, row in enumerate(self._jac_rows):
-            if row < self._num_zero:  # the equality rows come first
-                by_row.setdefault(row, []).append(entry)
-        pairs = [(a, b) for entries in by_row.values() for a in entries for b in entries]
-        pairs = np.array(pairs, dtype=int).reshape(-1, 2)
-        self._pair_a, self._pair_b = pairs[:, 0], pairs[:, 1]
-        self._pair_keys = self._jac_cols[self._pair_a] * n + self._jac_cols[self._pair_b]
 
     def update_constants(self, tag: str, constants) -> None:
         """Replace the constant terms of the constraints tagged ``tag`` (same order)."""
@@ -195,7 +167,7 @@ class Polisher:
 
     def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
                min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
-        """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
 
         Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
         violates least. A step that cuts the violation by ``min_progress`` is taken and
@@ -203,125 +175,37 @@ class Polisher:
         does not is retried with ten times the damping (a shorter, steepest-descent-like
         step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
         QP fails (Clarabel does not solve it: the expanded cones are infeasible),
-        ``max_steps`` steps are spent, or progress is too slow (``_PROGRESS_MARKS``).
-        Each step is the QP's; ``_dense_step`` finds it without Clarabel where it can,
-        until it has failed _DENSE_FAILURES times in this polish (on polyhedra it mostly
-        fails: scores of facet rows are active).
+        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
-        with one_blas_thread():
-            return self._polish(x, tolerance, max_steps, min_progress)
-
-    def _polish(self, x, tolerance, max_steps, min_progress):
         worst = first = self.violation(x)
         damping = INITIAL_DAMPING
-        dense_failures = 0
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
             if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
-            target = None
-            if dense_failures < _DENSE_FAILURES:
-                target = self._dense_step(x, damping)
-                dense_failures += target is None
+            target = self._step(x, worst, damping)
             if target is None:
-                target = self._step(x, worst, damping)
-            trial, violation = self._line_search(x, worst, target)
-            if trial is None:
                 break
-            if violation <= min_progress * worst:
-                x, worst = trial, violation
+            trials, violations = [], []
+            for fraction in _STEP_FRACTIONS:
+                trials.append(x + fraction * (target - x))
+                violations.append(self.violation(trials[-1]))
+                if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                    break  # the quadratic phase: no need to look at shorter steps
+            best = int(np.argmin(violations))
+            if violations[best] <= min_progress * worst:
+                x, worst = trials[best], violations[best]
                 damping = max(damping / 10.0, MIN_DAMPING)
             elif damping < MAX_DAMPING:
                 damping *= 10.0
             else:
                 break
         return None, step
-
-    def _line_search(self, x, worst, target):
-        """(x + fraction (target - x), its violation) for the best of _STEP_FRACTIONS."""
-        if target is None:
-            return None, np.inf
-        trials, violations = [], []
-        for fraction in _STEP_FRACTIONS:
-            trials.append(x + fraction * (target - x))
-            violations.append(self.violation(trials[-1]))
-            if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                break  # the quadratic phase: no need to look at shorter steps
-        best = int(np.argmin(violations))
-        return trials[best], violations[best]
-
-    def _dense_step(self, x, damping):
-        """The QP's step by dense linear algebra, or None where that cannot be shown.
-
-        The QP without cones is least squares, H d = -J'e with H = J'J + damping I over
-        the equality rows. Nonnegative rows the step would cross join an active set A
-        as equalities g_A + J_A d = 0 (d from H's Cholesky factor and the Schur
-        complement J_A H^-1 J_A'); rows whose multiplier comes out negative leave it.
-        Once the multipliers are >= 0 and x + d keeps every first-order row, Lorentz
-        cone and PSD matrix in its cone, d satisfies the QP's KKT conditions: it is the
-        QP's step (the QP is convex), to round-off. Measured 3-10x less time than
-        Clarabel's QP on the grasp programs (n ~ 25-120). None (the QP decides) when A
-        does not settle in _ACTIVE_ROUNDS solves or a Lorentz cone or PSD matrix would
-        be left.
-        """
-        n, m = self.num_variables, self.num_rows
-        values = self.values(x)
-        entries = self.jacobian_entries(x)
-        # J'J and J'e from the pairs of entries of equality rows, by bincount, not BLAS:
-        # OpenBLAS threads a dense J'J of this size, measured 20x slower (7 ms) under load.
-        normal = np.bincount(self._pair_keys, minlength=n * n,
-                             weights=entries[self._pair_a] * entries[self._pair_b])
-        normal = normal.reshape(n, n)
-        normal[np.diag_indices(n)] += damping
-        residual = np.zeros(m)
-        residual[self._zero_rows] = values[self._zero_rows]
-        gradient = np.bincount(self._jac_cols, weights=entries * residual[self._jac_rows],
-                               minlength=n)
-        try:
-            factor = scipy.linalg.cho_factor(normal, check_finite=False)
-        except np.linalg.LinAlgError:
-            return None
-        free = -scipy.linalg.cho_solve(factor, gradient, check_finite=False)
-        bounds = values[self._nonnegative_rows]
-        rows = np.zeros((len(bounds), n))  # the nonnegative rows' Jacobian, dense
-        rows[self._nonnegative_local, self._nonnegative_cols] = \
-            entries[self._nonnegative_entries]
-        active, multipliers, step = np.zeros(len(bounds), dtype=bool), np.zeros(len(bounds)), free
-        for _ in range(_ACTIVE_ROUNDS + 1):
-            crossing = (bounds + rows @ step < -_ACTIVE_SLACK) & ~active
-            leaving = active & (multipliers < 0)  # a row pushing the wrong way leaves
-            if not (np.any(crossing) or np.any(leaving)):
-                break
-            active = (active & ~leaving) | crossing
-            J = rows[active]
-            solved = scipy.linalg.cho_solve(factor, J.T, check_finite=False)
-            try:
-                pushes = np.linalg.solve(J @ solved, bounds[active] + J @ free)
-            except np.linalg.LinAlgError:
-                return None
-            step = free - solved @ pushes
-            multipliers[:] = 0.0
-            multipliers[active] = -pushes  # nu >= 0 of g + J d >= 0 at the QP's optimum
-        else:
-            return None
-        predicted = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
-                                         minlength=m)
-        return x + step if self._in_curved_cones(predicted) else None
-
-    def _in_curved_cones(self, values):
-        """Say whether every Lorentz cone and PSD matrix holds at ``values``."""
-        if len(self._lorentz_heads):
-            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
-                                  minlength=len(self._lorentz_heads))
-            if np.any(squares > np.maximum(values[self._lorentz_heads], 0.0) ** 2):
-                return False
-        return all(np.linalg.eigvalsh(svec_to_matrix(values[first:first + length], size))[0]
-                   >= 0 for first, length, size in self._psd)
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -371,23 +255,6 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
-
-
-@functools.lru_cache(maxsize=1)
-def _threadpools() -> ThreadpoolController:
-    return ThreadpoolController()  # finds the BLAS libraries loaded: once, some ms
-
-
-def one_blas_thread() -> contextlib.AbstractContextManager:
-    """A context in which BLAS and LAPACK run on one thread (8 us to enter).
-
-    Every matrix of the planner is small (n ~ 10-200): a second BLAS thread saves
-    nothing, and under load it costs a great deal. Measured on this 2-core machine with
-    other processes running: J'J of a 180 x 116 J took 1.4-7.7 ms of CPU with OpenBLAS's
-    threads (they spin waiting for a core), 0.07 ms on one. The limit is the process's
-    while the context lasts: it speeds other threads' BLAS too, and changes no result.
-    """
-    return _threadpools().limit(limits=1, user_api="blas")
 
 
 _POLISHERS = weakref.WeakKeyDictionary()
