@@ -104,6 +104,12 @@ class SemidefiniteRelaxation:
                 self._component_of[var] = (k, local)
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
+        # The column of each entry X_ij of each block in z (component_moments).
+        self._moment_columns = []
+        for start, members in zip(self._offsets, self.components):
+            rows, cols = np.indices((len(members), len(members)))
+            self._moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
+                                                                np.maximum(rows, cols)))
         self._assemble()
         self.solver = solver
         self._cvxpy = None
@@ -355,14 +361,7 @@ class SemidefiniteRelaxation:
 
     def component_moments(self, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
-        members = self.components[k]
-        m = len(members)
-        X = np.empty((m, m))
-        base = self._offsets[k]
-        for col in range(m):
-            for row in range(col + 1):
-                X[row, col] = X[col, row] = z[base + _triangle_index(row, col)]
-        return z[members], X
+        return z[self.components[k]], z[self._moment_columns[k]]
 
 
 def draw_about(moments: list[tuple[np.ndarray, np.ndarray]],
