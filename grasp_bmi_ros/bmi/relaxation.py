@@ -367,11 +367,20 @@ class SemidefiniteRelaxation:
 def draw_about(moments: list[tuple[np.ndarray, np.ndarray]],
                rng: np.random.Generator) -> list[np.ndarray]:
     """One draw per block from N(x_k, X_k - x_k x_k') (the randomisation of Section 2.3)."""
-    points = []
-    for x, X in moments:
-        values, vectors = np.linalg.eigh(X - np.outer(x, x))
-        root = vectors * np.sqrt(np.clip(values, 0.0, None))
-        points.append(x + root @ rng.standard_normal(len(x)))
+    # One normal vector cut into blocks: the same numbers as one draw per block.
+    normal = rng.standard_normal(sum(len(x) for x, _ in moments))
+    starts = np.cumsum([0] + [len(x) for x, _ in moments])
+    points = [None] * len(moments)
+    # One batched eigh per block size: the linearized cones have 20 blocks of 5 x 5.
+    for size in {len(x) for x, _ in moments}:
+        chosen = [k for k, (x, _) in enumerate(moments) if len(x) == size]
+        means = np.array([moments[k][0] for k in chosen])
+        spreads = np.array([moments[k][1] for k in chosen]) - means[:, :, None] * means[:, None, :]
+        values, vectors = np.linalg.eigh(spreads)
+        roots = vectors * np.sqrt(np.clip(values, 0.0, None))[:, None, :]
+        draws = np.array([normal[starts[k]:starts[k + 1]] for k in chosen])
+        for k, point in zip(chosen, means + np.einsum("kij,kj->ki", roots, draws)):
+            points[k] = point
     return points
 
 

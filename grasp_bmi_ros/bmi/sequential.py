@@ -201,6 +201,8 @@ class _Run:
         self.polish_successes = 0
         self.polish_below = np.inf  # no polish above this rank gap (_polish)
         self.trace = relaxation.trace_cost()
+        # The variables in some block, whose squares trace(X) - x'x subtracts.
+        self.lifted_x = np.concatenate([[]] + list(relaxation.components)).astype(int)
         self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
         self.has_cost = bool(np.any(self.cost_vector))
         self.result = BmiResult(status=Status.NOT_CONVERGED)
@@ -224,8 +226,8 @@ class _Run:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
-        self._report(0, self._rank_gap(first_moments))
-        if not self.has_cost and self._rank_gap(first_moments) <= self.options.polish_gap \
+        self._report(0, self._rank_gap(first.z))
+        if not self.has_cost and self._rank_gap(first.z) <= self.options.polish_gap \
                 and self._polish(first.z, first_moments, self.options.polish_draws,
                                  first=True):
             return result
@@ -237,9 +239,10 @@ class _Run:
                      for members in self.relaxation.components]
         z = first.z
         best, best_at = np.inf, 0
-        gap = self._rank_gap(first_moments)
+        gap = self._rank_gap(first.z)
         for iteration in range(1, self.options.max_iterations + 1):
-            linearized_rank = self.trace - 2.0 * self._spread(x_lin)
+            spread = self._spread(x_lin)
+            linearized_rank = self.trace - 2.0 * spread
             q = self.cost_vector * self.has_cost + weight * linearized_rank
             loose = not self.has_cost and gap > _TIGHT_BELOW_GAP
             solution = self._call(q, self.options.intermediate_tolerance if loose else None)
@@ -250,13 +253,14 @@ class _Run:
                 break
             z = solution.z
             moments = self._moments(z)
-            t = self._rank_residual(moments, x_lin)
+            # t_k of Lemma 1, summed over blocks: trace(X) - 2 x_lin'x + x_lin'x_lin.
+            t = float(linearized_rank @ z + spread @ spread)
             result.rank_residuals.append(t)
             result.x = self.relaxation.variables(z)
             result.cost = self._cost_at(z) if self.has_cost else None
             self._report(iteration, t)
             # t_k >= trace(X) - x'x: the latter is what must vanish for rank one.
-            gap = self._rank_gap(moments)
+            gap = self._rank_gap(z)
             result.rank_gaps.append(gap)
             if gap <= self.options.rank_tolerance:
                 result.status = Status.CONVERGED
@@ -396,15 +400,9 @@ class _Run:
             q[members] = point
         return q
 
-    @staticmethod
-    def _rank_residual(moments, x_lin):
-        """t_k of Lemma 1, summed over blocks: trace(X) - 2 x_lin'x + x_lin'x_lin."""
-        return float(sum(np.trace(X) - 2.0 * x_l @ x + x_l @ x_l
-                         for (x, X), x_l in zip(moments, x_lin)))
-
-    @staticmethod
-    def _rank_gap(moments):
-        return float(sum(np.trace(X) - x @ x for x, X in moments))
+    def _rank_gap(self, z):
+        """Sum over blocks of trace(X_k) - x_k'x_k at the lifted point z."""
+        return float(self.trace @ z - z[self.lifted_x] @ z[self.lifted_x])
 
     def _report(self, iteration, t):
         if self.progress is not None:
