@@ -101,11 +101,17 @@ def test_blocks_follow_connected_components_of_the_product_graph():
     assert blocks == [(0, 1), (2, 3, 4)]
 
 
-def test_relaxation_is_reused_with_new_constants():
+def tagged_circle_program():
+    """circle_program(0.2) with the product's constant tagged ``product``."""
     program = BilinearProgram()
     x = program.new_variables(2, "x")
     program.add_equality_constraint([dot(x, x) - 1.0])
     program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
+    return program, x
+
+
+def test_relaxation_is_reused_with_new_constants():
+    program, x = tagged_circle_program()
     relaxation = SemidefiniteRelaxation(program)
     assert solve_bmi(relaxation).status == "converged"
     relaxation.update_constants("product", [-0.7])
@@ -118,10 +124,7 @@ def test_relaxation_is_reused_with_new_constants():
 
 def test_a_repeated_solve_hands_out_the_kept_answer_until_the_constants_change():
     # What a warm planner relies on: every plan of one structure starts with one SDP.
-    program = BilinearProgram()
-    x = program.new_variables(2, "x")
-    program.add_equality_constraint([dot(x, x) - 1.0])
-    program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
+    program, _ = tagged_circle_program()
     relaxation = SemidefiniteRelaxation(program)
     q = relaxation.trace_cost()
     first = relaxation.solve(q, 1e-5)
