@@ -120,10 +120,10 @@ class Polisher:
 
     def values(self, x: np.ndarray) -> np.ndarray:
         """Every row of the program at x (PSD rows in scaled svec order)."""
-        values = self._constants.copy()
-        np.add.at(values, self._lin_r, self._lin_v * x[self._lin_i])
-        np.add.at(values, self._q_r, self._q_v * x[self._q_i] * x[self._q_j])
-        return values
+        m = self.num_rows
+        return (self._constants
+                + np.bincount(self._lin_r, self._lin_v * x[self._lin_i], minlength=m)
+                + np.bincount(self._q_r, self._q_v * x[self._q_i] * x[self._q_j], minlength=m))
 
     def jacobian_entries(self, x: np.ndarray) -> np.ndarray:
         """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""

@@ -13,7 +13,10 @@ problem instead (``cvxpy_relaxation``), solved by that conic solver.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
+import dataclasses
+import functools
 import time
 from dataclasses import dataclass
 
@@ -33,6 +36,8 @@ _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
 _TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
+# Solutions kept for a repeated solve: the first relaxation, loose and tight, and spares.
+_KEPT_SOLUTIONS = 4
 CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
@@ -71,6 +76,9 @@ class SdpSolution:
     # The dual objective (Clarabel's -b'y): with status "Solved", a lower bound of the
     # minimum to the solver's tolerances, which the primal value q'z need not be.
     dual_objective: float | None = None
+    # The answer of an earlier solve of the same SDP (same cost, constants, tolerance),
+    # not solved again: solver_seconds and solver_iterations are then 0.
+    reused: bool = False
 
 
 def _triangle_index(row, col):
@@ -96,9 +104,16 @@ class SemidefiniteRelaxation:
                 self._component_of[var] = (k, local)
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
+        # The column of each entry X_ij of each block in z (component_moments).
+        self._moment_columns = []
+        for start, members in zip(self._offsets, self.components):
+            rows, cols = np.indices((len(members), len(members)))
+            self._moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
+                                                                np.maximum(rows, cols)))
         self._assemble()
         self.solver = solver
         self._cvxpy = None
+        self._solutions = OrderedDict()  # (tolerance, q) -> SdpSolution; see solve
         if solver != DIRECT_SOLVER:
             from .cvxpy_relaxation import CvxpyRelaxation
             self._cvxpy = CvxpyRelaxation(self._A, self._b, self._cone_specs, solver)
@@ -214,6 +229,7 @@ class SemidefiniteRelaxation:
         if len(constants) != len(rows):
             raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
         self._b[rows] = constants
+        self._solutions.clear()
         if self._cvxpy is not None:
             self._cvxpy.update_constants(self._b)
         else:
@@ -239,9 +255,30 @@ class SemidefiniteRelaxation:
         when it stopped the solve. Through cvxpy, ``tolerance`` and
         ``max_solver_iterations`` are not used (its solvers' settings have no common
         names: each keeps its defaults) and a stop is seen before the solve only.
+
+        The SDP's data change only through the cost and ``update_constants``, and the
+        solve is deterministic, so a feasible or infeasible answer is kept for the last
+        _KEPT_SOLUTIONS (tolerance, cost) pairs and handed out again (``reused``) until
+        the constants change: the first relaxation of every plan of one problem
+        structure is one SDP, solved once.
         """
-        if self._cvxpy is not None:
-            return self._solve_cvxpy(q, should_stop)
+        q = np.asarray(q, dtype=float)
+        key = (tolerance, q.tobytes())
+        if key in self._solutions:
+            self._solutions.move_to_end(key)
+            known = self._solutions[key]
+            return dataclasses.replace(known, z=known.z.copy(), solver_seconds=0.0,
+                                       solver_iterations=0, reused=True)
+        solution = (self._solve_cvxpy(q, should_stop) if self._cvxpy is not None
+                    else self._solve_direct(q, tolerance, should_stop))
+        # Kept only what does not depend on when the solve was stopped or why it failed.
+        if solution.status in (Status.FEASIBLE, Status.INFEASIBLE):
+            self._solutions[key] = dataclasses.replace(solution, z=solution.z.copy())
+            if len(self._solutions) > _KEPT_SOLUTIONS:
+                self._solutions.popitem(last=False)
+        return solution
+
+    def _solve_direct(self, q, tolerance, should_stop):
         if tolerance != self._tolerance:
             settings = self._solver.get_settings()
             defaults = clarabel.DefaultSettings()
@@ -251,7 +288,7 @@ class SemidefiniteRelaxation:
             settings.iterative_refinement_enable = tolerance is None
             self._solver.update(settings=settings)
             self._tolerance = tolerance
-        self._solver.update(q=np.asarray(q, dtype=float))
+        self._solver.update(q=q)
         if should_stop is not None:
             self._solver.set_termination_callback(lambda info: bool(should_stop()))
         # Timed here: Clarabel's own solve_time also counts its one-time setup, every call.
@@ -324,24 +361,26 @@ class SemidefiniteRelaxation:
 
     def component_moments(self, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
-        members = self.components[k]
-        m = len(members)
-        X = np.empty((m, m))
-        base = self._offsets[k]
-        for col in range(m):
-            for row in range(col + 1):
-                X[row, col] = X[col, row] = z[base + _triangle_index(row, col)]
-        return z[members], X
+        return z[self.components[k]], z[self._moment_columns[k]]
 
 
 def draw_about(moments: list[tuple[np.ndarray, np.ndarray]],
                rng: np.random.Generator) -> list[np.ndarray]:
     """One draw per block from N(x_k, X_k - x_k x_k') (the randomisation of Section 2.3)."""
-    points = []
-    for x, X in moments:
-        values, vectors = np.linalg.eigh(X - np.outer(x, x))
-        root = vectors * np.sqrt(np.clip(values, 0.0, None))
-        points.append(x + root @ rng.standard_normal(len(x)))
+    # One normal vector cut into blocks: the same numbers as one draw per block.
+    normal = rng.standard_normal(sum(len(x) for x, _ in moments))
+    starts = np.cumsum([0] + [len(x) for x, _ in moments])
+    points = [None] * len(moments)
+    # One batched eigh per block size: the linearized cones have 20 blocks of 5 x 5.
+    for size in {len(x) for x, _ in moments}:
+        chosen = [k for k, (x, _) in enumerate(moments) if len(x) == size]
+        means = np.array([moments[k][0] for k in chosen])
+        spreads = np.array([moments[k][1] for k in chosen]) - means[:, :, None] * means[:, None, :]
+        values, vectors = np.linalg.eigh(spreads)
+        roots = vectors * np.sqrt(np.clip(values, 0.0, None))[:, None, :]
+        draws = np.array([normal[starts[k]:starts[k + 1]] for k in chosen])
+        for k, point in zip(chosen, means + np.einsum("kij,kj->ki", roots, draws)):
+            points[k] = point
     return points
 
 
@@ -366,13 +405,18 @@ def _product_components(n, monomials):
 
 def svec_to_matrix(block: np.ndarray, dim: int) -> np.ndarray:
     """Return the symmetric dim x dim matrix whose svec is ``block``."""
-    matrix = np.zeros((dim, dim))
-    t = 0
-    for j in range(dim):
-        for i in range(j + 1):
-            matrix[i, j] = matrix[j, i] = block[t] / (1.0 if i == j else _SQRT2)
-            t += 1
+    rows, cols, scales = svec_indices(dim)
+    matrix = np.empty((dim, dim))
+    matrix[rows, cols] = matrix[cols, rows] = block / scales
     return matrix
+
+
+@functools.lru_cache(maxsize=None)
+def svec_indices(dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, scales) of svec's entries: the upper triangle column by column."""
+    rows = np.array([i for j in range(dim) for i in range(j + 1)], dtype=int)
+    cols = np.array([j for j in range(dim) for _ in range(j + 1)], dtype=int)
+    return rows, cols, np.where(rows == cols, 1.0, _SQRT2)
 
 
 def _dual_cone_violation(y, cone_specs):
