@@ -101,17 +101,11 @@ def test_blocks_follow_connected_components_of_the_product_graph():
     assert blocks == [(0, 1), (2, 3, 4)]
 
 
-def tagged_circle_program():
-    """circle_program(0.2) with the product's constant tagged ``product``."""
+def test_relaxation_is_reused_with_new_constants():
     program = BilinearProgram()
     x = program.new_variables(2, "x")
     program.add_equality_constraint([dot(x, x) - 1.0])
     program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
-    return program, x
-
-
-def test_relaxation_is_reused_with_new_constants():
-    program, x = tagged_circle_program()
     relaxation = SemidefiniteRelaxation(program)
     assert solve_bmi(relaxation).status == "converged"
     relaxation.update_constants("product", [-0.7])
@@ -120,33 +114,6 @@ def test_relaxation_is_reused_with_new_constants():
     result = solve_bmi(relaxation)
     assert result.status == "converged"
     assert result.value(x)[0] * result.value(x)[1] == pytest.approx(0.45, abs=1e-5)
-
-
-def test_a_repeated_solve_hands_out_the_kept_answer_until_the_constants_change():
-    # What a warm planner relies on: every plan of one structure starts with one SDP.
-    program, _ = tagged_circle_program()
-    relaxation = SemidefiniteRelaxation(program)
-    q = relaxation.trace_cost()
-    first = relaxation.solve(q, 1e-5)
-    again = relaxation.solve(q, 1e-5)
-    assert not first.reused and first.solver_iterations > 0
-    assert again.reused and again.solver_seconds == 0 and again.solver_iterations == 0
-    assert np.array_equal(again.z, first.z) and again.status == first.status
-    again.z[:] = 7.0  # the caller's copy, not the kept one
-    assert np.array_equal(relaxation.solve(q, 1e-5).z, first.z)
-    assert not relaxation.solve(q).reused  # another tolerance is another SDP
-    assert not relaxation.solve(q + 1e-3).reused  # and so is another cost
-    # Two runs of Algorithm 1 on a new relaxation: the second reuses, and ends the same.
-    fresh = SemidefiniteRelaxation(program)
-    runs = [solve_bmi(fresh, SequentialSdpOptions(seed=3)) for _ in range(2)]
-    assert runs[0].status == runs[1].status == "converged"
-    assert np.array_equal(runs[0].x, runs[1].x)
-    assert runs[1].solver_seconds < runs[0].solver_seconds
-    # |X_01| <= trace(X) / 2 = 1/2: x y = 0.9 makes the relaxation infeasible.
-    relaxation.update_constants("product", [-0.9])
-    changed = relaxation.solve(q, 1e-5)
-    assert not changed.reused and changed.status == "infeasible"
-    assert changed.infeasibility_certified
 
 
 def test_cancellation_stops_before_the_next_sdp():

@@ -13,9 +13,7 @@ problem instead (``cvxpy_relaxation``), solved by that conic solver.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Callable
-import dataclasses
 import functools
 import time
 from dataclasses import dataclass
@@ -36,8 +34,6 @@ _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
 _TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
-# Solutions kept for a repeated solve: the first relaxation, loose and tight, and spares.
-_KEPT_SOLUTIONS = 4
 CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
@@ -76,9 +72,6 @@ class SdpSolution:
     # The dual objective (Clarabel's -b'y): with status "Solved", a lower bound of the
     # minimum to the solver's tolerances, which the primal value q'z need not be.
     dual_objective: float | None = None
-    # The answer of an earlier solve of the same SDP (same cost, constants, tolerance),
-    # not solved again: solver_seconds and solver_iterations are then 0.
-    reused: bool = False
 
 
 def _triangle_index(row, col):
@@ -113,7 +106,6 @@ class SemidefiniteRelaxation:
         self._assemble()
         self.solver = solver
         self._cvxpy = None
-        self._solutions = OrderedDict()  # (tolerance, q) -> SdpSolution; see solve
         if solver != DIRECT_SOLVER:
             from .cvxpy_relaxation import CvxpyRelaxation
             self._cvxpy = CvxpyRelaxation(self._A, self._b, self._cone_specs, solver)
@@ -229,7 +221,6 @@ class SemidefiniteRelaxation:
         if len(constants) != len(rows):
             raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
         self._b[rows] = constants
-        self._solutions.clear()
         if self._cvxpy is not None:
             self._cvxpy.update_constants(self._b)
         else:
@@ -255,30 +246,10 @@ class SemidefiniteRelaxation:
         when it stopped the solve. Through cvxpy, ``tolerance`` and
         ``max_solver_iterations`` are not used (its solvers' settings have no common
         names: each keeps its defaults) and a stop is seen before the solve only.
-
-        The SDP's data change only through the cost and ``update_constants``, and the
-        solve is deterministic, so a feasible or infeasible answer is kept for the last
-        _KEPT_SOLUTIONS (tolerance, cost) pairs and handed out again (``reused``) until
-        the constants change: the first relaxation of every plan of one problem
-        structure is one SDP, solved once.
         """
         q = np.asarray(q, dtype=float)
-        key = (tolerance, q.tobytes())
-        if key in self._solutions:
-            self._solutions.move_to_end(key)
-            known = self._solutions[key]
-            return dataclasses.replace(known, z=known.z.copy(), solver_seconds=0.0,
-                                       solver_iterations=0, reused=True)
-        solution = (self._solve_cvxpy(q, should_stop) if self._cvxpy is not None
-                    else self._solve_direct(q, tolerance, should_stop))
-        # Kept only what does not depend on when the solve was stopped or why it failed.
-        if solution.status in (Status.FEASIBLE, Status.INFEASIBLE):
-            self._solutions[key] = dataclasses.replace(solution, z=solution.z.copy())
-            if len(self._solutions) > _KEPT_SOLUTIONS:
-                self._solutions.popitem(last=False)
-        return solution
-
-    def _solve_direct(self, q, tolerance, should_stop):
+        if self._cvxpy is not None:
+            return self._solve_cvxpy(q, should_stop)
         if tolerance != self._tolerance:
             settings = self._solver.get_settings()
             defaults = clarabel.DefaultSettings()
