@@ -33,10 +33,21 @@ Q1_CONE_EDGES = 8
 # grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
 # starts, gave the same to 0.1%), for about 10 ms.
 UPPER_BOUND_STEPS = 100
+# Before it, Newton steps on the optimality conditions (``_kkt_descent``) from this many
+# of the best facet normals, this many steps each: from the right start they reach the
+# local minimum to round-off.
+UPPER_BOUND_STARTS = 3
+UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
 # boundary the LP cross-checks it.
 LP_CROSS_CHECK_BELOW = 1e-6
+# The nonlinear cones' inscribed wrenches are pulled this fraction (at most) of the way
+# to their centroid before qhull: each contact's lie on one plane, and without the pull
+# qhull spends 2/3 of its time merging those coplanar facets (4 contacts x 8 edges:
+# 4.3 vs 1.4 ms). Pulled points lie inside the pyramids' hull, so its Q1 is still a lower
+# bound, below the unpulled one by about this fraction.
+INSCRIBED_PULL = 1e-7
 
 _AXES = np.eye(3)
 # (a x b)_i = eps_ijl a_j b_l.
@@ -153,6 +164,23 @@ class _DiskSupport:
         along = np.einsum("kni,ni->kn", g, self.normals)
         across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
+
+    def rims(self, root):
+        """(centres, cosines, sines), each (n, 6): s_n(u) = centres_n . u + |(cos_n . u, sin_n . u)|.
+
+        s_n(u) is contact n's support at d = root u: cos(t) (g . c) + sin(t) |g_perp| with
+        g = map_n d, its tangential part split along two unit tangents a, c x a.
+        """
+        count = len(self.normals)
+        maps = self.map.reshape(count, 3, 6) @ root
+        first = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
+        first = first - np.sum(first * self.normals, axis=1, keepdims=True) * self.normals
+        first /= np.linalg.norm(first, axis=1, keepdims=True)
+        second = np.cross(self.normals, first)
+        rim = self.mu / np.sqrt(1 + self.mu**2)
+        return (np.einsum("ni,nij->nj", self.normals, maps) / np.sqrt(1 + self.mu**2),
+                rim * np.einsum("ni,nij->nj", first, maps),
+                rim * np.einsum("ni,nij->nj", second, maps))
 
     def ratio_function(self, inverse):
         """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
@@ -277,6 +305,19 @@ def exact_q1(wrenches, weight=None):
     return Q1(value, "origin outside the wrench hull", directions)
 
 
+def _inscribed_q1(wrenches, weight):
+    """exact_q1 of ``wrenches`` pulled (INSCRIBED_PULL) towards their centroid, if qhull can.
+
+    A lower bound of their own Q1 within about INSCRIBED_PULL; unpulled if qhull fails.
+    """
+    # Fractions 0.5..1 that differ from point to point (golden-ratio steps): a common
+    # fraction would keep each contact's points on one plane.
+    fractions = 0.5 + 0.5 * np.modf(0.6180339887498949 * np.arange(len(wrenches)))[0]
+    pulled = wrenches + INSCRIBED_PULL * fractions[:, None] * (wrenches.mean(axis=0) - wrenches)
+    q1 = exact_q1(pulled, weight)
+    return exact_q1(wrenches, weight) if q1.reason.startswith("qhull failed") else q1
+
+
 def force_closure_lp(wrenches):
     """Margin max s s.t. sum_k lam_k w_k = 0, sum_k lam_k = 1, lam_k >= s (scipy HiGHS).
 
@@ -313,12 +354,14 @@ def balancing_weights(wrenches):
 
 
 def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
-    """Least ``disk_support`` over the facet normals, then a local search from the best.
+    """Least ``disk_support`` over the facet normals, then local searches from the best.
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
-    (their wrench hull is convex), so every value met is an upper bound and the search
-    approaches the Q1 itself. It runs in the object's frame (``rotation``, local to
-    world), so that it takes the same steps however the object is turned.
+    (their wrench hull is convex), so every value met is an upper bound and the searches
+    approach the Q1 itself: Newton steps on the optimality conditions from the
+    UPPER_BOUND_STARTS best facet normals (``_kkt_descent``), then Nelder-Mead from the
+    best point met. It runs in the object's frame (``rotation``, local to world), so that
+    it takes the same steps however the object is turned.
     """
     rotation = np.eye(3) if rotation is None else rotation
     turn = np.kron(np.eye(2), rotation)
@@ -329,8 +372,84 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     support = _DiskSupport(points, normals, mu, origin)
     ratio = support.ratio_function(inverse)
     supports = support(directions)
-    return min(float(supports.min()),
-               _nelder_mead(ratio, directions[np.argmin(supports)], UPPER_BOUND_STEPS))
+    best = float(supports.min())
+    start = directions[np.argmin(supports)]
+    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
+    values, vectors = np.linalg.eigh(inverse)
+    root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
+    rims = support.rims(root)
+    for first in directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]:
+        value, u = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
+        if value < best:
+            best, start = value, root @ u
+    return min(best, _nelder_mead(ratio, start, UPPER_BOUND_STEPS))
+
+
+def _kkt_descent(centres, cosines, sines, u, steps):
+    """Least max_i s_i(u) over unit u met by damped Gauss-Newton steps on its optimality rows.
+
+    s_i(u) = centres_i . u + |(cosines_i . u, sines_i . u)| is the support of contact
+    i's disk (``_DiskSupport.rims``) and its gradient x_i(u) the disk's point touching
+    the plane u . w = s_i. At a local minimum b of max_i s_i on the unit sphere the
+    touching points of the contacts that attain it balance: sum_i lam_i x_i = b u,
+    sum lam_i = 1, lam >= 0, s_i = b (Lagrange; s_i is 1-homogeneous, so the sphere's
+    multiplier is -b / 2). Each step solves these rows linearised (least squares),
+    halved until their residual falls; a contact whose lam turns negative leaves. Every
+    unit u met is an upper bound, whatever the steps do.
+    """
+    def rows(u, level, weights, active):
+        along, across = cosines @ u, sines @ u
+        radius = np.maximum(np.hypot(along, across), 1e-300)
+        touching = centres + (along / radius)[:, None] * cosines \
+            + (across / radius)[:, None] * sines
+        residual = np.concatenate([weights @ touching[active] - level * u,
+                                   centres[active] @ u + radius[active] - level,
+                                   [weights.sum() - 1.0]])
+        return float(np.max(centres @ u + radius)), residual, touching, along, across, radius
+
+    u = u / np.linalg.norm(u)
+    active = np.arange(len(centres))
+    value, _, touching, *_ = rows(u, 0.0, np.zeros(len(active)), active)
+    best, best_u, level = value, u, value
+    # The start's multipliers: the least-squares balance at its level.
+    weights = np.linalg.lstsq(np.vstack([touching.T, np.ones((1, len(active)))]),
+                              np.append(level * u, 1.0), rcond=None)[0]
+    for _ in range(steps):
+        value, residual, touching, along, across, radius = rows(u, level, weights, active)
+        count = len(active)
+        x, r = touching[active], radius[active]
+        # d x_i / d u = w_i w_i' / r_i, w_i the rim's unit tangent at the touching point.
+        tangent = (-(across / radius)[active, None] * cosines[active]
+                   + (along / radius)[active, None] * sines[active])
+        jacobian = np.zeros((8 + count, 7 + count))
+        jacobian[:6, :6] = np.einsum("i,ia,ib->ab", weights / r, tangent, tangent) \
+            - level * np.eye(6)
+        jacobian[:6, 6] = -u
+        jacobian[:6, 7:] = x.T
+        jacobian[6:6 + count, :6] = x
+        jacobian[6:6 + count, 6] = -1.0
+        jacobian[6 + count, 7:] = 1.0
+        jacobian[7 + count, :6] = u  # steps along the sphere only
+        step = np.linalg.lstsq(jacobian, -np.append(residual, 0.0), rcond=None)[0]
+        size, norm = 1.0, np.linalg.norm(residual)
+        for _ in range(6):
+            trial = u + size * step[:6]
+            trial = trial / np.linalg.norm(trial)
+            candidate = (trial, level + size * step[6], weights + size * step[7:])
+            trial_value, trial_residual, *_ = rows(*candidate, active)
+            if trial_value < best:
+                best, best_u = trial_value, trial
+            if np.linalg.norm(trial_residual) < norm:
+                break
+            size /= 2
+        else:
+            break  # no descent of the residual along the step: a stationary point
+        u, level, weights = candidate
+        if weights.min() < 0 and count > 1:
+            drop = np.argmin(weights)
+            active, weights = np.delete(active, drop), np.delete(weights, drop)
+            weights = weights / weights.sum()
+    return best, best_u
 
 
 def _nelder_mead(function, start, iterations):
@@ -434,17 +553,51 @@ def _outside_cones(inscribed_edges, axes, mu, tol):
     return reasons
 
 
+def _cone_margin(direction, edges):
+    """max t s.t. direction = E w, w_j >= t (t <= 1), in closed form; None if not proved.
+
+    With w = t 1 + v, v >= 0: the largest t with direction - t s in cone(E), s the edges'
+    sum. Upper bound: for any plane a (through two edges, a . e_j >= 0 for every edge),
+    a . direction = sum_j w_j a . e_j >= t a . s, so t <= a . direction / a . s. Proof
+    that the least such bound t* is reached: direction - t* s = alpha e_a + beta e_b on
+    that plane's two edges with alpha, beta >= 0, i.e. weights w >= t*. When either
+    fails (flat or wide cones, t* = 1) the LP decides.
+    """
+    first, second = _EDGE_PAIRS.setdefault(len(edges), np.triu_indices(len(edges), 1))
+    planes = np.cross(edges[first], edges[second])
+    total = edges.sum(axis=0)
+    planes *= np.sign(planes @ total)[:, None]
+    scale = np.linalg.norm(planes, axis=1)
+    valid = (scale > 1e-9) & np.all(planes @ edges.T >= -1e-12 * scale[:, None], axis=1) \
+        & (planes @ total > 1e-9 * scale)
+    if not valid.any():
+        return None
+    bounds = np.where(valid, (planes @ direction) / np.where(valid, planes @ total, 1.0), np.inf)
+    k = int(np.argmin(bounds))
+    margin = bounds[k]
+    if not margin < 1:
+        return None
+    pair = edges[[first[k], second[k]]]
+    split, *_ = np.linalg.lstsq(pair.T, direction - margin * total, rcond=None)
+    if split.min() < -1e-12 or \
+            np.linalg.norm(split @ pair - direction + margin * total) > 1e-12:
+        return None
+    return float(margin)
+
+
+_EDGE_PAIRS = {}
+
+
 def _linearized_cone_violations(forces, edges, tol):
     """How far each f_i is from a combination of its edges with every weight positive (eq. 14).
 
     Positive: the NNLS residual |E w - f| / |f| of the best nonnegative combination (f is
     outside the cone). Otherwise minus the largest t such that f / |f| = sum_j w_j e^j with
-    every w_j >= t: negative iff f is in the cone's relative interior. The contacts'
-    LPs share no variable, so one LP maximising the sum of their t gives every t its own
-    maximum (a separable LP: HiGHS is set up once, not once per contact).
+    every w_j >= t: negative iff f is in the cone's relative interior. t comes in closed
+    form (``_cone_margin``) where it can be proved so; the other contacts' LPs share no
+    variable, so one LP maximising the sum of their t gives every t its own maximum (a
+    separable LP: HiGHS is set up once, not once per contact).
     """
-    from scipy.optimize import linprog, nnls  # 0.1-0.2 s to import: not on a sphere's plan
-
     violations = np.zeros(len(forces))
     inside = []  # (contact, unit direction, edges) of forces within tol of their cone
     for i, (force, contact_edges) in enumerate(zip(forces, edges)):
@@ -452,11 +605,20 @@ def _linearized_cone_violations(forces, edges, tol):
         if length == 0:
             continue  # at the apex, on the cone's boundary: violation 0
         direction = force / length
+        margin = _cone_margin(direction, contact_edges)
+        if margin is not None and margin >= 0:
+            violations[i] = -margin  # inside the cone: its NNLS residual is 0
+            continue
+        from scipy.optimize import nnls  # 0.1-0.2 s to import: only off the cone
         violations[i] = nnls(contact_edges.T, direction)[1]
         if violations[i] <= tol:
-            inside.append((i, direction, contact_edges))
+            if margin is not None:
+                violations[i] = -margin
+            else:
+                inside.append((i, direction, contact_edges))
     if not inside:
         return violations
+    from scipy.optimize import linprog  # 0.1-0.2 s to import: degenerate cones only
     # Variables per contact: its edge weights w, then its t (a few dozen: dense).
     sizes = [len(e) + 1 for _, _, e in inside]
     starts = np.concatenate([[0], np.cumsum(sizes)])
@@ -568,7 +730,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         violations += list(twists)
 
     wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
-    q1 = exact_q1(wrenches, weight)
+    q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     q1_upper = None
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
     if nonlinear and q1.value > 0 and gamma == 0:
