@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (
-    Q1_CONE_EDGES, canonical_cone_edges, disk_support, exact_q1,
+    Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, disk_support, exact_q1,
     force_closure_lp, grasp_map, linearized_cone_edges, object_tangents, primitive_wrenches,
     skew, verify_force_closure)
 
@@ -399,3 +399,98 @@ def test_q1_upper_search_is_as_tight_as_scipys_nelder_mead():
         assert ours <= theirs * (1 + 1e-12) and ours >= 0.8 * theirs
         assert ratio(start) == pytest.approx(disk_support(points, points, 0.5, ORIGIN,
                                                           start[None])[0])
+
+
+@pytest.mark.parametrize("count", [3, 4, 6])
+def test_closed_form_cone_margin_equals_the_lp(count):
+    # max t: d = E w, w_j >= t (t <= 1), by the edge-pair planes and their proof, against
+    # HiGHS on the LP itself; forces inside, near the boundary and outside.
+    from scipy.optimize import linprog
+
+    from grasp_bmi_ros.grasp.quality import _cone_margin
+
+    rng = np.random.default_rng(count)
+    for trial in range(20):
+        edges = linearized_cone_edges(rng.normal(size=3), rng.uniform(0.2, 1.5), count,
+                                      rng.normal(size=3))
+        weights = rng.uniform(-0.3, 1.0, count) if trial % 2 else rng.uniform(0, 1, count)
+        direction = unit_rows((weights @ edges)[None])[0]
+        alone = linprog(np.append(np.zeros(count), -1.0),
+                        A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
+                        b_ub=np.zeros(count), A_eq=np.hstack([edges.T, np.zeros((3, 1))]),
+                        b_eq=direction, bounds=[(None, None)] * count + [(None, 1.0)])
+        margin = _cone_margin(direction, edges)
+        assert margin is not None and margin == pytest.approx(-alone.fun, abs=1e-9)
+    # A frictionless cone (every edge the normal) is flat: left to the LP.
+    assert _cone_margin(np.array([0.0, 0.0, 1.0]), np.tile([0.0, 0.0, 1.0], (4, 1))) is None
+
+
+def test_pulled_hull_q1_is_just_below_the_exact_one():
+    from grasp_bmi_ros.grasp.quality import INSCRIBED_PULL, _inscribed_q1
+
+    for seed in range(3):
+        wrenches = random_grasp_wrenches(seed, n_edges=8)
+        exact = exact_q1(wrenches).value
+        pulled = _inscribed_q1(wrenches, None).value
+        assert exact * (1 - 10 * INSCRIBED_PULL) <= pulled <= exact
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
+    # Random 4-contact force-closure grasps on a sphere (balanced by the LP weights): the
+    # lower bound is below every support sampled on the ellipsoid d' Q_w^-1 d = 1 (each is
+    # an upper bound of the cones' Q1), the upper bound above the exact Q1 of 16-edge
+    # inscribed pyramids (a lower bound).
+    rng = np.random.default_rng(20 + seed)
+    mu = 0.6
+    while True:
+        points = unit_rows(rng.normal(size=(4, 3)))
+        edges = [linearized_cone_edges(p, mu, 8) for p in points]
+        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+        if margin > 1e-3:
+            break
+    forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+    root = rng.normal(size=(6, 6))
+    weight = None if seed % 2 else root @ root.T + np.eye(6)
+    check = verify_force_closure(points, points, forces, mu, ORIGIN, weight=weight)
+    assert check.ok and 0 < check.q1 < check.q1_upper
+    inverse = np.eye(6) if weight is None else np.linalg.inv(weight)
+    directions = rng.normal(size=(20000, 6))
+    directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, inverse, directions))[:, None]
+    assert check.q1 <= disk_support(points, points, mu, ORIGIN, directions).min()
+    dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
+    assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
+
+
+def test_newton_steps_only_lower_the_upper_bound():
+    # From the best facet normal of 8-edge pyramids' hull, every value the steps return is
+    # the support at the unit direction they return (an upper bound), and the reported
+    # upper bound is never above the Nelder-Mead search alone; on some grasps it is lower.
+    from grasp_bmi_ros.grasp.quality import (
+        UPPER_BOUND_STEPS, _DiskSupport, _kkt_descent, _nelder_mead)
+
+    lower = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        while True:  # random force-closure contacts on the unit sphere (by the LP)
+            points = unit_rows(rng.normal(size=(4, 3)))
+            edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
+            margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+            if margin > 1e-6:
+                break
+        forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+        support = _DiskSupport(points, points, 0.8, ORIGIN)
+        tangents = object_tangents(points, None)
+        wrenches = primitive_wrenches(points, [linearized_cone_edges(p, 0.8, 8, t)
+                                               for p, t in zip(points, tangents)], ORIGIN)
+        directions = exact_q1(wrenches).directions
+        start = directions[np.argmin(support(directions))]
+        value, u = _kkt_descent(*support.rims(np.eye(6)), start, 12)
+        assert np.linalg.norm(u) == pytest.approx(1.0)
+        assert value <= support(start[None])[0] * (1 + 1e-12)
+        assert value == pytest.approx(support(u[None])[0], rel=1e-12)
+        alone = _nelder_mead(support.ratio_function(np.eye(6)), start, UPPER_BOUND_STEPS)
+        upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
+        assert upper <= alone * (1 + 1e-6)  # its start is from the pulled hull (1e-7)
+        lower += upper < alone * (1 - 1e-4)
+    assert lower >= 1
