@@ -165,6 +165,19 @@ class _DiskSupport:
         across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
 
+    def touching(self, direction):
+        """Unit forces on the disks' rims where ``direction``'s support is attained (n, 3)."""
+        g = (self.map @ direction).reshape(-1, 3)
+        across = g - np.sum(g * self.normals, axis=1, keepdims=True) * self.normals
+        length = np.linalg.norm(across, axis=1, keepdims=True)
+        # Along the axis the whole rim attains it: any tangent will do.
+        fallback = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
+        fallback = fallback - np.sum(fallback * self.normals, axis=1, keepdims=True) \
+            * self.normals
+        across = np.where(length > 1e-12, across, fallback)
+        across /= np.linalg.norm(across, axis=1, keepdims=True)
+        return (self.normals + self.mu * across) / np.sqrt(1 + self.mu**2)
+
     def rims(self, root):
         """(centres, cosines, sines), each (n, 6): s_n(u) = centres_n . u + |(cos_n . u, sin_n . u)|.
 
@@ -361,8 +374,10 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     approach the Q1 itself: Nelder-Mead from the best facet normal, and Newton steps on
     the optimality conditions from the UPPER_BOUND_STARTS best (``_kkt_descent``; on 30
     planned grasps they reached the best of 15 SLSQP searches in half, where Nelder-Mead
-    stopped up to 4% above it, and stalled above Nelder-Mead's value in the others). It runs in the object's frame (``rotation``, local to world), so that
-    it takes the same steps however the object is turned.
+    stopped up to 4% above it, and stalled above Nelder-Mead's value in the others).
+    It runs in the object's frame (``rotation``, local to world), so that it takes the
+    same steps however the object is turned. Returns the bound and the world unit forces
+    (n, 3) on the rims where the best direction's support is attained.
     """
     rotation = np.eye(3) if rotation is None else rotation
     turn = np.kron(np.eye(2), rotation)
@@ -373,17 +388,24 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     support = _DiskSupport(points, normals, mu, origin)
     ratio = support.ratio_function(inverse)
     supports = support(directions)
-    best = float(supports.min())
     start = directions[np.argmin(supports)]
-    best = min(best, _nelder_mead(ratio, start, UPPER_BOUND_STEPS))
+    best = [float(supports.min()), start]
+
+    def tracked(d):
+        value = ratio(d)
+        if value < best[0]:
+            best[:] = value, d
+        return value
+    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
     # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     rims = support.rims(root)
     for first in directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]:
-        value, _ = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
-        best = min(best, value)
-    return best
+        value, u = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
+        if value < best[0]:
+            best[:] = value, root @ u
+    return best[0], support.touching(best[1]) @ rotation.T
 
 
 def _kkt_descent(centres, cosines, sines, u, steps):
@@ -736,8 +758,14 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
     if nonlinear and q1.value > 0 and gamma == 0:
         origin = finite_array(torque_origin, "torque_origin", (3,))
-        q1_upper = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                       frame_rotation)
+        q1_upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions,
+                                                 weight, frame_rotation)
+        # The pyramids with a ray where the upper bound's plane touches each cone: the
+        # lower bound's hull is then tight where the upper bound's is (30 planned grasps:
+        # bracket 0.6% wide at the median instead of 6%).
+        refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
+                                              zip(edges, touching[:, None])], origin)
+        q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     wrench_rank = _rank(wrenches)
