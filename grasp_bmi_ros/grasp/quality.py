@@ -33,9 +33,11 @@ Q1_CONE_EDGES = 8
 # grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
 # starts, gave the same to 0.1%), for about 10 ms.
 UPPER_BOUND_STEPS = 100
-# Before it, Newton steps on the optimality conditions (``_kkt_descent``) from this many
-# of the best facet normals, this many steps each: from the right start they reach the
-# local minimum to round-off.
+# Then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
+# and from this many of the best facet normals, this many steps each: from a start in
+# the right basin they reach the local minimum to round-off. On 30 planned grasps the
+# median gap to the best of 15 SLSQP searches fell from 0.9% to 0.02% (1 or 2 facet
+# starts: 0.2%); the worst stayed 5.8% (a basin no start is in).
 UPPER_BOUND_STARTS = 3
 UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
@@ -371,10 +373,9 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
     (their wrench hull is convex), so every value met is an upper bound and the searches
-    approach the Q1 itself: Nelder-Mead from the best facet normal, and Newton steps on
-    the optimality conditions from the UPPER_BOUND_STARTS best (``_kkt_descent``; on 30
-    planned grasps they reached the best of 15 SLSQP searches in half, where Nelder-Mead
-    stopped up to 4% above it, and stalled above Nelder-Mead's value in the others).
+    approach the Q1 itself: Nelder-Mead from the best facet normal, then Newton steps on
+    the optimality conditions (``_kkt_descent``) from its best point and from the
+    UPPER_BOUND_STARTS best facet normals.
     It runs in the object's frame (``rotation``, local to world), so that it takes the
     same steps however the object is turned. Returns the bound and the world unit forces
     (n, 3) on the rims where the best direction's support is attained.
@@ -401,7 +402,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     rims = support.rims(root)
-    for first in directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]:
+    for first in [best[1], *directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]]:
         value, u = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
         if value < best[0]:
             best[:] = value, root @ u
@@ -532,10 +533,11 @@ class ForceClosureCheck:
     per-contact violation (negative: strictly inside), ``q1`` / ``q1_reason`` come from
     exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches
     (``lp_margin`` is None when Q1 alone decided).
-    With nonlinear cones ``q1`` is the inscribed pyramids' exact Q1, a lower bound of the
-    cones' Q1, and ``q1_upper`` an upper bound (the least ``disk_support`` along the
-    pyramids' facet normals); with linearized cones ``q1`` is exact and ``q1_upper`` is
-    None.
+    With nonlinear cones ``q1`` is a lower bound of the cones' Q1 (the exact Q1 of
+    inscribed pyramids, their points pulled INSCRIBED_PULL inwards, with a ray where the
+    upper bound's plane touches each cone) and ``q1_upper`` an upper bound (the least
+    ``disk_support`` met by ``_nonlinear_q1_upper``'s searches); with linearized cones
+    ``q1`` is exact and ``q1_upper`` is None.
     For soft fingers ``worst_cone_violation`` also counts (|tau_i| - gamma f_i . c_i) /
     (gamma |f_i|).
     """
@@ -676,7 +678,9 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded below
     by Q1_CONE_EDGES-edge pyramids inscribed in each cone, turned about the normal as
     ``object_tangents`` says for the object's ``frame_rotation`` (local to world), so the
-    bounds do not change when the object is rotated, and above by ``disk_support``.
+    bounds do not change when the object is rotated, and above by ``disk_support``; the
+    lower bound is then raised by a ray in each cone where the upper bound's plane
+    touches it.
     ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
     the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
     the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
