@@ -168,7 +168,7 @@ class _DiskSupport:
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
 
     def touching(self, direction):
-        """Unit forces on the disks' rims where ``direction``'s support is attained (n, 3)."""
+        """Return the unit forces (n, 3) on the rims where ``direction``'s support is attained."""
         g = (self.map @ direction).reshape(-1, 3)
         across = g - np.sum(g * self.normals, axis=1, keepdims=True) * self.normals
         length = np.linalg.norm(across, axis=1, keepdims=True)
@@ -181,10 +181,11 @@ class _DiskSupport:
         return (self.normals + self.mu * across) / np.sqrt(1 + self.mu**2)
 
     def rims(self, root):
-        """(centres, cosines, sines), each (n, 6): s_n(u) = centres_n . u + |(cos_n . u, sin_n . u)|.
+        """Return (centres, cosines, sines), each (n, 6), of the supports at d = root u.
 
-        s_n(u) is contact n's support at d = root u: cos(t) (g . c) + sin(t) |g_perp| with
-        g = map_n d, its tangential part split along two unit tangents a, c x a.
+        s_n(u) = centres_n . u + |(cosines_n . u, sines_n . u)| is contact n's support
+        cos(t) (g . c) + sin(t) |g_perp| with g = map_n d, its tangential part split along
+        two unit tangents a, c x a.
         """
         count = len(self.normals)
         maps = self.map.reshape(count, 3, 6) @ root
@@ -579,7 +580,7 @@ def _outside_cones(inscribed_edges, axes, mu, tol):
 
 
 def _cone_margin(direction, edges):
-    """max t s.t. direction = E w, w_j >= t (t <= 1), in closed form; None if not proved.
+    """Return max t s.t. direction = E w, w_j >= t (t <= 1) in closed form, None if unproved.
 
     With w = t 1 + v, v >= 0: the largest t with direction - t s in cone(E), s the edges'
     sum. Upper bound: for any plane a (through two edges, a . e_j >= 0 for every edge),
