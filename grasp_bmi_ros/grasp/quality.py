@@ -396,7 +396,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     def tracked(d):
         value = ratio(d)
         if value < best[0]:
-            best[:] = value, d
+            best[:] = value, np.array(d)  # a copy: the simplex's rows change in place
         return value
     _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
     # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
