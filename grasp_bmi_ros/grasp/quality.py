@@ -36,9 +36,10 @@ UPPER_BOUND_STEPS = 100
 # Then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
 # and from this many of the best facet normals, this many steps each: from a start in
 # the right basin they reach the local minimum to round-off. On 30 planned grasps the
-# median gap to the best of 15 SLSQP searches fell from 0.9% to 0.02% (1 or 2 facet
-# starts: 0.2%); the worst stayed 5.8% (a basin no start is in).
-UPPER_BOUND_STARTS = 3
+# median gap to the best of 15 SLSQP searches fell from 0.9% to 0.17% (3 facet starts:
+# 0.02%, for 1 ms more on a loaded machine); the worst stayed 5.8% (a basin no start is
+# in). Facet normals of a coarser hull (every other edge) are worse starts: 1.8%.
+UPPER_BOUND_STARTS = 1
 UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
