@@ -460,6 +460,11 @@ def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
     assert check.q1 <= disk_support(points, points, mu, ORIGIN, directions).min()
     dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
     assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
+    # Never below the Q1_CONE_EDGES-edge pyramids' own exact Q1 (bar the pull).
+    fixed = [linearized_cone_edges(p, mu, Q1_CONE_EDGES, t)
+             for p, t in zip(points, object_tangents(points, None))]
+    assert check.q1 >= exact_q1(primitive_wrenches(points, fixed, ORIGIN), weight).value \
+        * (1 - 1e-6)
 
 
 def test_newton_steps_only_lower_the_upper_bound():

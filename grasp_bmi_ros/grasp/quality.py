@@ -768,10 +768,12 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
                                                  weight, frame_rotation)
         # The pyramids with a ray where the upper bound's plane touches each cone: the
         # lower bound's hull is then tight where the upper bound's is (30 planned grasps:
-        # bracket 0.6% wide at the median instead of 6%).
-        refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
-                                              zip(edges, touching[:, None])], origin)
-        q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+        # bracket 1.3% wide at the median instead of 6%). Not with the caller's rays: a
+        # second hull of those costs more than one ray per cone gains.
+        if inscribed_edges is None:
+            refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
+                                                  zip(edges, touching[:, None])], origin)
+            q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     wrench_rank = _rank(wrenches)
