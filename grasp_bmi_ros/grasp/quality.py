@@ -29,17 +29,18 @@ BOUNDARY_TOLERANCE = 1e-10
 # (``disk_support``) is reported beside q1, so the user sees how tight it is.
 Q1_CONE_EDGES = 8
 # The upper bound is refined by a local search over directions from the best facet
-# normal (each value it meets is itself an upper bound), this many steps: on 9 planned
-# grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
-# starts, gave the same to 0.1%), for about 10 ms.
-UPPER_BOUND_STEPS = 100
-# Then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
-# and from this many of the best facet normals, this many steps each: from a start in
-# the right basin they reach the local minimum to round-off. On 30 planned grasps the
-# median gap to the best of 15 SLSQP searches fell from 0.9% to 0.17% (3 facet starts:
-# 0.02%, for 1 ms more on a loaded machine); the worst stayed 5.8% (a basin no start is
-# in). Facet normals of a coarser hull (every other edge) are worse starts: 1.8%.
-UPPER_BOUND_STARTS = 1
+# normal (each value it meets is itself an upper bound), this many Nelder-Mead steps,
+# then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
+# and from UPPER_BOUND_STARTS of the best facet normals, UPPER_BOUND_NEWTON_STEPS each:
+# from a start in the right basin Newton reaches the local minimum to round-off. On 30
+# planned grasps (11 bench_peers problems) against the best of 15 SLSQP searches, the
+# median excess of the upper bound and the median bracket width [q1, q1_upper]:
+# 100 steps alone 0.9% and 2.1%; 100 and Newton 0.46% and 1.32%; 50 and Newton 0.57%
+# and 1.44%, for 40% fewer calls; with 3 facet starts too 0.02% and 1.31%, for 1 ms
+# more (loaded machine). The worst stayed 5.8% above (a basin no start is in). Facet
+# normals of a coarser hull (6 or 4 edges) are worse starts (0.7-1.8%).
+UPPER_BOUND_STEPS = 50
+UPPER_BOUND_STARTS = 0
 UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
@@ -376,8 +377,8 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
     (their wrench hull is convex), so every value met is an upper bound and the searches
     approach the Q1 itself: Nelder-Mead from the best facet normal, then Newton steps on
-    the optimality conditions (``_kkt_descent``) from its best point and from the
-    UPPER_BOUND_STARTS best facet normals.
+    the optimality conditions (``_kkt_descent``) from its best point (and from the
+    UPPER_BOUND_STARTS best facet normals).
     It runs in the object's frame (``rotation``, local to world), so that it takes the
     same steps however the object is turned. Returns the bound and the world unit forces
     (n, 3) on the rims where the best direction's support is attained.
