@@ -671,6 +671,48 @@ def _linearized_cone_violations(forces, edges, tol):
     return violations
 
 
+def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation, refine):
+    """Return (Q1 of the inscribed rays ``edges``, q1_upper or None, their wrenches).
+
+    With ``refine`` the rays gain one per cone where the upper bound's plane touches it,
+    so that the lower bound's hull is tight where the upper bound's is (30 planned
+    grasps: bracket 1.3% wide at the median instead of 6%); the wrenches returned are
+    the unrefined ones.
+    """
+    wrenches = primitive_wrenches(points, edges, origin)
+    q1 = _inscribed_q1(wrenches, weight)
+    if not q1.value > 0:
+        return q1, None, wrenches
+    upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
+                                          frame_rotation)
+    if refine:
+        refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
+                                              zip(edges, touching[:, None])], origin)
+        q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+    return q1, upper, wrenches
+
+
+def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_rotation=None,
+                        extra_edges=None):
+    """Return (lower, upper) of the nonlinear cones' Q1 as ``verify_force_closure`` has them.
+
+    For unit ``normals``; ``extra_edges`` (one (k, 3) array of unit rays in the cones per
+    contact) join its Q1_CONE_EDGES-edge pyramids, bar those within 1e-9 of a pyramid's
+    edge: for the pyramids' own grasp the bounds are then the verification's to the
+    last bit. upper is None when lower <= 0.
+    """
+    tangents = object_tangents(normals, frame_rotation)
+    edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(normals, tangents)]
+    if extra_edges is not None:
+        edges = [np.vstack([e, extra[np.min(np.linalg.norm(extra[:, None] - e[None], axis=2),
+                                            axis=1) > 1e-9]])
+                 for e, extra in zip(edges, extra_edges)]
+    q1, upper, _ = _nonlinear_bounds(points, normals, mu,
+                                     finite_array(torque_origin, "torque_origin", (3,)), edges,
+                                     weight, frame_rotation, True)
+    return q1.value, upper
+
+
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
                          weight=None, frame_rotation=None, torsional_friction=0.0,
                          torsions=None, inscribed_edges=None):
@@ -759,22 +801,15 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
                     f"{v:.3g})" for i, v in enumerate(twists) if not v < -tol]
         violations += list(twists)
 
-    wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
-    q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     q1_upper = None
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
-    if nonlinear and q1.value > 0 and gamma == 0:
+    if nonlinear and gamma == 0:
         origin = finite_array(torque_origin, "torque_origin", (3,))
-        q1_upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions,
-                                                 weight, frame_rotation)
-        # The pyramids with a ray where the upper bound's plane touches each cone: the
-        # lower bound's hull is then tight where the upper bound's is (30 planned grasps:
-        # bracket 1.3% wide at the median instead of 6%). Not with the caller's rays: a
-        # second hull of those costs more than one ray per cone gains.
-        if inscribed_edges is None:
-            refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
-                                                  zip(edges, touching[:, None])], origin)
-            q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+        q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight,
+                                                   frame_rotation, inscribed_edges is None)
+    else:
+        wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
+        q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     wrench_rank = _rank(wrenches)

@@ -39,7 +39,8 @@ from ..bmi import evaluate, solve_bmi
 from ..bmi.linearization import assign
 from ..errors import InputError
 from ..grasp.quality import (Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, exact_q1,
-                             linearized_cone_edges, object_tangents, primitive_wrenches)
+                             linearized_cone_edges, nonlinear_q1_bounds, object_tangents,
+                             primitive_wrenches)
 from ..grasp.geometry import Polyhedron
 from ..grasp.sos import certified_radius, grasp_program
 from ..grasp.surface_facets import FacetedSurface
@@ -285,11 +286,11 @@ class Search:
         the Q1 of the pyramids the SOS bound is over.
         """
         points, normals, edges = self.world(grasp)
-        if self.nonlinear:
-            mu = self.problem.friction_coefficient
-            tangents = object_tangents(normals, self.problem.object.pose.rotation)
-            edges = [np.vstack([e, linearized_cone_edges(n, mu, Q1_CONE_EDGES, t)])
-                     for e, n, t in zip(edges, normals, tangents)]
+        if self.nonlinear:  # verification's lower bound (quality.nonlinear_q1_bounds)
+            return nonlinear_q1_bounds(points, normals, self.problem.friction_coefficient,
+                                       self.problem.object.pose.position,
+                                       self.problem.wrench_weights,
+                                       self.problem.object.pose.rotation, edges)[0]
         wrenches = primitive_wrenches(points, edges, self.problem.object.pose.position)
         return exact_q1(wrenches, self.problem.wrench_weights).value
 
