@@ -29,14 +29,29 @@ BOUNDARY_TOLERANCE = 1e-10
 # (``disk_support``) is reported beside q1, so the user sees how tight it is.
 Q1_CONE_EDGES = 8
 # The upper bound is refined by a local search over directions from the best facet
-# normal (each value it meets is itself an upper bound), this many steps: on 9 planned
-# grasps the gap to the lower bound fell from 0.3-22% to 0.1-8.6% (200 steps, or more
-# starts, gave the same to 0.1%), for about 10 ms.
-UPPER_BOUND_STEPS = 100
+# normal (each value it meets is itself an upper bound), this many Nelder-Mead steps,
+# then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
+# and from UPPER_BOUND_STARTS of the best facet normals, UPPER_BOUND_NEWTON_STEPS each:
+# from a start in the right basin Newton reaches the local minimum to round-off. On 30
+# planned grasps (11 bench_peers problems) against the best of 15 SLSQP searches, the
+# median excess of the upper bound and the median bracket width [q1, q1_upper]:
+# 100 steps alone 0.9% and 2.1%; 100 and Newton 0.46% and 1.32%; 50 and Newton 0.57%
+# and 1.44%, for 40% fewer calls; with 3 facet starts too 0.02% and 1.31%, for 1 ms
+# more (loaded machine). The worst stayed 5.8% above (a basin no start is in). Facet
+# normals of a coarser hull (6 or 4 edges) are worse starts (0.7-1.8%).
+UPPER_BOUND_STEPS = 50
+UPPER_BOUND_STARTS = 0
+UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
 # boundary the LP cross-checks it.
 LP_CROSS_CHECK_BELOW = 1e-6
+# The nonlinear cones' inscribed wrenches are pulled this fraction (at most) of the way
+# to their centroid before qhull: each contact's lie on one plane, and without the pull
+# qhull spends 2/3 of its time merging those coplanar facets (4 contacts x 8 edges:
+# 4.3 vs 1.4 ms). Pulled points lie inside the pyramids' hull, so its Q1 is still a lower
+# bound, below the unpulled one by about this fraction.
+INSCRIBED_PULL = 1e-7
 
 _AXES = np.eye(3)
 # (a x b)_i = eps_ijl a_j b_l.
@@ -153,6 +168,37 @@ class _DiskSupport:
         along = np.einsum("kni,ni->kn", g, self.normals)
         across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
+
+    def touching(self, direction):
+        """Return the unit forces (n, 3) on the rims where ``direction``'s support is attained."""
+        g = (self.map @ direction).reshape(-1, 3)
+        across = g - np.sum(g * self.normals, axis=1, keepdims=True) * self.normals
+        length = np.linalg.norm(across, axis=1, keepdims=True)
+        # Along the axis the whole rim attains it: any tangent will do.
+        fallback = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
+        fallback = fallback - np.sum(fallback * self.normals, axis=1, keepdims=True) \
+            * self.normals
+        across = np.where(length > 1e-12, across, fallback)
+        across /= np.linalg.norm(across, axis=1, keepdims=True)
+        return (self.normals + self.mu * across) / np.sqrt(1 + self.mu**2)
+
+    def rims(self, root):
+        """Return (centres, cosines, sines), each (n, 6), of the supports at d = root u.
+
+        s_n(u) = centres_n . u + |(cosines_n . u, sines_n . u)| is contact n's support
+        cos(t) (g . c) + sin(t) |g_perp| with g = map_n d, its tangential part split along
+        two unit tangents a, c x a.
+        """
+        count = len(self.normals)
+        maps = self.map.reshape(count, 3, 6) @ root
+        first = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
+        first = first - np.sum(first * self.normals, axis=1, keepdims=True) * self.normals
+        first /= np.linalg.norm(first, axis=1, keepdims=True)
+        second = np.cross(self.normals, first)
+        rim = self.mu / np.sqrt(1 + self.mu**2)
+        return (np.einsum("ni,nij->nj", self.normals, maps) / np.sqrt(1 + self.mu**2),
+                rim * np.einsum("ni,nij->nj", first, maps),
+                rim * np.einsum("ni,nij->nj", second, maps))
 
     def ratio_function(self, inverse):
         """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
@@ -277,6 +323,19 @@ def exact_q1(wrenches, weight=None):
     return Q1(value, "origin outside the wrench hull", directions)
 
 
+def _inscribed_q1(wrenches, weight):
+    """exact_q1 of ``wrenches`` pulled (INSCRIBED_PULL) towards their centroid, if qhull can.
+
+    A lower bound of their own Q1 within about INSCRIBED_PULL; unpulled if qhull fails.
+    """
+    # Fractions 0.5..1 that differ from point to point (golden-ratio steps): a common
+    # fraction would keep each contact's points on one plane.
+    fractions = 0.5 + 0.5 * np.modf(0.6180339887498949 * np.arange(len(wrenches)))[0]
+    pulled = wrenches + INSCRIBED_PULL * fractions[:, None] * (wrenches.mean(axis=0) - wrenches)
+    q1 = exact_q1(pulled, weight)
+    return exact_q1(wrenches, weight) if q1.reason.startswith("qhull failed") else q1
+
+
 def force_closure_lp(wrenches):
     """Margin max s s.t. sum_k lam_k w_k = 0, sum_k lam_k = 1, lam_k >= s (scipy HiGHS).
 
@@ -313,12 +372,16 @@ def balancing_weights(wrenches):
 
 
 def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
-    """Least ``disk_support`` over the facet normals, then a local search from the best.
+    """Least ``disk_support`` over the facet normals, then local searches from the best.
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
-    (their wrench hull is convex), so every value met is an upper bound and the search
-    approaches the Q1 itself. It runs in the object's frame (``rotation``, local to
-    world), so that it takes the same steps however the object is turned.
+    (their wrench hull is convex), so every value met is an upper bound and the searches
+    approach the Q1 itself: Nelder-Mead from the best facet normal, then Newton steps on
+    the optimality conditions (``_kkt_descent``) from its best point (and from the
+    UPPER_BOUND_STARTS best facet normals).
+    It runs in the object's frame (``rotation``, local to world), so that it takes the
+    same steps however the object is turned. Returns the bound and the world unit forces
+    (n, 3) on the rims where the best direction's support is attained.
     """
     rotation = np.eye(3) if rotation is None else rotation
     turn = np.kron(np.eye(2), rotation)
@@ -329,8 +392,91 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     support = _DiskSupport(points, normals, mu, origin)
     ratio = support.ratio_function(inverse)
     supports = support(directions)
-    return min(float(supports.min()),
-               _nelder_mead(ratio, directions[np.argmin(supports)], UPPER_BOUND_STEPS))
+    start = directions[np.argmin(supports)]
+    best = [float(supports.min()), start]
+
+    def tracked(d):
+        value = ratio(d)
+        if value < best[0]:
+            best[:] = value, np.array(d)  # a copy: the simplex's rows change in place
+        return value
+    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
+    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
+    values, vectors = np.linalg.eigh(inverse)
+    root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
+    rims = support.rims(root)
+    for first in [best[1], *directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]]:
+        value, u = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
+        if value < best[0]:
+            best[:] = value, root @ u
+    return best[0], support.touching(best[1]) @ rotation.T
+
+
+def _kkt_descent(centres, cosines, sines, u, steps):
+    """Least max_i s_i(u) over unit u met by damped Gauss-Newton steps on its optimality rows.
+
+    s_i(u) = centres_i . u + |(cosines_i . u, sines_i . u)| is the support of contact
+    i's disk (``_DiskSupport.rims``) and its gradient x_i(u) the disk's point touching
+    the plane u . w = s_i. At a local minimum b of max_i s_i on the unit sphere the
+    touching points of the contacts that attain it balance: sum_i lam_i x_i = b u,
+    sum lam_i = 1, lam >= 0, s_i = b (Lagrange; s_i is 1-homogeneous, so the sphere's
+    multiplier is -b / 2). Each step solves these rows linearised (least squares),
+    halved until their residual falls; a contact whose lam turns negative leaves. Every
+    unit u met is an upper bound, whatever the steps do.
+    """
+    def rows(u, level, weights, active):
+        along, across = cosines @ u, sines @ u
+        radius = np.maximum(np.hypot(along, across), 1e-300)
+        touching = centres + (along / radius)[:, None] * cosines \
+            + (across / radius)[:, None] * sines
+        residual = np.concatenate([weights @ touching[active] - level * u,
+                                   centres[active] @ u + radius[active] - level,
+                                   [weights.sum() - 1.0]])
+        return float(np.max(centres @ u + radius)), residual, touching, along, across, radius
+
+    u = u / np.linalg.norm(u)
+    active = np.arange(len(centres))
+    value, _, touching, *_ = rows(u, 0.0, np.zeros(len(active)), active)
+    best, best_u, level = value, u, value
+    # The start's multipliers: the least-squares balance at its level.
+    weights = np.linalg.lstsq(np.vstack([touching.T, np.ones((1, len(active)))]),
+                              np.append(level * u, 1.0), rcond=None)[0]
+    for _ in range(steps):
+        value, residual, touching, along, across, radius = rows(u, level, weights, active)
+        count = len(active)
+        x, r = touching[active], radius[active]
+        # d x_i / d u = w_i w_i' / r_i, w_i the rim's unit tangent at the touching point.
+        tangent = (-(across / radius)[active, None] * cosines[active]
+                   + (along / radius)[active, None] * sines[active])
+        jacobian = np.zeros((8 + count, 7 + count))
+        jacobian[:6, :6] = np.einsum("i,ia,ib->ab", weights / r, tangent, tangent) \
+            - level * np.eye(6)
+        jacobian[:6, 6] = -u
+        jacobian[:6, 7:] = x.T
+        jacobian[6:6 + count, :6] = x
+        jacobian[6:6 + count, 6] = -1.0
+        jacobian[6 + count, 7:] = 1.0
+        jacobian[7 + count, :6] = u  # steps along the sphere only
+        step = np.linalg.lstsq(jacobian, -np.append(residual, 0.0), rcond=None)[0]
+        size, norm = 1.0, np.linalg.norm(residual)
+        for _ in range(6):
+            trial = u + size * step[:6]
+            trial = trial / np.linalg.norm(trial)
+            candidate = (trial, level + size * step[6], weights + size * step[7:])
+            trial_value, trial_residual, *_ = rows(*candidate, active)
+            if trial_value < best:
+                best, best_u = trial_value, trial
+            if np.linalg.norm(trial_residual) < norm:
+                break
+            size /= 2
+        else:
+            break  # no descent of the residual along the step: a stationary point
+        u, level, weights = candidate
+        if weights.min() < 0 and count > 1:
+            drop = np.argmin(weights)
+            active, weights = np.delete(active, drop), np.delete(weights, drop)
+            weights = weights / weights.sum()
+    return best, best_u
 
 
 def _nelder_mead(function, start, iterations):
@@ -390,10 +536,11 @@ class ForceClosureCheck:
     per-contact violation (negative: strictly inside), ``q1`` / ``q1_reason`` come from
     exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches
     (``lp_margin`` is None when Q1 alone decided).
-    With nonlinear cones ``q1`` is the inscribed pyramids' exact Q1, a lower bound of the
-    cones' Q1, and ``q1_upper`` an upper bound (the least ``disk_support`` along the
-    pyramids' facet normals); with linearized cones ``q1`` is exact and ``q1_upper`` is
-    None.
+    With nonlinear cones ``q1`` is a lower bound of the cones' Q1 (the exact Q1 of
+    inscribed pyramids, their points pulled INSCRIBED_PULL inwards, with a ray where the
+    upper bound's plane touches each cone) and ``q1_upper`` an upper bound (the least
+    ``disk_support`` met by ``_nonlinear_q1_upper``'s searches); with linearized cones
+    ``q1`` is exact and ``q1_upper`` is None.
     For soft fingers ``worst_cone_violation`` also counts (|tau_i| - gamma f_i . c_i) /
     (gamma |f_i|).
     """
@@ -434,17 +581,51 @@ def _outside_cones(inscribed_edges, axes, mu, tol):
     return reasons
 
 
+def _cone_margin(direction, edges):
+    """Return max t s.t. direction = E w, w_j >= t (t <= 1) in closed form, None if unproved.
+
+    With w = t 1 + v, v >= 0: the largest t with direction - t s in cone(E), s the edges'
+    sum. Upper bound: for any plane a (through two edges, a . e_j >= 0 for every edge),
+    a . direction = sum_j w_j a . e_j >= t a . s, so t <= a . direction / a . s. Proof
+    that the least such bound t* is reached: direction - t* s = alpha e_a + beta e_b on
+    that plane's two edges with alpha, beta >= 0, i.e. weights w >= t*. When either
+    fails (flat or wide cones, t* = 1) the LP decides.
+    """
+    first, second = _EDGE_PAIRS.setdefault(len(edges), np.triu_indices(len(edges), 1))
+    planes = np.cross(edges[first], edges[second])
+    total = edges.sum(axis=0)
+    planes *= np.sign(planes @ total)[:, None]
+    scale = np.linalg.norm(planes, axis=1)
+    valid = (scale > 1e-9) & np.all(planes @ edges.T >= -1e-12 * scale[:, None], axis=1) \
+        & (planes @ total > 1e-9 * scale)
+    if not valid.any():
+        return None
+    bounds = np.where(valid, (planes @ direction) / np.where(valid, planes @ total, 1.0), np.inf)
+    k = int(np.argmin(bounds))
+    margin = bounds[k]
+    if not margin < 1:
+        return None
+    pair = edges[[first[k], second[k]]]
+    split, *_ = np.linalg.lstsq(pair.T, direction - margin * total, rcond=None)
+    if split.min() < -1e-12 or \
+            np.linalg.norm(split @ pair - direction + margin * total) > 1e-12:
+        return None
+    return float(margin)
+
+
+_EDGE_PAIRS = {}
+
+
 def _linearized_cone_violations(forces, edges, tol):
     """How far each f_i is from a combination of its edges with every weight positive (eq. 14).
 
     Positive: the NNLS residual |E w - f| / |f| of the best nonnegative combination (f is
     outside the cone). Otherwise minus the largest t such that f / |f| = sum_j w_j e^j with
-    every w_j >= t: negative iff f is in the cone's relative interior. The contacts'
-    LPs share no variable, so one LP maximising the sum of their t gives every t its own
-    maximum (a separable LP: HiGHS is set up once, not once per contact).
+    every w_j >= t: negative iff f is in the cone's relative interior. t comes in closed
+    form (``_cone_margin``) where it can be proved so; the other contacts' LPs share no
+    variable, so one LP maximising the sum of their t gives every t its own maximum (a
+    separable LP: HiGHS is set up once, not once per contact).
     """
-    from scipy.optimize import linprog, nnls  # 0.1-0.2 s to import: not on a sphere's plan
-
     violations = np.zeros(len(forces))
     inside = []  # (contact, unit direction, edges) of forces within tol of their cone
     for i, (force, contact_edges) in enumerate(zip(forces, edges)):
@@ -452,11 +633,20 @@ def _linearized_cone_violations(forces, edges, tol):
         if length == 0:
             continue  # at the apex, on the cone's boundary: violation 0
         direction = force / length
+        margin = _cone_margin(direction, contact_edges)
+        if margin is not None and margin >= 0:
+            violations[i] = -margin  # inside the cone: its NNLS residual is 0
+            continue
+        from scipy.optimize import nnls  # 0.1-0.2 s to import: only off the cone
         violations[i] = nnls(contact_edges.T, direction)[1]
         if violations[i] <= tol:
-            inside.append((i, direction, contact_edges))
+            if margin is not None:
+                violations[i] = -margin
+            else:
+                inside.append((i, direction, contact_edges))
     if not inside:
         return violations
+    from scipy.optimize import linprog  # 0.1-0.2 s to import: degenerate cones only
     # Variables per contact: its edge weights w, then its t (a few dozen: dense).
     sizes = [len(e) + 1 for _, _, e in inside]
     starts = np.concatenate([[0], np.cumsum(sizes)])
@@ -481,6 +671,48 @@ def _linearized_cone_violations(forces, edges, tol):
     return violations
 
 
+def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation, refine):
+    """Return (Q1 of the inscribed rays ``edges``, q1_upper or None, their wrenches).
+
+    With ``refine`` the rays gain one per cone where the upper bound's plane touches it,
+    so that the lower bound's hull is tight where the upper bound's is (30 planned
+    grasps: bracket 1.3% wide at the median instead of 6%); the wrenches returned are
+    the unrefined ones.
+    """
+    wrenches = primitive_wrenches(points, edges, origin)
+    q1 = _inscribed_q1(wrenches, weight)
+    if not q1.value > 0:
+        return q1, None, wrenches
+    upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
+                                          frame_rotation)
+    if refine:
+        refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
+                                              zip(edges, touching[:, None])], origin)
+        q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+    return q1, upper, wrenches
+
+
+def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_rotation=None,
+                        extra_edges=None):
+    """Return (lower, upper) of the nonlinear cones' Q1 as ``verify_force_closure`` has them.
+
+    For unit ``normals``; ``extra_edges`` (one (k, 3) array of unit rays in the cones per
+    contact) join its Q1_CONE_EDGES-edge pyramids, bar those within 1e-9 of a pyramid's
+    edge: for the pyramids' own grasp the bounds are then the verification's to the
+    last bit. upper is None when lower <= 0.
+    """
+    tangents = object_tangents(normals, frame_rotation)
+    edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(normals, tangents)]
+    if extra_edges is not None:
+        edges = [np.vstack([e, extra[np.min(np.linalg.norm(extra[:, None] - e[None], axis=2),
+                                            axis=1) > 1e-9]])
+                 for e, extra in zip(edges, extra_edges)]
+    q1, upper, _ = _nonlinear_bounds(points, normals, mu,
+                                     finite_array(torque_origin, "torque_origin", (3,)), edges,
+                                     weight, frame_rotation, True)
+    return q1.value, upper
+
+
 def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None, tol=1e-6,
                          weight=None, frame_rotation=None, torsional_friction=0.0,
                          torsions=None, inscribed_edges=None):
@@ -491,7 +723,9 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded below
     by Q1_CONE_EDGES-edge pyramids inscribed in each cone, turned about the normal as
     ``object_tangents`` says for the object's ``frame_rotation`` (local to world), so the
-    bounds do not change when the object is rotated, and above by ``disk_support``.
+    bounds do not change when the object is rotated, and above by ``disk_support``; the
+    lower bound is then raised by a ray in each cone where the upper bound's plane
+    touches it.
     ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
     the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
     the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
@@ -567,14 +801,15 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
                     f"{v:.3g})" for i, v in enumerate(twists) if not v < -tol]
         violations += list(twists)
 
-    wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
-    q1 = exact_q1(wrenches, weight)
     q1_upper = None
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
-    if nonlinear and q1.value > 0 and gamma == 0:
+    if nonlinear and gamma == 0:
         origin = finite_array(torque_origin, "torque_origin", (3,))
-        q1_upper = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                       frame_rotation)
+        q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight,
+                                                   frame_rotation, inscribed_edges is None)
+    else:
+        wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
+        q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     wrench_rank = _rank(wrenches)
