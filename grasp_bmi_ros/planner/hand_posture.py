@@ -2,15 +2,22 @@
 
 A step of the optimisation satisfies the kinematics (eq. 18-21) only to first order, so
 its point is restored onto them (``bmi.restore``) before the grasp is read off; the
-posture is then checked by forward kinematics through yourdfpy like every planned one.
+posture is then checked by forward kinematics through yourdfpy, and its links' exact
+distances, like every planned one.
+
+Collisions are learned as in planning (``grasp.collision``): a link found overlapping
+the object, where a contact's face plane can keep it off (``collision.BehindFace``), gets
+that plane's rows in every later step, to first order and no more violated than at the
+step's start (the rows are conservative, so a clear posture may violate them). Other
+overlaps only reject the step.
 """
 
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..bmi.linearization import assign, complete, restore, variable_indices
-from ..grasp.collision import CollisionCheck, CollisionModel
+from ..bmi.linearization import assign, complete, first_order, restore, variable_indices
+from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel
 from ..grasp.finger_contacts import finger_geometry
 from ..grasp.kinematics import PostureCheck, assign_joints, joint_positions
 from ..grasp.posture import add_posture
@@ -41,6 +48,7 @@ class HandPosture:
             program, geometry.points, geometry.axes, frame, robot.model, robot.limits,
             robot.contact_faces)
         self.program = program.copy()  # the grasp and its kinematics, no certificate
+        self.separations = {}  # learned (element, "object") pairs: their face-plane rows
 
     def state(self, grasp: "Grasp", geometry: "GraspGeometry", base: np.ndarray
               ) -> np.ndarray | None:
@@ -73,6 +81,27 @@ class HandPosture:
 
     def failures(self, joints: dict[str, float], points: np.ndarray, normals: np.ndarray
                  ) -> list[str]:
-        """Return what forward kinematics finds wrong with the posture at world contacts."""
+        """Return what forward kinematics finds wrong with the posture at world contacts.
+
+        The links' exact distances too: the BMI does not model collisions, and a climb
+        that went on through colliding postures gained nothing it could return (on the
+        Fig. 21 can from its tip, the certified bound rose from 0.21 to 0.27 while
+        finger_2_link_2 sank 0.7-2.7 mm into the can, so the result stayed at 0.21).
+        Rejected, the step shrinks and the climb follows the collision boundary.
+        """
         contacts = [(link, face, x, c) for (link, face), x, c in zip(self.faces, points, normals)]
-        return self.check.failures(joints, contacts=contacts)
+        failures = self.check.failures(joints, contacts=contacts)
+        if failures:
+            return failures
+        report = self.collisions.check(self.check.poses(joints))
+        model = self.collisions.model
+        for pair, half_space in report.overlapping.items():
+            if isinstance(half_space, BehindFace) and pair not in self.separations:
+                self.separations[pair] = half_space.rows(
+                    self.program, self.variables, model.elements[pair[0]], model.clearance)
+        return report.failures
+
+    def separation_rows(self, point: np.ndarray) -> list:
+        """Rows >= 0: the learned face planes to first order about ``point``, no worse there."""
+        return [first_order(row, point) - min(0.0, row.evaluate(point))
+                for rows in self.separations.values() for row in rows]

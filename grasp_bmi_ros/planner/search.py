@@ -4,7 +4,7 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
-``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
+``record``, ``cancelled``, ``posture`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
 ``restart_grasps``).
 """
 
@@ -144,6 +144,8 @@ class TrustRegionStep:
         size = np.linalg.norm(point[self.multipliers])
         expanded = linearize(self.program, point,
                              [(self.moving, radius), (self.multipliers, radius * size)])
+        if search.posture is not None and search.posture.separations:
+            expanded.add_inequality_constraint(search.posture.separation_rows(point))
         solution = search.solve_sdp(SemidefiniteRelaxation(expanded))
         if solution is None or solution.status != Status.FEASIBLE:
             return None
