@@ -9,8 +9,10 @@ object:
   position: [0.7997, 0.0, 0.7119]
   orientation: [-0.7071068, 0.0, 0.0, 0.7071068]
 contacts: 3
-# For the paper's centred grasp with grasp-bmi optimize, weigh torques against the can's
-# radius (README, Grasp quality optimisation): wrench_weights: [1, 1, 1, 2500, 2500, 2500]
+# Torques weighed against the can's radius (1/0.02^2): with these grasp-bmi optimize
+# centres the grasp as in the paper's Fig. 22; the identity spreads the contacts along
+# the can (README, Grasp quality optimisation). They change what Q1 measures, not plans.
+wrench_weights: [1, 1, 1, 2500, 2500, 2500]
 friction_coefficient: 0.5
 cone: linearized
 cone_edges: 4

@@ -20,6 +20,7 @@ from grasp_bmi_ros.grasp.unit_frame import UnitFrame
 from grasp_bmi_ros.planner.optimization import Grasp, _unit_weight, optimize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
+DATA = Path(__file__).resolve().parent / "data"
 # A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
 TILTED = {"position": [0.4, -0.2, 0.9], "orientation": [0.0911, 0.1822, 0.2733, 0.9397]}
 SPHERE = {"object": {"type": "sphere", "radius": 1.0, **TILTED}, "contacts": 3,
@@ -43,7 +44,8 @@ def check_result(problem, result):
                                for key in ("position", "normal", "force"))
     edges = [np.array(c["cone_edges"]) for c in contacts]
     check = verify_force_closure(points, normals, forces, problem.friction_coefficient,
-                                 problem.object.pose.position, edges=edges, tol=1e-5)
+                                 problem.object.pose.position, edges=edges, tol=1e-5,
+                                 weight=problem.wrench_weights)
     assert check.ok, check.reasons
     assert data["q1"] == pytest.approx(check.q1, rel=1e-9)
     assert data["q1"] >= data["initial_q1"]
@@ -170,12 +172,22 @@ def test_bad_input_names_the_field(changes, kwargs, field):
     assert error.value.field == field
 
 
-def test_a_robot_grasp_improves_and_its_posture_passes_forward_kinematics():
+def test_a_robot_grasp_from_the_cans_tip_gains_towards_the_middle_and_stays_verified():
+    # The start: plan() on the can cut to its +y half (seed 6; bench_optimization.py's
+    # robot start), contacts 25-75 mm up the axis; the problem: the whole can, torques
+    # weighed against its radius (the shipped config's wrench_weights).
     problem = load_problem(CONFIG / "robot_cylinder_linearized.yaml")
-    result = optimize(problem, "alternation", iterations=4)
+    start = json.loads((DATA / "robot_can_tip_grasp.json").read_text())
+    result = optimize(problem, "alternation", iterations=10, start=start)
     check_result(problem, result)
-    assert result.q1 > result.initial_q1
+    # Its 9th-10th steps' postures sink finger_2_link_2 into the can unless the climb
+    # learns that link's face plane (hand_posture): without, the result stayed at 0.2106.
+    assert result.initial_q1 < 0.07 and result.q1 > 0.22, (result.initial_q1, result.q1)
     assert result.verification["posture"], result.verification["reasons"]
+    assert result.min_clearance >= -1e-4 and result.min_self_clearance >= -1e-4
+    axial = problem.object.pose.to_local(
+        [c.position for c in result.contacts])[:, 2]
+    assert abs(np.mean(axial)) < 0.04  # the start's centroid: 50 mm from the middle
     # Independently of the planner: yourdfpy puts every finger face on its contact.
     robot = problem.robot.model
     poses = robot.forward_kinematics_yourdfpy(result.joint_positions)

@@ -37,6 +37,9 @@ STALLED = 3
 # On a faceted object, steps that gain less than this (relative) count as stalled for
 # the facet search: a climb on poor facets can gain ~1% a step for dozens of steps.
 FACET_STEADY = 1e-2
+# With a robot, each step costs ~1 s (its SDP carries the kinematics): on the Fig. 21 can
+# from its tip the climb gains 0.1-0.3% a step after ~20 steps, for 1-2% more in 40.
+ROBOT_STEADY = 1e-3
 # A contact moved onto another facet (facet_moves) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -72,6 +75,7 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     # gains less than FACET_STEADY per step; once it finds nothing, the climb goes on to
     # STEADY.
     steady = FACET_STEADY if search.faceted else STEADY
+    steady = ROBOT_STEADY if search.posture is not None else steady
     if search.faceted:
         moved = move_to_another_facet(search, search.current, climb)
         if moved is not None:
@@ -92,7 +96,7 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
             return
         moved = move_to_another_facet(search, search.current, climb)
         if moved is None:
-            if steady == STEADY or stalled < STALLED:
+            if steady != FACET_STEADY or stalled < STALLED:
                 return
             steady = STEADY
             continue
