@@ -492,7 +492,7 @@ class _Request:
         """Return the problem schema's plain data; raise InputError for a bad object message."""
         data = {"object": object_data(self.values, self.object_topic, self.object_message),
                 **{key: self.values[key] for key in _PROBLEM_KEYS
-                   # The schema refuses cone_edges with nonlinear cones (it would be unused).
+                   # With nonlinear cones cone_edges sets optimize's pyramids: kept at 4.
                    if key != "cone_edges" or self.values["cone"] == "linearized"}}
         data.update(contact_data(self.values))
         if self.robot is not None:

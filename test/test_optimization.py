@@ -96,6 +96,23 @@ def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below()
     assert data["history"][0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-9)
 
 
+def test_nonlinear_cones_with_three_edge_pyramids_keep_a_sound_bracket():
+    # cone_edges with nonlinear cones: the pyramids the certificate is over.
+    problem = problem_from_dict({**SPHERE, "cone": "nonlinear", "cone_edges": 3})
+    result = optimize(problem, "alternation", iterations=6)
+    data = json.loads(json.dumps(result.to_dict()))
+    assert data["status"] == "converged", data["message"]
+    assert "optimised 3-edge pyramids" in data["q1_bound"]
+    points, normals, forces = (np.array([c[key] for c in data["contacts"]])
+                               for key in ("position", "normal", "force"))
+    check = verify_force_closure(points, normals, forces, 0.5, problem.object.pose.position,
+                                 tol=1e-5, frame_rotation=problem.object.pose.rotation)
+    assert check.ok, check.reasons
+    assert 0 < data["q1_lower_bound"] <= data["q1"] <= data["q1_upper"]
+    assert check.q1 <= data["q1"] + 1e-9
+    assert data["q1"] > 2 * data["initial_q1"]
+
+
 def test_inscribed_edges_outside_a_cone_are_refused():
     points = np.array([[1.0, 0, 0], [-0.5, 0.866, 0], [-0.5, -0.866, 0]])
     outside = [linearized_cone_edges(-p, 0.8, 4) for p in points]

@@ -42,9 +42,11 @@ SPHERE = {"type": "sphere", "radius": 0.05}
     ({"object": SPHERE, "max_iterations": 10**6}, "max_iterations"),
     ({"object": SPHERE, "attempts": 101}, "attempts"),
     ({"object": SPHERE, "seed": 2**31}, "seed"),
-    # Silently ignored before: nonlinear cones have no edges.
-    ({"object": SPHERE, "cone_edges": 8}, "cone_edges"),
-    ({"object": SPHERE, "cone": "nonlinear", "cone_edges": 4}, "cone_edges"),
+    # With nonlinear cones: the edges of optimize's inscribed pyramids, in the same range.
+    ({"object": SPHERE, "cone_edges": 2}, "cone_edges"),
+    ({"object": SPHERE, "cone": "nonlinear", "cone_edges": 33}, "cone_edges"),
+    ({"object": SPHERE, "cone": "nonlinear", "cone_edges": 4.5}, "cone_edges"),
+    ({"object": SPHERE, "cone": "nonlinear", "cone_edges": True}, "cone_edges"),
     # Passes the rank test, then the shrunk facets' hull is flat to qhull.
     ({"object": {"type": "polyhedron", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0],
                                                     [1, 1, 0], [0.5, 0.5, 1e-8]]}},

@@ -13,7 +13,7 @@ moves with the grasp (``hand_posture``).
 
 Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
 it is over the ``cone_edges``-edge pyramids inscribed in them (the schema's default 4;
-nonlinear problems cannot set it), unit edges at atan(mu) from the normal that turn
+plan() does not use the key with these cones), unit edges at atan(mu) from the normal that turn
 with the contact: their rotation z_i is a variable of the BMI like a linearized cone's.
 Each pyramid's wrench hull lies inside its circular cone's, so a ball certified inside
 the pyramids' hull lies inside the true cones' hull: the bound is a lower bound of the

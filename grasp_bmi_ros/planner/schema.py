@@ -162,8 +162,8 @@ def problem_from_dict(data: dict, base_dir: str | Path | None = None) -> Problem
     cone = values["cone"]
     if cone not in CONE_TYPES:
         raise InputError("cone", f"must be one of {', '.join(CONE_TYPES)}, got {cone!r}")
-    if cone != "linearized" and "cone_edges" in data:
-        raise InputError("cone_edges", f"is used by cone: linearized only (cone is {cone})")
+    # With nonlinear cones, cone_edges is the edges of the pyramids inscribed in them that
+    # grasp optimisation certifies (planner.optimization); plan() uses the cones.
     robot = _robot(data["robot"], contacts, base_dir) if "robot" in data else None
     weights = data.get("wrench_weights")
     contact_model, gamma = _contact_model(data)
