@@ -9,17 +9,20 @@
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
   search (Algorithm 3); the facets the contacts lie on are listed before and after.
 * Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of
-  config/robot_cylinder_linearized.yaml, bilinear alternation from a grasp near its +y tip:
-  plan() on the same can cut to its tip half (y in [0, 0.1]), then optimize() on the
-  whole can from that grasp. Where the contacts sit along the can's axis is listed.
+  config/robot_cylinder_linearized.yaml (its wrench weights, and the identity), both
+  algorithms from a grasp near its +y tip: plan() on the same can cut to its tip half
+  (y in [0, 0.1]), then optimize() on the whole can from that grasp. Where the contacts
+  sit along the can's axis is listed. Its own section (optimization-robot markers).
 
-Writes the grasp pictures and Q1 histories to bench/out/ and the table to BENCHMARKS.md
-between the optimization markers.
+Writes the grasp pictures and Q1 histories to bench/out/ and the tables to BENCHMARKS.md
+between the optimization and optimization-robot markers. ``--only robot`` runs (and
+rewrites) the robot's section alone, ``--only objects`` the rest.
 
     PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--iterations N] [--out FILE]
 """
 
 import argparse
+import json
 import os
 import shlex
 import sys
@@ -169,12 +172,11 @@ def _millimetres(values):
     return ", ".join(f"{1e3 * v:.0f}" for v in values)
 
 
-def table(runs, robot, reference, searched, command):
+def table(runs, reference, searched, command):
     """Return the section's markdown.
 
     ``runs``: (experiment, method, seed, reference, (problem, initial, result, seconds)).
     """
-    r_problem, r_initial, r, r_seconds, r_seed = robot
     best, angles = searched
     lines = [
         "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
@@ -195,10 +197,6 @@ def table(runs, robot, reference, searched, command):
                      f"| {result.sdp_calls} | {seconds:.1f} s "
                      f"| {result.initial_q1:.4f} -> {end} | {result.q1_lower_bound:.4f} "
                      f"| {ref:.4f} | {100 * result.q1 / ref:.1f}% |")
-    lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation "
-                 f"| {r_seed} (tip) "
-                 f"| {len(r.history) - 1} | {r.sdp_calls} | {r_seconds:.1f} s "
-                 f"| {r.initial_q1:.4f} -> {r.q1:.4f} | {r.q1_lower_bound:.4f} | - | - |")
     diamond_runs = [(run[4], run) for name, _, _, _, run in runs if "diamond" in name]
     d_problem = diamond_runs[0][1][0]
     facets = "; ".join(f"seed {seed}: {facets_of(problem, initial)} -> "
@@ -221,16 +219,77 @@ def table(runs, robot, reference, searched, command):
         "run once outside this bench; its grasp is stored in the bench "
         "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.", "",
         f"Diamond contact facets, start -> end: {facets}.", "",
-        f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))} mm "
-        f"along the can's axis at the start (centroid "
-        f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) and "
-        f"at {_millimetres(axial_positions(r_problem, r))} mm after optimisation (centroid "
-        f"{1e3 * np.mean(axial_positions(r_problem, r)):.0f} mm); the can spans +-100 mm. "
-        f"Posture verified by forward kinematics (yourdfpy): "
-        f"{r.verification.get('posture')}.", "",
         "Times are optimize() alone, from the start grasp (its plan() is not counted; the "
         "facet search's own plans with other seeds are). Pictures: "
-        "bench/out/optimization_{sphere,diamond,robot}_{initial,optimized,q1}.png.",
+        "bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png. The robot's "
+        "can (Fig. 21-23): the next section.",
+    ]
+    return "\n".join(lines)
+
+
+def robot_start(tip, seed, tries=12):
+    """plan() on the can's tip half from ``seed``; the next seeds while it does not converge."""
+    for attempt in range(seed, seed + tries):
+        initial = plan(problem_from_dict({**tip, "seed": attempt}, base_dir=ROOT / "config"))
+        if initial.status == "converged":
+            return initial, attempt
+    raise SystemExit(f"no tip plan converged with seeds {seed}-{seed + tries - 1}")
+
+
+def robot_run(data, initial, method, iterations, figures, name):
+    """Optimise the whole can ``data`` from ``initial``: (problem, result, wall s, CPU s)."""
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = optimize(problem, method, iterations, start=initial.to_dict())
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    if figures:
+        figures.mkdir(parents=True, exist_ok=True)
+        (figures / f"optimization_{name}.json").write_text(json.dumps(result.to_dict()))
+        plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
+        plot_q1_history(result.history, figures / f"optimization_{name}_q1.png",
+                        title=f"robot's can, {method}: Q1 per iteration")
+    return problem, result, wall, cpu
+
+
+def robot_table(rows, initial, seed, command):
+    """Return the robot section's markdown; ``rows``: (weights, method, robot_run())."""
+    lines = [
+        "## Grasp optimization with the robot (Section 4.3, Fig. 21-23)", "",
+        f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7, ~20 min.", "",
+        "The IRB140 + 3-finger hand on the 4 cm can of config/robot_cylinder_linearized.yaml "
+        f"(the can spans +-100 mm along its axis). Start: plan() (seed {seed}) on the can "
+        "cut to its +y half, as the paper's Fig. 21 grasps the tip; re-verified on the whole "
+        "can, whose Q1 (torques about its middle) is the start's. 'weights': the config's "
+        "wrench_weights [1, 1, 1, 2500, 2500, 2500] (torques against the can's radius), or "
+        "the identity. Times: optimize() alone, wall and CPU (the machine is shared). "
+        "'verified': force closure (LP/qhull) and the posture by forward kinematics "
+        "(yourdfpy) with every link clear of the object and of the other links (FCL), as "
+        "for plans; the SOS bound is never above the exact Q1.", "",
+        "| weights | method | iterations | SDP calls | time wall (CPU) | Q1 start -> end "
+        "| SOS bound (end) | contacts along the axis, start -> end (mm) "
+        "| centroid start -> end (mm) | verified |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for weights, method, (problem, result, wall, cpu) in rows:
+        start_axial = axial_positions(problem, initial)
+        end_axial = axial_positions(problem, result)
+        verified = bool(result.verification.get("posture")) and \
+            not result.verification.get("reasons")
+        lines.append(
+            f"| {weights} | {method} | {len(result.history) - 1} | {result.sdp_calls} "
+            f"| {wall:.1f} s ({cpu:.1f} s) | {result.initial_q1:.4f} -> {result.q1:.4f} "
+            f"| {result.q1_lower_bound:.4f} | {_millimetres(start_axial)} -> "
+            f"{_millimetres(end_axial)} | {1e3 * np.mean(start_axial):.0f} -> "
+            f"{1e3 * np.mean(end_axial):.0f} | {'yes' if verified else 'NO'} "
+            f"(least clearance {1e3 * result.min_clearance:.2f} mm) |")
+    lines += [
+        "",
+        "The paper's Fig. 22 grasps the can's middle. With the identity a torque of 1 N m "
+        "weighs like a force of 1 N, which no fingertip force on a 2 cm radius gives "
+        "except through a long lever along the axis: that optimum spreads the contacts "
+        "along the can. Results and pictures: "
+        "bench/out/optimization_robot_{alternation,binary_search,identity}"
+        "{.json,_optimized.png,_q1.png}.",
     ]
     return "\n".join(lines)
 
@@ -247,6 +306,12 @@ def main(argv=None):
                         help="plan() seeds of the diamond's starts (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
+    parser.add_argument("--robot-search-iterations", type=int, default=3,
+                        help="bisection steps on the robot's can (default %(default)s)")
+    parser.add_argument("--robot-seed", type=int, default=6,
+                        help="first plan() seed of the robot's tip start (default %(default)s)")
+    parser.add_argument("--only", choices=("robot", "objects"),
+                        help="run (and rewrite the section of) the robot's can or the rest")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
                         help="markdown file whose optimization section is rewritten ('-': none)")
     parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
@@ -255,6 +320,10 @@ def main(argv=None):
     figures = None if args.figures == "-" else Path(args.figures)
     command = "PYTHONPATH=. .venv/bin/python bench/bench_optimization.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
+    if args.only != "objects":
+        main_robot(args, figures, command.strip())
+    if args.only == "robot":
+        return
     reference, searched = symmetric_q1(), searched_q1()
     sphere_best = max(reference, searched[0])
     nonlinear = {k: v for k, v in SPHERE.items() if k != "cone_edges"}
@@ -273,12 +342,34 @@ def main(argv=None):
         runs.append(("the same diamond", "alternation", seed, d_reference,
                      run("diamond_alternation", diamond(), "alternation",
                          args.diamond_iterations, None, seed=seed)))
-    can, tip = robot_can()
-    robot = run("robot", can, "alternation", args.robot_iterations, figures, start_data=tip)
-    body = table(runs, robot, reference, searched, command.strip())
+    body = table(runs, reference, searched, command.strip())
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization", body)
+
+
+def main_robot(args, figures, command):
+    """The robot's rows: both algorithms with the config's weights, then the identity."""
+    can, tip = robot_can()
+    initial, seed = robot_start(tip, args.robot_seed)
+    if figures:
+        figures.mkdir(parents=True, exist_ok=True)
+        plot_grasp(problem_from_dict(can, base_dir=ROOT / "config"), initial,
+                   figures / "optimization_robot_initial.png")
+    identity = {key: value for key, value in can.items() if key != "wrench_weights"}
+    rows = [("config's", "alternation",
+             robot_run(can, initial, "alternation", args.robot_iterations, figures,
+                       "robot_alternation")),
+            ("config's", "binary search",
+             robot_run(can, initial, "binary-search", args.robot_search_iterations, figures,
+                       "robot_binary_search")),
+            ("identity", "alternation",
+             robot_run(identity, initial, "alternation", args.robot_iterations, figures,
+                       "robot_identity"))]
+    body = robot_table(rows, initial, seed, command)
+    print(body)
+    if args.out != "-":
+        write_section(args.out, "optimization-robot", body)
 
 
 if __name__ == "__main__":
