@@ -349,7 +349,7 @@ def main(argv=None):
 
 
 def main_robot(args, figures, command):
-    """The robot's rows: both algorithms with the config's weights, then the identity."""
+    """Run the robot's rows: both algorithms with the config's weights, then the identity."""
     can, tip = robot_can()
     initial, seed = robot_start(tip, args.robot_seed)
     if figures:

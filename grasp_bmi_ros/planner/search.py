@@ -4,8 +4,8 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
-``record``, ``cancelled``, ``posture`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
-``restart_grasps``).
+``record``, ``cancelled``, ``posture`` (and ``facet_moves`` its ``faceted``, ``shape``,
+``exact_q1``, ``restart_grasps``).
 """
 
 import itertools
