@@ -38,7 +38,7 @@ def test_each_shipped_problem_plans_as_documented(name):
                                  problem.friction_coefficient, problem.object.pose.position,
                                  edges=edges, tol=1e-5,
                                  torsional_friction=problem.torsional_friction,
-                                 torsions=torsions)
+                                 torsions=torsions, weight=problem.wrench_weights)
     assert check.ok, check.reasons
     assert np.isclose(check.q1, result.q1)
 
