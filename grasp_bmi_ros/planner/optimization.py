@@ -9,7 +9,8 @@ contact region with exact cone edges, certified by the SDP of step 1
 (``quality.exact_q1``, qhull): neither number depends on how well a BMI converged. The
 result is the best of these grasps by exact Q1 that verifies (forces from an LP, then
 ``verification.verify_grasp``); the start is one of them. With a robot, the hand's posture
-moves with the grasp (``hand_posture``).
+moves with the grasp, and every step's is checked by forward kinematics and the links'
+exact distances before it is certified (``hand_posture``).
 
 Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
 it is over the ``cone_edges``-edge pyramids inscribed in them (the schema's default 4;
