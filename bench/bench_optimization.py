@@ -73,9 +73,9 @@ def diamond_reference_q1(problem):
     return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
 
 
-def robot_can():
+def robot_can(config="robot_cylinder_linearized.yaml"):
     """Return the Fig. 21 can (linearized cones), and the can cut to its +y tip half."""
-    data = yaml.safe_load((ROOT / "config" / "robot_cylinder_linearized.yaml").read_text())
+    data = yaml.safe_load((ROOT / "config" / config).read_text())
     tip = copy.deepcopy(data)
     centre = tip["object"]["position"]
     tip["object"].update(height=0.5 * data["object"]["height"],
@@ -237,7 +237,7 @@ def robot_start(tip, seed, tries=12):
 
 
 def robot_run(data, initial, method, iterations, figures, name):
-    """Optimise the whole can ``data`` from ``initial``: (problem, result, wall s, CPU s)."""
+    """Optimise the can ``data`` from ``initial``; return (problem, initial, result, s, CPU s)."""
     problem = problem_from_dict(data, base_dir=ROOT / "config")
     wall, cpu = time.perf_counter(), time.process_time()
     result = optimize(problem, method, iterations, start=initial.to_dict())
@@ -248,47 +248,54 @@ def robot_run(data, initial, method, iterations, figures, name):
         plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
         plot_q1_history(result.history, figures / f"optimization_{name}_q1.png",
                         title=f"robot's can, {method}: Q1 per iteration")
-    return problem, result, wall, cpu
+    return problem, initial, result, wall, cpu
 
 
-def robot_table(rows, initial, seed, command):
-    """Return the robot section's markdown; ``rows``: (weights, method, robot_run())."""
+def robot_table(rows, seeds, command):
+    """Return the robot section's markdown; ``rows``: (cones, weights, method, robot_run())."""
     lines = [
         "## Grasp optimization with the robot (Section 4.3, Fig. 21-23)", "",
         f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7, ~20 min.", "",
         "The IRB140 + 3-finger hand on the 4 cm can of config/robot_cylinder_linearized.yaml "
-        f"(the can spans +-100 mm along its axis). Start: plan() (seed {seed}) on the can "
-        "cut to its +y half, as the paper's Fig. 21 grasps the tip; re-verified on the whole "
-        "can, whose Q1 (torques about its middle) is the start's. 'weights': the config's "
-        "wrench_weights [1, 1, 1, 2500, 2500, 2500] (torques against the can's radius), or "
-        "the identity. Times: optimize() alone, wall and CPU (the machine is shared). "
+        "(linearized cones) and config/robot_cylinder.yaml (nonlinear; its Q1 is the bracket "
+        "[q1, q1_upper] of the circular cones); the can spans +-100 mm along its axis. "
+        f"Start: plan() (seed {seeds[0]} linearized, {seeds[1]} nonlinear) on the can cut to "
+        "its +y half, as the paper's Fig. 21 grasps the tip; re-verified on the whole can, "
+        "whose Q1 (torques about its middle) is the start's. 'weights': 1/r^2 is "
+        "wrench_weights [1, 1, 1, 2500, 2500, 2500] (torques against the can's radius r, "
+        "robot_cylinder_linearized.yaml's), or the identity. Times: optimize() alone, wall "
+        "and CPU (the machine is shared). "
         "'verified': force closure (LP/qhull) and the posture by forward kinematics "
         "(yourdfpy) with every link clear of the object and of the other links (FCL), as "
         "for plans; the SOS bound is never above the exact Q1.", "",
-        "| weights | method | iterations | SDP calls | time wall (CPU) | Q1 start -> end "
-        "| SOS bound (end) | contacts along the axis, start -> end (mm) "
+        "| cones | weights | method | iterations | SDP calls | time wall (CPU) "
+        "| Q1 start -> end | SOS bound (end) | contacts along the axis, start -> end (mm) "
         "| centroid start -> end (mm) | verified |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for weights, method, (problem, result, wall, cpu) in rows:
+    for cones, weights, method, (problem, initial, result, wall, cpu) in rows:
         start_axial = axial_positions(problem, initial)
         end_axial = axial_positions(problem, result)
         verified = bool(result.verification.get("posture")) and \
             not result.verification.get("reasons")
+        end = f"{result.q1:.4f}"
+        if result.q1_upper is not None:
+            end = f"[{result.q1:.4f}, {result.q1_upper:.4f}]"
         lines.append(
-            f"| {weights} | {method} | {len(result.history) - 1} | {result.sdp_calls} "
-            f"| {wall:.1f} s ({cpu:.1f} s) | {result.initial_q1:.4f} -> {result.q1:.4f} "
+            f"| {cones} | {weights} | {method} | {len(result.history) - 1} "
+            f"| {result.sdp_calls} | {wall:.1f} s ({cpu:.1f} s) "
+            f"| {result.initial_q1:.4f} -> {end} "
             f"| {result.q1_lower_bound:.4f} | {_millimetres(start_axial)} -> "
             f"{_millimetres(end_axial)} | {1e3 * np.mean(start_axial):.0f} -> "
             f"{1e3 * np.mean(end_axial):.0f} | {'yes' if verified else 'NO'} "
-            f"(least clearance {1e3 * result.min_clearance:.2f} mm) |")
+            f"(least clearance {1e3 * result.min_clearance:.2f} mm; FCL, to 0.1 mm) |")
     lines += [
         "",
         "The paper's Fig. 22 grasps the can's middle. With the identity a torque of 1 N m "
         "weighs like a force of 1 N, which no fingertip force on a 2 cm radius gives "
         "except through a long lever along the axis: that optimum spreads the contacts "
         "along the can. Results and pictures: "
-        "bench/out/optimization_robot_{alternation,binary_search,identity}"
+        "bench/out/optimization_robot_{alternation,binary_search,identity,nonlinear}"
         "{.json,_optimized.png,_q1.png}.",
     ]
     return "\n".join(lines)
@@ -357,16 +364,22 @@ def main_robot(args, figures, command):
         plot_grasp(problem_from_dict(can, base_dir=ROOT / "config"), initial,
                    figures / "optimization_robot_initial.png")
     identity = {key: value for key, value in can.items() if key != "wrench_weights"}
-    rows = [("config's", "alternation",
+    circular, circular_tip = robot_can("robot_cylinder.yaml")
+    circular["wrench_weights"] = circular_tip["wrench_weights"] = can["wrench_weights"]
+    circular_initial, circular_seed = robot_start(circular_tip, 0)
+    rows = [("linearized", "1/r^2", "alternation",
              robot_run(can, initial, "alternation", args.robot_iterations, figures,
                        "robot_alternation")),
-            ("config's", "binary search",
+            ("linearized", "1/r^2", "binary search",
              robot_run(can, initial, "binary-search", args.robot_search_iterations, figures,
                        "robot_binary_search")),
-            ("identity", "alternation",
+            ("linearized", "identity", "alternation",
              robot_run(identity, initial, "alternation", args.robot_iterations, figures,
-                       "robot_identity"))]
-    body = robot_table(rows, initial, seed, command)
+                       "robot_identity")),
+            ("nonlinear", "1/r^2", "alternation",
+             robot_run(circular, circular_initial, "alternation", args.robot_iterations,
+                       figures, "robot_nonlinear"))]
+    body = robot_table(rows, (seed, circular_seed), command)
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization-robot", body)

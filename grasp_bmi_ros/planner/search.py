@@ -126,10 +126,19 @@ class TrustRegionStep:
         """Yield the current grasp after each step from ``evaluation``; stop if cancelled.
 
         The region grows after a step that raised the certified bound and shrinks after
-        one that did not; the climb ends once it is below TRUST_END.
+        one that did not; the climb ends once it is below TRUST_END. With a robot it
+        starts again at TRUST_START if it gained more than ROBOT_STEADY since it last
+        did: near a poor start (the nonlinear can's tip, a contact on the rim, Q1 8e-4)
+        long steps fail to restore onto the kinematics, the region collapses while the
+        bound still rises sevenfold, and a fresh region from there takes long steps again.
         """
-        radius = TRUST_START
-        while radius >= TRUST_END:
+        radius, since = TRUST_START, evaluation.radius
+        while True:
+            if radius < TRUST_END:
+                if self.search.posture is None or \
+                        not evaluation.radius > since + ROBOT_STEADY * abs(since):
+                    return
+                radius, since = TRUST_START, evaluation.radius
             candidate = self.take(evaluation, radius)
             if self.search.cancelled:
                 return
