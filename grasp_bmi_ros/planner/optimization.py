@@ -9,11 +9,12 @@ contact region with exact cone edges, certified by the SDP of step 1
 (``quality.exact_q1``, qhull): neither number depends on how well a BMI converged. The
 result is the best of these grasps by exact Q1 that verifies (forces from an LP, then
 ``verification.verify_grasp``); the start is one of them. With a robot, the hand's posture
-moves with the grasp (``hand_posture``).
+moves with the grasp, and every step's is checked by forward kinematics and the links'
+exact distances before it is certified (``hand_posture``).
 
 Nonlinear cones. The certificate is over the cone edges of eq. 22; for circular cones
 it is over the ``cone_edges``-edge pyramids inscribed in them (the schema's default 4;
-nonlinear problems cannot set it), unit edges at atan(mu) from the normal that turn
+plan() does not use the key with these cones), unit edges at atan(mu) from the normal that turn
 with the contact: their rotation z_i is a variable of the BMI like a linearized cone's.
 Each pyramid's wrench hull lies inside its circular cone's, so a ball certified inside
 the pyramids' hull lies inside the true cones' hull: the bound is a lower bound of the

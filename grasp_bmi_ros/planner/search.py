@@ -4,8 +4,8 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
-``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
-``restart_grasps``).
+``record``, ``cancelled``, ``posture`` (and ``facet_moves`` its ``faceted``, ``shape``,
+``exact_q1``, ``restart_grasps``).
 """
 
 import itertools
@@ -37,6 +37,9 @@ STALLED = 3
 # On a faceted object, steps that gain less than this (relative) count as stalled for
 # the facet search: a climb on poor facets can gain ~1% a step for dozens of steps.
 FACET_STEADY = 1e-2
+# With a robot, each step costs ~1 s (its SDP carries the kinematics): on the Fig. 21 can
+# from its tip the climb gains 0.1-0.3% a step after ~20 steps, for 1-2% more in 40.
+ROBOT_STEADY = 1e-3
 # A contact moved onto another facet (facet_moves) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -72,6 +75,7 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     # gains less than FACET_STEADY per step; once it finds nothing, the climb goes on to
     # STEADY.
     steady = FACET_STEADY if search.faceted else STEADY
+    steady = ROBOT_STEADY if search.posture is not None else steady
     if search.faceted:
         moved = move_to_another_facet(search, search.current, climb)
         if moved is not None:
@@ -92,7 +96,7 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
             return
         moved = move_to_another_facet(search, search.current, climb)
         if moved is None:
-            if steady == STEADY or stalled < STALLED:
+            if steady != FACET_STEADY or stalled < STALLED:
                 return
             steady = STEADY
             continue
@@ -122,10 +126,19 @@ class TrustRegionStep:
         """Yield the current grasp after each step from ``evaluation``; stop if cancelled.
 
         The region grows after a step that raised the certified bound and shrinks after
-        one that did not; the climb ends once it is below TRUST_END.
+        one that did not; the climb ends once it is below TRUST_END. With a robot it
+        starts again at TRUST_START if it gained more than ROBOT_STEADY since it last
+        did: near a poor start (the nonlinear can's tip, a contact on the rim, Q1 8e-4)
+        long steps fail to restore onto the kinematics, the region collapses while the
+        bound still rises sevenfold, and a fresh region from there takes long steps again.
         """
-        radius = TRUST_START
-        while radius >= TRUST_END:
+        radius, since = TRUST_START, evaluation.radius
+        while True:
+            if radius < TRUST_END:
+                if self.search.posture is None or \
+                        not evaluation.radius > since + ROBOT_STEADY * abs(since):
+                    return
+                radius, since = TRUST_START, evaluation.radius
             candidate = self.take(evaluation, radius)
             if self.search.cancelled:
                 return
@@ -144,6 +157,8 @@ class TrustRegionStep:
         size = np.linalg.norm(point[self.multipliers])
         expanded = linearize(self.program, point,
                              [(self.moving, radius), (self.multipliers, radius * size)])
+        if search.posture is not None and search.posture.separations:
+            expanded.add_inequality_constraint(search.posture.separation_rows(point))
         solution = search.solve_sdp(SemidefiniteRelaxation(expanded))
         if solution is None or solution.status != Status.FEASIBLE:
             return None
