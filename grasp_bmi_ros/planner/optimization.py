@@ -63,8 +63,6 @@ if TYPE_CHECKING:  # names used in annotations only
 # Edges of the pyramids inscribed in the nonlinear cones about the final grasp's optimised
 # edges, for its reported bracket (qhull: ~0.1 s for 3 contacts).
 FINAL_PYRAMID_EDGES = 32
-# Plans with this many other seeds give the facet search its diverse starts.
-RESTARTS = 3
 
 
 def optimize(problem: "Problem", method: str = "alternation", iterations: int = 20,
@@ -167,7 +165,7 @@ class Search:
             problem, self.frame, self._program, self._geometry)
         self.evaluations = []
         self.history = []
-        self._restarts = None
+        self.facet_counts = None  # the facet search's (facet_search.best_on_facets)
         self.current = self.evaluate(self._grasp_of(initial))
         if self.current is not None:
             self.record(self.current)
@@ -190,25 +188,6 @@ class Search:
         else:
             edges = [frame.vector_to_local(np.array(c.cone_edges)) for c in result.contacts]
         return Grasp(points, normals, np.array(edges), result.joint_positions)
-
-    def restart_grasps(self) -> list[Grasp]:
-        """Grasps of plan() with RESTARTS other seeds, on the first call only (else []).
-
-        Diverse starts for the facet search (``facet_moves``); their SDPs are counted.
-        """
-        if self._restarts is not None:
-            return []
-        self._restarts = []
-        for seed in range(1, RESTARTS + 1):
-            if self.stop_requested():
-                break
-            planned = plan(dataclasses.replace(self.problem, seed=self.problem.seed + seed),
-                           should_stop=self.should_stop, planner=self.planner)
-            self.sdp_calls += planned.sdp_calls
-            self.solve_seconds += planned.solve_seconds
-            if planned.status == Status.CONVERGED:
-                self._restarts.append(self._grasp_of(planned))
-        return self._restarts
 
     def new_program(self) -> tuple["BilinearProgram", "GraspGeometry"]:
         """Return (program, geometry): a copy of the grasp program, certificate to add.
@@ -375,11 +354,14 @@ class Search:
         """plan()'s result with the best verified grasp, its bound and the history."""
         # The start stands for itself (plan() verified it); others must beat its exact Q1
         # and verify. The best is by the certified bound, what the algorithms raise and
-        # the history records: normally the last entry.
+        # the history records: normally the last entry. On a faceted object it is by exact
+        # Q1: there the best bound of a facet triple is at a grasp ~1-2% below the triple's
+        # best Q1 (facet_search), whose own bound is lower.
         start = self.evaluations[0] if self.evaluations else None
         result, evaluation = dataclasses.replace(self.initial), start
         iterations = len(self.history) - 1
-        for candidate in sorted(self.evaluations[1:], key=lambda e: (-e.radius, -e.q1)):
+        rank = (lambda e: (-e.q1, -e.radius)) if self.faceted else (lambda e: (-e.radius, -e.q1))
+        for candidate in sorted(self.evaluations[1:], key=rank):
             if candidate.q1 <= self.initial.q1:
                 continue
             trial = dataclasses.replace(self.initial)
@@ -409,6 +391,9 @@ class Search:
         result.message = (f"{iterations} iterations, Q1 {self.initial.q1:.4g} -> "
                           f"{result.q1:.4g}, force closure verified by {checked_by(result)}"
                           f"{POSTURE_CHECKED if self.posture is not None else ''}")
+        if self.facet_counts is not None:
+            result.message += "; facet search: " + ", ".join(
+                f"{name} {count}" for name, count in self.facet_counts.items())
         if evaluation.radius > result.q1:
             result.message += (f"; the SOS bound exceeded the exact Q1 by "
                                f"{evaluation.radius - result.q1:.2g} (solver round-off), "

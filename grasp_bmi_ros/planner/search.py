@@ -4,8 +4,8 @@ Both move a grasp on the unit-size object; the search certifies every grasp they
 produce (step 1 of Algorithm 2) and keeps the history and the best. They use the search
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
-``record``, ``cancelled`` (and ``facet_moves`` its ``faceted``, ``shape``, ``exact_q1``,
-``restart_grasps``).
+``record``, ``cancelled`` (and ``facet_search`` its ``faceted``, ``shape``, ``problem``,
+``base``, ``weight``, ``stop_requested``).
 """
 
 import itertools
@@ -17,7 +17,7 @@ import numpy as np
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import linearize, variable_indices
 from ..grasp.sos import add_certificate, set_radius
-from .facet_moves import move_to_another_facet
+from .facet_search import best_on_facets
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -34,10 +34,9 @@ if TYPE_CHECKING:  # names used in annotations only
 TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
-# On a faceted object, steps that gain less than this (relative) count as stalled for
-# the facet search: a climb on poor facets can gain ~1% a step for dozens of steps.
+# On a faceted object, steps that gain less than this (relative) count as stalled.
 FACET_STEADY = 1e-2
-# A contact moved onto another facet (facet_moves) is climbed this many steps.
+# A grasp of the facet search (facet_search) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
 # exactly anyway, so nothing rests on it. Its cost pulls the BMI towards the best grasp
@@ -58,46 +57,32 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     the best Q1, both with Algorithm 1 and with V linearised): at a grasp where several
     hull facets are equally near, the fixed L2 weigh them as step 1 chose, and no move of
     V alone raises the bound those weights certify. So step 2 moves V and L2 together
-    (``TrustRegionStep``). When the steps stall on a polyhedron, where they cannot take
-    a contact off its facet, ``facet_moves.move_to_another_facet`` tries the
-    other facets; each accepted move counts as an iteration.
+    (``TrustRegionStep``). On a faceted object, where the steps cannot take a contact off
+    its facet, ``facet_search.best_on_facets`` first chooses the facets (one iteration);
+    the steps then climb its grasp.
     """
     step = TrustRegionStep(search)
-
-    def climb(evaluation: "Evaluation") -> "Evaluation":
-        return _climb(step, evaluation)
-
     iteration = 0
-    # On a faceted object the facet search runs first, and again whenever the climb
-    # gains less than FACET_STEADY per step; once it finds nothing, the climb goes on to
-    # STEADY.
+    # On a faceted object the climb after the facet search stops sooner: it raises the
+    # certified bound of a grasp the result may not return (the best exact Q1 is).
     steady = FACET_STEADY if search.faceted else STEADY
     if search.faceted:
-        moved = move_to_another_facet(search, search.current, climb)
-        if moved is not None:
+        found = best_on_facets(search, lambda evaluation: _climb(step, evaluation))
+        if found is not None and found.q1 > search.current.q1:
             iteration += 1
-            search.record(moved)
-    while iteration < iterations and not search.cancelled:
-        stalled = 0
-        for evaluation in step.climb(search.current):
-            previous = search.current
-            if evaluation is not previous:
-                gain = (evaluation.radius - previous.radius) / abs(previous.radius)
-                stalled = stalled + 1 if gain < steady else 0
-            iteration += 1
-            search.record(evaluation)
-            if iteration >= iterations or stalled >= STALLED:
-                break
-        if search.cancelled or iteration >= iterations:
-            return
-        moved = move_to_another_facet(search, search.current, climb)
-        if moved is None:
-            if steady == STEADY or stalled < STALLED:
-                return
-            steady = STEADY
-            continue
+            search.record(found)
+    stalled = 0
+    if iteration >= iterations or search.cancelled:
+        return
+    for evaluation in step.climb(search.current):
+        previous = search.current
+        if evaluation is not previous:
+            gain = (evaluation.radius - previous.radius) / abs(previous.radius)
+            stalled = stalled + 1 if gain < steady else 0
         iteration += 1
-        search.record(moved)
+        search.record(evaluation)
+        if iteration >= iterations or stalled >= STALLED:
+            return
 
 
 class TrustRegionStep:
@@ -182,9 +167,9 @@ def binary_search(search: "Search", iterations: int) -> None:
     (or ``_radius_ceiling`` is reached), and is then bisected. Without that first phase
     the bisection would spend its costliest BMIs far above any grasp's Q1, where Algorithm
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
-    converges, or when trust-region steps from the best grasp (``TrustRegionStep``) or,
-    on a polyhedron, a facet move (``facet_moves``) reach a grasp certified at r: either
-    way a grasp shows it. With a robot there is no Algorithm 1 step (see the code).
+    converges, or when trust-region steps from the best grasp (``TrustRegionStep``) reach
+    a grasp certified at r: either way a grasp shows it. On a faceted object the facet
+    search (``facet_search``) chooses the facets first. With a robot there is no Algorithm 1 step (see the code).
     """
     best = search.current
     step = None
@@ -192,11 +177,11 @@ def binary_search(search: "Search", iterations: int) -> None:
         # As in the alternation, the facet search first: the bracket then starts from the
         # best facets it finds rather than from the start's.
         step = TrustRegionStep(search)
-        moved = move_to_another_facet(search, best, lambda evaluation: _climb(step, evaluation))
+        found = best_on_facets(search, lambda evaluation: _climb(step, evaluation))
         if search.cancelled:
             return
-        if moved is not None:
-            best = moved
+        if found is not None and found.q1 > best.q1:
+            best = found
             search.record(best)
     # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
     # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
@@ -225,13 +210,10 @@ def binary_search(search: "Search", iterations: int) -> None:
             if candidate is not None and candidate.radius > best.radius:
                 best = candidate
         else:
-            # The BMI decided nothing: on a polyhedron a facet move, and then a climb from
-            # the best grasp, may still reach a grasp certified at r.
+            # The BMI decided nothing: a climb from the best grasp may still reach a grasp
+            # certified at r.
             step = step or TrustRegionStep(search)
-            moved = move_to_another_facet(
-                search, best, lambda evaluation: _climb(step, evaluation))
-            if not search.cancelled:
-                best = _climb(step, moved or best)
+            best = _climb(step, best)
         if search.cancelled:
             return
         if best.radius >= radius:
