@@ -70,6 +70,63 @@ def diamond_reference_q1(problem):
     return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
 
 
+def pebble():
+    """Return config/pebble.yaml: 24 triangular facets, no symmetry."""
+    return yaml.safe_load((ROOT / "config" / "pebble.yaml").read_text())
+
+
+def surface_reference(data, seeds=(0, 1, 2), maxiter=150):
+    """Best exact Q1 of differential evolution over the whole surface, then Nelder-Mead.
+
+    Independent of the optimiser and of its facet search: no facets are chosen and no
+    SOS or BMI is used. Contact i is the ray from the object's centre at polar/azimuth
+    (t, p) where it leaves the hull, moved to the nearest admissible point
+    (``shape.project``), its pyramid turned by s about the normal; exact Q1 by qhull in
+    the world frame. Returns (best Q1, its angles (t, p, s) per contact).
+    """
+    negative_q1 = _surface_q1(data)
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    spin = 2 * np.pi / problem.cone_edges
+    bounds = [(0.0, np.pi), (0.0, 2 * np.pi), (0.0, spin)] * problem.contacts
+    best = None
+    for seed in seeds:
+        rough = differential_evolution(negative_q1, bounds, seed=seed, maxiter=maxiter,
+                                       popsize=15, tol=1e-10, polish=False)
+        fine = minimize(negative_q1, rough.x, method="Nelder-Mead",
+                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 5000})
+        if best is None or fine.fun < best.fun:
+            best = fine
+    return -best.fun, best.x.reshape(-1, 3)
+
+
+def _surface_q1(data):
+    """-Q1 of ``surface_reference``'s angles (t, p, s) per contact."""
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    shape, pose = problem.object.shape, problem.object.pose
+    planes, offsets = shape.halfspaces
+    centre = shape.center
+    base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
+
+    def grasp(angles):
+        t, p, s = angles.reshape(-1, 3).T
+        rays = np.column_stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
+        along = rays @ planes.T
+        reach = np.where(along > 1e-12, (offsets - planes @ centre) / np.maximum(along, 1e-12),
+                         np.inf).min(axis=1)
+        points, normals = shape.project(centre + reach[:, None] * rays)
+        edges = [(Rotation.align_vectors([n], [[0.0, 0.0, 1.0]])[0]
+                  * Rotation.from_euler("z", spin)).apply(base) for n, spin in zip(normals, s)]
+        return points, normals, edges
+
+    def negative_q1(angles):
+        points, _, edges = grasp(angles)
+        wrenches = primitive_wrenches(pose.to_world(points),
+                                      [pose.vector_to_world(e) for e in edges], pose.position)
+        return -exact_q1(wrenches, problem.wrench_weights).value
+
+    return negative_q1
+
+
 def robot_can():
     """Return the Fig. 21 can (linearized cones), and the can cut to its +y tip half."""
     data = yaml.safe_load((ROOT / "config" / "robot_cylinder_linearized.yaml").read_text())
@@ -131,9 +188,14 @@ def _angles_between(points):
 
 # -- runs ----------------------------------------------------------------------------------
 
-def run(name, data, method, iterations, figures, start_data=None, seed=0):
-    """Optimise from plan()'s grasp of ``start_data`` (default: ``data``) with ``seed``."""
-    problem = problem_from_dict(data, base_dir=ROOT / "config")
+def run(name, data, method, iterations, figures, start_data=None, seed=0, problem_seed=None):
+    """Optimise from plan()'s grasp of ``start_data`` (default: ``data``) with ``seed``.
+
+    ``problem_seed``: the problem's own seed during optimize() (default: the file's).
+    Returns (problem, start, result, wall seconds, start seed, CPU seconds).
+    """
+    problem = problem_from_dict(data if problem_seed is None else {**data, "seed": problem_seed},
+                                base_dir=ROOT / "config")
     initial = None
     # The robot's tip plan may not converge with the first seed: the next ones are tried.
     for attempt in range(seed, seed + 6):
@@ -141,16 +203,16 @@ def run(name, data, method, iterations, figures, start_data=None, seed=0):
                                          base_dir=ROOT / "config"))
         if initial.status == "converged":
             break
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = optimize(problem, method, iterations, start=initial)
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     if figures:
         figures.mkdir(parents=True, exist_ok=True)
         plot_grasp(problem, initial, figures / f"optimization_{name}_initial.png")
         plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
         plot_q1_history(result.history, figures / f"optimization_{name}_q1.png",
                         title=f"{name}, {method}: Q1 per iteration")
-    return problem, initial, result, seconds, attempt
+    return problem, initial, result, seconds, attempt, cpu
 
 
 def facets_of(problem, result):

@@ -15,9 +15,9 @@ from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
                                          verify_force_closure)
 from grasp_bmi_ros.planner import load_problem, plan, problem_from_dict
-from grasp_bmi_ros.planner.facet_moves import moved_grasps
+from grasp_bmi_ros.planner.facet_search import OUTSIDE_PENALTY, FacetSearch
 from grasp_bmi_ros.grasp.unit_frame import UnitFrame
-from grasp_bmi_ros.planner.optimization import Grasp, _unit_weight, optimize
+from grasp_bmi_ros.planner.optimization import Grasp, Search, _unit_weight, optimize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 # A rotation of 40 degrees about (1, 2, 3) and a position away from the origin.
@@ -252,26 +252,37 @@ def facets_of(shape, normals):
     return [int(np.argmax(facet_normals @ n)) for n in normals]
 
 
-def test_facet_moves_put_one_contact_on_each_other_facet():
+def diamond_search():
+    """A search on the diamond (its unit frame) and its facet search."""
     problem = load_problem(CONFIG / "diamond.yaml")
-    shape = problem.object.shape
-    start = plan(problem)
-    points = np.array([c.position for c in start.contacts])
-    normals = np.array([c.normal for c in start.contacts])
-    edges = np.array([c.cone_edges for c in start.contacts])
-    grasp = Grasp(points, normals, edges)
-    moves = list(moved_grasps(shape, grasp))
-    assert len(moves) == 3 * (len(shape.facets) - 1) * 2
-    own = facets_of(shape, normals)
-    for move in moves:
-        changed = [i for i in range(3) if not np.allclose(move.points[i], points[i])]
-        assert len(changed) == 1
-        i = changed[0]
-        facet = facets_of(shape, move.normals)[i]
-        assert facet != own[i]
-        assert shape.region_distance(move.points[i:i + 1])[0] < 1e-9
-        # The pyramid turned with its normal: same shape about the new axis.
-        assert np.allclose(move.edges[i] @ move.normals[i], edges[i] @ normals[i])
+    search = Search(problem, plan(problem), None, None, 0.0)
+    return search, FacetSearch(search.shape, 3, search.base, search.weight, 0.5)
+
+
+def test_the_facet_bound_holds_and_the_scored_q1_is_the_exact_q1():
+    search, finder = diamond_search()
+    rng = np.random.default_rng(0)
+    rows = rng.integers(0, len(search.shape.facets), size=(40, 3))
+    bounds = finder.upper_bounds(rows)
+    for facets, bound in zip(rows, bounds):
+        for _ in range(5):
+            parameters = rng.normal(scale=[0.3, 0.3, 2.0] * 3)
+            points, normals, edges, outside = finder.grasp_parts(tuple(facets), parameters)
+            assert np.all(search.shape.region_distance(points) < 1e-9)
+            assert facets_of(search.shape, normals) == list(facets)
+            # Independently: qhull on the world frame's wrenches (quality.exact_q1).
+            q1 = search.exact_q1(Grasp(points, normals, edges))
+            assert finder.q1(tuple(facets), parameters) == pytest.approx(
+                q1 - OUTSIDE_PENALTY * outside, abs=1e-9)
+            # No force closure where the bound is not positive.
+            assert q1 <= max(bound, 0.0) + 1e-12
+    # And for polished grasps, most with force closure.
+    positive = 0
+    for assignment in finder.assignments()[::40]:
+        finder.polish(assignment, 60)
+        assert assignment.q1 <= assignment.bound + 1e-12
+        positive += assignment.q1 > 0
+    assert positive > 10
 
 
 # The best grasp of the diamond an independent search found (bench/bench_optimization.py:
@@ -279,13 +290,24 @@ def test_facet_moves_put_one_contact_on_each_other_facet():
 DIAMOND_REFERENCE = 0.1491
 
 
-@pytest.mark.parametrize("seed", [0, 2, 5])
-def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(seed):
+def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(monkeypatch):
+    # The facet search never sees the start (nor the problem's seed): it runs once here and
+    # is reused for the other starts, which keeps this test to ~1 minute.
+    best, found = FacetSearch.best, []
+
+    def once(self, should_stop):
+        found[:] = found or [best(self, should_stop)]
+        return found[0]
+
+    monkeypatch.setattr(FacetSearch, "best", once)
     problem = load_problem(CONFIG / "diamond.yaml")
-    start = plan(dataclasses.replace(problem, seed=seed))
-    result = optimize(problem, "alternation", iterations=12, start=start)
-    check_result(problem, result)
-    assert result.q1 >= 0.98 * DIAMOND_REFERENCE, (seed, result.q1)
     shape = problem.object.shape
-    assert facets_of(shape, [c.normal for c in start.contacts]) != \
-        facets_of(shape, [c.normal for c in result.contacts])
+    for plan_seed, problem_seed in [(0, 0), (2, 0), (5, 2)]:
+        start = plan(dataclasses.replace(problem, seed=plan_seed))
+        seeded = dataclasses.replace(problem, seed=problem_seed)
+        result = optimize(seeded, "alternation", iterations=3, start=start)
+        check_result(seeded, result)
+        assert result.q1 >= 0.98 * DIAMOND_REFERENCE, (plan_seed, problem_seed, result.q1)
+        assert facets_of(shape, [c.normal for c in start.contacts]) != \
+            facets_of(shape, [c.normal for c in result.contacts])
+        assert "facet search: assignments 2925" in result.message
