@@ -70,6 +70,13 @@ def diamond_reference_q1(problem):
     return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
 
 
+# The best 3-contact grasp of the pebble we know of: ``surface_reference`` (seeds 0 and 1,
+# 120 generations each, ~5 minutes), run once outside this bench, independently of the
+# optimiser. Its angles (t, p, s) per contact; the bench recomputes its exact Q1.
+PEBBLE_REFERENCE_ANGLES = [[0.74556, 5.00845, 0.77361], [1.17312, 2.22251, 0.30358],
+                           [2.74473, 0.54176, 1.35079]]
+
+
 def pebble():
     """Return config/pebble.yaml: 24 triangular facets, no symmetry."""
     return yaml.safe_load((ROOT / "config" / "pebble.yaml").read_text())
@@ -231,41 +238,49 @@ def _millimetres(values):
     return ", ".join(f"{1e3 * v:.0f}" for v in values)
 
 
-def table(runs, robot, reference, searched, command):
+def table(runs, robot, reference, searched, pebble_reference, command):
     """Return the section's markdown.
 
-    ``runs``: (experiment, method, seed, reference, (problem, initial, result, seconds)).
+    ``runs``: (experiment, method, problem seed, reference, ``run()``'s tuple); ``robot``:
+    ``run()``'s tuple, or None when skipped.
     """
-    r_problem, r_initial, r, r_seconds, r_seed = robot
     best, angles = searched
     lines = [
         "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
         f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7 (sphere 172 s, diamond "
         "~1 h, robot ~20 min).", "",
-        "Each row starts from plan()'s grasp with the given seed. 'reference' is the best "
-        "grasp an independent search found (below); '% ref' is the end Q1 over it. With "
-        "nonlinear cones Q1 is the bracket [q1, q1_upper] of the true circular cones.", "",
-        "| experiment | method | start seed | iterations | SDP calls | time | Q1 start -> end "
-        "| SOS bound (end) | reference | % ref |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Each row starts from plan()'s grasp with the given start seed; 'problem seed' is "
+        "the problem's own seed during optimize(). 'reference' is the best grasp an "
+        "independent search found (below); '% ref' is the end Q1 over it. With nonlinear "
+        "cones Q1 is the bracket [q1, q1_upper] of the true circular cones. Times: wall and "
+        "CPU (process) of optimize() alone.", "",
+        "| experiment | method | problem seed | start seed | iterations | SDP calls | wall "
+        "| CPU | Q1 start -> end | SOS bound (end) | reference | % ref |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, method, _, ref, (_, _, result, seconds, seed) in runs:
+    for name, method, problem_seed, ref, (_, _, result, seconds, seed, cpu) in runs:
         end = f"{result.q1:.4f}"
         if result.q1_upper is not None:
             end = f"[{result.q1:.4f}, {result.q1_upper:.4f}]"
-        lines.append(f"| {name} | {method} | {seed} | {len(result.history) - 1} "
-                     f"| {result.sdp_calls} | {seconds:.1f} s "
-                     f"| {result.initial_q1:.4f} -> {end} | {result.q1_lower_bound:.4f} "
-                     f"| {ref:.4f} | {100 * result.q1 / ref:.1f}% |")
-    lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation "
-                 f"| {r_seed} (tip) "
-                 f"| {len(r.history) - 1} | {r.sdp_calls} | {r_seconds:.1f} s "
-                 f"| {r.initial_q1:.4f} -> {r.q1:.4f} | {r.q1_lower_bound:.4f} | - | - |")
-    diamond_runs = [(run[4], run) for name, _, _, _, run in runs if "diamond" in name]
-    d_problem = diamond_runs[0][1][0]
-    facets = "; ".join(f"seed {seed}: {facets_of(problem, initial)} -> "
+        share = "-" if ref is None else f"{100 * result.q1 / ref:.1f}%"
+        lines.append(f"| {name} | {method} | {problem_seed} | {seed} "
+                     f"| {len(result.history) - 1} | {result.sdp_calls} | {seconds:.1f} s "
+                     f"| {cpu:.1f} s | {result.initial_q1:.4f} -> {end} "
+                     f"| {result.q1_lower_bound:.4f} | {'-' if ref is None else f'{ref:.4f}'} "
+                     f"| {share} |")
+    if robot is not None:
+        r_problem, r_initial, r, r_seconds, r_seed, r_cpu = robot
+        lines.append(f"| IRB140 + 3-finger hand, 4 cm can (Fig. 21-23) | alternation | 0 "
+                     f"| {r_seed} (tip) | {len(r.history) - 1} | {r.sdp_calls} "
+                     f"| {r_seconds:.1f} s | {r_cpu:.1f} s | {r.initial_q1:.4f} -> {r.q1:.4f} "
+                     f"| {r.q1_lower_bound:.4f} | - | - |")
+    diamond_runs = [run for name, _, _, _, run in runs if "diamond" in name]
+    d_problem = diamond_runs[0][0]
+    facets = "; ".join(f"start seed {seed}: {facets_of(problem, initial)} -> "
                        f"{facets_of(problem, result)}"
-                       for seed, (problem, initial, result, _, _) in diamond_runs)
+                       for problem, initial, result, _, seed, _ in diamond_runs)
+    searches = sorted({run[2].message.split("facet search: ")[-1]
+                       for _, _, _, _, run in runs if "facet search" in run[2].message})
     lines += [
         "",
         "References, each from a search independent of the optimiser (exact Q1 by qhull, "
@@ -281,34 +296,63 @@ def table(runs, robot, reference, searched, command):
         "differential-evolution search of the exact Q1 (scipy, points on each facet and "
         "the pyramids' spins as its variables) over every facet triple, 33 minutes, "
         "run once outside this bench; its grasp is stored in the bench "
-        "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.", "",
+        "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.",
+        f"- Pebble (config/pebble.yaml, 24 facets): {pebble_reference:.5f}: differential "
+        "evolution of the exact Q1 over the whole surface (each contact a ray from the "
+        "centre, where it leaves the hull moved to the nearest admissible point, and its "
+        "pyramid's spin: no facets chosen; ``surface_reference``), seeds 0 and 1, 120 "
+        "generations each, then Nelder-Mead; run once outside this bench (~5 min), its "
+        "grasp stored (PEBBLE_REFERENCE_ANGLES) and its exact Q1 recomputed here.", "",
         f"Diamond contact facets, start -> end: {facets}.", "",
-        f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))} mm "
-        f"along the can's axis at the start (centroid "
-        f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) and "
-        f"at {_millimetres(axial_positions(r_problem, r))} mm after optimisation (centroid "
-        f"{1e3 * np.mean(axial_positions(r_problem, r)):.0f} mm); the can spans +-100 mm. "
-        f"Posture verified by forward kinematics (yourdfpy): "
-        f"{r.verification.get('posture')}.", "",
-        "Times are optimize() alone, from the start grasp (its plan() is not counted; the "
-        "facet search's own plans with other seeds are). Pictures: "
-        "bench/out/optimization_{sphere,diamond,robot}_{initial,optimized,q1}.png.",
+        "On faceted objects both methods first run the facet search "
+        "(grasp_bmi_ros/planner/facet_search.py: every facet assignment bounded, those that "
+        "could beat the best so far scored by Nelder-Mead on the exact Q1, the best climbed "
+        "by Algorithm 2's steps and polished) and return the verified grasp of best exact "
+        f"Q1 with its own SOS bound. Its counts: {'; '.join(searches)}.", "",
     ]
+    if robot is not None:
+        lines += [
+            f"Robot: the contacts sit at {_millimetres(axial_positions(r_problem, r_initial))}"
+            f" mm along the can's axis at the start (centroid "
+            f"{1e3 * np.mean(axial_positions(r_problem, r_initial)):.0f} mm from the middle) "
+            f"and at {_millimetres(axial_positions(r_problem, r))} mm after optimisation "
+            f"(centroid {1e3 * np.mean(axial_positions(r_problem, r)):.0f} mm); the can spans "
+            f"+-100 mm. Posture verified by forward kinematics (yourdfpy): "
+            f"{r.verification.get('posture')}.", ""]
+    else:
+        lines += ["Robot (Fig. 21-23): not run in this run (--skip-robot).", ""]
+    lines.append("Times are optimize() alone, from the start grasp (its plan() is not "
+                 "counted). Pictures: bench/out/optimization_{sphere,diamond,robot}_"
+                 "{initial,optimized,q1}.png.")
     return "\n".join(lines)
+
+
+def _seeds(text):
+    """'plan:problem,...' pairs (problem seed optional, default 0)."""
+    pairs = []
+    for item in text.split(","):
+        plan_seed, _, problem_seed = item.partition(":")
+        pairs.append((int(plan_seed), int(problem_seed or 0)))
+    return pairs
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=20,
                         help="alternation iterations on the sphere (default %(default)s)")
-    parser.add_argument("--search-iterations", type=int, default=6,
-                        help="bisection steps on the diamond (default %(default)s)")
+    parser.add_argument("--search-iterations", type=int, default=2,
+                        help="bisection steps on the polyhedra (default %(default)s)")
     parser.add_argument("--diamond-iterations", type=int, default=30,
-                        help="alternation iterations on the diamond (default %(default)s)")
-    parser.add_argument("--diamond-seeds", default="0,1,2",
-                        help="plan() seeds of the diamond's starts (default %(default)s)")
+                        help="alternation iterations on the polyhedra (default %(default)s)")
+    parser.add_argument("--diamond-seeds", default="0,1,2,0:2",
+                        help="start seed[:problem seed] of the polyhedra's alternation runs "
+                             "(default %(default)s)")
+    parser.add_argument("--search-seeds", default="0,1:2",
+                        help="the same for binary search (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
+    parser.add_argument("--skip-robot", action="store_true",
+                        help="leave out the robot's can (Fig. 21-23)")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
                         help="markdown file whose optimization section is rewritten ('-': none)")
     parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
@@ -325,19 +369,27 @@ def main(argv=None):
              run("sphere", SPHERE, "alternation", args.iterations, figures)),
             ("the same sphere, nonlinear cones", "alternation", 0, sphere_best,
              run("sphere_nonlinear", nonlinear, "alternation", args.iterations, None))]
-    d_problem = problem_from_dict(diamond())
-    d_reference = diamond_reference_q1(d_problem)
-    seeds = [int(s) for s in args.diamond_seeds.split(",")]
-    runs.append(("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", seeds[0],
-                 d_reference, run("diamond", diamond(), "binary-search",
-                                  args.search_iterations, figures, seed=seeds[0])))
-    for seed in seeds:
-        runs.append(("the same diamond", "alternation", seed, d_reference,
-                     run("diamond_alternation", diamond(), "alternation",
-                         args.diamond_iterations, None, seed=seed)))
-    can, tip = robot_can()
-    robot = run("robot", can, "alternation", args.robot_iterations, figures, start_data=tip)
-    body = table(runs, robot, reference, searched, command.strip())
+    d_reference = diamond_reference_q1(problem_from_dict(diamond()))
+    p_reference = -_surface_q1(pebble())(np.array(PEBBLE_REFERENCE_ANGLES).ravel())
+    objects = [("3 contacts, diamond, 25 facets (Fig. 18-20)", "diamond", diamond(),
+                d_reference),
+               ("3 contacts, pebble, 24 facets", "pebble", pebble(), p_reference)]
+    for title, name, data, ref in objects:
+        for index, (seed, problem_seed) in enumerate(_seeds(args.search_seeds)):
+            runs.append((title, "binary search", problem_seed, ref,
+                         run(name, data, "binary-search", args.search_iterations,
+                             figures if index == 0 and name == "diamond" else None,
+                             seed=seed, problem_seed=problem_seed)))
+        for seed, problem_seed in _seeds(args.diamond_seeds):
+            runs.append((title, "alternation", problem_seed, ref,
+                         run(name, data, "alternation", args.diamond_iterations, None,
+                             seed=seed, problem_seed=problem_seed)))
+    robot = None
+    if not args.skip_robot:
+        can, tip = robot_can()
+        robot = run("robot", can, "alternation", args.robot_iterations, figures,
+                    start_data=tip)
+    body = table(runs, robot, reference, searched, p_reference, command.strip())
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization", body)

@@ -253,7 +253,7 @@ def facets_of(shape, normals):
 
 
 def diamond_search():
-    """A search on the diamond (its unit frame) and its facet search."""
+    """Return a search on the diamond (its unit frame) and its facet search."""
     problem = load_problem(CONFIG / "diamond.yaml")
     search = Search(problem, plan(problem), None, None, 0.0)
     return search, FacetSearch(search.shape, 3, search.base, search.weight, 0.5)

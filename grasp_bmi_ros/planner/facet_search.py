@@ -95,8 +95,8 @@ class FacetSearch:
         # R Rz(s) e_0 = cos(s) R (x, y, 0) + sin(s) R (-y, x, 0) + R (0, 0, z) for e_0 = (x, y, z).
         x, y, z = self.base.T
         zero = np.zeros_like(x)
-        parts = np.array([np.column_stack(p) for p in ((x, y, zero), (-y, x, zero),
-                                                      (zero, zero, z))])
+        parts = np.array([np.column_stack(p)
+                          for p in ((x, y, zero), (-y, x, zero), (zero, zero, z))])
         self.spun = np.einsum("kij,pej->kpei", rotations, parts)
         self.centroids = np.array([f.centroid for f in facets])
         self.normals = np.array([f.normal for f in facets])
@@ -227,13 +227,13 @@ class FacetSearch:
         return kept, counts
 
     def grasp(self, assignment: Assignment, like: "Grasp") -> "Grasp":
-        """The assignment's best grasp, as ``like`` (a faceted object's: no robot state)."""
+        """Return the assignment's best grasp, as ``like`` (a faceted object's: no robot)."""
         points, normals, edges, _ = self.grasp_parts(assignment.facets, assignment.parameters)
         points, normals = self.shape.project(points)  # onto the region to the last bit
         return dataclasses.replace(like, points=points, normals=normals, edges=edges)
 
     def parameters_of(self, facets: tuple, grasp: "Grasp") -> np.ndarray:
-        """The (u, v, spin) of a grasp whose contacts lie on ``facets`` (``grasp_parts``'s)."""
+        """Return the (u, v, spin) of a grasp on ``facets``: ``grasp_parts``'s parameters."""
         rows = []
         for k, point, edges in zip(facets, grasp.points, grasp.edges):
             u, v = self.tangents[k].T @ (point - self.centroids[k])

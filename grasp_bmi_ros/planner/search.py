@@ -169,7 +169,8 @@ def binary_search(search: "Search", iterations: int) -> None:
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
     converges, or when trust-region steps from the best grasp (``TrustRegionStep``) reach
     a grasp certified at r: either way a grasp shows it. On a faceted object the facet
-    search (``facet_search``) chooses the facets first. With a robot there is no Algorithm 1 step (see the code).
+    search (``facet_search``) chooses the facets first. With a robot there is no
+    Algorithm 1 step (see the code).
     """
     best = search.current
     step = None
@@ -221,7 +222,7 @@ def binary_search(search: "Search", iterations: int) -> None:
         elif not converged:
             upper = radius
         if upper is not None and lower >= upper:
-            upper = None  # a facet move went past the bracket: grow it again from there
+            upper = None  # a climb went past the bracket: grow it again from there
         search.record(best)
         if upper is not None and upper - lower <= STEADY * upper:
             return
