@@ -34,8 +34,6 @@ if TYPE_CHECKING:  # names used in annotations only
 TRUST_START, TRUST_GROWTH, TRUST_SHRINK, TRUST_MAX, TRUST_END = 0.3, 1.5, 0.5, 1.0, 2e-3
 STEADY = 1e-4
 STALLED = 3
-# On a faceted object, steps that gain less than this (relative) count as stalled.
-FACET_STEADY = 1e-2
 # A grasp of the facet search (facet_search) is climbed this many steps.
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
@@ -58,27 +56,23 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     hull facets are equally near, the fixed L2 weigh them as step 1 chose, and no move of
     V alone raises the bound those weights certify. So step 2 moves V and L2 together
     (``TrustRegionStep``). On a faceted object, where the steps cannot take a contact off
-    its facet, ``facet_search.best_on_facets`` first chooses the facets (one iteration);
-    the steps then climb its grasp.
+    its facet, ``facet_search.best_on_facets`` chooses the facets and climbs its grasps
+    (one iteration).
     """
     step = TrustRegionStep(search)
-    iteration = 0
-    # On a faceted object the climb after the facet search stops sooner: it raises the
-    # certified bound of a grasp the result may not return (the best exact Q1 is).
-    steady = FACET_STEADY if search.faceted else STEADY
     if search.faceted:
+        # The search climbs its grasps itself and polishes them on the exact Q1; a further
+        # climb would only trade exact Q1 for bound, and the result is by exact Q1 there.
         found = best_on_facets(search, lambda evaluation: _climb(step, evaluation))
         if found is not None and found.q1 > search.current.q1:
-            iteration += 1
             search.record(found)
-    stalled = 0
-    if iteration >= iterations or search.cancelled:
         return
+    iteration = stalled = 0
     for evaluation in step.climb(search.current):
         previous = search.current
         if evaluation is not previous:
             gain = (evaluation.radius - previous.radius) / abs(previous.radius)
-            stalled = stalled + 1 if gain < steady else 0
+            stalled = stalled + 1 if gain < STEADY else 0
         iteration += 1
         search.record(evaluation)
         if iteration >= iterations or stalled >= STALLED:
