@@ -7,7 +7,10 @@
   the circle) and a differential-evolution search of the exact Q1 (qhull) over all nine
   contact angles, polished by Nelder-Mead.
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
-  search (Algorithm 3); the facets the contacts lie on are listed before and after.
+  search (Algorithm 3) and alternation from several start seeds and problem seeds; the
+  facets the contacts lie on are listed before and after.
+* The same on config/pebble.yaml (24 facets, no symmetry), whose reference grasp comes
+  from a differential-evolution search over the whole surface (``surface_reference``).
 * Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of
   config/robot_cylinder_linearized.yaml, bilinear alternation from a grasp near its +y tip:
   plan() on the same can cut to its tip half (y in [0, 0.1]), then optimize() on the
@@ -16,7 +19,7 @@
 Writes the grasp pictures and Q1 histories to bench/out/ and the table to BENCHMARKS.md
 between the optimization markers.
 
-    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--iterations N] [--out FILE]
+    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--skip-robot] [--out FILE]
 """
 
 import argparse

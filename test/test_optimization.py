@@ -1,6 +1,7 @@
 """optimize(): Algorithms 2 and 3 never end below their start, bounds stay below Q1."""
 
 import argparse
+import copy
 import dataclasses
 import json
 from pathlib import Path
@@ -297,7 +298,7 @@ def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(
 
     def once(self, should_stop):
         found[:] = found or [best(self, should_stop)]
-        return found[0]
+        return copy.deepcopy(found[0])  # best_on_facets polishes the kept assignments
 
     monkeypatch.setattr(FacetSearch, "best", once)
     problem = load_problem(CONFIG / "diamond.yaml")

@@ -16,18 +16,23 @@ facets (multisets: two contacts may share a facet):
    |a|, h_k the support function of W_k (the ball's support is r |a|, |a|^2 = a'Q^-1 a).
    h_k(a) = max over P_k's corners x of cos(t) n.v + sin(t) |v - (n.v) n| with v = a_f +
    a_tau x x (the inner maximum over the circle, convex in x, so a corner attains it).
-   The minimum over DIRECTIONS fixed random directions is ``upper_bound``: sound
-   however few directions, loose by design (the diamond's best assignment: 0.21 for 0.149).
-2. A score. Assignments are taken in order of that bound; each is polished by
-   Nelder-Mead on the exact Q1 (qhull, the problem's weight) over the contacts' places on
-   their polygons and the pyramids' spins, SHORT_POLISH evaluations from the centroids.
-   An assignment whose bound is not above the best exact Q1 so far cannot beat it and is
-   skipped: none is skipped that could.
-3. The best KEEP assignments are polished further (LONG_POLISH evaluations) and handed to
-   the algorithm, which certifies and climbs them (``search.py``).
+   The minimum over DIRECTIONS fixed random directions is ``upper_bounds``: sound
+   however few directions (and <= 0: no force closure), loose by design (0.29-0.34 for
+   the diamond's best assignments, whose best grasp has 0.149).
+2. A score. Assignments are taken in order of that bound; each whose bound is above the
+   best exact Q1 scored so far (none skipped could beat it) is scored by Nelder-Mead on
+   the exact Q1 (qhull, the problem's weight) over the contacts' places on their polygons
+   and the pyramids' spins, SHORT_POLISH evaluations from the centroids. On the diamond
+   fewer (20) ranked its best assignments 73rd and lower; 40 ranked one 5th.
+3. The best LONG_CANDIDATES are searched further (LONG_POLISH evaluations); the best KEEP
+   distinct ones are certified, climbed by the algorithm's trust-region steps and
+   searched again from where the climb ended (``best_on_facets``). Nelder-Mead alone
+   stops at local optima (0.131 on the diamond's best triple); the climb leaves them
+   (0.146) and the second search gains the last 1-2% (0.148 of 0.149).
 
-With more than MAX_ASSIGNMENTS assignments (many facets or contacts) the bound orders
-them all but only the first MAX_ASSIGNMENTS are polished.
+With more than MAX_ASSIGNMENTS assignments (many facets or contacts) only the
+MAX_ASSIGNMENTS of highest bound are scored; the counts say how many others had a bound
+above the best grasp found.
 """
 
 import dataclasses
