@@ -92,7 +92,7 @@ def optimize(problem: "Problem", method: str = "alternation", iterations: int = 
     if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
-    search = Search(problem, initial, progress, should_stop, started, planner)
+    search = Search(problem, initial, progress, should_stop, started)
     if search.current is not None:
         ALGORITHMS[method](search, int(iterations))
     return search.result()
@@ -139,10 +139,8 @@ class Search:
 
     def __init__(self, problem: "Problem", initial: "GraspResult",
                  progress: Callable[[Progress], None] | None,
-                 should_stop: Callable[[], bool] | None, start: float,
-                 planner: "GraspPlanner | None" = None):
+                 should_stop: Callable[[], bool] | None, start: float):
         self.problem = problem
-        self.planner = planner  # the caller's, for the restarts' plans (as for plan())
         self.initial = initial
         self.progress = progress
         self.should_stop = should_stop or (lambda: False)
