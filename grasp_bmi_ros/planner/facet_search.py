@@ -62,6 +62,9 @@ SHORT_POLISH, LONG_POLISH = 40, 1000
 # The best LONG_CANDIDATES by score are polished further, the best KEEP of them climbed.
 LONG_CANDIDATES, KEEP = 8, 3
 MAX_ASSIGNMENTS = 5000
+# Beyond this many assignments (the torus mesh's 64 facets and 4 contacts: 766480) not
+# even the bounds are computed (~0.1 ms each) and there is no facet search.
+MAX_BOUNDED = 50000
 # Polished Q1 values closer than this (relative) count as the same grasp (the mirror
 # images of a symmetric object): KEEP distinct ones are handed on.
 SAME_Q1 = 1e-3
@@ -251,14 +254,19 @@ def best_on_facets(search: "Search", climb: Callable[["Evaluation"], "Evaluation
                    ) -> "Evaluation | None":
     """Return the best certified grasp (by exact Q1) of the facet search, or None.
 
-    Each kept assignment's grasp is certified (``search.evaluate``), climbed by the
-    algorithm's trust-region steps (``climb``: they raise the certified bound and leave
-    the Nelder-Mead optimum, 0.131 -> 0.146 on the diamond) and polished again from the
+    None also without a search (more than MAX_BOUNDED assignments). Each kept
+    assignment's grasp is certified (``search.evaluate``), climbed by the algorithm's
+    trust-region steps (``climb``: they raise the certified bound and leave the
+    Nelder-Mead optimum, 0.131 -> 0.146 on the diamond) and polished again from the
     climb's end (0.146 -> 0.148): the SOS optimum of a facet triple lies ~1-2% below its
     exact optimum, where the certificate is looser. Also records the search's counts
     (``search.facet_counts``).
     """
     problem = search.problem
+    count = comb(len(search.shape.facets) + problem.contacts - 1, problem.contacts)
+    if count > MAX_BOUNDED:
+        search.facet_counts = {"assignments": count, "skipped: more than": MAX_BOUNDED}
+        return None
     finder = FacetSearch(search.shape, problem.contacts, search.base, search.weight,
                          problem.friction_coefficient)
     kept, search.facet_counts = finder.best(search.stop_requested)

@@ -57,14 +57,15 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     V alone raises the bound those weights certify. So step 2 moves V and L2 together
     (``TrustRegionStep``). On a faceted object, where the steps cannot take a contact off
     its facet, ``facet_search.best_on_facets`` chooses the facets and climbs its grasps
-    (one iteration).
+    (one iteration; without a facet search, as on other objects).
     """
     step = TrustRegionStep(search)
-    if search.faceted:
+    found = best_on_facets(search, lambda evaluation: _climb(step, evaluation)) \
+        if search.faceted else None
+    if found is not None:
         # The search climbs its grasps itself and polishes them on the exact Q1; a further
         # climb would only trade exact Q1 for bound, and the result is by exact Q1 there.
-        found = best_on_facets(search, lambda evaluation: _climb(step, evaluation))
-        if found is not None and found.q1 > search.current.q1:
+        if found.q1 > search.current.q1:
             search.record(found)
         return
     iteration = stalled = 0
