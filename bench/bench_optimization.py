@@ -7,7 +7,10 @@
   the circle) and a differential-evolution search of the exact Q1 (qhull) over all nine
   contact angles, polished by Nelder-Mead.
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
-  search (Algorithm 3); the facets the contacts lie on are listed before and after.
+  search (Algorithm 3) and alternation from several start seeds and problem seeds; the
+  facets the contacts lie on are listed before and after.
+* The same on config/pebble.yaml (24 facets, no symmetry), whose reference grasp comes
+  from a differential-evolution search over the whole surface (``surface_reference``).
 * Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of
   config/robot_cylinder_linearized.yaml (its wrench weights, and the identity), both
   algorithms from a grasp near its +y tip: plan() on the same can cut to its tip half
@@ -18,7 +21,7 @@ Writes the grasp pictures and Q1 histories to bench/out/ and the tables to BENCH
 between the optimization and optimization-robot markers. ``--only robot`` runs (and
 rewrites) the robot's section alone, ``--only objects`` the rest.
 
-    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--iterations N] [--out FILE]
+    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--only robot|objects] [--out FILE]
 """
 
 import argparse
@@ -71,6 +74,70 @@ def diamond_reference_q1(problem):
               * Rotation.from_euler("z", s)).apply(base)
              for n, s in zip(normals, DIAMOND_REFERENCE_SPINS)]
     return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
+
+
+# The best 3-contact grasp of the pebble we know of: ``surface_reference`` (seeds 0 and 1,
+# 120 generations each, ~5 minutes), run once outside this bench, independently of the
+# optimiser. Its angles (t, p, s) per contact; the bench recomputes its exact Q1.
+PEBBLE_REFERENCE_ANGLES = [[0.74556, 5.00845, 0.77361], [1.17312, 2.22251, 0.30358],
+                           [2.74473, 0.54176, 1.35079]]
+
+
+def pebble():
+    """Return config/pebble.yaml: 24 triangular facets, no symmetry."""
+    return yaml.safe_load((ROOT / "config" / "pebble.yaml").read_text())
+
+
+def surface_reference(data, seeds=(0, 1, 2), maxiter=150):
+    """Best exact Q1 of differential evolution over the whole surface, then Nelder-Mead.
+
+    Independent of the optimiser and of its facet search: no facets are chosen and no
+    SOS or BMI is used. Contact i is the ray from the object's centre at polar/azimuth
+    (t, p) where it leaves the hull, moved to the nearest admissible point
+    (``shape.project``), its pyramid turned by s about the normal; exact Q1 by qhull in
+    the world frame. Returns (best Q1, its angles (t, p, s) per contact).
+    """
+    negative_q1 = _surface_q1(data)
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    spin = 2 * np.pi / problem.cone_edges
+    bounds = [(0.0, np.pi), (0.0, 2 * np.pi), (0.0, spin)] * problem.contacts
+    best = None
+    for seed in seeds:
+        rough = differential_evolution(negative_q1, bounds, seed=seed, maxiter=maxiter,
+                                       popsize=15, tol=1e-10, polish=False)
+        fine = minimize(negative_q1, rough.x, method="Nelder-Mead",
+                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 5000})
+        if best is None or fine.fun < best.fun:
+            best = fine
+    return -best.fun, best.x.reshape(-1, 3)
+
+
+def _surface_q1(data):
+    """-Q1 of ``surface_reference``'s angles (t, p, s) per contact."""
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    shape, pose = problem.object.shape, problem.object.pose
+    planes, offsets = shape.halfspaces
+    centre = shape.center
+    base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
+
+    def grasp(angles):
+        t, p, s = angles.reshape(-1, 3).T
+        rays = np.column_stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
+        along = rays @ planes.T
+        reach = np.where(along > 1e-12, (offsets - planes @ centre) / np.maximum(along, 1e-12),
+                         np.inf).min(axis=1)
+        points, normals = shape.project(centre + reach[:, None] * rays)
+        edges = [(Rotation.align_vectors([n], [[0.0, 0.0, 1.0]])[0]
+                  * Rotation.from_euler("z", spin)).apply(base) for n, spin in zip(normals, s)]
+        return points, normals, edges
+
+    def negative_q1(angles):
+        points, _, edges = grasp(angles)
+        wrenches = primitive_wrenches(pose.to_world(points),
+                                      [pose.vector_to_world(e) for e in edges], pose.position)
+        return -exact_q1(wrenches, problem.wrench_weights).value
+
+    return negative_q1
 
 
 def robot_can(config="robot_cylinder_linearized.yaml"):
@@ -134,26 +201,30 @@ def _angles_between(points):
 
 # -- runs ----------------------------------------------------------------------------------
 
-def run(name, data, method, iterations, figures, start_data=None, seed=0):
-    """Optimise from plan()'s grasp of ``start_data`` (default: ``data``) with ``seed``."""
-    problem = problem_from_dict(data, base_dir=ROOT / "config")
+def run(name, data, method, iterations, figures, seed=0, problem_seed=None):
+    """Optimise from plan()'s grasp of ``data`` with ``seed`` (or the next that converges).
+
+    ``problem_seed``: the problem's own seed during optimize() (default: the file's).
+    Returns (problem, start, result, wall seconds, start seed, CPU seconds).
+    """
+    problem = problem_from_dict(data if problem_seed is None else {**data, "seed": problem_seed},
+                                base_dir=ROOT / "config")
     initial = None
-    # The robot's tip plan may not converge with the first seed: the next ones are tried.
     for attempt in range(seed, seed + 6):
-        initial = plan(problem_from_dict({**(start_data or data), "seed": attempt},
+        initial = plan(problem_from_dict({**data, "seed": attempt},
                                          base_dir=ROOT / "config"))
         if initial.status == "converged":
             break
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = optimize(problem, method, iterations, start=initial)
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     if figures:
         figures.mkdir(parents=True, exist_ok=True)
         plot_grasp(problem, initial, figures / f"optimization_{name}_initial.png")
         plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
         plot_q1_history(result.history, figures / f"optimization_{name}_q1.png",
                         title=f"{name}, {method}: Q1 per iteration")
-    return problem, initial, result, seconds, attempt
+    return problem, initial, result, seconds, attempt, cpu
 
 
 def facets_of(problem, result):
@@ -172,36 +243,42 @@ def _millimetres(values):
     return ", ".join(f"{1e3 * v:.0f}" for v in values)
 
 
-def table(runs, reference, searched, command):
+def table(runs, reference, searched, pebble_reference, command):
     """Return the section's markdown.
 
-    ``runs``: (experiment, method, seed, reference, (problem, initial, result, seconds)).
+    ``runs``: (experiment, method, problem seed, reference, ``run()``'s tuple).
     """
     best, angles = searched
     lines = [
-        "## Grasp optimization (Section 4.3, Fig. 15-23)", "",
+        "## Grasp optimization (Section 4.3, Fig. 15-20)", "",
         f"`{command}` on {machine()}. Paper: MOSEK on an Intel i7 (sphere 172 s, diamond "
         "~1 h, robot ~20 min).", "",
-        "Each row starts from plan()'s grasp with the given seed. 'reference' is the best "
-        "grasp an independent search found (below); '% ref' is the end Q1 over it. With "
-        "nonlinear cones Q1 is the bracket [q1, q1_upper] of the true circular cones.", "",
-        "| experiment | method | start seed | iterations | SDP calls | time | Q1 start -> end "
-        "| SOS bound (end) | reference | % ref |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Each row starts from plan()'s grasp with the given start seed; 'problem seed' is "
+        "the problem's own seed during optimize(). 'reference' is the best grasp an "
+        "independent search found (below); '% ref' is the end Q1 over it. With nonlinear "
+        "cones Q1 is the bracket [q1, q1_upper] of the true circular cones. Times: wall and "
+        "CPU (process) of optimize() alone.", "",
+        "| experiment | method | problem seed | start seed | iterations | SDP calls | wall "
+        "| CPU | Q1 start -> end | SOS bound (end) | reference | % ref |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, method, _, ref, (_, _, result, seconds, seed) in runs:
+    for name, method, problem_seed, ref, (_, _, result, seconds, seed, cpu) in runs:
         end = f"{result.q1:.4f}"
         if result.q1_upper is not None:
             end = f"[{result.q1:.4f}, {result.q1_upper:.4f}]"
-        lines.append(f"| {name} | {method} | {seed} | {len(result.history) - 1} "
-                     f"| {result.sdp_calls} | {seconds:.1f} s "
-                     f"| {result.initial_q1:.4f} -> {end} | {result.q1_lower_bound:.4f} "
-                     f"| {ref:.4f} | {100 * result.q1 / ref:.1f}% |")
-    diamond_runs = [(run[4], run) for name, _, _, _, run in runs if "diamond" in name]
-    d_problem = diamond_runs[0][1][0]
-    facets = "; ".join(f"seed {seed}: {facets_of(problem, initial)} -> "
+        share = "-" if ref is None else f"{100 * result.q1 / ref:.1f}%"
+        lines.append(f"| {name} | {method} | {problem_seed} | {seed} "
+                     f"| {len(result.history) - 1} | {result.sdp_calls} | {seconds:.1f} s "
+                     f"| {cpu:.1f} s | {result.initial_q1:.4f} -> {end} "
+                     f"| {result.q1_lower_bound:.4f} | {'-' if ref is None else f'{ref:.4f}'} "
+                     f"| {share} |")
+    diamond_runs = [run for name, _, _, _, run in runs if "diamond" in name]
+    d_problem = diamond_runs[0][0]
+    facets = "; ".join(f"start seed {seed}: {facets_of(problem, initial)} -> "
                        f"{facets_of(problem, result)}"
-                       for seed, (problem, initial, result, _, _) in diamond_runs)
+                       for problem, initial, result, _, seed, _ in diamond_runs)
+    searches = sorted({run[2].message.split("facet search: ")[-1]
+                       for _, _, _, _, run in runs if "facet search" in run[2].message})
     lines += [
         "",
         "References, each from a search independent of the optimiser (exact Q1 by qhull, "
@@ -217,8 +294,19 @@ def table(runs, reference, searched, command):
         "differential-evolution search of the exact Q1 (scipy, points on each facet and "
         "the pyramids' spins as its variables) over every facet triple, 33 minutes, "
         "run once outside this bench; its grasp is stored in the bench "
-        "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.", "",
+        "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.",
+        f"- Pebble (config/pebble.yaml, 24 facets): {pebble_reference:.5f}: differential "
+        "evolution of the exact Q1 over the whole surface (each contact a ray from the "
+        "centre, where it leaves the hull moved to the nearest admissible point, and its "
+        "pyramid's spin: no facets chosen; ``surface_reference``), seeds 0 and 1, 120 "
+        "generations each, then Nelder-Mead; run once outside this bench (~5 min), its "
+        "grasp stored (PEBBLE_REFERENCE_ANGLES) and its exact Q1 recomputed here.", "",
         f"Diamond contact facets, start -> end: {facets}.", "",
+        "On faceted objects both methods first run the facet search "
+        "(grasp_bmi_ros/planner/facet_search.py: every facet assignment bounded, those that "
+        "could beat the best so far scored by Nelder-Mead on the exact Q1, the best climbed "
+        "by Algorithm 2's steps and polished) and return the verified grasp of best exact "
+        f"Q1 with its own SOS bound. Its counts: {'; '.join(searches)}.", "",
         "Times are optimize() alone, from the start grasp (its plan() is not counted; the "
         "facet search's own plans with other seeds are). Pictures: "
         "bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png. The robot's "
@@ -301,16 +389,28 @@ def robot_table(rows, seeds, command):
     return "\n".join(lines)
 
 
+def _seeds(text):
+    """'plan:problem,...' pairs (problem seed optional, default 0)."""
+    pairs = []
+    for item in text.split(","):
+        plan_seed, _, problem_seed = item.partition(":")
+        pairs.append((int(plan_seed), int(problem_seed or 0)))
+    return pairs
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=20,
                         help="alternation iterations on the sphere (default %(default)s)")
-    parser.add_argument("--search-iterations", type=int, default=6,
-                        help="bisection steps on the diamond (default %(default)s)")
+    parser.add_argument("--search-iterations", type=int, default=2,
+                        help="bisection steps on the polyhedra (default %(default)s)")
     parser.add_argument("--diamond-iterations", type=int, default=30,
-                        help="alternation iterations on the diamond (default %(default)s)")
-    parser.add_argument("--diamond-seeds", default="0,1,2",
-                        help="plan() seeds of the diamond's starts (default %(default)s)")
+                        help="alternation iterations on the polyhedra (default %(default)s)")
+    parser.add_argument("--diamond-seeds", default="0,1,2,0:2",
+                        help="start seed[:problem seed] of the polyhedra's alternation runs "
+                             "(default %(default)s)")
+    parser.add_argument("--search-seeds", default="0,1:2",
+                        help="the same for binary search (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
     parser.add_argument("--robot-search-iterations", type=int, default=3,
@@ -339,17 +439,22 @@ def main(argv=None):
              run("sphere", SPHERE, "alternation", args.iterations, figures)),
             ("the same sphere, nonlinear cones", "alternation", 0, sphere_best,
              run("sphere_nonlinear", nonlinear, "alternation", args.iterations, None))]
-    d_problem = problem_from_dict(diamond())
-    d_reference = diamond_reference_q1(d_problem)
-    seeds = [int(s) for s in args.diamond_seeds.split(",")]
-    runs.append(("3 contacts, diamond, 25 facets (Fig. 18-20)", "binary search", seeds[0],
-                 d_reference, run("diamond", diamond(), "binary-search",
-                                  args.search_iterations, figures, seed=seeds[0])))
-    for seed in seeds:
-        runs.append(("the same diamond", "alternation", seed, d_reference,
-                     run("diamond_alternation", diamond(), "alternation",
-                         args.diamond_iterations, None, seed=seed)))
-    body = table(runs, reference, searched, command.strip())
+    d_reference = diamond_reference_q1(problem_from_dict(diamond()))
+    p_reference = -_surface_q1(pebble())(np.array(PEBBLE_REFERENCE_ANGLES).ravel())
+    objects = [("3 contacts, diamond, 25 facets (Fig. 18-20)", "diamond", diamond(),
+                d_reference),
+               ("3 contacts, pebble, 24 facets", "pebble", pebble(), p_reference)]
+    for title, name, data, ref in objects:
+        for index, (seed, problem_seed) in enumerate(_seeds(args.search_seeds)):
+            runs.append((title, "binary search", problem_seed, ref,
+                         run(name, data, "binary-search", args.search_iterations,
+                             figures if index == 0 and name == "diamond" else None,
+                             seed=seed, problem_seed=problem_seed)))
+        for seed, problem_seed in _seeds(args.diamond_seeds):
+            runs.append((title, "alternation", problem_seed, ref,
+                         run(name, data, "alternation", args.diamond_iterations, None,
+                             seed=seed, problem_seed=problem_seed)))
+    body = table(runs, reference, searched, p_reference, command.strip())
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization", body)

@@ -274,7 +274,7 @@ class Q1:
     directions: np.ndarray = None
 
 
-def _weight_root(weight):
+def weight_root(weight):
     """Q_w^(1/2) of a symmetric positive definite 6x6 weight (identity when None)."""
     if weight is None:
         return np.eye(6)
@@ -302,7 +302,7 @@ def exact_q1(wrenches, weight=None):
     if len(wrenches) == 0:
         raise InputError("wrenches", "need at least one wrench")
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
-    transformed = wrenches @ _weight_root(weight)
+    transformed = wrenches @ weight_root(weight)
     rank = _rank(transformed)
     if rank < 6:
         return Q1(0.0, f"wrenches span only rank {rank}")
@@ -314,7 +314,7 @@ def exact_q1(wrenches, weight=None):
     except QhullError as error:
         return Q1(0.0, f"qhull failed on a nearly flat wrench hull: {str(error).strip()[:80]}")
     value = float(np.min(-hull.equations[:, -1]))
-    directions = hull.equations[:, :6] @ _weight_root(weight)
+    directions = hull.equations[:, :6] @ weight_root(weight)
     boundary = BOUNDARY_TOLERANCE * np.linalg.norm(transformed, axis=1).max()
     if value > boundary:
         return Q1(value, directions=directions)
@@ -813,7 +813,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     wrench_rank = _rank(wrenches)
-    scale = np.linalg.norm(wrenches @ _weight_root(weight), axis=1).max()
+    scale = np.linalg.norm(wrenches @ weight_root(weight), axis=1).max()
     margin = None
     if not q1.value > LP_CROSS_CHECK_BELOW * scale:
         margin = force_closure_lp(wrenches)
