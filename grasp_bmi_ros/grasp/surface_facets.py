@@ -38,7 +38,7 @@ MAX_CONTACT_FACETS = 64
 class FacetedSurface(_FacetRegion):
     """Admissible facets of the polytope conv(``vertices``) (see the module docstring).
 
-    The Polyhedron interface eq. 15-17 and the facet moves use: ``vertices`` (eq. 16),
+    The Polyhedron interface eq. 15-17 and the facet search use: ``vertices`` (eq. 16),
     ``facets`` (admissible only; ``polygon`` is the covered convex part of the facet),
     ``halfspaces`` of Q, ``shrunk_halfspaces`` of P_s (eq. 17), ``facet_shrink``;
     ``center`` and ``size`` (the bounding-sphere radius of the real surface about it).
