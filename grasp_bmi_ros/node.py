@@ -133,7 +133,8 @@ PARAMETERS = {
                                 2, 20)),
     "friction_coefficient": (0.5, _descriptor("Coulomb friction coefficient mu.", 0.0, 10.0)),
     "cone": ("nonlinear", _descriptor(f"Friction cone model: {', '.join(CONE_TYPES)}.")),
-    "cone_edges": (4, _descriptor("Edges of each linearized friction cone.", 3, 32)),
+    "cone_edges": (4, _descriptor("Edges of each linearized friction cone; with nonlinear "
+                                  "cones, of the pyramids ~/optimize certifies.", 3, 32)),
     "epsilon": (0.01, _descriptor("The eps of G G' >= eps D (eq. 8a), D the most one "
                                   "contact gives (README).", 1e-6, 1.0)),
     "seed": (0, _descriptor("Seed of the randomization step of Algorithm 1.", 0, 2**31 - 1)),
@@ -491,9 +492,7 @@ class _Request:
     def data(self):
         """Return the problem schema's plain data; raise InputError for a bad object message."""
         data = {"object": object_data(self.values, self.object_topic, self.object_message),
-                **{key: self.values[key] for key in _PROBLEM_KEYS
-                   # With nonlinear cones cone_edges sets optimize's pyramids: kept at 4.
-                   if key != "cone_edges" or self.values["cone"] == "linearized"}}
+                **{key: self.values[key] for key in _PROBLEM_KEYS}}
         data.update(contact_data(self.values))
         if self.robot is not None:
             data["robot"] = self.robot

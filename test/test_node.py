@@ -37,7 +37,7 @@ from grasp_bmi_ros.grasp.robot_model import load_robot
 from grasp_bmi_ros.markers import NAMESPACES
 from grasp_bmi_ros.node import GraspPlannerNode, PARAMETERS
 from grasp_bmi_ros.planner import synthesis
-from grasp_bmi_ros.planner.schema import OBJECT_TYPES
+from grasp_bmi_ros.planner.schema import OBJECT_TYPES, problem_from_dict
 from grasp_bmi_ros.robots import shipped_robot_path
 
 CONFIG = os.path.join(os.path.dirname(__file__), "..", "config", "grasp_planner")
@@ -852,3 +852,11 @@ def test_markers_that_cannot_be_drawn_do_not_withhold_the_result(harness, monkey
     assert harness.result(harness.start("plan"))["status"] == "converged"
     monkeypatch.undo()
     assert harness.result(harness.start("plan"))["status"] == "converged"
+
+
+def test_cone_edges_reach_optimize_with_nonlinear_cones():
+    # With nonlinear cones cone_edges is the pyramids ~/optimize certifies over.
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update({"cone": "nonlinear", "cone_edges": 6})
+    problem = problem_from_dict(node_module._Request(values).data())
+    assert problem.cone == "nonlinear" and problem.cone_edges == 6

@@ -13,8 +13,8 @@ import grasp_bmi_ros.bmi.relaxation as relaxation_module
 import grasp_bmi_ros.planner.search as search_module
 from grasp_bmi_ros.commands import optimize as optimize_command
 from grasp_bmi_ros.errors import InputError
-from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, primitive_wrenches,
-                                         verify_force_closure)
+from grasp_bmi_ros.grasp.quality import (exact_q1, linearized_cone_edges, object_tangents,
+                                         primitive_wrenches, verify_force_closure)
 from grasp_bmi_ros.planner import load_problem, plan, problem_from_dict
 from grasp_bmi_ros.planner.facet_search import OUTSIDE_PENALTY, FacetSearch
 from grasp_bmi_ros.grasp.unit_frame import UnitFrame
@@ -75,6 +75,14 @@ def test_alternation_spreads_three_contacts_evenly_on_a_great_circle(sphere_resu
     assert sphere_result.q1_lower_bound > 0.9 * sphere_result.q1
 
 
+def pyramids_q1(points, normals, edges, problem):
+    """Exact Q1 of ``edges``-edge pyramids in the contacts' cones, turned as plan()'s are."""
+    tangents = object_tangents(normals, problem.object.pose.rotation)
+    cones = [linearized_cone_edges(n, problem.friction_coefficient, edges, t)
+             for n, t in zip(normals, tangents)]
+    return exact_q1(primitive_wrenches(points, cones, problem.object.pose.position)).value
+
+
 def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below():
     data = {key: value for key, value in SPHERE.items() if key != "cone_edges"}
     problem = problem_from_dict({**data, "cone": "nonlinear"})
@@ -83,12 +91,12 @@ def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below()
     assert data["status"] == "converged", data["message"]
     points, normals, forces = (np.array([c[key] for c in data["contacts"]])
                                for key in ("position", "normal", "force"))
-    # Independently: the circular cones hold the forces, and plan()'s 8-edge pyramids for
-    # the same contacts give no more than the reported lower value.
+    # Independently: the circular cones hold the forces, and 8-edge pyramids for the same
+    # contacts give no more than the reported lower value (its hull has their edges).
     check = verify_force_closure(points, normals, forces, 0.5, problem.object.pose.position,
                                  tol=1e-5, frame_rotation=problem.object.pose.rotation)
     assert check.ok, check.reasons
-    assert check.q1 <= data["q1"] + 1e-9
+    assert pyramids_q1(points, normals, 8, problem) <= data["q1"] * (1 + 1e-6)
     # At or above the best grasp of any 4-edge pyramids, below the cones' upper bound.
     assert BEST_Q1 <= data["q1"] <= data["q1_upper"] < 1.02 * data["q1"]
     assert 0 < data["q1_lower_bound"] < data["q1"]
@@ -110,7 +118,7 @@ def test_nonlinear_cones_with_three_edge_pyramids_keep_a_sound_bracket():
                                  tol=1e-5, frame_rotation=problem.object.pose.rotation)
     assert check.ok, check.reasons
     assert 0 < data["q1_lower_bound"] <= data["q1"] <= data["q1_upper"]
-    assert check.q1 <= data["q1"] + 1e-9
+    assert pyramids_q1(points, normals, 8, problem) <= data["q1"] * (1 + 1e-6)
     assert data["q1"] > 2 * data["initial_q1"]
 
 

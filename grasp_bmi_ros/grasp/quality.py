@@ -671,13 +671,12 @@ def _linearized_cone_violations(forces, edges, tol):
     return violations
 
 
-def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation, refine):
+def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation):
     """Return (Q1 of the inscribed rays ``edges``, q1_upper or None, their wrenches).
 
-    With ``refine`` the rays gain one per cone where the upper bound's plane touches it,
-    so that the lower bound's hull is tight where the upper bound's is (30 planned
-    grasps: bracket 1.3% wide at the median instead of 6%); the wrenches returned are
-    the unrefined ones.
+    The rays gain one per cone where the upper bound's plane touches it, so that the
+    lower bound's hull is tight where the upper bound's is (30 planned grasps: bracket
+    1.3% wide at the median instead of 6%); the wrenches returned are the unrefined ones.
     """
     wrenches = primitive_wrenches(points, edges, origin)
     q1 = _inscribed_q1(wrenches, weight)
@@ -685,10 +684,9 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation, r
         return q1, None, wrenches
     upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
                                           frame_rotation)
-    if refine:
-        refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
-                                              zip(edges, touching[:, None])], origin)
-        q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+    refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
+                                          zip(edges, touching[:, None])], origin)
+    q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
     return q1, upper, wrenches
 
 
@@ -698,8 +696,9 @@ def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_r
 
     For unit ``normals``; ``extra_edges`` (one (k, 3) array of unit rays in the cones per
     contact) join its Q1_CONE_EDGES-edge pyramids, bar those within 1e-9 of a pyramid's
-    edge: for the pyramids' own grasp the bounds are then the verification's to the
-    last bit. upper is None when lower <= 0.
+    edge: for a grasp whose pyramids' edges are among those (cone_edges dividing
+    Q1_CONE_EDGES), the bounds are then the verification's to the last bit. upper is None
+    when lower <= 0.
     """
     tangents = object_tangents(normals, frame_rotation)
     edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(normals, tangents)]
@@ -709,7 +708,7 @@ def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_r
                  for e, extra in zip(edges, extra_edges)]
     q1, upper, _ = _nonlinear_bounds(points, normals, mu,
                                      finite_array(torque_origin, "torque_origin", (3,)), edges,
-                                     weight, frame_rotation, True)
+                                     weight, frame_rotation)
     return q1.value, upper
 
 
@@ -806,7 +805,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     if nonlinear and gamma == 0:
         origin = finite_array(torque_origin, "torque_origin", (3,))
         q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight,
-                                                   frame_rotation, inscribed_edges is None)
+                                                   frame_rotation)
     else:
         wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
         q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)

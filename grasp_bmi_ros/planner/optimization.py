@@ -365,7 +365,9 @@ class Search:
             if candidate.q1 <= self.initial.q1:
                 continue
             trial = dataclasses.replace(self.initial)
-            if self._verified(candidate, trial):
+            # With nonlinear cones the verification's bracket is over other rays than
+            # exact_q1's (its finer pyramids and touching rays): it must beat the start too.
+            if self._verified(candidate, trial) and trial.q1 > self.initial.q1:
                 result, evaluation = trial, candidate
                 break
         if evaluation is not None and evaluation is not self.current:

@@ -5,7 +5,7 @@ produce (step 1 of Algorithm 2) and keeps the history and the best. They use the
 through a narrow interface only: ``current``, ``weight_inverse``, ``new_program``,
 ``point_of``, ``grasp_values``, ``grasp_at``, ``evaluate``, ``solve_sdp``, ``solve``,
 ``record``, ``cancelled``, ``posture`` (and ``facet_search`` its ``faceted``, ``shape``,
-``problem``, ``base``, ``weight``, ``stop_requested``).
+``problem``, ``base``, ``weight``, ``stop_requested``, and it sets ``facet_counts``).
 """
 
 import itertools
@@ -60,7 +60,8 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     V alone raises the bound those weights certify. So step 2 moves V and L2 together
     (``TrustRegionStep``). On a faceted object, where the steps cannot take a contact off
     its facet, ``facet_search.best_on_facets`` chooses the facets and climbs its grasps
-    (one iteration; without a facet search, as on other objects).
+    (one iteration). Where it returns nothing (too many assignments, none certified,
+    cancelled) the climb runs as on other objects.
     """
     step = TrustRegionStep(search)
     found = best_on_facets(search, lambda evaluation: _climb(step, evaluation)) \
