@@ -307,8 +307,8 @@ def table(runs, reference, searched, pebble_reference, command):
         "could beat the best so far scored by Nelder-Mead on the exact Q1, the best climbed "
         "by Algorithm 2's steps and polished) and return the verified grasp of best exact "
         f"Q1 with its own SOS bound. Its counts: {'; '.join(searches)}.", "",
-        "Times are optimize() alone, from the start grasp (its plan() is not counted; the "
-        "facet search's own plans with other seeds are). Pictures: "
+        "Times are optimize() alone, from the start grasp (its plan() is not counted). "
+        "Pictures: "
         "bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png. The robot's "
         "can (Fig. 21-23): the next section.",
     ]
