@@ -201,13 +201,15 @@ def test_ctrl_c_in_a_phase_that_does_not_poll(monkeypatch, tmp_path, capsys, pol
     monkeypatch.setattr(synthesis, "plan", slow_plan(polls))
     out = tmp_path / "r.json"
     timer = threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT))
+    # What main() found is what it leaves (a background job starts with SIGINT ignored).
+    before = signal.getsignal(signal.SIGINT)
     started = time.monotonic()
     timer.start()
     code = cli.main(["plan", "--problem", SPHERE, "--out", str(out)])
     assert code == 1 and time.monotonic() - started < 2.5
     result = json.loads(out.read_text())
     assert result["status"] == "cancelled" and cancelled_message in result["message"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 def test_optimize_progress_and_history_agree_and_end_with_the_result(tmp_path):
