@@ -16,6 +16,7 @@ carries the posture. This is the only module of the package that imports rclpy.
 import copy
 import json
 import math
+import sys
 import threading
 import time
 import traceback
@@ -787,12 +788,15 @@ class GraspPlannerNode(Node):
                 # Cleared together with the result, so whoever saw it may start the next job.
                 if self._job is job:
                     self._job = None
-        # A shut-down context can no longer carry the node's log to /rosout (rcl says so on
-        # stderr): past that, the console alone gets the line.
-        logger = self.get_logger() if self.context.ok() else \
-            get_logger(f"{self.get_name()}.shutdown")
-        logger.info(f"job {job.id}: {data['status']} after {elapsed:.2f} s"
-                    + (f": {data['message']}" if data.get("message") else ""))
+        line = (f"job {job.id}: {data['status']} after {elapsed:.2f} s"
+                + (f": {data['message']}" if data.get("message") else ""))
+        if self.context.ok():
+            self.get_logger().info(line)
+        else:
+            # A shut-down context can no longer carry the node's log to /rosout, and
+            # Ctrl-C's shutdown finalises rclpy's logging from the signal handler, maybe
+            # while this line is logged (the line was lost once under load): stderr alone.
+            print(f"[INFO] [{self.get_name()}]: {line}", file=sys.stderr, flush=True)
 
     def _publish_outcome(self, job, data, elapsed):
         if job.problem is not None:
