@@ -184,3 +184,12 @@ def test_found_by_fuzzing(tmp_path, text, field):
     with pytest.raises(InputError) as error:
         load_problem(path)
     assert error.value.field == field
+
+
+@pytest.mark.parametrize("data, field", [
+    ({"0\n0": None}, "'0\\n0'"),
+    ({"object": {"type": "sphere", "radius\n": 1.0}}, "object.'radius\\n'")])
+def test_an_unprintable_key_is_named_quoted_in_one_line(data, field):
+    with pytest.raises(InputError) as error:
+        problem_from_dict(data)
+    assert error.value.field == field and "\n" not in str(error.value)

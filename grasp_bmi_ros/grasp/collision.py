@@ -51,7 +51,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from ..bmi import dot
-from ..errors import InputError
+from ..errors import InputError, key_field
 from .collision_elements import frozen
 from .geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere, vector
 from .robot_model import Joint
@@ -270,7 +270,7 @@ def parse_obstacles(data: list) -> tuple[PlaneObstacle | BoxObstacle, ...]:
             raise InputError(f"{name}.type", f"must be plane or box, got {kind!r}")
         for key in entry:
             if key != "type" and key not in OBSTACLE_FIELDS[kind]:
-                raise InputError(f"{name}.{key}", f"unknown key for type {kind}")
+                raise InputError(f"{name}.{key_field(key)}", f"unknown key for type {kind}")
         if kind == "plane":
             for key in ("point", "normal"):
                 if key not in entry:

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..bmi.relaxation import DIRECT_SOLVER
-from ..errors import InputError
+from ..errors import InputError, key_field
 from ..grasp.collision import collision_elements, parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
@@ -239,7 +239,7 @@ def _object(data, base_dir):
         if key not in allowed:
             reason = (f"is not used by type {kind}" if _is_object_field(key)
                       else "unknown key")
-            raise InputError(f"object.{_key_name(key)}", reason)
+            raise InputError(f"object.{key_field(key)}", reason)
     fields = {k: data[k] for k in OBJECT_FIELDS[kind] if k in data}
     if kind in OBJECT_SOURCES:
         _require_one_source(kind, fields)
@@ -358,12 +358,7 @@ def _is_object_field(key):
 def _reject_unknown(data, allowed, prefix):
     for key in data:
         if key not in allowed:
-            raise InputError(f"{prefix}{_key_name(key)}", "unknown key")
-
-
-def _key_name(key):
-    """Return the key as a field name; an empty or blank one quoted, so errors name it."""
-    return key if isinstance(key, str) and key.strip() == key and key else repr(key)
+            raise InputError(f"{prefix}{key_field(key)}", "unknown key")
 
 
 def _integer(value, name):
