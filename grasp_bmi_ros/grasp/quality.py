@@ -30,17 +30,16 @@ BOUNDARY_TOLERANCE = 1e-10
 Q1_CONE_EDGES = 8
 # The upper bound is refined by a local search over directions from the best facet
 # normal (each value it meets is itself an upper bound), this many Nelder-Mead steps,
-# then Newton steps on the optimality conditions (``_kkt_descent``) from its best point
-# and from UPPER_BOUND_STARTS of the best facet normals, UPPER_BOUND_NEWTON_STEPS each:
-# from a start in the right basin Newton reaches the local minimum to round-off. On 30
-# planned grasps (11 bench_peers problems) against the best of 15 SLSQP searches, the
-# median excess of the upper bound and the median bracket width [q1, q1_upper]:
-# 100 steps alone 0.9% and 2.1%; 100 and Newton 0.46% and 1.32%; 50 and Newton 0.57%
-# and 1.44%, for 40% fewer calls; with 3 facet starts too 0.02% and 1.31%, for 1 ms
-# more (loaded machine). The worst stayed 5.8% above (a basin no start is in). Facet
-# normals of a coarser hull (6 or 4 edges) are worse starts (0.7-1.8%).
+# then UPPER_BOUND_NEWTON_STEPS Newton steps on the optimality conditions
+# (``_kkt_descent``) from its best point: from a start in the right basin Newton reaches
+# the local minimum to round-off. On 30 planned grasps (11 bench_peers problems) against
+# the best of 15 SLSQP searches, the median excess of the upper bound and the median
+# bracket width [q1, q1_upper]: 100 steps alone 0.9% and 2.1%; 100 and Newton 0.46% and
+# 1.32%; 50 and Newton 0.57% and 1.44%, for 40% fewer calls; Newton from the 3 best
+# facet normals too, 0.02% and 1.31%, for 1 ms more (loaded machine). The worst stayed
+# 5.8% above (a basin no start is in). Facet normals of a coarser hull (6 or 4 edges)
+# are worse starts (0.7-1.8%).
 UPPER_BOUND_STEPS = 50
-UPPER_BOUND_STARTS = 0
 UPPER_BOUND_NEWTON_STEPS = 8
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
@@ -377,8 +376,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
     (their wrench hull is convex), so every value met is an upper bound and the searches
     approach the Q1 itself: Nelder-Mead from the best facet normal, then Newton steps on
-    the optimality conditions (``_kkt_descent``) from its best point (and from the
-    UPPER_BOUND_STARTS best facet normals).
+    the optimality conditions (``_kkt_descent``) from its best point.
     It runs in the object's frame (``rotation``, local to world), so that it takes the
     same steps however the object is turned. Returns the bound and the world unit forces
     (n, 3) on the rims where the best direction's support is attained.
@@ -405,10 +403,9 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     rims = support.rims(root)
-    for first in [best[1], *directions[np.argsort(supports)[:UPPER_BOUND_STARTS]]]:
-        value, u = _kkt_descent(*rims, np.linalg.solve(root, first), UPPER_BOUND_NEWTON_STEPS)
-        if value < best[0]:
-            best[:] = value, root @ u
+    value, u = _kkt_descent(*rims, np.linalg.solve(root, best[1]), UPPER_BOUND_NEWTON_STEPS)
+    if value < best[0]:
+        best[:] = value, root @ u
     return best[0], support.touching(best[1]) @ rotation.T
 
 
@@ -591,7 +588,7 @@ def _cone_margin(direction, edges):
     that plane's two edges with alpha, beta >= 0, i.e. weights w >= t*. When either
     fails (flat or wide cones, t* = 1) the LP decides.
     """
-    first, second = _EDGE_PAIRS.setdefault(len(edges), np.triu_indices(len(edges), 1))
+    first, second = np.triu_indices(len(edges), 1)
     planes = np.cross(edges[first], edges[second])
     total = edges.sum(axis=0)
     planes *= np.sign(planes @ total)[:, None]
@@ -611,9 +608,6 @@ def _cone_margin(direction, edges):
             np.linalg.norm(split @ pair - direction + margin * total) > 1e-12:
         return None
     return float(margin)
-
-
-_EDGE_PAIRS = {}
 
 
 def _linearized_cone_violations(forces, edges, tol):
