@@ -12,11 +12,15 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
-from ..bmi import BilinearProgram, cross, dot
+from ..bmi import BilinearProgram, cross, dot, evaluate
+from ..bmi.linearization import assign
 from .contact_regions import add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
+from .quality import canonical_cone_edges
+from .quaternion import rotation_matrix
 
 # wrench_scale: directions sampled on the region, and how far out (in sizes) the points
 # projected onto it start, so that they land on its extremes.
@@ -176,6 +180,49 @@ def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon,
     arms = grasp.points - np.asarray(shape.center, dtype=float)
     add_force_closure(program, dataclasses.replace(grasp, points=arms), epsilon, grasp.scale)
     return program, grasp
+
+
+def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
+    """Return a point of the linearized-cone program made of one ``x`` of the circular one.
+
+    Both programs come from ``force_closure_program`` on the same shape and options, the
+    one with ``cone="linearized"`` (``pyramid``), the other ``"nonlinear"``
+    (``circular``). Why the point solves the linearized program (eq. 12-14) whenever x
+    solves the circular one (eq. 11a): the contacts, normals, forces and torsions are x's,
+    so eq. 8a-8d hold as they did. The yaw of each pyramid is free (eq. 12b fixes only
+    its axis), and it is turned so that edge e^0 leans the way the tangential force g_t t
+    does: R = [t, c x t, c]. With e^j = (c + mu u_j) / s, s = sqrt(1 + mu^2), and
+    sum_j e^j = n c / s (the u_j of a regular n-gon sum to 0), the weights
+    w_0 = a + b, w_j = b (j > 0), a = s g_t / mu, b = s (g_n - g_t / mu) / n give
+    sum_j w_j e^j = g_n c + g_t t = f exactly. The shrunk circular cone has
+    g_t <= (1 - INTERIOR_MARGIN) mu g_n and g_n >= 1, so b >= s INTERIOR_MARGIN / n, above
+    the w_min = INTERIOR_MARGIN / n of eq. 14, and sum_j w_j / s = g_n >= 1.
+    """
+    index = {name: k for k, name in enumerate(circular_program.variable_names)}
+    point = np.zeros(pyramid_program.num_variables)
+    for k, name in enumerate(pyramid_program.variable_names):
+        if name in index:
+            point[k] = x[index[name]]
+    forces, axes = evaluate(circular.forces, x), evaluate(circular.axes, x)
+    for cone, force, axis in zip(pyramid.cones, forces, axes):
+        n_edges = len(cone.weights)
+        axis = axis / np.linalg.norm(axis)
+        normal_force = float(force @ axis)
+        tangential = force - normal_force * axis
+        g_t = float(np.linalg.norm(tangential))
+        # No tangential force: every yaw is as good, any unit t normal to c will do.
+        t = tangential / g_t if g_t > 1e-12 else np.cross(axis, np.eye(3)[np.argmin(abs(axis))])
+        t /= np.linalg.norm(t)
+        quaternion = Rotation.from_matrix(np.column_stack([t, np.cross(axis, t), axis])) \
+            .as_quat(scalar_first=True)
+        s = np.sqrt(1.0 + mu * mu)
+        weights = np.full(n_edges, s * (normal_force - g_t / mu) / n_edges)
+        weights[0] += s * g_t / mu
+        assign(point, cone.quaternion, quaternion)
+        assign(point, cone.weights, weights)
+        rotation = rotation_matrix(quaternion).astype(float)
+        assign(point, cone.edges, canonical_cone_edges(mu, n_edges) @ rotation.T)
+    return point
 
 
 def proved_infeasible(contacts, mu, shape, contact_model="point"):
