@@ -12,7 +12,6 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..bmi import BilinearProgram, cross, dot, evaluate
 from ..bmi.linearization import assign
@@ -26,6 +25,10 @@ from .quaternion import rotation_matrix
 # projected onto it start, so that they land on its extremes.
 REGION_SAMPLES = 512
 FAR = 10.0
+# The cone of ``add_grasp_variables`` for proofs about linearized cones: the circular
+# cone of mu itself, without INTERIOR_MARGIN. It contains every pyramid inscribed in it
+# (canonical_cone_edges puts the edges on its boundary), whatever the pyramid's yaw.
+CIRCUMSCRIBING = "circumscribing"
 
 
 @dataclass
@@ -66,7 +69,8 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges,
                         torsional_friction=0.0):
     """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact.
 
-    ``points`` are variables, or linear in variables (``contact_point``).
+    ``points`` are variables, or linear in variables (``contact_point``). ``cone``:
+    "nonlinear", "linearized" or CIRCUMSCRIBING.
     ``torsional_friction`` > 0 (gamma, in the units of ``shape``) makes the contacts soft
     fingers, each with a torsion tau_i in |tau_i| <= gamma f_i . c_i.
     """
@@ -76,8 +80,9 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges,
     for i in range(num_contacts):
         axis = add_contact_region(program, shape, points[i], f"contact{i}")
         axes.append(axis)
-        if cone == "nonlinear":
-            add_nonlinear_cone(program, forces[i], axis, mu)
+        if cone in ("nonlinear", CIRCUMSCRIBING):
+            add_nonlinear_cone(program, forces[i], axis, mu,
+                               INTERIOR_MARGIN if cone == "nonlinear" else 0.0)
             normal_forces.append(dot(forces[i], axis))
         else:
             cones.append(add_linearized_cone(program, forces[i], axis, mu, n_edges,
@@ -213,8 +218,7 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
         # No tangential force: every yaw is as good, any unit t normal to c will do.
         t = tangential / g_t if g_t > 1e-12 else np.cross(axis, np.eye(3)[np.argmin(abs(axis))])
         t /= np.linalg.norm(t)
-        quaternion = Rotation.from_matrix(np.column_stack([t, np.cross(axis, t), axis])) \
-            .as_quat(scalar_first=True)
+        quaternion = _quaternion_of(np.column_stack([t, np.cross(axis, t), axis]))
         s = np.sqrt(1.0 + mu * mu)
         weights = np.full(n_edges, s * (normal_force - g_t / mu) / n_edges)
         weights[0] += s * g_t / mu
@@ -223,6 +227,30 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
         rotation = rotation_matrix(quaternion).astype(float)
         assign(point, cone.edges, canonical_cone_edges(mu, n_edges) @ rotation.T)
     return point
+
+
+def _quaternion_of(rotation):
+    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method).
+
+    Of rotation_matrix's convention; 10x faster than scipy's Rotation for one matrix.
+    """
+    r = rotation
+    k = int(np.argmax([np.trace(r), r[0, 0], r[1, 1], r[2, 2]]))
+    if k == 0:
+        w = 0.5 * np.sqrt(1.0 + np.trace(r))
+        q = [w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
+             (r[1, 0] - r[0, 1]) / (4 * w)]
+    else:
+        # The largest of x, y, z, from 1 + 2 r_kk - trace = 4 q_k^2.
+        i, j, m = k - 1, k % 3, (k + 1) % 3
+        big = 0.5 * np.sqrt(1.0 + 2 * r[i, i] - np.trace(r))
+        q = np.empty(4)
+        q[0] = (r[m, j] - r[j, m]) / (4 * big)
+        q[1 + i] = big
+        q[1 + j] = (r[i, j] + r[j, i]) / (4 * big)
+        q[1 + m] = (r[i, m] + r[m, i]) / (4 * big)
+    q = np.asarray(q, dtype=float)
+    return q / np.linalg.norm(q)
 
 
 def proved_infeasible(contacts, mu, shape, contact_model="point"):

@@ -26,14 +26,15 @@ class LinearizedCone:
     edges: np.ndarray  # e_i^j, (n_e, 3)
 
 
-def add_nonlinear_cone(program, force, axis, mu):
+def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN):
     """Eq. 11a: sqrt(mu^2 + 1) f.c >= |f| (a Lorentz cone, bilinear through f.c).
 
-    The cone is shrunk by INTERIOR_MARGIN in its friction coefficient so that a solution
-    on its boundary is still strictly inside the real cone. |c| = 1 (eq. 10) is the
+    The cone is shrunk by ``margin`` in its friction coefficient so that a solution
+    on its boundary is still strictly inside the real cone (margin 0: the real cone, for
+    proofs that cover every cone inside it). |c| = 1 (eq. 10) is the
     contact region's business: some regions make c linear in x.
     """
-    mu_inner = mu * (1.0 - INTERIOR_MARGIN)
+    mu_inner = mu * (1.0 - margin)
     normal_force = dot(force, axis)
     program.add_lorentz_cone_constraint([np.sqrt(1.0 + mu_inner**2) * normal_force, *force])
     program.add_inequality_constraint([normal_force - 1.0])

@@ -20,10 +20,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
+from ..bmi import BmiResult, SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
 from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
-from ..grasp.force_closure import force_closure_program, proved_infeasible, pyramid_point
+from ..grasp.force_closure import (CIRCUMSCRIBING, force_closure_program, proved_infeasible,
+                                   pyramid_point)
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
 from ..grasp.quality import canonical_cone_edges, skew
@@ -143,10 +144,12 @@ class GraspPlanner:
         Measured (peers' problems, 4-edge pyramids): an SDP of the circular-cone program
         costs a fifth of the linearized one's and a plan needs half as many. Its verified
         solution is mapped onto pyramids that contain its forces (``pyramid_point``) and
-        accepted only after the same check as any linearized grasp. Any other outcome
-        (not converged, or infeasible: the shrunk circular cones do not contain the
-        pyramids, so that proves nothing here) falls through to Algorithm 1 on the
-        linearized program, exactly as without this step. True also when cancelled.
+        accepted only after the same check as any linearized grasp. If the shrunk
+        circular cones are infeasible (which proves nothing here: they do not contain the
+        pyramids), the relaxation with the circular cones of mu itself, which do, is
+        solved: its verified Farkas certificate is a proof for the pyramids. Any other
+        outcome falls through to Algorithm 1 on the linearized program, exactly as
+        without this step. True also when cancelled.
         """
         if structure.posture is not None or problem.cone != "linearized" \
                 or problem.friction_coefficient <= 0:
@@ -161,11 +164,26 @@ class GraspPlanner:
         bmi = solve_bmi(circular.relaxation, options, reporter, should_stop,
                         lambda x: _accept(problem, structure, pyramids(x), result))
         reporter.absorb(bmi)
+        if bmi.status == Status.INFEASIBLE:
+            bmi = self._circumscribing_proof(problem, should_stop, result)
+            if bmi.infeasibility_certified:
+                _report_infeasible(result, bmi, problem, structure, circumscribing=True)
+                return True
         if bmi.status == Status.CANCELLED:
             result.status, result.message = Status.CANCELLED, "cancelled on request"
             return True
         return bmi.status == Status.CONVERGED \
             and (bmi.polished or _accept(problem, structure, pyramids(bmi.x), result))
+
+    def _circumscribing_proof(self, problem, should_stop, result):
+        """Solve the first relaxation with circular cones of mu itself, tightly, once."""
+        relaxation = self._structure(replace(problem, cone=CIRCUMSCRIBING)).relaxation
+        solution = relaxation.solve(relaxation.trace_cost(), should_stop=should_stop)
+        result.sdp_calls += 1
+        result.solve_seconds += solution.solver_seconds
+        status = solution.status if solution.infeasibility_certified else Status.NOT_CONVERGED
+        return BmiResult(status, sdp_calls=1, solver_status=solution.solver_status,
+                         infeasibility_certified=solution.infeasibility_certified)
 
     def _keep_faces(self, structure_key, pairs):
         """Keep the face-plane pairs of ``pairs`` for later calls on this structure."""
@@ -342,8 +360,12 @@ def _collision_note(failures):
         f"{failures[0]}{more}"
 
 
-def _report_infeasible(result, bmi, problem, structure):
-    """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more."""
+def _report_infeasible(result, bmi, problem, structure, circumscribing=False):
+    """Say what a verified Farkas certificate proves: eq. 8a as posed, and no more.
+
+    ``circumscribing``: the certificate is of the relaxation with circular cones of mu
+    (linearized problems, ``_through_circular_cones``), which contain the pyramids.
+    """
     collisions = structure.collisions
     if collisions is not None and collisions.model.pairs:
         # The half-spaces are sufficient for clearance, not necessary: the certificate
@@ -362,11 +384,15 @@ def _report_infeasible(result, bmi, problem, structure):
         # for other fingers, or other faces of these.
         fingers = "" if problem.robot is None else (
             ", each on its robot.contact_faces entry at a posture within the joint limits,")
+        cones = ""
+        if circumscribing:
+            cones = (f" with circular friction cones of mu = {problem.friction_coefficient:g},"
+                     " which contain every pyramid inscribed in them whatever its yaw,")
         result.status = Status.INFEASIBLE
         result.message = (
-            f"the rank relaxation is infeasible (Farkas certificate verified): no grasp with "
-            f"{n} contacts on the admissible region{fingers} has G G' >= eps D (eq. 8a as "
-            "posed here), "
+            f"the rank relaxation{cones} is infeasible (Farkas certificate verified): no "
+            f"grasp with {n} contacts on the admissible region{fingers} has G G' >= eps D "
+            "(eq. 8a as posed here), "
             f"eps = {problem.epsilon:g}, D = blockdiag(I, J), torques about the "
             f"object's centre {np.round(frame.center, 6).tolist()} (local), J's principal "
             f"values {reach}; a force-closure grasp with a smaller G G' is not ruled out")
