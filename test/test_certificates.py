@@ -164,6 +164,27 @@ def test_a_farkas_certificate_claims_only_eq_8a():
     assert "not ruled out" in message
 
 
+def test_a_circumscribing_cone_certificate_says_it_covers_the_pyramids():
+    problem = problem_from_dict({"object": {"type": "sphere", "radius": 0.05},
+                                 "cone": "linearized", "friction_coefficient": 0.4})
+    result = new_result(problem)
+    _report_infeasible(result, SimpleNamespace(infeasibility_certified=True), problem,
+                       PLANNER._structure(problem), circumscribing=True)
+    assert result.status == "infeasible"
+    assert "with circular friction cones of mu = 0.4, which contain every pyramid" \
+        in result.message and "G G' >= eps D" in result.message
+
+
+def test_the_circumscribing_cones_claim_nothing_where_a_grasp_exists():
+    # A real solve of the circular cones of mu itself: feasible, so no certificate.
+    problem = problem_from_dict({"object": {"type": "sphere", "radius": 0.05},
+                                 "cone": "linearized"})
+    result = new_result(problem)
+    proof = PLANNER._circumscribing_proof(problem, None, result)
+    assert not proof.infeasibility_certified and proof.status != "infeasible"
+    assert result.sdp_calls == 1
+
+
 @pytest.mark.parametrize("shape", [Sphere(0.05), Ellipsoid([0.06, 0.04, 0.03]),
                                    Cylinder(0.03, 0.2),
                                    Polyhedron((0.04 * np.array(CUBE) + [0.9, 0, 0.3]).tolist())])

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 import trimesh
 
+from grasp_bmi_ros.bmi import BmiResult, SequentialSdpOptions, evaluate, solve_bmi
+from grasp_bmi_ros.bmi.relaxation import svec_indices
+from grasp_bmi_ros.grasp.force_closure import force_closure_program, pyramid_point
+from grasp_bmi_ros.grasp.friction import INTERIOR_MARGIN
+from grasp_bmi_ros.grasp.geometry import Pose
 from grasp_bmi_ros.grasp.quality import verify_force_closure
-from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
+from grasp_bmi_ros.grasp.unit_frame import UnitFrame
+from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict, synthesis
+from grasp_bmi_ros.status import Status
 
 CUBE = [[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
 OBJECTS = {
@@ -166,3 +173,83 @@ def test_recording_verdicts_copies_reasons_and_keeps_what_they_did_not_check():
     result.record(GraspVerdict(grasp.verification, 0.4, "bound", [], exact=False,
                                q1_upper=0.6))
     assert result.q1_upper == 0.6 and "posture" not in result.verification
+
+
+def _worst_violation(program, x):
+    """Largest violation of any row of ``program`` at x, computed here row by row."""
+    worst = 0.0
+    for constraint in program.constraints:
+        values = np.array([row.evaluate(x) for row in constraint.rows])
+        if constraint.kind == "zero":
+            worst = max(worst, np.max(np.abs(values)))
+        elif constraint.kind == "nonnegative":
+            worst = max(worst, -np.min(values))
+        elif constraint.kind == "lorentz":
+            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
+        else:
+            rows, cols, scales = svec_indices(constraint.size)
+            matrix = np.zeros((constraint.size, constraint.size))
+            matrix[rows, cols] = matrix[cols, rows] = values
+            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
+    return worst
+
+
+@pytest.mark.parametrize("kind, n_edges, gamma", [("sphere", 4, 0.0), ("ellipsoid", 3, 0.0),
+                                                  ("polyhedron", 6, 0.0),
+                                                  ("cylinder", 4, 0.1)])
+def test_pyramids_about_a_circular_cone_grasp_solve_the_linearized_bmi(kind, n_edges, gamma):
+    # The mapped point must satisfy every row of eq. 12-14 (and 8a-8d) as well as x
+    # satisfies the circular program, with weights strictly above w_min.
+    shape = problem_from_dict({"object": OBJECTS[kind]}).object.shape
+    frame_shape = UnitFrame(shape, Pose()).unit
+    options = (0.5, n_edges, 0.01, gamma)
+    circular, circular_grasp = force_closure_program(frame_shape, 4, options[0], "nonlinear",
+                                                     *options[1:])
+    pyramid, pyramid_grasp = force_closure_program(frame_shape, 4, options[0], "linearized",
+                                                   *options[1:])
+    bmi = solve_bmi(circular, SequentialSdpOptions(seed=1))
+    assert bmi.status == "converged"
+    x = pyramid_point(pyramid, pyramid_grasp, circular, circular_grasp, bmi.x, 0.5)
+    assert _worst_violation(pyramid, x) <= max(_worst_violation(circular, bmi.x), 1e-12) * 10
+    weights = evaluate(np.array([c.weights for c in pyramid_grasp.cones]), x)
+    assert weights.min() > 1.1 * INTERIOR_MARGIN / n_edges
+    assert np.allclose(evaluate(pyramid_grasp.forces, x),
+                       evaluate(circular_grasp.forces, bmi.x), atol=1e-12)
+
+
+def test_a_linearized_plan_falls_back_to_algorithm_1_on_the_pyramids(monkeypatch):
+    # Every circular-cone grasp mapped 0.1 off the surface: _accept refuses them all, and
+    # the plan still converges, on the linearized program, with its own verified grasp.
+    problem = problem_from_dict({"object": OBJECTS["sphere"], "cone": "linearized",
+                                 "max_iterations": 8, "attempts": 1})
+
+    def off_surface(*args):
+        x = pyramid_point(*args)
+        x[:3] += 0.1
+        return x
+    monkeypatch.setattr(synthesis, "pyramid_point", off_surface)
+    runs = []
+    real_solve = synthesis.solve_bmi
+    monkeypatch.setattr(synthesis, "solve_bmi", lambda relaxation, *args: runs.append(
+        relaxation) or real_solve(relaxation, *args))
+    result = GraspPlanner().plan(problem)
+    assert result.status == "converged", result.message
+    independent_check(problem, result)
+    assert len(runs) == 2 and runs[0].program.num_variables < runs[1].program.num_variables
+
+
+def test_infeasible_shrunk_circular_cones_prove_nothing_about_pyramids(monkeypatch):
+    # As if the shrunk circular cones had no grasp: the cones of mu itself are solved
+    # (feasible here, so no claim), and Algorithm 1 on the pyramids plans as before.
+    problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
+    real_solve = synthesis.solve_bmi
+
+    def circular_infeasible(relaxation, *args):
+        if relaxation.program.num_variables < 50:  # the circular program
+            return BmiResult(status=Status.INFEASIBLE, sdp_calls=1)
+        return real_solve(relaxation, *args)
+
+    monkeypatch.setattr(synthesis, "solve_bmi", circular_infeasible)
+    result = GraspPlanner().plan(problem)
+    assert result.status == "converged", result.message
+    independent_check(problem, result)

@@ -230,9 +230,9 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
 
 
 def _quaternion_of(rotation):
-    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method).
+    """Return the unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method).
 
-    Of rotation_matrix's convention; 10x faster than scipy's Rotation for one matrix.
+    In rotation_matrix's convention; 10x faster than scipy's Rotation for one matrix.
     """
     r = rotation
     k = int(np.argmax([np.trace(r), r[0, 0], r[1, 1], r[2, 2]]))
