@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bmi import BilinearProgram, cross, dot, evaluate
-from ..bmi.linearization import assign
+from ..bmi.linearization import variable_indices
 from .contact_regions import add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
@@ -204,28 +204,31 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     the w_min = INTERIOR_MARGIN / n of eq. 14, and sum_j w_j / s = g_n >= 1.
     """
     index = {name: k for k, name in enumerate(circular_program.variable_names)}
+    shared = np.array([(k, index[name]) for k, name in enumerate(pyramid_program.variable_names)
+                       if name in index], dtype=int)
     point = np.zeros(pyramid_program.num_variables)
-    for k, name in enumerate(pyramid_program.variable_names):
-        if name in index:
-            point[k] = x[index[name]]
+    point[shared[:, 0]] = np.asarray(x, dtype=float)[shared[:, 1]]
     forces, axes = evaluate(circular.forces, x), evaluate(circular.axes, x)
-    for cone, force, axis in zip(pyramid.cones, forces, axes):
-        n_edges = len(cone.weights)
-        axis = axis / np.linalg.norm(axis)
-        normal_force = float(force @ axis)
-        tangential = force - normal_force * axis
-        g_t = float(np.linalg.norm(tangential))
-        # No tangential force: every yaw is as good, any unit t normal to c will do.
-        t = tangential / g_t if g_t > 1e-12 else np.cross(axis, np.eye(3)[np.argmin(abs(axis))])
-        t /= np.linalg.norm(t)
-        quaternion = _quaternion_of(np.column_stack([t, np.cross(axis, t), axis]))
-        s = np.sqrt(1.0 + mu * mu)
-        weights = np.full(n_edges, s * (normal_force - g_t / mu) / n_edges)
-        weights[0] += s * g_t / mu
-        assign(point, cone.quaternion, quaternion)
-        assign(point, cone.weights, weights)
-        rotation = rotation_matrix(quaternion).astype(float)
-        assign(point, cone.edges, canonical_cone_edges(mu, n_edges) @ rotation.T)
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    normal_forces = np.sum(forces * axes, axis=1)
+    tangential = forces - normal_forces[:, None] * axes
+    g_t = np.linalg.norm(tangential, axis=1)
+    # No tangential force: every yaw is as good, any unit t normal to c will do.
+    any_normal = np.cross(axes, np.eye(3)[np.argmin(np.abs(axes), axis=1)])
+    t = np.where((g_t > 1e-12)[:, None], tangential / np.maximum(g_t, 1e-300)[:, None],
+                 any_normal)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    frames = np.stack([t, np.cross(axes, t), axes], axis=2)  # columns t, c x t, c
+    n_edges = len(pyramid.cones[0].weights)
+    s = np.sqrt(1.0 + mu * mu)
+    weights = np.repeat(s * (normal_forces - g_t / mu)[:, None] / n_edges, n_edges, axis=1)
+    weights[:, 0] += s * g_t / mu
+    base = canonical_cone_edges(mu, n_edges)
+    for cone, frame, w in zip(pyramid.cones, frames, weights):
+        quaternion = _quaternion_of(frame)
+        edges = base @ rotation_matrix(quaternion).astype(float).T
+        point[variable_indices(cone.quaternion, cone.weights, cone.edges)] = np.concatenate(
+            [quaternion, w, edges.ravel()])
     return point
 
 
