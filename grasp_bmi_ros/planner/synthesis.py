@@ -27,7 +27,7 @@ from ..grasp.force_closure import (CIRCUMSCRIBING, force_closure_program, proved
                                    pyramid_point)
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
-from ..grasp.quality import canonical_cone_edges, skew
+from ..grasp.quality import canonical_cone_edges
 from ..grasp.quaternion import rotation_matrix
 from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import GraspResult, Progress
@@ -453,12 +453,16 @@ def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) ->
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
     rotation = rotation_matrix(quaternion / np.linalg.norm(quaternion)).astype(float)
     axis = rotation[:, 2]
-    cosine = float(axis @ normal) / np.linalg.norm(normal)
+    normal = np.asarray(normal, dtype=float) / np.sqrt(normal @ normal)
+    cosine = float(axis @ normal)
     if cosine < 0.5:  # far off (never for a converged point): the general solver
         fix, _ = Rotation.align_vectors([normal], [axis])
         return base @ (fix.as_matrix() @ rotation).T
     # The smallest rotation taking the axis to the normal (what align_vectors finds),
-    # by Rodrigues' formula: numpy on 3 x 3 arrays, 20x faster than building Rotations.
-    turn = skew(np.cross(axis, normal / np.linalg.norm(normal)))
+    # by Rodrigues' formula: numpy on 3 x 3 arrays, 20x faster than building Rotations
+    # (and the cross product by hand: np.cross costs more than the rest on 3-vectors).
+    (a0, a1, a2), (n0, n1, n2) = axis, normal
+    v0, v1, v2 = a1 * n2 - a2 * n1, a2 * n0 - a0 * n2, a0 * n1 - a1 * n0
+    turn = np.array([[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]])
     fix = np.eye(3) + turn + turn @ turn / (1.0 + cosine)
     return base @ (fix @ rotation).T
