@@ -453,7 +453,8 @@ def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) ->
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
     rotation = rotation_matrix(quaternion / np.linalg.norm(quaternion)).astype(float)
     axis = rotation[:, 2]
-    normal = np.asarray(normal, dtype=float) / np.sqrt(normal @ normal)
+    normal = np.asarray(normal, dtype=float)
+    normal = normal / np.sqrt(normal @ normal)
     cosine = float(axis @ normal)
     if cosine < 0.5:  # far off (never for a converged point): the general solver
         fix, _ = Rotation.align_vectors([normal], [axis])
