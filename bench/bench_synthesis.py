@@ -136,7 +136,7 @@ def instrument():
     synthesis._accept = lambda *args: _timed(
         accept, "accept_inside" if RECORD.inside else "accept_outside")(*args)
     polish_module.Polisher.polish = _timed(polish_module.Polisher.polish, "polish")
-    synthesis.verify_force_closure = _timed(synthesis.verify_force_closure, "verify")
+    synthesis.verify_grasp = _timed(synthesis.verify_grasp, "verify")
     cls = relaxation_module.SemidefiniteRelaxation
     cls.solve = _timed(cls.solve, "sdp_call")
 
