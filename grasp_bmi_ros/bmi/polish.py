@@ -36,8 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
-                         svec_to_matrix)
+from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
+                         svec_scales, svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -53,6 +53,17 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
+# Newton steps in numpy (``Polisher._newton_step``) are tried again, after one that
+# made too little progress, once the violation is below this fraction of where it failed.
+_NEWTON_RETRY = 0.1
+# Newton steps are not counted in ``polish``'s max_steps (QPs), only against this.
+_MAX_NEWTON_STEPS = 10
+# Newton steps only for programs of at most this many variables (nonlinear cones: 24-36;
+# linearized: 100+). OpenBLAS runs dense products of 10^4+ entries and LU of 100+ rows
+# on several threads, which cost 2-100x the CPU time of one when the 2 cores are busy
+# (measured under a load of 5), and sparse products in scipy cost more than the QP
+# they would replace (2 ms a step on the linearized ellipsoid).
+NEWTON_MAX_VARIABLES = 64
 
 
 class Polisher:
@@ -98,6 +109,7 @@ class Polisher:
         keys = cols * m + rows  # CSC order: by column, then by row
         unique, self._slot = np.unique(keys, return_inverse=True)
         self._jac_rows, jac_cols = unique % m, unique // m
+        self._jac_cols = jac_cols
         # A = [-J, -[I; 0]] in CSC, built by hand so that explicit zeros stay in the
         # pattern (Clarabel's update() needs the same nonzeros every step).
         k = self._num_zero
@@ -167,15 +179,18 @@ class Polisher:
 
     def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
                min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
-        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
 
-        Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
-        violates least. A step that cuts the violation by ``min_progress`` is taken and
-        the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
+        A step is a Newton step in numpy (``_newton_step``) until one fails to cut the
+        violation by ``min_progress``, then QPs (``_step``) until the violation is
+        below _NEWTON_RETRY of where Newton failed. Either step d is taken as far as
+        x + d, x + d/2, x + d/4 or x + d/8, whichever violates least. A step that cuts
+        the violation by ``min_progress`` is taken and the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
         does not is retried with ten times the damping (a shorter, steepest-descent-like
         step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
         QP fails (Clarabel does not solve it: the expanded cones are infeasible),
-        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
+        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``, by
+        QPs too). Returns the steps of both kinds.
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
@@ -183,29 +198,96 @@ class Polisher:
                              "variables")
         worst = first = self.violation(x)
         damping = INITIAL_DAMPING
-        for step in range(max_steps + 1):
-            if worst <= tolerance:
-                return x, step
-            if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
-                break
+        qps = newtons = 0
+        # The first step tries Newton.
+        newton_below = np.inf if self.num_variables <= NEWTON_MAX_VARIABLES else 0.0
+        while worst > tolerance:
+            if qps == max_steps or worst > _PROGRESS_MARKS.get(qps, np.inf) * first:
+                return None, qps + newtons
+            if worst < newton_below and newtons < _MAX_NEWTON_STEPS:
+                newtons += 1
+                trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                if violation <= min_progress * worst:
+                    x, worst = trial, violation
+                    damping = max(damping / 10.0, MIN_DAMPING)
+                    continue
+                # A poor linearisation or a changing active set: QPs, which keep every
+                # cone, until the violation is well below this.
+                newton_below = _NEWTON_RETRY * worst
+            qps += 1
             target = self._step(x, worst, damping)
             if target is None:
-                break
-            trials, violations = [], []
-            for fraction in _STEP_FRACTIONS:
-                trials.append(x + fraction * (target - x))
-                violations.append(self.violation(trials[-1]))
-                if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                    break  # the quadratic phase: no need to look at shorter steps
-            best = int(np.argmin(violations))
-            if violations[best] <= min_progress * worst:
-                x, worst = trials[best], violations[best]
+                return None, qps + newtons
+            trial, violation = self._along(x, target, worst)
+            if violation <= min_progress * worst:
+                x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
             elif damping < MAX_DAMPING:
                 damping *= 10.0
             else:
+                return None, qps + newtons
+        return x, qps + newtons
+
+    def _along(self, x, target, worst):
+        """The least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
+        trials, violations = [], []
+        for fraction in _STEP_FRACTIONS:
+            trials.append(x + fraction * (target - x))
+            violations.append(self.violation(trials[-1]))
+            if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                break  # the quadratic phase: no need to look at shorter steps
+        best = int(np.argmin(violations))
+        return trials[best], violations[best]
+
+    def _newton_step(self, x, damping):
+        """x + d, d the least-norm step that zeroes the binding rows' linearisation.
+
+        A QP costs 0.5-1 ms in Clarabel, most of it interior-point iterations for cones
+        that are not active; in the quadratic phase only the equalities and the rows that
+        are violated (or would be after the step) bind. So the step solves those rows,
+        linearised, as equalities: d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in
+        its dual form): violated rows land on their boundary, satisfied ones stay free.
+        A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
+        (q' M q, q its unit eigenvector).
+        """
+        values, entries = self.values(x), self.jacobian_entries(x)
+        jacobian = np.zeros((self.num_rows, self.num_variables))
+        jacobian[self._jac_rows, self._jac_cols] = entries
+        residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
+        if len(self._lorentz_heads):
+            tails = values[self._lorentz_tails]
+            lengths = np.sqrt(np.bincount(self._lorentz_groups, weights=tails ** 2,
+                                          minlength=len(self._lorentz_heads)))
+            for g in np.flatnonzero(lengths - values[self._lorentz_heads] > 0):
+                head = self._lorentz_heads[g]
+                members = self._lorentz_tails[self._lorentz_groups == g]
+                residuals.append([lengths[g] - values[head]])
+                gradients.append(_weighted_rows(jacobian[members], values[members] / lengths[g])
+                                 - jacobian[head:head + 1])
+        for first, length, size in self._psd:
+            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
+                                                                 size))
+            rows, cols, scales = svec_indices(size)
+            for k in np.flatnonzero(eigenvalues < 0):
+                q = vectors[:, k]
+                residuals.append(eigenvalues[k:k + 1])
+                # q' M q = svec(q q') . svec(M)
+                gradients.append(_weighted_rows(jacobian[first:first + length],
+                                                scales * q[rows] * q[cols]))
+        nonnegative = self._nonnegative_rows
+        binding = values[nonnegative] < 0
+        for _ in range(2):  # rows the step would violate bind too
+            rows = nonnegative[binding]
+            step = _least_norm(np.vstack(gradients + [jacobian[rows]]),
+                               np.concatenate(residuals + [values[rows]]), damping)
+            # J d from the nonzeros: a dense product this size would start BLAS threads.
+            change = np.bincount(self._jac_rows, entries * step[self._jac_cols],
+                                 minlength=self.num_rows)
+            newly = (values[nonnegative] + change[nonnegative] < 0) & ~binding
+            if not newly.any():
                 break
-        return None, step
+            binding |= newly
+        return x + step
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -255,6 +337,26 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+def _weighted_rows(rows, weights):
+    """weights' rows, summed (1, n), without BLAS (a few rows: a loop in numpy's C)."""
+    return np.sum(rows * weights[:, None], axis=0, keepdims=True)
+
+
+def _least_norm(jacobian, residual, damping):
+    """d = -J' (J J' + damping I)^-1 r, the Levenberg-Marquardt step, in its smaller form.
+
+    With more rows than variables, the same d as -(J' J + damping I)^-1 J' r.
+    """
+    rows, variables = jacobian.shape
+    if rows <= variables:
+        normal = jacobian @ jacobian.T
+        normal[np.diag_indices(rows)] += damping
+        return -jacobian.T @ np.linalg.solve(normal, residual)
+    normal = jacobian.T @ jacobian
+    normal[np.diag_indices(variables)] += damping
+    return -np.linalg.solve(normal, jacobian.T @ residual)
 
 
 _POLISHERS = weakref.WeakKeyDictionary()
