@@ -185,9 +185,10 @@ class Polisher:
         violation by ``min_progress``, then QPs (``_step``) until the violation is
         below _NEWTON_RETRY of where Newton failed. Either step d is taken as far as
         x + d, x + d/2, x + d/4 or x + d/8, whichever violates least. A step that cuts
-        the violation by ``min_progress`` is taken and the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
-        does not is retried with ten times the damping (a shorter, steepest-descent-like
-        step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
+        the violation by ``min_progress`` is taken and the damping drops tenfold (towards
+        Gauss-Newton, quadratic convergence); a QP that does not is retried with ten
+        times the damping (a shorter, steepest-descent-like step), as
+        Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
         QP fails (Clarabel does not solve it: the expanded cones are infeasible),
         ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``, by
         QPs too). Returns the steps of both kinds.
