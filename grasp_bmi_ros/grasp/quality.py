@@ -297,24 +297,41 @@ def exact_q1(wrenches, weight=None):
     qhull reports a . v + c <= 0 inside, so b = -c. ``weight`` is Q_w (default identity).
     Never raises for a hull that misses the origin: returns a value <= 0 and the reason.
     """
+    return _hull_q1(wrenches, weight)[0]
+
+
+def _hull_q1(wrenches, weight, incremental=False):
+    """Return (``exact_q1`` of ``wrenches``, qhull's hull or None).
+
+    ``incremental``: the hull is left open for ``_refined_q1`` to add points to (the
+    caller closes it).
+    """
     wrenches = finite_array(wrenches, "wrenches", (None, 6))
     if len(wrenches) == 0:
         raise InputError("wrenches", "need at least one wrench")
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
-    transformed = wrenches @ weight_root(weight)
+    root = weight_root(weight)
+    transformed = wrenches @ root
     rank = _rank(transformed)
     if rank < 6:
-        return Q1(0.0, f"wrenches span only rank {rank}")
+        return Q1(0.0, f"wrenches span only rank {rank}"), None
     flat = _rank(transformed[1:] - transformed[0])
     if flat < 6:
-        return Q1(0.0, f"origin outside the wrench hull (the hull is flat, dimension {flat})")
+        return Q1(0.0, "origin outside the wrench hull (the hull is flat, dimension "
+                  f"{flat})"), None
     try:
-        hull = ConvexHull(transformed)
+        hull = ConvexHull(transformed, incremental=incremental)
     except QhullError as error:
-        return Q1(0.0, f"qhull failed on a nearly flat wrench hull: {str(error).strip()[:80]}")
-    value = float(np.min(-hull.equations[:, -1]))
-    directions = hull.equations[:, :6] @ weight_root(weight)
+        return Q1(0.0, "qhull failed on a nearly flat wrench hull: "
+                  f"{str(error).strip()[:80]}"), None
     boundary = BOUNDARY_TOLERANCE * np.linalg.norm(transformed, axis=1).max()
+    return _facets_q1(hull.equations, root, boundary), hull
+
+
+def _facets_q1(equations, root, boundary):
+    """Q1 from qhull's facets a . v + c <= 0 (``exact_q1``); |Q1| <= boundary is 0."""
+    value = float(np.min(-equations[:, -1]))
+    directions = equations[:, :6] @ root
     if value > boundary:
         return Q1(value, directions=directions)
     if value >= -boundary:
@@ -322,17 +339,47 @@ def exact_q1(wrenches, weight=None):
     return Q1(value, "origin outside the wrench hull", directions)
 
 
-def _inscribed_q1(wrenches, weight):
+def _pulled(wrenches, centre, first=0):
+    """``wrenches`` pulled INSCRIBED_PULL (at most) of the way to ``centre``.
+
+    Fractions 0.5..1 that differ from point to point (golden-ratio steps from index
+    ``first``): a common fraction would keep each contact's points on one plane.
+    """
+    steps = 0.6180339887498949 * np.arange(first, first + len(wrenches))
+    fractions = 0.5 + 0.5 * np.modf(steps)[0]
+    return wrenches + INSCRIBED_PULL * fractions[:, None] * (centre - wrenches)
+
+
+def _inscribed_q1(wrenches, weight, incremental=False):
     """exact_q1 of ``wrenches`` pulled (INSCRIBED_PULL) towards their centroid, if qhull can.
 
     A lower bound of their own Q1 within about INSCRIBED_PULL; unpulled if qhull fails.
+    With ``incremental``, returns (Q1, the open hull or None) for ``_refined_q1``.
     """
-    # Fractions 0.5..1 that differ from point to point (golden-ratio steps): a common
-    # fraction would keep each contact's points on one plane.
-    fractions = 0.5 + 0.5 * np.modf(0.6180339887498949 * np.arange(len(wrenches)))[0]
-    pulled = wrenches + INSCRIBED_PULL * fractions[:, None] * (wrenches.mean(axis=0) - wrenches)
-    q1 = exact_q1(pulled, weight)
-    return exact_q1(wrenches, weight) if q1.reason.startswith("qhull failed") else q1
+    q1, hull = _hull_q1(_pulled(wrenches, wrenches.mean(axis=0)), weight, incremental)
+    if q1.reason.startswith("qhull failed"):
+        q1, hull = _hull_q1(wrenches, weight, incremental)
+    return (q1, hull) if incremental else q1
+
+
+def _refined_q1(hull, wrenches, more, weight):
+    """Q1 of ``wrenches`` and ``more`` as ``_inscribed_q1`` has it, by adding to its ``hull``.
+
+    ``hull`` is the open incremental hull of ``wrenches`` that ``_inscribed_q1`` built;
+    ``more`` are pulled to the same centroid (any point in the hull would do: pulled
+    points stay inside the hull of the cones). qhull adds 4 points to 32 in 6-D in half
+    the time it takes to build the 36 anew (measured 2.8 vs 3.9 ms for both hulls).
+    None if qhull fails (the caller keeps the first bound).
+    """
+    root = weight_root(weight)
+    added = _pulled(more, wrenches.mean(axis=0), len(wrenches)) @ root
+    try:
+        hull.add_points(added)
+    except QhullError:
+        return None
+    points = np.vstack([wrenches @ root, added])
+    boundary = BOUNDARY_TOLERANCE * np.linalg.norm(points, axis=1).max()
+    return _facets_q1(hull.equations, root, boundary)
 
 
 def force_closure_lp(wrenches):
@@ -670,17 +717,23 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation):
 
     The rays gain one per cone where the upper bound's plane touches it, so that the
     lower bound's hull is tight where the upper bound's is (30 planned grasps: bracket
-    1.3% wide at the median instead of 6%); the wrenches returned are the unrefined ones.
+    1.3% wide at the median instead of 6%), added to the first hull rather than a hull
+    built anew (``_refined_q1``); the wrenches returned are the unrefined ones.
     """
     wrenches = primitive_wrenches(points, edges, origin)
-    q1 = _inscribed_q1(wrenches, weight)
-    if not q1.value > 0:
-        return q1, None, wrenches
-    upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                          frame_rotation)
-    refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
-                                          zip(edges, touching[:, None])], origin)
-    q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+    q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
+    try:
+        if not q1.value > 0:
+            return q1, None, wrenches
+        upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
+                                              frame_rotation)
+        refined = _refined_q1(hull, wrenches,
+                              primitive_wrenches(points, touching[:, None], origin), weight)
+    finally:
+        if hull is not None:
+            hull.close()
+    if refined is not None:
+        q1 = max(q1, refined, key=lambda q: q.value)
     return q1, upper, wrenches
 
 
