@@ -199,21 +199,19 @@ class _DiskSupport:
                 rim * np.einsum("ni,nij->nj", first, maps),
                 rim * np.einsum("ni,nij->nj", second, maps))
 
-    def ratio_function(self, inverse):
-        """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
+    def ratio_function(self, root):
+        """Return u -> max_n s_n(u) / |u| for one u (d = root u, ``rims``), in 4 numpy calls.
 
-        The local search calls it ~170 times per grasp; the batched form costs 2x.
+        The local search calls it ~90 times per grasp: one product with the rims' rows
+        stacked, where the support of d and d' Q_w^-1 d took twice the calls.
         """
         count = len(self.normals)
-        along_map = np.einsum("ni,nij->nj", self.normals, self.map.reshape(count, 3, 6))
-        mu, rim = self.mu, 1.0 / np.sqrt(1 + self.mu**2)
+        stacked = np.vstack(self.rims(root))
 
-        def ratio(d):
-            g = self.map @ d
-            along = along_map @ d
-            across = np.sqrt(np.maximum((g * g).reshape(count, 3).sum(axis=1) - along**2, 0.0))
-            scale = np.sqrt(max(d @ inverse @ d, 1e-300))
-            return float((along + mu * across).max()) * rim / scale
+        def ratio(u):
+            v = stacked @ u
+            return float(np.max(v[:count] + np.hypot(v[count:2 * count], v[2 * count:]))
+                         / np.sqrt(u @ u))
         return ratio
 
 
@@ -435,25 +433,25 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
 
     support = _DiskSupport(points, normals, mu, origin)
-    ratio = support.ratio_function(inverse)
     supports = support(directions)
-    start = directions[np.argmin(supports)]
-    best = [float(supports.min()), start]
-
-    def tracked(d):
-        value = ratio(d)
-        if value < best[0]:
-            best[:] = value, np.array(d)  # a copy: the simplex's rows change in place
-        return value
-    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
-    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
+    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)):
+    # the searches run in u.
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
-    rims = support.rims(root)
-    value, u = _kkt_descent(*rims, np.linalg.solve(root, best[1]), UPPER_BOUND_NEWTON_STEPS)
+    ratio = support.ratio_function(root)
+    start = np.linalg.solve(root, directions[np.argmin(supports)])
+    best = [float(supports.min()), start]
+
+    def tracked(u):
+        value = ratio(u)
+        if value < best[0]:
+            best[:] = value, np.array(u)  # a copy: the simplex's rows change in place
+        return value
+    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
+    value, u = _kkt_descent(*support.rims(root), best[1], UPPER_BOUND_NEWTON_STEPS)
     if value < best[0]:
-        best[:] = value, root @ u
-    return best[0], support.touching(best[1]) @ rotation.T
+        best[:] = value, u
+    return best[0], support.touching(root @ best[1]) @ rotation.T
 
 
 def _kkt_descent(centres, cosines, sines, u, steps):
