@@ -263,12 +263,14 @@ class Q1:
 
     ``reason`` is empty for a positive value and says why otherwise (value <= 0).
     ``directions`` holds d = Q_w^(1/2) a for every facet's unit normal a (so that
-    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull.
+    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull,
+    nearest facet first; ``offsets`` those distances.
     """
 
     value: float
     reason: str = ""
     directions: np.ndarray = None
+    offsets: np.ndarray = None
 
 
 def weight_root(weight):
@@ -328,13 +330,15 @@ def _hull_q1(wrenches, weight, incremental=False):
 
 def _facets_q1(equations, root, boundary):
     """Q1 from qhull's facets a . v + c <= 0 (``exact_q1``); |Q1| <= boundary is 0."""
-    value = float(np.min(-equations[:, -1]))
-    directions = equations[:, :6] @ root
+    order = np.argsort(-equations[:, -1])
+    offsets = -equations[order, -1]
+    value = float(offsets[0])
+    directions = equations[order, :6] @ root
     if value > boundary:
-        return Q1(value, directions=directions)
+        return Q1(value, directions=directions, offsets=offsets)
     if value >= -boundary:
-        return Q1(0.0, "origin on the boundary of the wrench hull", directions)
-    return Q1(value, "origin outside the wrench hull", directions)
+        return Q1(0.0, "origin on the boundary of the wrench hull", directions, offsets)
+    return Q1(value, "origin outside the wrench hull", directions, offsets)
 
 
 def _pulled(wrenches, centre, first=0):
@@ -415,7 +419,8 @@ def balancing_weights(wrenches):
     return float(-result.fun), result.x[:-1]
 
 
-def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
+def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation,
+                        offsets=None):
     """Least ``disk_support`` over the facet normals, then local searches from the best.
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
@@ -433,14 +438,14 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
 
     support = _DiskSupport(points, normals, mu, origin)
-    supports = support(directions)
+    start, least = _least_support(support, directions, offsets)
     # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)):
     # the searches run in u.
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     ratio = support.ratio_function(root)
-    start = np.linalg.solve(root, directions[np.argmin(supports)])
-    best = [float(supports.min()), start]
+    start = np.linalg.solve(root, start)
+    best = [least, start]
 
     def tracked(u):
         value = ratio(u)
@@ -452,6 +457,28 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     if value < best[0]:
         best[:] = value, u
     return best[0], support.touching(root @ best[1]) @ rotation.T
+
+
+def _least_support(support, directions, offsets=None, chunk=64):
+    """Return (the facet normal of least disk support, that support).
+
+    A facet's disk support is at least its offset (the pyramids lie inside the cones),
+    so with ``offsets`` (ascending, ``Q1``) the facets are visited nearest first, in
+    chunks, until the next offset is above the least support met: the same facet as
+    evaluating all ~1000, from the first 64 or 128 of them.
+    """
+    if offsets is None:
+        supports = support(directions)
+        return directions[np.argmin(supports)], float(supports.min())
+    best, least = None, np.inf
+    for first in range(0, len(directions), chunk):
+        if offsets[first] >= least:
+            break
+        supports = support(directions[first:first + chunk])
+        k = int(np.argmin(supports))
+        if supports[k] < least:
+            best, least = directions[first + k], float(supports[k])
+    return best, least
 
 
 def _kkt_descent(centres, cosines, sines, u, steps):
@@ -724,7 +751,7 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation):
         if not q1.value > 0:
             return q1, None, wrenches
         upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                              frame_rotation)
+                                              frame_rotation, q1.offsets)
         refined = _refined_q1(hull, wrenches,
                               primitive_wrenches(points, touching[:, None], origin), weight)
     finally:
