@@ -58,6 +58,11 @@ _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
 _NEWTON_RETRY = 0.1
 # Newton steps are not counted in ``polish``'s max_steps (QPs), only against this.
 _MAX_NEWTON_STEPS = 10
+# A Newton step that overshoots is retried once with at least this damping (a shorter
+# step, nearer the gradient's) before the QPs take over. Measured on the rotated
+# nonlinear ellipsoid (16 seeds): 2.2 QPs per plan instead of 5.6 (damping 1 or 10: 2.7
+# and 5.8).
+_RETRY_DAMPING = 0.1
 # Newton steps only for programs of at most this many variables (nonlinear cones: 24-36;
 # linearized: 100+). OpenBLAS runs dense products of 10^4+ entries and LU of 100+ rows
 # on several threads, which cost 2-100x the CPU time of one when the 2 cores are busy
@@ -208,6 +213,10 @@ class Polisher:
             if worst < newton_below and newtons < _MAX_NEWTON_STEPS:
                 newtons += 1
                 trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                if violation > min_progress * worst:
+                    newtons += 1
+                    trial, violation = self._along(
+                        x, self._newton_step(x, max(damping, _RETRY_DAMPING)), worst)
                 if violation <= min_progress * worst:
                     x, worst = trial, violation
                     damping = max(damping / 10.0, MIN_DAMPING)
