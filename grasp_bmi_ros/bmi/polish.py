@@ -58,7 +58,7 @@ _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
 _NEWTON_RETRY = 0.1
 # Newton steps are not counted in ``polish``'s max_steps (QPs), only against this.
 _MAX_NEWTON_STEPS = 10
-# A Newton step that overshoots is retried once with at least this damping (a shorter
+# A Newton step that overshoots is retried with at least this damping (a shorter
 # step, nearer the gradient's) before the QPs take over. Measured on the rotated
 # nonlinear ellipsoid (16 seeds): 2.2 QPs per plan instead of 5.6 (damping 1 or 10: 2.7
 # and 5.8).
@@ -203,7 +203,9 @@ class Polisher:
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
         worst = first = self.violation(x)
-        damping = INITIAL_DAMPING
+        # Each kind of step has its damping: Newton's falls with every step it takes,
+        # and a QP that started from there would overshoot.
+        damping = newton_damping = INITIAL_DAMPING
         qps = newtons = 0
         # The first step tries Newton.
         newton_below = np.inf if self.num_variables <= NEWTON_MAX_VARIABLES else 0.0
@@ -212,14 +214,15 @@ class Polisher:
                 return None, qps + newtons
             if worst < newton_below and newtons < _MAX_NEWTON_STEPS:
                 newtons += 1
-                trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                trial, violation = self._along(x, self._newton_step(x, newton_damping), worst)
                 if violation > min_progress * worst:
                     newtons += 1
-                    trial, violation = self._along(
-                        x, self._newton_step(x, max(damping, _RETRY_DAMPING)), worst)
+                    newton_damping = max(newton_damping, _RETRY_DAMPING)
+                    trial, violation = self._along(x, self._newton_step(x, newton_damping),
+                                                   worst)
                 if violation <= min_progress * worst:
                     x, worst = trial, violation
-                    damping = max(damping / 10.0, MIN_DAMPING)
+                    newton_damping = max(newton_damping / 10.0, MIN_DAMPING)
                     continue
                 # A poor linearisation or a changing active set: QPs, which keep every
                 # cone, until the violation is well below this.
