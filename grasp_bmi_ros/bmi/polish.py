@@ -33,6 +33,7 @@ import weakref
 
 import clarabel
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 from .program import BilinearProgram
@@ -63,12 +64,9 @@ _MAX_NEWTON_STEPS = 10
 # nonlinear ellipsoid (16 seeds): 2.2 QPs per plan instead of 5.6 (damping 1 or 10: 2.7
 # and 5.8).
 _RETRY_DAMPING = 0.1
-# Newton steps only for programs of at most this many variables (nonlinear cones: 24-36;
-# linearized: 100+). OpenBLAS runs dense products of 10^4+ entries and LU of 100+ rows
-# on several threads, which cost 2-100x the CPU time of one when the 2 cores are busy
-# (measured under a load of 5), and sparse products in scipy cost more than the QP
-# they would replace (2 ms a step on the linearized ellipsoid).
-NEWTON_MAX_VARIABLES = 64
+# Columns per block of a Gram matrix (``_gram``): 130 x 130 x 24 is a product OpenBLAS
+# runs on one thread (0.12 ms whatever the load).
+_GRAM_BLOCK = 24
 
 
 class Polisher:
@@ -207,8 +205,7 @@ class Polisher:
         # and a QP that started from there would overshoot.
         damping = newton_damping = INITIAL_DAMPING
         qps = newtons = 0
-        # The first step tries Newton.
-        newton_below = np.inf if self.num_variables <= NEWTON_MAX_VARIABLES else 0.0
+        newton_below = np.inf  # the first step tries Newton
         while worst > tolerance:
             if qps == max_steps or worst > _PROGRESS_MARKS.get(qps, np.inf) * first:
                 return None, qps + newtons
@@ -361,15 +358,36 @@ def _least_norm(jacobian, residual, damping):
     """d = -J' (J J' + damping I)^-1 r, the Levenberg-Marquardt step, in its smaller form.
 
     With more rows than variables, the same d as -(J' J + damping I)^-1 J' r.
+    OpenBLAS runs a product of 100+ rows on several threads, which cost 2-8x the CPU
+    time of one when the 2 cores are busy (a 130 x 116 Gram matrix: 1.6 vs 0.2 ms under
+    a load of 7): the Gram matrix is summed over blocks of _GRAM_BLOCK columns, each
+    product too small to be split, and solved by scipy's LU, which stays on one thread
+    at these sizes (0.12 ms either way).
     """
     rows, variables = jacobian.shape
     if rows <= variables:
-        normal = jacobian @ jacobian.T
+        normal = _gram(jacobian)
         normal[np.diag_indices(rows)] += damping
-        return -jacobian.T @ np.linalg.solve(normal, residual)
-    normal = jacobian.T @ jacobian
+        return -np.einsum("ij,i->j", jacobian, _solve(normal, residual))
+    normal = _gram(jacobian.T)
     normal[np.diag_indices(variables)] += damping
-    return -np.linalg.solve(normal, jacobian.T @ residual)
+    return -_solve(normal, np.einsum("ij,i->j", jacobian, residual))
+
+
+def _gram(matrix):
+    """matrix @ matrix.T, block by block of columns (``_least_norm``)."""
+    gram = np.zeros((len(matrix), len(matrix)))
+    for first in range(0, matrix.shape[1], _GRAM_BLOCK):
+        block = matrix[:, first:first + _GRAM_BLOCK]
+        gram += block @ block.T
+    return gram
+
+
+def _solve(matrix, vector):
+    if len(vector) <= 64:
+        return np.linalg.solve(matrix, vector)
+    return scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, check_finite=False), vector,
+                                 check_finite=False)
 
 
 _POLISHERS = weakref.WeakKeyDictionary()
