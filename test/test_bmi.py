@@ -313,3 +313,48 @@ def test_a_loose_solve_that_fails_is_solved_again_tightly():
     result = solve_bmi(relaxation)
     assert calls == [SequentialSdpOptions().intermediate_tolerance, None]
     assert result.status == "infeasible" and result.infeasibility_certified
+
+
+def test_newton_steps_alone_polish_a_point_near_the_bmi(monkeypatch):
+    # Near a solution the binding rows settle: Newton steps reach the BMI and no QP is
+    # solved, from starts inside every cone, outside the Lorentz cone |x| <= 1.1 and
+    # outside the PSD cone (x1 < 0).
+    program, _ = polish_program()
+    polisher = Polisher(program)
+    monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
+    for start in ([0.5, 0.8], [0.85, 0.5], [1.0, 0.6], [0.9, -0.05]):
+        assert (np.linalg.norm(start) > 1.1) == (start[1] == 0.6)
+        point, steps = polisher.polish(np.array(start), tolerance=1e-10)
+        assert point is not None and steps <= 6
+        assert point @ point == pytest.approx(1.0, abs=1e-10)
+        assert point[0] * point[1] == pytest.approx(0.4, abs=1e-10)
+        assert polisher.violation(point) <= 1e-10
+
+
+def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch):
+    # With Newton steps that go nowhere the polish is the QPs' alone, and still lands.
+    program, x = polish_program()
+    program.set_cost(-(x[0] + x[1]))
+    relaxation = SemidefiniteRelaxation(program)
+    start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
+    polisher = Polisher(program)
+    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping: x)
+    qps = []
+    step = Polisher._step
+    monkeypatch.setattr(Polisher, "_step", lambda *args: qps.append(1) or step(*args))
+    point, _ = polisher.polish(start, tolerance=1e-9)
+    assert point is not None and qps
+    assert point @ point == pytest.approx(1.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("rows, variables", [(5, 9), (9, 5), (130, 116), (116, 130)])
+def test_least_norm_step_is_the_levenberg_marquardt_step_in_either_form(rows, variables):
+    from grasp_bmi_ros.bmi.polish import _least_norm
+
+    rng = np.random.default_rng(rows)
+    jacobian, residual = rng.normal(size=(rows, variables)), rng.normal(size=rows)
+    damping = 1e-3
+    # min |J d + r|^2 + damping |d|^2
+    expected = -np.linalg.solve(jacobian.T @ jacobian + damping * np.eye(variables),
+                                jacobian.T @ residual)
+    assert np.allclose(_least_norm(jacobian, residual, damping), expected, atol=1e-8)

@@ -499,3 +499,45 @@ def test_newton_steps_only_lower_the_upper_bound():
         assert upper <= alone * (1 + 1e-6)  # its start is from the pulled hull (1e-7)
         lower += upper < alone * (1 - 1e-4)
     assert lower >= 1
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_touching_rays_added_to_the_hull_give_the_q1_of_a_hull_built_anew(seed):
+    # _refined_q1 adds points to the open qhull hull of the pyramids: its Q1 must be
+    # that of the union's hull (both pulled INSCRIBED_PULL inwards), with a weight too.
+    from grasp_bmi_ros.grasp.quality import _inscribed_q1, _refined_q1
+
+    rng = np.random.default_rng(seed)
+    wrenches = random_grasp_wrenches(seed, n_edges=8, mu=0.6)
+    points = unit_rows(rng.normal(size=(4, 3)))
+    more = primitive_wrenches(points, [unit_rows(p[None] + 0.2 * rng.normal(size=(1, 3)))
+                                       for p in points], ORIGIN)
+    root = rng.normal(size=(6, 6))
+    weight = None if seed == 0 else root @ root.T + np.eye(6)
+    q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
+    refined = _refined_q1(hull, wrenches, more, weight)
+    hull.close()
+    anew = exact_q1(np.vstack([wrenches, more]), weight).value
+    assert q1.value <= refined.value <= anew
+    assert refined.value == pytest.approx(anew, rel=1e-6)
+
+
+def test_nearest_facets_first_find_the_facet_of_least_disk_support():
+    # The chunked search stops early (the offsets bound the supports from below) and
+    # must still find the argmin over every facet.
+    from grasp_bmi_ros.grasp.quality import _DiskSupport, _least_support
+
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        while True:
+            points = unit_rows(rng.normal(size=(4, 3)))
+            edges = [linearized_cone_edges(p, 0.6, Q1_CONE_EDGES) for p in points]
+            q1 = exact_q1(primitive_wrenches(points, edges, ORIGIN))
+            if q1.value > 0:
+                break
+        support = _DiskSupport(points, points, 0.6, ORIGIN)
+        every = support(q1.directions)
+        assert np.all(every >= q1.offsets - 1e-12)  # the pyramids lie inside the cones
+        start, least = _least_support(support, q1.directions, q1.offsets, chunk=16)
+        assert least == every.min() and np.array_equal(start, q1.directions[np.argmin(every)])
+        assert np.all(np.diff(q1.offsets) >= 0) and q1.offsets[0] == q1.value
