@@ -250,7 +250,7 @@ class Polisher:
         return x, qps + newtons
 
     def _along(self, x, target, worst):
-        """The least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
+        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
         trials, violations = [], []
         for fraction in _STEP_FRACTIONS:
             trials.append(x + fraction * (target - x))
@@ -261,13 +261,12 @@ class Polisher:
         return trials[best], violations[best]
 
     def _newton_step(self, x, damping):
-        """x + d, d the least-norm step that zeroes the binding rows' linearisation.
+        """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
 
-        A QP costs 0.5-1 ms in Clarabel, most of it interior-point iterations for cones
-        that are not active; in the quadratic phase only the equalities and the rows that
-        are violated (or would be after the step) bind. So the step solves those rows,
-        linearised, as equalities: d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in
-        its dual form): violated rows land on their boundary, satisfied ones stay free.
+        The rows that bind are the equalities and those violated, or that would be
+        after the step; the step solves them, linearised, as equalities,
+        d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual form): violated
+        rows land on their boundary, satisfied ones stay free.
         A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
         (q' M q, q its unit eigenvector).
         """
@@ -361,12 +360,12 @@ class Polisher:
 
 
 def _weighted_rows(rows, weights):
-    """weights' rows, summed (1, n), without BLAS (a few rows: a loop in numpy's C)."""
+    """Return the rows weighted and summed (1, n), without BLAS (a loop in numpy's C)."""
     return np.sum(rows * weights[:, None], axis=0, keepdims=True)
 
 
 def _least_norm(jacobian, residual, damping):
-    """d = -J' (J J' + damping I)^-1 r, the Levenberg-Marquardt step, in its smaller form.
+    """Return d = -J' (J J' + damping I)^-1 r, the Levenberg-Marquardt step (smaller form).
 
     With more rows than variables, the same d as -(J' J + damping I)^-1 J' r.
     OpenBLAS runs a product of 100+ rows on several threads, which cost 2-8x the CPU
@@ -386,7 +385,7 @@ def _least_norm(jacobian, residual, damping):
 
 
 def _gram(matrix):
-    """matrix @ matrix.T, block by block of columns (``_least_norm``)."""
+    """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
     gram = np.zeros((len(matrix), len(matrix)))
     for first in range(0, matrix.shape[1], _GRAM_BLOCK):
         block = matrix[:, first:first + _GRAM_BLOCK]
@@ -395,6 +394,7 @@ def _gram(matrix):
 
 
 def _solve(matrix, vector):
+    """Return matrix^-1 vector: numpy's LU while small, scipy's (one thread) above."""
     if len(vector) <= 64:
         return np.linalg.solve(matrix, vector)
     return scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, check_finite=False), vector,
