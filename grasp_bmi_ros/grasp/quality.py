@@ -199,14 +199,15 @@ class _DiskSupport:
                 rim * np.einsum("ni,nij->nj", first, maps),
                 rim * np.einsum("ni,nij->nj", second, maps))
 
-    def ratio_function(self, root):
-        """Return u -> max_n s_n(u) / |u| for one u (d = root u, ``rims``), in 4 numpy calls.
+    @staticmethod
+    def ratio_function(rims):
+        """Return u -> max_n s_n(u) / |u| for one u, ``rims`` those of d = root u, in 4 calls.
 
         The local search calls it ~90 times per grasp: one product with the rims' rows
         stacked, where the support of d and d' Q_w^-1 d took twice the calls.
         """
-        count = len(self.normals)
-        stacked = np.vstack(self.rims(root))
+        count = len(rims[0])
+        stacked = np.vstack(rims)
 
         def ratio(u):
             v = stacked @ u
@@ -244,17 +245,21 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
     origin = finite_array(torque_origin, "torque_origin", (3,))
     if torsional_friction > 0:
         normals = finite_array(normals, "normals", (len(points), 3))
+    edges = [finite_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
+    if not edges:
+        return np.zeros((0, 6))
+    if torsional_friction == 0:
+        # One cross product for every edge: np.cross costs ~10 us a call whatever its size.
+        stacked = np.vstack(edges)
+        arms = np.repeat(points - origin, [len(e) for e in edges], axis=0)
+        return np.hstack([stacked, np.cross(arms, stacked)])
     rows = []
     for i, (point, contact_edges) in enumerate(zip(points, edges)):
-        contact_edges = finite_array(contact_edges, f"edges[{i}]", (None, 3))
         torques = np.cross(point - origin, contact_edges)
-        if torsional_friction > 0:
-            torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
-            rows.append(np.hstack([contact_edges, torques + torsion]))
-            rows.append(np.hstack([contact_edges, torques - torsion]))
-        else:
-            rows.append(np.hstack([contact_edges, torques]))
-    return np.vstack(rows) if rows else np.zeros((0, 6))
+        torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
+        rows.append(np.hstack([contact_edges, torques + torsion]))
+        rows.append(np.hstack([contact_edges, torques - torsion]))
+    return np.vstack(rows)
 
 
 @dataclass(frozen=True)
@@ -443,7 +448,8 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     # the searches run in u.
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
-    ratio = support.ratio_function(root)
+    rims = support.rims(root)
+    ratio = support.ratio_function(rims)
     start = np.linalg.solve(root, start)
     best = [least, start]
 
@@ -453,7 +459,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
             best[:] = value, np.array(u)  # a copy: the simplex's rows change in place
         return value
     _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
-    value, u = _kkt_descent(*support.rims(root), best[1], UPPER_BOUND_NEWTON_STEPS)
+    value, u = _kkt_descent(*rims, best[1], UPPER_BOUND_NEWTON_STEPS)
     if value < best[0]:
         best[:] = value, u
     return best[0], support.touching(root @ best[1]) @ rotation.T
@@ -510,8 +516,10 @@ def _kkt_descent(centres, cosines, sines, u, steps):
     # The start's multipliers: the least-squares balance at its level.
     weights = np.linalg.lstsq(np.vstack([touching.T, np.ones((1, len(active)))]),
                               np.append(level * u, 1.0), rcond=None)[0]
+    evaluated = None  # rows() at (u, level, weights, active), when the last step left it
     for _ in range(steps):
-        value, residual, touching, along, across, radius = rows(u, level, weights, active)
+        value, residual, touching, along, across, radius = \
+            evaluated or rows(u, level, weights, active)
         count = len(active)
         x, r = touching[active], radius[active]
         # d x_i / d u = w_i w_i' / r_i, w_i the rim's unit tangent at the touching point.
@@ -532,16 +540,17 @@ def _kkt_descent(centres, cosines, sines, u, steps):
             trial = u + size * step[:6]
             trial = trial / np.linalg.norm(trial)
             candidate = (trial, level + size * step[6], weights + size * step[7:])
-            trial_value, trial_residual, *_ = rows(*candidate, active)
-            if trial_value < best:
-                best, best_u = trial_value, trial
-            if np.linalg.norm(trial_residual) < norm:
+            evaluated = rows(*candidate, active)
+            if evaluated[0] < best:
+                best, best_u = evaluated[0], trial
+            if np.linalg.norm(evaluated[1]) < norm:
                 break
             size /= 2
         else:
             break  # no descent of the residual along the step: a stationary point
         u, level, weights = candidate
         if weights.min() < 0 and count > 1:
+            evaluated = None
             drop = np.argmin(weights)
             active, weights = np.delete(active, drop), np.delete(weights, drop)
             weights = weights / weights.sum()
