@@ -494,7 +494,8 @@ def test_newton_steps_only_lower_the_upper_bound():
         assert np.linalg.norm(u) == pytest.approx(1.0)
         assert value <= support(start[None])[0] * (1 + 1e-12)
         assert value == pytest.approx(support(u[None])[0], rel=1e-12)
-        alone = _nelder_mead(support.ratio_function(support.rims(np.eye(6))), start, UPPER_BOUND_STEPS)
+        alone = _nelder_mead(support.ratio_function(support.rims(np.eye(6))), start,
+                             UPPER_BOUND_STEPS)
         upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
         assert upper <= alone * (1 + 1e-6)  # its start is from the pulled hull (1e-7)
         lower += upper < alone * (1 - 1e-4)
