@@ -65,18 +65,19 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
-# Newton steps in numpy (``Polisher._newton_step``) are tried again, after one that
-# made too little progress, once the violation is below this fraction of where it failed.
-_NEWTON_RETRY = 0.1
-# Newton steps are not counted in ``polish``'s max_steps (QPs), only against this.
+# Newton steps (``Polisher.newton``) before the QPs take over.
 _MAX_NEWTON_STEPS = 10
+# Newton steps only for programs whose dense Jacobian has at most this many entries
+# (grasps: 1,200-36,000). Beyond, a step costs more than the QP: the robot's can
+# (463 x 188) took 0.28 s a step against 2 ms a QP.
+NEWTON_MAX_ENTRIES = 60000
 # A Newton step that overshoots is retried with at least this damping (a shorter
 # step, nearer the gradient's) before the QPs take over. Measured on the rotated
 # nonlinear ellipsoid (16 seeds): 2.2 QPs per plan instead of 5.6 (damping 1 or 10: 2.7
 # and 5.8).
 _RETRY_DAMPING = 0.1
-# Columns per block of a Gram matrix (``_gram``): 130 x 130 x 24 is a product OpenBLAS
-# runs on one thread (0.12 ms whatever the load).
+# Columns per block of a 130-row Gram matrix (``_gram``; fewer for more rows):
+# 130 x 130 x 24 is a product OpenBLAS runs on one thread (0.12 ms whatever the load).
 _GRAM_BLOCK = 24
 
 
@@ -195,50 +196,68 @@ class Polisher:
                min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
         """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
 
-        A step is a Newton step in numpy (``_newton_step``) until one fails to cut the
-        violation by ``min_progress``, then QPs (``_step``) until the violation is
-        below _NEWTON_RETRY of where Newton failed. Either step d is taken as far as
-        x + d, x + d/2, x + d/4 or x + d/8, whichever violates least. A step that cuts
-        the violation by ``min_progress`` is taken and the damping drops tenfold (towards
-        Gauss-Newton, quadratic convergence); a QP that does not is retried with ten
-        times the damping (a shorter, steepest-descent-like step), as
-        Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
-        QP fails (Clarabel does not solve it: the expanded cones are infeasible),
-        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``, by
-        QPs too). Returns the steps of both kinds.
+        First Newton steps in numpy (``newton``); where they stop short, the QPs
+        (``cone_steps``) from ``x`` itself, as if no Newton step had been taken: a
+        Newton path that stalls can end where the expanded cones have no solution (the
+        robot's can, seed 2), so it hands over nothing but the time it took. The count
+        is of both kinds of step.
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
-        worst = first = self.violation(x)
-        # Each kind of step has its damping: Newton's falls with every step it takes,
-        # and a QP that started from there would overshoot.
-        damping = newton_damping = INITIAL_DAMPING
-        qps = newtons = 0
-        newton_below = np.inf  # the first step tries Newton
-        while worst > tolerance:
-            if qps == max_steps or worst > _PROGRESS_MARKS.get(qps, np.inf) * first:
-                return None, qps + newtons
-            if worst < newton_below and newtons < _MAX_NEWTON_STEPS:
-                newtons += 1
-                trial, violation = self._along(x, self._newton_step(x, newton_damping), worst)
+        point, newtons = None, 0
+        if self.num_rows * self.num_variables <= NEWTON_MAX_ENTRIES:
+            point, newtons = self.newton(x, tolerance, min_progress)
+        if point is not None:
+            return point, newtons
+        point, qps = self.cone_steps(x, tolerance, max_steps, min_progress)
+        return point, newtons + qps
+
+    def newton(self, x, tolerance=1e-7, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible, or None; Newton steps).
+
+        Each step is ``_newton_step``'s, taken as far as ``_along`` finds best; one that
+        does not cut the violation by ``min_progress`` is retried once with at least
+        _RETRY_DAMPING (shorter, nearer the gradient); None after a retry that does not
+        either, or _MAX_NEWTON_STEPS steps.
+        """
+        worst, damping = self.violation(x), INITIAL_DAMPING
+        for step in range(_MAX_NEWTON_STEPS + 1):
+            if worst <= tolerance:
+                return x, step
+            trial, violation = self._along(x, self._newton_step(x, damping), worst)
+            if violation > min_progress * worst:
+                damping = max(damping, _RETRY_DAMPING)
+                trial, violation = self._along(x, self._newton_step(x, damping), worst)
                 if violation > min_progress * worst:
-                    newtons += 1
-                    newton_damping = max(newton_damping, _RETRY_DAMPING)
-                    trial, violation = self._along(x, self._newton_step(x, newton_damping),
-                                                   worst)
-                if violation <= min_progress * worst:
-                    x, worst = trial, violation
-                    newton_damping = max(newton_damping / 10.0, MIN_DAMPING)
-                    continue
-                # A poor linearisation or a changing active set: QPs, which keep every
-                # cone, until the violation is well below this.
-                newton_below = _NEWTON_RETRY * worst
-            qps += 1
+                    break
+            x, worst = trial, violation
+            damping = max(damping / 10.0, MIN_DAMPING)
+        return None, step + 1
+
+    def cone_steps(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+
+        Each QP step d (``_step``) is taken as far as x + d, x + d/2, x + d/4 or x + d/8,
+        whichever violates least (``_along``). A step that cuts the violation by
+        ``min_progress`` is taken and the damping drops tenfold (towards Gauss-Newton,
+        quadratic convergence); one that does not is retried with ten times the damping
+        (a shorter, steepest-descent-like step), as Levenberg-Marquardt does. None when
+        the damping passes MAX_DAMPING, a QP fails (Clarabel does not solve it: the
+        expanded cones are infeasible), ``max_steps`` QPs are spent, or progress is too
+        slow (``_PROGRESS_MARKS``).
+        """
+        worst = first = self.violation(x)
+        damping = INITIAL_DAMPING
+        for step in range(max_steps + 1):
+            if worst <= tolerance:
+                return x, step
+            if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
+                break
             target = self._step(x, worst, damping)
             if target is None:
-                return None, qps + newtons
+                break
             trial, violation = self._along(x, target, worst)
             if violation <= min_progress * worst:
                 x, worst = trial, violation
@@ -246,8 +265,8 @@ class Polisher:
             elif damping < MAX_DAMPING:
                 damping *= 10.0
             else:
-                return None, qps + newtons
-        return x, qps + newtons
+                break
+        return None, step
 
     def _along(self, x, target, worst):
         """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
@@ -387,8 +406,9 @@ def _least_norm(jacobian, residual, damping):
 def _gram(matrix):
     """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
     gram = np.zeros((len(matrix), len(matrix)))
-    for first in range(0, matrix.shape[1], _GRAM_BLOCK):
-        block = matrix[:, first:first + _GRAM_BLOCK]
+    columns = max(1, _GRAM_BLOCK * 130**2 // len(matrix) ** 2)
+    for first in range(0, matrix.shape[1], columns):
+        block = matrix[:, first:first + columns]
         gram += block @ block.T
     return gram
 
