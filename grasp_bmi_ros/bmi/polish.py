@@ -23,15 +23,15 @@ Jacobian entries) is fixed by the program, so Clarabel's problem is set up once 
 program and each step only updates numbers.
 
 A QP still costs 0.5-1 ms, most of it interior-point iterations for cones that are not
-active. So the steps are first Newton steps in numpy on only the rows that bind (the
+active. So a polish first takes Newton steps in numpy on only the rows that bind (the
 equalities, and the inequalities, Lorentz cones and PSD eigenvalues that are violated or
-would be after the step), each the least-norm solution of their linearisation; the QPs
-take over where one of those does not make progress (a changing active set, a poor
-linearisation far from the solution), and hand back once the violation has fallen
-tenfold. Measured (16 seeds each, warm planner): on the nonlinear sphere 6 Newton steps
-and no QP per plan instead of 5 QPs, polish 3.6 -> 1.3 ms; on the nonlinear mesh and
-cube, where most polishes failed, the polish now succeeds from the first relaxation:
-1.2 and 1.1 SDPs per plan instead of 2.5 and 2.4.
+would be after the step), each the least-norm solution of their linearisation; where
+those stop short (a changing active set, a poor linearisation far from the solution),
+the QPs start again from the same point, so that every polish the QPs finish still
+finishes. Measured (16 seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton
+steps and no QP per plan instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh
+and cube, where most polishes failed, they now succeed from the first relaxation: 1.25
+and 1.06 SDPs per plan instead of 2.5 and 2.4.
 
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
