@@ -72,9 +72,10 @@ _MAX_NEWTON_STEPS = 10
 # (463 x 188) took 0.28 s a step against 2 ms a QP.
 NEWTON_MAX_ENTRIES = 60000
 # A Newton step that overshoots is retried with at least this damping (a shorter
-# step, nearer the gradient's) before the QPs take over. Measured on the rotated
-# nonlinear ellipsoid (16 seeds): 2.2 QPs per plan instead of 5.6 (damping 1 or 10: 2.7
-# and 5.8).
+# step, nearer the gradient's) before the QPs take over. Measured (16 seeds): QPs per
+# plan on the rotated nonlinear ellipsoid 3.7 (8.6 without the retry, 2.4 with damping
+# 1, which took more QPs on the mesh, the cube and the linearized sphere: 1.3, 1.4, 1.0
+# against 1.0, 1.1, 0.6).
 _RETRY_DAMPING = 0.1
 # Columns per block of a 130-row Gram matrix (``_gram``; fewer for more rows):
 # 130 x 130 x 24 is a product OpenBLAS runs on one thread (0.12 ms whatever the load).
