@@ -22,6 +22,17 @@ does from a point drawn about a first, wide relaxation. The structure (which row
 Jacobian entries) is fixed by the program, so Clarabel's problem is set up once per
 program and each step only updates numbers.
 
+A QP still costs 0.5-1 ms, most of it interior-point iterations for cones that are not
+active. So a polish first takes Newton steps in numpy on only the rows that bind (the
+equalities, and the inequalities, Lorentz cones and PSD eigenvalues that are violated or
+would be after the step), each the least-norm solution of their linearisation; where
+those stop short (a changing active set, a poor linearisation far from the solution),
+the QPs start again from the same point, so that every polish the QPs finish still
+finishes. Measured (16 seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton
+steps and no QP per plan instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh
+and cube, where most polishes failed, they now succeed from the first relaxation: 1.25
+and 1.06 SDPs per plan instead of 2.5 and 2.4.
+
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
 candidate: what ``polish`` returns satisfies the program to ``tolerance`` (every row,
@@ -33,11 +44,12 @@ import weakref
 
 import clarabel
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_scales,
-                         svec_to_matrix)
+from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
+                         svec_scales, svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -53,6 +65,21 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
+# Newton steps (``Polisher.newton``) before the QPs take over.
+_MAX_NEWTON_STEPS = 10
+# Newton steps only for programs whose dense Jacobian has at most this many entries
+# (grasps: 1,200-36,000). Beyond, a step costs more than the QP: the robot's can
+# (463 x 188) took 0.28 s a step against 2 ms a QP.
+NEWTON_MAX_ENTRIES = 60000
+# A Newton step that overshoots is retried with at least this damping (a shorter
+# step, nearer the gradient's) before the QPs take over. Measured (16 seeds): QPs per
+# plan on the rotated nonlinear ellipsoid 3.7 (8.6 without the retry, 2.4 with damping
+# 1, which took more QPs on the mesh, the cube and the linearized sphere: 1.3, 1.4, 1.0
+# against 1.0, 1.1, 0.6).
+_RETRY_DAMPING = 0.1
+# Columns per block of a 130-row Gram matrix (``_gram``; fewer for more rows):
+# 130 x 130 x 24 is a product OpenBLAS runs on one thread (0.12 ms whatever the load).
+_GRAM_BLOCK = 24
 
 
 class Polisher:
@@ -98,6 +125,7 @@ class Polisher:
         keys = cols * m + rows  # CSC order: by column, then by row
         unique, self._slot = np.unique(keys, return_inverse=True)
         self._jac_rows, jac_cols = unique % m, unique // m
+        self._jac_cols = jac_cols
         # A = [-J, -[I; 0]] in CSC, built by hand so that explicit zeros stay in the
         # pattern (Clarabel's update() needs the same nonzeros every step).
         k = self._num_zero
@@ -167,20 +195,60 @@ class Polisher:
 
     def polish(self, x: np.ndarray, tolerance: float = 1e-7, max_steps: int = 8,
                min_progress: float = 0.7) -> tuple[np.ndarray | None, int]:
-        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; steps).
 
-        Each step d is taken as far as x + d, x + d/2, x + d/4 or x + d/8, whichever
-        violates least. A step that cuts the violation by ``min_progress`` is taken and
-        the damping drops tenfold (towards Gauss-Newton, quadratic convergence); one that
-        does not is retried with ten times the damping (a shorter, steepest-descent-like
-        step), as Levenberg-Marquardt does. None when the damping passes MAX_DAMPING, a
-        QP fails (Clarabel does not solve it: the expanded cones are infeasible),
-        ``max_steps`` QPs are spent, or progress is too slow (``_PROGRESS_MARKS``).
+        First Newton steps in numpy (``newton``); where they stop short, the QPs
+        (``cone_steps``) from ``x`` itself, as if no Newton step had been taken: a
+        Newton path that stalls can end where the expanded cones have no solution (the
+        robot's can, seed 2), so it hands over nothing but the time it took. The count
+        is of both kinds of step.
         """
         x = np.array(x, dtype=float)
         if x.shape != (self.num_variables,):
             raise ValueError(f"x has shape {x.shape}, the program {self.num_variables} "
                              "variables")
+        point, newtons = None, 0
+        if self.num_rows * self.num_variables <= NEWTON_MAX_ENTRIES:
+            point, newtons = self.newton(x, tolerance, min_progress)
+        if point is not None:
+            return point, newtons
+        point, qps = self.cone_steps(x, tolerance, max_steps, min_progress)
+        return point, newtons + qps
+
+    def newton(self, x, tolerance=1e-7, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible, or None; Newton steps).
+
+        Each step is ``_newton_step``'s, taken as far as ``_along`` finds best; one that
+        does not cut the violation by ``min_progress`` is retried once with at least
+        _RETRY_DAMPING (shorter, nearer the gradient); None after a retry that does not
+        either, or _MAX_NEWTON_STEPS steps.
+        """
+        worst, damping = self.violation(x), INITIAL_DAMPING
+        for step in range(_MAX_NEWTON_STEPS + 1):
+            if worst <= tolerance:
+                return x, step
+            trial, violation = self._along(x, self._newton_step(x, damping), worst)
+            if violation > min_progress * worst:
+                damping = max(damping, _RETRY_DAMPING)
+                trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                if violation > min_progress * worst:
+                    break
+            x, worst = trial, violation
+            damping = max(damping / 10.0, MIN_DAMPING)
+        return None, step + 1
+
+    def cone_steps(self, x, tolerance=1e-7, max_steps=8, min_progress=0.7):
+        """Return (a point within ``tolerance`` of feasible near ``x``, or None; QP solves).
+
+        Each QP step d (``_step``) is taken as far as x + d, x + d/2, x + d/4 or x + d/8,
+        whichever violates least (``_along``). A step that cuts the violation by
+        ``min_progress`` is taken and the damping drops tenfold (towards Gauss-Newton,
+        quadratic convergence); one that does not is retried with ten times the damping
+        (a shorter, steepest-descent-like step), as Levenberg-Marquardt does. None when
+        the damping passes MAX_DAMPING, a QP fails (Clarabel does not solve it: the
+        expanded cones are infeasible), ``max_steps`` QPs are spent, or progress is too
+        slow (``_PROGRESS_MARKS``).
+        """
         worst = first = self.violation(x)
         damping = INITIAL_DAMPING
         for step in range(max_steps + 1):
@@ -191,21 +259,75 @@ class Polisher:
             target = self._step(x, worst, damping)
             if target is None:
                 break
-            trials, violations = [], []
-            for fraction in _STEP_FRACTIONS:
-                trials.append(x + fraction * (target - x))
-                violations.append(self.violation(trials[-1]))
-                if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                    break  # the quadratic phase: no need to look at shorter steps
-            best = int(np.argmin(violations))
-            if violations[best] <= min_progress * worst:
-                x, worst = trials[best], violations[best]
+            trial, violation = self._along(x, target, worst)
+            if violation <= min_progress * worst:
+                x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
             elif damping < MAX_DAMPING:
                 damping *= 10.0
             else:
                 break
         return None, step
+
+    def _along(self, x, target, worst):
+        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
+        trials, violations = [], []
+        for fraction in _STEP_FRACTIONS:
+            trials.append(x + fraction * (target - x))
+            violations.append(self.violation(trials[-1]))
+            if violations[0] <= _FULL_STEP_PROGRESS * worst:
+                break  # the quadratic phase: no need to look at shorter steps
+        best = int(np.argmin(violations))
+        return trials[best], violations[best]
+
+    def _newton_step(self, x, damping):
+        """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
+
+        The rows that bind are the equalities and those violated, or that would be
+        after the step; the step solves them, linearised, as equalities,
+        d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual form): violated
+        rows land on their boundary, satisfied ones stay free.
+        A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
+        (q' M q, q its unit eigenvector).
+        """
+        values, entries = self.values(x), self.jacobian_entries(x)
+        jacobian = np.zeros((self.num_rows, self.num_variables))
+        jacobian[self._jac_rows, self._jac_cols] = entries
+        residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
+        if len(self._lorentz_heads):
+            tails = values[self._lorentz_tails]
+            lengths = np.sqrt(np.bincount(self._lorentz_groups, weights=tails ** 2,
+                                          minlength=len(self._lorentz_heads)))
+            for g in np.flatnonzero(lengths - values[self._lorentz_heads] > 0):
+                head = self._lorentz_heads[g]
+                members = self._lorentz_tails[self._lorentz_groups == g]
+                residuals.append([lengths[g] - values[head]])
+                gradients.append(_weighted_rows(jacobian[members], values[members] / lengths[g])
+                                 - jacobian[head:head + 1])
+        for first, length, size in self._psd:
+            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
+                                                                 size))
+            rows, cols, scales = svec_indices(size)
+            for k in np.flatnonzero(eigenvalues < 0):
+                q = vectors[:, k]
+                residuals.append(eigenvalues[k:k + 1])
+                # q' M q = svec(q q') . svec(M)
+                gradients.append(_weighted_rows(jacobian[first:first + length],
+                                                scales * q[rows] * q[cols]))
+        nonnegative = self._nonnegative_rows
+        binding = values[nonnegative] < 0
+        for _ in range(2):  # rows the step would violate bind too
+            rows = nonnegative[binding]
+            step = _least_norm(np.vstack(gradients + [jacobian[rows]]),
+                               np.concatenate(residuals + [values[rows]]), damping)
+            # J d from the nonzeros: a dense product this size would start BLAS threads.
+            change = np.bincount(self._jac_rows, entries * step[self._jac_cols],
+                                 minlength=self.num_rows)
+            newly = (values[nonnegative] + change[nonnegative] < 0) & ~binding
+            if not newly.any():
+                break
+            binding |= newly
+        return x + step
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -255,6 +377,49 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+def _weighted_rows(rows, weights):
+    """Return the rows weighted and summed (1, n), without BLAS (a loop in numpy's C)."""
+    return np.sum(rows * weights[:, None], axis=0, keepdims=True)
+
+
+def _least_norm(jacobian, residual, damping):
+    """Return d = -J' (J J' + damping I)^-1 r, the Levenberg-Marquardt step (smaller form).
+
+    With more rows than variables, the same d as -(J' J + damping I)^-1 J' r.
+    OpenBLAS runs a product of 100+ rows on several threads, which cost 2-8x the CPU
+    time of one when the 2 cores are busy (a 130 x 116 Gram matrix: 1.6 vs 0.2 ms under
+    a load of 7): the Gram matrix is summed over blocks of _GRAM_BLOCK columns, each
+    product too small to be split, and solved by scipy's LU, which stays on one thread
+    at these sizes (0.12 ms either way).
+    """
+    rows, variables = jacobian.shape
+    if rows <= variables:
+        normal = _gram(jacobian)
+        normal[np.diag_indices(rows)] += damping
+        return -np.einsum("ij,i->j", jacobian, _solve(normal, residual))
+    normal = _gram(jacobian.T)
+    normal[np.diag_indices(variables)] += damping
+    return -_solve(normal, np.einsum("ij,i->j", jacobian, residual))
+
+
+def _gram(matrix):
+    """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
+    gram = np.zeros((len(matrix), len(matrix)))
+    columns = max(1, _GRAM_BLOCK * 130**2 // len(matrix) ** 2)
+    for first in range(0, matrix.shape[1], columns):
+        block = matrix[:, first:first + columns]
+        gram += block @ block.T
+    return gram
+
+
+def _solve(matrix, vector):
+    """Return matrix^-1 vector: numpy's LU while small, scipy's (one thread) above."""
+    if len(vector) <= 64:
+        return np.linalg.solve(matrix, vector)
+    return scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, check_finite=False), vector,
+                                 check_finite=False)
 
 
 _POLISHERS = weakref.WeakKeyDictionary()

@@ -199,21 +199,20 @@ class _DiskSupport:
                 rim * np.einsum("ni,nij->nj", first, maps),
                 rim * np.einsum("ni,nij->nj", second, maps))
 
-    def ratio_function(self, inverse):
-        """Return d -> support(d / sqrt(d' inverse d)) for one d, in few numpy calls.
+    @staticmethod
+    def ratio_function(rims):
+        """Return u -> max_n s_n(u) / |u| for one u, ``rims`` those of d = root u, in 4 calls.
 
-        The local search calls it ~170 times per grasp; the batched form costs 2x.
+        The local search calls it ~90 times per grasp: one product with the rims' rows
+        stacked, where the support of d and d' Q_w^-1 d took twice the calls.
         """
-        count = len(self.normals)
-        along_map = np.einsum("ni,nij->nj", self.normals, self.map.reshape(count, 3, 6))
-        mu, rim = self.mu, 1.0 / np.sqrt(1 + self.mu**2)
+        count = len(rims[0])
+        stacked = np.vstack(rims)
 
-        def ratio(d):
-            g = self.map @ d
-            along = along_map @ d
-            across = np.sqrt(np.maximum((g * g).reshape(count, 3).sum(axis=1) - along**2, 0.0))
-            scale = np.sqrt(max(d @ inverse @ d, 1e-300))
-            return float((along + mu * across).max()) * rim / scale
+        def ratio(u):
+            v = stacked @ u
+            return float(np.max(v[:count] + np.hypot(v[count:2 * count], v[2 * count:]))
+                         / np.sqrt(u @ u))
         return ratio
 
 
@@ -246,17 +245,21 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
     origin = finite_array(torque_origin, "torque_origin", (3,))
     if torsional_friction > 0:
         normals = finite_array(normals, "normals", (len(points), 3))
+    edges = [finite_array(e, f"edges[{i}]", (None, 3)) for i, e in enumerate(edges)]
+    if not edges:
+        return np.zeros((0, 6))
+    if torsional_friction == 0:
+        # One cross product for every edge: np.cross costs ~10 us a call whatever its size.
+        stacked = np.vstack(edges)
+        arms = np.repeat(points - origin, [len(e) for e in edges], axis=0)
+        return np.hstack([stacked, np.cross(arms, stacked)])
     rows = []
     for i, (point, contact_edges) in enumerate(zip(points, edges)):
-        contact_edges = finite_array(contact_edges, f"edges[{i}]", (None, 3))
         torques = np.cross(point - origin, contact_edges)
-        if torsional_friction > 0:
-            torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
-            rows.append(np.hstack([contact_edges, torques + torsion]))
-            rows.append(np.hstack([contact_edges, torques - torsion]))
-        else:
-            rows.append(np.hstack([contact_edges, torques]))
-    return np.vstack(rows) if rows else np.zeros((0, 6))
+        torsion = torsional_friction * np.outer(contact_edges @ normals[i], normals[i])
+        rows.append(np.hstack([contact_edges, torques + torsion]))
+        rows.append(np.hstack([contact_edges, torques - torsion]))
+    return np.vstack(rows)
 
 
 @dataclass(frozen=True)
@@ -265,12 +268,14 @@ class Q1:
 
     ``reason`` is empty for a positive value and says why otherwise (value <= 0).
     ``directions`` holds d = Q_w^(1/2) a for every facet's unit normal a (so that
-    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull.
+    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull,
+    nearest facet first; ``offsets`` those distances.
     """
 
     value: float
     reason: str = ""
     directions: np.ndarray = None
+    offsets: np.ndarray = None
 
 
 def weight_root(weight):
@@ -297,42 +302,91 @@ def exact_q1(wrenches, weight=None):
     qhull reports a . v + c <= 0 inside, so b = -c. ``weight`` is Q_w (default identity).
     Never raises for a hull that misses the origin: returns a value <= 0 and the reason.
     """
+    return _hull_q1(wrenches, weight)[0]
+
+
+def _hull_q1(wrenches, weight, incremental=False):
+    """Return (``exact_q1`` of ``wrenches``, qhull's hull or None).
+
+    ``incremental``: the hull is left open for ``_refined_q1`` to add points to (the
+    caller closes it).
+    """
     wrenches = finite_array(wrenches, "wrenches", (None, 6))
     if len(wrenches) == 0:
         raise InputError("wrenches", "need at least one wrench")
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
-    transformed = wrenches @ weight_root(weight)
+    root = weight_root(weight)
+    transformed = wrenches @ root
     rank = _rank(transformed)
     if rank < 6:
-        return Q1(0.0, f"wrenches span only rank {rank}")
+        return Q1(0.0, f"wrenches span only rank {rank}"), None
     flat = _rank(transformed[1:] - transformed[0])
     if flat < 6:
-        return Q1(0.0, f"origin outside the wrench hull (the hull is flat, dimension {flat})")
+        return Q1(0.0, "origin outside the wrench hull (the hull is flat, dimension "
+                  f"{flat})"), None
     try:
-        hull = ConvexHull(transformed)
+        hull = ConvexHull(transformed, incremental=incremental)
     except QhullError as error:
-        return Q1(0.0, f"qhull failed on a nearly flat wrench hull: {str(error).strip()[:80]}")
-    value = float(np.min(-hull.equations[:, -1]))
-    directions = hull.equations[:, :6] @ weight_root(weight)
+        return Q1(0.0, "qhull failed on a nearly flat wrench hull: "
+                  f"{str(error).strip()[:80]}"), None
     boundary = BOUNDARY_TOLERANCE * np.linalg.norm(transformed, axis=1).max()
+    return _facets_q1(hull.equations, root, boundary), hull
+
+
+def _facets_q1(equations, root, boundary):
+    """Q1 from qhull's facets a . v + c <= 0 (``exact_q1``); |Q1| <= boundary is 0."""
+    order = np.argsort(-equations[:, -1])
+    offsets = -equations[order, -1]
+    value = float(offsets[0])
+    directions = equations[order, :6] @ root
     if value > boundary:
-        return Q1(value, directions=directions)
+        return Q1(value, directions=directions, offsets=offsets)
     if value >= -boundary:
-        return Q1(0.0, "origin on the boundary of the wrench hull", directions)
-    return Q1(value, "origin outside the wrench hull", directions)
+        return Q1(0.0, "origin on the boundary of the wrench hull", directions, offsets)
+    return Q1(value, "origin outside the wrench hull", directions, offsets)
 
 
-def _inscribed_q1(wrenches, weight):
+def _pulled(wrenches, centre, first=0):
+    """``wrenches`` pulled INSCRIBED_PULL (at most) of the way to ``centre``.
+
+    Fractions 0.5..1 that differ from point to point (golden-ratio steps from index
+    ``first``): a common fraction would keep each contact's points on one plane.
+    """
+    steps = 0.6180339887498949 * np.arange(first, first + len(wrenches))
+    fractions = 0.5 + 0.5 * np.modf(steps)[0]
+    return wrenches + INSCRIBED_PULL * fractions[:, None] * (centre - wrenches)
+
+
+def _inscribed_q1(wrenches, weight, incremental=False):
     """exact_q1 of ``wrenches`` pulled (INSCRIBED_PULL) towards their centroid, if qhull can.
 
     A lower bound of their own Q1 within about INSCRIBED_PULL; unpulled if qhull fails.
+    With ``incremental``, returns (Q1, the open hull or None) for ``_refined_q1``.
     """
-    # Fractions 0.5..1 that differ from point to point (golden-ratio steps): a common
-    # fraction would keep each contact's points on one plane.
-    fractions = 0.5 + 0.5 * np.modf(0.6180339887498949 * np.arange(len(wrenches)))[0]
-    pulled = wrenches + INSCRIBED_PULL * fractions[:, None] * (wrenches.mean(axis=0) - wrenches)
-    q1 = exact_q1(pulled, weight)
-    return exact_q1(wrenches, weight) if q1.reason.startswith("qhull failed") else q1
+    q1, hull = _hull_q1(_pulled(wrenches, wrenches.mean(axis=0)), weight, incremental)
+    if q1.reason.startswith("qhull failed"):
+        q1, hull = _hull_q1(wrenches, weight, incremental)
+    return (q1, hull) if incremental else q1
+
+
+def _refined_q1(hull, wrenches, more, weight):
+    """Q1 of ``wrenches`` and ``more`` as ``_inscribed_q1`` has it, by adding to its ``hull``.
+
+    ``hull`` is the open incremental hull of ``wrenches`` that ``_inscribed_q1`` built;
+    ``more`` are pulled to the same centroid (any point in the hull would do: pulled
+    points stay inside the hull of the cones). qhull adds 4 points to 32 in 6-D in half
+    the time it takes to build the 36 anew (measured 2.8 vs 3.9 ms for both hulls).
+    None if qhull fails (the caller keeps the first bound).
+    """
+    root = weight_root(weight)
+    added = _pulled(more, wrenches.mean(axis=0), len(wrenches)) @ root
+    try:
+        hull.add_points(added)
+    except QhullError:
+        return None
+    points = np.vstack([wrenches @ root, added])
+    boundary = BOUNDARY_TOLERANCE * np.linalg.norm(points, axis=1).max()
+    return _facets_q1(hull.equations, root, boundary)
 
 
 def force_closure_lp(wrenches):
@@ -370,7 +424,8 @@ def balancing_weights(wrenches):
     return float(-result.fun), result.x[:-1]
 
 
-def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation):
+def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation,
+                        offsets=None):
     """Least ``disk_support`` over the facet normals, then local searches from the best.
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
@@ -388,25 +443,48 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
 
     support = _DiskSupport(points, normals, mu, origin)
-    ratio = support.ratio_function(inverse)
-    supports = support(directions)
-    start = directions[np.argmin(supports)]
-    best = [float(supports.min()), start]
-
-    def tracked(d):
-        value = ratio(d)
-        if value < best[0]:
-            best[:] = value, np.array(d)  # a copy: the simplex's rows change in place
-        return value
-    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
-    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)).
+    start, least = _least_support(support, directions, offsets)
+    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)):
+    # the searches run in u.
     values, vectors = np.linalg.eigh(inverse)
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     rims = support.rims(root)
-    value, u = _kkt_descent(*rims, np.linalg.solve(root, best[1]), UPPER_BOUND_NEWTON_STEPS)
+    ratio = support.ratio_function(rims)
+    start = np.linalg.solve(root, start)
+    best = [least, start]
+
+    def tracked(u):
+        value = ratio(u)
+        if value < best[0]:
+            best[:] = value, np.array(u)  # a copy: the simplex's rows change in place
+        return value
+    _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
+    value, u = _kkt_descent(*rims, best[1], UPPER_BOUND_NEWTON_STEPS)
     if value < best[0]:
-        best[:] = value, root @ u
-    return best[0], support.touching(best[1]) @ rotation.T
+        best[:] = value, u
+    return best[0], support.touching(root @ best[1]) @ rotation.T
+
+
+def _least_support(support, directions, offsets=None, chunk=64):
+    """Return (the facet normal of least disk support, that support).
+
+    A facet's disk support is at least its offset (the pyramids lie inside the cones),
+    so with ``offsets`` (ascending, ``Q1``) the facets are visited nearest first, in
+    chunks, until the next offset is above the least support met: the same facet as
+    evaluating all ~1000, from the first 64 or 128 of them.
+    """
+    if offsets is None:
+        supports = support(directions)
+        return directions[np.argmin(supports)], float(supports.min())
+    best, least = None, np.inf
+    for first in range(0, len(directions), chunk):
+        if offsets[first] >= least:
+            break
+        supports = support(directions[first:first + chunk])
+        k = int(np.argmin(supports))
+        if supports[k] < least:
+            best, least = directions[first + k], float(supports[k])
+    return best, least
 
 
 def _kkt_descent(centres, cosines, sines, u, steps):
@@ -438,8 +516,10 @@ def _kkt_descent(centres, cosines, sines, u, steps):
     # The start's multipliers: the least-squares balance at its level.
     weights = np.linalg.lstsq(np.vstack([touching.T, np.ones((1, len(active)))]),
                               np.append(level * u, 1.0), rcond=None)[0]
+    evaluated = None  # rows() at (u, level, weights, active), when the last step left it
     for _ in range(steps):
-        value, residual, touching, along, across, radius = rows(u, level, weights, active)
+        value, residual, touching, along, across, radius = \
+            evaluated or rows(u, level, weights, active)
         count = len(active)
         x, r = touching[active], radius[active]
         # d x_i / d u = w_i w_i' / r_i, w_i the rim's unit tangent at the touching point.
@@ -460,16 +540,17 @@ def _kkt_descent(centres, cosines, sines, u, steps):
             trial = u + size * step[:6]
             trial = trial / np.linalg.norm(trial)
             candidate = (trial, level + size * step[6], weights + size * step[7:])
-            trial_value, trial_residual, *_ = rows(*candidate, active)
-            if trial_value < best:
-                best, best_u = trial_value, trial
-            if np.linalg.norm(trial_residual) < norm:
+            evaluated = rows(*candidate, active)
+            if evaluated[0] < best:
+                best, best_u = evaluated[0], trial
+            if np.linalg.norm(evaluated[1]) < norm:
                 break
             size /= 2
         else:
             break  # no descent of the residual along the step: a stationary point
         u, level, weights = candidate
         if weights.min() < 0 and count > 1:
+            evaluated = None
             drop = np.argmin(weights)
             active, weights = np.delete(active, drop), np.delete(weights, drop)
             weights = weights / weights.sum()
@@ -670,17 +751,23 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation):
 
     The rays gain one per cone where the upper bound's plane touches it, so that the
     lower bound's hull is tight where the upper bound's is (30 planned grasps: bracket
-    1.3% wide at the median instead of 6%); the wrenches returned are the unrefined ones.
+    1.3% wide at the median instead of 6%), added to the first hull rather than a hull
+    built anew (``_refined_q1``); the wrenches returned are the unrefined ones.
     """
     wrenches = primitive_wrenches(points, edges, origin)
-    q1 = _inscribed_q1(wrenches, weight)
-    if not q1.value > 0:
-        return q1, None, wrenches
-    upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                          frame_rotation)
-    refined = primitive_wrenches(points, [np.vstack([e, f]) for e, f in
-                                          zip(edges, touching[:, None])], origin)
-    q1 = max(q1, _inscribed_q1(refined, weight), key=lambda q: q.value)
+    q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
+    try:
+        if not q1.value > 0:
+            return q1, None, wrenches
+        upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
+                                              frame_rotation, q1.offsets)
+        refined = _refined_q1(hull, wrenches,
+                              primitive_wrenches(points, touching[:, None], origin), weight)
+    finally:
+        if hull is not None:
+            hull.close()
+    if refined is not None:
+        q1 = max(q1, refined, key=lambda q: q.value)
     return q1, upper, wrenches
 
 
