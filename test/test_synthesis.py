@@ -119,11 +119,13 @@ def test_problems_without_force_closure_are_never_reported_converged(problem):
 def test_synthesis_reports_progress_and_can_be_cancelled():
     seen = []
     problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
-    # Asked after the first iteration: the polish that would end the run is not tried.
-    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 2)
+    # Asked right after the first relaxation: the polish that would end the run there
+    # (it does on this problem) is not tried.
+    result = PLANNER.plan(problem, progress=seen.append, should_stop=lambda: len(seen) >= 1)
     assert result.status == "cancelled"
-    assert [p.iteration for p in seen] == [0, 1]
-    assert seen[-1].sdp_calls == result.sdp_calls == 2
+    assert [p.iteration for p in seen] == [0]
+    assert seen[-1].sdp_calls == result.sdp_calls == 1
+    assert result.contacts == []
 
 
 def test_result_json_has_the_contract_fields():
