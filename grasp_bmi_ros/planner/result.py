@@ -80,6 +80,10 @@ class GraspResult:
     min_self_clearance: float | None = None
     min_self_clearance_pair: list[str] | None = None
     self_collision_disabled: list[list[str]] | None = None
+    # A robot on a faceted object (planner.robot_facets): the facet index of each
+    # contact, and each planned facet assignment's status and message.
+    contact_facets: list[int] | None = None
+    facet_assignments: list[dict] | None = None
 
     def record(self, grasp: GraspVerdict, posture: PostureVerdict | None = None) -> None:
         """Set what ``verify_grasp`` (and with a robot ``verify_posture``) computed."""
@@ -106,7 +110,8 @@ class GraspResult:
         optional = ("q1_upper", "q1_bound", "q1_lower_bound", "initial_q1", "joint_positions",
                     "link_poses", "history", "torsional_friction", "clearance", "obstacles",
                     "min_clearance", "min_clearance_link", "min_self_clearance",
-                    "min_self_clearance_pair", "self_collision_disabled")
+                    "min_self_clearance_pair", "self_collision_disabled",
+                    "contact_facets", "facet_assignments")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
 

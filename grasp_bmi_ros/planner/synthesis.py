@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
+from ..grasp.facet_pins import pin_to_facets
 from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
 from ..grasp.force_closure import force_closure_program, proved_infeasible
 from ..grasp.kinematics import PostureCheck, joint_positions
@@ -58,8 +59,18 @@ class GraspPlanner:
         self._lock = threading.Lock()
 
     def plan(self, problem: Problem, progress: Callable[[Progress], None] | None = None,
-             should_stop: Callable[[], bool] | None = None) -> GraspResult:
-        """Synthesize a force-closure grasp; ``converged`` only if verified."""
+             should_stop: Callable[[], bool] | None = None,
+             facets: tuple[int, ...] | None = None) -> GraspResult:
+        """Synthesize a force-closure grasp; ``converged`` only if verified.
+
+        ``facets``: contact i is kept on the admissible polygon of facet ``facets[i]``
+        of a faceted object (``facet_pins``). A robot on a faceted object without them
+        is planned by ``robot_facets``, which chooses them.
+        """
+        if facets is None and problem.robot is not None and hasattr(problem.object.shape,
+                                                                   "facets"):
+            from .robot_facets import plan_on_facets  # it plans through this planner
+            return plan_on_facets(self, problem, progress, should_stop)
         start = time.perf_counter()
         reason = proved_infeasible(problem.contacts, problem.friction_coefficient,
                                    problem.object.shape,
@@ -82,11 +93,11 @@ class GraspPlanner:
             # learned per call, seeds 0-3 do. A face plane follows the grasp wherever it
             # is, so a call starts with those earlier calls learned (the linearized can
             # converges warm with them). The builds stay cached.
-            structure_key = _structure_key(problem)  # hashes every vertex and facet: once
+            structure_key = _structure_key(problem) + (facets,)  # every vertex and facet
             pairs = dict(self._faces.get(structure_key, {}))
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
-                structure = self._structure(problem, pairs, structure_key)
+                structure = self._structure(problem, pairs, structure_key, facets)
                 warm = None if near is None else carry_over(structure.relaxation.program,
                                                             *near)
                 result.build_seconds += time.perf_counter() - build_start
@@ -141,17 +152,17 @@ class GraspPlanner:
         if len(self._faces) > self._cache_size:
             self._faces.popitem(last=False)
 
-    def _structure(self, problem, pairs=None, structure_key=None):
+    def _structure(self, problem, pairs=None, structure_key=None, facets=None):
         """Return the BMI and SDP of the problem's structure with ``pairs``, built once."""
         if structure_key is None:
-            structure_key = _structure_key(problem)
+            structure_key = _structure_key(problem) + (facets,)
         key = structure_key + (_pairs_key(pairs or {}),)
         if key in self._built:
             self._built.move_to_end(key)
         else:
             if len(self._built) >= self._cache_size:
                 self._built.popitem(last=False)
-            self._built[key] = _build(problem, pairs)
+            self._built[key] = _build(problem, pairs, facets)
         return self._built[key]
 
 
@@ -190,19 +201,23 @@ class _Structure:
     collisions: CollisionCheck | None = None
 
 
-def _build(problem, pairs=None):
+def _build(problem, pairs=None, facets=None):
     frame = UnitFrame(problem.object.shape, problem.object.pose)
     # gamma is a length (N m per N), so it scales with the object.
     options = (problem.friction_coefficient, problem.cone, problem.cone_edges, problem.epsilon,
                problem.torsional_friction / frame.size)
     if problem.robot is None:
         program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
+        if facets is not None:
+            pin_to_facets(program, grasp.points, grasp.axes, frame.unit, facets)
         return _Structure(frame.unit, grasp,
                           SemidefiniteRelaxation(program, solver=problem.solver))
     robot = problem.robot
     model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(frame, robot.model, robot.limits,
                                              robot.contact_faces, *options, collisions=model)
+    if facets is not None:
+        pin_to_facets(program, posture.grasp.points, posture.grasp.axes, frame.unit, facets)
     return _Structure(frame.unit, posture.grasp,
                       SemidefiniteRelaxation(program, solver=problem.solver), posture,
                       PostureCheck(robot.model, robot.limits), CollisionCheck(model))

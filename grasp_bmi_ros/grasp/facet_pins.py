@@ -1,0 +1,51 @@
+"""Contacts pinned to chosen facets of a faceted shape: linear rows (eq. 15-17 decided).
+
+Eq. 15-17 let every contact pick its facet inside the BMI, and with a robot that choice
+is what Algorithm 1 does not settle (the IRB140 hand on a 5 x 12 x 5 cm box: rank gap
+11.6 after 100 SDPs). With the facet k_i of each contact chosen outside
+(``planner.robot_facets``), contact i lies on facet k_i's admissible polygon,
+n_k . x_i = d_k and inside its edges, and its cone axis is c_i = n_k: all linear. With
+|c_i|^2 = 1 (eq. 10) kept, the relaxation's block of c_i is then exactly c_i c_i', so the
+bilinear rows c_i . (x_i - v) >= 0 of eq. 16 hold exactly too.
+"""
+
+import numpy as np
+
+from ..bmi import BilinearProgram, dot
+from .posture import add_posture
+
+
+def polygon_rows(facet, x):
+    """Rows >= 0 keeping x on the facet's plane side of each shrunk-polygon edge."""
+    corners = facet.shrunk_polygon
+    sides = np.roll(corners, -1, axis=0) - corners
+    # Counter-clockwise about the outward normal: n x side points into the polygon.
+    inward = np.cross(facet.normal, sides)
+    return [dot(a, x) - float(a @ c) for a, c in zip(inward, corners)]
+
+
+def pin_to_facets(program, points, axes, shape, facets):
+    """Keep contact i on ``shape.facets[facets[i]]``'s admissible polygon, c_i its normal."""
+    for x, c, k in zip(points, axes, facets):
+        facet = shape.facets[k]
+        program.add_equality_constraint([c[j] - facet.normal[j] for j in range(3)]
+                                        + [dot(facet.normal, x) - facet.offset])
+        program.add_inequality_constraint(polygon_rows(facet, x))
+
+
+def finger_on_facet_program(frame, robot, limits, contact_face, facet):
+    """Build the kinematics of one finger face touching one facet's polygon (eq. 18-21).
+
+    ``frame`` is the object's ``UnitFrame``, ``facet`` one of ``frame.unit``'s facets and
+    ``contact_face`` a (link, face) entry of robot.contact_faces. Nothing else is posed
+    (no other finger, no force closure, no collisions), so an infeasible relaxation of
+    this program proves that no posture within the limits puts that face on that polygon
+    with its normal against the facet's.
+    """
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    program.add_equality_constraint([dot(facet.normal, x) - facet.offset])
+    program.add_inequality_constraint(polygon_rows(facet, x))
+    add_posture(program, [x], [np.asarray(facet.normal, dtype=object)], frame, robot, limits,
+                [contact_face])
+    return program

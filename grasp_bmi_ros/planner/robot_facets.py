@@ -1,0 +1,226 @@
+"""A robot on a faceted object: the contacts' facets are chosen first, then planned.
+
+With a robot, eq. 15-17 leave Algorithm 1 to choose each finger's facet and the posture
+together, and it does not settle: the IRB140 and Robotiq hand on a 5 x 12 x 5 cm box
+(config/robot_box.yaml) ended at a rank gap of 11.6 after 100 SDPs. With the facet of
+every contact fixed (``facet_pins``: linear rows, c_i = n_k) the same plan converged in
+41 SDPs. So the facets are chosen here, over ordered assignments (contact i is finger i,
+so (0, 0, 5) and (5, 0, 0) differ):
+
+1. What is proved before any plan. An assignment whose facet search bound
+   (``facet_search.FacetSearch.upper_bounds``, sound) is <= 0 has no force-closure grasp.
+   Finger i on facet k alone (``facet_pins.finger_on_facet_program``, no other finger, no
+   force closure) is an SDP relaxation of a few ms: when it is infeasible with a verified
+   Farkas certificate, no posture within the joint limits puts that finger face on that
+   facet's polygon, and no assignment with the pair is planned.
+2. An order, which proves nothing. The hand's finger faces at the middle of their joint
+   ranges (forward kinematics) have outward normals p_i; the contacts need them against
+   the facets, -n_{k_i}, turned by one rotation of the hand. Assignments are planned by
+   that rotation's misfit (``Rotation.align_vectors``'s root sum of squares, in steps of
+   ALIGN_STEP) and then by the bound, highest first. On the box the facet search's best
+   bounds put three different faces under the three fingers, which that hand cannot
+   grasp (rank gap 15.9 after 100 SDPs); the first by this order converges.
+3. Each assignment's plan (``GraspPlanner.plan`` with ``facets``) runs at most
+   ASSIGNMENT_ITERATIONS SDPs per attempt, one attempt; the first verified grasp is the
+   result. A plan whose relaxation is infeasible (certified) proves that no posture puts
+   those fingers on those facets with G G' >= eps D, and no more.
+
+The result says no grasp exists only when every assignment is ruled out by 1 or 3.
+"""
+
+import dataclasses
+import itertools
+import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..bmi import SemidefiniteRelaxation
+from ..grasp.facet_pins import finger_on_facet_program
+from ..grasp.finger_contacts import FaceGeometry, finger_geometry
+from ..grasp.kinematics import PostureCheck
+from ..grasp.quality import canonical_cone_edges
+from ..grasp.unit_frame import UnitFrame
+from .facet_search import FacetSearch
+from ..status import Status
+
+if TYPE_CHECKING:  # names used in annotations only
+    from .result import GraspResult, Progress
+    from .schema import Problem
+    from .synthesis import GraspPlanner
+
+ALIGN_STEP = 0.25
+ASSIGNMENT_ITERATIONS = 50
+# Assignments planned per call; the rest are counted as not tried.
+MAX_PLANNED = 8
+# More ordered assignments than this (facets^contacts) are not enumerated.
+MAX_ORDERED = 20000
+
+
+@dataclasses.dataclass
+class FacetChoice:
+    """The ordered assignments of a robot problem and what rules the others out."""
+
+    frame: UnitFrame
+    finder: FacetSearch
+    ordered: list  # facet tuples to plan, in order
+    bounds: dict  # facet tuple -> its Q1 upper bound (unit frame, the problem's weight)
+    no_closure: int  # assignments whose bound is <= 0
+    unreachable: dict  # (contact, facet) -> link, certified unreachable
+    ruled_out: int  # assignments with such a pair
+    complete: bool  # False: too many to enumerate (MAX_ORDERED), none ranked
+
+
+def facet_choice(problem: "Problem") -> FacetChoice:
+    """Rank the ordered assignments of ``problem`` (module docstring, steps 1-2)."""
+    from .optimization import _unit_weight  # optimization imports this module's users
+
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
+    shape = frame.unit
+    finder = FacetSearch(shape, problem.contacts,
+                         canonical_cone_edges(problem.friction_coefficient, problem.cone_edges),
+                         _unit_weight(problem.wrench_weights, frame),
+                         problem.friction_coefficient)
+    count = len(shape.facets)
+    rows = np.array(list(itertools.product(range(count), repeat=problem.contacts)))
+    complete = len(rows) <= MAX_ORDERED
+    if not complete:
+        rows = rows[:0]
+    bounds = finder.upper_bounds(rows)
+    unreachable = _unreachable_pairs(problem, frame)
+    misfit = _misfits(problem, frame, rows)
+    ordered, kept, ruled_out = [], {}, 0
+    for row, bound, miss in zip(rows, bounds, misfit):
+        facets = tuple(int(k) for k in row)
+        if not bound > 0:
+            continue
+        if any((i, k) in unreachable for i, k in enumerate(facets)):
+            ruled_out += 1
+            continue
+        kept[facets] = float(bound)
+        ordered.append((round(miss / ALIGN_STEP), -bound, facets))
+    ordered.sort()
+    return FacetChoice(frame, finder, [facets for *_, facets in ordered], kept,
+                       int(np.sum(~(bounds > 0))), unreachable, ruled_out, complete)
+
+
+def _unreachable_pairs(problem, frame):
+    """(contact, facet) -> link for each finger face proved off a facet (step 1)."""
+    robot = problem.robot
+    found = {}
+    for i, face in enumerate(robot.contact_faces):
+        for k, facet in enumerate(frame.unit.facets):
+            relaxation = SemidefiniteRelaxation(
+                finger_on_facet_program(frame, robot.model, robot.limits, face, facet),
+                solver=problem.solver)
+            solution = relaxation.solve(np.zeros(len(relaxation.trace_cost())))
+            if solution.status == Status.INFEASIBLE and solution.infeasibility_certified:
+                found[(i, k)] = face[0]
+    return found
+
+
+def _misfits(problem, frame, rows):
+    """The hand's misfit to each assignment's facet normals (step 2), radians-like."""
+    robot = problem.robot
+    middle = {name: 0.0 if lower is None or upper is None else 0.5 * (lower + upper)
+              for name, (lower, upper) in robot.limits.items()}
+    poses = PostureCheck(robot.model, robot.limits).poses(middle)
+    outward, weights = [], []
+    for link, spec in robot.contact_faces:
+        geometry = finger_geometry(robot.model, link, spec)
+        face = isinstance(geometry, FaceGeometry)  # other fingers have no one direction
+        outward.append(poses[link][:3, :3] @ geometry.face.normal if face else np.eye(3)[0])
+        weights.append(1.0 if face else 0.0)
+    if sum(weights) < 2:
+        return np.zeros(len(rows))
+    normals = frame.pose.vector_to_world(np.array([f.normal for f in frame.unit.facets]))
+    return np.array([Rotation.align_vectors(-normals[row], outward, weights)[1]
+                     for row in rows])
+
+
+def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
+                   progress: Callable[["Progress"], None] | None = None,
+                   should_stop: Callable[[], bool] | None = None) -> "GraspResult":
+    """Plan a robot's grasp of a faceted object, facets first (module docstring)."""
+    start = time.perf_counter()
+    choice = facet_choice(problem)
+    pinned = dataclasses.replace(problem, attempts=1,
+                                 max_iterations=min(problem.max_iterations,
+                                                    ASSIGNMENT_ITERATIONS))
+    tried, proved, result = [], 0, None
+    sdp_calls = solve_seconds = 0.0
+    for facets in choice.ordered[:MAX_PLANNED]:
+        if should_stop is not None and should_stop():
+            break
+        result = planner.plan(pinned, progress, should_stop, facets=facets)
+        sdp_calls += result.sdp_calls
+        solve_seconds += result.solve_seconds
+        if result.status == Status.INFEASIBLE:
+            proved += 1
+            result.message = assignment_proof(problem, facets)
+        elif result.status == Status.CONVERGED and on_facets(choice, result) != facets:
+            result.status = Status.NOT_CONVERGED
+            result.message = (f"the grasp left facets {list(facets)} (found on "
+                              f"{list(on_facets(choice, result))})")
+        tried.append({"facets": list(facets), "status": str(result.status),
+                      "message": result.message})
+        if result.status in (Status.CONVERGED, Status.CANCELLED):
+            break
+    if result is None:
+        from .synthesis import new_result
+        result = new_result(problem)
+    result.sdp_calls, result.solve_seconds = int(sdp_calls), solve_seconds
+    result.facet_assignments = tried
+    result.message = _summary(choice, tried, proved, result) + result.message
+    if result.status == Status.CONVERGED:
+        result.contact_facets = list(on_facets(choice, result))
+    elif proved == len(choice.ordered) and choice.complete \
+            and result.status != Status.CANCELLED:
+        result.status = Status.INFEASIBLE
+    else:
+        result.status = Status.CANCELLED if result.status == Status.CANCELLED \
+            else Status.NOT_CONVERGED
+    result.total_seconds = time.perf_counter() - start
+    return result
+
+
+def on_facets(choice: FacetChoice, result: "GraspResult") -> tuple:
+    """The facet each contact of a result lies on (nearest admissible polygon)."""
+    local = choice.frame.from_world([c.position for c in result.contacts])
+    shape = choice.frame.unit
+    distances = [[np.linalg.norm(shape.nearest_on_facet(k, x) - x)
+                  for k in range(len(shape.facets))] for x in local]
+    return tuple(int(np.argmin(row)) for row in distances)
+
+
+def assignment_proof(problem: "Problem", facets: tuple) -> str:
+    """What a certified infeasible relaxation of one assignment's plan proves."""
+    fingers = ", ".join(f"{link} on facet {k}"
+                        for (link, _), k in zip(problem.robot.contact_faces, facets))
+    return (f"facets {list(facets)}: the rank relaxation is infeasible (Farkas certificate "
+            f"verified): no posture within the joint limits puts {fingers} (admissible "
+            f"polygons, normals against the facets') with G G' >= eps D (eq. 8a as posed, "
+            f"eps = {problem.epsilon:g}); other facets, or a smaller G G', are not ruled out")
+
+
+def _summary(choice, tried, proved, result):
+    """Say which assignments were ruled out, by what, and which were planned."""
+    total = len(choice.ordered) + choice.no_closure + choice.ruled_out
+    pairs = "; ".join(f"{link} cannot reach facet {k} (certified)"
+                      for (_, k), link in sorted(choice.unreachable.items()))
+    parts = [f"{total} ordered facet assignments: {choice.no_closure} without force "
+             f"closure (Q1 upper bound <= 0)",
+             f"{choice.ruled_out} with a finger proved off its facet" + (
+                 f" ({pairs})" if pairs else ""),
+             f"{len(tried)} of the other {len(choice.ordered)} planned, {proved} proved "
+             "infeasible"]
+    if result.status == Status.CONVERGED:
+        parts.append(f"grasp on facets {tried[-1]['facets']}")
+    if not choice.complete:
+        parts.append(f"more than {MAX_ORDERED} ordered assignments: none planned")
+    elif proved == len(choice.ordered):
+        parts.append("so no posture within the joint limits grasps this object with "
+                     "G G' >= eps D (eq. 8a as posed)")
+    return "; ".join(parts) + ": "
