@@ -12,7 +12,13 @@ bilinear rows c_i . (x_i - v) >= 0 of eq. 16 hold exactly too.
 import numpy as np
 
 from ..bmi import BilinearProgram, dot
+
+# How far (radians, about) an optimised contact's cone axis may tilt off its facet's
+# normal (pinned_grasp_program); the grasp reported has the facet's normal itself.
+AXIS_SLACK = 1e-5
+from .friction import add_rotated_edges
 from .posture import add_posture
+from .sos import GraspGeometry
 
 
 def polygon_rows(facet, x):
@@ -49,3 +55,34 @@ def finger_on_facet_program(frame, robot, limits, contact_face, facet):
     add_posture(program, [x], [np.asarray(facet.normal, dtype=object)], frame, robot, limits,
                 [contact_face])
     return program
+
+
+def pinned_grasp_program(shape, facets, mu, n_edges):
+    """``sos.grasp_program`` with contact i on facet ``facets[i]``: linear rows only.
+
+    Eq. 15-17 are left out: on one facet they are implied, and at a contact on a facet
+    they are degenerate (c_i at a vertex of the normals' hull, several of eq. 16's rows
+    active). Nor is c_i the constant n_k: a planned posture meets its contacts' normals
+    to the plan's accuracy only (the IRB140 hand on the box: 4e-7), and its first-order
+    expansion cannot remove that residual with c_i fixed (or held by eq. 15-17): an
+    infeasible SDP at every trust radius. So c_i is a unit vector (eq. 10) within
+    AXIS_SLACK of n_k (a second-order cone, exact under linearisation), well inside the
+    forward-kinematics check's 1e-4.
+    """
+    program = BilinearProgram()
+    points, axes, quaternions, edges = [], [], [], []
+    for i, k in enumerate(facets):
+        facet = shape.facets[k]
+        x = program.new_variables(3, f"x{i}")
+        program.add_equality_constraint([dot(facet.normal, x) - facet.offset])
+        program.add_inequality_constraint(polygon_rows(facet, x))
+        axis = program.new_variables(3, f"contact{i}.c")
+        program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
+        program.add_lorentz_cone_constraint([AXIS_SLACK, *(axis - facet.normal)])
+        z = program.new_variables(4, f"cone{i}.z")
+        edges.append(add_rotated_edges(program, z, axis, mu, n_edges, f"cone{i}"))
+        points.append(x)
+        axes.append(axis)
+        quaternions.append(z)
+    return program, GraspGeometry(np.array(points), np.array(axes, dtype=object),
+                                  np.array(quaternions), np.array(edges))

@@ -43,10 +43,12 @@ from ..grasp.quality import (Q1_CONE_EDGES, balancing_weights, canonical_cone_ed
                              linearized_cone_edges, nonlinear_q1_bounds, object_tangents,
                              primitive_wrenches)
 from ..grasp.geometry import Polyhedron
+from ..grasp.facet_pins import pinned_grasp_program
 from ..grasp.sos import certified_radius, grasp_program
 from ..grasp.surface_facets import FacetedSurface
 from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Progress
+from .robot_facets import contact_facets
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
@@ -95,9 +97,13 @@ def optimize(problem: "Problem", method: str = "alternation", iterations: int = 
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
     search = Search(problem, initial, progress, should_stop, started)
+    search.planner = planner  # a robot on a faceted object plans other facets with it
     if search.current is not None:
         ALGORITHMS[method](search, int(iterations))
-    return search.result()
+    result = search.result()
+    if search.robot_on_facets:  # the best grasp may be on other facets than the start's
+        result.contact_facets = list(contact_facets(search.frame, result))
+    return result
 
 
 @dataclass
@@ -141,7 +147,9 @@ class Search:
 
     def __init__(self, problem: "Problem", initial: "GraspResult",
                  progress: Callable[[Progress], None] | None,
-                 should_stop: Callable[[], bool] | None, start: float):
+                 should_stop: Callable[[], bool] | None, start: float,
+                 facets: tuple[int, ...] | None = None):
+        """``facets``: contact i stays on facet ``facets[i]`` (``robot_facets``)."""
         self.problem = problem
         self.initial = initial
         self.progress = progress
@@ -159,8 +167,11 @@ class Search:
         self.weight_inverse = np.linalg.inv(self.weight)
         # The grasp (and a robot's kinematics) once; each algorithm copies it and adds the
         # certificate (``new_program``).
+        self.facets = facets
         self._program, self._geometry = grasp_program(
-            self.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges)
+            self.shape, problem.contacts, problem.friction_coefficient, problem.cone_edges) \
+            if facets is None else pinned_grasp_program(
+                self.shape, facets, problem.friction_coefficient, problem.cone_edges)
         self.posture = None if problem.robot is None else HandPosture(
             problem, self.frame, self._program, self._geometry)
         self.evaluations = []
@@ -200,6 +211,11 @@ class Search:
     def faceted(self) -> bool:
         """Say whether the object has facets (a polyhedron, mesh or cloud) and no robot."""
         return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is None
+
+    @property
+    def robot_on_facets(self) -> bool:
+        """Say whether a robot grasps a faceted object (searched by ``robot_facets``)."""
+        return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is not None
 
     def grasp_values(self, grasp: Grasp, geometry: "GraspGeometry"
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -360,7 +376,8 @@ class Search:
         start = self.evaluations[0] if self.evaluations else None
         result, evaluation = dataclasses.replace(self.initial), start
         iterations = len(self.history) - 1
-        rank = (lambda e: (-e.q1, -e.radius)) if self.faceted else (lambda e: (-e.radius, -e.q1))
+        rank = (lambda e: (-e.q1, -e.radius)) if self.faceted or self.robot_on_facets \
+            else (lambda e: (-e.radius, -e.q1))
         for candidate in sorted(self.evaluations[1:], key=rank):
             if candidate.q1 <= self.initial.q1:
                 continue

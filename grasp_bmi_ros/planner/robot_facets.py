@@ -31,6 +31,7 @@ The result says no grasp exists only when every assignment is ruled out by 1 or 
 import dataclasses
 import itertools
 import time
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -47,12 +48,16 @@ from .facet_search import FacetSearch
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
+    from .optimization import Search
     from .result import GraspResult, Progress
     from .schema import Problem
     from .synthesis import GraspPlanner
 
 ALIGN_STEP = 0.25
 ASSIGNMENT_ITERATIONS = 50
+# Optimisation: other assignments planned and climbed (CLIMB_STEPS steps) after the
+# start's.
+ROBOT_KEEP, CLIMB_STEPS = 2, 8
 # Assignments planned per call; the rest are counted as not tried.
 MAX_PLANNED = 8
 # More ordered assignments than this (facets^contacts) are not enumerated.
@@ -71,6 +76,7 @@ class FacetChoice:
     unreachable: dict  # (contact, facet) -> link, certified unreachable
     ruled_out: int  # assignments with such a pair
     complete: bool  # False: too many to enumerate (MAX_ORDERED), none ranked
+    misfits: dict  # facet tuple -> the hand's misfit, in ALIGN_STEP steps
 
 
 def facet_choice(problem: "Problem") -> FacetChoice:
@@ -91,7 +97,7 @@ def facet_choice(problem: "Problem") -> FacetChoice:
     bounds = finder.upper_bounds(rows)
     unreachable = _unreachable_pairs(problem, frame)
     misfit = _misfits(problem, frame, rows)
-    ordered, kept, ruled_out = [], {}, 0
+    ordered, kept, misfits, ruled_out = [], {}, {}, 0
     for row, bound, miss in zip(rows, bounds, misfit):
         facets = tuple(int(k) for k in row)
         if not bound > 0:
@@ -100,10 +106,12 @@ def facet_choice(problem: "Problem") -> FacetChoice:
             ruled_out += 1
             continue
         kept[facets] = float(bound)
-        ordered.append((round(miss / ALIGN_STEP), -bound, facets))
+        misfits[facets] = round(miss / ALIGN_STEP)
+        ordered.append((misfits[facets], -bound, facets))
     ordered.sort()
     return FacetChoice(frame, finder, [facets for *_, facets in ordered], kept,
-                       int(np.sum(~(bounds > 0))), unreachable, ruled_out, complete)
+                       int(np.sum(~(bounds > 0))), unreachable, ruled_out, complete,
+                       misfits)
 
 
 def _unreachable_pairs(problem, frame):
@@ -136,8 +144,10 @@ def _misfits(problem, frame, rows):
     if sum(weights) < 2:
         return np.zeros(len(rows))
     normals = frame.pose.vector_to_world(np.array([f.normal for f in frame.unit.facets]))
-    return np.array([Rotation.align_vectors(-normals[row], outward, weights)[1]
-                     for row in rows])
+    with warnings.catch_warnings():  # two fingers on one facet: the turn about it is free
+        warnings.simplefilter("ignore", UserWarning)
+        return np.array([Rotation.align_vectors(-normals[row], outward, weights)[1]
+                         for row in rows])
 
 
 def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
@@ -188,8 +198,13 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
 
 def on_facets(choice: FacetChoice, result: "GraspResult") -> tuple:
     """The facet each contact of a result lies on (nearest admissible polygon)."""
-    local = choice.frame.from_world([c.position for c in result.contacts])
-    shape = choice.frame.unit
+    return contact_facets(choice.frame, result)
+
+
+def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
+    """The facet each contact of a result lies on (nearest admissible polygon)."""
+    local = frame.from_world([c.position for c in result.contacts])
+    shape = frame.unit
     distances = [[np.linalg.norm(shape.nearest_on_facet(k, x) - x)
                   for k in range(len(shape.facets))] for x in local]
     return tuple(int(np.argmin(row)) for row in distances)
@@ -224,3 +239,82 @@ def _summary(choice, tried, proved, result):
         parts.append("so no posture within the joint limits grasps this object with "
                      "G G' >= eps D (eq. 8a as posed)")
     return "; ".join(parts) + ": "
+
+
+def climb_on_facets(search: "Search", iterations: int) -> None:
+    """Algorithms 2 and 3 with a robot on a faceted object: facets chosen, then climbed.
+
+    The trust-region steps (``search.TrustRegionStep``) cannot take a contact off its
+    facet, so each assignment is climbed on a search of its own whose contacts are
+    pinned there (``Search(facets=...)``: eq. 15-17 left out, see ``facet_pins``). The
+    start's assignment is climbed ``iterations`` steps. Then up to ROBOT_KEEP others:
+    those whose Q1 upper bound is above the best exact Q1 found (none skipped could beat
+    it), best first by the facet search's Nelder-Mead score without the robot
+    (``FacetSearch.polish``), each planned with the robot on its facets and climbed
+    CLIMB_STEPS steps. Assignments the start's plan tried without a grasp are not
+    planned again (the same seed would fail the same way). Every grasp of every climb
+    joins ``search.evaluations``; the result is the best by exact Q1 that verifies.
+    """
+    from .optimization import Search  # optimization imports search, which imports this
+    from .synthesis import plan
+
+    choice = facet_choice(search.problem)
+    first = on_facets(choice, search.initial)
+    best = _climb(search, Search(search.problem, search.initial, search.progress,
+                                 search.should_stop, search.start, first), iterations)
+    failed = {tuple(a["facets"]) for a in search.initial.facet_assignments or ()
+              if a["status"] != Status.CONVERGED}
+    pinned = dataclasses.replace(search.problem, attempts=1, max_iterations=min(
+        search.problem.max_iterations, ASSIGNMENT_ITERATIONS))
+    counts = {"ordered assignments": len(choice.ordered), "planned": 0, "grasped": 0}
+    for facets in _by_score(choice, failed | {first}, best.q1 if best else -np.inf):
+        if counts["planned"] >= ROBOT_KEEP or search.stop_requested():
+            break
+        counts["planned"] += 1
+        planned = plan(pinned, None, search.should_stop, search.planner, facets)
+        search.sdp_calls += planned.sdp_calls
+        search.solve_seconds += planned.solve_seconds
+        if planned.status != Status.CONVERGED or on_facets(choice, planned) != facets:
+            continue
+        counts["grasped"] += 1
+        found = _climb(search, Search(search.problem, planned, search.progress,
+                                      search.should_stop, search.start, facets), CLIMB_STEPS)
+        if found is not None and (best is None or found.q1 > best.q1):
+            best = found
+    search.facet_counts = counts
+    if best is not None and best.q1 > search.current.q1:
+        search.record(best)
+
+
+def _climb(search, pinned, steps):
+    """Climb a pinned search ``steps`` steps; its grasps join ``search``'s; return its best."""
+    from .search import TrustRegionStep
+
+    if pinned.current is not None:
+        for evaluation in itertools.islice(TrustRegionStep(pinned).climb(pinned.current),
+                                           steps):
+            pinned.record(evaluation)
+    search.sdp_calls += pinned.sdp_calls - pinned.initial.sdp_calls
+    search.solve_seconds += pinned.solve_seconds - pinned.initial.solve_seconds
+    search.cancelled = search.cancelled or pinned.cancelled
+    search.evaluations.extend(pinned.evaluations)
+    return max(pinned.evaluations, key=lambda e: e.q1, default=None)
+
+
+def _by_score(choice, skip, floor):
+    """Assignments not in ``skip`` with a bound above ``floor``: by misfit, then score.
+
+    The score is the facet search's Nelder-Mead Q1 without the robot, the same for every
+    order of the fingers.
+    """
+    from .facet_search import SHORT_POLISH, Assignment
+
+    candidates = [f for f in choice.ordered if f not in skip and choice.bounds[f] > floor]
+    scores = {}
+    for facets in candidates:
+        key = tuple(sorted(facets))
+        if key not in scores:
+            assignment = Assignment(key, choice.bounds[facets])
+            choice.finder.polish(assignment, SHORT_POLISH)
+            scores[key] = assignment.q1
+    return sorted(candidates, key=lambda f: (choice.misfits[f], -scores[tuple(sorted(f))]))

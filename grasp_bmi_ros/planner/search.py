@@ -18,6 +18,7 @@ from ..bmi import SemidefiniteRelaxation, SequentialSdpOptions, dot
 from ..bmi.linearization import linearize, variable_indices
 from ..grasp.sos import add_certificate, set_radius
 from .facet_search import best_on_facets
+from .robot_facets import climb_on_facets
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -63,6 +64,9 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     (one iteration). Where it returns nothing (too many assignments, none certified,
     cancelled) the climb runs as on other objects.
     """
+    if search.robot_on_facets:
+        climb_on_facets(search, iterations)
+        return
     step = TrustRegionStep(search)
     found = best_on_facets(search, lambda evaluation: _climb(step, evaluation)) \
         if search.faceted else None
@@ -183,6 +187,11 @@ def binary_search(search: "Search", iterations: int) -> None:
     search (``facet_search``) chooses the facets first. With a robot there is no
     Algorithm 1 step (see the code).
     """
+    if search.robot_on_facets:
+        # With a robot the step at r is the climb alone (below), which on a faceted object
+        # stays on one assignment: the facets are searched and climbed as in Algorithm 2.
+        climb_on_facets(search, iterations)
+        return
     best = search.current
     step = None
     if search.faceted:

@@ -228,13 +228,14 @@ _DEFAULT_PLANNER = GraspPlanner()
 
 def plan(problem: Problem, progress: Callable[[Progress], None] | None = None,
          should_stop: Callable[[], bool] | None = None,
-         planner: GraspPlanner | None = None) -> GraspResult:
+         planner: GraspPlanner | None = None,
+         facets: tuple[int, ...] | None = None) -> GraspResult:
     """Synthesize a force-closure grasp for ``problem`` (see ``GraspPlanner.plan``).
 
     ``planner`` is the caller's own (a node keeps one, so that its jobs neither share the
     module's cache nor wait for its lock); None: the module's.
     """
-    return (planner or _DEFAULT_PLANNER).plan(problem, progress, should_stop)
+    return (planner or _DEFAULT_PLANNER).plan(problem, progress, should_stop, facets)
 
 
 class _Reporter:
