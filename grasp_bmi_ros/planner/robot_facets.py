@@ -42,9 +42,11 @@ from ..bmi import SemidefiniteRelaxation
 from ..grasp.facet_pins import finger_on_facet_program
 from ..grasp.finger_contacts import FaceGeometry, finger_geometry
 from ..grasp.kinematics import PostureCheck
+from ..grasp.point_chain import ReachBound
 from ..grasp.quality import canonical_cone_edges
 from ..grasp.unit_frame import UnitFrame
 from .facet_search import FacetSearch
+from .ik import PROOF_DISTANCE
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -73,7 +75,7 @@ class FacetChoice:
     ordered: list  # facet tuples to plan, in order
     bounds: dict  # facet tuple -> its Q1 upper bound (unit frame, the problem's weight)
     no_closure: int  # assignments whose bound is <= 0
-    unreachable: dict  # (contact, facet) -> link, certified unreachable
+    unreachable: dict  # (contact, facet) -> (link, why it cannot reach that facet)
     ruled_out: int  # assignments with such a pair
     complete: bool  # False: too many to enumerate (MAX_ORDERED), none ranked
     misfits: dict  # facet tuple -> the hand's misfit, in ALIGN_STEP steps
@@ -115,18 +117,44 @@ def facet_choice(problem: "Problem") -> FacetChoice:
 
 
 def _unreachable_pairs(problem, frame):
-    """(contact, facet) -> link for each finger face proved off a facet (step 1)."""
+    """(contact, facet) -> (link, why) for each finger face proved off a facet (step 1)."""
     robot = problem.robot
     found = {}
-    for i, face in enumerate(robot.contact_faces):
+    for i, (link, spec) in enumerate(robot.contact_faces):
+        reach = _face_reach(robot, link, spec)
         for k, facet in enumerate(frame.unit.facets):
+            if reach is not None:
+                bound, radius = reach
+                polygon = frame.to_world(facet.shrunk_polygon)
+                centre = polygon.mean(axis=0)
+                gap = bound.distance(centre) - radius \
+                    - np.linalg.norm(polygon - centre, axis=1).max()
+                if gap > PROOF_DISTANCE:
+                    found[(i, k)] = (link, f"every posture keeps the face {gap:.3g} m or more off "
+                                           "the polygon (its chain's link lengths)")
+                    continue
             relaxation = SemidefiniteRelaxation(
-                finger_on_facet_program(frame, robot.model, robot.limits, face, facet),
-                solver=problem.solver)
+                finger_on_facet_program(frame, robot.model, robot.limits, (link, spec),
+                                        facet), solver=problem.solver)
             solution = relaxation.solve(np.zeros(len(relaxation.trace_cost())))
             if solution.status == Status.INFEASIBLE and solution.infeasibility_certified:
-                found[(i, k)] = face[0]
+                found[(i, k)] = (link, "its relaxation is infeasible (Farkas certificate "
+                                       "verified)")
     return found
+
+
+def _face_reach(robot, link, spec):
+    """(ReachBound of the face's centre, the face's radius about it), or None.
+
+    Only for a planar face: another finger geometry has no one centre here.
+    """
+    geometry = finger_geometry(robot.model, link, spec)
+    if not isinstance(geometry, FaceGeometry):
+        return None
+    corners = np.asarray(geometry.face.vertices, dtype=float)
+    centre = corners.mean(axis=0)
+    return (ReachBound.of(robot.model, link, centre, robot.limits),
+            float(np.linalg.norm(corners - centre, axis=1).max()))
 
 
 def _misfits(problem, frame, rows):
@@ -170,10 +198,10 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
         if result.status == Status.INFEASIBLE:
             proved += 1
             result.message = assignment_proof(problem, facets)
-        elif result.status == Status.CONVERGED and on_facets(choice, result) != facets:
+        elif result.status == Status.CONVERGED and contact_facets(choice.frame, result) != facets:
             result.status = Status.NOT_CONVERGED
             result.message = (f"the grasp left facets {list(facets)} (found on "
-                              f"{list(on_facets(choice, result))})")
+                              f"{list(contact_facets(choice.frame, result))})")
         tried.append({"facets": list(facets), "status": str(result.status),
                       "message": result.message})
         if result.status in (Status.CONVERGED, Status.CANCELLED):
@@ -185,7 +213,7 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
     result.facet_assignments = tried
     result.message = _summary(choice, tried, proved, result) + result.message
     if result.status == Status.CONVERGED:
-        result.contact_facets = list(on_facets(choice, result))
+        result.contact_facets = list(contact_facets(choice.frame, result))
     elif proved == len(choice.ordered) and choice.complete \
             and result.status != Status.CANCELLED:
         result.status = Status.INFEASIBLE
@@ -194,11 +222,6 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
             else Status.NOT_CONVERGED
     result.total_seconds = time.perf_counter() - start
     return result
-
-
-def on_facets(choice: FacetChoice, result: "GraspResult") -> tuple:
-    """The facet each contact of a result lies on (nearest admissible polygon)."""
-    return contact_facets(choice.frame, result)
 
 
 def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
@@ -223,8 +246,8 @@ def assignment_proof(problem: "Problem", facets: tuple) -> str:
 def _summary(choice, tried, proved, result):
     """Say which assignments were ruled out, by what, and which were planned."""
     total = len(choice.ordered) + choice.no_closure + choice.ruled_out
-    pairs = "; ".join(f"{link} cannot reach facet {k} (certified)"
-                      for (_, k), link in sorted(choice.unreachable.items()))
+    pairs = "; ".join(f"{link} cannot reach facet {k}: {why}"
+                      for (_, k), (link, why) in sorted(choice.unreachable.items()))
     parts = [f"{total} ordered facet assignments: {choice.no_closure} without force "
              f"closure (Q1 upper bound <= 0)",
              f"{choice.ruled_out} with a finger proved off its facet" + (
@@ -259,7 +282,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
     from .synthesis import plan
 
     choice = facet_choice(search.problem)
-    first = on_facets(choice, search.initial)
+    first = contact_facets(choice.frame, search.initial)
     best = _climb(search, Search(search.problem, search.initial, search.progress,
                                  search.should_stop, search.start, first), iterations)
     failed = {tuple(a["facets"]) for a in search.initial.facet_assignments or ()
@@ -274,7 +297,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
         planned = plan(pinned, None, search.should_stop, search.planner, facets)
         search.sdp_calls += planned.sdp_calls
         search.solve_seconds += planned.solve_seconds
-        if planned.status != Status.CONVERGED or on_facets(choice, planned) != facets:
+        if planned.status != Status.CONVERGED or contact_facets(choice.frame, planned) != facets:
             continue
         counts["grasped"] += 1
         found = _climb(search, Search(search.problem, planned, search.progress,
