@@ -1,0 +1,112 @@
+"""A robot on a polyhedron: facets chosen first, pinned plans, proofs per finger and facet."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from grasp_bmi_ros.grasp.finger_contacts import finger_geometry
+from grasp_bmi_ros.grasp.kinematics import PostureCheck
+from grasp_bmi_ros.grasp.quality import verify_force_closure
+from grasp_bmi_ros.grasp.unit_frame import UnitFrame
+from grasp_bmi_ros.planner import GraspPlanner, robot_facets
+from grasp_bmi_ros.planner.files import load_problem
+from grasp_bmi_ros.planner.optimization import optimize
+from grasp_bmi_ros.status import Status
+
+ROOT = Path(__file__).resolve().parent
+BOX = ROOT.parent / "config" / "robot_box.yaml"
+# The plan of config/robot_box.yaml: fingers 1 and 2 on facet 1 (the -y end), the middle
+# finger on facet 4 (+y).
+START = ROOT / "data" / "robot_box_grasp.json"
+
+
+def moved(problem, x):
+    """The box at world x (the robot base's frame); the IRB140 reaches about 0.8 m."""
+    pose = dataclasses.replace(problem.object.pose,
+                               position=np.array([x, *problem.object.pose.position[1:]]))
+    return dataclasses.replace(problem, object=dataclasses.replace(problem.object, pose=pose))
+
+
+def test_a_box_beyond_reach_is_proved_ungraspable_finger_by_finger():
+    problem = moved(load_problem(BOX), 1.6)
+    result = GraspPlanner().plan(problem)
+    assert result.status == Status.INFEASIBLE, result.message
+    # Every pair is ruled out by its reach bound before any plan: no Algorithm 1 runs.
+    assert result.facet_assignments == [] and result.sdp_calls == 0
+    assert result.message.count("cannot reach facet") == 3 * 6
+    assert "so no posture within the joint limits grasps this object" in result.message
+    assert "no force-closure grasp exists" not in result.message
+
+
+def test_a_finger_proved_off_a_facet_is_off_it_at_every_sampled_posture():
+    problem = moved(load_problem(BOX), 1.2)
+    choice = robot_facets.facet_choice(problem)
+    assert (2, 5) in choice.unreachable and (2, 0) not in choice.unreachable
+    assert len(choice.ordered) + choice.no_closure + choice.ruled_out == 6 ** 3
+    for facets in choice.ordered:
+        assert all((i, k) not in choice.unreachable for i, k in enumerate(facets))
+    # An independent look: random postures within the limits never bring a proved face
+    # nearer its facet's polygon than the gap the message claims.
+    robot = problem.robot
+    check = PostureCheck(robot.model, robot.limits)
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
+    rng = np.random.default_rng(0)
+    for (i, k), (link, why) in choice.unreachable.items():
+        gap = float(why.split("keeps the face ")[1].split(" m")[0]) if "keeps" in why else 0
+        corners = finger_geometry(robot.model, link, robot.contact_faces[i][1]).face.vertices
+        polygon = frame.to_world(frame.unit.facets[k].shrunk_polygon)
+        for _ in range(20):
+            joints = {name: rng.uniform(lo, hi) for name, (lo, hi) in robot.limits.items()}
+            pose = check.poses(joints, [link])[link]
+            face = np.asarray(corners) @ pose[:3, :3].T + pose[:3, 3]
+            nearest = min(np.linalg.norm(a - b) for a in face for b in polygon)
+            assert nearest >= gap * 0.999
+
+
+@pytest.fixture(scope="module")
+def pinned():
+    problem = load_problem(BOX)
+    return problem, GraspPlanner().plan(problem, facets=(1, 1, 4))
+
+
+def test_a_pinned_plan_grasps_on_its_facets_verified_and_clear(pinned):
+    problem, result = pinned
+    assert result.status == Status.CONVERGED, result.message
+    frame = UnitFrame(problem.object.shape, problem.object.pose)
+    assert robot_facets.contact_facets(frame, result) == (1, 1, 4)
+    for contact, k in zip(result.contacts, (1, 1, 4)):
+        facet = frame.unit.facets[k]
+        local = frame.from_world([contact.position])[0]
+        assert np.linalg.norm(frame.unit.nearest_on_facet(k, local) - local) < 1e-6
+        assert np.allclose(frame.vector_to_local([contact.normal])[0], facet.normal,
+                           atol=1e-6)
+    check = verify_force_closure([c.position for c in result.contacts],
+                                 [c.normal for c in result.contacts],
+                                 [c.force for c in result.contacts],
+                                 problem.friction_coefficient, problem.object.pose.position,
+                                 edges=[c.cone_edges for c in result.contacts], tol=1e-5,
+                                 weight=problem.wrench_weights)
+    assert check.ok, check.reasons
+    assert result.min_clearance >= problem.clearance
+    robot = problem.robot.model
+    poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
+    for contact, (link, spec) in zip(result.contacts, problem.robot.contact_faces):
+        face, pose = robot.box_face(link, spec.face), poses[link]
+        assert np.allclose(pose[:3, :3] @ face.normal, -np.asarray(contact.normal),
+                           atol=1e-4)
+
+
+def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
+    # Only the start's facets here (the search of others plans them: many seconds).
+    monkeypatch.setattr(robot_facets, "ROBOT_KEEP", 0)
+    problem = load_problem(BOX)
+    start = json.loads(START.read_text())
+    result = optimize(problem, iterations=4, start=start)
+    assert result.status == Status.CONVERGED, result.message
+    assert result.q1 > 1.05 * start["q1"]
+    assert result.q1_lower_bound <= result.q1
+    assert result.contact_facets == [1, 1, 4]
+    assert result.verification["posture"] and result.min_clearance >= 0.0
