@@ -17,7 +17,8 @@ so (0, 0, 5) and (5, 0, 0) differ):
    ranges (forward kinematics) have outward normals p_i; the contacts need them against
    the facets, -n_{k_i}, turned by one rotation of the hand. Assignments are planned by
    that rotation's misfit (``Rotation.align_vectors``'s root sum of squares, in steps of
-   ALIGN_STEP) and then by the bound, highest first. On the box the facet search's best
+   ALIGN_STEP: on the box 1.04 for two fingers on one face and the third opposite, 1.10
+   for three faces) and then by the bound, highest first. On the box the facet search's best
    bounds put three different faces under the three fingers, which that hand cannot
    grasp (rank gap 15.9 after 100 SDPs); the first by this order converges.
 3. Each assignment's plan (``GraspPlanner.plan`` with ``facets``) runs at most
@@ -55,7 +56,7 @@ if TYPE_CHECKING:  # names used in annotations only
     from .schema import Problem
     from .synthesis import GraspPlanner
 
-ALIGN_STEP = 0.25
+ALIGN_STEP = 0.05
 ASSIGNMENT_ITERATIONS = 50
 # Optimisation: other assignments planned and climbed (CLIMB_STEPS steps) after the
 # start's.
@@ -289,38 +290,53 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
               if a["status"] != Status.CONVERGED}
     pinned = dataclasses.replace(search.problem, attempts=1, max_iterations=min(
         search.problem.max_iterations, ASSIGNMENT_ITERATIONS))
-    counts = {"ordered assignments": len(choice.ordered), "planned": 0, "grasped": 0}
+    planned, grasped = [], []
     for facets in _by_score(choice, failed | {first}, best.q1 if best else -np.inf):
-        if counts["planned"] >= ROBOT_KEEP or search.stop_requested():
+        if len(planned) >= ROBOT_KEEP or search.stop_requested():
             break
-        counts["planned"] += 1
-        planned = plan(pinned, None, search.should_stop, search.planner, facets)
-        search.sdp_calls += planned.sdp_calls
-        search.solve_seconds += planned.solve_seconds
-        if planned.status != Status.CONVERGED or contact_facets(choice.frame, planned) != facets:
+        planned.append(list(facets))
+        grasp = plan(pinned, None, search.should_stop, search.planner, facets)
+        search.sdp_calls += grasp.sdp_calls
+        search.solve_seconds += grasp.solve_seconds
+        if grasp.status != Status.CONVERGED or contact_facets(choice.frame, grasp) != facets:
             continue
-        counts["grasped"] += 1
-        found = _climb(search, Search(search.problem, planned, search.progress,
+        grasped.append(list(facets))
+        found = _climb(search, Search(search.problem, grasp, search.progress,
                                       search.should_stop, search.start, facets), CLIMB_STEPS)
         if found is not None and (best is None or found.q1 > best.q1):
             best = found
-    search.facet_counts = counts
+    search.facet_counts = {"ordered assignments": len(choice.ordered),
+                           "start's facets": list(first), "planned": planned or "none",
+                           "grasped": grasped or "none"}
     if best is not None and best.q1 > search.current.q1:
-        search.record(best)
+        search.record(best)  # the history's last entry is the grasp returned
 
 
 def _climb(search, pinned, steps):
-    """Climb a pinned search ``steps`` steps; its grasps join ``search``'s; return its best."""
-    from .search import TrustRegionStep
+    """Climb a pinned search up to ``steps`` steps; its grasps join ``search``'s.
 
+    It ends early as the alternation does with a robot: after STALLED accepted steps
+    that each raised the bound by less than ROBOT_STEADY (on the box from its plan:
+    0.157 -> 0.2064 in 14 steps, then 0.03% in six more). Returns its best by exact Q1.
+    """
+    from .search import ROBOT_STEADY, STALLED, TrustRegionStep
+
+    stalled = 0
     if pinned.current is not None:
         for evaluation in itertools.islice(TrustRegionStep(pinned).climb(pinned.current),
                                            steps):
+            previous = pinned.current
+            if evaluation is not previous:
+                gain = (evaluation.radius - previous.radius) / abs(previous.radius)
+                stalled = stalled + 1 if gain < ROBOT_STEADY else 0
             pinned.record(evaluation)
+            if stalled >= STALLED:
+                break
     search.sdp_calls += pinned.sdp_calls - pinned.initial.sdp_calls
     search.solve_seconds += pinned.solve_seconds - pinned.initial.solve_seconds
     search.cancelled = search.cancelled or pinned.cancelled
     search.evaluations.extend(pinned.evaluations)
+    search.history.extend(pinned.history[1:])  # its steps, for the progress plot
     return max(pinned.evaluations, key=lambda e: e.q1, default=None)
 
 
