@@ -16,12 +16,17 @@
   algorithms from a grasp near its +y tip: plan() on the same can cut to its tip half
   (y in [0, 0.1]), then optimize() on the whole can from that grasp. Where the contacts
   sit along the can's axis is listed. Its own section (optimization-robot markers).
+* The same hand on config/robot_box.yaml: plan() (facets first), then both algorithms
+  from its grasp, against robot-free differential-evolution references
+  (``robot_box_reference``). Its own section (optimization-robot-box markers).
 
 Writes the grasp pictures and Q1 histories to bench/out/ and the tables to BENCHMARKS.md
 between the optimization and optimization-robot markers. ``--only robot`` runs (and
-rewrites) the robot's section alone, ``--only objects`` the rest.
+rewrites) the robot's sections alone, ``--only robot-box`` the box's, ``--only objects``
+the rest.
 
-    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--only robot|objects] [--out FILE]
+    PYTHONPATH=. .venv/bin/python bench/bench_optimization.py [--only robot|robot-box|objects]
+        [--out FILE]
 """
 
 import argparse
@@ -389,6 +394,123 @@ def robot_table(rows, seeds, command):
     return "\n".join(lines)
 
 
+def robot_box_reference(data, facets=None, seeds=(0, 1), maxiter=150):
+    """Best robot-free exact Q1 on the box: differential evolution, then Nelder-Mead.
+
+    Independent of the optimiser, its facet search and any SOS or BMI. Over the whole
+    surface (``surface_reference``) when ``facets`` is None, or with contact i on facet
+    ``facets[i]``: (a, b) in [-1, 1]^2 across the facet's box about its centroid, snapped
+    into its admissible polygon, and a spin s. No posture can do better than the
+    robot-free best over the admissible region (the same contacts and cones).
+    """
+    free = {key: value for key, value in data.items() if key != "robot"}
+    if facets is None:
+        return surface_reference(free, seeds, maxiter)[0]
+    problem = problem_from_dict(free, base_dir=ROOT / "config")
+    shape, pose = problem.object.shape, problem.object.pose
+    base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
+    frames = [Rotation.align_vectors([shape.facets[k].normal], [[0.0, 0.0, 1.0]])[0]
+              for k in facets]
+    spans = [np.abs((shape.facets[k].shrunk_polygon - shape.facets[k].centroid)
+                    @ f.as_matrix()[:, :2]).max(axis=0) for k, f in zip(facets, frames)]
+
+    def negative_q1(z):
+        points, edges = [], []
+        for (a, b, spin), k, frame, span in zip(z.reshape(-1, 3), facets, frames, spans):
+            facet = shape.facets[k]
+            guess = facet.centroid + frame.as_matrix()[:, :2] @ (np.array([a, b]) * span)
+            points.append(shape.nearest_on_facet(k, guess))
+            edges.append((frame * Rotation.from_euler("z", spin)).apply(base))
+        wrenches = primitive_wrenches(pose.to_world(np.array(points)),
+                                      [pose.vector_to_world(e) for e in edges], pose.position)
+        return -exact_q1(wrenches, problem.wrench_weights).value
+
+    bounds = [(-1.0, 1.0), (-1.0, 1.0), (0.0, 2 * np.pi / problem.cone_edges)] * len(facets)
+    best = np.inf
+    for seed in seeds:
+        rough = differential_evolution(negative_q1, bounds, seed=seed, maxiter=maxiter,
+                                       popsize=15, tol=1e-10, polish=False)
+        fine = minimize(negative_q1, rough.x, method="Nelder-Mead",
+                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 5000})
+        best = min(best, fine.fun)
+    return -best
+
+
+def robot_box_rows(iterations, search_iterations, figures):
+    """plan() and both algorithms on config/robot_box.yaml; return the table's rows."""
+    data = yaml.safe_load((ROOT / "config" / "robot_box.yaml").read_text())
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    wall, cpu = time.perf_counter(), time.process_time()
+    planned = plan(problem)
+    plan_times = (time.perf_counter() - wall, time.process_time() - cpu)
+    if planned.status != "converged":
+        raise SystemExit(f"plan on the box: {planned.status}: {planned.message}")
+    rows = []
+    for method, count in (("alternation", iterations), ("binary-search", search_iterations)):
+        wall, cpu = time.perf_counter(), time.process_time()
+        result = optimize(problem, method, count, start=planned.to_dict())
+        times = (time.perf_counter() - wall, time.process_time() - cpu)
+        if figures:
+            name = f"robot_box_{method.replace('-', '_')}"
+            figures.mkdir(parents=True, exist_ok=True)
+            (figures / f"optimization_{name}.json").write_text(json.dumps(result.to_dict()))
+            plot_grasp(problem, result, figures / f"optimization_{name}_optimized.png")
+        rows.append((method, result, times))
+    return data, problem, planned, plan_times, rows
+
+
+def robot_box_table(data, problem, planned, plan_times, rows, command):
+    """Return the box section's markdown (optimization-robot-box markers)."""
+    surface = robot_box_reference(data)
+    on_facets = {}
+    lines = [
+        "## Grasp optimization with the robot on a polyhedron (issue 14)", "",
+        f"`{command}` on {machine()}.", "",
+        "The IRB140 + 3-finger hand on the 5 x 12 x 5 cm box of config/robot_box.yaml "
+        "(linearized cones, wrench_weights 1/0.025^2 on torques). plan() picks the "
+        "fingers' facets first (README, 'A robot on a polyhedron'); optimize() starts "
+        "from that plan. 'reference': the best robot-free grasp found by differential "
+        "evolution and Nelder-Mead on the exact Q1 (qhull), no SOS, BMI or facet search: "
+        "over the whole surface, and with the contacts on the result's facets. No posture "
+        "can beat a robot-free grasp on the same region, so these are upper references "
+        "(if the search found the optimum); what the hand reaches is below them. Times: "
+        "wall and CPU (the machine is shared).", "",
+        f"plan(): {planned.status} on facets {planned.contact_facets}, "
+        f"{len(planned.facet_assignments)} assignments planned, {planned.sdp_calls} SDP "
+        f"calls, {plan_times[0]:.1f} s ({plan_times[1]:.1f} s CPU), Q1 {planned.q1:.4f}.", "",
+        "| method | iterations | SDP calls | time wall (CPU), optimize alone | plan + optimize "
+        "CPU | Q1 start -> end | SOS bound (end) | facets start -> end | reference on those "
+        "facets / whole surface | verified |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for method, result, (wall, cpu) in rows:
+        facets = tuple(facets_of(problem, result))
+        if facets not in on_facets:
+            on_facets[facets] = robot_box_reference(data, facets)
+        verified = bool(result.verification.get("posture")) and \
+            not result.verification.get("reasons")
+        lines.append(
+            f"| {method} | {len(result.history) - 1} | {result.sdp_calls} | {wall:.1f} s "
+            f"({cpu:.1f} s) | {plan_times[1] + cpu:.1f} s | {result.initial_q1:.4f} -> "
+            f"{result.q1:.4f} | {result.q1_lower_bound:.4f} | "
+            f"{facets_of(problem, planned)} -> {list(facets)} | {on_facets[facets]:.4f} / "
+            f"{surface:.4f} | {'yes' if verified else 'NO'} (least clearance "
+            f"{1e3 * result.min_clearance:.2f} mm) |")
+    lines += ["", "Each result's message lists the facet assignments planned and grasped. "
+              "Results and pictures: bench/out/optimization_robot_box_{alternation,"
+              "binary_search}{.json,_optimized.png}."]
+    return "\n".join(lines)
+
+
+def main_robot_box(args, figures, command):
+    """Run the box rows and rewrite their section."""
+    body = robot_box_table(*robot_box_rows(args.robot_iterations,
+                                           args.robot_search_iterations, figures), command)
+    print(body)
+    if args.out != "-":
+        write_section(args.out, "optimization-robot-box", body)
+
+
 def _seeds(text):
     """'plan:problem,...' pairs (problem seed optional, default 0)."""
     pairs = []
@@ -417,8 +539,9 @@ def main(argv=None):
                         help="bisection steps on the robot's can (default %(default)s)")
     parser.add_argument("--robot-seed", type=int, default=6,
                         help="first plan() seed of the robot's tip start (default %(default)s)")
-    parser.add_argument("--only", choices=("robot", "objects"),
-                        help="run (and rewrite the section of) the robot's can or the rest")
+    parser.add_argument("--only", choices=("robot", "robot-box", "objects"),
+                        help="run (and rewrite the sections of) the robot's can and box, the "
+                             "box alone, or the rest")
     parser.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"),
                         help="markdown file whose optimization section is rewritten ('-': none)")
     parser.add_argument("--figures", default=str(ROOT / "bench" / "out"),
@@ -427,9 +550,11 @@ def main(argv=None):
     figures = None if args.figures == "-" else Path(args.figures)
     command = "PYTHONPATH=. .venv/bin/python bench/bench_optimization.py " + " ".join(
         shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))
-    if args.only != "objects":
+    if args.only not in ("objects", "robot-box"):
         main_robot(args, figures, command.strip())
-    if args.only == "robot":
+    if args.only != "objects":
+        main_robot_box(args, figures, command.strip())
+    if args.only in ("robot", "robot-box"):
         return
     reference, searched = symmetric_q1(), searched_q1()
     sphere_best = max(reference, searched[0])

@@ -188,9 +188,10 @@ def binary_search(search: "Search", iterations: int) -> None:
     Algorithm 1 step (see the code).
     """
     if search.robot_on_facets:
-        # With a robot the step at r is the climb alone (below), which on a faceted object
-        # stays on one assignment: the facets are searched and climbed as in Algorithm 2.
-        climb_on_facets(search, iterations)
+        # With a robot the step at r is a climb of CLIMB_STEPS (below), which on a faceted
+        # object stays on one assignment: the facets are searched and climbed as in
+        # Algorithm 2, with as many steps as the bisection's climbs would take.
+        climb_on_facets(search, iterations * CLIMB_STEPS)
         return
     best = search.current
     step = None
