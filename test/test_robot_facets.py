@@ -24,7 +24,7 @@ START = ROOT / "data" / "robot_box_grasp.json"
 
 
 def moved(problem, x):
-    """The box at world x (the robot base's frame); the IRB140 reaches about 0.8 m."""
+    """Return the problem with the box at world x; the IRB140 reaches about 0.8 m."""
     pose = dataclasses.replace(problem.object.pose,
                                position=np.array([x, *problem.object.pose.position[1:]]))
     return dataclasses.replace(problem, object=dataclasses.replace(problem.object, pose=pose))

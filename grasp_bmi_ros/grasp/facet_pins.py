@@ -12,13 +12,13 @@ bilinear rows c_i . (x_i - v) >= 0 of eq. 16 hold exactly too.
 import numpy as np
 
 from ..bmi import BilinearProgram, dot
+from .friction import add_rotated_edges
+from .posture import add_posture
+from .sos import GraspGeometry
 
 # How far (radians, about) an optimised contact's cone axis may tilt off its facet's
 # normal (pinned_grasp_program); the grasp reported has the facet's normal itself.
 AXIS_SLACK = 1e-5
-from .friction import add_rotated_edges
-from .posture import add_posture
-from .sos import GraspGeometry
 
 
 def polygon_rows(facet, x):

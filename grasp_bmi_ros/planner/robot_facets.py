@@ -159,7 +159,7 @@ def _face_reach(robot, link, spec):
 
 
 def _misfits(problem, frame, rows):
-    """The hand's misfit to each assignment's facet normals (step 2), radians-like."""
+    """Return the hand's misfit to each assignment's facet normals (step 2)."""
     robot = problem.robot
     middle = {name: 0.0 if lower is None or upper is None else 0.5 * (lower + upper)
               for name, (lower, upper) in robot.limits.items()}
@@ -226,7 +226,7 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
 
 
 def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
-    """The facet each contact of a result lies on (nearest admissible polygon)."""
+    """Return the facet each contact of a result lies on (nearest admissible polygon)."""
     local = frame.from_world([c.position for c in result.contacts])
     shape = frame.unit
     distances = [[np.linalg.norm(shape.nearest_on_facet(k, x) - x)
@@ -235,7 +235,7 @@ def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
 
 
 def assignment_proof(problem: "Problem", facets: tuple) -> str:
-    """What a certified infeasible relaxation of one assignment's plan proves."""
+    """Say what a certified infeasible relaxation of one assignment's plan proves."""
     fingers = ", ".join(f"{link} on facet {k}"
                         for (link, _), k in zip(problem.robot.contact_faces, facets))
     return (f"facets {list(facets)}: the rank relaxation is infeasible (Farkas certificate "
@@ -253,8 +253,8 @@ def _summary(choice, tried, proved, result):
              f"closure (Q1 upper bound <= 0)",
              f"{choice.ruled_out} with a finger proved off its facet" + (
                  f" ({pairs})" if pairs else ""),
-             f"{len(tried)} of the other {len(choice.ordered)} planned, {proved} proved "
-             "infeasible"]
+             f"{len(tried)} of the other {len(choice.ordered)} planned, {proved} ruled out "
+             "by a certificate"]
     if result.status == Status.CONVERGED:
         parts.append(f"grasp on facets {tried[-1]['facets']}")
     if not choice.complete:
@@ -341,7 +341,7 @@ def _climb(search, pinned, steps):
 
 
 def _by_score(choice, skip, floor):
-    """Assignments not in ``skip`` with a bound above ``floor``: by misfit, then score.
+    """Return those not in ``skip`` with a bound above ``floor``: by misfit, then score.
 
     The score is the facet search's Nelder-Mead Q1 without the robot, the same for every
     order of the fingers.

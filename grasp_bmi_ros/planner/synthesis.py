@@ -67,8 +67,8 @@ class GraspPlanner:
         of a faceted object (``facet_pins``). A robot on a faceted object without them
         is planned by ``robot_facets``, which chooses them.
         """
-        if facets is None and problem.robot is not None and hasattr(problem.object.shape,
-                                                                   "facets"):
+        faceted = hasattr(problem.object.shape, "facets")
+        if facets is None and problem.robot is not None and faceted:
             from .robot_facets import plan_on_facets  # it plans through this planner
             return plan_on_facets(self, problem, progress, should_stop)
         start = time.perf_counter()
