@@ -496,9 +496,11 @@ def robot_box_table(data, problem, planned, plan_times, rows, command):
             f"{facets_of(problem, planned)} -> {list(facets)} | {on_facets[facets]:.4f} / "
             f"{surface:.4f} | {'yes' if verified else 'NO'} (least clearance "
             f"{1e3 * result.min_clearance:.2f} mm) |")
-    lines += ["", "Each result's message lists the facet assignments planned and grasped. "
-              "Results and pictures: bench/out/optimization_robot_box_{alternation,"
-              "binary_search}{.json,_optimized.png}."]
+    searched = rows[0][1].message.split("facet search: ")[-1].split(";")[0]
+    lines += ["", f"The alternation's facet search: {searched} (assignments its start's "
+              "plan tried without a grasp are not planned again). Results and pictures: "
+              "bench/out/optimization_robot_box_{alternation,binary_search}"
+              "{.json,_optimized.png}."]
     return "\n".join(lines)
 
 

@@ -286,8 +286,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
     first = contact_facets(choice.frame, search.initial)
     best = _climb(search, Search(search.problem, search.initial, search.progress,
                                  search.should_stop, search.start, first), iterations)
-    failed = {tuple(a["facets"]) for a in search.initial.facet_assignments or ()
-              if a["status"] != Status.CONVERGED}
+    failed = _failed(search.initial.facet_assignments)
     pinned = dataclasses.replace(search.problem, attempts=1, max_iterations=min(
         search.problem.max_iterations, ASSIGNMENT_ITERATIONS))
     planned, grasped = [], []
@@ -310,6 +309,22 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
                            "grasped": grasped or "none"}
     if best is not None and best.q1 > search.current.q1:
         search.record(best)  # the history's last entry is the grasp returned
+
+
+def _failed(assignments):
+    """Return the facets of the start's planned assignments that gave no grasp.
+
+    A start read from JSON may carry anything there: entries that are not such
+    records are ignored (they only spare plans).
+    """
+    failed = set()
+    for entry in assignments if isinstance(assignments, list) else ():
+        try:
+            if entry["status"] != Status.CONVERGED:
+                failed.add(tuple(int(k) for k in entry["facets"]))
+        except (TypeError, KeyError, ValueError):
+            continue
+    return failed
 
 
 def _climb(search, pinned, steps):

@@ -84,4 +84,6 @@ def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
                          + "; ".join(result.verification["reasons"]))
     result.status = Status.CONVERGED
     result.message = "start grasp verified by " + checked_by(result)
+    # What its plan tried (robot_facets): optimize does not plan those failures again.
+    result.facet_assignments = data.get("facet_assignments") if links else None
     return result
