@@ -110,3 +110,17 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     assert result.q1_lower_bound <= result.q1
     assert result.contact_facets == [1, 1, 4]
     assert result.verification["posture"] and result.min_clearance >= 0.0
+
+
+def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypatch):
+    from grasp_bmi_ros.grasp import point_cloud
+
+    pinch = ROOT.parent / "config" / "scenario_pinch.yaml"
+    # The stem's sides as fitted, not aligned (test_scenario): the pads cannot pinch.
+    monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
+    problem = load_problem(pinch)
+    result = GraspPlanner().plan(problem, facets=(1, 3))
+    assert result.status == Status.INFEASIBLE, result.message
+    claim = robot_facets.assignment_proof(problem, (1, 3))
+    assert "left_finger on facet 1, right_finger on facet 3" in claim
+    assert "other facets, or a smaller G G', are not ruled out" in claim

@@ -13,7 +13,6 @@ import numpy as np
 
 from ..bmi import BilinearProgram, dot
 from .friction import add_rotated_edges
-from .posture import add_posture
 from .sos import GraspGeometry
 
 # How far (radians, about) an optimised contact's cone axis may tilt off its facet's
@@ -37,24 +36,6 @@ def pin_to_facets(program, points, axes, shape, facets):
         program.add_equality_constraint([c[j] - facet.normal[j] for j in range(3)]
                                         + [dot(facet.normal, x) - facet.offset])
         program.add_inequality_constraint(polygon_rows(facet, x))
-
-
-def finger_on_facet_program(frame, robot, limits, contact_face, facet):
-    """Build the kinematics of one finger face touching one facet's polygon (eq. 18-21).
-
-    ``frame`` is the object's ``UnitFrame``, ``facet`` one of ``frame.unit``'s facets and
-    ``contact_face`` a (link, face) entry of robot.contact_faces. Nothing else is posed
-    (no other finger, no force closure, no collisions), so an infeasible relaxation of
-    this program proves that no posture within the limits puts that face on that polygon
-    with its normal against the facet's.
-    """
-    program = BilinearProgram()
-    x = program.new_variables(3, "x")
-    program.add_equality_constraint([dot(facet.normal, x) - facet.offset])
-    program.add_inequality_constraint(polygon_rows(facet, x))
-    add_posture(program, [x], [np.asarray(facet.normal, dtype=object)], frame, robot, limits,
-                [contact_face])
-    return program
 
 
 def pinned_grasp_program(shape, facets, mu, n_edges):

@@ -8,11 +8,12 @@ every contact fixed (``facet_pins``: linear rows, c_i = n_k) the same plan conve
 so (0, 0, 5) and (5, 0, 0) differ):
 
 1. What is proved before any plan. An assignment whose facet search bound
-   (``facet_search.FacetSearch.upper_bounds``, sound) is <= 0 has no force-closure grasp.
-   Finger i on facet k alone (``facet_pins.finger_on_facet_program``, no other finger, no
-   force closure) is an SDP relaxation of a few ms: when it is infeasible with a verified
-   Farkas certificate, no posture within the joint limits puts that finger face on that
-   facet's polygon, and no assignment with the pair is planned.
+   (``facet_search.FacetSearch.upper_bounds``, sound for point contacts) is <= 0 has no
+   force-closure grasp. A finger face farther from a facet's polygon than its chain
+   reaches (``point_chain.ReachBound``, the sum of its link lengths, as ``grasp-bmi
+   ik`` proves) never touches it, and no assignment with the pair is planned. (A
+   relaxation of that one finger on that polygon, its face against the facet, was
+   feasible for every pair we tried, out to a box 3 m away, and is not used.)
 2. An order, which proves nothing. The hand's finger faces at the middle of their joint
    ranges (forward kinematics) have outward normals p_i; the contacts need them against
    the facets, -n_{k_i}, turned by one rotation of the hand. Assignments are planned by
@@ -21,6 +22,9 @@ so (0, 0, 5) and (5, 0, 0) differ):
    for three faces) and then by the bound, highest first. On the box the facet search's best
    bounds put three different faces under the three fingers, which that hand cannot
    grasp (rank gap 15.9 after 100 SDPs); the first by this order converges.
+Before these, the BMI with eq. 15-17 runs BMI_FIRST_ITERATIONS SDPs: a grasp it
+converges to, or its certified infeasibility (every assignment at once), is the result.
+
 3. Each assignment's plan (``GraspPlanner.plan`` with ``facets``) runs at most
    ASSIGNMENT_ITERATIONS SDPs per attempt, one attempt; the first verified grasp is the
    result. A plan whose relaxation is infeasible (certified) proves that no posture puts
@@ -39,8 +43,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..bmi import SemidefiniteRelaxation
-from ..grasp.facet_pins import finger_on_facet_program
 from ..grasp.finger_contacts import FaceGeometry, finger_geometry
 from ..grasp.kinematics import PostureCheck
 from ..grasp.point_chain import ReachBound
@@ -58,6 +60,8 @@ if TYPE_CHECKING:  # names used in annotations only
 
 ALIGN_STEP = 0.05
 ASSIGNMENT_ITERATIONS = 50
+# Iterations of the BMI with eq. 15-17 (the facets left to it) before they are chosen.
+BMI_FIRST_ITERATIONS = 10
 # Optimisation: other assignments planned and climbed (CLIMB_STEPS steps) after the
 # start's.
 ROBOT_KEEP, CLIMB_STEPS = 2, 8
@@ -93,11 +97,13 @@ def facet_choice(problem: "Problem") -> FacetChoice:
                          _unit_weight(problem.wrench_weights, frame),
                          problem.friction_coefficient)
     count = len(shape.facets)
+    if count ** problem.contacts > MAX_ORDERED:
+        return FacetChoice(frame, finder, [], {}, 0, {}, 0, False, {})
     rows = np.array(list(itertools.product(range(count), repeat=problem.contacts)))
-    complete = len(rows) <= MAX_ORDERED
-    if not complete:
-        rows = rows[:0]
-    bounds = finder.upper_bounds(rows)
+    # The bound counts point contacts' wrenches only: a soft finger's torsion may close
+    # a grasp it rules out, so with soft contacts no assignment is ruled out by it.
+    bounds = finder.upper_bounds(rows) if problem.contact_model == "point" \
+        else np.full(len(rows), np.inf)
     unreachable = _unreachable_pairs(problem, frame)
     misfit = _misfits(problem, frame, rows)
     ordered, kept, misfits, ruled_out = [], {}, {}, 0
@@ -113,7 +119,7 @@ def facet_choice(problem: "Problem") -> FacetChoice:
         ordered.append((misfits[facets], -bound, facets))
     ordered.sort()
     return FacetChoice(frame, finder, [facets for *_, facets in ordered], kept,
-                       int(np.sum(~(bounds > 0))), unreachable, ruled_out, complete,
+                       int(np.sum(~(bounds > 0))), unreachable, ruled_out, True,
                        misfits)
 
 
@@ -133,14 +139,6 @@ def _unreachable_pairs(problem, frame):
                 if gap > PROOF_DISTANCE:
                     found[(i, k)] = (link, f"every posture keeps the face {gap:.3g} m or more off "
                                            "the polygon (its chain's link lengths)")
-                    continue
-            relaxation = SemidefiniteRelaxation(
-                finger_on_facet_program(frame, robot.model, robot.limits, (link, spec),
-                                        facet), solver=problem.solver)
-            solution = relaxation.solve(np.zeros(len(relaxation.trace_cost())))
-            if solution.status == Status.INFEASIBLE and solution.infeasibility_certified:
-                found[(i, k)] = (link, "its relaxation is infeasible (Farkas certificate "
-                                       "verified)")
     return found
 
 
@@ -185,11 +183,27 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
     """Plan a robot's grasp of a faceted object, facets first (module docstring)."""
     start = time.perf_counter()
     choice = facet_choice(problem)
+    if not choice.complete:  # a mesh of many facets: the BMI chooses them, as before
+        result = planner.plan(problem, progress, should_stop, facets=())
+        result.message = (f"more than {MAX_ORDERED} ordered facet assignments, none "
+                          "chosen first: " + result.message)
+        return result
+    # The BMI with eq. 15-17 first, briefly: where it settles (the two-finger pinches of
+    # config/arm7_cube_table.yaml and scenario_pinch.yaml, 4-5 SDPs) it is the plan as
+    # before, and its relaxation's certificate covers every assignment at once (the
+    # pinch's off-parallel sides: one SDP, where 7 of 16 assignments' were needed).
+    # Not when steps 1-2 left nothing to plan (a box beyond reach: no SDP at all).
+    first = None
+    if choice.ordered:
+        first = planner.plan(dataclasses.replace(problem, attempts=1, max_iterations=min(
+            problem.max_iterations, BMI_FIRST_ITERATIONS)), progress, should_stop, facets=())
+        if first.status in (Status.CONVERGED, Status.INFEASIBLE, Status.CANCELLED):
+            return first
     pinned = dataclasses.replace(problem, attempts=1,
                                  max_iterations=min(problem.max_iterations,
                                                     ASSIGNMENT_ITERATIONS))
     tried, proved, result = [], 0, None
-    sdp_calls = solve_seconds = 0.0
+    sdp_calls, solve_seconds = (first.sdp_calls, first.solve_seconds) if first else (0, 0.0)
     for facets in choice.ordered[:MAX_PLANNED]:
         if should_stop is not None and should_stop():
             break
@@ -212,11 +226,14 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
         result = new_result(problem)
     result.sdp_calls, result.solve_seconds = int(sdp_calls), solve_seconds
     result.facet_assignments = tried
-    result.message = _summary(choice, tried, proved, result) + result.message
+    summary = _summary(choice, tried, proved, result)
+    if first is not None:
+        summary = (f"the BMI choosing the facets itself: {first.status} after "
+                   f"{len(first.rank_gaps)} iterations; {summary}")
+    result.message = summary + result.message
     if result.status == Status.CONVERGED:
         result.contact_facets = list(contact_facets(choice.frame, result))
-    elif proved == len(choice.ordered) and choice.complete \
-            and result.status != Status.CANCELLED:
+    elif proved == len(choice.ordered) and result.status != Status.CANCELLED:
         result.status = Status.INFEASIBLE
     else:
         result.status = Status.CANCELLED if result.status == Status.CANCELLED \
@@ -257,9 +274,7 @@ def _summary(choice, tried, proved, result):
              "by a certificate"]
     if result.status == Status.CONVERGED:
         parts.append(f"grasp on facets {tried[-1]['facets']}")
-    if not choice.complete:
-        parts.append(f"more than {MAX_ORDERED} ordered assignments: none planned")
-    elif proved == len(choice.ordered):
+    if proved == len(choice.ordered):
         parts.append("so no posture within the joint limits grasps this object with "
                      "G G' >= eps D (eq. 8a as posed)")
     return "; ".join(parts) + ": "

@@ -65,7 +65,8 @@ class GraspPlanner:
 
         ``facets``: contact i is kept on the admissible polygon of facet ``facets[i]``
         of a faceted object (``facet_pins``). A robot on a faceted object without them
-        is planned by ``robot_facets``, which chooses them.
+        (None) is planned by ``robot_facets``, which chooses them; () leaves the facets
+        to the BMI (eq. 15-17).
         """
         faceted = hasattr(problem.object.shape, "facets")
         if facets is None and problem.robot is not None and faceted:
@@ -208,7 +209,7 @@ def _build(problem, pairs=None, facets=None):
                problem.torsional_friction / frame.size)
     if problem.robot is None:
         program, grasp = force_closure_program(frame.unit, problem.contacts, *options)
-        if facets is not None:
+        if facets:
             pin_to_facets(program, grasp.points, grasp.axes, frame.unit, facets)
         return _Structure(frame.unit, grasp,
                           SemidefiniteRelaxation(program, solver=problem.solver))
@@ -216,7 +217,7 @@ def _build(problem, pairs=None, facets=None):
     model = CollisionModel.of_problem(problem).with_pairs(pairs or {})
     program, posture = grasp_posture_program(frame, robot.model, robot.limits,
                                              robot.contact_faces, *options, collisions=model)
-    if facets is not None:
+    if facets:
         pin_to_facets(program, posture.grasp.points, posture.grasp.axes, frame.unit, facets)
     return _Structure(frame.unit, posture.grasp,
                       SemidefiniteRelaxation(program, solver=problem.solver), posture,
