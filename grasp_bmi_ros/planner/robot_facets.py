@@ -5,7 +5,9 @@ together, and it does not settle: the IRB140 and Robotiq hand on a 5 x 12 x 5 cm
 (config/robot_box.yaml) ended at a rank gap of 11.6 after 100 SDPs. With the facet of
 every contact fixed (``facet_pins``: linear rows, c_i = n_k) the same plan converged in
 41 SDPs. So the facets are chosen here, over ordered assignments (contact i is finger i,
-so (0, 0, 5) and (5, 0, 0) differ):
+so (0, 0, 5) and (5, 0, 0) differ). First, where steps 1-2 leave anything to plan, the
+BMI with eq. 15-17 runs BMI_FIRST_ITERATIONS SDPs: a grasp it converges to, or its
+certified infeasibility (every assignment at once), is the result, as before. Then:
 
 1. What is proved before any plan. An assignment whose facet search bound
    (``facet_search.FacetSearch.upper_bounds``, sound for point contacts) is <= 0 has no
@@ -22,15 +24,13 @@ so (0, 0, 5) and (5, 0, 0) differ):
    for three faces) and then by the bound, highest first. On the box the facet search's best
    bounds put three different faces under the three fingers, which that hand cannot
    grasp (rank gap 15.9 after 100 SDPs); the first by this order converges.
-Before these, the BMI with eq. 15-17 runs BMI_FIRST_ITERATIONS SDPs: a grasp it
-converges to, or its certified infeasibility (every assignment at once), is the result.
-
 3. Each assignment's plan (``GraspPlanner.plan`` with ``facets``) runs at most
    ASSIGNMENT_ITERATIONS SDPs per attempt, one attempt; the first verified grasp is the
    result. A plan whose relaxation is infeasible (certified) proves that no posture puts
    those fingers on those facets with G G' >= eps D, and no more.
 
-The result says no grasp exists only when every assignment is ruled out by 1 or 3.
+The result says no grasp exists only when every assignment is ruled out by 1 or 3 (or
+by the first BMI's relaxation).
 """
 
 import dataclasses
