@@ -19,25 +19,40 @@ facets (multisets: two contacts may share a facet):
    The minimum over DIRECTIONS fixed random directions is ``upper_bounds``: sound
    however few directions (and <= 0: no force closure), loose by design (0.29-0.34 for
    the diamond's best assignments, whose best grasp has 0.149).
-2. A score. Assignments are taken in order of that bound; each whose bound is above the
-   best exact Q1 scored so far (none skipped could beat it) is scored by Nelder-Mead on
-   the exact Q1 (qhull, the problem's weight) over the contacts' places on their polygons
-   and the pyramids' spins, SHORT_POLISH evaluations from the centroids. On the diamond
-   fewer (20) ranked its best assignments 73rd and lower; 40 ranked one 5th.
-3. The best LONG_CANDIDATES are searched further (LONG_POLISH evaluations); the best KEEP
+2. A branch and bound (``ranked``). Enumerating the assignments is impossible on meshes
+   (the torus of config/torus.yaml: 64 facets, 4 contacts, 766480 multisets), so the
+   facets form a tree of groups (facets facing and lying near each other), and a node -
+   a group per contact - is bounded by the supports of its groups, each the largest of
+   its facets': the support of the union of their W_k, which holds every wrench of a
+   contact anywhere on any of those facets. So a node's bound is at least that of every
+   assignment it holds, and nodes are split (best first) only while their bound is above
+   what is asked for; the assignments come out in order of their bound, and only the
+   bounds of the nodes split are computed (the torus: 7654 for its best 300).
+3. A score. Assignments are taken in that order and scored by Nelder-Mead on the exact
+   Q1 (qhull, the problem's weight) over the contacts' places on their polygons and the
+   pyramids' spins, SHORT_POLISH evaluations from the centroids, until one's bound is not
+   above the best score so far. That pruning is sound: every grasp on an assignment not
+   scored (and on every node not split) has its exact Q1 at most its bound, so at most a
+   grasp already found. The scores themselves are local (Nelder-Mead from one start):
+   an assignment scored below its best grasp can be missed, which is why the best
+   LONG_CANDIDATES are searched further. On the diamond fewer evaluations (20) ranked
+   its best assignments 73rd and lower; 40 ranked one 5th. At most MAX_ASSIGNMENTS are
+   scored; the counts then give the highest bound left, above which no unscored grasp is.
+4. The best LONG_CANDIDATES are searched further (LONG_POLISH evaluations); the best KEEP
    distinct ones are certified, climbed by the algorithm's trust-region steps and
    searched again from where the climb ended (``best_on_facets``). Nelder-Mead alone
    stops at local optima (0.131 on the diamond's best triple); the climb leaves them
    (0.146) and the second search gains the last 1-2% (0.148 of 0.149).
 
-With more than MAX_ASSIGNMENTS assignments (many facets or contacts) only the
-MAX_ASSIGNMENTS of highest bound are scored; the counts say how many others had a bound
-above the best grasp found.
+Nothing here depends on the start grasp: from any start the same assignments are scored
+and kept, and the result is theirs whenever it beats the start.
 """
 
+import contextlib
 import dataclasses
+import heapq
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from math import comb
 from typing import TYPE_CHECKING
@@ -61,10 +76,9 @@ DIRECTIONS = 4000
 SHORT_POLISH, LONG_POLISH = 40, 1000
 # The best LONG_CANDIDATES by score are polished further, the best KEEP of them climbed.
 LONG_CANDIDATES, KEEP = 8, 3
-MAX_ASSIGNMENTS = 5000
-# Beyond this many assignments (the torus mesh's 64 facets and 4 contacts: 766480) not
-# even the bounds are computed (~0.1 ms each) and there is no facet search.
-MAX_BOUNDED = 50000
+# The diamond and the pebble stop by their bound after 1243-1277; the torus (4 contacts:
+# one score ~50 ms) would score ~5500 and reaches its best (0.0223) within the first 300.
+MAX_ASSIGNMENTS = 1500
 # Polished Q1 values closer than this (relative) count as the same grasp (the mirror
 # images of a symmetric object): KEEP distinct ones are handed on.
 SAME_Q1 = 1e-3
@@ -145,14 +159,72 @@ class FacetSearch:
         return bounds
 
     def assignments(self) -> list[Assignment]:
-        """Every multiset of facets for the contacts, by bound (highest first)."""
+        """Every multiset of facets for the contacts of positive bound, highest first.
+
+        Ties in facet order (lexicographic); all of ``ranked``'s assignments.
+        """
+        return list(self.ranked())
+
+    def _tree(self) -> tuple[list[tuple], np.ndarray, np.ndarray]:
+        """(children, supports, sizes) of the groups: facets 0..F-1, then the merged ones.
+
+        A binary tree by Ward linkage of the facets' normals and centroids (the unit frame:
+        both of size ~1), so a group is facets facing and lying near each other; its
+        support is the largest of its facets' (the support of the union of their W_k).
+        """
+        from scipy.cluster.hierarchy import linkage
+
         count = len(self.shape.facets)
-        rows = np.array(list(itertools.combinations_with_replacement(range(count),
-                                                                     self.contacts)))
-        bounds = self.upper_bounds(rows)
-        order = np.argsort(-bounds, kind="stable")
-        return [Assignment(tuple(int(k) for k in rows[i]), float(bounds[i])) for i in order
-                if bounds[i] > 0]
+        children, supports = [()] * count, list(self.supports)
+        sizes = [1] * count
+        if count > 1:
+            merges = linkage(np.hstack([self.normals, self.centroids]), "ward")
+            for first, second in merges[:, :2].astype(int):
+                children.append((int(first), int(second)))
+                supports.append(np.maximum(supports[first], supports[second]))
+                sizes.append(sizes[first] + sizes[second])
+        return children, np.array(supports), np.array(sizes)
+
+    def ranked(self, counts: dict | None = None) -> Iterator[Assignment]:
+        """Yield the assignments of positive bound, highest bound first (branch and bound).
+
+        A node is a multiset of groups (``_tree``), one per contact; it stands for every
+        assignment with each contact's facet in its group, and its bound (that of the
+        groups' supports, as ``upper_bounds``) is at least each of theirs: a contact on
+        any facet of a group has its wrenches in the union of the group's W_k. A node is
+        split at its largest group g (m contacts on it) into the multisets of m of g's
+        children: these partition its assignments, each has exactly m contacts under g.
+        Nodes come off the heap highest bound first (at equal bound, nodes before
+        assignments, assignments in facet order), so an assignment is yielded only when
+        no node left holds one of higher bound: the order of ``upper_bounds`` over all
+        of them, computing only the bounds of the nodes split. ``counts`` (if given)
+        gets "bounds computed" and, when the caller stops, "highest bound left".
+        """
+        children, supports, sizes = self._tree()
+        root = (len(children) - 1,) * self.contacts
+        heap = [(-float(supports[root[0]].min()), 0, root)]
+        computed = 1
+        try:
+            while heap and heap[0][0] < 0:
+                negative, leaf, groups = heapq.heappop(heap)
+                if leaf:
+                    yield Assignment(groups, -negative)
+                    continue
+                split = max(groups, key=lambda g: (sizes[g], g))
+                rest = tuple(g for g in groups if g != split)
+                nodes = [tuple(sorted(rest + part)) for part in
+                         itertools.combinations_with_replacement(children[split],
+                                                                 len(groups) - len(rest))]
+                bounds = np.max(supports[np.array(nodes)], axis=1).min(axis=1)
+                computed += len(nodes)
+                for node, bound in zip(nodes, bounds):
+                    if bound > 0:
+                        heapq.heappush(heap, (-float(bound), int(max(sizes[list(node)]) == 1),
+                                              node))
+        finally:
+            if counts is not None:
+                counts["bounds computed"] = computed
+                counts["highest bound left"] = max(0.0, -heap[0][0]) if heap else 0.0
 
     # -- grasps on an assignment -------------------------------------------------------
 
@@ -207,13 +279,22 @@ class FacetSearch:
             assignment.q1, assignment.parameters = float(-found.fun), found.x
 
     def best(self, should_stop: Callable[[], bool]) -> tuple[list[Assignment], dict]:
-        """Return up to KEEP polished assignments (best first) and the search's counts."""
-        ranked = self.assignments()
-        incumbent, scored = 0.0, []
-        for assignment in ranked[:MAX_ASSIGNMENTS]:
-            if should_stop():
-                break
-            if assignment.bound > incumbent:
+        """Return up to KEEP polished assignments (best first) and the search's counts.
+
+        Assignments come from ``ranked``, highest bound first; the search ends at the first
+        whose bound is not above the best score (none left could beat it), after
+        MAX_ASSIGNMENTS scored, or on ``should_stop``. "highest bound left" is then a bound
+        on the exact Q1 of every grasp on an unscored assignment.
+        """
+        counts = {"assignments": comb(len(self.shape.facets) + self.contacts - 1,
+                                      self.contacts)}
+        incumbent, scored, left = 0.0, [], 0.0
+        with contextlib.closing(self.ranked(counts)) as ranked:
+            for assignment in ranked:
+                if should_stop() or assignment.bound <= incumbent \
+                        or len(scored) == MAX_ASSIGNMENTS:
+                    left = assignment.bound  # taken off the heap, not scored
+                    break
                 self.polish(assignment, SHORT_POLISH)
                 scored.append(assignment)
                 incumbent = max(incumbent, assignment.q1)
@@ -227,11 +308,8 @@ class FacetSearch:
             if len(kept) < KEEP and assignment.q1 > 0 and all(
                     abs(assignment.q1 - other.q1) > SAME_Q1 * other.q1 for other in kept):
                 kept.append(assignment)
-        counts = {"assignments": comb(len(self.shape.facets) + self.contacts - 1,
-                                      self.contacts),
-                  "bound above 0": len(ranked), "scored": len(scored),
-                  "unscored, bound above the best": sum(
-                      a.bound > incumbent for a in ranked[MAX_ASSIGNMENTS:])}
+        counts["scored"] = len(scored)
+        counts["highest bound left"] = max(counts["highest bound left"], left)
         return kept, counts
 
     def grasp(self, assignment: Assignment, like: "Grasp") -> "Grasp":
@@ -254,7 +332,7 @@ def best_on_facets(search: "Search", climb: Callable[["Evaluation"], "Evaluation
                    ) -> "Evaluation | None":
     """Return the best certified grasp (by exact Q1) of the facet search, or None.
 
-    None also without a search (more than MAX_BOUNDED assignments). Each kept
+    None when none is certified (or cancelled). Each kept
     assignment's grasp is certified (``search.evaluate``), climbed by the algorithm's
     trust-region steps (``climb``: they raise the certified bound and leave the
     Nelder-Mead optimum, 0.131 -> 0.146 on the diamond) and polished again from the
@@ -263,10 +341,6 @@ def best_on_facets(search: "Search", climb: Callable[["Evaluation"], "Evaluation
     (``search.facet_counts``).
     """
     problem = search.problem
-    count = comb(len(search.shape.facets) + problem.contacts - 1, problem.contacts)
-    if count > MAX_BOUNDED:
-        search.facet_counts = {"assignments": count, "skipped: more than": MAX_BOUNDED}
-        return None
     finder = FacetSearch(search.shape, problem.contacts, search.base, search.weight,
                          problem.friction_coefficient)
     kept, search.facet_counts = finder.best(search.stop_requested)

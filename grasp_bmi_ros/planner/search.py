@@ -180,11 +180,11 @@ def binary_search(search: "Search", iterations: int) -> None:
     1 cannot converge and can prove nothing either. r counts as feasible when Algorithm 1
     converges, or when trust-region steps from the best grasp (``TrustRegionStep``) reach
     a grasp certified at r: either way a grasp shows it. On a faceted object the facet
-    search (``facet_search``) chooses the facets first. With a robot there is no
-    Algorithm 1 step (see the code).
+    search (``facet_search``) chooses the facets first. With a robot, and from the facet
+    search's grasp, there is no Algorithm 1 step (see the code).
     """
     best = search.current
-    step = None
+    step = found = None
     if search.faceted:
         # As in the alternation, the facet search first: the bracket then starts from the
         # best facets it finds rather than from the start's.
@@ -198,7 +198,9 @@ def binary_search(search: "Search", iterations: int) -> None:
     # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
     # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
     # the climb alone, and r counts as feasible when it reaches a grasp certified at r.
-    with_bmi = search.posture is None
+    # The same from the facet search's grasp: on the pebble its SDPs took 2-6 s each and
+    # left rank gaps of 25-84 after 7 (the diamond: 15-18 after 15), 70 s per r for nothing.
+    with_bmi = search.posture is None and found is None
     if with_bmi:
         program, geometry, certificate = quality_program(search, radius=best.radius)
         relaxation = SemidefiniteRelaxation(program)
