@@ -9,8 +9,9 @@
 * Fig. 18-20: 3 contacts on a diamond (a brilliant-cut polyhedron, 25 facets), binary
   search (Algorithm 3) and alternation from several start seeds and problem seeds; the
   facets the contacts lie on are listed before and after.
-* The same on config/pebble.yaml (24 facets, no symmetry), whose reference grasp comes
-  from a differential-evolution search over the whole surface (``surface_reference``).
+* The same on config/pebble.yaml (24 facets, no symmetry) and on the torus mesh of
+  config/torus.yaml (64 facets, 4 contacts, here on 4-edge pyramids), whose reference
+  grasps come from bench/reference_q1.py (stored in bench/references/).
 * Fig. 21-23: the IRB140 + 3-finger hand on the 4 cm can of
   config/robot_cylinder_linearized.yaml (its wrench weights, and the identity), both
   algorithms from a grasp near its +y tip: plan() on the same can cut to its tip half
@@ -41,7 +42,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.grasp.quality import (canonical_cone_edges, exact_q1, linearized_cone_edges,
                                          primitive_wrenches)
-from grasp_bmi_ros.planner import plan, problem_from_dict
+from grasp_bmi_ros.planner import facet_search, plan, problem_from_dict
 from grasp_bmi_ros.planner.optimization import optimize
 from grasp_bmi_ros.plot_history import plot_q1_history
 from grasp_bmi_ros.plotting import plot_grasp
@@ -76,68 +77,29 @@ def diamond_reference_q1(problem):
     return exact_q1(primitive_wrenches(points, edges, np.zeros(3))).value
 
 
-# The best 3-contact grasp of the pebble we know of: ``surface_reference`` (seeds 0 and 1,
-# 120 generations each, ~5 minutes), run once outside this bench, independently of the
-# optimiser. Its angles (t, p, s) per contact; the bench recomputes its exact Q1.
-PEBBLE_REFERENCE_ANGLES = [[0.74556, 5.00845, 0.77361], [1.17312, 2.22251, 0.30358],
-                           [2.74473, 0.54176, 1.35079]]
-
-
 def pebble():
     """Return config/pebble.yaml: 24 triangular facets, no symmetry."""
     return yaml.safe_load((ROOT / "config" / "pebble.yaml").read_text())
 
 
-def surface_reference(data, seeds=(0, 1, 2), maxiter=150):
-    """Best exact Q1 of differential evolution over the whole surface, then Nelder-Mead.
+def torus():
+    """Return config/torus.yaml on 4-edge pyramids (the facet search's cones)."""
+    data = yaml.safe_load((ROOT / "config" / "torus.yaml").read_text())
+    return {**data, "cone": "linearized", "cone_edges": 4}
 
-    Independent of the optimiser and of its facet search: no facets are chosen and no
-    SOS or BMI is used. Contact i is the ray from the object's centre at polar/azimuth
-    (t, p) where it leaves the hull, moved to the nearest admissible point
-    (``shape.project``), its pyramid turned by s about the normal; exact Q1 by qhull in
-    the world frame. Returns (best Q1, its angles (t, p, s) per contact).
+
+def stored_reference(name, data):
+    """Exact Q1 (quality.exact_q1) of bench/references/NAME.json, and the file's record.
+
+    The grasps of bench/reference_q1.py (run outside this bench, independently of the
+    optimiser): world points and cone edges; the Q1 is recomputed here by the package.
     """
-    negative_q1 = _surface_q1(data)
+    record = json.loads((ROOT / "bench" / "references" / f"{name}.json").read_text())
     problem = problem_from_dict(data, base_dir=ROOT / "config")
-    spin = 2 * np.pi / problem.cone_edges
-    bounds = [(0.0, np.pi), (0.0, 2 * np.pi), (0.0, spin)] * problem.contacts
-    best = None
-    for seed in seeds:
-        rough = differential_evolution(negative_q1, bounds, seed=seed, maxiter=maxiter,
-                                       popsize=15, tol=1e-10, polish=False)
-        fine = minimize(negative_q1, rough.x, method="Nelder-Mead",
-                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 5000})
-        if best is None or fine.fun < best.fun:
-            best = fine
-    return -best.fun, best.x.reshape(-1, 3)
-
-
-def _surface_q1(data):
-    """-Q1 of ``surface_reference``'s angles (t, p, s) per contact."""
-    problem = problem_from_dict(data, base_dir=ROOT / "config")
-    shape, pose = problem.object.shape, problem.object.pose
-    planes, offsets = shape.halfspaces
-    centre = shape.center
-    base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-
-    def grasp(angles):
-        t, p, s = angles.reshape(-1, 3).T
-        rays = np.column_stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
-        along = rays @ planes.T
-        reach = np.where(along > 1e-12, (offsets - planes @ centre) / np.maximum(along, 1e-12),
-                         np.inf).min(axis=1)
-        points, normals = shape.project(centre + reach[:, None] * rays)
-        edges = [(Rotation.align_vectors([n], [[0.0, 0.0, 1.0]])[0]
-                  * Rotation.from_euler("z", spin)).apply(base) for n, spin in zip(normals, s)]
-        return points, normals, edges
-
-    def negative_q1(angles):
-        points, _, edges = grasp(angles)
-        wrenches = primitive_wrenches(pose.to_world(points),
-                                      [pose.vector_to_world(e) for e in edges], pose.position)
-        return -exact_q1(wrenches, problem.wrench_weights).value
-
-    return negative_q1
+    wrenches = primitive_wrenches(np.array(record["points"]),
+                                  [np.array(e) for e in record["edges"]],
+                                  problem.object.pose.position)
+    return exact_q1(wrenches, problem.wrench_weights).value, record
 
 
 def robot_can(config="robot_cylinder_linearized.yaml"):
@@ -243,10 +205,11 @@ def _millimetres(values):
     return ", ".join(f"{1e3 * v:.0f}" for v in values)
 
 
-def table(runs, reference, searched, pebble_reference, command):
+def table(runs, reference, searched, stored, command):
     """Return the section's markdown.
 
-    ``runs``: (experiment, method, problem seed, reference, ``run()``'s tuple).
+    ``runs``: (experiment, method, problem seed, reference, ``run()``'s tuple);
+    ``stored``: name -> ``stored_reference()``.
     """
     best, angles = searched
     lines = [
@@ -295,24 +258,38 @@ def table(runs, reference, searched, pebble_reference, command):
         "the pyramids' spins as its variables) over every facet triple, 33 minutes, "
         "run once outside this bench; its grasp is stored in the bench "
         "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.",
-        f"- Pebble (config/pebble.yaml, 24 facets): {pebble_reference:.5f}: differential "
-        "evolution of the exact Q1 over the whole surface (each contact a ray from the "
-        "centre, where it leaves the hull moved to the nearest admissible point, and its "
-        "pyramid's spin: no facets chosen; ``surface_reference``), seeds 0 and 1, 120 "
-        "generations each, then Nelder-Mead; run once outside this bench (~5 min), its "
-        "grasp stored (PEBBLE_REFERENCE_ANGLES) and its exact Q1 recomputed here.", "",
+        *[_reference_text(name, value, record) for name, (value, record)
+          in stored.items()], "",
         f"Diamond contact facets, start -> end: {facets}.", "",
         "On faceted objects both methods first run the facet search "
-        "(grasp_bmi_ros/planner/facet_search.py: every facet assignment bounded, those that "
-        "could beat the best so far scored by Nelder-Mead on the exact Q1, the best climbed "
-        "by Algorithm 2's steps and polished) and return the verified grasp of best exact "
-        f"Q1 with its own SOS bound. Its counts: {'; '.join(searches)}.", "",
+        "(grasp_bmi_ros/planner/facet_search.py: a branch and bound over groups of facets "
+        "yields the facet assignments by a sound upper bound of their Q1; those whose bound "
+        "is above the best so far are scored by Nelder-Mead on the exact Q1, at most "
+        f"{facet_search.MAX_ASSIGNMENTS}; the best are climbed by Algorithm 2's steps and "
+        "polished; binary search then bisects with climbs alone, no Algorithm 1) and return "
+        "the verified grasp of best exact Q1 with its own SOS bound. The search never sees "
+        "the start. Its counts ('highest bound left': no grasp on an unscored assignment "
+        f"has a higher Q1): {'; '.join(searches)}.", "",
         "Times are optimize() alone, from the start grasp (its plan() is not counted). "
         "Pictures: "
         "bench/out/optimization_{sphere,diamond}_{initial,optimized,q1}.png. The robot's "
         "can (Fig. 21-23): the next section.",
     ]
     return "\n".join(lines)
+
+
+def _reference_text(name, value, record):
+    """Return the line on a reference of bench/reference_q1.py."""
+    how = {"exhaustive": "every facet multiset optimised by Nelder-Mead from the corners' "
+                         "mean, the best by that score again from random starts",
+           "descent": "from random facet sets, each contact moved to the facet that "
+                      "raises the Nelder-Mead optimum most, until no move helps"}
+    return (f"- {name.capitalize()} ({record['config']}): {value:.5f} on facets "
+            f"{record['facets']}: bench/reference_q1.py {name} ({how[record['method']]}; "
+            f"its own contact parametrisation, pyramids and qhull Q1, no package optimiser "
+            f"code; {record['tried']} {record['unit']}, {record['cpu_seconds'] / 60:.0f} min "
+            "CPU), run once outside this bench; its grasp is stored in "
+            f"bench/references/{name}.json and its exact Q1 recomputed here.")
 
 
 def robot_start(tip, seed, tries=12):
@@ -411,6 +388,10 @@ def main(argv=None):
                              "(default %(default)s)")
     parser.add_argument("--search-seeds", default="0,1:2",
                         help="the same for binary search (default %(default)s)")
+    parser.add_argument("--mesh-seeds", default="0,1,2",
+                        help="the same for the torus mesh's alternation (default %(default)s)")
+    parser.add_argument("--mesh-search-seeds", default="0",
+                        help="the same for the torus mesh's binary search (default %(default)s)")
     parser.add_argument("--robot-iterations", type=int, default=40,
                         help="alternation iterations on the robot's can (default %(default)s)")
     parser.add_argument("--robot-search-iterations", type=int, default=3,
@@ -440,21 +421,25 @@ def main(argv=None):
             ("the same sphere, nonlinear cones", "alternation", 0, sphere_best,
              run("sphere_nonlinear", nonlinear, "alternation", args.iterations, None))]
     d_reference = diamond_reference_q1(problem_from_dict(diamond()))
-    p_reference = -_surface_q1(pebble())(np.array(PEBBLE_REFERENCE_ANGLES).ravel())
+    stored = {name: stored_reference(name, data()) for name, data in
+              (("pebble", pebble), ("torus", torus))}
     objects = [("3 contacts, diamond, 25 facets (Fig. 18-20)", "diamond", diamond(),
-                d_reference),
-               ("3 contacts, pebble, 24 facets", "pebble", pebble(), p_reference)]
-    for title, name, data, ref in objects:
-        for index, (seed, problem_seed) in enumerate(_seeds(args.search_seeds)):
+                d_reference, args.search_seeds, args.diamond_seeds),
+               ("3 contacts, pebble, 24 facets", "pebble", pebble(), stored["pebble"][0],
+                args.search_seeds, args.diamond_seeds),
+               ("4 contacts, torus mesh, 64 facets, 4-edge pyramids", "torus", torus(),
+                stored["torus"][0], args.mesh_search_seeds, args.mesh_seeds)]
+    for title, name, data, ref, search_seeds, seeds in objects:
+        for index, (seed, problem_seed) in enumerate(_seeds(search_seeds)):
             runs.append((title, "binary search", problem_seed, ref,
                          run(name, data, "binary-search", args.search_iterations,
                              figures if index == 0 and name == "diamond" else None,
                              seed=seed, problem_seed=problem_seed)))
-        for seed, problem_seed in _seeds(args.diamond_seeds):
+        for seed, problem_seed in _seeds(seeds):
             runs.append((title, "alternation", problem_seed, ref,
                          run(name, data, "alternation", args.diamond_iterations, None,
                              seed=seed, problem_seed=problem_seed)))
-    body = table(runs, reference, searched, p_reference, command.strip())
+    body = table(runs, reference, searched, stored, command.strip())
     print(body)
     if args.out != "-":
         write_section(args.out, "optimization", body)

@@ -125,7 +125,7 @@ class Surface:
 
 
 def exhaustive(surface, deadline):
-    """The module docstring's exhaustive search; returns (Q1, facets, parameters, tried)."""
+    """Run the exhaustive search (module docstring); return (Q1, facets, parameters, tried)."""
     count = len(surface.corners)
     scored = []
     for facets in itertools.combinations_with_replacement(range(count), surface.contacts):
@@ -136,6 +136,7 @@ def exhaustive(surface, deadline):
     scored.sort(key=lambda row: -row[0])
     rng = np.random.default_rng(1)
     best = scored[0]
+    print(f"screened {len(scored)}: {best[0]:.6f} on {best[1]}", file=sys.stderr, flush=True)
     for q1, facets, x in scored[:TOP]:
         for restart in range(RESTARTS + 1):
             if time.process_time() > deadline:
@@ -144,11 +145,12 @@ def exhaustive(surface, deadline):
             found = surface.local(facets, begin, REFINE)
             if found[0] > best[0]:
                 best = (found[0], facets, found[1])
+                print(f"{best[0]:.6f} on {facets}", file=sys.stderr, flush=True)
     return (*best, len(scored))
 
 
 def descent(surface, deadline):
-    """The module docstring's descent over facets; returns (Q1, facets, parameters, starts)."""
+    """Run the module docstring's descent over facets; return (Q1, facets, parameters, starts)."""
     rng = np.random.default_rng(2)
     count = len(surface.corners)
     best, starts = (-np.inf, None, None), 0
@@ -201,9 +203,12 @@ def main(argv=None):
     started = time.process_time()
     q1, facets, parameters, tried = method(surface, started + args.seconds)
     points, edges = surface.grasp(facets, parameters)
-    print(json.dumps({"case": args.case, "q1": q1, "facets": [int(k) for k in facets],
+    unit = "multisets screened" if method is exhaustive else "starts"
+    print(json.dumps({"case": args.case, "config": f"config/{name}", "method": method.__name__,
+                      "changes": changes, "q1": q1, "facets": [int(k) for k in facets],
                       "points": points.tolist(), "edges": [e.tolist() for e in edges],
-                      "tried": tried, "cpu_seconds": time.process_time() - started}))
+                      "tried": tried, "unit": unit,
+                      "cpu_seconds": time.process_time() - started}))
 
 
 if __name__ == "__main__":

@@ -1,5 +1,7 @@
 """The facet search's branch and bound: the same order as the bounds of all assignments."""
 
+import copy
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -7,8 +9,10 @@ import numpy as np
 import pytest
 
 from grasp_bmi_ros.planner import load_problem, plan
+import grasp_bmi_ros.planner.search as search_module
+from grasp_bmi_ros.planner import facet_search as facet_search_module
 from grasp_bmi_ros.planner.facet_search import FacetSearch
-from grasp_bmi_ros.planner.optimization import Search
+from grasp_bmi_ros.planner.optimization import Search, optimize
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 
@@ -47,9 +51,39 @@ def test_on_the_torus_no_assignment_left_behind_has_a_higher_bound():
     facets = [a.facets for a in first]
     assert len(set(facets)) == 200 and all(list(f) == sorted(f) for f in facets)
     assert finder.upper_bounds(np.array(facets)) == pytest.approx(bounds, abs=0)
-    sample = np.sort(np.random.default_rng(0).integers(0, len(finder.shape.facets),
-                                                        size=(50000, 4)), axis=1)
+    rng = np.random.default_rng(0)
+    sample = np.sort(rng.integers(0, len(finder.shape.facets), size=(50000, 4)), axis=1)
     sample_bounds = finder.upper_bounds(sample)
     above = {tuple(int(k) for k in row) for row, b in zip(sample, sample_bounds)
              if b > bounds[-1]}
     assert above and above <= set(facets)
+
+
+def test_a_mesh_ends_at_the_same_q1_from_three_starts(monkeypatch):
+    # The facet search never sees the start: it runs once here and is reused for the
+    # other starts; fewer assignments and one grasp climbed, by fewer steps, keep this
+    # test to seconds.
+    monkeypatch.setattr(search_module, "CLIMB_STEPS", 2)
+    monkeypatch.setattr(facet_search_module, "MAX_ASSIGNMENTS", 40)
+    monkeypatch.setattr(facet_search_module, "LONG_CANDIDATES", 2)
+    monkeypatch.setattr(facet_search_module, "KEEP", 1)
+    best, found = FacetSearch.best, []
+
+    def once(self, should_stop):
+        found[:] = found or [best(self, should_stop)]
+        return copy.deepcopy(found[0])  # best_on_facets polishes the kept assignments
+
+    monkeypatch.setattr(FacetSearch, "best", once)
+    # A wedge (8 facets, 4 contacts) on 4-edge pyramids, as the facet search scores them.
+    problem = dataclasses.replace(load_problem(CONFIG / "mesh.yaml"), cone="linearized")
+    starts, ends = [], []
+    for seed in (0, 1, 2):
+        start = plan(dataclasses.replace(problem, seed=seed))
+        result = optimize(problem, "alternation", iterations=3, start=start)
+        assert result.status == "converged" and not result.verification["reasons"]
+        assert 0 < result.q1_lower_bound <= result.q1
+        starts.append(start.q1)
+        ends.append(result.q1)
+    assert len(set(starts)) == 3
+    assert min(ends) > 1.5 * max(starts)
+    assert max(ends) <= 1.02 * min(ends), ends

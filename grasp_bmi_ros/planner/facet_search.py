@@ -254,10 +254,17 @@ class FacetSearch:
         """Exact Q1 (signed: negative outside) of the grasp, minus the outside penalty."""
         points, _, edges, outside = self.grasp_parts(facets, parameters)
         wrenches = np.concatenate([edges, np.cross(points[:, None, :], edges)], axis=2)
+        wrenches = wrenches.reshape(-1, 6) @ self.root
         try:
-            hull = ConvexHull(wrenches.reshape(-1, 6) @ self.root)
-        except QhullError:  # flat: no contact torque spans the 6th direction
-            return -1.0 - OUTSIDE_PENALTY * outside
+            # Without qhull's pre-merging (Q0) a hull costs 0.15 ms, not 0.4: over 40000
+            # Nelder-Mead points of the diamond the offsets agreed to 1e-15, and where Q0
+            # fails (0.2% of them, beyond the 1.8% flat for both) the default decides.
+            hull = ConvexHull(wrenches, qhull_options="Q0")
+        except QhullError:
+            try:
+                hull = ConvexHull(wrenches)
+            except QhullError:  # flat: no contact torque spans the 6th direction
+                return -1.0 - OUTSIDE_PENALTY * outside
         return float(np.min(-hull.equations[:, -1])) - OUTSIDE_PENALTY * outside
 
     def polish(self, assignment: Assignment, evaluations: int) -> None:
