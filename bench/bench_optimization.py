@@ -420,25 +420,30 @@ def main(argv=None):
              run("sphere", SPHERE, "alternation", args.iterations, figures)),
             ("the same sphere, nonlinear cones", "alternation", 0, sphere_best,
              run("sphere_nonlinear", nonlinear, "alternation", args.iterations, None))]
-    d_reference = diamond_reference_q1(problem_from_dict(diamond()))
+    objects = [("3 contacts, diamond, 25 facets (Fig. 18-20)", "diamond", diamond(),
+                args.search_seeds, args.diamond_seeds),
+               ("3 contacts, pebble, 24 facets", "pebble", pebble(), args.search_seeds,
+                args.diamond_seeds),
+               ("4 contacts, torus mesh, 64 facets, 4-edge pyramids", "torus", torus(),
+                args.mesh_search_seeds, args.mesh_seeds)]
+    faceted = []
+    for title, name, data, search_seeds, seeds in objects:
+        for index, (seed, problem_seed) in enumerate(_seeds(search_seeds)):
+            faceted.append((title, "binary search", problem_seed, name,
+                            run(name, data, "binary-search", args.search_iterations,
+                                figures if index == 0 and name == "diamond" else None,
+                                seed=seed, problem_seed=problem_seed)))
+        for seed, problem_seed in _seeds(seeds):
+            faceted.append((title, "alternation", problem_seed, name,
+                            run(name, data, "alternation", args.diamond_iterations, None,
+                                seed=seed, problem_seed=problem_seed)))
+    # Read after the runs: bench/reference_q1.py may still be writing them meanwhile.
     stored = {name: stored_reference(name, data()) for name, data in
               (("pebble", pebble), ("torus", torus))}
-    objects = [("3 contacts, diamond, 25 facets (Fig. 18-20)", "diamond", diamond(),
-                d_reference, args.search_seeds, args.diamond_seeds),
-               ("3 contacts, pebble, 24 facets", "pebble", pebble(), stored["pebble"][0],
-                args.search_seeds, args.diamond_seeds),
-               ("4 contacts, torus mesh, 64 facets, 4-edge pyramids", "torus", torus(),
-                stored["torus"][0], args.mesh_search_seeds, args.mesh_seeds)]
-    for title, name, data, ref, search_seeds, seeds in objects:
-        for index, (seed, problem_seed) in enumerate(_seeds(search_seeds)):
-            runs.append((title, "binary search", problem_seed, ref,
-                         run(name, data, "binary-search", args.search_iterations,
-                             figures if index == 0 and name == "diamond" else None,
-                             seed=seed, problem_seed=problem_seed)))
-        for seed, problem_seed in _seeds(seeds):
-            runs.append((title, "alternation", problem_seed, ref,
-                         run(name, data, "alternation", args.diamond_iterations, None,
-                             seed=seed, problem_seed=problem_seed)))
+    references = {"diamond": diamond_reference_q1(problem_from_dict(diamond())),
+                  **{name: value for name, (value, _) in stored.items()}}
+    runs += [(title, method, problem_seed, references[name], result)
+             for title, method, problem_seed, name, result in faceted]
     body = table(runs, reference, searched, stored, command.strip())
     print(body)
     if args.out != "-":

@@ -42,7 +42,7 @@ from scipy.spatial import ConvexHull, QhullError
 from grasp_bmi_ros.planner import problem_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
-SCREEN, TOP, RESTARTS, REFINE = 150, 120, 6, 3000
+SCREEN, TOP, RESTARTS, REFINE = 100, 60, 4, 2000
 STARTS, MOVE, FINAL = 12, 60, 4000
 
 
@@ -99,10 +99,13 @@ class Surface:
         points, edges = self.grasp(facets, parameters)
         wrenches = np.vstack([np.hstack([e, np.cross(p - self.origin, e)])
                               for p, e in zip(points, edges)])
-        try:
-            hull = ConvexHull(wrenches)
+        try:  # without pre-merging first (2.7x faster), with it where that fails
+            hull = ConvexHull(wrenches, qhull_options="Q0")
         except QhullError:
-            return -1.0
+            try:
+                hull = ConvexHull(wrenches)
+            except QhullError:
+                return -1.0
         return float(np.min(-hull.equations[:, -1]))
 
     def start(self, facets, rng=None):

@@ -31,9 +31,10 @@ facets (multisets: two contacts may share a facet):
 3. A score. Assignments are taken in that order and scored by Nelder-Mead on the exact
    Q1 (qhull, the problem's weight) over the contacts' places on their polygons and the
    pyramids' spins, SHORT_POLISH evaluations from the centroids, until one's bound is not
-   above the best score so far. That pruning is sound: every grasp on an assignment not
-   scored (and on every node not split) has its exact Q1 at most its bound, so at most a
-   grasp already found. The scores themselves are local (Nelder-Mead from one start):
+   above the best score so far. That pruning is sound: the assignments not scored, and
+   those in nodes never split, have bounds at most that one's, so no grasp on them has
+   an exact Q1 above a grasp already scored. The scores themselves are local (Nelder-Mead
+   from one start):
    an assignment scored below its best grasp can be missed, which is why the best
    LONG_CANDIDATES are searched further. On the diamond fewer evaluations (20) ranked
    its best assignments 73rd and lower; 40 ranked one 5th. At most MAX_ASSIGNMENTS are
