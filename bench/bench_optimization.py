@@ -259,7 +259,12 @@ def table(runs, reference, searched, stored, command):
         "run once outside this bench; its grasp is stored in the bench "
         "(DIAMOND_REFERENCE_*) and its exact Q1 recomputed here.",
         *[_reference_text(name, value, record) for name, (value, record)
-          in stored.items()], "",
+          in stored.items()],
+        "- An earlier pebble reference, differential evolution of the exact Q1 over the "
+        "whole surface (each contact a ray from the centre moved onto the nearest "
+        "admissible point; seeds 0 and 1, 120 generations, ~5 min), found 0.00837: below "
+        "what the optimiser finds, so it showed nothing.", "",
+        "End Q1 against the reference: " + "; ".join(_against(runs)) + ".", "",
         f"Diamond contact facets, start -> end: {facets}.", "",
         "On faceted objects both methods first run the facet search "
         "(grasp_bmi_ros/planner/facet_search.py: a branch and bound over groups of facets "
@@ -276,6 +281,19 @@ def table(runs, reference, searched, stored, command):
         "can (Fig. 21-23): the next section.",
     ]
     return "\n".join(lines)
+
+
+def _against(runs):
+    """Per experiment: its end Q1s over the reference, above or below it, said plainly."""
+    ends = {}
+    for name, _, _, ref, run in runs:
+        ends.setdefault((name, ref), []).append(run[2].q1)
+    lines = []
+    for (name, ref), values in ends.items():
+        low, high = (100 * (v / ref - 1) for v in (min(values), max(values)))
+        where = "above" if low > 0 else "below" if high < 0 else "around"
+        lines.append(f"{name}: {where} it ({low:+.1f}% to {high:+.1f}%)")
+    return lines
 
 
 def _reference_text(name, value, record):

@@ -28,6 +28,7 @@ prints the best Q1, its facets and the grasp (points, spins) as JSON, with the r
 """
 
 import argparse
+import functools
 import itertools
 import json
 import sys
@@ -127,8 +128,11 @@ class Surface:
         return -found.fun, found.x
 
 
-def exhaustive(surface, deadline):
-    """Run the exhaustive search (module docstring); return (Q1, facets, parameters, tried)."""
+def exhaustive(surface, deadline, top=TOP, restarts=RESTARTS):
+    """Run the exhaustive search (module docstring); return (Q1, facets, parameters, tried).
+
+    ``top`` and ``restarts``: TOP and RESTARTS.
+    """
     count = len(surface.corners)
     scored = []
     for facets in itertools.combinations_with_replacement(range(count), surface.contacts):
@@ -140,8 +144,8 @@ def exhaustive(surface, deadline):
     rng = np.random.default_rng(1)
     best = scored[0]
     print(f"screened {len(scored)}: {best[0]:.6f} on {best[1]}", file=sys.stderr, flush=True)
-    for q1, facets, x in scored[:TOP]:
-        for restart in range(RESTARTS + 1):
+    for q1, facets, x in scored[:top]:
+        for restart in range(restarts + 1):
             if time.process_time() > deadline:
                 return (*best, len(scored))
             begin = x if restart == 0 else surface.start(facets, rng)
@@ -172,8 +176,11 @@ def descent(surface, deadline):
                     begin = _moved(surface, facets, x, i, k)
                     options.append((*surface.local(trial, begin, MOVE), trial))
                 value, y, trial = max(options, key=lambda row: row[0])
-                if value > q1 + 1e-9:
-                    q1, x, facets, moved = value, y, trial, True
+                # A move changes a facet; staying only carries on the local search.
+                if value > q1:
+                    q1, x = value, y
+                    moved = moved or trial != facets
+                    facets = trial
         q1, x = surface.local(facets, x, FINAL)
         print(f"start {starts}: {q1:.6f} on {facets}", file=sys.stderr, flush=True)
         if q1 > best[0]:
@@ -199,15 +206,24 @@ def main(argv=None):
     parser.add_argument("case", choices=sorted(CASES))
     parser.add_argument("--seconds", type=float, default=3600.0,
                         help="CPU-time budget (default %(default)s)")
+    parser.add_argument("--top", type=int, default=TOP,
+                        help="exhaustive: multisets refined (default %(default)s)")
+    parser.add_argument("--restarts", type=int, default=RESTARTS,
+                        help="exhaustive: random starts per refined one (default %(default)s)")
     args = parser.parse_args(argv)
     name, changes, method = CASES[args.case]
+    if method is exhaustive:
+        method = functools.partial(exhaustive, top=args.top, restarts=args.restarts)
     data = {**yaml.safe_load((ROOT / "config" / name).read_text()), **changes}
     surface = Surface(data)
     started = time.process_time()
     q1, facets, parameters, tried = method(surface, started + args.seconds)
     points, edges = surface.grasp(facets, parameters)
-    unit = "multisets screened" if method is exhaustive else "starts"
-    print(json.dumps({"case": args.case, "config": f"config/{name}", "method": method.__name__,
+    exhaustively = CASES[args.case][2] is exhaustive
+    unit = "multisets screened" if exhaustively else "starts"
+    settings = {"top": args.top, "restarts": args.restarts} if exhaustively else {}
+    print(json.dumps({"case": args.case, "config": f"config/{name}",
+                      "method": CASES[args.case][2].__name__, **settings,
                       "changes": changes, "q1": q1, "facets": [int(k) for k in facets],
                       "points": points.tolist(), "edges": [e.tolist() for e in edges],
                       "tried": tried, "unit": unit,
