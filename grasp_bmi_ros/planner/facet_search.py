@@ -203,7 +203,7 @@ class FacetSearch:
         """
         children, supports, sizes = self._tree()
         root = (len(children) - 1,) * self.contacts
-        heap = [(-float(supports[root[0]].min()), 0, root)]
+        heap = [(-float(supports[root[0]].min()), int(len(children) == 1), root)]
         computed = 1
         try:
             while heap and heap[0][0] < 0:
