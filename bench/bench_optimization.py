@@ -389,6 +389,58 @@ def robot_table(rows, seeds, command):
     return "\n".join(lines)
 
 
+def surface_reference(data, seeds=(0, 1, 2), maxiter=150):
+    """Best exact Q1 of differential evolution over the whole surface, then Nelder-Mead.
+
+    The robot box's whole-surface reference. Independent of the optimiser and of its
+    facet search: no facets are chosen and no SOS or BMI is used. Contact i is the ray from the object's centre at polar/azimuth
+    (t, p) where it leaves the hull, moved to the nearest admissible point
+    (``shape.project``), its pyramid turned by s about the normal; exact Q1 by qhull in
+    the world frame. Returns (best Q1, its angles (t, p, s) per contact).
+    """
+    negative_q1 = _surface_q1(data)
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    spin = 2 * np.pi / problem.cone_edges
+    bounds = [(0.0, np.pi), (0.0, 2 * np.pi), (0.0, spin)] * problem.contacts
+    best = None
+    for seed in seeds:
+        rough = differential_evolution(negative_q1, bounds, seed=seed, maxiter=maxiter,
+                                       popsize=15, tol=1e-10, polish=False)
+        fine = minimize(negative_q1, rough.x, method="Nelder-Mead",
+                        options={"xatol": 1e-9, "fatol": 1e-12, "maxiter": 5000})
+        if best is None or fine.fun < best.fun:
+            best = fine
+    return -best.fun, best.x.reshape(-1, 3)
+
+
+def _surface_q1(data):
+    """-Q1 of ``surface_reference``'s angles (t, p, s) per contact."""
+    problem = problem_from_dict(data, base_dir=ROOT / "config")
+    shape, pose = problem.object.shape, problem.object.pose
+    planes, offsets = shape.halfspaces
+    centre = shape.center
+    base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
+
+    def grasp(angles):
+        t, p, s = angles.reshape(-1, 3).T
+        rays = np.column_stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
+        along = rays @ planes.T
+        reach = np.where(along > 1e-12, (offsets - planes @ centre) / np.maximum(along, 1e-12),
+                         np.inf).min(axis=1)
+        points, normals = shape.project(centre + reach[:, None] * rays)
+        edges = [(Rotation.align_vectors([n], [[0.0, 0.0, 1.0]])[0]
+                  * Rotation.from_euler("z", spin)).apply(base) for n, spin in zip(normals, s)]
+        return points, normals, edges
+
+    def negative_q1(angles):
+        points, _, edges = grasp(angles)
+        wrenches = primitive_wrenches(pose.to_world(points),
+                                      [pose.vector_to_world(e) for e in edges], pose.position)
+        return -exact_q1(wrenches, problem.wrench_weights).value
+
+    return negative_q1
+
+
 def robot_box_reference(data, facets=None, seeds=(0, 1), maxiter=150):
     """Best robot-free exact Q1 on the box: differential evolution, then Nelder-Mead.
 
