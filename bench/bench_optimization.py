@@ -393,10 +393,11 @@ def surface_reference(data, seeds=(0, 1, 2), maxiter=150):
     """Best exact Q1 of differential evolution over the whole surface, then Nelder-Mead.
 
     The robot box's whole-surface reference. Independent of the optimiser and of its
-    facet search: no facets are chosen and no SOS or BMI is used. Contact i is the ray from the object's centre at polar/azimuth
-    (t, p) where it leaves the hull, moved to the nearest admissible point
-    (``shape.project``), its pyramid turned by s about the normal; exact Q1 by qhull in
-    the world frame. Returns (best Q1, its angles (t, p, s) per contact).
+    facet search: no facets are chosen and no SOS or BMI is used. Contact i is the ray
+    from the object's centre at polar/azimuth (t, p) where it leaves the hull, moved to
+    the nearest admissible point (``shape.project``), its pyramid turned by s about the
+    normal; exact Q1 by qhull in the world frame. Returns (best Q1, its angles (t, p, s)
+    per contact).
     """
     negative_q1 = _surface_q1(data)
     problem = problem_from_dict(data, base_dir=ROOT / "config")
