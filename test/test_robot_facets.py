@@ -37,7 +37,8 @@ def test_a_box_beyond_reach_is_proved_ungraspable_finger_by_finger():
     # Every pair is ruled out by its reach bound before any plan: no Algorithm 1 runs.
     assert result.facet_assignments == [] and result.sdp_calls == 0
     assert result.message.count("cannot reach facet") == 3 * 6
-    assert "so no posture within the joint limits grasps this object" in result.message
+    assert "so no posture within the joint limits puts these fingers on the object's " \
+        "admissible polygons" in result.message
     assert "no force-closure grasp exists" not in result.message
 
 
@@ -119,8 +120,53 @@ def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypat
     # The stem's sides as fitted, not aligned (test_scenario): the pads cannot pinch.
     monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
     problem = load_problem(pinch)
-    result = GraspPlanner().plan(problem, facets=(1, 3))
+    real_choice, real_plan = robot_facets.facet_choice, GraspPlanner.plan
+    # Only this assignment to plan, and the BMI choosing facets itself not settling
+    # first (it would prove the whole region at once): the per-assignment path alone.
+    monkeypatch.setattr(robot_facets, "facet_choice", lambda p: dataclasses.replace(
+        real_choice(p), ordered=[(1, 3)]))
+
+    def plan(self, problem, progress=None, should_stop=None, facets=None):
+        if facets == ():
+            from grasp_bmi_ros.planner.synthesis import new_result
+            return new_result(problem)
+        return real_plan(self, problem, progress, should_stop, facets)
+
+    monkeypatch.setattr(GraspPlanner, "plan", plan)
+    result = robot_facets.plan_on_facets(GraspPlanner(), problem)
     assert result.status == Status.INFEASIBLE, result.message
-    claim = robot_facets.assignment_proof(problem, (1, 3))
+    [tried] = result.facet_assignments
+    claim = tried["message"]
+    assert tried["status"] == Status.INFEASIBLE and tried["facets"] == [1, 3]
     assert "left_finger on facet 1, right_finger on facet 3" in claim
+    assert "D = blockdiag(I, J), torques about the object's centre" in claim
     assert "other facets, or a smaller G G', are not ruled out" in claim
+    assert "puts these fingers on the object's admissible polygons" in result.message
+
+
+def test_a_stop_between_two_assignments_is_a_cancellation(monkeypatch):
+    from grasp_bmi_ros.grasp import point_cloud
+
+    pinch = ROOT.parent / "config" / "scenario_pinch.yaml"
+    monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
+    problem = load_problem(pinch)
+    real_choice, real_plan = robot_facets.facet_choice, GraspPlanner.plan
+    monkeypatch.setattr(robot_facets, "facet_choice", lambda p: dataclasses.replace(
+        real_choice(p), ordered=[(1, 3), (3, 1)]))
+    planned = []
+
+    def plan(self, problem, progress=None, should_stop=None, facets=None):
+        if facets == ():
+            from grasp_bmi_ros.planner.synthesis import new_result
+            return new_result(problem)
+        planned.append(facets)
+        return real_plan(self, problem, progress, None, facets)
+
+    monkeypatch.setattr(GraspPlanner, "plan", plan)
+    # Asked once the first assignment is proved: the second is not planned, and one
+    # assignment's proof is not the whole answer.
+    result = robot_facets.plan_on_facets(GraspPlanner(), problem,
+                                         should_stop=lambda: len(planned) >= 1)
+    assert planned == [(1, 3)]
+    assert result.status == Status.CANCELLED, result.message
+    assert "cancelled on request" in result.message

@@ -204,15 +204,17 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
                                                     ASSIGNMENT_ITERATIONS))
     tried, proved, result = [], 0, None
     sdp_calls, solve_seconds = (first.sdp_calls, first.solve_seconds) if first else (0, 0.0)
+    cancelled = False
     for facets in choice.ordered[:MAX_PLANNED]:
         if should_stop is not None and should_stop():
+            cancelled = True
             break
         result = planner.plan(pinned, progress, should_stop, facets=facets)
         sdp_calls += result.sdp_calls
         solve_seconds += result.solve_seconds
         if result.status == Status.INFEASIBLE:
             proved += 1
-            result.message = assignment_proof(problem, facets)
+            result.message = assignment_proof(problem, facets, result.message)
         elif result.status == Status.CONVERGED and contact_facets(choice.frame, result) != facets:
             result.status = Status.NOT_CONVERGED
             result.message = (f"the grasp left facets {list(facets)} (found on "
@@ -224,6 +226,8 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
     if result is None:
         from .synthesis import new_result
         result = new_result(problem)
+    if cancelled:  # between two assignments: the last one's result is not the answer
+        result.status, result.message = Status.CANCELLED, "cancelled on request"
     result.sdp_calls, result.solve_seconds = int(sdp_calls), solve_seconds
     result.facet_assignments = tried
     summary = _summary(choice, tried, proved, result)
@@ -251,14 +255,20 @@ def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
     return tuple(int(np.argmin(row)) for row in distances)
 
 
-def assignment_proof(problem: "Problem", facets: tuple) -> str:
-    """Say what a certified infeasible relaxation of one assignment's plan proves."""
+def assignment_proof(problem: "Problem", facets: tuple, certificate: str) -> str:
+    """Say what a certified infeasible relaxation of one assignment's plan proves.
+
+    ``certificate``: the pinned plan's own message, whose eps, D and torque centre are
+    kept; its "admissible region" is these facets' polygons alone, so it is not kept.
+    """
     fingers = ", ".join(f"{link} on facet {k}"
                         for (link, _), k in zip(problem.robot.contact_faces, facets))
+    terms = certificate[certificate.find("eps = "):].split("; ")[0] \
+        if "eps = " in certificate else f"eps = {problem.epsilon:g}"
     return (f"facets {list(facets)}: the rank relaxation is infeasible (Farkas certificate "
             f"verified): no posture within the joint limits puts {fingers} (admissible "
             f"polygons, normals against the facets') with G G' >= eps D (eq. 8a as posed, "
-            f"eps = {problem.epsilon:g}); other facets, or a smaller G G', are not ruled out")
+            f"{terms}); other facets, or a smaller G G', are not ruled out")
 
 
 def _summary(choice, tried, proved, result):
@@ -275,8 +285,8 @@ def _summary(choice, tried, proved, result):
     if result.status == Status.CONVERGED:
         parts.append(f"grasp on facets {tried[-1]['facets']}")
     if proved == len(choice.ordered):
-        parts.append("so no posture within the joint limits grasps this object with "
-                     "G G' >= eps D (eq. 8a as posed)")
+        parts.append("so no posture within the joint limits puts these fingers on the "
+                     "object's admissible polygons with G G' >= eps D (eq. 8a as posed)")
     return "; ".join(parts) + ": "
 
 
@@ -319,6 +329,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
                                       search.should_stop, search.start, facets), CLIMB_STEPS)
         if found is not None and (best is None or found.q1 > best.q1):
             best = found
+    search.stop_requested()  # a stop during the last climb ends the caller's run too
     search.facet_counts = {"ordered assignments": len(choice.ordered),
                            "start's facets": list(first), "planned": planned or "none",
                            "grasped": grasped or "none"}

@@ -61,7 +61,8 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
     V alone raises the bound those weights certify. So step 2 moves V and L2 together
     (``TrustRegionStep``). On a faceted object, where the steps cannot take a contact off
     its facet, ``facet_search.best_on_facets`` chooses the facets and climbs its grasps
-    (one iteration). Where it returns nothing (too many assignments, none certified,
+    (one iteration); with a robot on a faceted object ``robot_facets.climb_on_facets``
+    does, with the robot's reachable set. Where it returns nothing (none certified,
     cancelled) the climb runs as on other objects.
     """
     if search.robot_on_facets:
@@ -207,9 +208,11 @@ def binary_search(search: "Search", iterations: int) -> None:
             search.record(best)
     # With a robot, Algorithm 1 on this BMI (kinematics and certificate together) took
     # ~30 s per r and never converged on the can of Fig. 21-23: there the step at r is
-    # the climb alone, and r counts as feasible when it reaches a grasp certified at r.
-    # The same from the facet search's grasp: on the pebble its SDPs took 2-6 s each and
-    # left rank gaps of 25-84 after 7 (the diamond: 15-18 after 15), 70 s per r for nothing.
+    # the climb alone: r then only brackets the climbs (a climb that falls short of r
+    # lowers the bracket's top without proving anything about r). The same once the
+    # facet search has returned a grasp (better than the start's or not): on the pebble
+    # its SDPs took 2-6 s each and left rank gaps of 25-84 after 7 (the diamond: 15-18
+    # after 15), 70 s per r for nothing.
     with_bmi = search.posture is None and found is None
     if with_bmi:
         program, geometry, certificate = quality_program(search, radius=best.radius)
