@@ -358,3 +358,17 @@ def test_least_norm_step_is_the_levenberg_marquardt_step_in_either_form(rows, va
     expected = -np.linalg.solve(jacobian.T @ jacobian + damping * np.eye(variables),
                                 jacobian.T @ residual)
     assert np.allclose(_least_norm(jacobian, residual, damping), expected, atol=1e-8)
+
+
+def test_a_lorentz_cone_at_its_tip_steps_its_head_not_into_nan():
+    # |y| has no gradient at y = 0: the step must not divide by it (it gave nan, which
+    # max() in the violation passed over as feasible).
+    program = BilinearProgram()
+    x = program.new_variables(2, "x")
+    program.add_lorentz_cone_constraint([x[0], x[1] * x[1]])
+    program.add_psd_constraint(np.array([[x[0], x[1]], [x[1], x[0]]], dtype=object))
+    polisher = Polisher(program)
+    assert polisher.violation(np.array([np.nan, 0.0])) == np.inf
+    point, _ = polisher.polish(np.array([-0.5, 0.0]))
+    assert point is not None and np.all(np.isfinite(point))
+    assert polisher.violation(point) <= 1e-6

@@ -252,6 +252,49 @@ def test_infeasible_shrunk_circular_cones_prove_nothing_about_pyramids(monkeypat
         return real_solve(relaxation, *args)
 
     monkeypatch.setattr(synthesis, "solve_bmi", circular_infeasible)
+    proofs = []
+    real_proof = GraspPlanner._circumscribing_proof
+    monkeypatch.setattr(GraspPlanner, "_circumscribing_proof",
+                        lambda *args: proofs.append(real_proof(*args)) or proofs[-1])
     result = GraspPlanner().plan(problem)
+    assert [proof.infeasibility_certified for proof in proofs] == [False]
     assert result.status == "converged", result.message
     independent_check(problem, result)
+
+
+def test_pinned_facets_hold_on_the_circular_cones_too():
+    # contact i on facet i of the cube: the circular run keeps the pyramids' pins.
+    normals = None
+    for cone in ("linearized", "nonlinear"):
+        problem = problem_from_dict({"object": OBJECTS["polyhedron"], "cone": cone,
+                                     "attempts": 1})
+        normals = np.array([f.normal for f in problem.object.shape.facets])
+        result = GraspPlanner().plan(problem, facets=(0, 1, 2, 3))
+        assert result.status == "converged", result.message
+        assert [int(np.argmax(normals @ c.normal)) for c in result.contacts] == [0, 1, 2, 3]
+
+
+def test_a_rejected_circular_candidate_is_not_left_in_a_cancelled_result(monkeypatch):
+    # Every circular candidate fails the check, then a stop comes before the pyramids'
+    # run: the result has no grasp, not the rejected one.
+    import dataclasses
+
+    problem = problem_from_dict({"object": OBJECTS["ellipsoid"], "cone": "linearized"})
+    real_verify = synthesis.verify_grasp
+
+    def refusing(*args):
+        verdict = real_verify(*args)
+        return dataclasses.replace(verdict, verification=dict(
+            verdict.verification, reasons=["refused"]))
+
+    monkeypatch.setattr(synthesis, "verify_grasp", refusing)
+    real_solve, runs = synthesis.solve_bmi, []
+
+    def counted(*args):
+        runs.append(args[0])
+        return real_solve(*args)
+
+    monkeypatch.setattr(synthesis, "solve_bmi", counted)
+    result = GraspPlanner().plan(problem, should_stop=lambda: len(runs) >= 2)
+    assert len(runs) == 2 and result.status == "cancelled", result.message
+    assert result.contacts == [] and result.q1 is None and result.verification is None

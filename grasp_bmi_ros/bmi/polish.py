@@ -24,14 +24,14 @@ program and each step only updates numbers.
 
 A QP still costs 0.5-1 ms, most of it interior-point iterations for cones that are not
 active. So a polish first takes Newton steps in numpy on only the rows that bind (the
-equalities, and the inequalities, Lorentz cones and PSD eigenvalues that are violated or
-would be after the step), each the least-norm solution of their linearisation; where
-those stop short (a changing active set, a poor linearisation far from the solution),
-the QPs start again from the same point, so that every polish the QPs finish still
-finishes. Measured (16 seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton
-steps and no QP per plan instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh
-and cube, where most polishes failed, they now succeed from the first relaxation: 1.25
-and 1.06 SDPs per plan instead of 2.5 and 2.4.
+equalities, the Lorentz cones and PSD eigenvalues that are violated, and the
+inequalities that are violated or would be after the step), each the least-norm solution
+of their linearisation; where those stop short (a changing active set, a poor
+linearisation far from the solution), the QPs start again from the same point, so that
+every polish the QPs finish still finishes. Measured (16 seeds each, warm planner, CPU):
+on the nonlinear sphere 6 Newton steps and no QP per plan instead of 5 QPs, polish 3.2
+-> 1.3 ms; on the nonlinear mesh and cube, where most polishes failed, they now succeed
+from the first relaxation: 1.25 and 1.06 SDPs per plan instead of 2.5 and 2.4.
 
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
@@ -189,7 +189,8 @@ class Polisher:
         for first, length, size in self._psd:
             matrix = svec_to_matrix(values[first:first + length], size)
             worst.append(-np.linalg.eigvalsh(matrix)[0])
-        return float(max(worst))
+        # max() passes over a nan; a point with one is no solution.
+        return float(max(worst)) if np.all(np.isfinite(values)) else np.inf
 
     # -- stepping ----------------------------------------------------------------------
 
@@ -302,8 +303,10 @@ class Polisher:
                 head = self._lorentz_heads[g]
                 members = self._lorentz_tails[self._lorentz_groups == g]
                 residuals.append([lengths[g] - values[head]])
-                gradients.append(_weighted_rows(jacobian[members], values[members] / lengths[g])
-                                 - jacobian[head:head + 1])
+                # |y| has no gradient at y = 0: there only the head t can move (up).
+                tail_gradient = _weighted_rows(jacobian[members], values[members] / lengths[g]) \
+                    if lengths[g] > 0 else 0.0
+                gradients.append(tail_gradient - jacobian[head:head + 1])
         for first, length, size in self._psd:
             eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
                                                                  size))

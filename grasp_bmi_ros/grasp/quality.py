@@ -425,7 +425,7 @@ def balancing_weights(wrenches):
 
 
 def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation,
-                        offsets=None):
+                        offsets):
     """Least ``disk_support`` over the facet normals, then local searches from the best.
 
     The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
@@ -465,7 +465,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     return best[0], support.touching(root @ best[1]) @ rotation.T
 
 
-def _least_support(support, directions, offsets=None, chunk=64):
+def _least_support(support, directions, offsets, chunk=64):
     """Return (the facet normal of least disk support, that support).
 
     A facet's disk support is at least its offset (the pyramids lie inside the cones),
@@ -473,9 +473,6 @@ def _least_support(support, directions, offsets=None, chunk=64):
     chunks, until the next offset is above the least support met: the same facet as
     evaluating all ~1000, from the first 64 or 128 of them.
     """
-    if offsets is None:
-        supports = support(directions)
-        return directions[np.argmin(supports)], float(supports.min())
     best, least = None, np.inf
     for first in range(0, len(directions), chunk):
         if offsets[first] >= least:

@@ -102,6 +102,18 @@ class GraspResult:
         self.verification["posture"] = not posture.failures
         self.verification["reasons"].extend(posture.failures)
 
+    def forget_grasp(self) -> None:
+        """Drop a checked candidate's grasp: for results that end without one.
+
+        An infeasible or cancelled result must not carry the last candidate a run
+        rejected (a circular-cone run's, before the pyramids' run ended otherwise).
+        """
+        for name in ("contacts", "q1", "q1_upper", "q1_bound", "verification",
+                     "joint_positions", "link_poses", "min_clearance", "min_clearance_link",
+                     "min_self_clearance", "min_self_clearance_pair", "contact_facets"):
+            setattr(self, name, GraspResult.__dataclass_fields__[name].default
+                    if name != "contacts" else [])
+
     def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""
         data = asdict(self)

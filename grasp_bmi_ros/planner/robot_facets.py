@@ -242,6 +242,8 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
     else:
         result.status = Status.CANCELLED if result.status == Status.CANCELLED \
             else Status.NOT_CONVERGED
+    if result.status in (Status.INFEASIBLE, Status.CANCELLED):
+        result.forget_grasp()
     result.total_seconds = time.perf_counter() - start
     return result
 

@@ -5,7 +5,7 @@ spheres...) is reported ``infeasible`` before any SDP. Otherwise the BMI is pose
 object's unit frame (``UnitFrame``: centred on the object, scaled to unit size), with
 eq. 8a as G G' >= eps D (``wrench_scale``), so ``epsilon`` is a fraction of what a grasp
 on this object can have. Results are mapped back to the world frame and checked there by
-``verify_force_closure`` (an LP and a qhull hull, no SDP).
+``verify_grasp`` (an LP and a qhull hull, no SDP).
 """
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ class GraspPlanner:
                                                start=warm)
                 near = None
                 if self._through_circular_cones(problem, structure, options, reporter,
-                                                should_stop, result):
+                                                should_stop, result, facets):
                     break
                 # A polished point ends Algorithm 1 only once it passes _accept.
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
@@ -146,11 +146,13 @@ class GraspPlanner:
                 else:
                     attempt += 1
             self._keep_faces(structure_key, pairs)
+        if result.status in (Status.INFEASIBLE, Status.CANCELLED):
+            result.forget_grasp()
         result.total_seconds = time.perf_counter() - start
         return result
 
     def _through_circular_cones(self, problem, structure, options, reporter, should_stop,
-                                result):
+                                result, facets=None):
         """Plan a linearized-cone problem on circular cones first; True if that ended it.
 
         Measured (peers' problems, 4-edge pyramids): an SDP of the circular-cone program
@@ -166,7 +168,9 @@ class GraspPlanner:
         if structure.posture is not None or problem.cone != "linearized" \
                 or problem.friction_coefficient <= 0:
             return False
-        circular = self._structure(replace(problem, cone="nonlinear"))
+        # The same facet pins as the pyramids' program (``facets``), or the circular
+        # run would grasp where the caller did not ask.
+        circular = self._structure(replace(problem, cone="nonlinear"), facets=facets)
 
         def pyramids(x):
             return pyramid_point(structure.relaxation.program, structure.grasp,
@@ -177,7 +181,7 @@ class GraspPlanner:
                         lambda x: _accept(problem, structure, pyramids(x), result))
         reporter.absorb(bmi)
         if bmi.status == Status.INFEASIBLE:
-            bmi = self._circumscribing_proof(problem, should_stop, result)
+            bmi = self._circumscribing_proof(problem, should_stop, result, facets)
             if bmi.infeasibility_certified:
                 _report_infeasible(result, bmi, problem, structure, circumscribing=True)
                 return True
@@ -187,9 +191,10 @@ class GraspPlanner:
         return bmi.status == Status.CONVERGED \
             and (bmi.polished or _accept(problem, structure, pyramids(bmi.x), result))
 
-    def _circumscribing_proof(self, problem, should_stop, result):
+    def _circumscribing_proof(self, problem, should_stop, result, facets=None):
         """Solve the first relaxation with circular cones of mu itself, tightly, once."""
-        relaxation = self._structure(replace(problem, cone=CIRCUMSCRIBING)).relaxation
+        relaxation = self._structure(replace(problem, cone=CIRCUMSCRIBING),
+                                     facets=facets).relaxation
         solution = relaxation.solve(relaxation.trace_cost(), should_stop=should_stop)
         result.sdp_calls += 1
         result.solve_seconds += solution.solver_seconds
