@@ -113,26 +113,35 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     assert result.verification["posture"] and result.min_clearance >= 0.0
 
 
-def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypatch):
-    from grasp_bmi_ros.grasp import point_cloud
+def _unpinchable_with_only(monkeypatch, ordered):
+    """Return the pinch whose pads cannot pinch, planned on ``ordered`` alone, and a log.
 
-    pinch = ROOT.parent / "config" / "scenario_pinch.yaml"
-    # The stem's sides as fitted, not aligned (test_scenario): the pads cannot pinch.
+    The stem's sides as fitted, not aligned (test_scenario), and the BMI choosing facets
+    itself not settling first (it would prove the whole region at once): the
+    per-assignment path alone. The log lists the facets planned; stops reach the
+    planner between assignments only.
+    """
+    from grasp_bmi_ros.grasp import point_cloud
+    from grasp_bmi_ros.planner.synthesis import new_result
+
     monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
-    problem = load_problem(pinch)
     real_choice, real_plan = robot_facets.facet_choice, GraspPlanner.plan
-    # Only this assignment to plan, and the BMI choosing facets itself not settling
-    # first (it would prove the whole region at once): the per-assignment path alone.
     monkeypatch.setattr(robot_facets, "facet_choice", lambda p: dataclasses.replace(
-        real_choice(p), ordered=[(1, 3)]))
+        real_choice(p), ordered=ordered))
+    planned = []
 
     def plan(self, problem, progress=None, should_stop=None, facets=None):
         if facets == ():
-            from grasp_bmi_ros.planner.synthesis import new_result
             return new_result(problem)
-        return real_plan(self, problem, progress, should_stop, facets)
+        planned.append(facets)
+        return real_plan(self, problem, progress, None, facets)
 
     monkeypatch.setattr(GraspPlanner, "plan", plan)
+    return load_problem(ROOT.parent / "config" / "scenario_pinch.yaml"), planned
+
+
+def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypatch):
+    problem, _ = _unpinchable_with_only(monkeypatch, [(1, 3)])
     result = robot_facets.plan_on_facets(GraspPlanner(), problem)
     assert result.status == Status.INFEASIBLE, result.message
     [tried] = result.facet_assignments
@@ -145,24 +154,7 @@ def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypat
 
 
 def test_a_stop_between_two_assignments_is_a_cancellation(monkeypatch):
-    from grasp_bmi_ros.grasp import point_cloud
-
-    pinch = ROOT.parent / "config" / "scenario_pinch.yaml"
-    monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
-    problem = load_problem(pinch)
-    real_choice, real_plan = robot_facets.facet_choice, GraspPlanner.plan
-    monkeypatch.setattr(robot_facets, "facet_choice", lambda p: dataclasses.replace(
-        real_choice(p), ordered=[(1, 3), (3, 1)]))
-    planned = []
-
-    def plan(self, problem, progress=None, should_stop=None, facets=None):
-        if facets == ():
-            from grasp_bmi_ros.planner.synthesis import new_result
-            return new_result(problem)
-        planned.append(facets)
-        return real_plan(self, problem, progress, None, facets)
-
-    monkeypatch.setattr(GraspPlanner, "plan", plan)
+    problem, planned = _unpinchable_with_only(monkeypatch, [(1, 3), (3, 1)])
     # Asked once the first assignment is proved: the second is not planned, and one
     # assignment's proof is not the whole answer.
     result = robot_facets.plan_on_facets(GraspPlanner(), problem,
@@ -170,3 +162,4 @@ def test_a_stop_between_two_assignments_is_a_cancellation(monkeypatch):
     assert planned == [(1, 3)]
     assert result.status == Status.CANCELLED, result.message
     assert "cancelled on request" in result.message
+    assert result.contacts == [] and result.verification is None
