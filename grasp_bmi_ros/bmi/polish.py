@@ -65,8 +65,15 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
-# Newton steps (``Polisher.newton``) before the QPs take over.
-_MAX_NEWTON_STEPS = 10
+# Newton steps (``Polisher.newton``) before the QPs take over. Where a valid but
+# redundant inequality touches an equality's surface at a single point (an ellipsoid's
+# bound |D x| <= 1/a_min at its minor-axis poles), the violated row binding as an equality
+# makes the linearisation singular there, and the last steps only cut the violation about
+# 4x each (x^2 = 0). Measured on the polishes of 16 seeds: Newton finished 11 of 22 on the
+# rotated ellipsoid with 10 steps, 18 with 16 (mesh 16 -> 18 of 26; sphere, cylinder, cube
+# the same); 20 finish no more. Down-weighting those rows made the tail quadratic but
+# failed far from the solution (cube 16 -> 13, mesh 16 -> 13).
+_MAX_NEWTON_STEPS = 16
 # Newton steps only for programs whose dense Jacobian has at most this many entries
 # (grasps: 1,200-36,000). Beyond, a step costs more than the QP: the robot's can
 # (463 x 188) took 0.28 s a step against 2 ms a QP.
