@@ -331,6 +331,27 @@ def test_newton_steps_alone_polish_a_point_near_the_bmi(monkeypatch):
         assert polisher.violation(point) <= 1e-10
 
 
+def test_newton_steps_reach_a_pole_where_a_redundant_bound_touches_the_surface(monkeypatch):
+    # |u| = 1, c the unit normal (c x D u = 0), and the valid bound c.D u <= 1/a_min,
+    # which touches the surface only at the minor-axis poles: there the violated bound,
+    # binding as an equality, makes the linearisation singular and the last Newton
+    # steps converge only linearly (13-16 steps from these starts, no QP).
+    a = np.array([0.06, 0.04, 0.03])
+    program = BilinearProgram()
+    u, c = program.new_variables(3, "u"), program.new_variables(3, "c")
+    program.add_equality_constraint([u @ u - 1.0, c @ c - 1.0])
+    program.add_equality_constraint(np.cross(c, u / a))
+    program.add_inequality_constraint([1 / a.min() - c @ (u / a)])
+    polisher = Polisher(program)
+    monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
+    for start in ([0.04, -0.04, 1.19, 0.03, -0.16, 1.11], [-0.3, -0.06, 0.95, 0.16, 0.06, 1.11],
+                  [0.24, -0.14, 1.05, -0.39, -0.14, 1.41]):
+        point, steps = polisher.polish(np.array(start), tolerance=1e-7)
+        assert point is not None and steps > 10
+        assert polisher.violation(point) <= 1e-7
+        assert point[2] == pytest.approx(1.0, abs=1e-6) and point[5] == pytest.approx(1.0, abs=1e-6)
+
+
 def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch):
     # With Newton steps that go nowhere the polish is the QPs' alone, and still lands.
     program, x = polish_program()
