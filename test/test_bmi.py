@@ -349,7 +349,7 @@ def test_newton_steps_reach_a_pole_where_a_redundant_bound_touches_the_surface(m
         point, steps = polisher.polish(np.array(start), tolerance=1e-7)
         assert point is not None and steps > 10
         assert polisher.violation(point) <= 1e-7
-        assert point[2] == pytest.approx(1.0, abs=1e-6) and point[5] == pytest.approx(1.0, abs=1e-6)
+        assert point[[2, 5]] == pytest.approx([1.0, 1.0], abs=1e-6)  # at the pole
 
 
 def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch):
