@@ -27,11 +27,13 @@ active. So a polish first takes Newton steps in numpy on only the rows that bind
 equalities, the Lorentz cones and PSD eigenvalues that are violated, and the
 inequalities that are violated or would be after the step), each the least-norm solution
 of their linearisation; where those stop short (a changing active set, a poor
-linearisation far from the solution), the QPs start again from the same point, so that
-every polish the QPs finish still finishes. Measured (16 seeds each, warm planner, CPU):
-on the nonlinear sphere 6 Newton steps and no QP per plan instead of 5 QPs, polish 3.2
--> 1.3 ms; on the nonlinear mesh and cube, where most polishes failed, they now succeed
-from the first relaxation: 1.25 and 1.06 SDPs per plan instead of 2.5 and 2.4.
+linearisation far from the solution; a singular one where a redundant bound touches the
+solution set converges only linearly, hence _MAX_NEWTON_STEPS), the QPs start again from
+the same point, so that every polish the QPs finish still finishes. Measured (16
+seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton steps and no QP per plan
+instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh and cube, where most
+polishes failed, they now succeed from the first relaxation: 1.25 and 1.06 SDPs per plan
+instead of 2.5 and 2.4.
 
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
