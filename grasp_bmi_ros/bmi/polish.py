@@ -27,11 +27,13 @@ active. So a polish first takes Newton steps in numpy on only the rows that bind
 equalities, the Lorentz cones and PSD eigenvalues that are violated, and the
 inequalities that are violated or would be after the step), each the least-norm solution
 of their linearisation; where those stop short (a changing active set, a poor
-linearisation far from the solution), the QPs start again from the same point, so that
-every polish the QPs finish still finishes. Measured (16 seeds each, warm planner, CPU):
-on the nonlinear sphere 6 Newton steps and no QP per plan instead of 5 QPs, polish 3.2
--> 1.3 ms; on the nonlinear mesh and cube, where most polishes failed, they now succeed
-from the first relaxation: 1.25 and 1.06 SDPs per plan instead of 2.5 and 2.4.
+linearisation far from the solution; a singular one where a redundant bound touches the
+solution set converges only linearly, hence _MAX_NEWTON_STEPS), the QPs start again from
+the same point, so that every polish the QPs finish still finishes. Measured (16
+seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton steps and no QP per plan
+instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh and cube, where most
+polishes failed, they now succeed from the first relaxation: 1.25 and 1.06 SDPs per plan
+instead of 2.5 and 2.4.
 
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
@@ -65,8 +67,15 @@ _FINE_GAP, _ROUGH_GAP, _ROUGH_ABOVE = 1e-10, 1e-6, 1e-3
 # problems (16 seeds each): every one that succeeded was below these marks, and they cut
 # 18% of the QPs of those that failed (polyhedra and meshes, where most fail).
 _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
-# Newton steps (``Polisher.newton``) before the QPs take over.
-_MAX_NEWTON_STEPS = 10
+# Newton steps (``Polisher.newton``) before the QPs take over. Where a valid but
+# redundant inequality touches an equality's surface at a single point (an ellipsoid's
+# bound |D x| <= 1/a_min at its minor-axis poles), the violated row binding as an equality
+# makes the linearisation singular there, and the last steps only cut the violation about
+# 4x each (x^2 = 0). Measured on the polishes of 16 seeds: Newton finished 11 of 22 on the
+# rotated ellipsoid with 10 steps, 18 with 16 (mesh 16 -> 18 of 26; sphere, cylinder, cube
+# the same); 20 finish no more. Down-weighting those rows made the tail quadratic but
+# failed far from the solution (cube 16 -> 13, mesh 16 -> 13).
+_MAX_NEWTON_STEPS = 16
 # Newton steps only for programs whose dense Jacobian has at most this many entries
 # (grasps: 1,200-36,000). Beyond, a step costs more than the QP: the robot's can
 # (463 x 188) took 0.28 s a step against 2 ms a QP.
