@@ -101,9 +101,12 @@ class Polisher:
         constants, linear, quadratic, scales = [], [], [], []
         self._blocks = []  # (kind, first row, length, matrix size) per cone
         self._tagged_rows = {}
+        implied = []  # rows the Newton steps leave free (``_newton_step``)
         for kind in _KINDS:
             for constraint in by_kind[kind]:
                 first = len(constants)
+                if constraint.implied:
+                    implied.extend(range(first, first + len(constraint.rows)))
                 if constraint.tag:
                     self._tagged_rows.setdefault(constraint.tag, []).extend(
                         range(first, first + len(constraint.rows)))
@@ -128,6 +131,7 @@ class Polisher:
         self._q_v = quad[:, 3]
         self._num_zero = sum(length for kind, _, length, _ in self._blocks if kind == "zero")
         self._index_cones()
+        self._newton_nonnegative = np.setdiff1d(self._nonnegative_rows, implied)
         # Jacobian entries in a fixed order: linear, then d/dx_i, then d/dx_j of products.
         rows = np.concatenate([self._lin_r, self._q_r, self._q_r])
         cols = np.concatenate([self._lin_i, self._q_i, self._q_j])
@@ -326,7 +330,7 @@ class Polisher:
                 # q' M q = svec(q q') . svec(M)
                 gradients.append(_weighted_rows(jacobian[first:first + length],
                                                 scales * q[rows] * q[cols]))
-        nonnegative = self._nonnegative_rows
+        nonnegative = self._newton_nonnegative
         binding = values[nonnegative] < 0
         for _ in range(2):  # rows the step would violate bind too
             rows = nonnegative[binding]

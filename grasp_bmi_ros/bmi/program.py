@@ -22,13 +22,16 @@ class Constraint:
     (rows[0] >= |rows[1:]|) or ``psd`` (the symmetric ``size`` x ``size`` matrix whose upper
     triangle, column by column, is ``rows``, is positive semidefinite). A ``tag`` names
     constraints whose constants may be replaced later without rebuilding the SDP (a
-    target point that changes from one IK query to the next, say).
+    target point that changes from one IK query to the next, say). ``implied`` marks
+    inequalities that every point satisfying the other constraints satisfies: they only
+    tighten the relaxation, and the polish's Newton steps do not make them bind.
     """
 
     kind: str
     rows: tuple[Quadratic, ...]
     size: int = 0
     tag: str = ""
+    implied: bool = False
 
 
 class BilinearProgram:
@@ -53,9 +56,10 @@ class BilinearProgram:
         """Each entry == 0."""
         self._add("zero", np.ravel(np.asarray(expressions, dtype=object)), tag=tag)
 
-    def add_inequality_constraint(self, expressions, tag: str = "") -> None:
-        """Each entry >= 0."""
-        self._add("nonnegative", np.ravel(np.asarray(expressions, dtype=object)), tag=tag)
+    def add_inequality_constraint(self, expressions, tag: str = "", implied: bool = False) -> None:
+        """Each entry >= 0; ``implied``: the other constraints imply it (``Constraint``)."""
+        self._add("nonnegative", np.ravel(np.asarray(expressions, dtype=object)), tag=tag,
+                  implied=implied)
 
     def add_lorentz_cone_constraint(self, expressions) -> None:
         """expressions[0] >= |expressions[1:]| (a second-order cone)."""
@@ -85,9 +89,9 @@ class BilinearProgram:
         """Minimise ``expression`` (linear or quadratic; quadratic terms are lifted)."""
         self.cost = as_quadratic(expression)
 
-    def _add(self, kind, rows, size=0, tag=""):
+    def _add(self, kind, rows, size=0, tag="", implied=False):
         rows = tuple(as_quadratic(r) for r in rows)
-        self.constraints.append(Constraint(kind, rows, size, tag))
+        self.constraints.append(Constraint(kind, rows, size, tag, implied))
 
     def quadratic_monomials(self) -> set[tuple[int, int]]:
         """Every (i, j), i <= j, that some constraint or the cost multiplies."""

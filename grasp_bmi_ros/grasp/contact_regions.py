@@ -66,10 +66,15 @@ def _ellipsoid(program, shape, x, name):
     # Valid and redundant: with x = a * u, |u| = 1, |D x| = |u / a| lies in
     # [1/a_max, 1/a_min], and c.D x = |D x|, c.x = 1/|D x|. These bounds cut the SDP calls
     # about 10x (median 30 -> 3 for 4 contacts, nonlinear cones).
+    # The first also picks the outward normal of the two the equalities allow (c = +D x
+    # / |D x|); the other three are implied by it and the equalities, and touch the
+    # surface only at the poles (|D x| = 1/a_min or 1/a_max), where a polish's Newton
+    # step that made them bind would be singular.
     a = np.asarray(shape.semi_axes, dtype=float)
     along_gradient, along_x = dot(axis, gradient), dot(axis, x)
-    program.add_inequality_constraint([along_gradient - 1 / a.max(), 1 / a.min() - along_gradient,
-                                       along_x - a.min(), a.max() - along_x])
+    program.add_inequality_constraint([along_gradient - 1 / a.max()])
+    program.add_inequality_constraint([1 / a.min() - along_gradient, along_x - a.min(),
+                                       a.max() - along_x], implied=True)
     return axis
 
 
