@@ -29,11 +29,18 @@ inequalities that are violated or would be after the step), each the least-norm 
 of their linearisation; where those stop short (a changing active set, a poor
 linearisation far from the solution; a singular one where a redundant bound touches the
 solution set converges only linearly, hence _MAX_NEWTON_STEPS), the QPs start again from
-the same point, so that every polish the QPs finish still finishes. Measured (16
-seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton steps and no QP per plan
-instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh and cube, where most
-polishes failed, they now succeed from the first relaxation: 1.25 and 1.06 SDPs per plan
-instead of 2.5 and 2.4.
+the same point, so that every polish the QPs finish still finishes.
+
+Inequalities the program marks implied (``Constraint.implied``) never bind in a Newton
+step: at a solution of the other rows they hold, so near one they are violated about as
+little as those rows are, and ``violation``, which accepts a point, still counts them: a
+point that violates one beyond the tolerance is refused as any other. The QPs keep them
+(far from a solution they steer).
+
+Measured (16 seeds each, warm planner, CPU): on the nonlinear sphere 6 Newton steps and
+no QP per plan instead of 5 QPs, polish 3.2 -> 1.3 ms; on the nonlinear mesh and cube,
+where most polishes failed, they now succeed from the first relaxation: 1.25 and 1.06
+SDPs per plan instead of 2.5 and 2.4.
 
 When the damping has grown past MAX_DAMPING without progress, or a QP has no solution,
 the polish gives up and the caller keeps iterating Algorithm 1. The result is only a
@@ -74,7 +81,10 @@ _PROGRESS_MARKS = {5: 0.3, 6: 0.1}
 # 4x each (x^2 = 0). Measured on the polishes of 16 seeds: Newton finished 11 of 22 on the
 # rotated ellipsoid with 10 steps, 18 with 16 (mesh 16 -> 18 of 26; sphere, cylinder, cube
 # the same); 20 finish no more. Down-weighting those rows made the tail quadratic but
-# failed far from the solution (cube 16 -> 13, mesh 16 -> 13).
+# failed far from the solution (cube 16 -> 13, mesh 16 -> 13). Marked implied, the
+# ellipsoid's bounds no longer bind: Newton steps per plan on the rotated ellipsoid
+# 9.6 -> 6.7, the same 15 polishes finished, each within 10 steps; the mesh still needs
+# 16 (with 10, 10 of its 26 polishes go to the QPs instead of 6 of 22).
 _MAX_NEWTON_STEPS = 16
 # Newton steps only for programs whose dense Jacobian has at most this many entries
 # (grasps: 1,200-36,000). Beyond, a step costs more than the QP: the robot's can
