@@ -331,47 +331,32 @@ def test_newton_steps_alone_polish_a_point_near_the_bmi(monkeypatch):
         assert polisher.violation(point) <= 1e-10
 
 
-def pole_program(implied):
-    """|u| = 1, c the unit normal (c x D u = 0) and the valid bound c.D u <= 1/a_min."""
+@pytest.mark.parametrize("implied", [False, True])
+def test_newton_steps_at_a_pole_where_a_redundant_bound_binds_unless_implied(monkeypatch, implied):
+    # |u| = 1, c the unit normal (c x D u = 0) and the valid bound c.D u <= 1/a_min, which
+    # touches the surface only at the minor-axis poles: there the violated bound, binding
+    # as an equality, makes the linearisation singular and the last Newton steps converge
+    # only linearly (13-16 steps from these starts to 1e-7, none to 1e-10 in 16). Marked
+    # implied, it does not bind: the equalities alone converge quadratically (4-5 steps
+    # to 1e-10), and the point they reach satisfies the bound too, as it must.
     a = np.array([0.06, 0.04, 0.03])
     program = BilinearProgram()
     u, c = program.new_variables(3, "u"), program.new_variables(3, "c")
     program.add_equality_constraint([u @ u - 1.0, c @ c - 1.0])
     program.add_equality_constraint(np.cross(c, u / a))
     program.add_inequality_constraint([1 / a.min() - c @ (u / a)], implied=implied)
-    return program, u, c
-
-
-POLE_STARTS = ([0.04, -0.04, 1.19, 0.03, -0.16, 1.11], [-0.3, -0.06, 0.95, 0.16, 0.06, 1.11],
-               [0.24, -0.14, 1.05, -0.39, -0.14, 1.41])
-
-
-def test_newton_steps_reach_a_pole_where_a_redundant_bound_touches_the_surface(monkeypatch):
-    # The bound touches the surface only at the minor-axis poles: there the violated
-    # bound, binding as an equality, makes the linearisation singular and the last Newton
-    # steps converge only linearly (13-16 steps from these starts, no QP).
-    program, _, _ = pole_program(implied=False)
     polisher = Polisher(program)
     monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
-    for start in POLE_STARTS:
-        point, steps = polisher.polish(np.array(start), tolerance=1e-7)
-        assert point is not None and steps > 10
-        assert polisher.violation(point) <= 1e-7
-        assert point[[2, 5]] == pytest.approx([1.0, 1.0], abs=1e-6)  # at the pole
-
-
-def test_an_implied_bound_is_left_free_by_newton_and_still_holds(monkeypatch):
-    # Marked implied, the bound does not bind: the equalities alone converge
-    # quadratically (4-5 steps to 1e-10, against no finish in 16 when it binds), and the
-    # point they reach satisfies the bound too, as it must.
-    program, _, _ = pole_program(implied=True)
-    polisher = Polisher(program)
-    monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
-    for start in POLE_STARTS:
-        point, steps = polisher.polish(np.array(start), tolerance=1e-10)
-        assert point is not None and steps <= 6
-        assert polisher.violation(point) <= 1e-10
-        assert polisher.values(point)[-1] >= -1e-10  # the implied row
+    tolerance = 1e-10 if implied else 1e-7
+    for start in ([0.04, -0.04, 1.19, 0.03, -0.16, 1.11], [-0.3, -0.06, 0.95, 0.16, 0.06, 1.11],
+                  [0.24, -0.14, 1.05, -0.39, -0.14, 1.41]):
+        point, steps = polisher.polish(np.array(start), tolerance=tolerance)
+        assert point is not None and polisher.violation(point) <= tolerance
+        if implied:
+            assert steps <= 6 and polisher.values(point)[-1] >= -tolerance  # the bound
+        else:
+            assert steps > 10
+            assert point[[2, 5]] == pytest.approx([1.0, 1.0], abs=1e-6)  # at the pole
 
 
 def test_an_implied_row_is_kept_by_the_relaxation_and_required_of_the_polish():
