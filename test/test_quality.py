@@ -490,7 +490,7 @@ def test_newton_steps_only_lower_the_upper_bound():
                                                for p, t in zip(points, tangents)], ORIGIN)
         directions = exact_q1(wrenches).directions
         start = directions[np.argmin(support(directions))]
-        value, u = _kkt_descent(*support.rims(np.eye(6)), start, 12)
+        value, u, _ = _kkt_descent(*support.rims(np.eye(6)), start, 12)
         assert np.linalg.norm(u) == pytest.approx(1.0)
         assert value <= support(start[None])[0] * (1 + 1e-12)
         assert value == pytest.approx(support(u[None])[0], rel=1e-12)
@@ -539,6 +539,6 @@ def test_nearest_facets_first_find_the_facet_of_least_disk_support():
         support = _DiskSupport(points, points, 0.6, ORIGIN)
         every = support(q1.directions)
         assert np.all(every >= q1.offsets - 1e-12)  # the pyramids lie inside the cones
-        start, least = _least_support(support, q1.directions, q1.offsets, chunk=16)
+        start, least, _ = _least_support(support, q1.directions, q1.offsets, chunk=16)
         assert least == every.min() and np.array_equal(start, q1.directions[np.argmin(every)])
         assert np.all(np.diff(q1.offsets) >= 0) and q1.offsets[0] == q1.value
