@@ -41,6 +41,10 @@ Q1_CONE_EDGES = 8
 # are worse starts (0.7-1.8%).
 UPPER_BOUND_STEPS = 50
 UPPER_BOUND_NEWTON_STEPS = 8
+# Newton steps from the best facet's multipliers first (``_nonlinear_q1_upper``): every
+# 33 planned grasps' bounds were those of 8 steps (3: bracket 1.10% wide at the median,
+# not 0.83%).
+FACET_NEWTON_STEPS = 4
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
 # boundary the LP cross-checks it.
@@ -461,7 +465,7 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
     rims = support.rims(root)
     start = np.linalg.solve(root, start)
-    first, u, stationary = _kkt_descent(*rims, start, UPPER_BOUND_NEWTON_STEPS, shares)
+    first, u, stationary = _kkt_descent(*rims, start, FACET_NEWTON_STEPS, shares)
     found = [(first, u)]
     if not stationary:
         ratio = support.ratio_function(rims)
