@@ -502,6 +502,61 @@ def test_newton_steps_only_lower_the_upper_bound():
     assert lower >= 1
 
 
+def test_nelder_mead_runs_exactly_when_newton_from_the_facet_ends_off_a_stationary_point(
+        monkeypatch):
+    # Newton from the best facet's multipliers comes first; where it ends at a stationary
+    # point (the optimality rows hold) its bound is reported and is no worse than
+    # Nelder-Mead's and Newton's from the same facet; elsewhere Nelder-Mead must run.
+    from grasp_bmi_ros.grasp import quality
+
+    calls = []
+    kkt, nelder_mead = quality._kkt_descent, quality._nelder_mead
+
+    def recorded_kkt(*args, **kwargs):
+        calls.append(("newton",) + kkt(*args, **kwargs))
+        return calls[-1][1:]
+
+    def recorded_nelder_mead(*args):
+        calls.append(("nelder-mead",))
+        return nelder_mead(*args)
+    monkeypatch.setattr(quality, "_kkt_descent", recorded_kkt)
+    monkeypatch.setattr(quality, "_nelder_mead", recorded_nelder_mead)
+    ends = set()
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        while True:  # random force-closure contacts on the unit sphere (by the LP)
+            points = unit_rows(rng.normal(size=(4, 3)))
+            edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
+            margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+            if margin > 1e-6:
+                break
+        forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+        calls.clear()
+        upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
+        (_, first, _, stationary), *rest = calls
+        ends.add(stationary)
+        assert [c[0] for c in rest] == ([] if stationary else ["nelder-mead", "newton"])
+        if stationary:
+            assert upper == first
+            support = quality._DiskSupport(points, points, 0.8, ORIGIN)
+            tangents = object_tangents(points, None)
+            directions = exact_q1(primitive_wrenches(points, [
+                linearized_cone_edges(p, 0.8, 8, t) for p, t in zip(points, tangents)],
+                ORIGIN)).directions
+            start = directions[np.argmin(support(directions))]
+            ratio = support.ratio_function(support.rims(np.eye(6)))
+            best = [np.inf, start]
+
+            def tracked(u):
+                if ratio(u) < best[0]:
+                    best[:] = ratio(u), np.array(u)
+                return ratio(u)
+            nelder_mead(tracked, start, quality.UPPER_BOUND_STEPS)
+            polished = min(best[0], kkt(*support.rims(np.eye(6)), best[1], 8)[0])
+            assert upper <= polished * (1 + 1e-6)  # its start is from the pulled hull
+    assert ends == {True, False}
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_touching_rays_added_to_the_hull_give_the_q1_of_a_hull_built_anew(seed):
     # _refined_q1 adds points to the open qhull hull of the pyramids: its Q1 must be

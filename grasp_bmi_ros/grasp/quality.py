@@ -28,7 +28,8 @@ BOUNDARY_TOLERANCE = 1e-10
 # and moved the bracket [q1, q1_upper] from 2.7% to 1.9% wide; the upper bound
 # (``disk_support``) is reported beside q1, so the user sees how tight it is.
 Q1_CONE_EDGES = 8
-# The upper bound is refined by a local search over directions from the best facet
+# Unless Newton from the best facet ends at a stationary point (FACET_NEWTON_STEPS), the
+# upper bound is refined by a local search over directions from the best facet
 # normal (each value it meets is itself an upper bound), this many Nelder-Mead steps,
 # then UPPER_BOUND_NEWTON_STEPS Newton steps on the optimality conditions
 # (``_kkt_descent``) from its best point: from a start in the right basin Newton reaches
@@ -41,10 +42,9 @@ Q1_CONE_EDGES = 8
 # are worse starts (0.7-1.8%).
 UPPER_BOUND_STEPS = 50
 UPPER_BOUND_NEWTON_STEPS = 8
-# Newton steps from the best facet's multipliers first (``_nonlinear_q1_upper``): every
-# 33 planned grasps' bounds were those of 8 steps (3: bracket 1.10% wide at the median,
-# not 0.83%).
-FACET_NEWTON_STEPS = 4
+# Newton steps from the best facet's multipliers first (``_nonlinear_q1_upper``): of 33
+# planned grasps 13 end at a stationary point in 6 steps, the same 13 in 8, 10 in 4.
+FACET_NEWTON_STEPS = 6
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
 # boundary the LP cross-checks it.
@@ -439,8 +439,9 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     qhull's open hull of the pyramids, ``owners`` its points' contacts). Only when they
     end off a stationary point, Nelder-Mead from that normal and Newton again from its
     best point: 33 planned grasps (11 bench_peers problems), against the best of 50
-    SLSQP searches, Newton first ended on one in 14, each at the reference to round-off,
-    and the verification took 1 ms less there (4.8 vs 5.9 ms).
+    SLSQP searches, Newton first ended on one in 13, each at the reference to round-off,
+    and the bracket [q1, q1_upper] was 0.83% wide at the median, not 1.33% with
+    Nelder-Mead first, at about the same cost.
     It runs in the object's frame (``rotation``, local to world), so that it takes the
     same steps however the object is turned. Returns the bound and the world unit forces
     (n, 3) on the rims where the best direction's support is attained.
