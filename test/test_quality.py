@@ -39,6 +39,17 @@ def random_grasp_wrenches(seed, contacts=4, mu=0.8, n_edges=6):
             return wrenches
 
 
+def random_sphere_grasp(seed):
+    """Random 4 force-closure contacts on the unit sphere (by the LP) and balanced forces."""
+    rng = np.random.default_rng(seed)
+    while True:
+        points = unit_rows(rng.normal(size=(4, 3)))
+        edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
+        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+        if margin > 1e-6:
+            return points, np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+
+
 def support_minimum(wrenches, weight_inverse, seed, samples=4000, starts=30):
     """Brute-force Q1 upper bound: min over a' Q_w^-1 a = 1 of max_k a . w_k (eq. 26-27).
 
@@ -476,14 +487,7 @@ def test_newton_steps_only_lower_the_upper_bound():
 
     lower = 0
     for seed in range(6):
-        rng = np.random.default_rng(seed)
-        while True:  # random force-closure contacts on the unit sphere (by the LP)
-            points = unit_rows(rng.normal(size=(4, 3)))
-            edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
-            margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
-            if margin > 1e-6:
-                break
-        forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+        points, forces = random_sphere_grasp(seed)
         support = _DiskSupport(points, points, 0.8, ORIGIN)
         tangents = object_tangents(points, None)
         wrenches = primitive_wrenches(points, [linearized_cone_edges(p, 0.8, 8, t)
@@ -523,14 +527,7 @@ def test_nelder_mead_runs_exactly_when_newton_from_the_facet_ends_off_a_stationa
     monkeypatch.setattr(quality, "_nelder_mead", recorded_nelder_mead)
     ends = set()
     for seed in range(12):
-        rng = np.random.default_rng(seed)
-        while True:  # random force-closure contacts on the unit sphere (by the LP)
-            points = unit_rows(rng.normal(size=(4, 3)))
-            edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
-            margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
-            if margin > 1e-6:
-                break
-        forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+        points, forces = random_sphere_grasp(seed)
         calls.clear()
         upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
         (_, first, _, stationary), *rest = calls
