@@ -437,11 +437,12 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     approach the Q1 itself: Newton steps on the optimality conditions (``_kkt_descent``)
     from the best facet normal, its multipliers those of the facet's vertices (``hull``,
     qhull's open hull of the pyramids, ``owners`` its points' contacts). Only when they
-    end off a stationary point, Nelder-Mead from that normal and Newton again from its
-    best point: 33 planned grasps (11 bench_peers problems), against the best of 50
-    SLSQP searches, Newton first ended on one in 13, each at the reference to round-off,
-    and the bracket [q1, q1_upper] was 0.83% wide at the median, not 1.33% with
-    Nelder-Mead first, at about the same cost.
+    end off a stationary point, Nelder-Mead from the better of that normal and their
+    end, and Newton again from its best point: 33 planned grasps (11 bench_peers
+    problems), against the best of 50 SLSQP searches, Newton first ended on one in 13,
+    each at the reference to round-off; the upper bound's median excess was 0.04% (0.55%
+    with Nelder-Mead first) and the bracket [q1, q1_upper] 0.83% wide at the median
+    (1.33%), at about the same cost.
     It runs in the object's frame (``rotation``, local to world), so that it takes the
     same steps however the object is turned. Returns the bound and the world unit forces
     (n, 3) on the rims where the best direction's support is attained.
@@ -470,14 +471,14 @@ def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotatio
     found = [(first, u)]
     if not stationary:
         ratio = support.ratio_function(rims)
-        best = [least, start]
+        best = [least, start] if least <= first else [first, u]
 
         def tracked(u):
             value = ratio(u)
             if value < best[0]:
                 best[:] = value, np.array(u)  # a copy: the simplex's rows change in place
             return value
-        _nelder_mead(tracked, start, UPPER_BOUND_STEPS)
+        _nelder_mead(tracked, best[1], UPPER_BOUND_STEPS)
         found += [tuple(best), _kkt_descent(*rims, best[1], UPPER_BOUND_NEWTON_STEPS)[:2]]
     value, u = min(found, key=lambda pair: pair[0])
     return value, support.touching(root @ u) @ rotation.T
