@@ -39,6 +39,17 @@ def random_grasp_wrenches(seed, contacts=4, mu=0.8, n_edges=6):
             return wrenches
 
 
+def random_sphere_grasp(seed):
+    """Random 4 force-closure contacts on the unit sphere (by the LP) and balanced forces."""
+    rng = np.random.default_rng(seed)
+    while True:
+        points = unit_rows(rng.normal(size=(4, 3)))
+        edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
+        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+        if margin > 1e-6:
+            return points, np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+
+
 def support_minimum(wrenches, weight_inverse, seed, samples=4000, starts=30):
     """Brute-force Q1 upper bound: min over a' Q_w^-1 a = 1 of max_k a . w_k (eq. 26-27).
 
@@ -476,21 +487,14 @@ def test_newton_steps_only_lower_the_upper_bound():
 
     lower = 0
     for seed in range(6):
-        rng = np.random.default_rng(seed)
-        while True:  # random force-closure contacts on the unit sphere (by the LP)
-            points = unit_rows(rng.normal(size=(4, 3)))
-            edges = [linearized_cone_edges(p, 0.8, 8) for p in points]
-            margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
-            if margin > 1e-6:
-                break
-        forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+        points, forces = random_sphere_grasp(seed)
         support = _DiskSupport(points, points, 0.8, ORIGIN)
         tangents = object_tangents(points, None)
         wrenches = primitive_wrenches(points, [linearized_cone_edges(p, 0.8, 8, t)
                                                for p, t in zip(points, tangents)], ORIGIN)
         directions = exact_q1(wrenches).directions
         start = directions[np.argmin(support(directions))]
-        value, u = _kkt_descent(*support.rims(np.eye(6)), start, 12)
+        value, u, _ = _kkt_descent(*support.rims(np.eye(6)), start, 12)
         assert np.linalg.norm(u) == pytest.approx(1.0)
         assert value <= support(start[None])[0] * (1 + 1e-12)
         assert value == pytest.approx(support(u[None])[0], rel=1e-12)
@@ -500,6 +504,54 @@ def test_newton_steps_only_lower_the_upper_bound():
         assert upper <= alone * (1 + 1e-6)  # its start is from the pulled hull (1e-7)
         lower += upper < alone * (1 - 1e-4)
     assert lower >= 1
+
+
+def test_nelder_mead_runs_exactly_when_newton_from_the_facet_ends_off_a_stationary_point(
+        monkeypatch):
+    # Newton from the best facet's multipliers comes first; where it ends at a stationary
+    # point (the optimality rows hold) its bound is reported and is no worse than
+    # Nelder-Mead's and Newton's from the same facet; elsewhere Nelder-Mead must run.
+    from grasp_bmi_ros.grasp import quality
+
+    calls = []
+    kkt, nelder_mead = quality._kkt_descent, quality._nelder_mead
+
+    def recorded_kkt(*args, **kwargs):
+        calls.append(("newton",) + kkt(*args, **kwargs))
+        return calls[-1][1:]
+
+    def recorded_nelder_mead(*args):
+        calls.append(("nelder-mead",))
+        return nelder_mead(*args)
+    monkeypatch.setattr(quality, "_kkt_descent", recorded_kkt)
+    monkeypatch.setattr(quality, "_nelder_mead", recorded_nelder_mead)
+    ends = set()
+    for seed in range(12):
+        points, forces = random_sphere_grasp(seed)
+        calls.clear()
+        upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
+        (_, first, _, stationary), *rest = calls
+        ends.add(stationary)
+        assert [c[0] for c in rest] == ([] if stationary else ["nelder-mead", "newton"])
+        if stationary:
+            assert upper == first
+            support = quality._DiskSupport(points, points, 0.8, ORIGIN)
+            tangents = object_tangents(points, None)
+            directions = exact_q1(primitive_wrenches(points, [
+                linearized_cone_edges(p, 0.8, 8, t) for p, t in zip(points, tangents)],
+                ORIGIN)).directions
+            start = directions[np.argmin(support(directions))]
+            ratio = support.ratio_function(support.rims(np.eye(6)))
+            best = [np.inf, start]
+
+            def tracked(u):
+                if ratio(u) < best[0]:
+                    best[:] = ratio(u), np.array(u)
+                return ratio(u)
+            nelder_mead(tracked, start, quality.UPPER_BOUND_STEPS)
+            polished = min(best[0], kkt(*support.rims(np.eye(6)), best[1], 8)[0])
+            assert upper <= polished * (1 + 1e-6)  # its start is from the pulled hull
+    assert ends == {True, False}
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -539,6 +591,6 @@ def test_nearest_facets_first_find_the_facet_of_least_disk_support():
         support = _DiskSupport(points, points, 0.6, ORIGIN)
         every = support(q1.directions)
         assert np.all(every >= q1.offsets - 1e-12)  # the pyramids lie inside the cones
-        start, least = _least_support(support, q1.directions, q1.offsets, chunk=16)
+        start, least, _ = _least_support(support, q1.directions, q1.offsets, chunk=16)
         assert least == every.min() and np.array_equal(start, q1.directions[np.argmin(every)])
         assert np.all(np.diff(q1.offsets) >= 0) and q1.offsets[0] == q1.value
