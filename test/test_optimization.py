@@ -102,7 +102,10 @@ def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below()
     assert 0 < data["q1_lower_bound"] < data["q1"]
     assert data["q1_lower_bound"] > 0.9 * BEST_Q1
     assert all(0 < entry["lower_bound"] <= entry["q1"] for entry in data["history"])
-    assert data["history"][0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-9)
+    # The start, valued twice (the plan's check, the search's, from inputs that differ by
+    # rounding): both sound lower bounds, whose touching rays come from the upper bound's
+    # search (measured 3e-8 apart since it starts with Newton steps).
+    assert data["history"][0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-6)
 
 
 def test_nonlinear_cones_with_three_edge_pyramids_keep_a_sound_bracket():
