@@ -12,6 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..bmi import BilinearProgram, cross, dot, evaluate
 from ..bmi.linearization import variable_indices
@@ -224,36 +225,13 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     weights = np.repeat(s * (normal_forces - g_t / mu)[:, None] / n_edges, n_edges, axis=1)
     weights[:, 0] += s * g_t / mu
     base = canonical_cone_edges(mu, n_edges)
-    for cone, frame, w in zip(pyramid.cones, frames, weights):
-        quaternion = _quaternion_of(frame)
+    # (w, x, y, z), as rotation_matrix has it; all contacts in one call.
+    quaternions = Rotation.from_matrix(frames).as_quat(scalar_first=True)
+    for cone, quaternion, w in zip(pyramid.cones, quaternions, weights):
         edges = base @ rotation_matrix(quaternion).astype(float).T
         point[variable_indices(cone.quaternion, cone.weights, cone.edges)] = np.concatenate(
             [quaternion, w, edges.ravel()])
     return point
-
-
-def _quaternion_of(rotation):
-    """Return the unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method).
-
-    In rotation_matrix's convention; 10x faster than scipy's Rotation for one matrix.
-    """
-    r = rotation
-    k = int(np.argmax([np.trace(r), r[0, 0], r[1, 1], r[2, 2]]))
-    if k == 0:
-        w = 0.5 * np.sqrt(1.0 + np.trace(r))
-        q = [w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
-             (r[1, 0] - r[0, 1]) / (4 * w)]
-    else:
-        # The largest of x, y, z, from 1 + 2 r_kk - trace = 4 q_k^2.
-        i, j, m = k - 1, k % 3, (k + 1) % 3
-        big = 0.5 * np.sqrt(1.0 + 2 * r[i, i] - np.trace(r))
-        q = np.empty(4)
-        q[0] = (r[m, j] - r[j, m]) / (4 * big)
-        q[1 + i] = big
-        q[1 + j] = (r[i, j] + r[j, i]) / (4 * big)
-        q[1 + m] = (r[i, m] + r[m, i]) / (4 * big)
-    q = np.asarray(q, dtype=float)
-    return q / np.linalg.norm(q)
 
 
 def proved_infeasible(contacts, mu, shape, contact_model="point"):
