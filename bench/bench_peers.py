@@ -169,6 +169,53 @@ def cli_seconds(tree, argv, repeats=5):
     return statistics.median(times)
 
 
+def node_ready_seconds(tree, repeats=3):
+    """Median wall time from starting the node's process to its first answered ~/plan.
+
+    The node runs as a user starts it (``grasp_planner``'s main, the shipped params file)
+    in a fresh interpreter on a domain id of its own; a client in this process, whose
+    rclpy is loaded before the clock starts, waits for ~/plan and calls it. "Ready" is
+    the Trigger's answer (the job it starts runs in the node's worker thread, after it).
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from std_srvs.srv import Trigger
+
+    domain = 10 + (os.getpid() + 7) % 90
+    times = []
+    for run in range(repeats):
+        with tempfile.TemporaryDirectory() as logs:
+            env = {**os.environ, "PYTHONPATH": str(tree), "ROS_DOMAIN_ID": str(domain),
+                   "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOG_DIR": logs}
+            context = Context()
+            rclpy.init(context=context, domain_id=domain)
+            client = Node(f"bench_ready_{run}", context=context)
+            service = client.create_client(Trigger, f"/bench_planner_{run}/plan")
+            start = time.perf_counter()
+            process = subprocess.Popen(
+                [sys.executable, "-c", "import sys; from grasp_bmi_ros.node import main; "
+                 "sys.exit(main())", "--ros-args", "-r", f"__node:=bench_planner_{run}",
+                 "--params-file", str(Path(tree) / "config" / "grasp_planner.yaml")],
+                env=env, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                if not service.wait_for_service(timeout_sec=60.0):
+                    raise RuntimeError(f"{tree}: the node's ~/plan did not appear in 60 s")
+                future = service.call_async(Trigger.Request())
+                rclpy.spin_until_future_complete(
+                    client, future, SingleThreadedExecutor(context=context), 60.0)
+                if not future.done() or not future.result().success:
+                    raise RuntimeError(f"{tree}: ~/plan was not answered with success")
+                times.append(time.perf_counter() - start)
+            finally:
+                process.terminate()
+                process.wait(timeout=60)
+                client.destroy_node()
+                rclpy.shutdown(context=context)
+    return statistics.median(times)
+
+
 # -- the report ------------------------------------------------------------------------
 
 def per_verified(total_ms, passed):
@@ -275,13 +322,16 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start, 
         for (config, why), runs in long:
             out.append(f"| `{config}` ({why}) | " + " | ".join(
                 f"{r['status']}, {r['sdp_calls']}, {r['cpu_s']:.2f}" for _, r in runs) + " |")
-    out.append("\nCLI start-up (median wall time of 5 runs, fresh interpreter, "
-               "`python -m grasp_bmi_ros.cli`):\n")
+    out.append("\nStart-up (median wall time of 5 runs, fresh interpreter, "
+               "`python -m grasp_bmi_ros.cli`; the node: 3 runs, from starting its process "
+               "to a client's first answered ~/plan, `node_ready_seconds`):\n")
     out.append("| command | " + " | ".join(label for label, _ in startup) + " |")
     out.append("|---|" + "---|" * len(startup))
     for i, command in enumerate(("--help", "plan --problem config/sphere.yaml")):
         out.append(f"| `grasp-bmi {command}` | "
                    + " | ".join(f"{times[i]:.2f} s" for _, times in startup) + " |")
+    out.append("| node `grasp_planner` ready (~/plan answered) | "
+               + " | ".join(f"{times[2]:.2f} s" for _, times in startup) + " |")
     return "\n".join(out)
 
 
@@ -317,13 +367,9 @@ def main(argv=None):
         trees.insert(0, ("before", Path(args.baseline).resolve()))
     long = [((config, why), [(label, long_plan(tree, config)) for label, tree in trees])
             for config, why in LONG_PLANS]
-    startup = [("this tree", [cli_seconds(ROOT, ["--help"]),
-                              cli_seconds(ROOT, ["plan", "--problem", "config/sphere.yaml"])])]
-    if args.baseline:
-        tree = Path(args.baseline).resolve()
-        startup.insert(0, ("before", [cli_seconds(tree, ["--help"]),
-                                      cli_seconds(tree, ["plan", "--problem",
-                                                         "config/sphere.yaml"])]))
+    startup = [(label, [cli_seconds(tree, ["--help"]),
+                        cli_seconds(tree, ["plan", "--problem", "config/sphere.yaml"]),
+                        node_ready_seconds(tree)]) for label, tree in trees]
     body = report(project, baseline, peers, args.seeds, startup,
                   ["bench/bench_peers.py"] + argv, started, load_start, long)
     if args.out == "-":
