@@ -5,7 +5,9 @@ the planner; the primitives' regions are written about ``shape.center`` all the 
 ``contact_point`` makes the variables of a contact point, ``add_contact_region``
 constrains the contact point ``x`` and returns the cone axis c_i: an expression linear
 in x where the surface allows it (sphere, cylinder), otherwise new variables tied to x
-by bilinear equations.
+by bilinear equations. ``add_contact_direction`` returns, where that takes fewer variables,
+only a positive multiple of the normal (an ellipsoid's gradient, linear in x), for
+friction cones written homogeneously in it (``friction.add_nonlinear_cone``).
 """
 
 import numpy as np
@@ -22,6 +24,17 @@ def add_contact_region(program, shape, x, name):
         if isinstance(shape, kind):
             return builder(program, shape, x, name)
     raise TypeError(f"no contact region for {type(shape).__name__}")
+
+
+def add_contact_direction(program, shape, x, name):
+    """Constrain x to the region; return (m, unit): an outward normal direction at x.
+
+    ``unit`` says whether |m| = 1 (m is then ``add_contact_region``'s normal). On an
+    ellipsoid m is the gradient direction, linear in x, with no variables of its own.
+    """
+    if isinstance(shape, Ellipsoid):
+        return _ellipsoid_direction(program, shape, x), False
+    return add_contact_region(program, shape, x, name), True
 
 
 def contact_point(program, shape, name):
@@ -76,6 +89,18 @@ def _ellipsoid(program, shape, x, name):
     program.add_inequality_constraint([1 / a.min() - along_gradient, along_x - a.min(),
                                        a.max() - along_x], implied=True)
     return axis
+
+
+def _ellipsoid_direction(program, shape, x):
+    """x'Dx = 1 and the gradient direction m = a_min D x, |m| in [a_min / a_max, 1].
+
+    Scaled by a_min so that |m| <= 1 as |c| = 1: the normalisation m . f >= 1 of the
+    cone then asks at least as much normal force as f . c >= 1 does.
+    """
+    a = np.asarray(shape.semi_axes, dtype=float)
+    x = x - np.asarray(shape.center)
+    program.add_equality_constraint([dot(x, x / a**2) - 1.0])
+    return x * (a.min() / a**2)
 
 
 def _polyhedron(program, shape, x, name):

@@ -15,8 +15,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..bmi import BilinearProgram, cross, dot, evaluate
-from ..bmi.linearization import variable_indices
-from .contact_regions import add_contact_region, contact_point
+from ..bmi.linearization import assign, variable_indices
+from .contact_regions import add_contact_direction, add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
 from .quality import canonical_cone_edges
@@ -67,23 +67,32 @@ def gram_of_grasp_map(points, soft_axes=None):
 
 
 def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges,
-                        torsional_friction=0.0):
+                        torsional_friction=0.0, unit_normals=False):
     """x_i on S_i, f_i in FC_i: eq. 8c-8d and 10-17, for every contact.
 
     ``points`` are variables, or linear in variables (``contact_point``). ``cone``:
     "nonlinear", "linearized" or CIRCUMSCRIBING.
     ``torsional_friction`` > 0 (gamma, in the units of ``shape``) makes the contacts soft
     fingers, each with a torsion tau_i in |tau_i| <= gamma f_i . c_i.
+    The axes c_i are unit normals, except on circular cones of point contacts without
+    ``unit_normals`` (which finger faces need): there they may be any positive multiple
+    of the normal (``add_contact_direction``), which saves an ellipsoid 3 variables per
+    contact. Pyramids need unit axes (eq. 12b), torsions too (their bound is in f . c).
     """
     points = np.array([contact_point(program, shape, f"x{i}") for i in range(num_contacts)])
     forces = np.array([program.new_variables(3, f"f{i}") for i in range(num_contacts)])
     axes, cones, normal_forces = [], [], []
+    circular = cone in ("nonlinear", CIRCUMSCRIBING)
+    directions = circular and torsional_friction <= 0 and not unit_normals
     for i in range(num_contacts):
-        axis = add_contact_region(program, shape, points[i], f"contact{i}")
+        if directions:
+            axis, unit = add_contact_direction(program, shape, points[i], f"contact{i}")
+        else:
+            axis, unit = add_contact_region(program, shape, points[i], f"contact{i}"), True
         axes.append(axis)
-        if cone in ("nonlinear", CIRCUMSCRIBING):
+        if circular:
             add_nonlinear_cone(program, forces[i], axis, mu,
-                               INTERIOR_MARGIN if cone == "nonlinear" else 0.0)
+                               INTERIOR_MARGIN if cone == "nonlinear" else 0.0, unit)
             normal_forces.append(dot(forces[i], axis))
         else:
             cones.append(add_linearized_cone(program, forces[i], axis, mu, n_edges,
@@ -174,14 +183,15 @@ def add_force_closure(program, grasp, epsilon, scale):
 
 
 def force_closure_program(shape, num_contacts, mu, cone, n_edges, epsilon,
-                          torsional_friction=0.0):
+                          torsional_friction=0.0, unit_normals=False):
     """Build the BMI of Section 3.1 on ``shape`` (local frame): (program, variables).
 
     Torques are about ``shape.center``; ``grasp.scale`` is the D of eq. 8a.
+    ``unit_normals``: see ``add_grasp_variables``.
     """
     program = BilinearProgram()
     grasp = add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges,
-                                torsional_friction)
+                                torsional_friction, unit_normals)
     grasp.scale = wrench_scale(shape)
     arms = grasp.points - np.asarray(shape.center, dtype=float)
     add_force_closure(program, dataclasses.replace(grasp, points=arms), epsilon, grasp.scale)
@@ -211,6 +221,9 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     point[shared[:, 0]] = np.asarray(x, dtype=float)[shared[:, 1]]
     forces, axes = evaluate(circular.forces, x), evaluate(circular.axes, x)
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
+    # Normals that are variables of the pyramids' program only (an ellipsoid's: the
+    # circular one has just their direction).
+    assign(point, pyramid.axes, axes)
     normal_forces = np.sum(forces * axes, axis=1)
     tangential = forces - normal_forces[:, None] * axes
     g_t = np.linalg.norm(tangential, axis=1)

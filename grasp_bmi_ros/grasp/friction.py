@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bmi import dot
+from ..bmi import cross, dot
 from .quality import canonical_cone_edges
 from .quaternion import rotation_matrix
 
@@ -26,17 +26,25 @@ class LinearizedCone:
     edges: np.ndarray  # e_i^j, (n_e, 3)
 
 
-def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN):
+def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN, unit=True):
     """Eq. 11a: sqrt(mu^2 + 1) f.c >= |f| (a Lorentz cone, bilinear through f.c).
 
     The cone is shrunk by ``margin`` in its friction coefficient so that a solution
     on its boundary is still strictly inside the real cone (margin 0: the real cone, for
     proofs that cover every cone inside it). |c| = 1 (eq. 10) is the
     contact region's business: some regions make c linear in x.
+    ``unit`` False: ``axis`` is any positive multiple m of the normal, and the cone is
+    written homogeneously in it, mu m.f >= |m x f| (|m x f| = |m| |f_t|, m.f = |m| f_n),
+    normalised by m.f >= 1: the same cone, and the same grasps up to one common scale of
+    all forces (which eq. 8b allows) as long as |m| stays within positive bounds.
     """
     mu_inner = mu * (1.0 - margin)
     normal_force = dot(force, axis)
-    program.add_lorentz_cone_constraint([np.sqrt(1.0 + mu_inner**2) * normal_force, *force])
+    if unit:
+        program.add_lorentz_cone_constraint([np.sqrt(1.0 + mu_inner**2) * normal_force,
+                                             *force])
+    else:
+        program.add_lorentz_cone_constraint([mu_inner * normal_force, *cross(axis, force)])
     program.add_inequality_constraint([normal_force - 1.0])
 
 

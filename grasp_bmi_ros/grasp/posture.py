@@ -32,8 +32,9 @@ def grasp_posture_program(frame, robot, limits, contact_faces, mu, cone, n_edges
     ``ContactSpec``) per contact. ``collisions`` (a ``collision.CollisionModel``) keeps
     the links off the object and the obstacles.
     """
+    # Finger faces align with unit normals.
     program, grasp = force_closure_program(frame.unit, len(contact_faces), mu, cone, n_edges,
-                                           epsilon, torsional_friction)
+                                           epsilon, torsional_friction, unit_normals=True)
     extra = () if collisions is None else collisions.links
     variables, faces = add_posture(program, grasp.points, grasp.axes, frame, robot, limits,
                                    contact_faces, extra)

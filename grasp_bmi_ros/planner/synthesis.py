@@ -433,6 +433,8 @@ def _accept(problem, structure, x, result):
     points = evaluate(grasp.points, x)
     projected, normals = structure.shape.project(points)
     axes = evaluate(grasp.axes, x)
+    # An ellipsoid's circular cones hold only the normals' directions (add_grasp_variables).
+    axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
     if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
