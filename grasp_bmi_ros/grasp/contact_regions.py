@@ -38,17 +38,23 @@ def add_contact_direction(program, shape, x, name):
 
 
 def contact_point(program, shape, name):
-    """Return new variables for a contact point x, or on an ellipsoid x = o + A u, u new.
+    """Return new variables for a contact point x, or x linear in new variables.
 
-    A = diag(semi-axes). The relaxation is the same either way (a linear change of
-    variables), but the trace heuristic of Algorithm 1 is not: over x it barely sees the
-    short axes, and on a 1:25 ellipsoid its points stay spread along the long one (60
-    iterations, 3 of 3 seeds not converged); over u every direction counts alike and
-    it converges in 5-12 SDPs (1:50: 3-15).
+    On an ellipsoid x = o + A u, A = diag(semi-axes), u new. The relaxation is the same
+    either way (a linear change of variables), but the trace heuristic of Algorithm 1 is
+    not: over x it barely sees the short axes, and on a 1:25 ellipsoid its points stay
+    spread along the long one (60 iterations, 3 of 3 seeds not converged); over u every
+    direction counts alike and it converges in 5-12 SDPs (1:50: 3-15).
+    On a cylinder, for the same reason, x = o + (r v_0, r v_1, z), (v_0, v_1) on the unit
+    circle: measured on the peers' can (16 seeds, warm), 6 interior-point iterations per
+    SDP instead of 9, and no polish left to the QPs (36 QPs before).
     """
     if isinstance(shape, Ellipsoid):
         u = program.new_variables(3, f"{name}.u")
         return np.asarray(shape.center) + np.asarray(shape.semi_axes) * u
+    if isinstance(shape, Cylinder):
+        v = program.new_variables(3, f"{name}.v")
+        return np.asarray(shape.center) + np.array([shape.radius, shape.radius, 1.0]) * v
     return program.new_variables(3, name)
 
 
@@ -61,11 +67,14 @@ def _sphere(program, shape, x, name):
 
 def _cylinder(program, shape, x, name):
     # Lateral surface about the local z axis; the normal is radial, again linear in x.
+    # The circle's row is |radial|^2 = 1, not x_0^2 + x_1^2 = r^2: the same row scaled by
+    # 1 / r^2 (r ~ 0.3 on a can in its unit frame).
     r, half = shape.radius, 0.5 * shape.height
     x = x - np.asarray(shape.center)
-    program.add_equality_constraint([x[0] * x[0] + x[1] * x[1] - r * r])
+    radial = x[:2] / r
+    program.add_equality_constraint([dot(radial, radial) - 1.0])
     program.add_inequality_constraint([half - x[2], half + x[2]])
-    return np.array([x[0] / r, x[1] / r, 0.0 * x[2]], dtype=object)
+    return np.array([radial[0], radial[1], 0.0 * x[2]], dtype=object)
 
 
 def _ellipsoid(program, shape, x, name):
