@@ -215,8 +215,11 @@ def test_pyramids_about_a_circular_cone_grasp_solve_the_linearized_bmi(kind, n_e
     assert _worst_violation(pyramid, x) <= max(_worst_violation(circular, bmi.x), 1e-12) * 10
     weights = evaluate(np.array([c.weights for c in pyramid_grasp.cones]), x)
     assert weights.min() > 1.1 * INTERIOR_MARGIN / n_edges
-    assert np.allclose(evaluate(pyramid_grasp.forces, x),
-                       evaluate(circular_grasp.forces, bmi.x), atol=1e-12)
+    # The same forces, or (the ellipsoid's floor asks f_n below 1) all scaled up alike.
+    mapped, solved = evaluate(pyramid_grasp.forces, x), evaluate(circular_grasp.forces, bmi.x)
+    scale = np.sum(mapped * solved) / np.sum(solved * solved)
+    assert scale >= 1.0 - 1e-12 and np.allclose(mapped, scale * solved, atol=1e-12)
+    assert (scale > 1.0 + 1e-9) == (kind == "ellipsoid")
 
 
 def test_a_linearized_plan_falls_back_to_algorithm_1_on_the_pyramids(monkeypatch):

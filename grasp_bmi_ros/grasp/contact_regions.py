@@ -27,14 +27,16 @@ def add_contact_region(program, shape, x, name):
 
 
 def add_contact_direction(program, shape, x, name):
-    """Constrain x to the region; return (m, unit): an outward normal direction at x.
+    """Constrain x to the region; return (m, floor): an outward normal direction at x.
 
-    ``unit`` says whether |m| = 1 (m is then ``add_contact_region``'s normal). On an
-    ellipsoid m is the gradient direction, linear in x, with no variables of its own.
+    ``floor`` None: m is ``add_contact_region``'s unit normal. Otherwise m is a positive
+    multiple of the normal with no variables of its own (an ellipsoid's gradient, linear
+    in x), and ``floor`` the normalisation of the normal force m.f >= floor that goes
+    with it (``friction.add_nonlinear_cone``).
     """
     if isinstance(shape, Ellipsoid):
-        return _ellipsoid_direction(program, shape, x), False
-    return add_contact_region(program, shape, x, name), True
+        return _ellipsoid_direction(program, shape, x)
+    return add_contact_region(program, shape, x, name), None
 
 
 def contact_point(program, shape, name):
@@ -101,15 +103,24 @@ def _ellipsoid(program, shape, x, name):
 
 
 def _ellipsoid_direction(program, shape, x):
-    """x'Dx = 1 and the gradient direction m = a_min D x, |m| in [a_min / a_max, 1].
+    """x'Dx = 1, the gradient direction m = a_min D x and its floor (lo + |m|^2) / (1 + lo).
 
-    Scaled by a_min so that |m| <= 1 as |c| = 1: the normalisation m . f >= 1 of the
-    cone then asks at least as much normal force as f . c >= 1 does.
+    |m| lies in [lo, 1], lo = a_min / a_max. Why that floor: the normal force is
+    f_n = m.f / |m| >= (lo / |m| + |m|) / (1 + lo), which is 1 at both ends of [lo, 1] and
+    at least 2 sqrt(lo) / (1 + lo) between, so the normalisation hardly prefers a part of
+    the surface. Any positive floor is valid (eq. 8b is homogeneous in the forces, and
+    the floor is at most 1 = what f_n >= 1 asks); a constant one is not neutral: with
+    m.f >= 1, which asks f_n >= 1 / |m|, the trace heuristic put every contact's second
+    moment on the short axis's poles (eigenvalues 0, 0.002, 0.997), where the draws
+    about it are colinear grasps the polish seldom repairs (21 QPs in 16 warm plans of
+    the peers' ellipsoid; with this floor 0.19, 0.35, 0.46 and no QP).
     """
     a = np.asarray(shape.semi_axes, dtype=float)
     x = x - np.asarray(shape.center)
     program.add_equality_constraint([dot(x, x / a**2) - 1.0])
-    return x * (a.min() / a**2)
+    direction = x * (a.min() / a**2)
+    lo = a.min() / a.max()
+    return direction, (lo + dot(direction, direction)) / (1.0 + lo)
 
 
 def _polyhedron(program, shape, x, name):

@@ -86,13 +86,13 @@ def add_grasp_variables(program, shape, num_contacts, mu, cone, n_edges,
     directions = circular and torsional_friction <= 0 and not unit_normals
     for i in range(num_contacts):
         if directions:
-            axis, unit = add_contact_direction(program, shape, points[i], f"contact{i}")
+            axis, floor = add_contact_direction(program, shape, points[i], f"contact{i}")
         else:
-            axis, unit = add_contact_region(program, shape, points[i], f"contact{i}"), True
+            axis, floor = add_contact_region(program, shape, points[i], f"contact{i}"), None
         axes.append(axis)
         if circular:
             add_nonlinear_cone(program, forces[i], axis, mu,
-                               INTERIOR_MARGIN if cone == "nonlinear" else 0.0, unit)
+                               INTERIOR_MARGIN if cone == "nonlinear" else 0.0, floor)
             normal_forces.append(dot(forces[i], axis))
         else:
             cones.append(add_linearized_cone(program, forces[i], axis, mu, n_edges,
@@ -212,7 +212,10 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     w_0 = a + b, w_j = b (j > 0), a = s g_t / mu, b = s (g_n - g_t / mu) / n give
     sum_j w_j e^j = g_n c + g_t t = f exactly. The shrunk circular cone has
     g_t <= (1 - INTERIOR_MARGIN) mu g_n and g_n >= 1, so b >= s INTERIOR_MARGIN / n, above
-    the w_min = INTERIOR_MARGIN / n of eq. 14, and sum_j w_j / s = g_n >= 1.
+    the w_min = INTERIOR_MARGIN / n of eq. 14, and sum_j w_j / s = g_n >= 1. Where the
+    circular program asks less than g_n >= 1 (an ellipsoid's floor, ``friction``), all
+    forces and torsions are scaled by one factor up to min g_n = 1 first: eq. 8b is
+    homogeneous in them.
     """
     index = {name: k for k, name in enumerate(circular_program.variable_names)}
     shared = np.array([(k, index[name]) for k, name in enumerate(pyramid_program.variable_names)
@@ -225,6 +228,12 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     # circular one has just their direction).
     assign(point, pyramid.axes, axes)
     normal_forces = np.sum(forces * axes, axis=1)
+    scale = 1.0 / min(1.0, normal_forces.min())
+    if scale != 1.0:
+        forces, normal_forces = scale * forces, scale * normal_forces
+        assign(point, pyramid.forces, forces)
+        if pyramid.torsions is not None:
+            assign(point, pyramid.torsions, scale * evaluate(circular.torsions, x))
     tangential = forces - normal_forces[:, None] * axes
     g_t = np.linalg.norm(tangential, axis=1)
     # No tangential force: every yaw is as good, any unit t normal to c will do.

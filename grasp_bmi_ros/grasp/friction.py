@@ -26,26 +26,27 @@ class LinearizedCone:
     edges: np.ndarray  # e_i^j, (n_e, 3)
 
 
-def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN, unit=True):
+def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN, floor=None):
     """Eq. 11a: sqrt(mu^2 + 1) f.c >= |f| (a Lorentz cone, bilinear through f.c).
 
     The cone is shrunk by ``margin`` in its friction coefficient so that a solution
     on its boundary is still strictly inside the real cone (margin 0: the real cone, for
     proofs that cover every cone inside it). |c| = 1 (eq. 10) is the
     contact region's business: some regions make c linear in x.
-    ``unit`` False: ``axis`` is any positive multiple m of the normal, and the cone is
-    written homogeneously in it, mu m.f >= |m x f| (|m x f| = |m| |f_t|, m.f = |m| f_n),
-    normalised by m.f >= 1: the same cone, and the same grasps up to one common scale of
-    all forces (which eq. 8b allows) as long as |m| stays within positive bounds.
+    With a ``floor`` (``contact_regions.add_contact_direction``), ``axis`` is any
+    positive multiple m of the normal and the cone is written homogeneously in it,
+    mu m.f >= |m x f| (|m x f| = |m| |f_t|, m.f = |m| f_n: the same cone), normalised by
+    m.f >= floor instead of f.c >= 1.
     """
     mu_inner = mu * (1.0 - margin)
     normal_force = dot(force, axis)
-    if unit:
+    if floor is None:
         program.add_lorentz_cone_constraint([np.sqrt(1.0 + mu_inner**2) * normal_force,
                                              *force])
+        floor = 1.0
     else:
         program.add_lorentz_cone_constraint([mu_inner * normal_force, *cross(axis, force)])
-    program.add_inequality_constraint([normal_force - 1.0])
+    program.add_inequality_constraint([normal_force - floor])
 
 
 def add_rotated_edges(program, quaternion, axis, mu, n_edges, name):
