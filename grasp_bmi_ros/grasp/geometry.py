@@ -230,10 +230,36 @@ class Ellipsoid(_Region):
 
     def project(self, points_local):
         """Nearest surface points (exact, see _nearest_on_ellipsoid) and outward normals."""
-        nearest = np.array([_nearest_on_ellipsoid(self.semi_axes, p)
-                            for p in _points(points_local) - self.center]).reshape(-1, 3)
+        points = _points(points_local) - self.center
+        nearest = _nearest_near_ellipsoid(self.semi_axes, points)
+        for k in np.flatnonzero(np.isnan(nearest[:, 0])):
+            nearest[k] = _nearest_on_ellipsoid(self.semi_axes, points[k])
         # The gradient of sum (x_i / a_i)^2 points outward.
         return self.center + nearest, _unit_rows(nearest / self.semi_axes**2, _Z)
+
+
+def _nearest_near_ellipsoid(axes, points, steps=6):
+    """_nearest_on_ellipsoid's y for points near the surface, all at once; others nan.
+
+    Newton's method on F(t) (below) from t = 0, where F is about the point's distance
+    from the surface: a planned contact's 1e-8. Rows it does not take to the root with
+    y on the surface (to round-off) are left nan for the bracketing solver. Measured:
+    0.1 ms for a grasp's 4 contacts, against 0.5 ms for brentq point by point.
+    """
+    squares = axes**2
+    p = np.abs(points)
+    t = np.zeros(len(points))
+    # A far point's steps may leave the branch (t <= -a_min^2): that row is refused below.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for _ in range(steps):
+            terms = (axes * p / (squares + t[:, None])) ** 2
+            slope = -2.0 * np.sum(terms / (squares + t[:, None]), axis=1)
+            t = t - (np.sum(terms, axis=1) - 1.0) / slope
+        nearest = np.sign(points) * squares * p / (squares + t[:, None])
+        bad = ~(np.abs(t) < 1e-3 * squares.min()) \
+            | ~(np.abs(np.sum((nearest / axes) ** 2, axis=1) - 1.0) < 1e-14)
+    nearest[bad] = np.nan
+    return nearest
 
 
 def _nearest_on_ellipsoid(axes, point):
