@@ -103,17 +103,18 @@ def _ellipsoid(program, shape, x, name):
 
 
 def _ellipsoid_direction(program, shape, x):
-    """x'Dx = 1, the gradient direction m = a_min D x and its floor (lo + |m|^2) / (1 + lo).
+    """Constrain x'Dx = 1; return m = a_min D x (the gradient's direction) and its floor.
 
-    |m| lies in [lo, 1], lo = a_min / a_max. Why that floor: the normal force is
-    f_n = m.f / |m| >= (lo / |m| + |m|) / (1 + lo), which is 1 at both ends of [lo, 1] and
-    at least 2 sqrt(lo) / (1 + lo) between, so the normalisation hardly prefers a part of
-    the surface. Any positive floor is valid (eq. 8b is homogeneous in the forces, and
-    the floor is at most 1 = what f_n >= 1 asks); a constant one is not neutral: with
-    m.f >= 1, which asks f_n >= 1 / |m|, the trace heuristic put every contact's second
-    moment on the short axis's poles (eigenvalues 0, 0.002, 0.997), where the draws
-    about it are colinear grasps the polish seldom repairs (21 QPs in 16 warm plans of
-    the peers' ellipsoid; with this floor 0.19, 0.35, 0.46 and no QP).
+    |m| lies in [lo, 1], lo = a_min / a_max, and the floor is (lo + |m|^2) / (1 + lo).
+    It is valid: positive (no zero force) and at most |m| on [lo, 1], so any grasp whose
+    forces, all scaled by one factor (eq. 8b is homogeneous in them), have f_n >= 1
+    meets m.f >= floor. Why this one: it asks f_n = m.f / |m| >= (lo / |m| + |m|) /
+    (1 + lo), which is 1 at both ends of [lo, 1] and at least 2 sqrt(lo) / (1 + lo)
+    between, so it hardly prefers a part of the surface. A constant floor does: with
+    m.f >= 1 (f_n >= 1 / |m|) the trace heuristic put every contact's second moment on
+    the short axis's poles (eigenvalues 0, 0.002, 0.997), and the draws about it were
+    colinear grasps the polish seldom repaired (21 QPs in 16 warm plans of the peers'
+    ellipsoid; with this floor 0.19, 0.35, 0.46 and no QP).
     """
     a = np.asarray(shape.semi_axes, dtype=float)
     x = x - np.asarray(shape.center)
