@@ -120,14 +120,11 @@ class Pose:
                              f"must be a unit quaternion (x, y, z, w), got norm {norm:.6g}")
         object.__setattr__(self, "position", _read_only(position))
         object.__setattr__(self, "orientation", _read_only(quaternion / norm))
-        # Built once: a plan asks for it ~10 times (0.03 ms each through scipy).
-        object.__setattr__(self, "_rotation",
-                           _read_only(Rotation.from_quat(self.orientation).as_matrix()))
 
     @property
     def rotation(self):
         """Return the 3x3 rotation matrix taking local vectors to world vectors."""
-        return self._rotation
+        return Rotation.from_quat(self.orientation).as_matrix()
 
     def to_world(self, points_local):
         """World coordinates of local points, (3,) or (n, 3)."""
