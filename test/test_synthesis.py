@@ -219,7 +219,8 @@ def test_pyramids_about_a_circular_cone_grasp_solve_the_linearized_bmi(kind, n_e
     mapped, solved = evaluate(pyramid_grasp.forces, x), evaluate(circular_grasp.forces, bmi.x)
     scale = np.sum(mapped * solved) / np.sum(solved * solved)
     assert scale >= 1.0 - 1e-12 and np.allclose(mapped, scale * solved, atol=1e-12)
-    assert (scale > 1.0 + 1e-9) == (kind == "ellipsoid")
+    # (Up to the polish tolerance, 1e-7, on the others.)
+    assert (scale > 1.0 + 1e-6) == (kind == "ellipsoid")
 
 
 def test_a_linearized_plan_falls_back_to_algorithm_1_on_the_pyramids(monkeypatch):
