@@ -118,7 +118,7 @@ def _ellipsoid_direction(program, shape, x):
     """
     a = np.asarray(shape.semi_axes, dtype=float)
     x = x - np.asarray(shape.center)
-    program.add_equality_constraint([dot(x, x / a**2) - 1.0])
+    program.add_equality_constraint([dot(x, x / a**2) - 1.0])  # eq. 8d
     direction = x * (a.min() / a**2)
     lo = a.min() / a.max()
     return direction, (lo + dot(direction, direction)) / (1.0 + lo)

@@ -45,7 +45,8 @@ def add_nonlinear_cone(program, force, axis, mu, margin=INTERIOR_MARGIN, floor=N
                                              *force])
         floor = 1.0
     else:
-        program.add_lorentz_cone_constraint([mu_inner * normal_force, *cross(axis, force)])
+        program.add_lorentz_cone_constraint([mu_inner * normal_force,
+                                             *cross(axis, force)])  # eq. 11a
     program.add_inequality_constraint([normal_force - floor])
 
 
