@@ -5,7 +5,9 @@ the planner; the primitives' regions are written about ``shape.center`` all the 
 ``contact_point`` makes the variables of a contact point, ``add_contact_region``
 constrains the contact point ``x`` and returns the cone axis c_i: an expression linear
 in x where the surface allows it (sphere, cylinder), otherwise new variables tied to x
-by bilinear equations.
+by bilinear equations. ``add_contact_direction`` returns, where that takes fewer variables,
+only a positive multiple of the normal (an ellipsoid's gradient, linear in x), for
+friction cones written homogeneously in it (``friction.add_nonlinear_cone``).
 """
 
 import numpy as np
@@ -24,18 +26,37 @@ def add_contact_region(program, shape, x, name):
     raise TypeError(f"no contact region for {type(shape).__name__}")
 
 
-def contact_point(program, shape, name):
-    """Return new variables for a contact point x, or on an ellipsoid x = o + A u, u new.
+def add_contact_direction(program, shape, x, name):
+    """Constrain x to the region; return (m, floor): an outward normal direction at x.
 
-    A = diag(semi-axes). The relaxation is the same either way (a linear change of
-    variables), but the trace heuristic of Algorithm 1 is not: over x it barely sees the
-    short axes, and on a 1:25 ellipsoid its points stay spread along the long one (60
-    iterations, 3 of 3 seeds not converged); over u every direction counts alike and
-    it converges in 5-12 SDPs (1:50: 3-15).
+    ``floor`` None: m is ``add_contact_region``'s unit normal. Otherwise m is a positive
+    multiple of the normal with no variables of its own (an ellipsoid's gradient, linear
+    in x), and ``floor`` the normalisation of the normal force m.f >= floor that goes
+    with it (``friction.add_nonlinear_cone``).
+    """
+    if isinstance(shape, Ellipsoid):
+        return _ellipsoid_direction(program, shape, x)
+    return add_contact_region(program, shape, x, name), None
+
+
+def contact_point(program, shape, name):
+    """Return new variables for a contact point x, or x linear in new variables.
+
+    On an ellipsoid x = o + A u, A = diag(semi-axes), u new. The relaxation is the same
+    either way (a linear change of variables), but the trace heuristic of Algorithm 1 is
+    not: over x it barely sees the short axes, and on a 1:25 ellipsoid its points stay
+    spread along the long one (60 iterations, 3 of 3 seeds not converged); over u every
+    direction counts alike and it converges in 5-12 SDPs (1:50: 3-15).
+    On a cylinder, for the same reason, x = o + (r v_0, r v_1, z), (v_0, v_1) on the unit
+    circle: measured on the peers' can (16 seeds, warm), 6 interior-point iterations per
+    SDP instead of 9, and no polish left to the QPs (36 QPs before).
     """
     if isinstance(shape, Ellipsoid):
         u = program.new_variables(3, f"{name}.u")
         return np.asarray(shape.center) + np.asarray(shape.semi_axes) * u
+    if isinstance(shape, Cylinder):
+        v = program.new_variables(3, f"{name}.v")
+        return np.asarray(shape.center) + np.array([shape.radius, shape.radius, 1.0]) * v
     return program.new_variables(3, name)
 
 
@@ -48,11 +69,14 @@ def _sphere(program, shape, x, name):
 
 def _cylinder(program, shape, x, name):
     # Lateral surface about the local z axis; the normal is radial, again linear in x.
+    # The circle's row is |radial|^2 = 1, not x_0^2 + x_1^2 = r^2: the same row scaled by
+    # 1 / r^2 (r ~ 0.3 on a can in its unit frame).
     r, half = shape.radius, 0.5 * shape.height
     x = x - np.asarray(shape.center)
-    program.add_equality_constraint([x[0] * x[0] + x[1] * x[1] - r * r])
+    radial = x[:2] / r
+    program.add_equality_constraint([dot(radial, radial) - 1.0])
     program.add_inequality_constraint([half - x[2], half + x[2]])
-    return np.array([x[0] / r, x[1] / r, 0.0 * x[2]], dtype=object)
+    return np.array([radial[0], radial[1], 0.0 * x[2]], dtype=object)
 
 
 def _ellipsoid(program, shape, x, name):
@@ -76,6 +100,28 @@ def _ellipsoid(program, shape, x, name):
     program.add_inequality_constraint([1 / a.min() - along_gradient, along_x - a.min(),
                                        a.max() - along_x], implied=True)
     return axis
+
+
+def _ellipsoid_direction(program, shape, x):
+    """Constrain x'Dx = 1; return m = a_min D x (the gradient's direction) and its floor.
+
+    |m| lies in [lo, 1], lo = a_min / a_max, and the floor is (lo + |m|^2) / (1 + lo).
+    It is valid: positive (no zero force) and at most |m| on [lo, 1], so any grasp whose
+    forces, all scaled by one factor (eq. 8b is homogeneous in them), have f_n >= 1
+    meets m.f >= floor. Why this one: it asks f_n = m.f / |m| >= (lo / |m| + |m|) /
+    (1 + lo), which is 1 at both ends of [lo, 1] and at least 2 sqrt(lo) / (1 + lo)
+    between, so it hardly prefers a part of the surface. A constant floor does: with
+    m.f >= 1 (f_n >= 1 / |m|) the trace heuristic put every contact's second moment on
+    the short axis's poles (eigenvalues 0, 0.002, 0.997), and the draws about it were
+    colinear grasps the polish seldom repaired (21 QPs in 16 warm plans of the peers'
+    ellipsoid; with this floor 0.19, 0.35, 0.46 and no QP).
+    """
+    a = np.asarray(shape.semi_axes, dtype=float)
+    x = x - np.asarray(shape.center)
+    program.add_equality_constraint([dot(x, x / a**2) - 1.0])  # eq. 8d
+    direction = x * (a.min() / a**2)
+    lo = a.min() / a.max()
+    return direction, (lo + dot(direction, direction)) / (1.0 + lo)
 
 
 def _polyhedron(program, shape, x, name):
