@@ -21,30 +21,23 @@ RANK_TOLERANCE = 1e-9
 # A wrench-hull facet closer to the origin than this fraction of the hull's radius is
 # taken to pass through it: qhull's offsets carry round-off of that order.
 BOUNDARY_TOLERANCE = 1e-10
-# Edges of the pyramid inscribed in a nonlinear cone whose exact Q1 bounds the circular
-# cone's from below (``verify_force_closure``). qhull in 6-D grows steeply with the vertex
-# count (4 contacts: 5 ms at 8 edges, 350 ms at 32). 8, not 16: on a 4-contact sphere
-# plan 16 edges took 3x the time of the whole check at 8 (90 vs 29 ms, loaded machine)
-# and moved the bracket [q1, q1_upper] from 2.7% to 1.9% wide; the upper bound
-# (``disk_support``) is reported beside q1, so the user sees how tight it is.
-Q1_CONE_EDGES = 8
-# Unless Newton from the best facet ends at a stationary point (FACET_NEWTON_STEPS), the
-# upper bound is refined by a local search over directions from the best facet
-# normal (each value it meets is itself an upper bound), this many Nelder-Mead steps,
-# then UPPER_BOUND_NEWTON_STEPS Newton steps on the optimality conditions
-# (``_kkt_descent``) from its best point: from a start in the right basin Newton reaches
-# the local minimum to round-off. On 30 planned grasps (11 bench_peers problems) against
-# the best of 15 SLSQP searches, the median excess of the upper bound and the median
-# bracket width [q1, q1_upper]: 100 steps alone 0.9% and 2.1%; 100 and Newton 0.46% and
-# 1.32%; 50 and Newton 0.57% and 1.44%, for 40% fewer calls; Newton from the 3 best
-# facet normals too, 0.02% and 1.31%, for 1 ms more (loaded machine). The worst stayed
-# 5.8% above (a basin no start is in). Facet normals of a coarser hull (6 or 4 edges)
-# are worse starts (0.7-1.8%).
-UPPER_BOUND_STEPS = 50
-UPPER_BOUND_NEWTON_STEPS = 8
-# Newton steps from the best facet's multipliers first (``_nonlinear_q1_upper``): of 33
-# planned grasps 13 end at a stationary point in 6 steps, the same 13 in 8, 10 in 4.
-FACET_NEWTON_STEPS = 6
+# Edges of the pyramids inscribed in each nonlinear cone that start the cutting-plane loop
+# of ``_nonlinear_bounds`` (fixed in the object's frame, ``object_tangents``). Few: qhull
+# in 6-D grows steeply with the vertex count (4 contacts: 0.2 ms at 4 edges, 1.3 ms at
+# 8), and the loop adds rim points only where the hull is nearest the origin.
+Q1_CONE_EDGES = 4
+# The loop stops once q1_upper <= q1 (1 + Q1_BRACKET), or after Q1_CUTS rounds of cuts
+# (the bracket is then reported as wide as it is). On 70 planned grasps (bench_peers'
+# sphere, ellipsoid, cylinder, cube and mesh with nonlinear cones): the bracket 0.8% wide
+# at the median and 1.5% at most, in 3-4 rounds; the upper bound 0.2% above the best of
+# 30 Newton and Nelder-Mead searches at the median.
+Q1_BRACKET = 0.015
+Q1_CUTS = 8
+# Facets cut per round: the nearest ones, each by the rim points where the disks'
+# support in its normal is attained. qhull's add_points costs ~0.3 ms a call whatever
+# the points: two facets a round take fewer rounds than one.
+Q1_CUT_FACETS = 2
+Q1_CUT_SHARE = 0.5
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
 # (weighted) primitive wrench, 1e4 times BOUNDARY_TOLERANCE's round-off; nearer the
 # boundary the LP cross-checks it.
@@ -172,52 +165,18 @@ class _DiskSupport:
         across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
 
-    def touching(self, direction):
-        """Return the unit forces (n, 3) on the rims where ``direction``'s support is attained."""
-        g = (self.map @ direction).reshape(-1, 3)
-        across = g - np.sum(g * self.normals, axis=1, keepdims=True) * self.normals
-        length = np.linalg.norm(across, axis=1, keepdims=True)
+    def touching(self, directions):
+        """Unit forces (k, n, 3) on the rims where each of ``directions``' support is attained."""
+        g = (directions @ self.map.T).reshape(len(directions), -1, 3)
+        across = g - np.einsum("kni,ni->kn", g, self.normals)[:, :, None] * self.normals
+        length = np.sqrt(np.einsum("kni,kni->kn", across, across))[:, :, None]
         # Along the axis the whole rim attains it: any tangent will do.
         fallback = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
         fallback = fallback - np.sum(fallback * self.normals, axis=1, keepdims=True) \
             * self.normals
-        across = np.where(length > 1e-12, across, fallback)
-        across /= np.linalg.norm(across, axis=1, keepdims=True)
+        fallback /= np.sqrt(np.sum(fallback * fallback, axis=1, keepdims=True))
+        across = np.where(length > 1e-12, across / np.maximum(length, 1e-300), fallback)
         return (self.normals + self.mu * across) / np.sqrt(1 + self.mu**2)
-
-    def rims(self, root):
-        """Return (centres, cosines, sines), each (n, 6), of the supports at d = root u.
-
-        s_n(u) = centres_n . u + |(cosines_n . u, sines_n . u)| is contact n's support
-        cos(t) (g . c) + sin(t) |g_perp| with g = map_n d, its tangential part split along
-        two unit tangents a, c x a.
-        """
-        count = len(self.normals)
-        maps = self.map.reshape(count, 3, 6) @ root
-        first = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
-        first = first - np.sum(first * self.normals, axis=1, keepdims=True) * self.normals
-        first /= np.linalg.norm(first, axis=1, keepdims=True)
-        second = np.cross(self.normals, first)
-        rim = self.mu / np.sqrt(1 + self.mu**2)
-        return (np.einsum("ni,nij->nj", self.normals, maps) / np.sqrt(1 + self.mu**2),
-                rim * np.einsum("ni,nij->nj", first, maps),
-                rim * np.einsum("ni,nij->nj", second, maps))
-
-    @staticmethod
-    def ratio_function(rims):
-        """Return u -> max_n s_n(u) / |u| for one u, ``rims`` those of d = root u, in 4 calls.
-
-        The local search calls it ~90 times per grasp: one product with the rims' rows
-        stacked, where the support of d and d' Q_w^-1 d took twice the calls.
-        """
-        count = len(rims[0])
-        stacked = np.vstack(rims)
-
-        def ratio(u):
-            v = stacked @ u
-            return float(np.max(v[:count] + np.hypot(v[count:2 * count], v[2 * count:]))
-                         / np.sqrt(u @ u))
-        return ratio
 
 
 def object_tangents(normals, frame_rotation):
@@ -373,26 +332,6 @@ def _inscribed_q1(wrenches, weight, incremental=False):
     return (q1, hull) if incremental else q1
 
 
-def _refined_q1(hull, wrenches, more, weight):
-    """Q1 of ``wrenches`` and ``more`` as ``_inscribed_q1`` has it, by adding to its ``hull``.
-
-    ``hull`` is the open incremental hull of ``wrenches`` that ``_inscribed_q1`` built;
-    ``more`` are pulled to the same centroid (any point in the hull would do: pulled
-    points stay inside the hull of the cones). qhull adds 4 points to 32 in 6-D in half
-    the time it takes to build the 36 anew (measured 2.8 vs 3.9 ms for both hulls).
-    None if qhull fails (the caller keeps the first bound).
-    """
-    root = weight_root(weight)
-    added = _pulled(more, wrenches.mean(axis=0), len(wrenches)) @ root
-    try:
-        hull.add_points(added)
-    except QhullError:
-        return None
-    points = np.vstack([wrenches @ root, added])
-    boundary = BOUNDARY_TOLERANCE * np.linalg.norm(points, axis=1).max()
-    return _facets_q1(hull.equations, root, boundary)
-
-
 def force_closure_lp(wrenches):
     """Margin max s s.t. sum_k lam_k w_k = 0, sum_k lam_k = 1, lam_k >= s (scipy HiGHS).
 
@@ -426,211 +365,6 @@ def balancing_weights(wrenches):
     if result.status != 0:
         return -np.inf, None
     return float(-result.fun), result.x[:-1]
-
-
-def _nonlinear_q1_upper(points, normals, mu, origin, directions, weight, rotation,
-                        offsets, hull, owners):
-    """Least ``disk_support`` over the facet normals, then local searches from the best.
-
-    The nonlinear cones' Q1 is the least of support(d) / sqrt(d' Q_w^-1 d) over all d
-    (their wrench hull is convex), so every value met is an upper bound and the searches
-    approach the Q1 itself: Newton steps on the optimality conditions (``_kkt_descent``)
-    from the best facet normal, its multipliers those of the facet's vertices (``hull``,
-    qhull's open hull of the pyramids, ``owners`` its points' contacts). Only when they
-    end off a stationary point, Nelder-Mead from the better of that normal and their
-    end, and Newton again from its best point: 33 planned grasps (11 bench_peers
-    problems), against the best of 50 SLSQP searches, Newton first ended on one in 13,
-    each at the reference to round-off; the upper bound's median excess was 0.04% (0.55%
-    with Nelder-Mead first) and the bracket [q1, q1_upper] 0.83% wide at the median
-    (1.33%), at about the same cost.
-    It runs in the object's frame (``rotation``, local to world), so that it takes the
-    same steps however the object is turned. Returns the bound and the world unit forces
-    (n, 3) on the rims where the best direction's support is attained.
-    """
-    rotation = np.eye(3) if rotation is None else rotation
-    turn = np.kron(np.eye(2), rotation)
-    points, normals = (points - origin) @ rotation, normals @ rotation
-    inverse = turn.T @ (np.eye(6) if weight is None else np.linalg.inv(weight)) @ turn
-    support = _DiskSupport(points, normals, mu, np.zeros(3))
-    start, least, k = _least_support(support, directions @ turn, offsets)
-    # The facet's point nearest the origin as a convex combination of its vertices,
-    # summed per contact (``directions`` are its facets by descending offset c).
-    facet = np.argsort(-hull.equations[:, -1])[k]
-    vertices = hull.simplices[facet]
-    plane = hull.equations[facet]
-    combination = np.linalg.lstsq(np.vstack([hull.points[vertices].T, np.ones(len(vertices))]),
-                                  np.append(-plane[-1] * plane[:6], 1.0), rcond=None)[0]
-    shares = np.bincount(owners[vertices], combination, minlength=len(points))
-    # d = root u maps the unit sphere of u onto d' Q_w^-1 d = 1 (root = inverse^(-1/2)):
-    # the searches run in u.
-    values, vectors = np.linalg.eigh(inverse)
-    root = vectors @ np.diag(1 / np.sqrt(values)) @ vectors.T
-    rims = support.rims(root)
-    start = np.linalg.solve(root, start)
-    first, u, stationary = _kkt_descent(*rims, start, FACET_NEWTON_STEPS, shares)
-    found = [(first, u)]
-    if not stationary:
-        ratio = support.ratio_function(rims)
-        best = [least, start] if least <= first else [first, u]
-
-        def tracked(u):
-            value = ratio(u)
-            if value < best[0]:
-                best[:] = value, np.array(u)  # a copy: the simplex's rows change in place
-            return value
-        _nelder_mead(tracked, best[1], UPPER_BOUND_STEPS)
-        found += [tuple(best), _kkt_descent(*rims, best[1], UPPER_BOUND_NEWTON_STEPS)[:2]]
-    value, u = min(found, key=lambda pair: pair[0])
-    return value, support.touching(root @ u) @ rotation.T
-
-
-def _least_support(support, directions, offsets, chunk=64):
-    """Return (the facet normal of least disk support, that support, its index).
-
-    A facet's disk support is at least its offset (the pyramids lie inside the cones),
-    so with ``offsets`` (ascending, ``Q1``) the facets are visited nearest first, in
-    chunks, until the next offset is above the least support met: the same facet as
-    evaluating all ~1000, from the first 64 or 128 of them.
-    """
-    best, least = None, np.inf
-    for first in range(0, len(directions), chunk):
-        if offsets[first] >= least:
-            break
-        supports = support(directions[first:first + chunk])
-        k = int(np.argmin(supports))
-        if supports[k] < least:
-            best, least = first + k, float(supports[k])
-    return directions[best], least, best
-
-
-def _kkt_descent(centres, cosines, sines, u, steps, shares=None):
-    """Return (least max_i s_i(u) over unit u met by Gauss-Newton steps, that u, stationary).
-
-    s_i(u) = centres_i . u + |(cosines_i . u, sines_i . u)| is the support of contact
-    i's disk (``_DiskSupport.rims``) and its gradient x_i(u) the disk's point touching
-    the plane u . w = s_i. At a local minimum b of max_i s_i on the unit sphere the
-    touching points of the contacts that attain it balance: sum_i lam_i x_i = b u,
-    sum lam_i = 1, lam >= 0, s_i = b (Lagrange; s_i is 1-homogeneous, so the sphere's
-    multiplier is -b / 2). Each step solves these rows linearised (least squares),
-    halved until their residual falls; a contact whose lam turns negative leaves. Every
-    unit u met is an upper bound, whatever the steps do. ``shares`` (n,): the start's
-    lam (the contacts with none positive start inactive); by default the least-squares
-    balance of all contacts. ``stationary``: the steps ended where these rows hold to
-    1e-9 with every lam >= 0 and no inactive contact's s_i above the level, the least
-    value met (on 33 planned grasps such ends were all at the global minimum; ends of
-    3 of 4 contacts balancing above an earlier value were 1-11% above it).
-    """
-    def rows(u, level, weights, active):
-        along, across = cosines @ u, sines @ u
-        radius = np.maximum(np.hypot(along, across), 1e-300)
-        touching = centres + (along / radius)[:, None] * cosines \
-            + (across / radius)[:, None] * sines
-        residual = np.concatenate([weights @ touching[active] - level * u,
-                                   centres[active] @ u + radius[active] - level,
-                                   [weights.sum() - 1.0]])
-        return float(np.max(centres @ u + radius)), residual, touching, along, across, radius
-
-    u = u / np.linalg.norm(u)
-    active = np.arange(len(centres))
-    value, _, touching, *_ = rows(u, 0.0, np.zeros(len(active)), active)
-    best, best_u, level = value, u, value
-    if shares is not None and np.any(shares > 1e-9):
-        active = np.flatnonzero(shares > 1e-9)
-        weights = shares[active] / shares[active].sum()
-    else:
-        # The start's multipliers: the least-squares balance at its level.
-        weights = np.linalg.lstsq(np.vstack([touching.T, np.ones((1, len(active)))]),
-                                  np.append(level * u, 1.0), rcond=None)[0]
-    evaluated = None  # rows() at (u, level, weights, active), when the last step left it
-    for _ in range(steps):
-        value, residual, touching, along, across, radius = \
-            evaluated or rows(u, level, weights, active)
-        count = len(active)
-        x, r = touching[active], radius[active]
-        # d x_i / d u = w_i w_i' / r_i, w_i the rim's unit tangent at the touching point.
-        tangent = (-(across / radius)[active, None] * cosines[active]
-                   + (along / radius)[active, None] * sines[active])
-        jacobian = np.zeros((8 + count, 7 + count))
-        jacobian[:6, :6] = np.einsum("i,ia,ib->ab", weights / r, tangent, tangent) \
-            - level * np.eye(6)
-        jacobian[:6, 6] = -u
-        jacobian[:6, 7:] = x.T
-        jacobian[6:6 + count, :6] = x
-        jacobian[6:6 + count, 6] = -1.0
-        jacobian[6 + count, 7:] = 1.0
-        jacobian[7 + count, :6] = u  # steps along the sphere only
-        step = np.linalg.lstsq(jacobian, -np.append(residual, 0.0), rcond=None)[0]
-        size, norm = 1.0, np.linalg.norm(residual)
-        for _ in range(6):
-            trial = u + size * step[:6]
-            trial = trial / np.linalg.norm(trial)
-            candidate = (trial, level + size * step[6], weights + size * step[7:])
-            evaluated = rows(*candidate, active)
-            if evaluated[0] < best:
-                best, best_u = evaluated[0], trial
-            if np.linalg.norm(evaluated[1]) < norm:
-                break
-            size /= 2
-        else:
-            break  # no descent of the residual along the step: a stationary point
-        u, level, weights = candidate
-        if weights.min() < 0 and count > 1:
-            evaluated = None
-            drop = np.argmin(weights)
-            active, weights = np.delete(active, drop), np.delete(weights, drop)
-            weights = weights / weights.sum()
-    value, residual, *_ = rows(u, level, weights, active)
-    stationary = bool(np.linalg.norm(residual) <= 1e-9 * abs(level) and weights.min() >= 0
-                      and value <= min(level, best) + 1e-9 * abs(level))
-    return best, best_u, stationary
-
-
-def _nelder_mead(function, start, iterations):
-    """Return the least value Nelder-Mead meets in ``iterations`` steps from ``start``.
-
-    scipy.optimize.minimize's method (same coefficients, first simplex and stopping
-    test), written out so that a sphere's plan needs no scipy.optimize (0.1-0.2 s to
-    import).
-    """
-    size = len(start)
-    simplex = np.tile(np.asarray(start, dtype=float), (size + 1, 1))
-    for k in range(size):
-        simplex[k + 1, k] = 1.05 * simplex[k + 1, k] if simplex[k + 1, k] != 0 else 0.00025
-    values = np.array([function(v) for v in simplex])
-    least = values.min()
-    for _ in range(iterations):
-        order = np.argsort(values)
-        simplex, values = simplex[order], values[order]
-        if np.max(np.abs(simplex[1:] - simplex[0])) <= 1e-10 \
-                and values[-1] - values[0] <= 1e-12 * values[0]:
-            break  # collapsed (scipy's xatol and fatol as the search used them)
-        centroid = simplex[:-1].sum(axis=0) / size
-        worst = simplex[-1]
-        reflected = 2.0 * centroid - worst
-        f_reflected = function(reflected)
-        least = min(least, f_reflected)
-        if f_reflected < values[0]:
-            expanded = 3.0 * centroid - 2.0 * worst
-            f_expanded = function(expanded)
-            least = min(least, f_expanded)
-            simplex[-1], values[-1] = ((expanded, f_expanded) if f_expanded < f_reflected
-                                       else (reflected, f_reflected))
-            continue
-        if f_reflected < values[-2]:
-            simplex[-1], values[-1] = reflected, f_reflected
-            continue
-        # Contract outside the simplex if the reflection helped a little, else inside.
-        outside = f_reflected < values[-1]
-        contracted = 1.5 * centroid - 0.5 * worst if outside else 0.5 * (centroid + worst)
-        f_contracted = function(contracted)
-        least = min(least, f_contracted)
-        if f_contracted <= f_reflected if outside else f_contracted < values[-1]:
-            simplex[-1], values[-1] = contracted, f_contracted
-            continue
-        simplex[1:] = simplex[0] + 0.5 * (simplex[1:] - simplex[0])  # shrink
-        values[1:] = [function(v) for v in simplex[1:]]
-        least = min(least, values[1:].min())
-    return float(least)
 
 
 @dataclass(frozen=True)
@@ -774,30 +508,61 @@ def _linearized_cone_violations(forces, edges, tol):
     return violations
 
 
-def _nonlinear_bounds(points, axes, mu, origin, edges, weight, frame_rotation):
-    """Return (Q1 of the inscribed rays ``edges``, q1_upper or None, their wrenches).
+def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
+    """Return (Q1 of inscribed rays, q1_upper or None, those rays' wrenches), by cuts.
 
-    The rays gain one per cone where the upper bound's plane touches it, so that the
-    lower bound's hull is tight where the upper bound's is (30 planned grasps: bracket
-    1.3% wide at the median instead of 6%), added to the first hull rather than a hull
-    built anew (``_refined_q1``); the wrenches returned are the unrefined ones.
+    A cutting-plane loop between two hulls of the nonlinear cones' wrenches: inside, the
+    hull of rays in the cones (qhull, its points pulled as ``_inscribed_q1`` has them),
+    from ``edges``; outside, the disks' supports (``_DiskSupport``) at its facets'
+    normals d (d' Q_w^-1 d = 1). The least facet offset is the lower bound (any rays in
+    the cones span a hull inside the cones' wrench hull) and the least support at a
+    facet's normal the upper bound: a facet's support is at least its offset, so only
+    facets nearer than the upper bound are evaluated. Each round cuts the Q1_CUT_FACETS
+    nearest facets by the rim points where their normals' supports are attained, those
+    beyond the facet by at least Q1_CUT_SHARE of the support's excess over its offset
+    (qhull adds them to the open hull), until the bracket is within Q1_BRACKET or
+    Q1_CUTS rounds are done; a first hull without the origin is cut too. Both bounds only
+    tighten: points are only added. upper is None when the lower bound is not positive.
     """
     wrenches = primitive_wrenches(points, edges, origin)
     q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
+    if hull is None:
+        return q1, None, wrenches
+    root = weight_root(weight)
+    support = _DiskSupport(points, axes, mu, origin)
+    centre = wrenches.mean(axis=0)
+    radius = np.sqrt(np.einsum("ij,ij->i", hull.points, hull.points).max())
+    upper, found = np.inf, [wrenches]
     try:
-        if not q1.value > 0:
-            return q1, None, wrenches
-        owners = np.repeat(np.arange(len(points)), [len(e) for e in edges])
-        upper, touching = _nonlinear_q1_upper(points, axes, mu, origin, q1.directions, weight,
-                                              frame_rotation, q1.offsets, hull, owners)
-        refined = _refined_q1(hull, wrenches,
-                              primitive_wrenches(points, touching[:, None], origin), weight)
+        for cuts in range(Q1_CUTS + 1):
+            offsets = -hull.equations[:, -1]
+            near = np.flatnonzero(offsets < upper)
+            directions = hull.equations[near, :6] @ root
+            supports = support(directions)
+            upper = min(upper, float(supports.min()))
+            q1 = _facets_q1(hull.equations, root, BOUNDARY_TOLERANCE * radius)
+            # A support <= 0: the origin is outside the cones' hull, no cut can move it.
+            if upper <= 0 or (q1.value > 0 and upper <= q1.value * (1 + Q1_BRACKET)) \
+                    or cuts == Q1_CUTS:
+                break
+            nearest = np.argsort(offsets[near])[:Q1_CUT_FACETS]
+            rays = support.touching(directions[nearest])  # (k, n, 3)
+            more = np.concatenate([rays, np.cross(points - origin, rays)], axis=2)
+            excess = np.einsum("knj,kj->kn", more, directions[nearest]) \
+                - offsets[near[nearest]][:, None]
+            more = more[excess > Q1_CUT_SHARE * (supports[nearest] - offsets[near[nearest]])
+                        [:, None]]
+            if not len(more):
+                break
+            added = _pulled(more, centre, sum(map(len, found))) @ root
+            radius = max(radius, np.sqrt(np.einsum("ij,ij->i", added, added).max()))
+            hull.add_points(added)
+            found.append(more)
+    except QhullError:
+        pass  # keep the bounds of the last hull qhull built
     finally:
-        if hull is not None:
-            hull.close()
-    if refined is not None:
-        q1 = max(q1, refined, key=lambda q: q.value)
-    return q1, upper, wrenches
+        hull.close()
+    return q1, upper if q1.value > 0 else None, np.vstack(found)
 
 
 def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_rotation=None,
@@ -818,7 +583,7 @@ def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_r
                  for e, extra in zip(edges, extra_edges)]
     q1, upper, _ = _nonlinear_bounds(points, normals, mu,
                                      finite_array(torque_origin, "torque_origin", (3,)), edges,
-                                     weight, frame_rotation)
+                                     weight)
     return q1.value, upper
 
 
@@ -914,8 +679,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
     if nonlinear and gamma == 0:
         origin = finite_array(torque_origin, "torque_origin", (3,))
-        q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight,
-                                                   frame_rotation)
+        q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight)
     else:
         wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
         q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
