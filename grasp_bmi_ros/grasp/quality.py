@@ -50,6 +50,9 @@ LP_CROSS_CHECK_BELOW = 1e-6
 INSCRIBED_PULL = 1e-7
 
 _AXES = np.eye(3)
+_IDENTITY = np.eye(6)
+_IDENTITY.flags.writeable = False
+_WEIGHT_ROOTS = {}
 # (a x b)_i = eps_ijl a_j b_l.
 _LEVI_CIVITA = np.zeros((3, 3, 3))
 for _i, _j, _l in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -84,9 +87,9 @@ def grasp_map(points, torque_origin):
     """G (6 x 3n) of eq. 9, with torques taken about ``torque_origin``."""
     points = finite_array(points, "points", (None, 3))
     arms = points - finite_array(torque_origin, "torque_origin", (3,))
-    forces = np.tile(np.eye(3), len(points))
-    torques = np.hstack([skew(arm) for arm in arms]) if len(arms) else np.zeros((3, 0))
-    return np.vstack([forces, torques])
+    # [arm]x of every contact side by side: (eps_jkl arm_k)_jl, contact by contact.
+    torques = np.einsum("jkl,nk->jnl", _LEVI_CIVITA, arms).reshape(3, -1)
+    return np.vstack([np.tile(np.eye(3), len(points)), torques])
 
 
 def canonical_cone_edges(mu, n_edges):
@@ -131,6 +134,18 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
         return canonical_cone_edges(mu, n_edges) @ np.array(
             [[x, y, z], [b * z - c * y, c * x - a * z, a * y - b * x], [a, b, c]])
     return rotation.apply(canonical_cone_edges(mu, n_edges))
+
+
+def _pyramids(axes, tangents, mu, n_edges):
+    """``linearized_cone_edges`` about every unit axis at once: (n, n_edges, 3).
+
+    e^0 of each leans towards its contact's tangent (not parallel to the axis).
+    """
+    across = tangents - np.sum(tangents * axes, axis=1, keepdims=True) * axes
+    across /= np.sqrt(np.sum(across * across, axis=1, keepdims=True))
+    # Rows R e_x, R e_y, R e_z of each contact's rotation (``linearized_cone_edges``).
+    frames = np.stack([across, np.cross(axes, across), axes], axis=1)
+    return canonical_cone_edges(mu, n_edges) @ frames
 
 
 def disk_support(points, normals, mu, torque_origin, directions):
@@ -214,8 +229,8 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
     if torsional_friction == 0:
         # One cross product for every edge: np.cross costs ~10 us a call whatever its size.
         stacked = np.vstack(edges)
-        arms = np.repeat(points - origin, [len(e) for e in edges], axis=0)
-        return np.hstack([stacked, np.cross(arms, stacked)])
+        return _edge_wrenches(np.repeat(points - origin, [len(e) for e in edges], axis=0),
+                              stacked)
     rows = []
     for i, (point, contact_edges) in enumerate(zip(points, edges)):
         torques = np.cross(point - origin, contact_edges)
@@ -223,6 +238,12 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
         rows.append(np.hstack([contact_edges, torques + torsion]))
         rows.append(np.hstack([contact_edges, torques - torsion]))
     return np.vstack(rows)
+
+
+def _edge_wrenches(arms, edges):
+    """Rows [e; arm x e] for edges (m, 3) and their contacts' arms (m, 3)."""
+    (x, y, z), (a, b, c) = arms.T, edges.T
+    return np.column_stack([edges, y * c - z * b, z * a - x * c, x * b - y * a])
 
 
 @dataclass(frozen=True)
@@ -242,17 +263,33 @@ class Q1:
 
 
 def weight_root(weight):
-    """Q_w^(1/2) of a symmetric positive definite 6x6 weight (identity when None)."""
+    """Q_w^(1/2) of a symmetric positive definite 6x6 weight (identity when None).
+
+    Each weight's root is kept (``_WEIGHT_ROOTS``): a problem's weight is the same in
+    every plan and check, and the eigendecomposition was a tenth of a linearized check.
+    """
     if weight is None:
-        return np.eye(6)
+        return _IDENTITY
     weight = finite_array(weight, "wrench_weights", (6, 6))
+    key = weight.tobytes()
+    if key not in _WEIGHT_ROOTS:
+        if len(_WEIGHT_ROOTS) >= 64:
+            _WEIGHT_ROOTS.clear()
+        _WEIGHT_ROOTS[key] = _checked_root(weight)
+    return _WEIGHT_ROOTS[key]
+
+
+def _checked_root(weight):
+    """``weight_root`` of a finite 6x6 ``weight``, raising unless symmetric positive definite."""
     if not np.allclose(weight, weight.T, rtol=0, atol=1e-9 * np.abs(weight).max()):
         raise InputError("wrench_weights", "must be symmetric")
     eigenvalues, eigenvectors = np.linalg.eigh((weight + weight.T) / 2)
     if not eigenvalues[0] > 1e-12 * eigenvalues[-1]:
         raise InputError("wrench_weights",
                          f"must be positive definite, smallest eigenvalue {eigenvalues[0]:.3g}")
-    return eigenvectors @ np.diag(np.sqrt(eigenvalues)) @ eigenvectors.T
+    root = eigenvectors @ np.diag(np.sqrt(eigenvalues)) @ eigenvectors.T
+    root.flags.writeable = False  # shared by every caller (``_WEIGHT_ROOTS``)
+    return root
 
 
 def exact_q1(wrenches, weight=None):
@@ -271,8 +308,8 @@ def exact_q1(wrenches, weight=None):
 def _hull_q1(wrenches, weight, incremental=False):
     """Return (``exact_q1`` of ``wrenches``, qhull's hull or None).
 
-    ``incremental``: the hull is left open for ``_refined_q1`` to add points to (the
-    caller closes it).
+    ``incremental``: the hull is left open for ``_nonlinear_bounds`` to add points to
+    (the caller closes it).
     """
     wrenches = finite_array(wrenches, "wrenches", (None, 6))
     if len(wrenches) == 0:
@@ -280,20 +317,30 @@ def _hull_q1(wrenches, weight, incremental=False):
     # Q_w^(1/2) is symmetric, so the rows of w @ root are the transformed wrenches.
     root = weight_root(weight)
     transformed = wrenches @ root
-    rank = _rank(transformed)
-    if rank < 6:
-        return Q1(0.0, f"wrenches span only rank {rank}"), None
-    flat = _rank(transformed[1:] - transformed[0])
-    if flat < 6:
-        return Q1(0.0, "origin outside the wrench hull (the hull is flat, dimension "
-                  f"{flat})"), None
+    radius = np.sqrt(np.einsum("ij,ij->i", transformed, transformed).max())
     try:
         hull = ConvexHull(transformed, incremental=incremental)
     except QhullError as error:
+        hull, failure = None, error
+    if hull is not None:
+        q1 = _facets_q1(hull.equations, root, BOUNDARY_TOLERANCE * radius)
+        # A ball of radius r in the hull puts every singular value of the wrenches at
+        # least r (|W x| >= max_k |w_k . x| >= r): far from the boundary both ranks are 6.
+        if q1.value > LP_CROSS_CHECK_BELOW * radius:
+            return q1, hull
+    rank = _rank(transformed)
+    flat = _rank(transformed[1:] - transformed[0]) if rank == 6 else rank
+    if rank < 6 or flat < 6:
+        if hull is not None:
+            hull.close()
+        if rank < 6:
+            return Q1(0.0, f"wrenches span only rank {rank}"), None
+        return Q1(0.0, "origin outside the wrench hull (the hull is flat, dimension "
+                  f"{flat})"), None
+    if hull is None:
         return Q1(0.0, "qhull failed on a nearly flat wrench hull: "
-                  f"{str(error).strip()[:80]}"), None
-    boundary = BOUNDARY_TOLERANCE * np.linalg.norm(transformed, axis=1).max()
-    return _facets_q1(hull.equations, root, boundary), hull
+                  f"{str(failure).strip()[:80]}"), None
+    return q1, hull
 
 
 def _facets_q1(equations, root, boundary):
@@ -324,7 +371,7 @@ def _inscribed_q1(wrenches, weight, incremental=False):
     """exact_q1 of ``wrenches`` pulled (INSCRIBED_PULL) towards their centroid, if qhull can.
 
     A lower bound of their own Q1 within about INSCRIBED_PULL; unpulled if qhull fails.
-    With ``incremental``, returns (Q1, the open hull or None) for ``_refined_q1``.
+    With ``incremental``, returns (Q1, the open hull or None) for ``_nonlinear_bounds``.
     """
     q1, hull = _hull_q1(_pulled(wrenches, wrenches.mean(axis=0)), weight, incremental)
     if q1.reason.startswith("qhull failed"):
@@ -524,7 +571,8 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
     Q1_CUTS rounds are done; a first hull without the origin is cut too. Both bounds only
     tighten: points are only added. upper is None when the lower bound is not positive.
     """
-    wrenches = primitive_wrenches(points, edges, origin)
+    wrenches = _edge_wrenches(np.repeat(points - origin, [len(e) for e in edges], axis=0),
+                              np.vstack(edges))
     q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
     if hull is None:
         return q1, None, wrenches
@@ -546,8 +594,9 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
                     or cuts == Q1_CUTS:
                 break
             nearest = np.argsort(offsets[near])[:Q1_CUT_FACETS]
-            rays = support.touching(directions[nearest])  # (k, n, 3)
-            more = np.concatenate([rays, np.cross(points - origin, rays)], axis=2)
+            # Their wrenches [f; arm x f] = map_n' f (``_DiskSupport``), (k, n, 6).
+            more = np.einsum("kni,nij->knj", support.touching(directions[nearest]),
+                             support.map.reshape(len(points), 3, 6))
             excess = np.einsum("knj,kj->kn", more, directions[nearest]) \
                 - offsets[near[nearest]][:, None]
             more = more[excess > Q1_CUT_SHARE * (supports[nearest] - offsets[near[nearest]])
@@ -575,8 +624,7 @@ def nonlinear_q1_bounds(points, normals, mu, torque_origin, weight=None, frame_r
     Q1_CONE_EDGES), the bounds are then the verification's to the last bit. upper is None
     when lower <= 0.
     """
-    tangents = object_tangents(normals, frame_rotation)
-    edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(normals, tangents)]
+    edges = _pyramids(normals, object_tangents(normals, frame_rotation), mu, Q1_CONE_EDGES)
     if extra_edges is not None:
         edges = [np.vstack([e, extra[np.min(np.linalg.norm(extra[:, None] - e[None], axis=2),
                                             axis=1) > 1e-9]])
@@ -652,8 +700,7 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     nonlinear = edges is None
     if nonlinear:
         violations = _nonlinear_cone_violations(forces, axes, mu)
-        tangents = object_tangents(axes, frame_rotation)
-        edges = [linearized_cone_edges(a, mu, Q1_CONE_EDGES, t) for a, t in zip(axes, tangents)]
+        edges = _pyramids(axes, object_tangents(axes, frame_rotation), mu, Q1_CONE_EDGES)
         if inscribed_edges is not None:
             reasons += _outside_cones(inscribed_edges, axes, mu, tol)
             edges = [np.vstack([e, finite_array(extra, f"inscribed_edges[{i}]", (None, 3))])
@@ -685,10 +732,12 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
-    wrench_rank = _rank(wrenches)
-    scale = np.linalg.norm(wrenches @ weight_root(weight), axis=1).max()
-    margin = None
+    transformed = wrenches @ weight_root(weight)
+    scale = np.sqrt(np.einsum("ij,ij->i", transformed, transformed).max())
+    # Far from the boundary the hull holds a ball: the wrenches span all six dimensions.
+    wrench_rank, margin = 6, None
     if not q1.value > LP_CROSS_CHECK_BELOW * scale:
+        wrench_rank = _rank(wrenches)
         margin = force_closure_lp(wrenches)
         if not margin > tol:
             reasons.append(f"LP margin {margin:.3g} <= {tol:g}: the origin is not strictly "
