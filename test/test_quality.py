@@ -418,7 +418,7 @@ def test_closed_form_cone_margin_equals_the_lp(count):
     # HiGHS on the LP itself; forces inside, near the boundary and outside.
     from scipy.optimize import linprog
 
-    from grasp_bmi_ros.grasp.quality import _cone_margin
+    from grasp_bmi_ros.grasp.quality import _cone_margins
 
     rng = np.random.default_rng(count)
     for trial in range(20):
@@ -430,10 +430,10 @@ def test_closed_form_cone_margin_equals_the_lp(count):
                         A_ub=np.hstack([-np.eye(count), np.ones((count, 1))]),
                         b_ub=np.zeros(count), A_eq=np.hstack([edges.T, np.zeros((3, 1))]),
                         b_eq=direction, bounds=[(None, None)] * count + [(None, 1.0)])
-        margin = _cone_margin(direction, edges)
+        margin = _cone_margins(direction[None], edges[None])[0]
         assert margin is not None and margin == pytest.approx(-alone.fun, abs=1e-9)
     # A frictionless cone (every edge the normal) is flat: left to the LP.
-    assert _cone_margin(np.array([0.0, 0.0, 1.0]), np.tile([0.0, 0.0, 1.0], (4, 1))) is None
+    assert np.isnan(_cone_margins(np.array([[0.0, 0.0, 1.0]]), np.tile([0.0, 0.0, 1.0], (1, 4, 1))))[0]
 
 
 def test_pulled_hull_q1_is_just_below_the_exact_one():

@@ -136,6 +136,13 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
+def _cross(a, b):
+    """np.cross over the last axis of (..., 3) arrays, without its ~10 us of axis handling."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def _pyramids(axes, tangents, mu, n_edges):
     """``linearized_cone_edges`` about every unit axis at once: (n, n_edges, 3).
 
@@ -144,7 +151,7 @@ def _pyramids(axes, tangents, mu, n_edges):
     across = tangents - np.sum(tangents * axes, axis=1, keepdims=True) * axes
     across /= np.sqrt(np.sum(across * across, axis=1, keepdims=True))
     # Rows R e_x, R e_y, R e_z of each contact's rotation (``linearized_cone_edges``).
-    frames = np.stack([across, np.cross(axes, across), axes], axis=1)
+    frames = np.stack([across, _cross(axes, across), axes], axis=1)
     return canonical_cone_edges(mu, n_edges) @ frames
 
 
@@ -242,8 +249,7 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
 
 def _edge_wrenches(arms, edges):
     """Rows [e; arm x e] for edges (m, 3) and their contacts' arms (m, 3)."""
-    (x, y, z), (a, b, c) = arms.T, edges.T
-    return np.column_stack([edges, y * c - z * b, z * a - x * c, x * b - y * a])
+    return np.hstack([edges, _cross(arms, edges)])
 
 
 @dataclass(frozen=True)
@@ -468,36 +474,42 @@ def _outside_cones(inscribed_edges, axes, mu, tol):
     return reasons
 
 
-def _cone_margin(direction, edges):
-    """Return max t s.t. direction = E w, w_j >= t (t <= 1) in closed form, None if unproved.
+def _cone_margins(directions, edges):
+    """Return max t s.t. d = E w, w_j >= t (t <= 1) in closed form per contact, nan if unproved.
 
-    With w = t 1 + v, v >= 0: the largest t with direction - t s in cone(E), s the edges'
+    ``directions`` (n, 3), ``edges`` (n, m, 3): contacts with the same edge count at once.
+    With w = t 1 + v, v >= 0: the largest t with d - t s in cone(E), s the edges'
     sum. Upper bound: for any plane a (through two edges, a . e_j >= 0 for every edge),
-    a . direction = sum_j w_j a . e_j >= t a . s, so t <= a . direction / a . s. Proof
-    that the least such bound t* is reached: direction - t* s = alpha e_a + beta e_b on
-    that plane's two edges with alpha, beta >= 0, i.e. weights w >= t*. When either
-    fails (flat or wide cones, t* = 1) the LP decides.
+    a . d = sum_j w_j a . e_j >= t a . s, so t <= a . d / a . s. Proof that the least
+    such bound t* is reached: d - t* s = alpha e_a + beta e_b on that plane's two edges
+    with alpha, beta >= 0, i.e. weights w >= t*. When either fails (flat or wide cones,
+    t* = 1) the LP decides.
     """
-    first, second = np.triu_indices(len(edges), 1)
-    planes = np.cross(edges[first], edges[second])
-    total = edges.sum(axis=0)
-    planes *= np.sign(planes @ total)[:, None]
-    scale = np.linalg.norm(planes, axis=1)
-    valid = (scale > 1e-9) & np.all(planes @ edges.T >= -1e-12 * scale[:, None], axis=1) \
-        & (planes @ total > 1e-9 * scale)
-    if not valid.any():
-        return None
-    bounds = np.where(valid, (planes @ direction) / np.where(valid, planes @ total, 1.0), np.inf)
-    k = int(np.argmin(bounds))
-    margin = bounds[k]
-    if not margin < 1:
-        return None
-    pair = edges[[first[k], second[k]]]
-    split, *_ = np.linalg.lstsq(pair.T, direction - margin * total, rcond=None)
-    if split.min() < -1e-12 or \
-            np.linalg.norm(split @ pair - direction + margin * total) > 1e-12:
-        return None
-    return float(margin)
+    first, second = np.triu_indices(edges.shape[1], 1)
+    planes = _cross(edges[:, first], edges[:, second])  # (n, pairs, 3)
+    total = edges.sum(axis=1)
+    along = np.einsum("npi,ni->np", planes, total)
+    planes *= np.sign(along)[:, :, None]
+    along = np.abs(along)
+    scale = np.sqrt(np.einsum("npi,npi->np", planes, planes))
+    valid = (scale > 1e-9) & (along > 1e-9 * scale) & np.all(
+        np.einsum("npi,nmi->npm", planes, edges) >= -1e-12 * scale[:, :, None], axis=2)
+    bounds = np.where(valid, np.einsum("npi,ni->np", planes, directions)
+                      / np.where(valid, along, 1.0), np.inf)
+    k = np.argmin(bounds, axis=1)
+    contacts = np.arange(len(edges))
+    margins = bounds[contacts, k]
+    # d - t* s = alpha e_a + beta e_b, both from cross products with the pair's plane.
+    a, b = edges[contacts, first[k]], edges[contacts, second[k]]
+    rest = directions - np.where(np.isfinite(margins), margins, 0.0)[:, None] * total
+    normal = _cross(a, b)
+    area = np.maximum(np.einsum("ni,ni->n", normal, normal), 1e-300)
+    alpha = np.einsum("ni,ni->n", _cross(rest, b), normal) / area
+    beta = np.einsum("ni,ni->n", _cross(a, rest), normal) / area
+    miss = alpha[:, None] * a + beta[:, None] * b - rest
+    proved = (margins < 1) & (np.minimum(alpha, beta) >= -1e-12) \
+        & (np.sqrt(np.einsum("ni,ni->n", miss, miss)) <= 1e-12)
+    return np.where(proved, margins, np.nan)
 
 
 def _linearized_cone_violations(forces, edges, tol):
@@ -506,21 +518,23 @@ def _linearized_cone_violations(forces, edges, tol):
     Positive: the NNLS residual |E w - f| / |f| of the best nonnegative combination (f is
     outside the cone). Otherwise minus the largest t such that f / |f| = sum_j w_j e^j with
     every w_j >= t: negative iff f is in the cone's relative interior. t comes in closed
-    form (``_cone_margin``) where it can be proved so; the other contacts' LPs share no
+    form (``_cone_margins``) where it can be proved so; the other contacts' LPs share no
     variable, so one LP maximising the sum of their t gives every t its own maximum (a
     separable LP: HiGHS is set up once, not once per contact).
     """
-    violations = np.zeros(len(forces))
+    lengths = np.sqrt(np.einsum("ij,ij->i", forces, forces))
+    directions = forces / np.where(lengths > 0, lengths, 1.0)[:, None]
+    margins = np.full(len(forces), np.nan)
+    sizes = np.array([len(e) for e in edges])
+    for size in set(sizes.tolist()) - {0, 1}:  # no pair of edges: the LP decides
+        group = np.flatnonzero(sizes == size)
+        margins[group] = _cone_margins(directions[group], np.stack([edges[i] for i in group]))
+    # Inside the cone (margin >= 0) the NNLS residual is 0 and the violation -margin.
+    violations = np.where(margins >= 0, -margins, 0.0)
     inside = []  # (contact, unit direction, edges) of forces within tol of their cone
-    for i, (force, contact_edges) in enumerate(zip(forces, edges)):
-        length = np.linalg.norm(force)
-        if length == 0:
-            continue  # at the apex, on the cone's boundary: violation 0
-        direction = force / length
-        margin = _cone_margin(direction, contact_edges)
-        if margin is not None and margin >= 0:
-            violations[i] = -margin  # inside the cone: its NNLS residual is 0
-            continue
+    for i in np.flatnonzero(~(margins >= 0) & (lengths > 0)):  # zero: at the apex, 0
+        contact_edges, direction = edges[i], directions[i]
+        margin = None if np.isnan(margins[i]) else margins[i]
         from scipy.optimize import nnls  # 0.1-0.2 s to import: only off the cone
         violations[i] = nnls(contact_edges.T, direction)[1]
         if violations[i] <= tol:
