@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.quality import (
-    Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, disk_support, exact_q1,
+    Q1_BRACKET, Q1_CONE_EDGES, balancing_weights, canonical_cone_edges, disk_support, exact_q1,
     force_closure_lp, grasp_map, linearized_cone_edges, object_tangents, primitive_wrenches,
     skew, verify_force_closure)
 
@@ -224,11 +224,12 @@ def test_equilateral_grasp_on_a_sphere_is_force_closure():
     assert check.worst_cone_violation == pytest.approx(1 / np.sqrt(1.25) - 1)
     # Q1 is far above qhull's round-off: the hull decides, the LP is not run.
     assert check.q1 > 0 and check.lp_margin is None and check.q1_reason == ""
-    # The Q1_CONE_EDGES-edge inscribed pyramid holds the one with half as many edges: Q1
-    # grows towards the nonlinear cone's from below.
-    coarser = primitive_wrenches(points, [linearized_cone_edges(p, 0.5, Q1_CONE_EDGES // 2)
-                                          for p in points], ORIGIN)
-    assert exact_q1(coarser).value < check.q1
+    # The cuts only add rays to the Q1_CONE_EDGES-edge pyramids: Q1 grows from theirs
+    # (bar the pull) towards the nonlinear cone's.
+    pyramids = primitive_wrenches(points, [linearized_cone_edges(p, 0.5, Q1_CONE_EDGES, t)
+                                           for p, t in zip(points, object_tangents(points, None))],
+                                  ORIGIN)
+    assert exact_q1(pyramids).value * (1 - 1e-6) < check.q1 < check.q1_upper
     edges = [linearized_cone_edges(p, 0.5, 6) for p in points]
     linearized = verify_force_closure(points, points, points, 0.5, ORIGIN, edges=edges)
     assert linearized.ok
@@ -342,17 +343,18 @@ def test_nonlinear_cone_q1_turns_with_the_object(seed):
 
 
 def test_nonlinear_cone_q1_bounds_hold_the_circular_cone_tightly():
-    # Inscribed pyramids of 4x as many edges lie between the two bounds: they approach
-    # the circular cone from inside, and the upper bound is above the circular cone's Q1.
+    # Inscribed pyramids of 4x as many edges are below the upper bound: they approach the
+    # circular cone from inside.
     points, normals, forces = tetrahedral_grasp()
     check = verify_force_closure(points, normals, forces, 0.5, ORIGIN)
     tangents = object_tangents(normals, None)
     finer = [linearized_cone_edges(n, 0.5, 4 * Q1_CONE_EDGES, t)
              for n, t in zip(normals, tangents)]
     nearer = exact_q1(primitive_wrenches(points, finer, ORIGIN)).value
-    assert check.q1 < nearer < check.q1_upper
-    # 8-edge pyramids: the bracket is about 3% wide here (16 edges: under 2%, 3x slower)
-    assert check.q1_upper - check.q1 < 0.04 * check.q1
+    assert nearer < check.q1_upper
+    # Its symmetry ties a dozen nearest facets: Q1_CUTS rounds of cuts leave the bracket
+    # under 4% wide here (on planned grasps within Q1_BRACKET).
+    assert check.q1 < check.q1_upper < 1.04 * check.q1
     edges = [linearized_cone_edges(n, 0.5, 4) for n in normals]
     assert verify_force_closure(points, normals, forces, 0.5, ORIGIN, edges=edges).q1_upper \
         is None
@@ -391,25 +393,6 @@ def test_one_lp_for_every_cone_gives_each_force_its_own_margin():
                         bounds=[(None, None)] * count + [(None, 1.0)])
         assert violations[i] == pytest.approx(alone.fun, abs=1e-9) and violations[i] < 0
     assert violations[2] > 0.1
-
-
-def test_q1_upper_search_is_as_tight_as_scipys_nelder_mead():
-    # The local search is scipy's Nelder-Mead written out: from the same start it ends
-    # no higher (it keeps the least value it met, every one an upper bound).
-    from grasp_bmi_ros.grasp.quality import UPPER_BOUND_STEPS, _DiskSupport, _nelder_mead
-
-    rng = np.random.default_rng(2)
-    points = unit_rows(rng.normal(size=(4, 3)))
-    support = _DiskSupport(points, points, 0.5, ORIGIN)
-    ratio = support.ratio_function(support.rims(np.eye(6)))
-    for start in unit_rows(rng.normal(size=(3, 6))):
-        ours = _nelder_mead(ratio, start, UPPER_BOUND_STEPS)
-        theirs = minimize(ratio, start, method="Nelder-Mead",
-                          options={"xatol": 1e-10, "fatol": 1e-12 * ratio(start),
-                                   "maxiter": UPPER_BOUND_STEPS}).fun
-        assert ours <= theirs * (1 + 1e-12) and ours >= 0.8 * theirs
-        assert ratio(start) == pytest.approx(disk_support(points, points, 0.5, ORIGIN,
-                                                          start[None])[0])
 
 
 @pytest.mark.parametrize("count", [3, 4, 6])
@@ -478,119 +461,105 @@ def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
         * (1 - 1e-6)
 
 
-def test_newton_steps_only_lower_the_upper_bound():
-    # From the best facet normal of 8-edge pyramids' hull, every value the steps return is
-    # the support at the unit direction they return (an upper bound), and the reported
-    # upper bound is never above the Nelder-Mead search alone; on some grasps it is lower.
-    from grasp_bmi_ros.grasp.quality import (
-        UPPER_BOUND_STEPS, _DiskSupport, _kkt_descent, _nelder_mead)
+def support_ratio_searches(points, normals, mu, weight_inverse, starts):
+    """Least disk support over d' Q_w^-1 d = 1 met by SLSQP from each of ``starts`` (k, 6).
 
-    lower = 0
-    for seed in range(6):
-        points, forces = random_sphere_grasp(seed)
-        support = _DiskSupport(points, points, 0.8, ORIGIN)
-        tangents = object_tangents(points, None)
-        wrenches = primitive_wrenches(points, [linearized_cone_edges(p, 0.8, 8, t)
-                                               for p, t in zip(points, tangents)], ORIGIN)
-        directions = exact_q1(wrenches).directions
-        start = directions[np.argmin(support(directions))]
-        value, u, _ = _kkt_descent(*support.rims(np.eye(6)), start, 12)
-        assert np.linalg.norm(u) == pytest.approx(1.0)
-        assert value <= support(start[None])[0] * (1 + 1e-12)
-        assert value == pytest.approx(support(u[None])[0], rel=1e-12)
-        alone = _nelder_mead(support.ratio_function(support.rims(np.eye(6))), start,
-                             UPPER_BOUND_STEPS)
-        upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
-        assert upper <= alone * (1 + 1e-6)  # its start is from the pulled hull (1e-7)
-        lower += upper < alone * (1 - 1e-4)
-    assert lower >= 1
+    Independent of the package's searches: the epigraph min t, t >= support_n(d) for each
+    contact n (cos(t) (g . c) + sin(t) |g - (g . c) c| with g = d_f + d_tau x x_n), on the
+    ellipsoid; every value met is an upper bound of the circular cones' Q1.
+    """
+    scale = 1 / np.sqrt(1 + mu**2)
 
+    def contact_supports(d):
+        g = d[:3] + np.cross(d[3:], points)
+        along = np.sum(g * normals, axis=1)
+        across = np.sqrt(np.maximum(np.sum(g * g, axis=1) - along**2, 0.0))
+        return scale * (along + mu * across)
 
-def test_nelder_mead_runs_exactly_when_newton_from_the_facet_ends_off_a_stationary_point(
-        monkeypatch):
-    # Newton from the best facet's multipliers comes first; where it ends at a stationary
-    # point (the optimality rows hold) its bound is reported and is no worse than
-    # Nelder-Mead's and Newton's from the same facet; elsewhere Nelder-Mead must run.
-    from grasp_bmi_ros.grasp import quality
-
-    calls = []
-    kkt, nelder_mead = quality._kkt_descent, quality._nelder_mead
-
-    def recorded_kkt(*args, **kwargs):
-        calls.append(("newton",) + kkt(*args, **kwargs))
-        return calls[-1][1:]
-
-    def recorded_nelder_mead(*args):
-        calls.append(("nelder-mead",))
-        return nelder_mead(*args)
-    monkeypatch.setattr(quality, "_kkt_descent", recorded_kkt)
-    monkeypatch.setattr(quality, "_nelder_mead", recorded_nelder_mead)
-    ends = set()
-    for seed in range(12):
-        points, forces = random_sphere_grasp(seed)
-        calls.clear()
-        upper = verify_force_closure(points, points, forces, 0.8, ORIGIN).q1_upper
-        (_, first, _, stationary), *rest = calls
-        ends.add(stationary)
-        assert [c[0] for c in rest] == ([] if stationary else ["nelder-mead", "newton"])
-        if stationary:
-            assert upper == first
-            support = quality._DiskSupport(points, points, 0.8, ORIGIN)
-            tangents = object_tangents(points, None)
-            directions = exact_q1(primitive_wrenches(points, [
-                linearized_cone_edges(p, 0.8, 8, t) for p, t in zip(points, tangents)],
-                ORIGIN)).directions
-            start = directions[np.argmin(support(directions))]
-            ratio = support.ratio_function(support.rims(np.eye(6)))
-            best = [np.inf, start]
-
-            def tracked(u):
-                if ratio(u) < best[0]:
-                    best[:] = ratio(u), np.array(u)
-                return ratio(u)
-            nelder_mead(tracked, start, quality.UPPER_BOUND_STEPS)
-            polished = min(best[0], kkt(*support.rims(np.eye(6)), best[1], 8)[0])
-            assert upper <= polished * (1 + 1e-6)  # its start is from the pulled hull
-    assert ends == {True, False}
+    constraints = [{"type": "ineq", "fun": lambda x: x[6] - contact_supports(x[:6])},
+                   {"type": "eq", "fun": lambda x: x[:6] @ weight_inverse @ x[:6] - 1}]
+    best = np.inf
+    for start in starts:
+        start = start / np.sqrt(start @ weight_inverse @ start)
+        result = minimize(lambda x: x[6], np.append(start, contact_supports(start).max()),
+                          constraints=constraints, method="SLSQP",
+                          options={"ftol": 1e-12, "maxiter": 200})
+        d = result.x[:6] / np.sqrt(result.x[:6] @ weight_inverse @ result.x[:6])
+        best = min(best, contact_supports(d).max(), contact_supports(start).max())
+    return best
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_touching_rays_added_to_the_hull_give_the_q1_of_a_hull_built_anew(seed):
-    # _refined_q1 adds points to the open qhull hull of the pyramids: its Q1 must be
-    # that of the union's hull (both pulled INSCRIBED_PULL inwards), with a weight too.
-    from grasp_bmi_ros.grasp.quality import _inscribed_q1, _refined_q1
+def test_nonlinear_bracket_is_within_its_tolerance_and_holds_slsqp_searches(seed):
+    # The cutting-plane loop closes the bracket to Q1_BRACKET, and both ends are sound:
+    # the lower bound is below the least support 12 SLSQP searches find (each an upper
+    # bound of the cones' Q1), the upper bound above the Q1 of 16-edge inscribed pyramids.
+    rng = np.random.default_rng(40 + seed)
+    mu = 0.5
+    while True:
+        points = unit_rows(rng.normal(size=(4, 3)))
+        edges = [linearized_cone_edges(p, mu, 8) for p in points]
+        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+        if margin > 1e-3:
+            break
+    forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+    root = rng.normal(size=(6, 6))
+    weight = None if seed == 0 else root @ root.T / 6 + np.eye(6)
+    check = verify_force_closure(points, points, forces, mu, ORIGIN, weight=weight)
+    assert check.ok and 0 < check.q1 < check.q1_upper <= check.q1 * (1 + Q1_BRACKET)
+    inverse = np.eye(6) if weight is None else np.linalg.inv(weight)
+    searched = support_ratio_searches(points, points, mu, inverse, rng.normal(size=(12, 6)))
+    assert check.q1 <= searched and check.q1_upper <= searched * (1 + Q1_BRACKET)
+    dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
+    assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_cut_points_added_to_the_hull_give_the_q1_of_a_hull_built_anew(seed):
+    # The loop adds rim points to qhull's open hull of the pyramids: its lower bound is
+    # the Q1 of the hull of every point it returns, pulled as that hull's were, built
+    # anew; the cut points lie on the rims of the cones (unit forces at atan(mu)).
+    from grasp_bmi_ros.grasp.quality import _nonlinear_bounds, _pulled, _pyramids
 
     rng = np.random.default_rng(seed)
-    wrenches = random_grasp_wrenches(seed, n_edges=8, mu=0.6)
-    points = unit_rows(rng.normal(size=(4, 3)))
-    more = primitive_wrenches(points, [unit_rows(p[None] + 0.2 * rng.normal(size=(1, 3)))
-                                       for p in points], ORIGIN)
+    mu = 0.6
+    while True:
+        points = unit_rows(rng.normal(size=(4, 3)))
+        edges = _pyramids(points, object_tangents(points, None), mu, Q1_CONE_EDGES)
+        if exact_q1(primitive_wrenches(points, list(edges), ORIGIN)).value > 0:
+            break
     root = rng.normal(size=(6, 6))
-    weight = None if seed == 0 else root @ root.T + np.eye(6)
-    q1, hull = _inscribed_q1(wrenches, weight, incremental=True)
-    refined = _refined_q1(hull, wrenches, more, weight)
-    hull.close()
-    anew = exact_q1(np.vstack([wrenches, more]), weight).value
-    assert q1.value <= refined.value <= anew
-    assert refined.value == pytest.approx(anew, rel=1e-6)
+    weight = None if seed == 0 else root @ root.T / 6 + np.eye(6)
+    q1, upper, wrenches = _nonlinear_bounds(points, points, mu, ORIGIN, list(edges), weight)
+    first = len(points) * Q1_CONE_EDGES
+    assert len(wrenches) > first  # it cut
+    forces = wrenches[first:, :3]
+    contacts = [np.flatnonzero(np.all(np.isclose(np.cross(points, f[None]), wrench[3:]),
+                                      axis=1)) for f, wrench in zip(forces, wrenches[first:])]
+    assert all(len(c) == 1 for c in contacts)
+    assert np.allclose(np.linalg.norm(forces, axis=1), 1)
+    assert np.allclose(np.sum(forces * points[np.concatenate(contacts)], axis=1),
+                       1 / np.sqrt(1 + mu**2))
+    anew = exact_q1(_pulled(wrenches, wrenches[:first].mean(axis=0)), weight).value
+    assert q1.value == pytest.approx(anew, rel=1e-9)
+    assert exact_q1(primitive_wrenches(points, list(edges), ORIGIN), weight).value \
+        * (1 - 1e-6) <= q1.value < upper
 
 
-def test_nearest_facets_first_find_the_facet_of_least_disk_support():
-    # The chunked search stops early (the offsets bound the supports from below) and
-    # must still find the argmin over every facet.
-    from grasp_bmi_ros.grasp.quality import _DiskSupport, _least_support
-
-    for seed in range(4):
-        rng = np.random.default_rng(seed)
-        while True:
-            points = unit_rows(rng.normal(size=(4, 3)))
-            edges = [linearized_cone_edges(p, 0.6, Q1_CONE_EDGES) for p in points]
-            q1 = exact_q1(primitive_wrenches(points, edges, ORIGIN))
-            if q1.value > 0:
-                break
-        support = _DiskSupport(points, points, 0.6, ORIGIN)
-        every = support(q1.directions)
-        assert np.all(every >= q1.offsets - 1e-12)  # the pyramids lie inside the cones
-        start, least, _ = _least_support(support, q1.directions, q1.offsets, chunk=16)
-        assert least == every.min() and np.array_equal(start, q1.directions[np.argmin(every)])
-        assert np.all(np.diff(q1.offsets) >= 0) and q1.offsets[0] == q1.value
+def test_a_first_hull_without_the_origin_is_cut_until_it_holds_it():
+    # Four contacts whose 4-edge pyramids miss the origin while the circular cones hold
+    # it: the cuts find force closure (and the bracket) without the LP.
+    rng = np.random.default_rng(0)
+    while True:  # ~20 draws
+        points = unit_rows(rng.normal(size=(4, 3)))
+        coarse = [linearized_cone_edges(p, 0.3, Q1_CONE_EDGES, t)
+                  for p, t in zip(points, object_tangents(points, None))]
+        if exact_q1(primitive_wrenches(points, coarse, ORIGIN)).value > 0:
+            continue
+        fine = [linearized_cone_edges(p, 0.3, 32) for p in points]
+        margin, weights = balancing_weights(primitive_wrenches(points, fine, ORIGIN))
+        if margin > 1e-4:
+            break
+    forces = np.array([w @ e for w, e in zip(weights.reshape(4, 32), fine)])
+    check = verify_force_closure(points, points, forces, 0.3, ORIGIN)
+    assert check.ok and check.lp_margin is None and 0 < check.q1 < check.q1_upper
