@@ -103,8 +103,8 @@ def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below()
     assert data["q1_lower_bound"] > 0.9 * BEST_Q1
     assert all(0 < entry["lower_bound"] <= entry["q1"] for entry in data["history"])
     # The start, valued twice (the plan's check, the search's, from inputs that differ by
-    # rounding): both sound lower bounds, whose touching rays come from the upper bound's
-    # search (measured 3e-8 apart since it starts with Newton steps).
+    # rounding): both sound lower bounds, whose cut rays come from the same loop of cuts
+    # (a round-off apart unless a tie between facets is broken the other way).
     assert data["history"][0]["q1"] == pytest.approx(data["initial_q1"], rel=1e-6)
 
 

@@ -581,9 +581,11 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
     facets nearer than the upper bound are evaluated. Each round cuts the Q1_CUT_FACETS
     nearest facets by the rim points where their normals' supports are attained, those
     beyond the facet by at least Q1_CUT_SHARE of the support's excess over its offset
-    (qhull adds them to the open hull), until the bracket is within Q1_BRACKET or
-    Q1_CUTS rounds are done; a first hull without the origin is cut too. Both bounds only
-    tighten: points are only added. upper is None when the lower bound is not positive.
+    (qhull adds them to the open hull), until the bracket is within Q1_BRACKET (after
+    one round at least: a hull of finer pyramids, such as optimize()'s, gains 0.1-0.2%
+    from it) or Q1_CUTS rounds are done; a first hull without the origin is cut too.
+    Both bounds only tighten: points are only added. upper is None when the lower bound
+    is not positive.
     """
     wrenches = _edge_wrenches(np.repeat(points - origin, [len(e) for e in edges], axis=0),
                               np.vstack(edges))
@@ -604,8 +606,8 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
             upper = min(upper, float(supports.min()))
             q1 = _facets_q1(hull.equations, root, BOUNDARY_TOLERANCE * radius)
             # A support <= 0: the origin is outside the cones' hull, no cut can move it.
-            if upper <= 0 or (q1.value > 0 and upper <= q1.value * (1 + Q1_BRACKET)) \
-                    or cuts == Q1_CUTS:
+            closed = cuts and q1.value > 0 and upper <= q1.value * (1 + Q1_BRACKET)
+            if upper <= 0 or closed or cuts == Q1_CUTS:
                 break
             nearest = np.argsort(offsets[near])[:Q1_CUT_FACETS]
             # Their wrenches [f; arm x f] = map_n' f (``_DiskSupport``), (k, n, 6).

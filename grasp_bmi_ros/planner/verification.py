@@ -116,9 +116,9 @@ def verify_grasp(problem: Problem, points: np.ndarray, normals: np.ndarray,
     ]
     if edges is None:
         return GraspVerdict(verification, check.q1,
-                            f"inscribed {Q1_CONE_EDGES}-edge pyramids with a ray where "
-                            "q1_upper's plane touches each cone: a lower bound of the cones' "
-                            "Q1 (q1_upper: an upper bound)", contacts, exact=False,
+                            f"inscribed {Q1_CONE_EDGES}-edge pyramids and the rim rays "
+                            "cut in where their hull is nearest the origin: a lower bound of "
+                            "the cones' Q1 (q1_upper: an upper bound)", contacts, exact=False,
                             q1_upper=check.q1_upper)
     return GraspVerdict(verification, check.q1, "exact for the linearized cones", contacts,
                         exact=True)
