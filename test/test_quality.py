@@ -416,7 +416,8 @@ def test_closed_form_cone_margin_equals_the_lp(count):
         margin = _cone_margins(direction[None], edges[None])[0]
         assert margin is not None and margin == pytest.approx(-alone.fun, abs=1e-9)
     # A frictionless cone (every edge the normal) is flat: left to the LP.
-    assert np.isnan(_cone_margins(np.array([[0.0, 0.0, 1.0]]), np.tile([0.0, 0.0, 1.0], (1, 4, 1))))[0]
+    flat = np.tile([0.0, 0.0, 1.0], (1, 4, 1))
+    assert np.isnan(_cone_margins(np.array([[0.0, 0.0, 1.0]]), flat)[0])
 
 
 def test_pulled_hull_q1_is_just_below_the_exact_one():

@@ -188,7 +188,7 @@ class _DiskSupport:
         return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
 
     def touching(self, directions):
-        """Unit forces (k, n, 3) on the rims where each of ``directions``' support is attained."""
+        """Return the unit forces (k, n, 3) on the rims attaining each direction's support."""
         g = (directions @ self.map.T).reshape(len(directions), -1, 3)
         across = g - np.einsum("kni,ni->kn", g, self.normals)[:, :, None] * self.normals
         length = np.sqrt(np.einsum("kni,kni->kn", across, across))[:, :, None]
