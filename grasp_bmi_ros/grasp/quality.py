@@ -596,17 +596,18 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
     support = _DiskSupport(points, axes, mu, origin)
     centre = wrenches.mean(axis=0)
     radius = np.sqrt(np.einsum("ij,ij->i", hull.points, hull.points).max())
-    upper, found = np.inf, [wrenches]
+    upper, found, built = np.inf, [wrenches], (hull.equations, radius)
     try:
         for cuts in range(Q1_CUTS + 1):
-            offsets = -hull.equations[:, -1]
+            equations = built[0]
+            offsets = -equations[:, -1]
             near = np.flatnonzero(offsets < upper)
-            directions = hull.equations[near, :6] @ root
+            directions = equations[near, :6] @ root
             supports = support(directions)
             upper = min(upper, float(supports.min()))
-            q1 = _facets_q1(hull.equations, root, BOUNDARY_TOLERANCE * radius)
+            lower = offsets.min()
             # A support <= 0: the origin is outside the cones' hull, no cut can move it.
-            closed = cuts and q1.value > 0 and upper <= q1.value * (1 + Q1_BRACKET)
+            closed = cuts and lower > 0 and upper <= lower * (1 + Q1_BRACKET)
             if upper <= 0 or closed or cuts == Q1_CUTS:
                 break
             nearest = np.argsort(offsets[near])[:Q1_CUT_FACETS]
@@ -623,10 +624,12 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
             radius = max(radius, np.sqrt(np.einsum("ij,ij->i", added, added).max()))
             hull.add_points(added)
             found.append(more)
+            built = hull.equations, radius
     except QhullError:
         pass  # keep the bounds of the last hull qhull built
     finally:
         hull.close()
+    q1 = _facets_q1(built[0], root, BOUNDARY_TOLERANCE * built[1])
     return q1, upper if q1.value > 0 else None, np.vstack(found)
 
 
