@@ -27,15 +27,19 @@ BOUNDARY_TOLERANCE = 1e-10
 # 8), and the loop adds rim points only where the hull is nearest the origin.
 Q1_CONE_EDGES = 4
 # The loop stops once q1_upper <= q1 (1 + Q1_BRACKET), or after Q1_CUTS rounds of cuts
-# (the bracket is then reported as wide as it is). On 70 planned grasps (bench_peers'
-# sphere, ellipsoid, cylinder, cube and mesh with nonlinear cones): the bracket 0.8% wide
-# at the median and 1.5% at most, in 3-4 rounds; the upper bound 0.2% above the best of
-# 30 Newton and Nelder-Mead searches at the median.
+# (the bracket is then reported as wide as it is). On 80 planned grasps (bench_peers'
+# sphere, ellipsoid, cylinder, cube and mesh with nonlinear cones, 16 seeds each): the
+# bracket 0.9% wide at the median and 1.5% at most (8 rounds left one at 4.2%), in 4-5
+# rounds; the upper bound 0.4% above the best of 30 Newton and Nelder-Mead searches at
+# the median, the lower bound 0.4% below it. The Newton and Nelder-Mead searches this
+# loop replaced: 1.7% and 190% (median and widest bracket), 2.3x its time.
 Q1_BRACKET = 0.015
-Q1_CUTS = 8
+Q1_CUTS = 12
 # Facets cut per round: the nearest ones, each by the rim points where the disks'
-# support in its normal is attained. qhull's add_points costs ~0.3 ms a call whatever
-# the points: two facets a round take fewer rounds than one.
+# support in its normal is attained, those beyond the facet by Q1_CUT_SHARE of the
+# support's excess over its offset at least. qhull's add_points costs ~0.1 ms a call
+# and ~0.1 ms a point on these hulls: two facets a round and the larger share took the
+# least time for the same brackets (one facet: more rounds; all rim points: more points).
 Q1_CUT_FACETS = 2
 Q1_CUT_SHARE = 0.5
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
