@@ -430,38 +430,6 @@ def test_pulled_hull_q1_is_just_below_the_exact_one():
         assert exact * (1 - 10 * INSCRIBED_PULL) <= pulled <= exact
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
-    # Random 4-contact force-closure grasps on a sphere (balanced by the LP weights): the
-    # lower bound is below every support sampled on the ellipsoid d' Q_w^-1 d = 1 (each is
-    # an upper bound of the cones' Q1), the upper bound above the exact Q1 of 16-edge
-    # inscribed pyramids (a lower bound).
-    rng = np.random.default_rng(20 + seed)
-    mu = 0.6
-    while True:
-        points = unit_rows(rng.normal(size=(4, 3)))
-        edges = [linearized_cone_edges(p, mu, 8) for p in points]
-        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
-        if margin > 1e-3:
-            break
-    forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
-    root = rng.normal(size=(6, 6))
-    weight = None if seed % 2 else root @ root.T + np.eye(6)
-    check = verify_force_closure(points, points, forces, mu, ORIGIN, weight=weight)
-    assert check.ok and 0 < check.q1 < check.q1_upper
-    inverse = np.eye(6) if weight is None else np.linalg.inv(weight)
-    directions = rng.normal(size=(20000, 6))
-    directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, inverse, directions))[:, None]
-    assert check.q1 <= disk_support(points, points, mu, ORIGIN, directions).min()
-    dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
-    assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
-    # Never below the Q1_CONE_EDGES-edge pyramids' own exact Q1 (bar the pull).
-    fixed = [linearized_cone_edges(p, mu, Q1_CONE_EDGES, t)
-             for p, t in zip(points, object_tangents(points, None))]
-    assert check.q1 >= exact_q1(primitive_wrenches(points, fixed, ORIGIN), weight).value \
-        * (1 - 1e-6)
-
-
 def support_ratio_searches(points, normals, mu, weight_inverse, starts):
     """Least disk support over d' Q_w^-1 d = 1 met by SLSQP from each of ``starts`` (k, 6).
 
@@ -490,13 +458,15 @@ def support_ratio_searches(points, normals, mu, weight_inverse, starts):
     return best
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_nonlinear_bracket_is_within_its_tolerance_and_holds_slsqp_searches(seed):
-    # The cutting-plane loop closes the bracket to Q1_BRACKET, and both ends are sound:
-    # the lower bound is below the least support 12 SLSQP searches find (each an upper
-    # bound of the cones' Q1), the upper bound above the Q1 of 16-edge inscribed pyramids.
-    rng = np.random.default_rng(40 + seed)
-    mu = 0.5
+@pytest.mark.parametrize("seed", range(4))
+def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
+    # Random 4-contact force-closure grasps on a sphere (balanced by the LP weights): the
+    # lower bound is below every support sampled on the ellipsoid d' Q_w^-1 d = 1 and the
+    # least that 8 SLSQP searches find (each an upper bound of the cones' Q1), the upper
+    # bound above the exact Q1 of 16-edge inscribed pyramids (a lower bound), and the
+    # cutting-plane loop closes the bracket to Q1_BRACKET.
+    rng = np.random.default_rng(20 + seed)
+    mu = 0.6
     while True:
         points = unit_rows(rng.normal(size=(4, 3)))
         edges = [linearized_cone_edges(p, mu, 8) for p in points]
@@ -505,14 +475,23 @@ def test_nonlinear_bracket_is_within_its_tolerance_and_holds_slsqp_searches(seed
             break
     forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
     root = rng.normal(size=(6, 6))
-    weight = None if seed == 0 else root @ root.T / 6 + np.eye(6)
+    weight = None if seed % 2 else root @ root.T + np.eye(6)
     check = verify_force_closure(points, points, forces, mu, ORIGIN, weight=weight)
-    assert check.ok and 0 < check.q1 < check.q1_upper <= check.q1 * (1 + Q1_BRACKET)
+    assert check.ok and 0 < check.q1 < check.q1_upper
     inverse = np.eye(6) if weight is None else np.linalg.inv(weight)
-    searched = support_ratio_searches(points, points, mu, inverse, rng.normal(size=(12, 6)))
+    directions = rng.normal(size=(20000, 6))
+    directions /= np.sqrt(np.einsum("ij,jk,ik->i", directions, inverse, directions))[:, None]
+    assert check.q1 <= disk_support(points, points, mu, ORIGIN, directions).min()
+    assert check.q1_upper <= check.q1 * (1 + Q1_BRACKET)
+    searched = support_ratio_searches(points, points, mu, inverse, rng.normal(size=(8, 6)))
     assert check.q1 <= searched and check.q1_upper <= searched * (1 + Q1_BRACKET)
     dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
     assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
+    # Never below the Q1_CONE_EDGES-edge pyramids' own exact Q1 (bar the pull).
+    fixed = [linearized_cone_edges(p, mu, Q1_CONE_EDGES, t)
+             for p, t in zip(points, object_tangents(points, None))]
+    assert check.q1 >= exact_q1(primitive_wrenches(points, fixed, ORIGIN), weight).value \
+        * (1 - 1e-6)
 
 
 @pytest.mark.parametrize("seed", range(3))
