@@ -383,7 +383,7 @@ class Search:
                 continue
             trial = dataclasses.replace(self.initial)
             # With nonlinear cones the verification's bracket is over other rays than
-            # exact_q1's (its finer pyramids and touching rays): it must beat the start too.
+            # exact_q1's (its finer pyramids and cut rays): it must beat the start too.
             if self._verified(candidate, trial) and trial.q1 > self.initial.q1:
                 result, evaluation = trial, candidate
                 break
