@@ -434,10 +434,11 @@ class ForceClosureCheck:
     exact_q1 and ``lp_margin`` from force_closure_lp, both on the primitive wrenches
     (``lp_margin`` is None when Q1 alone decided).
     With nonlinear cones ``q1`` is a lower bound of the cones' Q1 (the exact Q1 of
-    inscribed pyramids, their points pulled INSCRIBED_PULL inwards, with a ray where the
-    upper bound's plane touches each cone) and ``q1_upper`` an upper bound (the least
-    ``disk_support`` met by ``_nonlinear_q1_upper``'s searches); with linearized cones
-    ``q1`` is exact and ``q1_upper`` is None.
+    inscribed pyramids and the rim rays ``_nonlinear_bounds`` cuts in, their points
+    pulled INSCRIBED_PULL inwards) and ``q1_upper`` an upper bound (the least
+    ``disk_support`` at that hull's facet normals); with linearized cones ``q1`` is exact
+    and ``q1_upper`` is None. ``lp_margin`` and ``wrench_rank`` are then of all those
+    rays' wrenches.
     For soft fingers ``worst_cone_violation`` also counts (|tau_i| - gamma f_i . c_i) /
     (gamma |f_i|).
     """
@@ -668,9 +669,9 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     is exact for them; without, the cones are nonlinear (eq. 11a) and Q1 is bounded below
     by Q1_CONE_EDGES-edge pyramids inscribed in each cone, turned about the normal as
     ``object_tangents`` says for the object's ``frame_rotation`` (local to world), so the
-    bounds do not change when the object is rotated, and above by ``disk_support``; the
-    lower bound is then raised by a ray in each cone where the upper bound's plane
-    touches it.
+    bounds do not change when the object is rotated, and above by ``disk_support``; both
+    are then tightened by cuts (``_nonlinear_bounds``): rim rays added where the
+    pyramids' hull is nearest the origin, until the two are within Q1_BRACKET.
     ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
     the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
     the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
@@ -682,7 +683,8 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     inside a full-dimensional hull. Only when
     Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
     could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
-    force closure).
+    force closure); above it the hull holds a ball, so the wrenches have rank 6 without
+    an SVD.
     With ``torsional_friction`` gamma > 0 the contacts are soft fingers: ``torsions`` (n,)
     are the torques tau_i about the normals, in eq. 8b as tau_i c_i and strictly inside
     |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the torsion
