@@ -96,6 +96,13 @@ NEWTON_MAX_ENTRIES = 60000
 # 1, which took more QPs on the mesh, the cube and the linearized sphere: 1.3, 1.4, 1.0
 # against 1.0, 1.1, 0.6).
 _RETRY_DAMPING = 0.1
+# A Lorentz cone on its boundary that binds only once violated has the Newton steps zigzag
+# across it: measured on the nonlinear cylinder, 6 of 16 polishes stalled so and went to
+# the QPs (2.2 QPs per plan). Below this equality violation, a cone the step would
+# violate binds too: no QP left there, polish 2.8 -> 1.6 ms per plan. Predicted from
+# the start (far from the solution), the mesh's circular-cone polishes succeeded 15
+# times in 22 instead of 16 (1.25 SDPs per plan instead of 1.12); from 1e-2, 16.
+_CONES_PREDICTED_BELOW = 1e-2
 # Columns per block of a 130-row Gram matrix (``_gram``; fewer for more rows):
 # 130 x 130 x 24 is a product OpenBLAS runs on one thread (0.12 ms whatever the load).
 _GRAM_BLOCK = 24
@@ -308,7 +315,8 @@ class Polisher:
         """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
 
         The rows that bind are the equalities and those violated, or that would be
-        after the step; the step solves them, linearised, as equalities,
+        after the step (inequalities; Lorentz cones once the equalities are within
+        _CONES_PREDICTED_BELOW); the step solves them, linearised, as equalities,
         d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual form): violated
         rows land on their boundary, satisfied ones stay free.
         A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
@@ -318,18 +326,6 @@ class Polisher:
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
         residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
-        if len(self._lorentz_heads):
-            tails = values[self._lorentz_tails]
-            lengths = np.sqrt(np.bincount(self._lorentz_groups, weights=tails ** 2,
-                                          minlength=len(self._lorentz_heads)))
-            for g in np.flatnonzero(lengths - values[self._lorentz_heads] > 0):
-                head = self._lorentz_heads[g]
-                members = self._lorentz_tails[self._lorentz_groups == g]
-                residuals.append([lengths[g] - values[head]])
-                # |y| has no gradient at y = 0: there only the head t can move (up).
-                tail_gradient = _weighted_rows(jacobian[members], values[members] / lengths[g]) \
-                    if lengths[g] > 0 else 0.0
-                gradients.append(tail_gradient - jacobian[head:head + 1])
         for first, length, size in self._psd:
             eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
                                                                  size))
@@ -340,20 +336,48 @@ class Polisher:
                 # q' M q = svec(q q') . svec(M)
                 gradients.append(_weighted_rows(jacobian[first:first + length],
                                                 scales * q[rows] * q[cols]))
+        cones = self._lorentz_heads
+        lengths = self._lorentz_lengths(values)
+        cone_binding = lengths - values[cones] > 0
+        predict = np.max(np.abs(residuals[0]), initial=0.0) < _CONES_PREDICTED_BELOW
+        cone_rows = {}  # cone -> (residual, gradient), made when it first binds
         nonnegative = self._newton_nonnegative
         binding = values[nonnegative] < 0
         for _ in range(2):  # rows the step would violate bind too
+            for g in np.flatnonzero(cone_binding):
+                if g not in cone_rows:
+                    cone_rows[g] = self._cone_row(g, values, jacobian, lengths[g])
             rows = nonnegative[binding]
-            step = _least_norm(np.vstack(gradients + [jacobian[rows]]),
-                               np.concatenate(residuals + [values[rows]]), damping)
+            step = _least_norm(
+                np.vstack(gradients + [row for _, row in cone_rows.values()]
+                          + [jacobian[rows]]),
+                np.concatenate(residuals + [[r for r, _ in cone_rows.values()]]
+                               + [values[rows]]), damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
-            change = np.bincount(self._jac_rows, entries * step[self._jac_cols],
-                                 minlength=self.num_rows)
-            newly = (values[nonnegative] + change[nonnegative] < 0) & ~binding
-            if not newly.any():
+            after = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
+                                         minlength=self.num_rows)
+            newly = (after[nonnegative] < 0) & ~binding
+            newly_cones = (self._lorentz_lengths(after) - after[cones] > 0) & ~cone_binding \
+                & predict
+            if not (newly.any() or newly_cones.any()):
                 break
             binding |= newly
+            cone_binding |= newly_cones
         return x + step
+
+    def _lorentz_lengths(self, values):
+        """|y| of every Lorentz cone (t, y) at these row values."""
+        return np.sqrt(np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
+                                   minlength=len(self._lorentz_heads)))
+
+    def _cone_row(self, g, values, jacobian, length):
+        """(|y| - t, its gradient) of Lorentz cone g, linearised at these values."""
+        head = self._lorentz_heads[g]
+        members = self._lorentz_tails[self._lorentz_groups == g]
+        # |y| has no gradient at y = 0: there only the head t can move (up).
+        tail_gradient = _weighted_rows(jacobian[members], values[members] / length) \
+            if length > 0 else 0.0
+        return length - values[head], (tail_gradient - jacobian[head:head + 1])[0]
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
