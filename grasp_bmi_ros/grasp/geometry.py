@@ -11,6 +11,7 @@ stored read-only, so shapes holding arrays compare by identity.
 """
 
 from dataclasses import dataclass, field
+import functools
 import reprlib
 
 import numpy as np
@@ -121,10 +122,11 @@ class Pose:
         object.__setattr__(self, "position", _read_only(position))
         object.__setattr__(self, "orientation", _read_only(quaternion / norm))
 
-    @property
+    @functools.cached_property
     def rotation(self):
         """Return the 3x3 rotation matrix taking local vectors to world vectors."""
-        return Rotation.from_quat(self.orientation).as_matrix()
+        # Once per pose (it is frozen): a plan maps points and vectors 6-10 times.
+        return _read_only(Rotation.from_quat(self.orientation).as_matrix())
 
     def to_world(self, points_local):
         """World coordinates of local points, (3,) or (n, 3)."""
