@@ -201,26 +201,37 @@ class Polisher:
                                         for r in range(first + 1, first + length)], dtype=int)
         self._lorentz_groups = np.array([g for g, (_, length) in enumerate(lorentz)
                                          for _ in range(length - 1)], dtype=int)
+        # Sums tails by cone (tails x cones, 0/1), for all points or rows at once.
+        self._lorentz_sum = (self._lorentz_groups[:, None]
+                             == np.arange(len(lorentz))[None, :]).astype(float)
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
 
     def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
         """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
         values = self.values(x) if values is None else values
-        worst = [0.0]
+        return float(self._violations(values[None, :])[0])
+
+    def _violations(self, values):
+        """``violation`` of each row of values (points by rows), all at once."""
+        worst = np.zeros(len(values))
         if len(self._zero_rows):
-            worst.append(np.max(np.abs(values[self._zero_rows])))
+            np.maximum(worst, np.abs(values[:, self._zero_rows]).max(axis=1), out=worst)
         if len(self._nonnegative_rows):
-            worst.append(-np.min(values[self._nonnegative_rows]))
+            np.maximum(worst, -values[:, self._nonnegative_rows].min(axis=1), out=worst)
         if len(self._lorentz_heads):
-            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
-                                  minlength=len(self._lorentz_heads))
-            worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
+            squares = values[:, self._lorentz_tails] ** 2 @ self._lorentz_sum
+            np.maximum(worst, (np.sqrt(squares) - values[:, self._lorentz_heads]).max(axis=1),
+                       out=worst)
         for first, length, size in self._psd:
-            matrix = svec_to_matrix(values[first:first + length], size)
-            worst.append(-np.linalg.eigvalsh(matrix)[0])
-        # max() passes over a nan; a point with one is no solution.
-        return float(max(worst)) if np.all(np.isfinite(values)) else np.inf
+            rows, cols, scales = svec_indices(size)
+            matrices = np.empty((len(values), size, size))
+            matrices[:, rows, cols] = matrices[:, cols, rows] = values[:, first:first + length] \
+                / scales
+            np.maximum(worst, -np.linalg.eigvalsh(matrices)[:, 0], out=worst)
+        # maximum() keeps a nan; a point with one is no solution.
+        worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
+        return worst
 
     # -- stepping ----------------------------------------------------------------------
 
@@ -301,15 +312,27 @@ class Polisher:
         return None, step
 
     def _along(self, x, target, worst):
-        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
-        trials, violations = [], []
-        for fraction in _STEP_FRACTIONS:
-            trials.append(x + fraction * (target - x))
-            violations.append(self.violation(trials[-1]))
-            if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                break  # the quadratic phase: no need to look at shorter steps
+        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x).
+
+        The full step when it cuts the violation to _FULL_STEP_PROGRESS (the quadratic
+        phase), without looking at the others. The rows are quadratic in x, so along the
+        step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the products' part:
+        the shorter steps' rows need no evaluation of their own, and their eigenvalues
+        are one batched call.
+        """
+        full = self.values(target)
+        violation = self.violation(target, full)
+        if violation <= _FULL_STEP_PROGRESS * worst:
+            return target, violation
+        step = target - x
+        start = self.values(x)
+        curvature = np.bincount(self._q_r, self._q_v * step[self._q_i] * step[self._q_j],
+                                minlength=self.num_rows)
+        fractions = np.array(_STEP_FRACTIONS[1:])[:, None]
+        violations = np.concatenate([[violation], self._violations(
+            start + fractions * (full - start - curvature) + fractions ** 2 * curvature)])
         best = int(np.argmin(violations))
-        return trials[best], violations[best]
+        return x + _STEP_FRACTIONS[best] * step, violations[best]
 
     def _newton_step(self, x, damping):
         """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
@@ -338,21 +361,17 @@ class Polisher:
                                                 scales * q[rows] * q[cols]))
         cones = self._lorentz_heads
         lengths = self._lorentz_lengths(values)
-        cone_binding = lengths - values[cones] > 0
-        predict = np.max(np.abs(residuals[0]), initial=0.0) < _CONES_PREDICTED_BELOW
-        cone_rows = {}  # cone -> (residual, gradient), made when it first binds
+        cone_residuals, cone_gradients = self._cone_rows(values, jacobian, lengths)
+        cone_binding = cone_residuals > 0
+        predict = len(residuals[0]) == 0 or np.abs(residuals[0]).max() < _CONES_PREDICTED_BELOW
         nonnegative = self._newton_nonnegative
         binding = values[nonnegative] < 0
         for _ in range(2):  # rows the step would violate bind too
-            for g in np.flatnonzero(cone_binding):
-                if g not in cone_rows:
-                    cone_rows[g] = self._cone_row(g, values, jacobian, lengths[g])
             rows = nonnegative[binding]
             step = _least_norm(
-                np.vstack(gradients + [row for _, row in cone_rows.values()]
-                          + [jacobian[rows]]),
-                np.concatenate(residuals + [[r for r, _ in cone_rows.values()]]
-                               + [values[rows]]), damping)
+                np.vstack(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
+                np.concatenate(residuals + [cone_residuals[cone_binding], values[rows]]),
+                damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
             after = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
                                          minlength=self.num_rows)
@@ -370,14 +389,15 @@ class Polisher:
         return np.sqrt(np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
                                    minlength=len(self._lorentz_heads)))
 
-    def _cone_row(self, g, values, jacobian, length):
-        """(|y| - t, its gradient) of Lorentz cone g, linearised at these values."""
-        head = self._lorentz_heads[g]
-        members = self._lorentz_tails[self._lorentz_groups == g]
+    def _cone_rows(self, values, jacobian, lengths):
+        """(|y| - t, its gradient) of every Lorentz cone (t, y), linearised at these values."""
+        tails = self._lorentz_tails
         # |y| has no gradient at y = 0: there only the head t can move (up).
-        tail_gradient = _weighted_rows(jacobian[members], values[members] / length) \
-            if length > 0 else 0.0
-        return length - values[head], (tail_gradient - jacobian[head:head + 1])[0]
+        safe = np.where(lengths > 0, lengths, np.inf)
+        weights = values[tails] / safe[self._lorentz_groups]
+        tail_gradients = self._lorentz_sum.T @ (jacobian[tails] * weights[:, None])
+        heads = self._lorentz_heads
+        return lengths - values[heads], tail_gradients - jacobian[heads]
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
