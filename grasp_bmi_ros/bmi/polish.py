@@ -54,6 +54,7 @@ import weakref
 import clarabel
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
@@ -228,7 +229,11 @@ class Polisher:
             matrices = np.empty((len(values), size, size))
             matrices[:, rows, cols] = matrices[:, cols, rows] = values[:, first:first + length] \
                 / scales
-            np.maximum(worst, -np.linalg.eigvalsh(matrices)[:, 0], out=worst)
+            # A positive definite one adds nothing (worst >= 0): Cholesky says so in 0.4 us
+            # against eigvalsh's 5 (6 x 6), and most are.
+            smallest = [0.0 if _positive_definite(m) else np.linalg.eigvalsh(m)[0]
+                        for m in matrices]
+            np.maximum(worst, -np.array(smallest), out=worst)
         # maximum() keeps a nan; a point with one is no solution.
         worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
         return worst
@@ -350,8 +355,10 @@ class Polisher:
         jacobian[self._jac_rows, self._jac_cols] = entries
         residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
         for first, length, size in self._psd:
-            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
-                                                                 size))
+            matrix = svec_to_matrix(values[first:first + length], size)
+            if _positive_definite(matrix):
+                continue  # no negative eigenvalue to bind
+            eigenvalues, vectors = np.linalg.eigh(matrix)
             rows, cols, scales = svec_indices(size)
             for k in np.flatnonzero(eigenvalues < 0):
                 q = vectors[:, k]
@@ -474,6 +481,11 @@ def _least_norm(jacobian, residual, damping):
     return -_solve(normal, np.einsum("ij,i->j", jacobian, residual))
 
 
+def _positive_definite(matrix):
+    """Say whether a symmetric matrix is positive definite (its Cholesky factor exists)."""
+    return lapack.dpotrf(matrix)[1] == 0
+
+
 def _gram(matrix):
     """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
     gram = np.zeros((len(matrix), len(matrix)))
@@ -485,9 +497,15 @@ def _gram(matrix):
 
 
 def _solve(matrix, vector):
-    """Return matrix^-1 vector: numpy's LU while small, scipy's (one thread) above."""
+    """Return matrix^-1 vector, matrix symmetric positive definite (damped Gram matrix).
+
+    While small, LAPACK's Cholesky solve called directly (0.9 us at 20 x 20 against
+    numpy's 4 us of call overhead); numpy's LU if that finds the damping too small to
+    keep it positive definite; scipy's LU (one thread) above.
+    """
     if len(vector) <= 64:
-        return np.linalg.solve(matrix, vector)
+        _, solution, info = lapack.dposv(matrix, vector)
+        return solution if info == 0 else np.linalg.solve(matrix, vector)
     return scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, check_finite=False), vector,
                                  check_finite=False)
 
