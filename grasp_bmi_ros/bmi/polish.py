@@ -196,6 +196,9 @@ class Polisher:
             return np.array([r for k, first, length, _ in self._blocks if k == kind
                              for r in range(first, first + length)], dtype=int)
         self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
+        self._zero_slice = slice(0, len(self._zero_rows))
+        self._nonnegative_slice = slice(len(self._zero_rows),
+                                        len(self._zero_rows) + len(self._nonnegative_rows))
         lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
         self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
         self._lorentz_tails = np.array([r for first, length in lorentz
@@ -216,10 +219,11 @@ class Polisher:
     def _violations(self, values):
         """``violation`` of each row of values (points by rows), all at once."""
         worst = np.zeros(len(values))
+        # Rows come kind by kind (_KINDS): the equalities and inequalities are slices.
         if len(self._zero_rows):
-            np.maximum(worst, np.abs(values[:, self._zero_rows]).max(axis=1), out=worst)
+            np.maximum(worst, np.abs(values[:, self._zero_slice]).max(axis=1), out=worst)
         if len(self._nonnegative_rows):
-            np.maximum(worst, -values[:, self._nonnegative_rows].min(axis=1), out=worst)
+            np.maximum(worst, -values[:, self._nonnegative_slice].min(axis=1), out=worst)
         if len(self._lorentz_heads):
             squares = values[:, self._lorentz_tails] ** 2 @ self._lorentz_sum
             np.maximum(worst, (np.sqrt(squares) - values[:, self._lorentz_heads]).max(axis=1),
@@ -235,7 +239,8 @@ class Polisher:
                         for m in matrices]
             np.maximum(worst, -np.array(smallest), out=worst)
         # maximum() keeps a nan; a point with one is no solution.
-        worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
+        if not np.isfinite(values.sum() + worst.sum()):
+            worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
         return worst
 
     # -- stepping ----------------------------------------------------------------------
@@ -353,7 +358,8 @@ class Polisher:
         values, entries = self.values(x), self.jacobian_entries(x)
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
-        residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
+        zero = self._zero_slice
+        residuals, gradients = [values[zero]], [jacobian[zero]]
         for first, length, size in self._psd:
             matrix = svec_to_matrix(values[first:first + length], size)
             if _positive_definite(matrix):
@@ -474,10 +480,10 @@ def _least_norm(jacobian, residual, damping):
     rows, variables = jacobian.shape
     if rows <= variables:
         normal = _gram(jacobian)
-        normal[np.diag_indices(rows)] += damping
+        normal.flat[::rows + 1] += damping
         return -np.einsum("ij,i->j", jacobian, _solve(normal, residual))
     normal = _gram(jacobian.T)
-    normal[np.diag_indices(variables)] += damping
+    normal.flat[::variables + 1] += damping
     return -_solve(normal, np.einsum("ij,i->j", jacobian, residual))
 
 
