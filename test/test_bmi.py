@@ -7,6 +7,7 @@ from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxat
                                SequentialSdpOptions, dot, solve_bmi)
 from grasp_bmi_ros.bmi.linearization import complete, first_order, linearize, residual, restore
 from grasp_bmi_ros.bmi.polish import Polisher, polisher_for
+from grasp_bmi_ros.bmi.relaxation import svec_indices
 
 
 def circle_program(product):
@@ -224,6 +225,54 @@ def polish_program():
     program.add_lorentz_cone_constraint([1.1, x[0], x[1]])
     program.add_psd_constraint(np.array([[x[0], 0.1], [0.1, x[1]]], dtype=object))
     return program, x
+
+
+def _violation_by_hand(program, x):
+    """The largest violation at x, constraint by constraint (no Polisher code)."""
+    worst = 0.0
+    for constraint in program.constraints:
+        values = np.array([row.evaluate(x) for row in constraint.rows])
+        if constraint.kind == "zero":
+            worst = max(worst, np.max(np.abs(values)))
+        elif constraint.kind == "nonnegative":
+            worst = max(worst, -np.min(values))
+        elif constraint.kind == "lorentz":
+            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
+        else:
+            rows, cols, _ = svec_indices(constraint.size)
+            matrix = np.zeros((constraint.size, constraint.size))
+            matrix[rows, cols] = matrix[cols, rows] = values  # rows unscaled here
+            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
+    return worst
+
+
+def test_violations_of_many_points_at_once_are_each_points_own():
+    program, _ = polish_program()
+    polisher = Polisher(program)
+    points = np.random.default_rng(4).normal(0.0, 0.8, (40, 2))
+    by_hand = [_violation_by_hand(program, p) for p in points]
+    batched = polisher._violations(np.array([polisher.values(p) for p in points]))
+    assert np.allclose(batched, by_hand, atol=1e-12)
+    assert [polisher.violation(p) for p in points] == pytest.approx(by_hand, abs=1e-12)
+    # Both ways through the PSD block: positive definite (Cholesky) and not (eigenvalues).
+    definite = (points[:, 0] > 0) & (points[:, 0] * points[:, 1] > 0.01)
+    assert 0 < definite.sum() < 40
+    assert polisher._violations(np.array([polisher.values(np.array([np.nan, 0.5]))]))[0] \
+        == np.inf
+
+
+def test_a_line_search_picks_the_step_a_direct_evaluation_picks():
+    program, _ = polish_program()
+    polisher = Polisher(program)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x, target = rng.normal(0.5, 0.5, 2), rng.normal(0.5, 0.5, 2)
+        worst = polisher.violation(x)
+        trials = [x + a * (target - x) for a in (1.0, 0.5, 0.25, 0.125)]
+        direct = [polisher.violation(t) for t in trials]
+        best = 0 if direct[0] <= 0.25 * worst else int(np.argmin(direct))
+        point, violation = polisher._along(x, target, worst)
+        assert np.allclose(point, trials[best]) and violation == pytest.approx(direct[best])
 
 
 def test_polish_reaches_the_bmi_from_an_sdp_point():

@@ -5,6 +5,7 @@ import pytest
 import trimesh
 
 from grasp_bmi_ros.bmi import BmiResult, SequentialSdpOptions, evaluate, solve_bmi
+from grasp_bmi_ros.bmi.polish import Polisher
 from grasp_bmi_ros.bmi.relaxation import svec_indices
 from grasp_bmi_ros.grasp.force_closure import force_closure_program, pyramid_point
 from grasp_bmi_ros.grasp.friction import INTERIOR_MARGIN
@@ -298,3 +299,18 @@ def test_a_rejected_circular_candidate_is_not_left_in_a_cancelled_result(monkeyp
     result = GraspPlanner().plan(problem, should_stop=lambda: len(runs) >= 2)
     assert len(runs) == 2 and result.status == "cancelled", result.message
     assert result.contacts == [] and result.q1 is None and result.verification is None
+
+
+def test_where_a_friction_cone_binds_at_its_boundary_newton_steps_polish_alone(monkeypatch):
+    # Seeds 3 and 4 of the peers' nonlinear cylinder: their polishes took 6 QPs each while
+    # a Lorentz cone on its boundary bound only once a step had violated it.
+    monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
+    planner = GraspPlanner()
+    for seed in (3, 4):
+        problem = problem_from_dict({
+            "object": {"type": "cylinder", "radius": 0.03, "height": 0.2,
+                       "position": [0.5, 0.0, 0.1]},
+            "contacts": 4, "friction_coefficient": 0.5, "cone": "nonlinear", "seed": seed})
+        result = planner.plan(problem)
+        assert result.status == Status.CONVERGED and result.polished
+        independent_check(problem, result)
