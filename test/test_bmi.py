@@ -229,7 +229,7 @@ def polish_program():
 
 
 def _violation_by_hand(program, x):
-    """The largest violation at x, constraint by constraint (no Polisher code)."""
+    """Return the largest violation at x, constraint by constraint (no Polisher code)."""
     worst = 0.0
     for constraint in program.constraints:
         values = np.array([row.evaluate(x) for row in constraint.rows])

@@ -29,7 +29,6 @@ from ..grasp.force_closure import (CIRCUMSCRIBING, force_closure_program, proved
 from ..grasp.kinematics import PostureCheck, joint_positions
 from ..grasp.posture import grasp_posture_program
 from ..grasp.quality import canonical_cone_edges
-from ..grasp.quaternion import rotation_matrix
 from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import GraspResult, Progress
 from .verification import POSTURE_CHECKED, checked_by, verify_grasp, verify_posture
@@ -446,8 +445,8 @@ def _accept(problem, structure, x, result):
     edges = None
     if problem.cone == "linearized":
         base = canonical_cone_edges(problem.friction_coefficient, problem.cone_edges)
-        edges = [edges_about(evaluate(cone.quaternion, x), normal, base)
-                 for cone, normal in zip(grasp.cones, normals)]
+        edges = list(edges_about_all(
+            evaluate([cone.quaternion for cone in grasp.cones], x), normals, base))
     torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x)
     world = frame.contacts_to_world(Contacts(projected, normals, evaluate(grasp.forces, x),
                                              edges, torsions))
@@ -476,19 +475,34 @@ def _accept(problem, structure, x, result):
 
 def edges_about(quaternion: np.ndarray, normal: np.ndarray, base: np.ndarray) -> np.ndarray:
     """Edges R e_0^j of the solved cone, turned the last bit so its axis is exactly c_i."""
-    rotation = rotation_matrix(quaternion / np.linalg.norm(quaternion)).astype(float)
-    axis = rotation[:, 2]
-    normal = np.asarray(normal, dtype=float)
-    normal = normal / np.sqrt(normal @ normal)
-    cosine = float(axis @ normal)
-    if cosine < 0.5:  # far off (never for a converged point): the general solver
-        fix, _ = Rotation.align_vectors([normal], [axis])
-        return base @ (fix.as_matrix() @ rotation).T
-    # The smallest rotation taking the axis to the normal (what align_vectors finds),
-    # by Rodrigues' formula: numpy on 3 x 3 arrays, 20x faster than building Rotations
-    # (and the cross product by hand: np.cross costs more than the rest on 3-vectors).
-    (a0, a1, a2), (n0, n1, n2) = axis, normal
-    v0, v1, v2 = a1 * n2 - a2 * n1, a2 * n0 - a0 * n2, a0 * n1 - a1 * n0
-    turn = np.array([[0.0, -v2, v1], [v2, 0.0, -v0], [-v1, v0, 0.0]])
-    fix = np.eye(3) + turn + turn @ turn / (1.0 + cosine)
-    return base @ (fix @ rotation).T
+    return edges_about_all(np.reshape(quaternion, (1, 4)), np.reshape(normal, (1, 3)), base)[0]
+
+
+def edges_about_all(quaternions: np.ndarray, normals: np.ndarray,
+                    base: np.ndarray) -> np.ndarray:
+    """``edges_about`` of every contact at once: quaternions (n, 4), normals (n, 3)."""
+    quaternions = np.asarray(quaternions, dtype=float)
+    # R(q) (quaternion.rotation_matrix) of all contacts in one call: scipy's, (x, y, z, w)
+    # first, 6x faster than R(q)'s polynomials on arrays; a zero q (which scipy refuses)
+    # has no rotation.
+    rotations = np.full((len(quaternions), 3, 3), np.nan)
+    unit = np.linalg.norm(quaternions, axis=1) > 0
+    rotations[unit] = Rotation.from_quat(quaternions[unit][:, [1, 2, 3, 0]]).as_matrix()
+    axes = rotations[:, :, 2]
+    normals = np.asarray(normals, dtype=float)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    cosines = np.sum(axes * normals, axis=1)
+    # The smallest rotation taking each axis to its normal (what align_vectors finds), by
+    # Rodrigues' formula on all contacts at once (and the cross product v = a x n by hand:
+    # np.cross costs more than the rest here).
+    (a0, a1, a2), (n0, n1, n2) = axes.T, normals.T
+    turns = np.zeros((len(axes), 3, 3))
+    turns[:, 0, 1] = n0 * a1 - n1 * a0  # -v_2
+    turns[:, 0, 2] = a2 * n0 - a0 * n2  # v_1
+    turns[:, 1, 2] = a2 * n1 - a1 * n2  # -v_0
+    turns -= np.transpose(turns, (0, 2, 1))
+    near = cosines >= 0.5
+    fixes = np.eye(3) + turns + turns @ turns / np.where(near, 1.0 + cosines, 1.0)[:, None, None]
+    for k in np.flatnonzero(~near & unit):  # far off (never for a converged point)
+        fixes[k] = Rotation.align_vectors([normals[k]], [axes[k]])[0].as_matrix()
+    return np.einsum("kj,nij->nki", base, fixes @ rotations)
