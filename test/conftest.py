@@ -6,6 +6,8 @@ import sys
 import numpy as np
 import pytest
 
+from grasp_bmi_ros.bmi.relaxation import svec_indices
+
 # The procedural objects (procedural_objects.py) live beside the meshes, for the benches too.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "config" / "meshes"))
 
@@ -98,3 +100,22 @@ def random_postures(model, count, seed):
     for _ in range(count):
         yield {name: rng.uniform(-np.pi, np.pi) if lower is None else rng.uniform(lower, upper)
                for name, (lower, upper) in limits.items()}
+
+
+def worst_violation(program, x):
+    """Return the largest violation of any row of ``program`` at x, row by row here."""
+    worst = 0.0
+    for constraint in program.constraints:
+        values = np.array([row.evaluate(x) for row in constraint.rows])
+        if constraint.kind == "zero":
+            worst = max(worst, np.max(np.abs(values)))
+        elif constraint.kind == "nonnegative":
+            worst = max(worst, -np.min(values))
+        elif constraint.kind == "lorentz":
+            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
+        else:
+            rows, cols, _ = svec_indices(constraint.size)
+            matrix = np.zeros((constraint.size, constraint.size))
+            matrix[rows, cols] = matrix[cols, rows] = values
+            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
+    return worst

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import worst_violation
 
 from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxation,
                                SequentialSdpOptions, dot, solve_bmi)
 from grasp_bmi_ros.bmi.linearization import complete, first_order, linearize, residual, restore
 from grasp_bmi_ros.bmi.polish import Polisher, polisher_for
-from grasp_bmi_ros.bmi.relaxation import svec_indices
 
 
 def circle_program(product):
@@ -102,12 +102,17 @@ def test_blocks_follow_connected_components_of_the_product_graph():
     assert blocks == [(0, 1), (2, 3, 4)]
 
 
-def test_relaxation_is_reused_with_new_constants():
+def tagged_circle():
+    """The circle program with x0 x1 = 0.2 tagged "product", and its relaxation."""
     program = BilinearProgram()
     x = program.new_variables(2, "x")
     program.add_equality_constraint([dot(x, x) - 1.0])
     program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
-    relaxation = SemidefiniteRelaxation(program)
+    return x, SemidefiniteRelaxation(program)
+
+
+def test_relaxation_is_reused_with_new_constants():
+    x, relaxation = tagged_circle()
     assert solve_bmi(relaxation).status == "converged"
     relaxation.update_constants("product", [-0.7])
     assert solve_bmi(relaxation).status == "infeasible"
@@ -118,11 +123,7 @@ def test_relaxation_is_reused_with_new_constants():
 
 
 def test_a_reused_solve_is_the_earlier_one_until_b_changes():
-    program = BilinearProgram()
-    x = program.new_variables(2, "x")
-    program.add_equality_constraint([dot(x, x) - 1.0])
-    program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
-    relaxation = SemidefiniteRelaxation(program)
+    _, relaxation = tagged_circle()
     trace = relaxation.trace_cost()
     first = relaxation.solve(trace, 1e-5, reuse=True)
     again = relaxation.solve(trace, 1e-5, reuse=True)
@@ -228,30 +229,11 @@ def polish_program():
     return program, x
 
 
-def _violation_by_hand(program, x):
-    """Return the largest violation at x, constraint by constraint (no Polisher code)."""
-    worst = 0.0
-    for constraint in program.constraints:
-        values = np.array([row.evaluate(x) for row in constraint.rows])
-        if constraint.kind == "zero":
-            worst = max(worst, np.max(np.abs(values)))
-        elif constraint.kind == "nonnegative":
-            worst = max(worst, -np.min(values))
-        elif constraint.kind == "lorentz":
-            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
-        else:
-            rows, cols, _ = svec_indices(constraint.size)
-            matrix = np.zeros((constraint.size, constraint.size))
-            matrix[rows, cols] = matrix[cols, rows] = values  # rows unscaled here
-            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
-    return worst
-
-
 def test_violations_of_many_points_at_once_are_each_points_own():
     program, _ = polish_program()
     polisher = Polisher(program)
     points = np.random.default_rng(4).normal(0.0, 0.8, (40, 2))
-    by_hand = [_violation_by_hand(program, p) for p in points]
+    by_hand = [worst_violation(program, p) for p in points]
     batched = polisher._violations(np.array([polisher.values(p) for p in points]))
     assert np.allclose(batched, by_hand, atol=1e-12)
     assert [polisher.violation(p) for p in points] == pytest.approx(by_hand, abs=1e-12)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 import trimesh
+from conftest import worst_violation
 
 from grasp_bmi_ros.bmi import BmiResult, SequentialSdpOptions, evaluate, solve_bmi
 from grasp_bmi_ros.bmi.polish import Polisher
-from grasp_bmi_ros.bmi.relaxation import svec_indices
 from grasp_bmi_ros.grasp.force_closure import force_closure_program, pyramid_point
 from grasp_bmi_ros.grasp.friction import INTERIOR_MARGIN
 from grasp_bmi_ros.grasp.geometry import Pose
@@ -178,25 +178,6 @@ def test_recording_verdicts_copies_reasons_and_keeps_what_they_did_not_check():
     assert result.q1_upper == 0.6 and "posture" not in result.verification
 
 
-def _worst_violation(program, x):
-    """Largest violation of any row of ``program`` at x, computed here row by row."""
-    worst = 0.0
-    for constraint in program.constraints:
-        values = np.array([row.evaluate(x) for row in constraint.rows])
-        if constraint.kind == "zero":
-            worst = max(worst, np.max(np.abs(values)))
-        elif constraint.kind == "nonnegative":
-            worst = max(worst, -np.min(values))
-        elif constraint.kind == "lorentz":
-            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
-        else:
-            rows, cols, scales = svec_indices(constraint.size)
-            matrix = np.zeros((constraint.size, constraint.size))
-            matrix[rows, cols] = matrix[cols, rows] = values
-            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
-    return worst
-
-
 @pytest.mark.parametrize("kind, n_edges, gamma", [("sphere", 4, 0.0), ("ellipsoid", 3, 0.0),
                                                   ("polyhedron", 6, 0.0),
                                                   ("cylinder", 4, 0.1)])
@@ -213,7 +194,7 @@ def test_pyramids_about_a_circular_cone_grasp_solve_the_linearized_bmi(kind, n_e
     bmi = solve_bmi(circular, SequentialSdpOptions(seed=1))
     assert bmi.status == "converged"
     x = pyramid_point(pyramid, pyramid_grasp, circular, circular_grasp, bmi.x, 0.5)
-    assert _worst_violation(pyramid, x) <= max(_worst_violation(circular, bmi.x), 1e-12) * 10
+    assert worst_violation(pyramid, x) <= max(worst_violation(circular, bmi.x), 1e-12) * 10
     weights = evaluate(np.array([c.weights for c in pyramid_grasp.cones]), x)
     assert weights.min() > 1.1 * INTERIOR_MARGIN / n_edges
     assert np.allclose(evaluate(pyramid_grasp.forces, x),
