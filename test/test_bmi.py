@@ -103,7 +103,7 @@ def test_blocks_follow_connected_components_of_the_product_graph():
 
 
 def tagged_circle():
-    """The circle program with x0 x1 = 0.2 tagged "product", and its relaxation."""
+    """Return the circle program with x0 x1 = 0.2 tagged "product": (x, its relaxation)."""
     program = BilinearProgram()
     x = program.new_variables(2, "x")
     program.add_equality_constraint([dot(x, x) - 1.0])
