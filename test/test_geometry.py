@@ -152,6 +152,23 @@ def test_project_is_nearest_against_dense_samples(shape):
     np.testing.assert_allclose(distance, brute, atol=0.03 * shape.size)
 
 
+def test_facets_of_three_and_four_corners_project_in_chunks_as_one_by_one():
+    # Triangles and quadrilaterals (padded to four corners), more points than one chunk.
+    shape = Polyhedron(np.vstack([CUBE, [[0.0, 0.0, 1.7], [1.5, 0.0, 0.0]]]), 0.6)
+    assert {len(f.shrunk_polygon) for f in shape.facets} == {3, 4}
+    points = np.random.default_rng(6).normal(0.0, 1.5, (30000, 3))
+    nearest, normals = shape.project(points)
+    # One facet at a time, each the nearest point of its polygon (checked above).
+    each = np.array([[shape.nearest_on_facet(k, p) for k in range(len(shape.facets))]
+                     for p in points[:300]])
+    best = np.argmin(np.linalg.norm(each - points[:300, None], axis=2), axis=1)
+    np.testing.assert_allclose(nearest[:300], each[np.arange(300), best], atol=1e-12)
+    np.testing.assert_allclose(normals[:300], [shape.facets[k].normal for k in best])
+    brute = cKDTree(sample_region(shape)).query(points[-300:])[0]
+    distance = np.linalg.norm(points[-300:] - nearest[-300:], axis=1)
+    assert np.all(distance <= brute + 1e-9) and np.median(brute - distance) < 0.01
+
+
 @pytest.mark.parametrize("shape", SHAPES[:4], ids=lambda s: type(s).__name__)
 def test_normals_are_orthogonal_to_the_surface_by_finite_differences(shape):
     nearest, normals = shape.project(query_points(shape))

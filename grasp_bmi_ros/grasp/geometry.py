@@ -28,6 +28,9 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 # Two hull facets whose unit normals differ by less than this are one facet: qhull
 # triangulates, and meshes stored in float32 tilt coplanar triangles by ~1e-7.
 COPLANAR_TOLERANCE = 1e-6
+# _FacetRegion.project takes as many points at once as keep its (facets, points, corners,
+# 3) arrays below this many entries.
+_PROJECTION_ENTRIES = 200000
 
 _X, _Z = np.eye(3)[0], np.eye(3)[2]
 
@@ -370,16 +373,65 @@ class _FacetRegion(_Region):
     """A region that is the union of ``self.facets``' shrunk (admissible) polygons."""
 
     def project(self, points_local):
-        """Nearest points on the union of shrunk facet polygons, and those facets' normals."""
+        """Nearest points on the union of shrunk facet polygons, and those facets' normals.
+
+        Each facet's nearest point is the point's projection onto its plane if that is
+        inside the polygon, else the nearest point of its edges; all facets at once
+        (``_polygons``), a few points at a time: a loop over the facets took 0.5 ms of
+        a 9 ms plan on the peers' mesh (8 facets), this 0.07.
+        """
         points = _points(points_local)
-        candidates = np.array([_nearest_in_polygon(facet, points) for facet in self.facets])
+        starts, edges, inward, lengths, normals, offsets = self._polygons
+        chunk = max(1, _PROJECTION_ENTRIES // starts.size)
+        nearest = [self._nearest(points[i:i + chunk], starts, edges, inward, lengths, normals,
+                                 offsets) for i in range(0, len(points), chunk)]
+        best = np.concatenate([b for _, b in nearest]) if nearest else np.zeros(0, dtype=int)
+        projected = np.concatenate([p for p, _ in nearest]) if nearest else np.zeros((0, 3))
+        return projected, normals[best]
+
+    @staticmethod
+    def _nearest(points, starts, edges, inward, lengths, normals, offsets):
+        """(nearest points, their facets) of ``project`` for a few points."""
+        heights = points @ normals.T - offsets  # (n, F)
+        in_plane = points[None] - heights.T[:, :, None] * normals[:, None]  # (F, n, 3)
+        relative = in_plane[:, :, None] - starts[:, None]  # (F, n, K, 3)
+        # (e x r) . c = r . (c x e) >= 0 for every edge e: inside the polygon.
+        inside = np.all(np.sum(relative * inward[:, None], axis=3) >= 0, axis=2)
+        along = np.clip(np.sum(relative * edges[:, None], axis=3) / lengths[:, None], 0, 1)
+        on_edges = starts[:, None] + along[..., None] * edges[:, None]
+        closest = np.argmin(np.linalg.norm(on_edges - in_plane[:, :, None], axis=3), axis=2)
+        on_boundary = np.take_along_axis(on_edges, closest[..., None, None], axis=2)[:, :, 0]
+        candidates = np.where(inside[..., None], in_plane, on_boundary)
         best = np.argmin(np.linalg.norm(candidates - points, axis=2), axis=0)
+        return candidates[best, np.arange(len(points))], best
+
+    @functools.cached_property
+    def _polygons(self):
+        """Every facet's shrunk polygon, padded to the longest by its last corner repeated.
+
+        (corners, edges to the next corner, edges turned inward c x e, their squared
+        lengths, normals, offsets); a padded edge has length 0, its squared length inf
+        (its nearest point is its corner) and an inward normal 0 (it never says outside).
+        """
+        most = max(len(facet.shrunk_polygon) for facet in self.facets)
+        starts = np.empty((len(self.facets), most, 3))
+        edges = np.zeros_like(starts)
+        for f, facet in enumerate(self.facets):
+            polygon = facet.shrunk_polygon
+            starts[f, :len(polygon)], starts[f, len(polygon):] = polygon, polygon[-1]
+            edges[f, :len(polygon)] = np.roll(polygon, -1, axis=0) - polygon
         normals = np.array([facet.normal for facet in self.facets])
-        return candidates[best, np.arange(len(points))], normals[best]
+        lengths = np.sum(edges * edges, axis=2)
+        lengths[lengths == 0] = np.inf
+        inward = np.cross(normals[:, None], edges)
+        offsets = np.array([facet.offset for facet in self.facets])
+        return (_read_only(starts), _read_only(edges), _read_only(inward), _read_only(lengths),
+                _read_only(normals), _read_only(offsets))
 
     def nearest_on_facet(self, index, point):
         """Return the nearest point of facet ``index``'s admissible polygon to ``point``."""
-        return _nearest_in_polygon(self.facets[index], _points(np.reshape(point, (1, 3))))[0]
+        one = [array[index:index + 1] for array in self._polygons]
+        return self._nearest(_points(np.reshape(point, (1, 3))), *one)[0][0]
 
 
 @dataclass(frozen=True, eq=False)
@@ -464,17 +516,3 @@ def _hull_centroid(vertices, facets):
         centroids.append((inner + a + b + c) / 4)
     volumes, centroids = np.concatenate(volumes), np.concatenate(centroids)
     return volumes @ centroids / volumes.sum()
-
-
-def _nearest_in_polygon(facet, points):
-    """Nearest point of the facet's shrunk (convex, counter-clockwise) polygon to each point."""
-    in_plane = points - np.outer(points @ facet.normal - facet.offset, facet.normal)
-    start = facet.shrunk_polygon
-    edge = np.roll(start, -1, axis=0) - start
-    relative = in_plane[:, None] - start  # (n, k, 3)
-    inside = np.all(np.cross(edge, relative) @ facet.normal >= 0, axis=1)
-    along = np.clip(np.sum(relative * edge, axis=2) / np.sum(edge * edge, axis=1), 0, 1)
-    on_edges = start + along[..., None] * edge
-    nearest_edge = np.argmin(np.linalg.norm(on_edges - in_plane[:, None], axis=2), axis=1)
-    on_boundary = on_edges[np.arange(len(points)), nearest_edge]
-    return np.where(inside[:, None], in_plane, on_boundary)
