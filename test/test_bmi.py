@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import worst_violation
 
 from grasp_bmi_ros.bmi import (BilinearProgram, DegreeError, SemidefiniteRelaxation,
                                SequentialSdpOptions, dot, solve_bmi)
@@ -101,12 +102,17 @@ def test_blocks_follow_connected_components_of_the_product_graph():
     assert blocks == [(0, 1), (2, 3, 4)]
 
 
-def test_relaxation_is_reused_with_new_constants():
+def tagged_circle():
+    """Return the circle program with x0 x1 = 0.2 tagged "product": (x, its relaxation)."""
     program = BilinearProgram()
     x = program.new_variables(2, "x")
     program.add_equality_constraint([dot(x, x) - 1.0])
     program.add_equality_constraint([x[0] * x[1] - 0.2], tag="product")
-    relaxation = SemidefiniteRelaxation(program)
+    return x, SemidefiniteRelaxation(program)
+
+
+def test_relaxation_is_reused_with_new_constants():
+    x, relaxation = tagged_circle()
     assert solve_bmi(relaxation).status == "converged"
     relaxation.update_constants("product", [-0.7])
     assert solve_bmi(relaxation).status == "infeasible"
@@ -114,6 +120,34 @@ def test_relaxation_is_reused_with_new_constants():
     result = solve_bmi(relaxation)
     assert result.status == "converged"
     assert result.value(x)[0] * result.value(x)[1] == pytest.approx(0.45, abs=1e-5)
+
+
+def test_a_reused_solve_is_the_earlier_one_until_b_changes():
+    _, relaxation = tagged_circle()
+    trace = relaxation.trace_cost()
+    first = relaxation.solve(trace, 1e-5, reuse=True)
+    again = relaxation.solve(trace, 1e-5, reuse=True)
+    assert not first.reused and first.solver_iterations > 0
+    assert again.reused and again.solver_seconds == 0 and again.solver_iterations == 0
+    assert np.array_equal(again.z, first.z) and again.z is not first.z
+    # Another tolerance or cost is another SDP, and so is this one once b changed.
+    assert not relaxation.solve(trace, reuse=True).reused
+    assert not relaxation.solve(trace + 0.1, 1e-5, reuse=True).reused
+    relaxation.update_constants("product", [0.3])
+    moved = relaxation.solve(trace, 1e-5, reuse=True)
+    assert not moved.reused
+    assert relaxation.solve(trace, 1e-5, reuse=True).reused
+
+
+def test_a_second_run_reuses_the_first_relaxation_and_ends_the_same():
+    program, _ = circle_program(0.4)
+    relaxation = SemidefiniteRelaxation(program)
+    runs = [solve_bmi(relaxation, SequentialSdpOptions(seed=1)) for _ in range(2)]
+    assert [r.status for r in runs] == ["converged", "converged"]
+    assert np.array_equal(runs[0].x, runs[1].x)
+    assert runs[0].solver_iterations[0] > 0 and runs[1].solver_iterations[0] == 0
+    assert runs[1].sdp_calls == runs[0].sdp_calls
+    assert (runs[0].reused_sdp_calls, runs[1].reused_sdp_calls) == (0, 1)
 
 
 def test_cancellation_stops_before_the_next_sdp():
@@ -193,6 +227,35 @@ def polish_program():
     program.add_lorentz_cone_constraint([1.1, x[0], x[1]])
     program.add_psd_constraint(np.array([[x[0], 0.1], [0.1, x[1]]], dtype=object))
     return program, x
+
+
+def test_violations_of_many_points_at_once_are_each_points_own():
+    program, _ = polish_program()
+    polisher = Polisher(program)
+    points = np.random.default_rng(4).normal(0.0, 0.8, (40, 2))
+    by_hand = [worst_violation(program, p) for p in points]
+    batched = polisher._violations(np.array([polisher.values(p) for p in points]))
+    assert np.allclose(batched, by_hand, atol=1e-12)
+    assert [polisher.violation(p) for p in points] == pytest.approx(by_hand, abs=1e-12)
+    # Both ways through the PSD block: positive definite (Cholesky) and not (eigenvalues).
+    definite = (points[:, 0] > 0) & (points[:, 0] * points[:, 1] > 0.01)
+    assert 0 < definite.sum() < 40
+    assert polisher._violations(np.array([polisher.values(np.array([np.nan, 0.5]))]))[0] \
+        == np.inf
+
+
+def test_a_line_search_picks_the_step_a_direct_evaluation_picks():
+    program, _ = polish_program()
+    polisher = Polisher(program)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x, target = rng.normal(0.5, 0.5, 2), rng.normal(0.5, 0.5, 2)
+        worst = polisher.violation(x)
+        trials = [x + a * (target - x) for a in (1.0, 0.5, 0.25, 0.125)]
+        direct = [polisher.violation(t) for t in trials]
+        best = 0 if direct[0] <= 0.25 * worst else int(np.argmin(direct))
+        point, violation = polisher._along(x, target, worst)
+        assert np.allclose(point, trials[best]) and violation == pytest.approx(direct[best])
 
 
 def test_polish_reaches_the_bmi_from_an_sdp_point():
@@ -302,7 +365,7 @@ def test_a_loose_solve_that_fails_is_solved_again_tightly():
     calls = []
     solve = relaxation.solve
 
-    def flaky(q, tolerance=None, should_stop=None):
+    def flaky(q, tolerance=None, should_stop=None, reuse=False):
         calls.append(tolerance)
         solution = solve(q, tolerance, should_stop)
         if tolerance is not None:  # as if the loose solve had stalled

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 import trimesh
+from conftest import worst_violation
 
 from grasp_bmi_ros.bmi import BmiResult, SequentialSdpOptions, evaluate, solve_bmi
-from grasp_bmi_ros.bmi.relaxation import svec_indices
+from grasp_bmi_ros.bmi.polish import Polisher
 from grasp_bmi_ros.grasp.force_closure import force_closure_program, pyramid_point
 from grasp_bmi_ros.grasp.friction import INTERIOR_MARGIN
 from grasp_bmi_ros.grasp.geometry import Pose
@@ -177,25 +178,6 @@ def test_recording_verdicts_copies_reasons_and_keeps_what_they_did_not_check():
     assert result.q1_upper == 0.6 and "posture" not in result.verification
 
 
-def _worst_violation(program, x):
-    """Largest violation of any row of ``program`` at x, computed here row by row."""
-    worst = 0.0
-    for constraint in program.constraints:
-        values = np.array([row.evaluate(x) for row in constraint.rows])
-        if constraint.kind == "zero":
-            worst = max(worst, np.max(np.abs(values)))
-        elif constraint.kind == "nonnegative":
-            worst = max(worst, -np.min(values))
-        elif constraint.kind == "lorentz":
-            worst = max(worst, np.linalg.norm(values[1:]) - values[0])
-        else:
-            rows, cols, scales = svec_indices(constraint.size)
-            matrix = np.zeros((constraint.size, constraint.size))
-            matrix[rows, cols] = matrix[cols, rows] = values
-            worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
-    return worst
-
-
 @pytest.mark.parametrize("kind, n_edges, gamma", [("sphere", 4, 0.0), ("ellipsoid", 3, 0.0),
                                                   ("polyhedron", 6, 0.0),
                                                   ("cylinder", 4, 0.1)])
@@ -212,7 +194,7 @@ def test_pyramids_about_a_circular_cone_grasp_solve_the_linearized_bmi(kind, n_e
     bmi = solve_bmi(circular, SequentialSdpOptions(seed=1))
     assert bmi.status == "converged"
     x = pyramid_point(pyramid, pyramid_grasp, circular, circular_grasp, bmi.x, 0.5)
-    assert _worst_violation(pyramid, x) <= max(_worst_violation(circular, bmi.x), 1e-12) * 10
+    assert worst_violation(pyramid, x) <= max(worst_violation(circular, bmi.x), 1e-12) * 10
     weights = evaluate(np.array([c.weights for c in pyramid_grasp.cones]), x)
     assert weights.min() > 1.1 * INTERIOR_MARGIN / n_edges
     # The same forces, or (the ellipsoid's floor asks f_n below 1) all scaled up alike.
@@ -302,3 +284,32 @@ def test_a_rejected_circular_candidate_is_not_left_in_a_cancelled_result(monkeyp
     result = GraspPlanner().plan(problem, should_stop=lambda: len(runs) >= 2)
     assert len(runs) == 2 and result.status == "cancelled", result.message
     assert result.contacts == [] and result.q1 is None and result.verification is None
+
+
+def test_where_a_friction_cone_binds_at_its_boundary_newton_steps_polish_alone(monkeypatch):
+    # Seeds 3 and 4 of the peers' nonlinear cylinder: their polishes took 6 QPs each while
+    # a Lorentz cone on its boundary bound only once a step had violated it.
+    monkeypatch.setattr(Polisher, "_step", lambda *args: pytest.fail("a QP was solved"))
+    planner = GraspPlanner()
+    for seed in (3, 4):
+        problem = problem_from_dict({
+            "object": {"type": "cylinder", "radius": 0.03, "height": 0.2,
+                       "position": [0.5, 0.0, 0.1]},
+            "contacts": 4, "friction_coefficient": 0.5, "cone": "nonlinear", "seed": seed})
+        result = planner.plan(problem)
+        assert result.status == Status.CONVERGED and result.polished
+        independent_check(problem, result)
+
+
+def test_a_second_plan_on_a_structure_reuses_its_first_relaxation():
+    planner = GraspPlanner()
+    problem = problem_from_dict({"object": OBJECTS["sphere"], "seed": 7})
+    first, again = planner.plan(problem), planner.plan(problem)
+    assert first.status == again.status == Status.CONVERGED
+    assert (first.reused_sdp_calls, again.reused_sdp_calls) == (0, 1)
+    assert again.sdp_calls == first.sdp_calls and again.contacts == first.contacts
+    # The structure is the unit-frame shape's: another pose and seed reuse it too.
+    moved = problem_from_dict({"object": {**OBJECTS["sphere"], **TILTED}, "seed": 8})
+    result = planner.plan(moved)
+    assert result.status == Status.CONVERGED and result.reused_sdp_calls == 1
+    independent_check(moved, result)

@@ -54,6 +54,7 @@ import weakref
 import clarabel
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
@@ -96,6 +97,13 @@ NEWTON_MAX_ENTRIES = 60000
 # 1, which took more QPs on the mesh, the cube and the linearized sphere: 1.3, 1.4, 1.0
 # against 1.0, 1.1, 0.6).
 _RETRY_DAMPING = 0.1
+# A Lorentz cone on its boundary that binds only once violated has the Newton steps zigzag
+# across it: measured on the nonlinear cylinder, 6 of 16 polishes stalled so and went to
+# the QPs (2.2 QPs per plan). Below this equality violation, a cone the step would
+# violate binds too: no QP left there, polish 2.8 -> 1.6 ms per plan. Predicted from
+# the start (far from the solution), the mesh's circular-cone polishes succeeded 15
+# times in 22 instead of 16 (1.25 SDPs per plan instead of 1.12); from 1e-2, 16.
+_CONES_PREDICTED_BELOW = 1e-2
 # Columns per block of a 130-row Gram matrix (``_gram``; fewer for more rows):
 # 130 x 130 x 24 is a product OpenBLAS runs on one thread (0.12 ms whatever the load).
 _GRAM_BLOCK = 24
@@ -188,32 +196,52 @@ class Polisher:
             return np.array([r for k, first, length, _ in self._blocks if k == kind
                              for r in range(first, first + length)], dtype=int)
         self._zero_rows, self._nonnegative_rows = rows("zero"), rows("nonnegative")
+        self._zero_slice = slice(0, len(self._zero_rows))
+        self._nonnegative_slice = slice(len(self._zero_rows),
+                                        len(self._zero_rows) + len(self._nonnegative_rows))
         lorentz = [(first, length) for k, first, length, _ in self._blocks if k == "lorentz"]
         self._lorentz_heads = np.array([first for first, _ in lorentz], dtype=int)
         self._lorentz_tails = np.array([r for first, length in lorentz
                                         for r in range(first + 1, first + length)], dtype=int)
         self._lorentz_groups = np.array([g for g, (_, length) in enumerate(lorentz)
                                          for _ in range(length - 1)], dtype=int)
+        # Sums tails by cone (tails x cones, 0/1), for all points or rows at once.
+        self._lorentz_sum = (self._lorentz_groups[:, None]
+                             == np.arange(len(lorentz))[None, :]).astype(float)
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
 
     def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
         """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
         values = self.values(x) if values is None else values
-        worst = [0.0]
+        return float(self._violations(values[None, :])[0])
+
+    def _violations(self, values):
+        """``violation`` of each row of values (points by rows), all at once."""
+        worst = np.zeros(len(values))
+        # Rows come kind by kind (_KINDS): the equalities and inequalities are slices.
         if len(self._zero_rows):
-            worst.append(np.max(np.abs(values[self._zero_rows])))
+            np.maximum(worst, np.abs(values[:, self._zero_slice]).max(axis=1), out=worst)
         if len(self._nonnegative_rows):
-            worst.append(-np.min(values[self._nonnegative_rows]))
+            np.maximum(worst, -values[:, self._nonnegative_slice].min(axis=1), out=worst)
         if len(self._lorentz_heads):
-            squares = np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
-                                  minlength=len(self._lorentz_heads))
-            worst.append(np.max(np.sqrt(squares) - values[self._lorentz_heads]))
+            squares = values[:, self._lorentz_tails] ** 2 @ self._lorentz_sum
+            np.maximum(worst, (np.sqrt(squares) - values[:, self._lorentz_heads]).max(axis=1),
+                       out=worst)
         for first, length, size in self._psd:
-            matrix = svec_to_matrix(values[first:first + length], size)
-            worst.append(-np.linalg.eigvalsh(matrix)[0])
-        # max() passes over a nan; a point with one is no solution.
-        return float(max(worst)) if np.all(np.isfinite(values)) else np.inf
+            rows, cols, scales = svec_indices(size)
+            matrices = np.empty((len(values), size, size))
+            matrices[:, rows, cols] = matrices[:, cols, rows] = values[:, first:first + length] \
+                / scales
+            # A positive definite one adds nothing (worst >= 0): Cholesky says so in 0.4 us
+            # against eigvalsh's 5 (6 x 6), and most are.
+            smallest = [0.0 if _positive_definite(m) else np.linalg.eigvalsh(m)[0]
+                        for m in matrices]
+            np.maximum(worst, -np.array(smallest), out=worst)
+        # maximum() keeps a nan; a point with one is no solution.
+        if not np.isfinite(values.sum() + worst.sum()):
+            worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
+        return worst
 
     # -- stepping ----------------------------------------------------------------------
 
@@ -294,21 +322,34 @@ class Polisher:
         return None, step
 
     def _along(self, x, target, worst):
-        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x)."""
-        trials, violations = [], []
-        for fraction in _STEP_FRACTIONS:
-            trials.append(x + fraction * (target - x))
-            violations.append(self.violation(trials[-1]))
-            if violations[0] <= _FULL_STEP_PROGRESS * worst:
-                break  # the quadratic phase: no need to look at shorter steps
+        """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x).
+
+        The full step when it cuts the violation to _FULL_STEP_PROGRESS (the quadratic
+        phase), without looking at the others. The rows are quadratic in x, so along the
+        step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the products' part:
+        the shorter steps' rows need no evaluation of their own, and their eigenvalues
+        are one batched call.
+        """
+        full = self.values(target)
+        violation = self.violation(target, full)
+        if violation <= _FULL_STEP_PROGRESS * worst:
+            return target, violation
+        step = target - x
+        start = self.values(x)
+        curvature = np.bincount(self._q_r, self._q_v * step[self._q_i] * step[self._q_j],
+                                minlength=self.num_rows)
+        fractions = np.array(_STEP_FRACTIONS[1:])[:, None]
+        violations = np.concatenate([[violation], self._violations(
+            start + fractions * (full - start - curvature) + fractions ** 2 * curvature)])
         best = int(np.argmin(violations))
-        return trials[best], violations[best]
+        return x + _STEP_FRACTIONS[best] * step, violations[best]
 
     def _newton_step(self, x, damping):
         """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
 
         The rows that bind are the equalities and those violated, or that would be
-        after the step; the step solves them, linearised, as equalities,
+        after the step (inequalities; Lorentz cones once the equalities are within
+        _CONES_PREDICTED_BELOW); the step solves them, linearised, as equalities,
         d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual form): violated
         rows land on their boundary, satisfied ones stay free.
         A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
@@ -317,22 +358,13 @@ class Polisher:
         values, entries = self.values(x), self.jacobian_entries(x)
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
-        residuals, gradients = [values[self._zero_rows]], [jacobian[self._zero_rows]]
-        if len(self._lorentz_heads):
-            tails = values[self._lorentz_tails]
-            lengths = np.sqrt(np.bincount(self._lorentz_groups, weights=tails ** 2,
-                                          minlength=len(self._lorentz_heads)))
-            for g in np.flatnonzero(lengths - values[self._lorentz_heads] > 0):
-                head = self._lorentz_heads[g]
-                members = self._lorentz_tails[self._lorentz_groups == g]
-                residuals.append([lengths[g] - values[head]])
-                # |y| has no gradient at y = 0: there only the head t can move (up).
-                tail_gradient = _weighted_rows(jacobian[members], values[members] / lengths[g]) \
-                    if lengths[g] > 0 else 0.0
-                gradients.append(tail_gradient - jacobian[head:head + 1])
+        zero = self._zero_slice
+        residuals, gradients = [values[zero]], [jacobian[zero]]
         for first, length, size in self._psd:
-            eigenvalues, vectors = np.linalg.eigh(svec_to_matrix(values[first:first + length],
-                                                                 size))
+            matrix = svec_to_matrix(values[first:first + length], size)
+            if _positive_definite(matrix):
+                continue  # no negative eigenvalue to bind
+            eigenvalues, vectors = np.linalg.eigh(matrix)
             rows, cols, scales = svec_indices(size)
             for k in np.flatnonzero(eigenvalues < 0):
                 q = vectors[:, k]
@@ -340,20 +372,45 @@ class Polisher:
                 # q' M q = svec(q q') . svec(M)
                 gradients.append(_weighted_rows(jacobian[first:first + length],
                                                 scales * q[rows] * q[cols]))
+        cones = self._lorentz_heads
+        lengths = self._lorentz_lengths(values)
+        cone_residuals, cone_gradients = self._cone_rows(values, jacobian, lengths)
+        cone_binding = cone_residuals > 0
+        predict = len(residuals[0]) == 0 or np.abs(residuals[0]).max() < _CONES_PREDICTED_BELOW
         nonnegative = self._newton_nonnegative
         binding = values[nonnegative] < 0
         for _ in range(2):  # rows the step would violate bind too
             rows = nonnegative[binding]
-            step = _least_norm(np.vstack(gradients + [jacobian[rows]]),
-                               np.concatenate(residuals + [values[rows]]), damping)
+            step = _least_norm(
+                np.vstack(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
+                np.concatenate(residuals + [cone_residuals[cone_binding], values[rows]]),
+                damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
-            change = np.bincount(self._jac_rows, entries * step[self._jac_cols],
-                                 minlength=self.num_rows)
-            newly = (values[nonnegative] + change[nonnegative] < 0) & ~binding
-            if not newly.any():
+            after = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
+                                         minlength=self.num_rows)
+            newly = (after[nonnegative] < 0) & ~binding
+            newly_cones = (self._lorentz_lengths(after) - after[cones] > 0) & ~cone_binding \
+                & predict
+            if not (newly.any() or newly_cones.any()):
                 break
             binding |= newly
+            cone_binding |= newly_cones
         return x + step
+
+    def _lorentz_lengths(self, values):
+        """|y| of every Lorentz cone (t, y) at these row values."""
+        return np.sqrt(np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
+                                   minlength=len(self._lorentz_heads)))
+
+    def _cone_rows(self, values, jacobian, lengths):
+        """(|y| - t, its gradient) of every Lorentz cone (t, y), linearised at these values."""
+        tails = self._lorentz_tails
+        # |y| has no gradient at y = 0: there only the head t can move (up).
+        safe = np.where(lengths > 0, lengths, np.inf)
+        weights = values[tails] / safe[self._lorentz_groups]
+        tail_gradients = self._lorentz_sum.T @ (jacobian[tails] * weights[:, None])
+        heads = self._lorentz_heads
+        return lengths - values[heads], tail_gradients - jacobian[heads]
 
     def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
@@ -423,11 +480,16 @@ def _least_norm(jacobian, residual, damping):
     rows, variables = jacobian.shape
     if rows <= variables:
         normal = _gram(jacobian)
-        normal[np.diag_indices(rows)] += damping
+        normal.flat[::rows + 1] += damping
         return -np.einsum("ij,i->j", jacobian, _solve(normal, residual))
     normal = _gram(jacobian.T)
-    normal[np.diag_indices(variables)] += damping
+    normal.flat[::variables + 1] += damping
     return -_solve(normal, np.einsum("ij,i->j", jacobian, residual))
+
+
+def _positive_definite(matrix):
+    """Say whether a symmetric matrix is positive definite (its Cholesky factor exists)."""
+    return lapack.dpotrf(matrix)[1] == 0
 
 
 def _gram(matrix):
@@ -441,9 +503,15 @@ def _gram(matrix):
 
 
 def _solve(matrix, vector):
-    """Return matrix^-1 vector: numpy's LU while small, scipy's (one thread) above."""
+    """Return matrix^-1 vector, matrix symmetric positive definite (damped Gram matrix).
+
+    While small, LAPACK's Cholesky solve called directly (0.9 us at 20 x 20 against
+    numpy's 4 us of call overhead); numpy's LU if that finds the damping too small to
+    keep it positive definite; scipy's LU (one thread) above.
+    """
     if len(vector) <= 64:
-        return np.linalg.solve(matrix, vector)
+        _, solution, info = lapack.dposv(matrix, vector)
+        return solution if info == 0 else np.linalg.solve(matrix, vector)
     return scipy.linalg.lu_solve(scipy.linalg.lu_factor(matrix, check_finite=False), vector,
                                  check_finite=False)
 

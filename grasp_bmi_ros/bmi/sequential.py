@@ -24,6 +24,11 @@ infeasible without a certificate that verifies, is solved again tightly, and a r
 ends without converging from a loose first relaxation solves it tightly once more, so
 that an infeasibility within the loose tolerance is still proved.
 
+The first relaxation's cost does not depend on the seed, so runs on one relaxation (a
+warm planner's) solve it once: later runs take that solution (``reuse`` of
+``SemidefiniteRelaxation.solve``, counted in ``reused_sdp_calls``) until its constants
+change.
+
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
@@ -128,6 +133,9 @@ class BmiResult:
     x: np.ndarray | None = None
     rank_residuals: list[float] = field(default_factory=list)
     sdp_calls: int = 0
+    # Of sdp_calls, those answered by an earlier run's solve of the same SDP (the first
+    # relaxation, ``SemidefiniteRelaxation.solve(reuse=True)``): no Clarabel time.
+    reused_sdp_calls: int = 0
     build_seconds: float = 0.0
     solver_seconds: float = 0.0
     total_seconds: float = 0.0
@@ -210,7 +218,7 @@ class _Run:
     def execute(self):
         result = self.result
         if self.has_cost:
-            first = self._call(self.cost_vector)
+            first = self._call(self.cost_vector, reuse=True)
             if first is None or first.status != Status.FEASIBLE:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
@@ -221,7 +229,8 @@ class _Run:
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
         loose_first = not self.has_cost and self.options.loose_first_relaxation
         first = self._call(first_cost,
-                           self.options.intermediate_tolerance if loose_first else None)
+                           self.options.intermediate_tolerance if loose_first else None,
+                           reuse=True)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
@@ -292,7 +301,7 @@ class _Run:
         tolerance; the tight one then gives the Farkas certificate a tight first solve
         would have given (the feasible set is the same for every cost).
         """
-        solution = self._call(first_cost)
+        solution = self._call(first_cost, reuse=True)
         if solution is not None and solution.status == Status.INFEASIBLE:
             self.result.status = Status.INFEASIBLE
             self.result.infeasibility_certified = solution.infeasibility_certified
@@ -352,21 +361,22 @@ class _Run:
             result.status = Status.SOLVER_FAILED
         return result
 
-    def _call(self, q, tolerance=None):
+    def _call(self, q, tolerance=None, reuse=False):
         """Solve the relaxation with cost q, again tightly if a loose solve did not end solved.
 
         A loose solve's infeasibility is kept only with a certificate that verifies
         (``relaxation`` checks it to its own tolerance, whatever Clarabel's): failure and
-        unproved infeasibility are only ever a tight solve's word.
+        unproved infeasibility are only ever a tight solve's word. ``reuse``: the first
+        relaxation, the same SDP in every run on this relaxation (``relaxation.solve``).
         """
         if self.should_stop():
             self.result.status = Status.CANCELLED
             return None
-        solution = self.relaxation.solve(q, tolerance, self.should_stop)
+        solution = self.relaxation.solve(q, tolerance, self.should_stop, reuse)
         self._count(solution)
         if tolerance is not None and solution.status in (Status.INFEASIBLE, Status.FAILED) \
                 and not solution.infeasibility_certified:
-            solution = self.relaxation.solve(q, None, self.should_stop)
+            solution = self.relaxation.solve(q, None, self.should_stop, reuse)
             self._count(solution)
         if solution.status == Status.CANCELLED:
             self.result.status = Status.CANCELLED
@@ -376,6 +386,7 @@ class _Run:
     def _count(self, solution):
         result = self.result
         result.sdp_calls += 1
+        result.reused_sdp_calls += solution.reused
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status
