@@ -24,11 +24,6 @@ infeasible without a certificate that verifies, is solved again tightly, and a r
 ends without converging from a loose first relaxation solves it tightly once more, so
 that an infeasibility within the loose tolerance is still proved.
 
-The first relaxation's cost does not depend on the seed, so runs on one relaxation (a
-warm planner's) solve it once: later runs take that solution (``reuse`` of
-``SemidefiniteRelaxation.solve``, counted in ``reused_sdp_calls``) until its constants
-change.
-
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
 step-0 value of the cost alone is a certified lower bound of the BMI's optimum.
