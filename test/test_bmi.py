@@ -147,7 +147,6 @@ def test_a_second_run_reuses_the_first_relaxation_and_ends_the_same():
     assert np.array_equal(runs[0].x, runs[1].x)
     assert runs[0].solver_iterations[0] > 0 and runs[1].solver_iterations[0] == 0
     assert runs[1].sdp_calls == runs[0].sdp_calls
-    assert (runs[0].reused_sdp_calls, runs[1].reused_sdp_calls) == (0, 1)
 
 
 def test_cancellation_stops_before_the_next_sdp():

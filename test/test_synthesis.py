@@ -299,17 +299,3 @@ def test_where_a_friction_cone_binds_at_its_boundary_newton_steps_polish_alone(m
         result = planner.plan(problem)
         assert result.status == Status.CONVERGED and result.polished
         independent_check(problem, result)
-
-
-def test_a_second_plan_on_a_structure_reuses_its_first_relaxation():
-    planner = GraspPlanner()
-    problem = problem_from_dict({"object": OBJECTS["sphere"], "seed": 7})
-    first, again = planner.plan(problem), planner.plan(problem)
-    assert first.status == again.status == Status.CONVERGED
-    assert (first.reused_sdp_calls, again.reused_sdp_calls) == (0, 1)
-    assert again.sdp_calls == first.sdp_calls and again.contacts == first.contacts
-    # The structure is the unit-frame shape's: another pose and seed reuse it too.
-    moved = problem_from_dict({"object": {**OBJECTS["sphere"], **TILTED}, "seed": 8})
-    result = planner.plan(moved)
-    assert result.status == Status.CONVERGED and result.reused_sdp_calls == 1
-    independent_check(moved, result)

@@ -128,9 +128,6 @@ class BmiResult:
     x: np.ndarray | None = None
     rank_residuals: list[float] = field(default_factory=list)
     sdp_calls: int = 0
-    # Of sdp_calls, those answered by an earlier run's solve of the same SDP (the first
-    # relaxation, ``SemidefiniteRelaxation.solve(reuse=True)``): no Clarabel time.
-    reused_sdp_calls: int = 0
     build_seconds: float = 0.0
     solver_seconds: float = 0.0
     total_seconds: float = 0.0
@@ -381,7 +378,6 @@ class _Run:
     def _count(self, solution):
         result = self.result
         result.sdp_calls += 1
-        result.reused_sdp_calls += solution.reused
         result.solver_seconds += solution.solver_seconds
         result.solver_iterations.append(solution.solver_iterations)
         result.solver_status = solution.solver_status

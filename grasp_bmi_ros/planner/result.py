@@ -54,9 +54,6 @@ class GraspResult:
     q1_lower_bound: float = None
     initial_q1: float = None
     sdp_calls: int = 0
-    # Of sdp_calls, the first relaxations an earlier plan on this structure had solved,
-    # returned without solving again (the same SDP: its cost is the trace whatever the seed).
-    reused_sdp_calls: int = 0
     rank_gap: float | None = None
     rank_gaps: list[float] = field(default_factory=list)
     # Converged by polishing an SDP point (bmi.polish) rather than on the rank gap: then

@@ -197,7 +197,6 @@ class GraspPlanner:
         solution = relaxation.solve(relaxation.trace_cost(), should_stop=should_stop,
                                     reuse=True)
         result.sdp_calls += 1
-        result.reused_sdp_calls += solution.reused
         result.solve_seconds += solution.solver_seconds
         status = solution.status if solution.infeasibility_certified else Status.NOT_CONVERGED
         return BmiResult(status, sdp_calls=1, solver_status=solution.solver_status,
@@ -315,7 +314,6 @@ class _Reporter:
     def absorb(self, bmi):
         result = self.result
         result.sdp_calls += bmi.sdp_calls
-        result.reused_sdp_calls += bmi.reused_sdp_calls
         result.solve_seconds += bmi.solver_seconds
         result.rank_residuals = list(bmi.rank_residuals)
         result.rank_gaps = list(bmi.rank_gaps)
