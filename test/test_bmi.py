@@ -122,33 +122,6 @@ def test_relaxation_is_reused_with_new_constants():
     assert result.value(x)[0] * result.value(x)[1] == pytest.approx(0.45, abs=1e-5)
 
 
-def test_a_reused_solve_is_the_earlier_one_until_b_changes():
-    _, relaxation = tagged_circle()
-    trace = relaxation.trace_cost()
-    first = relaxation.solve(trace, 1e-5, reuse=True)
-    again = relaxation.solve(trace, 1e-5, reuse=True)
-    assert not first.reused and first.solver_iterations > 0
-    assert again.reused and again.solver_seconds == 0 and again.solver_iterations == 0
-    assert np.array_equal(again.z, first.z) and again.z is not first.z
-    # Another tolerance or cost is another SDP, and so is this one once b changed.
-    assert not relaxation.solve(trace, reuse=True).reused
-    assert not relaxation.solve(trace + 0.1, 1e-5, reuse=True).reused
-    relaxation.update_constants("product", [0.3])
-    moved = relaxation.solve(trace, 1e-5, reuse=True)
-    assert not moved.reused
-    assert relaxation.solve(trace, 1e-5, reuse=True).reused
-
-
-def test_a_second_run_reuses_the_first_relaxation_and_ends_the_same():
-    program, _ = circle_program(0.4)
-    relaxation = SemidefiniteRelaxation(program)
-    runs = [solve_bmi(relaxation, SequentialSdpOptions(seed=1)) for _ in range(2)]
-    assert [r.status for r in runs] == ["converged", "converged"]
-    assert np.array_equal(runs[0].x, runs[1].x)
-    assert runs[0].solver_iterations[0] > 0 and runs[1].solver_iterations[0] == 0
-    assert runs[1].sdp_calls == runs[0].sdp_calls
-
-
 def test_cancellation_stops_before_the_next_sdp():
     program, _ = circle_program(0.4)
     result = solve_bmi(program, should_stop=lambda: True)
@@ -364,7 +337,7 @@ def test_a_loose_solve_that_fails_is_solved_again_tightly():
     calls = []
     solve = relaxation.solve
 
-    def flaky(q, tolerance=None, should_stop=None, reuse=False):
+    def flaky(q, tolerance=None, should_stop=None):
         calls.append(tolerance)
         solution = solve(q, tolerance, should_stop)
         if tolerance is not None:  # as if the loose solve had stalled

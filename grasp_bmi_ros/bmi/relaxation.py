@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 import functools
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import clarabel
 import numpy as np
@@ -34,9 +34,6 @@ _FEASIBLE = {"Solved", "AlmostSolved"}
 _INFEASIBLE = {"PrimalInfeasible", "AlmostPrimalInfeasible"}
 # What ``solve(q, tolerance)`` loosens; infeasibility tolerances are never touched.
 _TOLERANCES = ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio")
-# solve(reuse=True) keeps this many solutions (the oldest dropped): a feasibility run's
-# first relaxation at two tolerances, an optimisation's first steps.
-_REUSABLE_SOLUTIONS = 4
 CLARABEL_CONES = {
     "zero": clarabel.ZeroConeT,
     "nonnegative": clarabel.NonnegativeConeT,
@@ -75,9 +72,6 @@ class SdpSolution:
     # The dual objective (Clarabel's -b'y): with status "Solved", a lower bound of the
     # minimum to the solver's tolerances, which the primal value q'z need not be.
     dual_objective: float | None = None
-    # An earlier solve's answer to the same SDP (``solve(reuse=True)``): no solver time
-    # and no interior-point iterations were spent on this call.
-    reused: bool = False
 
 
 def _triangle_index(row, col):
@@ -110,8 +104,6 @@ class SemidefiniteRelaxation:
             self._moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
                                                                 np.maximum(rows, cols)))
         self._assemble()
-        # Solutions kept for solve(reuse=True), by (tolerance, q); valid while b is.
-        self._reusable = {}
         self.solver = solver
         self._cvxpy = None
         if solver != DIRECT_SOLVER:
@@ -229,7 +221,6 @@ class SemidefiniteRelaxation:
         if len(constants) != len(rows):
             raise ValueError(f"tag {tag!r} has {len(rows)} rows, got {len(constants)} values")
         self._b[rows] = constants
-        self._reusable = {}
         if self._cvxpy is not None:
             self._cvxpy.update_constants(self._b)
         else:
@@ -242,15 +233,8 @@ class SemidefiniteRelaxation:
     # -- solving -----------------------------------------------------------------------
 
     def solve(self, q: np.ndarray, tolerance: float | None = None,
-              should_stop: Callable[[], bool] | None = None,
-              reuse: bool = False) -> SdpSolution:
+              should_stop: Callable[[], bool] | None = None) -> SdpSolution:
         """Minimise q' z over the relaxation (only the cost changes between calls).
-
-        ``reuse``: if an earlier ``reuse`` call solved this same SDP (the same q,
-        tolerance and constants b), return its solution (``reused`` set) instead of
-        solving again; Clarabel on one thread returns the same z bit for bit. For SDPs
-        that recur on every run of one structure: the first relaxation's cost is the
-        trace whatever the seed, measured 1.1 ms of a 9 ms warm plan on the sphere.
 
         ``tolerance`` loosens Clarabel's gap and feasibility tolerances for this call (an
         intermediate SDP whose point only seeds the next step) and turns iterative
@@ -264,23 +248,8 @@ class SemidefiniteRelaxation:
         names: each keeps its defaults) and a stop is seen before the solve only.
         """
         q = np.asarray(q, dtype=float)
-        key = (tolerance, q.tobytes())
-        if reuse and key in self._reusable:
-            kept = self._reusable[key]
-            return replace(kept, z=kept.z.copy(), solver_seconds=0.0, solver_iterations=0,
-                           reused=True)
         if self._cvxpy is not None:
-            solution = self._solve_cvxpy(q, should_stop)
-        else:
-            solution = self._solve_direct(q, tolerance, should_stop)
-        # Failures and cancels are not answers to keep (a failed solve is re-solved).
-        if reuse and solution.status in (Status.FEASIBLE, Status.INFEASIBLE):
-            if len(self._reusable) >= _REUSABLE_SOLUTIONS:
-                del self._reusable[next(iter(self._reusable))]
-            self._reusable[key] = replace(solution, z=solution.z.copy())
-        return solution
-
-    def _solve_direct(self, q, tolerance, should_stop):
+            return self._solve_cvxpy(q, should_stop)
         if tolerance != self._tolerance:
             settings = self._solver.get_settings()
             defaults = clarabel.DefaultSettings()

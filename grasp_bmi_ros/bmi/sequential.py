@@ -210,7 +210,7 @@ class _Run:
     def execute(self):
         result = self.result
         if self.has_cost:
-            first = self._call(self.cost_vector, reuse=True)
+            first = self._call(self.cost_vector)
             if first is None or first.status != Status.FEASIBLE:
                 return self._finish_first(first)
             result.relaxation_lower_bound = self._cost_at(first.z)
@@ -221,8 +221,7 @@ class _Run:
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
         loose_first = not self.has_cost and self.options.loose_first_relaxation
         first = self._call(first_cost,
-                           self.options.intermediate_tolerance if loose_first else None,
-                           reuse=True)
+                           self.options.intermediate_tolerance if loose_first else None)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
@@ -293,7 +292,7 @@ class _Run:
         tolerance; the tight one then gives the Farkas certificate a tight first solve
         would have given (the feasible set is the same for every cost).
         """
-        solution = self._call(first_cost, reuse=True)
+        solution = self._call(first_cost)
         if solution is not None and solution.status == Status.INFEASIBLE:
             self.result.status = Status.INFEASIBLE
             self.result.infeasibility_certified = solution.infeasibility_certified
@@ -353,22 +352,21 @@ class _Run:
             result.status = Status.SOLVER_FAILED
         return result
 
-    def _call(self, q, tolerance=None, reuse=False):
+    def _call(self, q, tolerance=None):
         """Solve the relaxation with cost q, again tightly if a loose solve did not end solved.
 
         A loose solve's infeasibility is kept only with a certificate that verifies
         (``relaxation`` checks it to its own tolerance, whatever Clarabel's): failure and
-        unproved infeasibility are only ever a tight solve's word. ``reuse``: the first
-        relaxation, the same SDP in every run on this relaxation (``relaxation.solve``).
+        unproved infeasibility are only ever a tight solve's word.
         """
         if self.should_stop():
             self.result.status = Status.CANCELLED
             return None
-        solution = self.relaxation.solve(q, tolerance, self.should_stop, reuse)
+        solution = self.relaxation.solve(q, tolerance, self.should_stop)
         self._count(solution)
         if tolerance is not None and solution.status in (Status.INFEASIBLE, Status.FAILED) \
                 and not solution.infeasibility_certified:
-            solution = self.relaxation.solve(q, None, self.should_stop, reuse)
+            solution = self.relaxation.solve(q, None, self.should_stop)
             self._count(solution)
         if solution.status == Status.CANCELLED:
             self.result.status = Status.CANCELLED

@@ -194,8 +194,7 @@ class GraspPlanner:
         """Solve the first relaxation with circular cones of mu itself, tightly, once."""
         relaxation = self._structure(replace(problem, cone=CIRCUMSCRIBING),
                                      facets=facets).relaxation
-        solution = relaxation.solve(relaxation.trace_cost(), should_stop=should_stop,
-                                    reuse=True)
+        solution = relaxation.solve(relaxation.trace_cost(), should_stop=should_stop)
         result.sdp_calls += 1
         result.solve_seconds += solution.solver_seconds
         status = solution.status if solution.infeasibility_certified else Status.NOT_CONVERGED
