@@ -175,34 +175,41 @@ def disk_support(points, normals, mu, torque_origin, directions):
 
 
 class _DiskSupport:
-    """``disk_support`` for fixed contacts: g of every contact is one matrix product."""
+    """``disk_support`` for fixed contacts: g of every contact is one matrix product.
+
+    What does not depend on the direction (the map, the rims' fallback tangents, the
+    cones' cos and sin) is computed once: the cutting-plane loop calls it every round.
+    """
 
     def __init__(self, points, normals, mu, torque_origin):
         arms = points - torque_origin
         # g_n = d_f + d_tau x arm_n = [I, -[arm_n]x] d, stacked over contacts (3n, 6).
         self.map = np.hstack([np.tile(np.eye(3), (len(arms), 1)),
                               np.einsum("ijl,nl->nij", _LEVI_CIVITA, arms).reshape(-1, 3)])
+        self.transposed = self.map.T.copy()
         self.normals = normals
-        self.mu = mu
+        self.cos, self.sin = 1 / np.sqrt(1 + mu**2), mu / np.sqrt(1 + mu**2)
+        # Along the axis the whole rim attains the support: any tangent will do.
+        fallback = np.where(np.abs(normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
+        fallback = fallback - np.sum(fallback * normals, axis=1, keepdims=True) * normals
+        self.fallback = fallback / np.sqrt(np.sum(fallback * fallback, axis=1, keepdims=True))
 
     def __call__(self, directions):
-        g = (directions @ self.map.T).reshape(len(directions), -1, 3)
+        return self.evaluate(directions)[0]
+
+    def evaluate(self, directions):
+        """Return (the supports (k,), g (k, n, 3), g . c (k, n)) for ``touching``."""
+        g = (directions @ self.transposed).reshape(len(directions), -1, 3)
         along = np.einsum("kni,ni->kn", g, self.normals)
         across = np.sqrt(np.maximum(np.einsum("kni,kni->kn", g, g) - along**2, 0.0))
-        return np.max((along + self.mu * across) / np.sqrt(1 + self.mu**2), axis=1)
+        return (self.cos * along + self.sin * across).max(axis=1), g, along
 
-    def touching(self, directions):
-        """Return the unit forces (k, n, 3) on the rims attaining each direction's support."""
-        g = (directions @ self.map.T).reshape(len(directions), -1, 3)
-        across = g - np.einsum("kni,ni->kn", g, self.normals)[:, :, None] * self.normals
+    def touching(self, g, along):
+        """Return the unit forces (k, n, 3) on the rims attaining the supports of g (k, n, 3)."""
+        across = g - along[:, :, None] * self.normals
         length = np.sqrt(np.einsum("kni,kni->kn", across, across))[:, :, None]
-        # Along the axis the whole rim attains it: any tangent will do.
-        fallback = np.where(np.abs(self.normals[:, :1]) < 0.9, _AXES[0], _AXES[1])
-        fallback = fallback - np.sum(fallback * self.normals, axis=1, keepdims=True) \
-            * self.normals
-        fallback /= np.sqrt(np.sum(fallback * fallback, axis=1, keepdims=True))
-        across = np.where(length > 1e-12, across / np.maximum(length, 1e-300), fallback)
-        return (self.normals + self.mu * across) / np.sqrt(1 + self.mu**2)
+        across = np.where(length > 1e-12, across / np.maximum(length, 1e-300), self.fallback)
+        return self.cos * self.normals + self.sin * across
 
 
 def object_tangents(normals, frame_rotation):
@@ -598,17 +605,20 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
     if hull is None:
         return q1, None, wrenches
     root = weight_root(weight)
+    # Unweighted (the planner's default): directions are the facets' normals themselves.
+    weighted = root is not _IDENTITY
     support = _DiskSupport(points, axes, mu, origin)
+    wrench_map = support.map.reshape(len(points), 3, 6)
     centre = wrenches.mean(axis=0)
     radius = np.sqrt(np.einsum("ij,ij->i", hull.points, hull.points).max())
-    upper, found, built = np.inf, [wrenches], (hull.equations, radius)
+    upper, found, built, count = np.inf, [wrenches], (hull.equations, radius), len(wrenches)
     try:
         for cuts in range(Q1_CUTS + 1):
             equations = built[0]
-            offsets = -equations[:, -1]
+            offsets = -equations[:, 6]
             near = np.flatnonzero(offsets < upper)
-            directions = equations[near, :6] @ root
-            supports = support(directions)
+            directions = equations[near, :6] @ root if weighted else equations[near, :6]
+            supports, g, along = support.evaluate(directions)
             upper = min(upper, float(supports.min()))
             lower = offsets.min()
             # A support <= 0: the origin is outside the cones' hull, no cut can move it.
@@ -616,19 +626,24 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
             if upper <= 0 or closed or cuts == Q1_CUTS:
                 break
             nearest = np.argsort(offsets[near])[:Q1_CUT_FACETS]
-            # Their wrenches [f; arm x f] = map_n' f (``_DiskSupport``), (k, n, 6).
-            more = np.einsum("kni,nij->knj", support.touching(directions[nearest]),
-                             support.map.reshape(len(points), 3, 6))
-            excess = np.einsum("knj,kj->kn", more, directions[nearest]) \
-                - offsets[near[nearest]][:, None]
-            more = more[excess > Q1_CUT_SHARE * (supports[nearest] - offsets[near[nearest]])
-                        [:, None]]
-            if not len(more):
+            gap = offsets[near[nearest]]
+            forces = support.touching(g[nearest], along[nearest])
+            # d . [f; arm x f] = f . g: how far each rim point lies beyond its facet.
+            excess = np.einsum("kni,kni->kn", forces, g[nearest]) - gap[:, None]
+            forces = forces[excess > Q1_CUT_SHARE * (supports[nearest] - gap)[:, None]]
+            if not len(forces):
                 break
-            added = _pulled(more, centre, sum(map(len, found))) @ root
+            # Their wrenches [f; arm x f] = map_n' f (``_DiskSupport``).
+            contacts = np.nonzero(excess > Q1_CUT_SHARE
+                                  * (supports[nearest] - gap)[:, None])[1]
+            more = np.einsum("mi,mij->mj", forces, wrench_map[contacts])
+            added = _pulled(more, centre, count)
+            if weighted:
+                added = added @ root
             radius = max(radius, np.sqrt(np.einsum("ij,ij->i", added, added).max()))
             hull.add_points(added)
             found.append(more)
+            count += len(more)
             built = hull.equations, radius
     except QhullError:
         pass  # keep the bounds of the last hull qhull built
