@@ -630,12 +630,11 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
             forces = support.touching(g[nearest], along[nearest])
             # d . [f; arm x f] = f . g: how far each rim point lies beyond its facet.
             excess = np.einsum("kni,kni->kn", forces, g[nearest]) - gap[:, None]
-            forces = forces[excess > Q1_CUT_SHARE * (supports[nearest] - gap)[:, None]]
-            if not len(forces):
+            keep = excess > Q1_CUT_SHARE * (supports[nearest] - gap)[:, None]
+            if not keep.any():
                 break
+            forces, contacts = forces[keep], np.nonzero(keep)[1]
             # Their wrenches [f; arm x f] = map_n' f (``_DiskSupport``).
-            contacts = np.nonzero(excess > Q1_CUT_SHARE
-                                  * (supports[nearest] - gap)[:, None])[1]
             more = np.einsum("mi,mij->mj", forces, wrench_map[contacts])
             added = _pulled(more, centre, count)
             if weighted:
@@ -698,8 +697,8 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     inside a full-dimensional hull. Only when
     Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
     could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
-    force closure); above it the hull holds a ball, so the wrenches have rank 6 without
-    an SVD.
+    force closure); above it the hull holds a ball, so the wrenches, and G whose columns
+    span them, have rank 6 without an SVD.
     With ``torsional_friction`` gamma > 0 the contacts are soft fingers: ``torsions`` (n,)
     are the torques tau_i about the normals, in eq. 8b as tau_i c_i and strictly inside
     |tau_i| < gamma f_i . c_i, and G and the primitive wrenches gain the torsion
@@ -722,15 +721,14 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
                for i in np.flatnonzero(np.abs(lengths - 1) > tol)]
 
     gamma = _torsional_friction(torsional_friction)
-    grasp = grasp_map(points, torque_origin)
-    imbalance = grasp @ forces.ravel()
+    origin = finite_array(torque_origin, "torque_origin", (3,))
+    # G f = [sum f_i; sum (x_i - o) x f_i] (eq. 9) without G: its rank is needed only
+    # near the boundary (below), and building it was a tenth of the check's Python.
+    imbalance = np.concatenate([forces.sum(axis=0), _cross(points - origin, forces).sum(axis=0)])
     if gamma > 0:
         torsions = finite_array(torsions, "torsions", (count,))
         imbalance[3:] += torsions @ axes
-        grasp = np.hstack([grasp, np.vstack([np.zeros((3, count)), axes.T])])
-    rank = _rank(grasp)
-    if rank < 6:
-        reasons.append(f"grasp map G has rank {rank} < 6 (eq. 8a)")
+    rank_reason_at = len(reasons)  # the rank's reason, once known, goes here
     total = np.linalg.norm(forces, axis=1).sum()
     residual = float(np.linalg.norm(imbalance) / total) if total > 0 else np.inf
     if not residual <= tol:
@@ -765,7 +763,6 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     q1_upper = None
     # disk_support knows no torsion: for soft fingers it would bound the wrong hull.
     if nonlinear and gamma == 0:
-        origin = finite_array(torque_origin, "torque_origin", (3,))
         q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight)
     else:
         wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
@@ -774,9 +771,17 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
     transformed = wrenches @ weight_root(weight)
     scale = np.sqrt(np.einsum("ij,ij->i", transformed, transformed).max())
-    # Far from the boundary the hull holds a ball: the wrenches span all six dimensions.
-    wrench_rank, margin = 6, None
+    # Far from the boundary the hull holds a ball: the wrenches span all six dimensions,
+    # and so does G, whose columns' span holds every primitive wrench (G_i e, with the
+    # torsion's columns for soft fingers).
+    rank, wrench_rank, margin = 6, 6, None
     if not q1.value > LP_CROSS_CHECK_BELOW * scale:
+        grasp = grasp_map(points, origin)
+        if gamma > 0:
+            grasp = np.hstack([grasp, np.vstack([np.zeros((3, count)), axes.T])])
+        rank = _rank(grasp)
+        if rank < 6:
+            reasons.insert(rank_reason_at, f"grasp map G has rank {rank} < 6 (eq. 8a)")
         wrench_rank = _rank(wrenches)
         margin = force_closure_lp(wrenches)
         if not margin > tol:
