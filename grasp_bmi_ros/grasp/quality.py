@@ -57,6 +57,7 @@ _AXES = np.eye(3)
 _IDENTITY = np.eye(6)
 _IDENTITY.flags.writeable = False
 _WEIGHT_ROOTS = {}
+_PAIRS = {}  # edge count -> its index pairs (``_cone_margins``)
 # (a x b)_i = eps_ijl a_j b_l.
 _LEVI_CIVITA = np.zeros((3, 3, 3))
 for _i, _j, _l in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
@@ -497,7 +498,10 @@ def _cone_margins(directions, edges):
     with alpha, beta >= 0, i.e. weights w >= t*. When either fails (flat or wide cones,
     t* = 1) the LP decides.
     """
-    first, second = np.triu_indices(edges.shape[1], 1)
+    size = edges.shape[1]
+    if size not in _PAIRS:  # np.triu_indices was a quarter of this function's time
+        _PAIRS[size] = np.triu_indices(size, 1)
+    first, second = _PAIRS[size]
     planes = _cross(edges[:, first], edges[:, second])  # (n, pairs, 3)
     total = edges.sum(axis=1)
     along = np.einsum("npi,ni->np", planes, total)
@@ -765,7 +769,11 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     if nonlinear and gamma == 0:
         q1, q1_upper, wrenches = _nonlinear_bounds(points, axes, mu, origin, edges, weight)
     else:
-        wrenches = primitive_wrenches(points, edges, torque_origin, axes, gamma)
+        if gamma == 0:  # the edges are checked above: ``primitive_wrenches`` without again
+            wrenches = _edge_wrenches(np.repeat(points - origin, [len(e) for e in edges],
+                                                axis=0), np.vstack(edges))
+        else:
+            wrenches = primitive_wrenches(points, edges, origin, axes, gamma)
         q1 = _inscribed_q1(wrenches, weight) if nonlinear else exact_q1(wrenches, weight)
     if q1.value <= 0:
         reasons.append(f"Q1 = {q1.value:.3g}: {q1.reason}")
