@@ -29,21 +29,17 @@ Q1_CONE_EDGES = 4
 # The loop stops once q1_upper <= q1 (1 + Q1_BRACKET), or after Q1_CUTS rounds of cuts
 # (the bracket is then reported as wide as it is). On 80 planned grasps (bench_peers'
 # sphere, ellipsoid, cylinder, cube and mesh with nonlinear cones, 16 seeds each): the
-# bracket 1.1% wide at the median and 2.0% at most, in 4.3 rounds and 12.7 rim points
-# on average (at 1.5%: 0.8% and 1.9%, 4.6 rounds, 13.5 points, 7% more time; qhull's
-# add_points is 2/3 of the check). At 1.5% the upper bound was 0.4% above the best of
-# 30 Newton and Nelder-Mead searches at the median, the lower bound 0.4% below it; the
-# searches this loop replaced: 1.7% and 190% (median and widest bracket), 2.3x its time.
-Q1_BRACKET = 0.02
+# bracket 0.9% wide at the median and 1.5% at most (8 rounds left one at 4.2%), in 4-5
+# rounds; the upper bound 0.4% above the best of 30 Newton and Nelder-Mead searches at
+# the median, the lower bound 0.4% below it. The Newton and Nelder-Mead searches this
+# loop replaced: 1.7% and 190% (median and widest bracket), 2.3x its time.
+Q1_BRACKET = 0.015
 Q1_CUTS = 12
 # Facets cut per round: the nearest ones, each by the rim points where the disks'
 # support in its normal is attained, those beyond the facet by Q1_CUT_SHARE of the
-# support's excess over its offset at least. qhull's add_points costs ~0.05 ms a point
-# on these hulls, and ~0.05 ms a call more than adding the same points at once:
-# two facets a round and the larger share took the least time for the same brackets
-# (one facet: more rounds; all rim points, or every facet below the bracket: more
-# points, up to 40x the time; the least support's facet instead of the second nearest:
-# a longer tail).
+# support's excess over its offset at least. qhull's add_points costs ~0.1 ms a call
+# and ~0.1 ms a point on these hulls: two facets a round and the larger share took the
+# least time for the same brackets (one facet: more rounds; all rim points: more points).
 Q1_CUT_FACETS = 2
 Q1_CUT_SHARE = 0.5
 # qhull's Q1 alone decides force closure when it is above this fraction of the largest
