@@ -10,17 +10,16 @@ Also what theory proves before any SDP: ``proved_infeasible``.
 
 import dataclasses
 from dataclasses import dataclass
+import weakref
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from ..bmi import BilinearProgram, cross, dot, evaluate
-from ..bmi.linearization import assign, variable_indices
+from ..bmi import BilinearProgram, Quadratic, cross, dot
+from ..bmi.linearization import variable_indices
 from .contact_regions import add_contact_direction, add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
 from .quality import canonical_cone_edges
-from .quaternion import rotation_matrix
 
 # wrench_scale: directions sampled on the region, and how far out (in sizes) the points
 # projected onto it start, so that they land on its extremes.
@@ -217,43 +216,164 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     forces and torsions are scaled by one factor up to min g_n = 1 first: eq. 8b is
     homogeneous in them.
     """
-    index = {name: k for k, name in enumerate(circular_program.variable_names)}
-    shared = np.array([(k, index[name]) for k, name in enumerate(pyramid_program.variable_names)
-                       if name in index], dtype=int)
+    pairing = _pairing(pyramid_program, pyramid, circular_program, circular)
+    x = np.asarray(x, dtype=float)
     point = np.zeros(pyramid_program.num_variables)
-    point[shared[:, 0]] = np.asarray(x, dtype=float)[shared[:, 1]]
-    forces, axes = evaluate(circular.forces, x), evaluate(circular.axes, x)
+    point[pairing.shared_to] = x[pairing.shared_from]
+    forces, axes = pairing.forces(x), pairing.axes(x)
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     # Normals that are variables of the pyramids' program only (an ellipsoid's: the
     # circular one has just their direction).
-    assign(point, pyramid.axes, axes)
+    pairing.axis_slots.assign(point, axes)
     normal_forces = np.sum(forces * axes, axis=1)
     scale = 1.0 / min(1.0, normal_forces.min())
     if scale != 1.0:
         forces, normal_forces = scale * forces, scale * normal_forces
-        assign(point, pyramid.forces, forces)
-        if pyramid.torsions is not None:
-            assign(point, pyramid.torsions, scale * evaluate(circular.torsions, x))
+        pairing.force_slots.assign(point, forces)
+        if pairing.torsions is not None:
+            pairing.torsion_slots.assign(point, scale * pairing.torsions(x))
     tangential = forces - normal_forces[:, None] * axes
     g_t = np.linalg.norm(tangential, axis=1)
     # No tangential force: every yaw is as good, any unit t normal to c will do.
-    any_normal = np.cross(axes, np.eye(3)[np.argmin(np.abs(axes), axis=1)])
+    any_normal = _cross(axes, np.eye(3)[np.argmin(np.abs(axes), axis=1)])
     t = np.where((g_t > 1e-12)[:, None], tangential / np.maximum(g_t, 1e-300)[:, None],
                  any_normal)
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    frames = np.stack([t, np.cross(axes, t), axes], axis=2)  # columns t, c x t, c
-    n_edges = len(pyramid.cones[0].weights)
+    frames = np.empty((len(t), 3, 3))  # columns t, c x t, c
+    frames[:, :, 0], frames[:, :, 1], frames[:, :, 2] = t, _cross(axes, t), axes
+    n_edges = pairing.num_edges
     s = np.sqrt(1.0 + mu * mu)
     weights = np.repeat(s * (normal_forces - g_t / mu)[:, None] / n_edges, n_edges, axis=1)
     weights[:, 0] += s * g_t / mu
-    base = canonical_cone_edges(mu, n_edges)
-    # (w, x, y, z), as rotation_matrix has it; all contacts in one call.
-    quaternions = Rotation.from_matrix(frames).as_quat(scalar_first=True)
-    for cone, quaternion, w in zip(pyramid.cones, quaternions, weights):
-        edges = base @ rotation_matrix(quaternion).astype(float).T
-        point[variable_indices(cone.quaternion, cone.weights, cone.edges)] = np.concatenate(
-            [quaternion, w, edges.ravel()])
+    # The edges R(q) e_0^j (eq. 12b): R(q) is the frame itself, to rounding.
+    edges = np.einsum("kj,nij->nki", pairing.base_edges(mu), frames)
+    point[pairing.cone_columns] = np.hstack([_quaternions_of(frames), weights,
+                                             edges.reshape(len(edges), -1)])
     return point
+
+
+class _Slots:
+    """The entries of an array of expressions that are bare variables, and which."""
+
+    def __init__(self, expressions):
+        flat = np.ravel(np.asarray(expressions, dtype=object))
+        found = [(k, index) for k, e in enumerate(flat) for index in variable_indices(e)]
+        self.positions = np.array([k for k, _ in found], dtype=int)
+        self.indices = np.array([index for _, index in found], dtype=int)
+
+    def assign(self, point, values):
+        """point[i] = value of each entry that is the bare variable x_i (``assign``)."""
+        point[self.indices] = np.ravel(values)[self.positions]
+
+
+class _Evaluator:
+    """``evaluate`` of one array of polynomials, its terms gathered once into arrays."""
+
+    def __init__(self, expressions):
+        expressions = np.asarray(expressions, dtype=object)
+        self.shape = expressions.shape
+        flat = [e if isinstance(e, Quadratic) else Quadratic(float(e))
+                for e in expressions.flat]
+        self.constants = np.array([e.constant for e in flat], dtype=float)
+        linear = [(r, i, c) for r, e in enumerate(flat) for i, c in e.linear.items()]
+        quadratic = [(r, i, j, c) for r, e in enumerate(flat)
+                     for (i, j), c in e.quadratic.items()]
+        linear = np.array(linear, dtype=float).reshape(-1, 3)
+        quadratic = np.array(quadratic, dtype=float).reshape(-1, 4)
+        self.lin_rows, self.lin_cols = linear[:, 0].astype(int), linear[:, 1].astype(int)
+        self.lin_values = linear[:, 2]
+        self.q_rows, self.q_i, self.q_j = (quadratic[:, k].astype(int) for k in range(3))
+        self.q_values = quadratic[:, 3]
+
+    def __call__(self, x):
+        m = len(self.constants)
+        values = self.constants + np.bincount(self.lin_rows, self.lin_values * x[self.lin_cols],
+                                              minlength=m)
+        if len(self.q_rows):
+            values += np.bincount(self.q_rows, self.q_values * x[self.q_i] * x[self.q_j],
+                                  minlength=m)
+        return values.reshape(self.shape)
+
+
+@dataclass
+class _Pairing:
+    """What ``pyramid_point`` needs of a pair of programs that depends on them alone."""
+
+    circular_program: object  # a weak reference: the pairing is dropped with either
+    shared_to: np.ndarray  # variables of the pyramids' program ...
+    shared_from: np.ndarray  # ... that are these of the circular one (by name)
+    forces: _Evaluator
+    axes: _Evaluator
+    torsions: _Evaluator | None
+    axis_slots: _Slots
+    force_slots: _Slots
+    torsion_slots: _Slots | None
+    num_edges: int
+    cone_columns: np.ndarray  # per contact: the columns of (z, w^j, e^j) in the point
+    _base: tuple = (None, None)  # (mu, canonical_cone_edges of it), the last asked for
+
+    def base_edges(self, mu):
+        """Return ``canonical_cone_edges(mu, num_edges)``, computed once per mu."""
+        if self._base[0] != mu:
+            self._base = (mu, canonical_cone_edges(mu, self.num_edges))
+        return self._base[1]
+
+
+_PAIRINGS = weakref.WeakKeyDictionary()
+
+
+def _pairing(pyramid_program, pyramid, circular_program, circular):
+    """Return the ``_Pairing`` of two programs, found on the first call with them.
+
+    Measured: the name maps and per-cone index lookups were 0.4 ms of a linearized plan's
+    4.5 (every plan maps one circular solution), the same every time.
+    """
+    known = _PAIRINGS.get(pyramid_program)
+    if known is not None and known.circular_program() is circular_program:
+        return known
+    index = {name: k for k, name in enumerate(circular_program.variable_names)}
+    shared = np.array([(k, index[name]) for k, name in enumerate(pyramid_program.variable_names)
+                       if name in index], dtype=int).reshape(-1, 2)
+    num_edges = len(pyramid.cones[0].weights)
+    cone_columns = np.array([variable_indices(cone.quaternion, cone.weights, cone.edges)
+                             for cone in pyramid.cones], dtype=int)
+    # Every entry of a cone is a variable of its own (add_linearized_cone).
+    assert cone_columns.shape == (len(pyramid.cones), 4 + 4 * num_edges)
+    torsions = circular.torsions is not None and pyramid.torsions is not None
+    pairing = _Pairing(weakref.ref(circular_program), shared[:, 0], shared[:, 1],
+                       _Evaluator(circular.forces), _Evaluator(circular.axes),
+                       _Evaluator(circular.torsions) if torsions else None,
+                       _Slots(pyramid.axes), _Slots(pyramid.forces),
+                       _Slots(pyramid.torsions) if torsions else None,
+                       num_edges, cone_columns)
+    _PAIRINGS[pyramid_program] = pairing
+    return pairing
+
+
+def _quaternions_of(rotations):
+    """Return unit quaternions (w, x, y, z), w >= 0, of rotation matrices (n, 3, 3).
+
+    Shepperd's method: row k of 4 q q' is 4 q_k q, linear in R; the row of the largest
+    diagonal entry, normalised, divides by no small number. On Python floats: for 3-4
+    contacts 5x faster than scipy's Rotation, and than numpy's per-array overheads.
+    """
+    quaternions = []
+    for (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) in rotations.tolist():
+        trace = r00 + r11 + r22
+        rows = ((1.0 + trace, r21 - r12, r02 - r20, r10 - r01),
+                (r21 - r12, 1.0 + 2.0 * r00 - trace, r10 + r01, r20 + r02),
+                (r02 - r20, r10 + r01, 1.0 + 2.0 * r11 - trace, r21 + r12),
+                (r10 - r01, r20 + r02, r21 + r12, 1.0 + 2.0 * r22 - trace))
+        quaternions.append(rows[max(range(4), key=lambda k: rows[k][k])])
+    q = np.array(quaternions)
+    q[q[:, 0] < 0] *= -1.0
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _cross(a, b):
+    """Return the cross products of the rows of a and b (n, 3): np.cross costs 10x more."""
+    (a0, a1, a2), (b0, b1, b2) = a.T, b.T
+    return np.column_stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def proved_infeasible(contacts, mu, shape, contact_model="point"):
