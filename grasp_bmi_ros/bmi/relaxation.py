@@ -48,7 +48,10 @@ def fixed_structure_settings() -> clarabel.DefaultSettings:
     Presolve and chordal decomposition would change the problem Clarabel holds and
     forbid update(). Measured on the SOS certificate (a 28 x 28 PSD block): faer on one
     thread is 1.6x faster than the default (faer on every core, too many for fronts this
-    small) and 2.1x faster than qdldl.
+    small) and 2.1x faster than qdldl. On the grasp relaxations (blocks of at most 11 x 11,
+    163 x 108 to 1538 x 895) qdldl is 1-10% faster per SDP, but it moves the first
+    relaxation's point enough to change which polishes succeed: on the peers' cube 1.28 ->
+    1.31 SDPs per plan over 64 seeds (mesh 1.20 -> 1.11), no gain worth the change.
     """
     settings = clarabel.DefaultSettings()
     settings.verbose = False

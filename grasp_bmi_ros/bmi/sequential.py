@@ -19,10 +19,11 @@ most polishes fail, the next waits for the rank gap to halve (``polish_backoff``
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
 relaxation too, unless ``loose_first_relaxation`` is off) are solved to
-``intermediate_tolerance``. A loose solve's word is never final: one that fails, or is
-infeasible without a certificate that verifies, is solved again tightly, and a run that
-ends without converging from a loose first relaxation solves it tightly once more, so
-that an infeasibility within the loose tolerance is still proved.
+``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``). A loose
+solve's word is never final: one that fails, or is infeasible without a certificate that
+verifies, is solved again tightly, and a run that ends without converging from a loose
+first relaxation solves it tightly once more, so that an infeasibility within the loose
+tolerance is still proved.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -91,10 +92,15 @@ class SequentialSdpOptions:
     # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
     # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
-    # Feasibility only: the first relaxation at intermediate_tolerance too. Off for grasp
-    # postures, which linearise at the first relaxation's x_k itself and restart from its
-    # moments: measured, a loose one there turned config/robot_cylinder_linearized.yaml
-    # from converged (in 208 SDPs) to not converged.
+    # Feasibility only: the first relaxation's tolerance when loose (below). Measured on
+    # the peers' problems: 1e-4 takes one interior-point iteration fewer than 1e-5 (5
+    # instead of 6 on the nonlinear sphere, 0.2 ms of 1.3), every plan still converges,
+    # SDPs per plan on the cube and the mesh 1.28 and 1.20 -> 1.17 and 1.17 (64 seeds).
+    first_relaxation_tolerance: float = 1e-4
+    # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
+    # for grasp postures, which linearise at the first relaxation's x_k itself and
+    # restart from its moments: measured, a loose one there turned
+    # config/robot_cylinder_linearized.yaml from converged (in 208 SDPs) to not converged.
     loose_first_relaxation: bool = True
     # A warm start: a point of the program's variables (a near-solution, such as the last
     # x of a neighbouring program) at which the first step is linearised instead of the
@@ -221,7 +227,7 @@ class _Run:
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
         loose_first = not self.has_cost and self.options.loose_first_relaxation
         first = self._call(first_cost,
-                           self.options.intermediate_tolerance if loose_first else None)
+                           self.options.first_relaxation_tolerance if loose_first else None)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
         first_moments = self._moments(first.z)
