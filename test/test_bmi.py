@@ -226,8 +226,10 @@ def test_a_line_search_picks_the_step_a_direct_evaluation_picks():
         trials = [x + a * (target - x) for a in (1.0, 0.5, 0.25, 0.125)]
         direct = [polisher.violation(t) for t in trials]
         best = 0 if direct[0] <= 0.25 * worst else int(np.argmin(direct))
-        point, violation = polisher._along(x, target, worst)
+        point, violation, values = polisher._along(x, target, worst)
         assert np.allclose(point, trials[best]) and violation == pytest.approx(direct[best])
+        # The rows' values it hands on are the point's own.
+        assert np.allclose(values, polisher.values(point), atol=1e-12)
 
 
 def test_polish_reaches_the_bmi_from_an_sdp_point():
@@ -324,9 +326,9 @@ def test_infeasibility_within_the_loose_tolerance_is_still_proved():
     # tight solve at its end gives the certificate a tight first solve would have.
     program, _ = circle_program(0.5 + 1e-6)
     relaxation = SemidefiniteRelaxation(program)
-    loose = relaxation.solve(relaxation.trace_cost(),
-                             SequentialSdpOptions().intermediate_tolerance)
-    assert loose.status == "feasible"
+    for tolerance in (SequentialSdpOptions().intermediate_tolerance,
+                      SequentialSdpOptions().first_relaxation_tolerance):
+        assert relaxation.solve(relaxation.trace_cost(), tolerance).status == "feasible"
     result = solve_bmi(program, SequentialSdpOptions(max_iterations=3))
     assert result.status == "infeasible" and result.infeasibility_certified
 
@@ -346,7 +348,7 @@ def test_a_loose_solve_that_fails_is_solved_again_tightly():
 
     relaxation.solve = flaky
     result = solve_bmi(relaxation)
-    assert calls == [SequentialSdpOptions().intermediate_tolerance, None]
+    assert calls == [SequentialSdpOptions().first_relaxation_tolerance, None]
     assert result.status == "infeasible" and result.infeasibility_certified
 
 
@@ -420,7 +422,7 @@ def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch)
     relaxation = SemidefiniteRelaxation(program)
     start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
     polisher = Polisher(program)
-    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping: x)
+    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, values=None: x)
     qps = []
     step = Polisher._step
     monkeypatch.setattr(Polisher, "_step", lambda *args: qps.append(1) or step(*args))

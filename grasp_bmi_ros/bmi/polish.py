@@ -275,17 +275,21 @@ class Polisher:
         _RETRY_DAMPING (shorter, nearer the gradient); None after a retry that does not
         either, or _MAX_NEWTON_STEPS steps.
         """
-        worst, damping = self.violation(x), INITIAL_DAMPING
+        # The rows' values at x go from each step to the next (``_along`` has them).
+        values = self.values(x)
+        worst, damping = self.violation(x, values), INITIAL_DAMPING
         for step in range(_MAX_NEWTON_STEPS + 1):
             if worst <= tolerance:
                 return x, step
-            trial, violation = self._along(x, self._newton_step(x, damping), worst)
+            trial, violation, trial_values = self._along(
+                x, self._newton_step(x, damping, values), worst, values)
             if violation > min_progress * worst:
                 damping = max(damping, _RETRY_DAMPING)
-                trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                trial, violation, trial_values = self._along(
+                    x, self._newton_step(x, damping, values), worst, values)
                 if violation > min_progress * worst:
                     break
-            x, worst = trial, violation
+            x, worst, values = trial, violation, trial_values
             damping = max(damping / 10.0, MIN_DAMPING)
         return None, step + 1
 
@@ -311,7 +315,7 @@ class Polisher:
             target = self._step(x, worst, damping)
             if target is None:
                 break
-            trial, violation = self._along(x, target, worst)
+            trial, violation, _ = self._along(x, target, worst)
             if violation <= min_progress * worst:
                 x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
@@ -321,31 +325,36 @@ class Polisher:
                 break
         return None, step
 
-    def _along(self, x, target, worst):
+    def _along(self, x, target, worst, start=None):
         """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x).
 
-        The full step when it cuts the violation to _FULL_STEP_PROGRESS (the quadratic
-        phase), without looking at the others. The rows are quadratic in x, so along the
-        step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the products' part:
-        the shorter steps' rows need no evaluation of their own, and their eigenvalues
-        are one batched call.
+        (point, its violation, its rows' values); ``start``: the rows' values at x, if
+        known. The full step when it cuts the violation to _FULL_STEP_PROGRESS (the
+        quadratic phase), without looking at the others. The rows are quadratic in x, so
+        along the step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the
+        products' part: the shorter steps' rows need no evaluation of their own, and
+        their eigenvalues are one batched call.
         """
         full = self.values(target)
         violation = self.violation(target, full)
         if violation <= _FULL_STEP_PROGRESS * worst:
-            return target, violation
+            return target, violation, full
         step = target - x
-        start = self.values(x)
+        start = self.values(x) if start is None else start
         curvature = np.bincount(self._q_r, self._q_v * step[self._q_i] * step[self._q_j],
                                 minlength=self.num_rows)
         fractions = np.array(_STEP_FRACTIONS[1:])[:, None]
-        violations = np.concatenate([[violation], self._violations(
-            start + fractions * (full - start - curvature) + fractions ** 2 * curvature)])
+        shorter = start + fractions * (full - start - curvature) + fractions ** 2 * curvature
+        violations = np.concatenate([[violation], self._violations(shorter)])
         best = int(np.argmin(violations))
-        return x + _STEP_FRACTIONS[best] * step, violations[best]
+        if best == 0:
+            return target, violation, full
+        return x + _STEP_FRACTIONS[best] * step, violations[best], shorter[best - 1]
 
-    def _newton_step(self, x, damping):
+    def _newton_step(self, x, damping, values=None):
         """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
+
+        ``values``: the rows' values at x, if known.
 
         The rows that bind are the equalities and those violated, or that would be
         after the step (inequalities; Lorentz cones once the equalities are within
@@ -355,7 +364,8 @@ class Polisher:
         A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
         (q' M q, q its unit eigenvector).
         """
-        values, entries = self.values(x), self.jacobian_entries(x)
+        values = self.values(x) if values is None else values
+        entries = self.jacobian_entries(x)
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
         zero = self._zero_slice
