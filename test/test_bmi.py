@@ -456,3 +456,27 @@ def test_a_lorentz_cone_at_its_tip_steps_its_head_not_into_nan():
     point, _ = polisher.polish(np.array([-0.5, 0.0]))
     assert point is not None and np.all(np.isfinite(point))
     assert polisher.violation(point) <= 1e-6
+
+
+def test_draws_about_a_relaxation_point_have_its_moments():
+    # Two blocks of different sizes (x, y on the circle; u, v, w in a product chain) and
+    # a variable in none (t), means pushed off 0: each block's draws have mean x_k and covariance
+    # X_k - x_k x_k'; t keeps z's value.
+    program, x = circle_program(0.3)
+    u = program.new_variables(3, "u")
+    t = program.new_variables(1, "t")[0]
+    program.add_equality_constraint([u[0] * u[1] - 0.2, u[1] * u[2] + 0.1, dot(u, u) - 2.0])
+    program.add_inequality_constraint([t - 0.25, x[0] + x[1] - 1.0, u[0] - 0.5])
+    relaxation = SemidefiniteRelaxation(program)
+    assert sorted(len(members) for members in relaxation.components) == [2, 3]
+    z = relaxation.solve(relaxation.trace_cost()).z
+    rng = np.random.default_rng(0)
+    draws = np.array([relaxation.draw_variables(z, rng) for _ in range(20000)])
+    for k, members in enumerate(relaxation.components):
+        mean, second = relaxation.component_moments(z, k)
+        spread = second - np.outer(mean, mean)
+        # A real spread, and means that X_k alone would not give.
+        assert np.abs(spread).max() > 0.05 and np.abs(mean).max() > 0.3
+        assert np.allclose(draws[:, members].mean(axis=0), mean, atol=0.03)
+        assert np.allclose(np.cov(draws[:, members].T), spread, atol=0.03)
+    assert np.all(draws[:, 5] == z[5])

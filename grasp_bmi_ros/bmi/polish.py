@@ -58,7 +58,7 @@ from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
+from .relaxation import (CLARABEL_CONES, fixed_structure_settings, svec_indices,
                          svec_scales, svec_to_matrix)
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
@@ -542,12 +542,8 @@ def draw_program_points(relaxation, z, count, rng):
     """Yield ``count`` points of the program's variables drawn about a relaxation's point.
 
     Each block's variables come from N(x_k, X_k - x_k x_k'), its moments in ``z`` (the
-    randomisation step of Section 2.3, ``draw_about``), the others keep z's values:
-    starts for a polish when z's own x is not enough.
+    randomisation step of Section 2.3, ``SemidefiniteRelaxation.draw_variables``), the
+    others keep z's values: starts for a polish when z's own x is not enough.
     """
-    moments = [relaxation.component_moments(z, k) for k in range(len(relaxation.components))]
     for _ in range(count):
-        point = relaxation.variables(z)
-        for members, drawn in zip(relaxation.components, draw_about(moments, rng)):
-            point[members] = drawn
-        yield point
+        yield relaxation.draw_variables(z, rng)

@@ -106,6 +106,9 @@ class SemidefiniteRelaxation:
             rows, cols = np.indices((len(members), len(members)))
             self._moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
                                                                 np.maximum(rows, cols)))
+        self._draw_groups = _draw_groups(self.components, self._moment_columns)
+        self._trace = self._trace_cost()
+        self._lifted_cost = None  # (the program's cost, lift of it), on first use
         self._assemble()
         self.solver = solver
         self._cvxpy = None
@@ -327,6 +330,17 @@ class SemidefiniteRelaxation:
 
     def trace_cost(self) -> np.ndarray:
         """Cost vector of sum_k trace(X_k) (the trace heuristic of Algorithm 1)."""
+        return self._trace.copy()
+
+    def lifted_cost(self) -> tuple[np.ndarray, float]:
+        """``lift`` of the program's cost, lifted again only when the cost is replaced."""
+        cost = self.program.cost
+        if self._lifted_cost is None or self._lifted_cost[0] is not cost:
+            self._lifted_cost = (cost, self.lift(cost))
+        coefficients, constant = self._lifted_cost[1]
+        return coefficients.copy(), constant
+
+    def _trace_cost(self):
         q = np.zeros(self.num_lifted)
         for k, members in enumerate(self.components):
             for local in range(len(members)):
@@ -337,25 +351,38 @@ class SemidefiniteRelaxation:
         """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
         return z[self.components[k]], z[self._moment_columns[k]]
 
+    def draw_variables(self, z: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Return x read off z, each block's x_k drawn from N(x_k, X_k - x_k x_k').
 
-def draw_about(moments: list[tuple[np.ndarray, np.ndarray]],
-               rng: np.random.Generator) -> list[np.ndarray]:
-    """One draw per block from N(x_k, X_k - x_k x_k') (the randomisation of Section 2.3)."""
-    # One normal vector cut into blocks: the same numbers as one draw per block.
-    normal = rng.standard_normal(sum(len(x) for x, _ in moments))
-    starts = np.cumsum([0] + [len(x) for x, _ in moments])
-    points = [None] * len(moments)
-    # One batched eigh per block size: the linearized cones have 20 blocks of 5 x 5.
-    for size in {len(x) for x, _ in moments}:
-        chosen = [k for k, (x, _) in enumerate(moments) if len(x) == size]
-        means = np.array([moments[k][0] for k in chosen])
-        spreads = np.array([moments[k][1] for k in chosen]) - means[:, :, None] * means[:, None, :]
-        values, vectors = np.linalg.eigh(spreads)
-        roots = vectors * np.sqrt(np.clip(values, 0.0, None))[:, None, :]
-        draws = np.array([normal[starts[k]:starts[k + 1]] for k in chosen])
-        for k, point in zip(chosen, means + np.einsum("kij,kj->ki", roots, draws)):
-            points[k] = point
-    return points
+        The randomisation of Section 2.3: one normal vector cut into blocks (the same
+        numbers as one draw per block), one batched eigh per block size (the linearized
+        cones have 20 blocks of 5 x 5), every index found at build time.
+        """
+        x = np.array(z[:self.program.num_variables], dtype=float)
+        normal = rng.standard_normal(self._draw_groups[0] if self._draw_groups else 0)
+        for members, columns, slots in self._draw_groups[1:]:
+            means = z[members]
+            spreads = z[columns] - means[:, :, None] * means[:, None, :]
+            values, vectors = np.linalg.eigh(spreads)
+            roots = vectors * np.sqrt(np.clip(values, 0.0, None))[:, None, :]
+            x[members] = means + np.einsum("kij,kj->ki", roots, normal[slots])
+        return x
+
+
+def _draw_groups(components, moment_columns):
+    """Return the draws' length, then (members, moment columns, draw slots) per size.
+
+    For ``draw_variables``: blocks of one size, stacked, so that their moments are read
+    off z and their draws made by one fancy index and one eigh each.
+    """
+    starts = np.cumsum([0] + [len(members) for members in components])
+    groups = [int(starts[-1])]
+    for size in sorted({len(members) for members in components}):
+        chosen = [k for k, members in enumerate(components) if len(members) == size]
+        groups.append((np.array([components[k] for k in chosen]),
+                       np.array([moment_columns[k] for k in chosen]),
+                       np.array([starts[k] + np.arange(size) for k in chosen])))
+    return groups
 
 
 def svec_scales(size: int) -> list[float]:

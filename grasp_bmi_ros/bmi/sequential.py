@@ -41,7 +41,7 @@ import numpy as np
 from .polish import polisher_for
 from .polynomial import evaluate
 from .program import BilinearProgram
-from .relaxation import SemidefiniteRelaxation, draw_about
+from .relaxation import SemidefiniteRelaxation
 from ..status import Status
 
 _TIGHT_BELOW_GAP = 1e-3
@@ -211,7 +211,7 @@ class _Run:
         self.trace = relaxation.trace_cost()
         # The variables in some block, whose squares trace(X) - x'x subtracts.
         self.lifted_x = np.concatenate([[]] + list(relaxation.components)).astype(int)
-        self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
+        self.cost_vector, self.cost_constant = relaxation.lifted_cost()
         self.has_cost = bool(np.any(self.cost_vector))
         self.result = BmiResult(status=Status.NOT_CONVERGED)
 
@@ -232,16 +232,13 @@ class _Run:
                            self.options.first_relaxation_tolerance if loose_first else None)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
-        first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
         self._report(0, self._rank_gap(first.z))
         if not self.has_cost and self._rank_gap(first.z) <= self.options.polish_gap \
-                and self._polish(first.z, first_moments, self.options.polish_draws,
-                                 first=True):
+                and self._polish(first.z, self.options.polish_draws, first=True):
             return result
         if self.options.start is None:
-            x_lin = self._linearization_point(first_moments,
-                                              self.options.randomize_every_step)
+            x_lin = self._linearization_point(first.z, self.options.randomize_every_step)
         else:
             x_lin = [np.asarray(self.options.start, dtype=float)[members]
                      for members in self.relaxation.components]
@@ -260,7 +257,7 @@ class _Run:
                 result.status = Status.SOLVER_FAILED
                 break
             z = solution.z
-            moments = self._moments(z)
+            around = z  # the point the next x_lin is drawn about
             # t_k of Lemma 1, summed over blocks: trace(X) - 2 x_lin'x + x_lin'x_lin.
             t = float(linearized_rank @ z + spread @ spread)
             result.rank_residuals.append(t)
@@ -274,20 +271,20 @@ class _Run:
                 result.status = Status.CONVERGED
                 return result
             if not self.has_cost and gap <= min(self.options.polish_gap, self.polish_below) \
-                    and self._polish(z, moments, self.options.polish_draws, gap=gap):
+                    and self._polish(z, self.options.polish_draws, gap=gap):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
             elif iteration - best_at >= self.options.stall_iterations \
                     and t > self.options.restart_floor:
                 # Stuck at a rank gap: start over around the first relaxation's solution.
-                moments = first_moments
+                around = first.z
                 best, best_at = np.inf, iteration
                 result.restarts += 1
                 weight *= self.options.rank_weight_growth if self.has_cost else 1.0
-            restarted = moments is first_moments
+            restarted = around is first.z
             x_lin = self._linearization_point(
-                moments, restarted or self.options.randomize_every_step)
+                around, restarted or self.options.randomize_every_step)
         result.x = self.relaxation.variables(z)
         if loose_first:
             self._confirm_infeasibility(first_cost)
@@ -305,7 +302,7 @@ class _Run:
             self.result.status = Status.INFEASIBLE
             self.result.infeasibility_certified = solution.infeasibility_certified
 
-    def _polish(self, z, moments, draws, first=False, gap=np.inf):
+    def _polish(self, z, draws, first=False, gap=np.inf):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
 
         ``first``: z is the first relaxation's, whose x_k itself is not polished (below).
@@ -331,11 +328,8 @@ class _Run:
         # has no solution), while the draws about it succeed on smooth shapes.
         for k in range(1 if first else 0, draws + 1):
             start = time.perf_counter()
-            candidate = self.relaxation.variables(z)
-            if k:
-                for members, point in zip(self.relaxation.components,
-                                          draw_about(moments, self.polish_rng)):
-                    candidate[members] = point
+            candidate = (self.relaxation.draw_variables(z, self.polish_rng) if k
+                         else self.relaxation.variables(z))
             result.polish_attempts += 1
             x, _ = polisher.polish(candidate, self.options.polish_tolerance)
             self.polish_successes += x is not None
@@ -391,15 +385,11 @@ class _Run:
     def _cost_at(self, z):
         return float(self.cost_vector @ z + self.cost_constant)
 
-    def _moments(self, z):
-        return [self.relaxation.component_moments(z, k)
-                for k in range(len(self.relaxation.components))]
-
-    def _linearization_point(self, moments, draw=True):
-        """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
-        if not (self.options.randomize and draw):
-            return [x for x, _ in moments]
-        return draw_about(moments, self.rng)
+    def _linearization_point(self, z, draw=True):
+        """x_k of z itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
+        x = self.relaxation.draw_variables(z, self.rng) \
+            if self.options.randomize and draw else z
+        return [x[members] for members in self.relaxation.components]
 
     def _spread(self, points):
         """Place per-block linearisation points into a vector over the lifted z."""
