@@ -58,8 +58,7 @@ from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, fixed_structure_settings, svec_indices,
-                         svec_scales, svec_to_matrix)
+from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_indices, svec_scales
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -210,11 +209,32 @@ class Polisher:
                              == np.arange(len(lorentz))[None, :]).astype(float)
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
+        # Per PSD block, (rows of its matrix's entries, row by row, and their 1/scale):
+        # the matrix is values[gather] * unscale, one fancy index.
+        self._psd_gathers = [_matrix_gather(first, size) for first, _, size in self._psd]
 
     def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
-        """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
+        """Largest violation of any row or cone at x; PSD by the smallest eigenvalue.
+
+        ``_violations`` of one point, on 1-D arrays: half its numpy calls (the Newton
+        steps take 7 a polish).
+        """
         values = self.values(x) if values is None else values
-        return float(self._violations(values[None, :])[0])
+        if not np.isfinite(values.sum()):
+            return np.inf  # no solution, and max() would lose a nan
+        worst = 0.0
+        if len(self._zero_rows):
+            worst = max(worst, float(np.abs(values[self._zero_slice]).max()))
+        if len(self._nonnegative_rows):
+            worst = max(worst, -float(values[self._nonnegative_slice].min()))
+        if len(self._lorentz_heads):
+            worst = max(worst, float((self._lorentz_lengths(values)
+                                      - values[self._lorentz_heads]).max()))
+        for (_, _, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrix = (values[gather] * unscale).reshape(size, size)
+            if not _positive_definite(matrix):
+                worst = max(worst, -float(np.linalg.eigvalsh(matrix)[0]))
+        return worst
 
     def _violations(self, values):
         """``violation`` of each row of values (points by rows), all at once."""
@@ -228,11 +248,8 @@ class Polisher:
             squares = values[:, self._lorentz_tails] ** 2 @ self._lorentz_sum
             np.maximum(worst, (np.sqrt(squares) - values[:, self._lorentz_heads]).max(axis=1),
                        out=worst)
-        for first, length, size in self._psd:
-            rows, cols, scales = svec_indices(size)
-            matrices = np.empty((len(values), size, size))
-            matrices[:, rows, cols] = matrices[:, cols, rows] = values[:, first:first + length] \
-                / scales
+        for (_, _, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrices = (values[:, gather] * unscale).reshape(len(values), size, size)
             # A positive definite one adds nothing (worst >= 0): Cholesky says so in 0.4 us
             # against eigvalsh's 5 (6 x 6), and most are.
             smallest = [0.0 if _positive_definite(m) else np.linalg.eigvalsh(m)[0]
@@ -370,8 +387,8 @@ class Polisher:
         jacobian[self._jac_rows, self._jac_cols] = entries
         zero = self._zero_slice
         residuals, gradients = [values[zero]], [jacobian[zero]]
-        for first, length, size in self._psd:
-            matrix = svec_to_matrix(values[first:first + length], size)
+        for (first, length, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrix = (values[gather] * unscale).reshape(size, size)
             if _positive_definite(matrix):
                 continue  # no negative eigenvalue to bind
             eigenvalues, vectors = np.linalg.eigh(matrix)
@@ -470,6 +487,15 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
+
+
+def _matrix_gather(first, size):
+    """Return (rows, 1/scales) that read a PSD block's matrix off svec rows at ``first``."""
+    rows, cols, scales = svec_indices(size)
+    position = np.empty((size, size), dtype=int)
+    position[rows, cols] = position[cols, rows] = np.arange(len(rows))
+    position = position.ravel()
+    return first + position, 1.0 / scales[position]
 
 
 def _weighted_rows(rows, weights):
