@@ -409,7 +409,7 @@ class Polisher:
         for _ in range(2):  # rows the step would violate bind too
             rows = nonnegative[binding]
             step = _least_norm(
-                np.vstack(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
+                np.concatenate(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
                 np.concatenate(residuals + [cone_residuals[cone_binding], values[rows]]),
                 damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
@@ -530,8 +530,10 @@ def _positive_definite(matrix):
 
 def _gram(matrix):
     """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
-    gram = np.zeros((len(matrix), len(matrix)))
     columns = max(1, _GRAM_BLOCK * 130**2 // len(matrix) ** 2)
+    if matrix.shape[1] <= columns:
+        return matrix @ matrix.T  # one block (a grasp's few binding rows)
+    gram = np.zeros((len(matrix), len(matrix)))
     for first in range(0, matrix.shape[1], columns):
         block = matrix[:, first:first + columns]
         gram += block @ block.T
