@@ -92,13 +92,15 @@ class SequentialSdpOptions:
     # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
     # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
-    # Feasibility only: the first relaxation's tolerance when loose (below): its point only
-    # seeds the draws of the first polish. Measured against 1e-5: 4 interior-point
-    # iterations instead of 6 on the nonlinear sphere (0.4 ms of 1.3), 9 instead of 11 on
-    # the cube; every plan of the peers' problems still converges, with the same SDPs per
-    # plan over 16 seeds (over 64 the cube's and mesh's 1.28 and 1.20 -> 1.17 and 1.12),
-    # and 250 SDPs instead of 264 on 128 plans of the Fig. 10-12 polyhedra (1e-4: 262).
-    first_relaxation_tolerance: float = 1e-3
+    # Feasibility only: the first relaxation's tolerance when loose (below): its point
+    # seeds the first polish's draws and the restarts. Measured against 1e-5: 4
+    # interior-point iterations instead of 6 on the nonlinear sphere (0.4 ms of 1.3), 5
+    # instead of 6 on the ellipsoid and cylinder; every plan of the peers' problems still
+    # converges, SDPs per plan on the cube and the mesh 1.28 and 1.20 -> 1.17 and 1.17 (64
+    # seeds; over 16 the mesh 1.12 -> 1.19, the cube 1.06 -> 1.00), 248 SDPs instead of
+    # 264 on 128 plans of the Fig. 10-12 polyhedra, 193 instead of 359 on 8 of the torus
+    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point).
+    first_relaxation_tolerance: float = 3e-4
     # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
     # for grasp postures, which linearise at the first relaxation's x_k itself and
     # restart from its moments: measured, a loose one there turned
