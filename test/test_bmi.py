@@ -226,8 +226,10 @@ def test_a_line_search_picks_the_step_a_direct_evaluation_picks():
         trials = [x + a * (target - x) for a in (1.0, 0.5, 0.25, 0.125)]
         direct = [polisher.violation(t) for t in trials]
         best = 0 if direct[0] <= 0.25 * worst else int(np.argmin(direct))
-        point, violation = polisher._along(x, target, worst)
+        point, violation, values = polisher._along(x, target, worst)
         assert np.allclose(point, trials[best]) and violation == pytest.approx(direct[best])
+        # The rows' values it hands on are the point's own.
+        assert np.allclose(values, polisher.values(point), atol=1e-12)
 
 
 def test_polish_reaches_the_bmi_from_an_sdp_point():
@@ -324,9 +326,9 @@ def test_infeasibility_within_the_loose_tolerance_is_still_proved():
     # tight solve at its end gives the certificate a tight first solve would have.
     program, _ = circle_program(0.5 + 1e-6)
     relaxation = SemidefiniteRelaxation(program)
-    loose = relaxation.solve(relaxation.trace_cost(),
-                             SequentialSdpOptions().intermediate_tolerance)
-    assert loose.status == "feasible"
+    for tolerance in (SequentialSdpOptions().intermediate_tolerance,
+                      SequentialSdpOptions().first_relaxation_tolerance):
+        assert relaxation.solve(relaxation.trace_cost(), tolerance).status == "feasible"
     result = solve_bmi(program, SequentialSdpOptions(max_iterations=3))
     assert result.status == "infeasible" and result.infeasibility_certified
 
@@ -346,7 +348,7 @@ def test_a_loose_solve_that_fails_is_solved_again_tightly():
 
     relaxation.solve = flaky
     result = solve_bmi(relaxation)
-    assert calls == [SequentialSdpOptions().intermediate_tolerance, None]
+    assert calls == [SequentialSdpOptions().first_relaxation_tolerance, None]
     assert result.status == "infeasible" and result.infeasibility_certified
 
 
@@ -420,7 +422,7 @@ def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch)
     relaxation = SemidefiniteRelaxation(program)
     start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
     polisher = Polisher(program)
-    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping: x)
+    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, values=None: x)
     qps = []
     step = Polisher._step
     monkeypatch.setattr(Polisher, "_step", lambda *args: qps.append(1) or step(*args))
@@ -454,3 +456,27 @@ def test_a_lorentz_cone_at_its_tip_steps_its_head_not_into_nan():
     point, _ = polisher.polish(np.array([-0.5, 0.0]))
     assert point is not None and np.all(np.isfinite(point))
     assert polisher.violation(point) <= 1e-6
+
+
+def test_draws_about_a_relaxation_point_have_its_moments():
+    # Two blocks of different sizes (x, y on the circle; u, v, w in a product chain) and
+    # a variable in none (t), means pushed off 0: each block's draws have mean x_k and covariance
+    # X_k - x_k x_k'; t keeps z's value.
+    program, x = circle_program(0.3)
+    u = program.new_variables(3, "u")
+    t = program.new_variables(1, "t")[0]
+    program.add_equality_constraint([u[0] * u[1] - 0.2, u[1] * u[2] + 0.1, dot(u, u) - 2.0])
+    program.add_inequality_constraint([t - 0.25, x[0] + x[1] - 1.0, u[0] - 0.5])
+    relaxation = SemidefiniteRelaxation(program)
+    assert sorted(len(members) for members in relaxation.components) == [2, 3]
+    z = relaxation.solve(relaxation.trace_cost()).z
+    rng = np.random.default_rng(0)
+    draws = np.array([relaxation.draw_variables(z, rng) for _ in range(20000)])
+    for k, members in enumerate(relaxation.components):
+        mean, second = relaxation.component_moments(z, k)
+        spread = second - np.outer(mean, mean)
+        # A real spread, and means that X_k alone would not give.
+        assert np.abs(spread).max() > 0.05 and np.abs(mean).max() > 0.3
+        assert np.allclose(draws[:, members].mean(axis=0), mean, atol=0.03)
+        assert np.allclose(np.cov(draws[:, members].T), spread, atol=0.03)
+    assert np.all(draws[:, 5] == z[5])

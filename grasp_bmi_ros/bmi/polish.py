@@ -58,8 +58,7 @@ from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
-from .relaxation import (CLARABEL_CONES, draw_about, fixed_structure_settings, svec_indices,
-                         svec_scales, svec_to_matrix)
+from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_indices, svec_scales
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
 _STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
@@ -210,11 +209,32 @@ class Polisher:
                              == np.arange(len(lorentz))[None, :]).astype(float)
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
+        # Per PSD block, (rows of its matrix's entries, row by row, and their 1/scale):
+        # the matrix is values[gather] * unscale, one fancy index.
+        self._psd_gathers = [_matrix_gather(first, size) for first, _, size in self._psd]
 
     def violation(self, x: np.ndarray, values: np.ndarray | None = None) -> float:
-        """Largest violation of any row or cone at x; PSD by the smallest eigenvalue."""
+        """Largest violation of any row or cone at x; PSD by the smallest eigenvalue.
+
+        ``_violations`` of one point, on 1-D arrays: half its numpy calls (the Newton
+        steps take 7 a polish).
+        """
         values = self.values(x) if values is None else values
-        return float(self._violations(values[None, :])[0])
+        if not np.isfinite(values.sum()):
+            return np.inf  # no solution, and max() would lose a nan
+        worst = 0.0
+        if len(self._zero_rows):
+            worst = max(worst, float(np.abs(values[self._zero_slice]).max()))
+        if len(self._nonnegative_rows):
+            worst = max(worst, -float(values[self._nonnegative_slice].min()))
+        if len(self._lorentz_heads):
+            worst = max(worst, float((self._lorentz_lengths(values)
+                                      - values[self._lorentz_heads]).max()))
+        for (_, _, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrix = (values[gather] * unscale).reshape(size, size)
+            if not _positive_definite(matrix):
+                worst = max(worst, -float(np.linalg.eigvalsh(matrix)[0]))
+        return worst
 
     def _violations(self, values):
         """``violation`` of each row of values (points by rows), all at once."""
@@ -228,11 +248,8 @@ class Polisher:
             squares = values[:, self._lorentz_tails] ** 2 @ self._lorentz_sum
             np.maximum(worst, (np.sqrt(squares) - values[:, self._lorentz_heads]).max(axis=1),
                        out=worst)
-        for first, length, size in self._psd:
-            rows, cols, scales = svec_indices(size)
-            matrices = np.empty((len(values), size, size))
-            matrices[:, rows, cols] = matrices[:, cols, rows] = values[:, first:first + length] \
-                / scales
+        for (_, _, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrices = (values[:, gather] * unscale).reshape(len(values), size, size)
             # A positive definite one adds nothing (worst >= 0): Cholesky says so in 0.4 us
             # against eigvalsh's 5 (6 x 6), and most are.
             smallest = [0.0 if _positive_definite(m) else np.linalg.eigvalsh(m)[0]
@@ -275,17 +292,21 @@ class Polisher:
         _RETRY_DAMPING (shorter, nearer the gradient); None after a retry that does not
         either, or _MAX_NEWTON_STEPS steps.
         """
-        worst, damping = self.violation(x), INITIAL_DAMPING
+        # The rows' values at x go from each step to the next (``_along`` has them).
+        values = self.values(x)
+        worst, damping = self.violation(x, values), INITIAL_DAMPING
         for step in range(_MAX_NEWTON_STEPS + 1):
             if worst <= tolerance:
                 return x, step
-            trial, violation = self._along(x, self._newton_step(x, damping), worst)
+            trial, violation, trial_values = self._along(
+                x, self._newton_step(x, damping, values), worst, values)
             if violation > min_progress * worst:
                 damping = max(damping, _RETRY_DAMPING)
-                trial, violation = self._along(x, self._newton_step(x, damping), worst)
+                trial, violation, trial_values = self._along(
+                    x, self._newton_step(x, damping, values), worst, values)
                 if violation > min_progress * worst:
                     break
-            x, worst = trial, violation
+            x, worst, values = trial, violation, trial_values
             damping = max(damping / 10.0, MIN_DAMPING)
         return None, step + 1
 
@@ -311,7 +332,7 @@ class Polisher:
             target = self._step(x, worst, damping)
             if target is None:
                 break
-            trial, violation = self._along(x, target, worst)
+            trial, violation, _ = self._along(x, target, worst)
             if violation <= min_progress * worst:
                 x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
@@ -321,31 +342,36 @@ class Polisher:
                 break
         return None, step
 
-    def _along(self, x, target, worst):
+    def _along(self, x, target, worst, start=None):
         """Return the least violating of x + d, x + d/2, x + d/4, x + d/8 (d = target - x).
 
-        The full step when it cuts the violation to _FULL_STEP_PROGRESS (the quadratic
-        phase), without looking at the others. The rows are quadratic in x, so along the
-        step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the products' part:
-        the shorter steps' rows need no evaluation of their own, and their eigenvalues
-        are one batched call.
+        (point, its violation, its rows' values); ``start``: the rows' values at x, if
+        known. The full step when it cuts the violation to _FULL_STEP_PROGRESS (the
+        quadratic phase), without looking at the others. The rows are quadratic in x, so
+        along the step they are v(x) + a (v(x + d) - v(x) - Q(d)) + a^2 Q(d), Q the
+        products' part: the shorter steps' rows need no evaluation of their own, and
+        their eigenvalues are one batched call.
         """
         full = self.values(target)
         violation = self.violation(target, full)
         if violation <= _FULL_STEP_PROGRESS * worst:
-            return target, violation
+            return target, violation, full
         step = target - x
-        start = self.values(x)
+        start = self.values(x) if start is None else start
         curvature = np.bincount(self._q_r, self._q_v * step[self._q_i] * step[self._q_j],
                                 minlength=self.num_rows)
         fractions = np.array(_STEP_FRACTIONS[1:])[:, None]
-        violations = np.concatenate([[violation], self._violations(
-            start + fractions * (full - start - curvature) + fractions ** 2 * curvature)])
+        shorter = start + fractions * (full - start - curvature) + fractions ** 2 * curvature
+        violations = np.concatenate([[violation], self._violations(shorter)])
         best = int(np.argmin(violations))
-        return x + _STEP_FRACTIONS[best] * step, violations[best]
+        if best == 0:
+            return target, violation, full
+        return x + _STEP_FRACTIONS[best] * step, violations[best], shorter[best - 1]
 
-    def _newton_step(self, x, damping):
+    def _newton_step(self, x, damping, values=None):
         """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
+
+        ``values``: the rows' values at x, if known.
 
         The rows that bind are the equalities and those violated, or that would be
         after the step (inequalities; Lorentz cones once the equalities are within
@@ -355,13 +381,14 @@ class Polisher:
         A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
         (q' M q, q its unit eigenvector).
         """
-        values, entries = self.values(x), self.jacobian_entries(x)
+        values = self.values(x) if values is None else values
+        entries = self.jacobian_entries(x)
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
         zero = self._zero_slice
         residuals, gradients = [values[zero]], [jacobian[zero]]
-        for first, length, size in self._psd:
-            matrix = svec_to_matrix(values[first:first + length], size)
+        for (first, length, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
+            matrix = (values[gather] * unscale).reshape(size, size)
             if _positive_definite(matrix):
                 continue  # no negative eigenvalue to bind
             eigenvalues, vectors = np.linalg.eigh(matrix)
@@ -382,7 +409,7 @@ class Polisher:
         for _ in range(2):  # rows the step would violate bind too
             rows = nonnegative[binding]
             step = _least_norm(
-                np.vstack(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
+                np.concatenate(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
                 np.concatenate(residuals + [cone_residuals[cone_binding], values[rows]]),
                 damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
@@ -462,6 +489,15 @@ class Polisher:
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
 
 
+def _matrix_gather(first, size):
+    """Return (rows, 1/scales) that read a PSD block's matrix off svec rows at ``first``."""
+    rows, cols, scales = svec_indices(size)
+    position = np.empty((size, size), dtype=int)
+    position[rows, cols] = position[cols, rows] = np.arange(len(rows))
+    position = position.ravel()
+    return first + position, 1.0 / scales[position]
+
+
 def _weighted_rows(rows, weights):
     """Return the rows weighted and summed (1, n), without BLAS (a loop in numpy's C)."""
     return np.sum(rows * weights[:, None], axis=0, keepdims=True)
@@ -494,8 +530,10 @@ def _positive_definite(matrix):
 
 def _gram(matrix):
     """Return matrix @ matrix.T, block by block of columns (``_least_norm``)."""
-    gram = np.zeros((len(matrix), len(matrix)))
     columns = max(1, _GRAM_BLOCK * 130**2 // len(matrix) ** 2)
+    if matrix.shape[1] <= columns:
+        return matrix @ matrix.T  # one block (a grasp's few binding rows)
+    gram = np.zeros((len(matrix), len(matrix)))
     for first in range(0, matrix.shape[1], columns):
         block = matrix[:, first:first + columns]
         gram += block @ block.T
@@ -532,12 +570,8 @@ def draw_program_points(relaxation, z, count, rng):
     """Yield ``count`` points of the program's variables drawn about a relaxation's point.
 
     Each block's variables come from N(x_k, X_k - x_k x_k'), its moments in ``z`` (the
-    randomisation step of Section 2.3, ``draw_about``), the others keep z's values:
-    starts for a polish when z's own x is not enough.
+    randomisation step of Section 2.3, ``SemidefiniteRelaxation.draw_variables``), the
+    others keep z's values: starts for a polish when z's own x is not enough.
     """
-    moments = [relaxation.component_moments(z, k) for k in range(len(relaxation.components))]
     for _ in range(count):
-        point = relaxation.variables(z)
-        for members, drawn in zip(relaxation.components, draw_about(moments, rng)):
-            point[members] = drawn
-        yield point
+        yield relaxation.draw_variables(z, rng)

@@ -19,10 +19,11 @@ most polishes fail, the next waits for the rank gap to halve (``polish_backoff``
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
 relaxation too, unless ``loose_first_relaxation`` is off) are solved to
-``intermediate_tolerance``. A loose solve's word is never final: one that fails, or is
-infeasible without a certificate that verifies, is solved again tightly, and a run that
-ends without converging from a loose first relaxation solves it tightly once more, so
-that an infeasibility within the loose tolerance is still proved.
+``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``). A loose
+solve's word is never final: one that fails, or is infeasible without a certificate that
+verifies, is solved again tightly, and a run that ends without converging from a loose
+first relaxation solves it tightly once more, so that an infeasibility within the loose
+tolerance is still proved.
 
 With a cost (Section 2.3, "it is also possible to optimize"), every step minimises
 cost + w_k (trace(X) - 2 x_lin' x) and w_k grows while the rank gap does not close; the
@@ -40,7 +41,7 @@ import numpy as np
 from .polish import polisher_for
 from .polynomial import evaluate
 from .program import BilinearProgram
-from .relaxation import SemidefiniteRelaxation, draw_about
+from .relaxation import SemidefiniteRelaxation
 from ..status import Status
 
 _TIGHT_BELOW_GAP = 1e-3
@@ -91,10 +92,19 @@ class SequentialSdpOptions:
     # alone. Measured: the first relaxation loose takes 5-7 interior-point iterations
     # instead of 10 on nonlinear cones; 1e-4 gave no fewer SDP iterations over 24 seeds.
     intermediate_tolerance: float = 1e-5
-    # Feasibility only: the first relaxation at intermediate_tolerance too. Off for grasp
-    # postures, which linearise at the first relaxation's x_k itself and restart from its
-    # moments: measured, a loose one there turned config/robot_cylinder_linearized.yaml
-    # from converged (in 208 SDPs) to not converged.
+    # Feasibility only: the first relaxation's tolerance when loose (below): its point
+    # seeds the first polish's draws and the restarts. Measured against 1e-5: 4
+    # interior-point iterations instead of 6 on the nonlinear sphere (0.4 ms of 1.3), 5
+    # instead of 6 on the ellipsoid and cylinder; every plan of the peers' problems still
+    # converges, SDPs per plan on the cube and the mesh 1.28 and 1.20 -> 1.17 and 1.17 (64
+    # seeds; over 16 the mesh 1.12 -> 1.19, the cube 1.06 -> 1.00), 248 SDPs instead of
+    # 264 on 128 plans of the Fig. 10-12 polyhedra, 193 instead of 359 on 8 of the torus
+    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point).
+    first_relaxation_tolerance: float = 3e-4
+    # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
+    # for grasp postures, which linearise at the first relaxation's x_k itself and
+    # restart from its moments: measured, a loose one there turned
+    # config/robot_cylinder_linearized.yaml from converged (in 208 SDPs) to not converged.
     loose_first_relaxation: bool = True
     # A warm start: a point of the program's variables (a near-solution, such as the last
     # x of a neighbouring program) at which the first step is linearised instead of the
@@ -203,7 +213,7 @@ class _Run:
         self.trace = relaxation.trace_cost()
         # The variables in some block, whose squares trace(X) - x'x subtracts.
         self.lifted_x = np.concatenate([[]] + list(relaxation.components)).astype(int)
-        self.cost_vector, self.cost_constant = relaxation.lift(relaxation.program.cost)
+        self.cost_vector, self.cost_constant = relaxation.lifted_cost()
         self.has_cost = bool(np.any(self.cost_vector))
         self.result = BmiResult(status=Status.NOT_CONVERGED)
 
@@ -221,19 +231,16 @@ class _Run:
         # calls it solved, and _confirm_infeasibility does at the end of a failed run.
         loose_first = not self.has_cost and self.options.loose_first_relaxation
         first = self._call(first_cost,
-                           self.options.intermediate_tolerance if loose_first else None)
+                           self.options.first_relaxation_tolerance if loose_first else None)
         if first is None or first.status != Status.FEASIBLE:
             return self._finish_first(first)
-        first_moments = self._moments(first.z)
         # Iteration 0 is the first relaxation; a polish may end the run right after it.
         self._report(0, self._rank_gap(first.z))
         if not self.has_cost and self._rank_gap(first.z) <= self.options.polish_gap \
-                and self._polish(first.z, first_moments, self.options.polish_draws,
-                                 first=True):
+                and self._polish(first.z, self.options.polish_draws, first=True):
             return result
         if self.options.start is None:
-            x_lin = self._linearization_point(first_moments,
-                                              self.options.randomize_every_step)
+            x_lin = self._linearization_point(first.z, self.options.randomize_every_step)
         else:
             x_lin = [np.asarray(self.options.start, dtype=float)[members]
                      for members in self.relaxation.components]
@@ -252,7 +259,7 @@ class _Run:
                 result.status = Status.SOLVER_FAILED
                 break
             z = solution.z
-            moments = self._moments(z)
+            around = z  # the point the next x_lin is drawn about
             # t_k of Lemma 1, summed over blocks: trace(X) - 2 x_lin'x + x_lin'x_lin.
             t = float(linearized_rank @ z + spread @ spread)
             result.rank_residuals.append(t)
@@ -266,20 +273,20 @@ class _Run:
                 result.status = Status.CONVERGED
                 return result
             if not self.has_cost and gap <= min(self.options.polish_gap, self.polish_below) \
-                    and self._polish(z, moments, self.options.polish_draws, gap=gap):
+                    and self._polish(z, self.options.polish_draws, gap=gap):
                 return result
             if t < 0.5 * best:
                 best, best_at = t, iteration
             elif iteration - best_at >= self.options.stall_iterations \
                     and t > self.options.restart_floor:
                 # Stuck at a rank gap: start over around the first relaxation's solution.
-                moments = first_moments
+                around = first.z
                 best, best_at = np.inf, iteration
                 result.restarts += 1
                 weight *= self.options.rank_weight_growth if self.has_cost else 1.0
-            restarted = moments is first_moments
+            restarted = around is first.z
             x_lin = self._linearization_point(
-                moments, restarted or self.options.randomize_every_step)
+                around, restarted or self.options.randomize_every_step)
         result.x = self.relaxation.variables(z)
         if loose_first:
             self._confirm_infeasibility(first_cost)
@@ -297,7 +304,7 @@ class _Run:
             self.result.status = Status.INFEASIBLE
             self.result.infeasibility_certified = solution.infeasibility_certified
 
-    def _polish(self, z, moments, draws, first=False, gap=np.inf):
+    def _polish(self, z, draws, first=False, gap=np.inf):
         """Polish x_k, then ``draws`` points drawn about it; True once one is accepted.
 
         ``first``: z is the first relaxation's, whose x_k itself is not polished (below).
@@ -323,11 +330,8 @@ class _Run:
         # has no solution), while the draws about it succeed on smooth shapes.
         for k in range(1 if first else 0, draws + 1):
             start = time.perf_counter()
-            candidate = self.relaxation.variables(z)
-            if k:
-                for members, point in zip(self.relaxation.components,
-                                          draw_about(moments, self.polish_rng)):
-                    candidate[members] = point
+            candidate = (self.relaxation.draw_variables(z, self.polish_rng) if k
+                         else self.relaxation.variables(z))
             result.polish_attempts += 1
             x, _ = polisher.polish(candidate, self.options.polish_tolerance)
             self.polish_successes += x is not None
@@ -383,15 +387,11 @@ class _Run:
     def _cost_at(self, z):
         return float(self.cost_vector @ z + self.cost_constant)
 
-    def _moments(self, z):
-        return [self.relaxation.component_moments(z, k)
-                for k in range(len(self.relaxation.components))]
-
-    def _linearization_point(self, moments, draw=True):
-        """x_k itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
-        if not (self.options.randomize and draw):
-            return [x for x, _ in moments]
-        return draw_about(moments, self.rng)
+    def _linearization_point(self, z, draw=True):
+        """x_k of z itself, or a draw from N(x_k, X_k - x_k x_k') per block (Section 2.3)."""
+        x = self.relaxation.draw_variables(z, self.rng) \
+            if self.options.randomize and draw else z
+        return [x[members] for members in self.relaxation.components]
 
     def _spread(self, points):
         """Place per-block linearisation points into a vector over the lifted z."""
