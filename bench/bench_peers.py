@@ -183,9 +183,11 @@ def node_ready_seconds(tree, repeats=3):
     from rclpy.node import Node
     from std_srvs.srv import Trigger
 
-    domain = 10 + (os.getpid() + 7) % 90
     times = []
     for run in range(repeats):
+        # A domain of its own per run: the last run's participants, still in the
+        # middleware's discovery data for a while, would otherwise delay this one's.
+        domain = 10 + (os.getpid() + 7 * run) % 90
         with tempfile.TemporaryDirectory() as logs:
             env = {**os.environ, "PYTHONPATH": str(tree), "ROS_DOMAIN_ID": str(domain),
                    "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "ROS_LOG_DIR": logs}
