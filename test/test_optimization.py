@@ -133,6 +133,18 @@ def test_inscribed_edges_outside_a_cone_are_refused():
     assert any("inscribed edge" in reason for reason in check.reasons)
 
 
+def test_inscribed_edges_past_the_cones_rim_of_unit_forces_are_refused():
+    # Inside the cones but three times as long: their hull would lift the lower bound
+    # above the Q1 of the cones cut at unit forces, which disk_support bounds from above.
+    axes = np.array([[1.0, 0, 0], [-0.5, 0.866, 0], [-0.5, -0.866, 0]])
+    rim = [linearized_cone_edges(c, 0.5, 4) for c in axes]
+    check = verify_force_closure(axes, axes, axes, 0.5, np.zeros(3), inscribed_edges=rim)
+    assert not any("inscribed edge" in reason for reason in check.reasons)
+    longer = verify_force_closure(axes, axes, axes, 0.5, np.zeros(3),
+                                  inscribed_edges=[3 * edges for edges in rim])
+    assert any("inscribed edge" in reason for reason in longer.reasons)
+
+
 def test_binary_search_never_ends_below_its_start(monkeypatch):
     # One bisection step with a short Algorithm 1 keeps this test fast.
     monkeypatch.setattr(search_module, "SEARCH_ITERATIONS", 4)

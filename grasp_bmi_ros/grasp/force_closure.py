@@ -226,7 +226,10 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     # circular one has just their direction).
     pairing.axis_slots.assign(point, axes)
     normal_forces = np.sum(forces * axes, axis=1)
-    scale = 1.0 / min(1.0, normal_forces.min())
+    least = normal_forces.min()
+    # Not for a zero or negative least normal force: no common factor lifts it to 1 (the
+    # grasp then fails verification as it stands).
+    scale = 1.0 / least if 0.0 < least < 1.0 else 1.0
     if scale != 1.0:
         forces, normal_forces = scale * forces, scale * normal_forces
         pairing.force_slots.assign(point, forces)

@@ -474,7 +474,12 @@ def _nonlinear_cone_violations(forces, axes, mu):
 
 
 def _outside_cones(inscribed_edges, axes, mu, tol):
-    """Reasons for every ray of ``inscribed_edges`` outside its contact's circular cone."""
+    """Reasons for every ray of ``inscribed_edges`` outside its contact's circular cone.
+
+    Outside also means beyond the cone's rim of unit forces (f . c > 1 / sqrt(1 + mu^2)):
+    the Q1 these bound, and ``disk_support``, are of the cones cut there, so a longer ray
+    would lift the lower bound above them.
+    """
     if len(inscribed_edges) != len(axes):
         raise InputError("inscribed_edges", f"need one array per contact ({len(axes)}), got "
                          f"{len(inscribed_edges)}")
@@ -482,7 +487,9 @@ def _outside_cones(inscribed_edges, axes, mu, tol):
     for i, (rays, axis) in enumerate(zip(inscribed_edges, axes)):
         rays = finite_array(rays, f"inscribed_edges[{i}]", (None, 3))
         slack = _nonlinear_cone_violations(rays, np.tile(axis, (len(rays), 1)), mu)
-        if np.any(slack > tol) or not np.all(np.linalg.norm(rays, axis=1) > 0):
+        beyond_rim = np.sqrt(1 + mu**2) * (rays @ axis) > 1 + tol
+        if np.any(slack > tol) or np.any(beyond_rim) \
+                or not np.all(np.linalg.norm(rays, axis=1) > 0):
             reasons.append(f"an inscribed edge of contact {i} is outside its friction cone")
     return reasons
 
@@ -621,6 +628,8 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
             equations = built[0]
             offsets = -equations[:, 6]
             near = np.flatnonzero(offsets < upper)
+            if not len(near):
+                break  # round-off put the hull's facets past the upper bound: closed
             directions = equations[near, :6] @ root if weighted else equations[near, :6]
             supports, g, along = support.evaluate(directions)
             upper = min(upper, float(supports.min()))
@@ -691,15 +700,15 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     are then tightened by cuts (``_nonlinear_bounds``): rim rays added where the
     pyramids' hull is nearest the origin, until the two are within Q1_BRACKET.
     ``inscribed_edges`` (nonlinear cones only; one (k, 3) array per contact) adds rays of
-    the caller's, each checked to lie in its circular cone, to those pyramids: any rays in
-    the cones span a hull inside the cones' wrench hull, so the Q1 of the union is still
-    a lower bound, and at least that of either set alone. ``weight`` is Q_w for Q1.
+    the caller's, each checked to lie in its circular cone and within its rim of unit
+    forces: any such rays span a hull inside the cones' wrench hull, so the Q1 of the
+    union is still a lower bound, and at least that of either set alone. ``weight`` is Q_w for Q1.
     ok requires G of rank 6 (eq. 8a), |G f| / sum |f_i| <= tol (eq. 8b), every force
     strictly inside its cone (violation < -tol, eq. 8c), unit normals, and the origin
     strictly inside the primitive wrench hull. The hull's facets (qhull's
     H-representation) give that and the exact Q1 together: Q1 > 0 is the origin strictly
     inside a full-dimensional hull. Only when
-    Q1 is within LP_CROSS_CHECK_BELOW of the largest wrench, where qhull's round-off
+    Q1 is within LP_CROSS_CHECK_BELOW times the largest weighted wrench, where qhull's round-off
     could matter, must the LP agree too (margin > tol, which with rank 6 alone proves
     force closure); above it the hull holds a ball, so the wrenches, and G whose columns
     span them, have rank 6 without an SVD.

@@ -436,7 +436,8 @@ def _accept(problem, structure, x, result):
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
     misaligned = float(np.max(1.0 - np.sum(axes * normals, axis=1)))
-    if off_region > REGION_TOLERANCE or misaligned > REGION_TOLERANCE:
+    # Written so that a NaN (a zero axis) fails too.
+    if not (off_region <= REGION_TOLERANCE and misaligned <= REGION_TOLERANCE):
         result.status = Status.NOT_CONVERGED
         result.message = (f"converged point is {off_region:.2g} off the contact region and "
                           f"its normals are {misaligned:.2g} off")
