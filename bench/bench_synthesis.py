@@ -416,8 +416,8 @@ def headline_section(row, cold_row):
     split = [("Clarabel solve (wall clock)", "clarabel"),
              ("Clarabel update(q)", "clarabel_update"),
              ("Algorithm 1 outside Clarabel (moments, eigh draws, extraction, update)", None),
-             ("polish (bmi.polish: Gauss-Newton QPs, their Clarabel included)", "polish"),
-             ("verification (LP + qhull + exact Q1)", "verify"),
+             ("polish (bmi.polish: Newton steps, Clarabel QPs where they stop short)", "polish"),
+             ("verification (qhull hull, Q1 or its bracket; the LP near the boundary)", "verify"),
              ("cache lookup (build_seconds when warm)", "build")]
     cells = []
     for label, key in split:
@@ -658,10 +658,11 @@ def main(argv=None):
         "mu 0.5, epsilon 0.01, 4 cone edges (linearized), up to 60 iterations x 3 attempts. "
         f"Each row plans seeds 0..{repeats - 1} with one fresh GraspPlanner, so the first "
         "plan of a row builds the SDP (cold) and the others reuse it (warm). "
-        "Success = `converged` (verified by LP + qhull). Times are medians over the row's "
-        "runs; 'Clarabel' is the wall clock of `DefaultSolver.solve()`, 'other' is "
-        "everything else in plan() (build or cache lookup, update, Algorithm 1 bookkeeping, "
-        "verification) per SDP call. 'IPM it' = Clarabel interior-point iterations.\n")
+        "Success = `converged` (verified by qhull, and the LP near the boundary). Times are "
+        "medians over the row's runs; 'Clarabel' is the wall clock of "
+        "`DefaultSolver.solve()`, 'other' is everything else in plan() (build or cache "
+        "lookup, update, Algorithm 1 bookkeeping, verification) per SDP call. 'IPM it' = "
+        "Clarabel interior-point iterations.\n")
     if trimmed:
         out.append(f"**Time budget ({args.budget:g} s) reached**: these rows used seeds 0..1 "
                    f"only: {', '.join(trimmed)}.\n")
