@@ -58,6 +58,7 @@ from scipy.linalg import lapack
 import scipy.sparse as sp
 
 from .program import BilinearProgram
+from .polynomial import QuadraticRows
 from .relaxation import CLARABEL_CONES, fixed_structure_settings, svec_indices, svec_scales
 
 _KINDS = ("zero", "nonnegative", "lorentz", "psd")
@@ -115,13 +116,13 @@ class Polisher:
         # No reference to the program is kept: polisher_for's cache is keyed weakly by it.
         self.num_variables = n = program.num_variables
         by_kind = {kind: [c for c in program.constraints if c.kind == kind] for kind in _KINDS}
-        constants, linear, quadratic, scales = [], [], [], []
+        rows, scales = [], []
         self._blocks = []  # (kind, first row, length, matrix size) per cone
         self._tagged_rows = {}
         implied = []  # rows the Newton steps leave free (``_newton_step``)
         for kind in _KINDS:
             for constraint in by_kind[kind]:
-                first = len(constants)
+                first = len(rows)
                 if constraint.implied:
                     implied.extend(range(first, first + len(constraint.rows)))
                 if constraint.tag:
@@ -130,22 +131,17 @@ class Polisher:
                 size = constraint.size
                 row_scales = (svec_scales(size) if kind == "psd"
                               else [1.0] * len(constraint.rows))
-                for row, scale in zip(constraint.rows, row_scales):
-                    r = len(constants)
-                    constants.append(row.constant * scale)
-                    linear.extend((r, i, c * scale) for i, c in row.linear.items())
-                    quadratic.extend((r, i, j, c * scale)
-                                     for (i, j), c in row.quadratic.items())
-                    scales.append(scale)
+                rows.extend(constraint.rows)
+                scales.extend(row_scales)
                 self._blocks.append((kind, first, len(constraint.rows), size))
-        self.num_rows = m = len(constants)
-        self._constants = np.array(constants)
-        lin = np.array(linear, dtype=float).reshape(-1, 3)
-        quad = np.array(quadratic, dtype=float).reshape(-1, 4)
-        self._lin_r, self._lin_i = lin[:, 0].astype(int), lin[:, 1].astype(int)
-        self._lin_v = lin[:, 2]
-        self._q_r, self._q_i, self._q_j = (quad[:, k].astype(int) for k in range(3))
-        self._q_v = quad[:, 3]
+        self.num_rows = m = len(rows)
+        self._terms = terms = QuadraticRows(rows, scales)
+        self._constants = terms.constants  # the same array: update_constants writes it
+        self._lin_r, self._lin_i = terms.linear_rows, terms.linear_columns
+        self._lin_v = terms.linear_values
+        self._q_r, self._q_i = terms.quadratic_rows, terms.quadratic_i
+        self._q_j = terms.quadratic_j
+        self._q_v = terms.quadratic_values
         self._num_zero = sum(length for kind, _, length, _ in self._blocks if kind == "zero")
         self._index_cones()
         self._newton_nonnegative = np.setdiff1d(self._nonnegative_rows, implied)
@@ -178,10 +174,7 @@ class Polisher:
 
     def values(self, x: np.ndarray) -> np.ndarray:
         """Every row of the program at x (PSD rows in scaled svec order)."""
-        m = self.num_rows
-        return (self._constants
-                + np.bincount(self._lin_r, self._lin_v * x[self._lin_i], minlength=m)
-                + np.bincount(self._q_r, self._q_v * x[self._q_i] * x[self._q_j], minlength=m))
+        return self._terms(x)
 
     def jacobian_entries(self, x: np.ndarray) -> np.ndarray:
         """Nonzeros of d rows / dx in the order of the fixed sparsity pattern."""

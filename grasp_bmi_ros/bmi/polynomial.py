@@ -121,6 +121,38 @@ def evaluate(expressions, x: np.ndarray) -> np.ndarray:
     return np.array(flat, dtype=float).reshape(expressions.shape)
 
 
+class QuadraticRows:
+    """A list of polynomials with their terms gathered once into arrays, evaluated at once.
+
+    ``scales`` multiplies each row (default 1). The arrays are public: a caller builds
+    Jacobian patterns from them (``bmi.polish``). Evaluating is two bincounts, where
+    ``evaluate`` walks every term in Python.
+    """
+
+    def __init__(self, rows, scales=None):
+        rows = [as_quadratic(float(r)) if not isinstance(r, Quadratic) else r for r in rows]
+        scales = np.ones(len(rows)) if scales is None else np.asarray(scales, dtype=float)
+        self.constants = np.array([r.constant for r in rows], dtype=float) * scales
+        linear = np.array([(k, i, c * scales[k]) for k, r in enumerate(rows)
+                           for i, c in r.linear.items()], dtype=float).reshape(-1, 3)
+        quadratic = np.array([(k, i, j, c * scales[k]) for k, r in enumerate(rows)
+                              for (i, j), c in r.quadratic.items()],
+                             dtype=float).reshape(-1, 4)
+        self.linear_rows, self.linear_columns = (linear[:, k].astype(int) for k in range(2))
+        self.linear_values = linear[:, 2]
+        self.quadratic_rows, self.quadratic_i, self.quadratic_j = (
+            quadratic[:, k].astype(int) for k in range(3))
+        self.quadratic_values = quadratic[:, 3]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        m = len(self.constants)
+        return (self.constants
+                + np.bincount(self.linear_rows, self.linear_values * x[self.linear_columns],
+                              minlength=m)
+                + np.bincount(self.quadratic_rows, self.quadratic_values
+                              * x[self.quadratic_i] * x[self.quadratic_j], minlength=m))
+
+
 def dot(a, b) -> Quadratic:
     """Inner product of two vectors of polynomials or numbers (a Quadratic)."""
     total = Quadratic()

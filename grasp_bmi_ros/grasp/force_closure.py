@@ -14,7 +14,8 @@ import weakref
 
 import numpy as np
 
-from ..bmi import BilinearProgram, Quadratic, cross, dot
+from ..bmi import BilinearProgram, cross, dot
+from ..bmi.polynomial import QuadraticRows
 from ..bmi.linearization import variable_indices
 from .contact_regions import add_contact_direction, add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
@@ -270,32 +271,15 @@ class _Slots:
 
 
 class _Evaluator:
-    """``evaluate`` of one array of polynomials, its terms gathered once into arrays."""
+    """``evaluate`` of one array of polynomials, its terms gathered once (``QuadraticRows``)."""
 
     def __init__(self, expressions):
         expressions = np.asarray(expressions, dtype=object)
         self.shape = expressions.shape
-        flat = [e if isinstance(e, Quadratic) else Quadratic(float(e))
-                for e in expressions.flat]
-        self.constants = np.array([e.constant for e in flat], dtype=float)
-        linear = [(r, i, c) for r, e in enumerate(flat) for i, c in e.linear.items()]
-        quadratic = [(r, i, j, c) for r, e in enumerate(flat)
-                     for (i, j), c in e.quadratic.items()]
-        linear = np.array(linear, dtype=float).reshape(-1, 3)
-        quadratic = np.array(quadratic, dtype=float).reshape(-1, 4)
-        self.lin_rows, self.lin_cols = linear[:, 0].astype(int), linear[:, 1].astype(int)
-        self.lin_values = linear[:, 2]
-        self.q_rows, self.q_i, self.q_j = (quadratic[:, k].astype(int) for k in range(3))
-        self.q_values = quadratic[:, 3]
+        self.rows = QuadraticRows(list(expressions.flat))
 
     def __call__(self, x):
-        m = len(self.constants)
-        values = self.constants + np.bincount(self.lin_rows, self.lin_values * x[self.lin_cols],
-                                              minlength=m)
-        if len(self.q_rows):
-            values += np.bincount(self.q_rows, self.q_values * x[self.q_i] * x[self.q_j],
-                                  minlength=m)
-        return values.reshape(self.shape)
+        return self.rows(x).reshape(self.shape)
 
 
 @dataclass
