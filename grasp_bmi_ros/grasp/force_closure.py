@@ -20,7 +20,7 @@ from ..bmi.linearization import variable_indices
 from .contact_regions import add_contact_direction, add_contact_region, contact_point
 from .friction import INTERIOR_MARGIN, add_linearized_cone, add_nonlinear_cone
 from .geometry import Cylinder, Ellipsoid, Sphere
-from .quality import canonical_cone_edges
+from .quality import canonical_cone_edges, cross_rows
 
 # wrench_scale: directions sampled on the region, and how far out (in sizes) the points
 # projected onto it start, so that they land on its extremes.
@@ -239,12 +239,12 @@ def pyramid_point(pyramid_program, pyramid, circular_program, circular, x, mu):
     tangential = forces - normal_forces[:, None] * axes
     g_t = np.linalg.norm(tangential, axis=1)
     # No tangential force: every yaw is as good, any unit t normal to c will do.
-    any_normal = _cross(axes, np.eye(3)[np.argmin(np.abs(axes), axis=1)])
+    any_normal = cross_rows(axes, np.eye(3)[np.argmin(np.abs(axes), axis=1)])
     t = np.where((g_t > 1e-12)[:, None], tangential / np.maximum(g_t, 1e-300)[:, None],
                  any_normal)
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     frames = np.empty((len(t), 3, 3))  # columns t, c x t, c
-    frames[:, :, 0], frames[:, :, 1], frames[:, :, 2] = t, _cross(axes, t), axes
+    frames[:, :, 0], frames[:, :, 1], frames[:, :, 2] = t, cross_rows(axes, t), axes
     n_edges = pairing.num_edges
     s = np.sqrt(1.0 + mu * mu)
     weights = np.repeat(s * (normal_forces - g_t / mu)[:, None] / n_edges, n_edges, axis=1)
@@ -355,12 +355,6 @@ def _quaternions_of(rotations):
     q = np.array(quaternions)
     q[q[:, 0] < 0] *= -1.0
     return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
-def _cross(a, b):
-    """Return the cross products of the rows of a and b (n, 3): np.cross costs 10x more."""
-    (a0, a1, a2), (b0, b1, b2) = a.T, b.T
-    return np.column_stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def proved_infeasible(contacts, mu, shape, contact_model="point"):

@@ -406,6 +406,15 @@ class _FacetRegion(_Region):
         (``_polygons``), a few points at a time: a loop over the facets took 0.5 ms of
         a 9 ms plan on the peers' mesh (8 facets), this 0.07.
         """
+        projected, best = self._project(points_local)
+        return projected, self._polygons[4][best]
+
+    def nearest_facets(self, points_local):
+        """Return the facet (index into ``facets``) of each point's nearest point (``project``)."""
+        return self._project(points_local)[1]
+
+    def _project(self, points_local):
+        """(nearest points, their facets) of ``project``, a few points at a time."""
         points = _points(points_local)
         starts, edges, inward, lengths, normals, offsets = self._polygons
         chunk = max(1, _PROJECTION_ENTRIES // starts.size)
@@ -413,7 +422,7 @@ class _FacetRegion(_Region):
                                  offsets) for i in range(0, len(points), chunk)]
         best = np.concatenate([b for _, b in nearest]) if nearest else np.zeros(0, dtype=int)
         projected = np.concatenate([p for p, _ in nearest]) if nearest else np.zeros((0, 3))
-        return projected, normals[best]
+        return projected, best
 
     @staticmethod
     def _nearest(points, starts, edges, inward, lengths, normals, offsets):

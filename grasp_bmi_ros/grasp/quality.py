@@ -141,7 +141,7 @@ def linearized_cone_edges(normal, mu, n_edges, first_tangent=None):
     return rotation.apply(canonical_cone_edges(mu, n_edges))
 
 
-def _cross(a, b):
+def cross_rows(a, b):
     """np.cross over the last axis of (..., 3) arrays, without its ~10 us of axis handling."""
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                      a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
@@ -156,7 +156,7 @@ def _pyramids(axes, tangents, mu, n_edges):
     across = tangents - np.sum(tangents * axes, axis=1, keepdims=True) * axes
     across /= np.sqrt(np.sum(across * across, axis=1, keepdims=True))
     # Rows R e_x, R e_y, R e_z of each contact's rotation (``linearized_cone_edges``).
-    frames = np.stack([across, _cross(axes, across), axes], axis=1)
+    frames = np.stack([across, cross_rows(axes, across), axes], axis=1)
     return canonical_cone_edges(mu, n_edges) @ frames
 
 
@@ -261,7 +261,7 @@ def primitive_wrenches(points, edges, torque_origin, normals=None, torsional_fri
 
 def _edge_wrenches(arms, edges):
     """Rows [e; arm x e] for edges (m, 3) and their contacts' arms (m, 3)."""
-    return np.hstack([edges, _cross(arms, edges)])
+    return np.hstack([edges, cross_rows(arms, edges)])
 
 
 @dataclass(frozen=True)
@@ -509,7 +509,7 @@ def _cone_margins(directions, edges):
     if size not in _PAIRS:  # np.triu_indices was a quarter of this function's time
         _PAIRS[size] = np.triu_indices(size, 1)
     first, second = _PAIRS[size]
-    planes = _cross(edges[:, first], edges[:, second])  # (n, pairs, 3)
+    planes = cross_rows(edges[:, first], edges[:, second])  # (n, pairs, 3)
     total = edges.sum(axis=1)
     along = np.einsum("npi,ni->np", planes, total)
     planes *= np.sign(along)[:, :, None]
@@ -525,10 +525,10 @@ def _cone_margins(directions, edges):
     # d - t* s = alpha e_a + beta e_b, both from cross products with the pair's plane.
     a, b = edges[contacts, first[k]], edges[contacts, second[k]]
     rest = directions - np.where(np.isfinite(margins), margins, 0.0)[:, None] * total
-    normal = _cross(a, b)
+    normal = cross_rows(a, b)
     area = np.maximum(np.einsum("ni,ni->n", normal, normal), 1e-300)
-    alpha = np.einsum("ni,ni->n", _cross(rest, b), normal) / area
-    beta = np.einsum("ni,ni->n", _cross(a, rest), normal) / area
+    alpha = np.einsum("ni,ni->n", cross_rows(rest, b), normal) / area
+    beta = np.einsum("ni,ni->n", cross_rows(a, rest), normal) / area
     miss = alpha[:, None] * a + beta[:, None] * b - rest
     proved = (margins < 1) & (np.minimum(alpha, beta) >= -1e-12) \
         & (np.sqrt(np.einsum("ni,ni->n", miss, miss)) <= 1e-12)
@@ -737,7 +737,8 @@ def verify_force_closure(points, normals, forces, mu, torque_origin, edges=None,
     origin = finite_array(torque_origin, "torque_origin", (3,))
     # G f = [sum f_i; sum (x_i - o) x f_i] (eq. 9) without G: its rank is needed only
     # near the boundary (below), and building it was a tenth of the check's Python.
-    imbalance = np.concatenate([forces.sum(axis=0), _cross(points - origin, forces).sum(axis=0)])
+    imbalance = np.concatenate([forces.sum(axis=0),
+                                cross_rows(points - origin, forces).sum(axis=0)])
     if gamma > 0:
         torsions = finite_array(torsions, "torsions", (count,))
         imbalance[3:] += torsions @ axes

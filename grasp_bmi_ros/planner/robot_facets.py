@@ -102,8 +102,12 @@ def facet_choice(problem: "Problem") -> FacetChoice:
     rows = np.array(list(itertools.product(range(count), repeat=problem.contacts)))
     # The bound counts point contacts' wrenches only: a soft finger's torsion may close
     # a grasp it rules out, so with soft contacts no assignment is ruled out by it.
-    bounds = finder.upper_bounds(rows) if problem.contact_model == "point" \
-        else np.full(len(rows), np.inf)
+    # The bound is a max over the contacts: one per multiset of facets, not per order.
+    if problem.contact_model == "point":
+        multisets, order = np.unique(np.sort(rows, axis=1), axis=0, return_inverse=True)
+        bounds = finder.upper_bounds(multisets)[order.ravel()]
+    else:
+        bounds = np.full(len(rows), np.inf)
     unreachable = _unreachable_pairs(problem, frame)
     misfit = _misfits(problem, frame, rows)
     ordered, kept, misfits, ruled_out = [], {}, {}, 0
@@ -215,10 +219,11 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
         if result.status == Status.INFEASIBLE:
             proved += 1
             result.message = assignment_proof(problem, facets, result.message)
-        elif result.status == Status.CONVERGED and contact_facets(choice.frame, result) != facets:
-            result.status = Status.NOT_CONVERGED
-            result.message = (f"the grasp left facets {list(facets)} (found on "
-                              f"{list(contact_facets(choice.frame, result))})")
+        elif result.status == Status.CONVERGED:
+            found = contact_facets(choice.frame, result)
+            if found != facets:
+                result.status = Status.NOT_CONVERGED
+                result.message = f"the grasp left facets {list(facets)} (found on {list(found)})"
         tried.append({"facets": list(facets), "status": str(result.status),
                       "message": result.message})
         if result.status in (Status.CONVERGED, Status.CANCELLED):
@@ -236,7 +241,7 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
                    f"{len(first.rank_gaps)} iterations; {summary}")
     result.message = summary + result.message
     if result.status == Status.CONVERGED:
-        result.contact_facets = list(contact_facets(choice.frame, result))
+        result.contact_facets = list(found)  # the loop's last assignment, the one planned
     elif proved == len(choice.ordered) and result.status != Status.CANCELLED:
         result.status = Status.INFEASIBLE
     else:
@@ -251,10 +256,7 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
 def contact_facets(frame: UnitFrame, result: "GraspResult") -> tuple:
     """Return the facet each contact of a result lies on (nearest admissible polygon)."""
     local = frame.from_world([c.position for c in result.contacts])
-    shape = frame.unit
-    distances = [[np.linalg.norm(shape.nearest_on_facet(k, x) - x)
-                  for k in range(len(shape.facets))] for x in local]
-    return tuple(int(np.argmin(row)) for row in distances)
+    return tuple(int(k) for k in frame.unit.nearest_facets(local))
 
 
 def assignment_proof(problem: "Problem", facets: tuple, certificate: str) -> str:
