@@ -1,6 +1,6 @@
 """Independent checks of a grasp: grasp map, friction cones, force closure and the exact Q1.
 
-Nothing here solves an SDP: numpy, qhull (scipy.spatial.ConvexHull) and scipy.optimize
+Nothing here solves an SDP: numpy, qhull (scipy.spatial's, ``_Hull``) and scipy.optimize
 (linprog, nnls) only, so these checks can certify what the BMI layer claims.
 
 Cone axes follow the paper (Fig. 2, eq. 16): c_i is the outward surface normal and f_i lies
@@ -10,7 +10,8 @@ in the cone about it. Flipping every force and normal changes neither Gf = 0 nor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import QhullError
+from scipy.spatial._qhull import _Qhull
 from scipy.spatial.transform import Rotation
 
 from ..errors import InputError
@@ -316,6 +317,38 @@ def _checked_root(weight):
     return root
 
 
+class _Hull:
+    """qhull's hull of points (m, d) run as scipy's ConvexHull runs it, for its facets alone.
+
+    The same _Qhull, options (Qt, and Qx from 5-D up) and triangulation, so the same
+    ``equations`` to the bit; ConvexHull also computes the hull's volume and area at
+    every update, a seventh of the cutting-plane loop's qhull time. ``incremental``
+    leaves it open for ``add_points`` (the caller closes it). Raises QhullError.
+    ``points`` are the first points, as given.
+    """
+
+    def __init__(self, points, incremental=False):
+        self.points = points = np.ascontiguousarray(points, dtype=np.double)
+        self._qhull = _Qhull(b"i", points, b"Qx" if points.shape[1] >= 5 else b"",
+                             required_options=b"Qt", incremental=incremental)
+        self._facets()
+        if not incremental:
+            self.close()
+
+    def _facets(self):
+        self._qhull.triangulate()
+        self.equations = self._qhull.get_simplex_facet_array()[2]
+
+    def add_points(self, points):
+        """Add ``points`` to the open hull and update ``equations``."""
+        self._qhull.add_points(np.ascontiguousarray(points, dtype=np.double))
+        self._facets()
+
+    def close(self):
+        """Free qhull's memory (again: no-op)."""
+        self._qhull.close()
+
+
 def exact_q1(wrenches, weight=None):
     """Exact Q1 of the hull of ``wrenches`` (m, 6) for the ball w' Q_w w <= r^2 (Appendix).
 
@@ -343,7 +376,7 @@ def _hull_q1(wrenches, weight, incremental=False):
     transformed = wrenches @ root
     radius = np.sqrt(np.einsum("ij,ij->i", transformed, transformed).max())
     try:
-        hull = ConvexHull(transformed, incremental=incremental)
+        hull = _Hull(transformed, incremental=incremental)
     except QhullError as error:
         hull, failure = None, error
     if hull is not None:
