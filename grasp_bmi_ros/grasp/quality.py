@@ -276,15 +276,10 @@ class Q1:
     """The Q1 metric: positive when the origin is strictly inside the wrench hull.
 
     ``reason`` is empty for a positive value and says why otherwise (value <= 0).
-    ``directions`` holds d = Q_w^(1/2) a for every facet's unit normal a (so that
-    d' Q_w^-1 d = 1 and d . w <= that facet's distance on the hull), when there is a hull,
-    nearest facet first; ``offsets`` those distances.
     """
 
     value: float
     reason: str = ""
-    directions: np.ndarray = None
-    offsets: np.ndarray = None
 
 
 def weight_root(weight):
@@ -380,7 +375,7 @@ def _hull_q1(wrenches, weight, incremental=False):
     except QhullError as error:
         hull, failure = None, error
     if hull is not None:
-        q1 = _facets_q1(hull.equations, root, BOUNDARY_TOLERANCE * radius)
+        q1 = _facets_q1(hull.equations, BOUNDARY_TOLERANCE * radius)
         # A ball of radius r in the hull puts every singular value of the wrenches at
         # least r (|W x| >= max_k |w_k . x| >= r): far from the boundary both ranks are 6.
         if q1.value > LP_CROSS_CHECK_BELOW * radius:
@@ -400,17 +395,14 @@ def _hull_q1(wrenches, weight, incremental=False):
     return q1, hull
 
 
-def _facets_q1(equations, root, boundary):
+def _facets_q1(equations, boundary):
     """Q1 from qhull's facets a . v + c <= 0 (``exact_q1``); |Q1| <= boundary is 0."""
-    order = np.argsort(-equations[:, -1])
-    offsets = -equations[order, -1]
-    value = float(offsets[0])
-    directions = equations[order, :6] @ root
+    value = -float(equations[:, -1].max())
     if value > boundary:
-        return Q1(value, directions=directions, offsets=offsets)
+        return Q1(value)
     if value >= -boundary:
-        return Q1(0.0, "origin on the boundary of the wrench hull", directions, offsets)
-    return Q1(value, "origin outside the wrench hull", directions, offsets)
+        return Q1(0.0, "origin on the boundary of the wrench hull")
+    return Q1(value, "origin outside the wrench hull")
 
 
 def _pulled(wrenches, centre, first=0):
@@ -703,7 +695,7 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
         pass  # keep the bounds of the last hull qhull built
     finally:
         hull.close()
-    q1 = _facets_q1(built[0], root, BOUNDARY_TOLERANCE * built[1])
+    q1 = _facets_q1(built[0], BOUNDARY_TOLERANCE * built[1])
     return q1, upper if q1.value > 0 else None, np.vstack(found)
 
 
