@@ -543,3 +543,87 @@ def test_a_first_hull_without_the_origin_is_cut_until_it_holds_it():
     forces = np.array([w @ e for w, e in zip(weights.reshape(4, 32), fine)])
     check = verify_force_closure(points, points, forces, 0.3, ORIGIN)
     assert check.ok and check.lp_margin is None and 0 < check.q1 < check.q1_upper
+
+
+def test_hull_has_convexhulls_facets_to_the_bit_also_after_adding_points():
+    from grasp_bmi_ros.grasp.quality import _Hull
+
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(30, 6))
+    assert np.array_equal(_Hull(points).equations, ConvexHull(points).equations)
+    ours, theirs = _Hull(points[:16], incremental=True), ConvexHull(points[:16], incremental=True)
+    for first in range(16, 30, 3):
+        ours.add_points(points[first:first + 3])
+        theirs.add_points(points[first:first + 3])
+        assert np.array_equal(ours.equations, theirs.equations)
+    ours.close()
+    theirs.close()
+    ours.close()  # closing twice is harmless (the loop's finally after a failure)
+    in_3d = rng.normal(size=(12, 3))  # below 5-D ConvexHull runs qhull without Qx
+    assert np.array_equal(_Hull(in_3d).equations, ConvexHull(in_3d).equations)
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_bisector_support_is_the_least_disk_support_between_facet_normals(weighted):
+    from grasp_bmi_ros.grasp.quality import _IDENTITY, _bisector_support, _DiskSupport, weight_root
+
+    rng = np.random.default_rng(6)
+    points, mu = unit_rows(rng.normal(size=(4, 3))), 0.6
+    root = rng.normal(size=(6, 6))
+    weight = root @ root.T + np.eye(6) if weighted else None
+    root = weight_root(weight)
+    assert (root is _IDENTITY) != weighted
+    support = _DiskSupport(points, points, mu, ORIGIN)
+    normals = unit_rows(rng.normal(size=(4, 6)))
+    expected = min(disk_support(points, points, mu, ORIGIN,
+                                (unit_rows((normals[i] + normals[j])[None]) @ root))[0]
+                   for i, j in itertools.combinations(range(4), 2))
+    assert _bisector_support(support, normals, root) == pytest.approx(expected, rel=1e-12)
+    assert _bisector_support(support, normals[:1], root) == np.inf
+    # Opposite normals have no bisector: the others' remain.
+    opposite = np.vstack([normals[:2], -normals[:1]])
+    assert np.isfinite(_bisector_support(support, opposite, root))
+
+
+def ellipsoid_contacts(rng):
+    """Random points and outward unit normals on the ellipsoid x'diag(1, 1/4, 1/9)x = 1."""
+    axes = np.array([1.0, 2.0, 3.0])
+    points = axes * unit_rows(rng.normal(size=(4, 3)))
+    return points, unit_rows(points / axes**2)
+
+
+def cylinder_contacts(rng):
+    """Random points on a cylinder's side (radius 1, |z| <= 1) and one on a cap."""
+    angles = rng.uniform(0, 2 * np.pi, 3)
+    side = np.column_stack([np.cos(angles), np.sin(angles), rng.uniform(-1, 1, 3)])
+    cap = np.append(rng.uniform(-0.5, 0.5, 2), rng.choice([-1.0, 1.0]))
+    normals = np.vstack([side * [1, 1, 0], [0, 0, cap[2]]])
+    return np.vstack([side, cap]), normals
+
+
+@pytest.mark.parametrize("shape, seed", [(ellipsoid_contacts, 0), (ellipsoid_contacts, 1),
+                                         (cylinder_contacts, 0), (cylinder_contacts, 1)])
+def test_nonlinear_bracket_holds_the_q1_of_a_turned_ellipsoid_and_a_cylinder(shape, seed):
+    # Force-closure grasps (the LP's weights balance them) on a turned ellipsoid and a
+    # cylinder (side and cap): the lower bound is below the least support of 20000
+    # sampled directions and of SLSQP searches (each an upper bound of the cones' Q1),
+    # the upper bound above the exact Q1 of 24-edge inscribed pyramids (a lower bound),
+    # and the bracket closes to Q1_BRACKET.
+    rng = np.random.default_rng(40 + seed)
+    mu, rotation = 0.5, Rotation.random(random_state=seed).as_matrix()
+    while True:
+        points, normals = shape(rng)
+        points, normals = points @ rotation.T, normals @ rotation.T
+        edges = [linearized_cone_edges(n, mu, 8) for n in normals]
+        margin, weights = balancing_weights(primitive_wrenches(points, edges, ORIGIN))
+        if margin > 1e-3:
+            break
+    forces = np.array([w @ e for w, e in zip(weights.reshape(4, 8), edges)])
+    check = verify_force_closure(points, normals, forces, mu, ORIGIN, frame_rotation=rotation)
+    assert check.ok and 0 < check.q1 <= check.q1_upper <= check.q1 * (1 + Q1_BRACKET)
+    directions = unit_rows(rng.normal(size=(20000, 6)))
+    assert check.q1 <= disk_support(points, normals, mu, ORIGIN, directions).min()
+    searched = support_ratio_searches(points, normals, mu, np.eye(6), rng.normal(size=(8, 6)))
+    assert check.q1 <= searched and check.q1_upper <= searched * (1 + Q1_BRACKET)
+    dense = [linearized_cone_edges(n, mu, 24, rng.normal(size=3)) for n in normals]
+    assert exact_q1(primitive_wrenches(points, dense, ORIGIN)).value <= check.q1_upper
