@@ -331,7 +331,7 @@ def test_the_facet_bound_holds_and_the_scored_q1_is_the_exact_q1():
             assert q1 <= max(bound, 0.0) + 1e-12
     # And for polished grasps, most with force closure.
     positive = 0
-    for assignment in finder.assignments()[::40]:
+    for assignment in list(finder.ranked())[::40]:
         finder.polish(assignment, 60)
         assert assignment.q1 <= assignment.bound + 1e-12
         positive += assignment.q1 > 0

@@ -20,22 +20,27 @@ from .sos import GraspGeometry
 AXIS_SLACK = 1e-5
 
 
-def polygon_rows(facet, x):
-    """Rows >= 0 keeping x on the facet's plane side of each shrunk-polygon edge."""
+def on_facet_rows(facet, x):
+    """(plane row == 0, a row >= 0 per edge): x on the facet's shrunk polygon.
+
+    Returned, not added: ``pin_to_facets`` puts the plane row in one block with its
+    c_i = n_k rows, and each program keeps the row order it has always been solved with.
+    """
     corners = facet.shrunk_polygon
     sides = np.roll(corners, -1, axis=0) - corners
     # Counter-clockwise about the outward normal: n x side points into the polygon.
     inward = np.cross(facet.normal, sides)
-    return [dot(a, x) - float(a @ c) for a, c in zip(inward, corners)]
+    return (dot(facet.normal, x) - facet.offset,
+            [dot(a, x) - float(a @ c) for a, c in zip(inward, corners)])
 
 
 def pin_to_facets(program, points, axes, shape, facets):
     """Keep contact i on ``shape.facets[facets[i]]``'s admissible polygon, c_i its normal."""
     for x, c, k in zip(points, axes, facets):
         facet = shape.facets[k]
-        program.add_equality_constraint([c[j] - facet.normal[j] for j in range(3)]
-                                        + [dot(facet.normal, x) - facet.offset])
-        program.add_inequality_constraint(polygon_rows(facet, x))
+        plane, inside = on_facet_rows(facet, x)
+        program.add_equality_constraint([c[j] - facet.normal[j] for j in range(3)] + [plane])
+        program.add_inequality_constraint(inside)
 
 
 def pinned_grasp_program(shape, facets, mu, n_edges):
@@ -55,8 +60,9 @@ def pinned_grasp_program(shape, facets, mu, n_edges):
     for i, k in enumerate(facets):
         facet = shape.facets[k]
         x = program.new_variables(3, f"x{i}")
-        program.add_equality_constraint([dot(facet.normal, x) - facet.offset])
-        program.add_inequality_constraint(polygon_rows(facet, x))
+        plane, inside = on_facet_rows(facet, x)
+        program.add_equality_constraint([plane])
+        program.add_inequality_constraint(inside)
         axis = program.new_variables(3, f"contact{i}.c")
         program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
         program.add_lorentz_cone_constraint([AXIS_SLACK, *(axis - facet.normal)])

@@ -159,13 +159,6 @@ class FacetSearch:
             bounds[start:start + 256] = np.max(self.supports[block], axis=1).min(axis=1)
         return bounds
 
-    def assignments(self) -> list[Assignment]:
-        """Every multiset of facets for the contacts of positive bound, highest first.
-
-        Ties in facet order (lexicographic); all of ``ranked``'s assignments.
-        """
-        return list(self.ranked())
-
     def _tree(self) -> tuple[list[tuple], np.ndarray, np.ndarray]:
         """(children, supports, sizes) of the groups: facets 0..F-1, then the merged ones.
 

@@ -48,7 +48,7 @@ from ..grasp.sos import certified_radius, grasp_program
 from ..grasp.surface_facets import FacetedSurface
 from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import Progress
-from .robot_facets import contact_facets
+from .robot_facets import contact_facets, facet_choice, plan_on_facets
 from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
@@ -91,13 +91,19 @@ def optimize(problem: "Problem", method: str = "alternation", iterations: int = 
         raise InputError("contact_model", "grasp optimisation supports point contacts only "
                                           "(the SOS certificate of eq. 28 has no torsion)")
     started = time.perf_counter()
-    initial = plan(problem, progress, should_stop, planner) if start is None \
-        else verified_start(problem, start)
+    initial = None if start is None else verified_start(problem, start)
+    # A robot on a faceted object: the facet assignments are ranked once, for plan()'s
+    # start and the climbs' choice of other facets (robot_facets).
+    choice = facet_choice(problem) if problem.robot is not None \
+        and _faceted(problem.object.shape) else None
+    if initial is None:
+        initial = plan(problem, progress, should_stop, planner) if choice is None \
+            else plan_on_facets(planner, problem, progress, should_stop, choice)
     if initial.status != Status.CONVERGED:
         initial.message = f"no force-closure grasp to optimise: {initial.message}"
         return initial
     search = Search(problem, initial, progress, should_stop, started)
-    search.planner = planner  # a robot on a faceted object plans other facets with it
+    search.planner, search.facet_choice = planner, choice  # robot_facets plans with them
     if search.current is not None:
         ALGORITHMS[method](search, int(iterations))
     result = search.result()
@@ -177,6 +183,9 @@ class Search:
         self.evaluations = []
         self.history = []
         self.facet_counts = None  # the facet search's (facet_search.best_on_facets)
+        # A robot on a faceted object (robot_facets.climb_on_facets): the planner that
+        # plans other facets, and the ranked assignments (optimize sets both).
+        self.planner = self.facet_choice = None
         self.current = self.evaluate(self._grasp_of(initial))
         if self.current is not None:
             self.record(self.current)
@@ -210,12 +219,12 @@ class Search:
     @property
     def faceted(self) -> bool:
         """Say whether the object has facets (a polyhedron, mesh or cloud) and no robot."""
-        return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is None
+        return _faceted(self.shape) and self.posture is None
 
     @property
     def robot_on_facets(self) -> bool:
         """Say whether a robot grasps a faceted object (searched by ``robot_facets``)."""
-        return isinstance(self.shape, (Polyhedron, FacetedSurface)) and self.posture is not None
+        return _faceted(self.shape) and self.posture is not None
 
     def grasp_values(self, grasp: Grasp, geometry: "GraspGeometry"
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -447,6 +456,11 @@ class Search:
                                      self.posture.collisions)
         result.record(grasp, posture)
         return not result.verification["reasons"]
+
+
+def _faceted(shape):
+    """Say whether a shape has facets: a polyhedron, mesh or cloud."""
+    return isinstance(shape, (Polyhedron, FacetedSurface))
 
 
 def _unit_weight(weight, frame):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import TYPE_CHECKING
 
 from ..status import Status
@@ -107,12 +107,12 @@ class GraspResult:
 
         An infeasible or cancelled result must not carry the last candidate a run
         rejected (a circular-cone run's, before the pyramids' run ended otherwise).
+        Every field but the run's own (RUN_FIELDS) is the grasp's, and is reset.
         """
-        for name in ("contacts", "q1", "q1_upper", "q1_bound", "verification",
-                     "joint_positions", "link_poses", "min_clearance", "min_clearance_link",
-                     "min_self_clearance", "min_self_clearance_pair", "contact_facets"):
-            setattr(self, name, GraspResult.__dataclass_fields__[name].default
-                    if name != "contacts" else [])
+        for spec in fields(self):
+            if spec.name not in RUN_FIELDS:
+                setattr(self, spec.name, spec.default if spec.default_factory is MISSING
+                        else spec.default_factory())
 
     def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""
@@ -125,6 +125,16 @@ class GraspResult:
                     "min_self_clearance_pair", "self_collision_disabled",
                     "contact_facets", "facet_assignments")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
+
+
+# What a run says of itself, the problem and the start, which a result without a grasp
+# keeps; every other GraspResult field describes the grasp (forget_grasp).
+RUN_FIELDS = frozenset({
+    "status", "message", "object", "friction_coefficient", "cone", "num_cone_edges",
+    "initial_q1", "sdp_calls", "rank_gap", "rank_gaps", "polished", "bmi_residual",
+    "rank_residuals", "solve_seconds", "build_seconds", "total_seconds", "attempts",
+    "history", "contact_model", "torsional_friction", "clearance", "obstacles",
+    "self_collision_disabled", "facet_assignments"})
 
 
 def _json_safe(value):

@@ -48,7 +48,7 @@ from ..grasp.kinematics import PostureCheck
 from ..grasp.point_chain import ReachBound
 from ..grasp.quality import canonical_cone_edges
 from ..grasp.unit_frame import UnitFrame
-from .facet_search import FacetSearch
+from .facet_search import SHORT_POLISH, Assignment, FacetSearch
 from .ik import PROOF_DISTANCE
 from ..status import Status
 
@@ -62,9 +62,9 @@ ALIGN_STEP = 0.05
 ASSIGNMENT_ITERATIONS = 50
 # Iterations of the BMI with eq. 15-17 (the facets left to it) before they are chosen.
 BMI_FIRST_ITERATIONS = 10
-# Optimisation: other assignments planned and climbed (CLIMB_STEPS steps) after the
-# start's.
-ROBOT_KEEP, CLIMB_STEPS = 2, 8
+# Optimisation: other assignments planned and climbed (search.CLIMB_STEPS steps) after
+# the start's.
+ROBOT_KEEP = 2
 # Assignments planned per call; the rest are counted as not tried.
 MAX_PLANNED = 8
 # More ordered assignments than this (facets^contacts) are not enumerated.
@@ -133,16 +133,17 @@ def _unreachable_pairs(problem, frame):
     found = {}
     for i, (link, spec) in enumerate(robot.contact_faces):
         reach = _face_reach(robot, link, spec)
+        if reach is None:
+            continue
+        bound, radius = reach
         for k, facet in enumerate(frame.unit.facets):
-            if reach is not None:
-                bound, radius = reach
-                polygon = frame.to_world(facet.shrunk_polygon)
-                centre = polygon.mean(axis=0)
-                gap = bound.distance(centre) - radius \
-                    - np.linalg.norm(polygon - centre, axis=1).max()
-                if gap > PROOF_DISTANCE:
-                    found[(i, k)] = (link, f"every posture keeps the face {gap:.3g} m or more off "
-                                           "the polygon (its chain's link lengths)")
+            polygon = frame.to_world(facet.shrunk_polygon)
+            centre = polygon.mean(axis=0)
+            gap = bound.distance(centre) - radius \
+                - np.linalg.norm(polygon - centre, axis=1).max()
+            if gap > PROOF_DISTANCE:
+                found[(i, k)] = (link, f"every posture keeps the face {gap:.3g} m or more off "
+                                       "the polygon (its chain's link lengths)")
     return found
 
 
@@ -181,14 +182,22 @@ def _misfits(problem, frame, rows):
                          for row in rows])
 
 
-def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
+def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
                    progress: Callable[["Progress"], None] | None = None,
-                   should_stop: Callable[[], bool] | None = None) -> "GraspResult":
-    """Plan a robot's grasp of a faceted object, facets first (module docstring)."""
+                   should_stop: Callable[[], bool] | None = None,
+                   choice: FacetChoice | None = None) -> "GraspResult":
+    """Plan a robot's grasp of a faceted object, facets first (module docstring).
+
+    ``planner``: as for ``synthesis.plan``. ``choice``: ``facet_choice(problem)``, when
+    the caller has it (optimize climbs on the same).
+    """
+    from .synthesis import new_result, plan  # synthesis imports this to plan on facets
+
     start = time.perf_counter()
-    choice = facet_choice(problem)
+    if choice is None:
+        choice = facet_choice(problem)
     if not choice.complete:  # a mesh of many facets: the BMI chooses them, as before
-        result = planner.plan(problem, progress, should_stop, facets=())
+        result = plan(problem, progress, should_stop, planner, facets=())
         result.message = (f"more than {MAX_ORDERED} ordered facet assignments, none "
                           "chosen first: " + result.message)
         return result
@@ -199,8 +208,9 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
     # Not when steps 1-2 left nothing to plan (a box beyond reach: no SDP at all).
     first = None
     if choice.ordered:
-        first = planner.plan(dataclasses.replace(problem, attempts=1, max_iterations=min(
-            problem.max_iterations, BMI_FIRST_ITERATIONS)), progress, should_stop, facets=())
+        first = plan(dataclasses.replace(problem, attempts=1, max_iterations=min(
+            problem.max_iterations, BMI_FIRST_ITERATIONS)), progress, should_stop, planner,
+            facets=())
         if first.status in (Status.CONVERGED, Status.INFEASIBLE, Status.CANCELLED):
             return first
     pinned = dataclasses.replace(problem, attempts=1,
@@ -213,7 +223,7 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
         if should_stop is not None and should_stop():
             cancelled = True
             break
-        result = planner.plan(pinned, progress, should_stop, facets=facets)
+        result = plan(pinned, progress, should_stop, planner, facets)
         sdp_calls += result.sdp_calls
         solve_seconds += result.solve_seconds
         if result.status == Status.INFEASIBLE:
@@ -229,7 +239,6 @@ def plan_on_facets(planner: "GraspPlanner", problem: "Problem",
         if result.status in (Status.CONVERGED, Status.CANCELLED):
             break
     if result is None:
-        from .synthesis import new_result
         result = new_result(problem)
     if cancelled:  # between two assignments: the last one's result is not the answer
         result.status, result.message = Status.CANCELLED, "cancelled on request"
@@ -309,17 +318,18 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
     joins ``search.evaluations``; the result is the best by exact Q1 that verifies.
     """
     from .optimization import Search  # optimization imports search, which imports this
+    from .search import CLIMB_STEPS
     from .synthesis import plan
 
-    choice = facet_choice(search.problem)
+    choice = search.facet_choice
     first = contact_facets(choice.frame, search.initial)
-    best = _climb(search, Search(search.problem, search.initial, search.progress,
-                                 search.should_stop, search.start, first), iterations)
+    climbed = _climb(search, Search(search.problem, search.initial, search.progress,
+                                    search.should_stop, search.start, first), iterations)
     failed = _failed(search.initial.facet_assignments)
     pinned = dataclasses.replace(search.problem, attempts=1, max_iterations=min(
         search.problem.max_iterations, ASSIGNMENT_ITERATIONS))
     planned, grasped = [], []
-    for facets in _by_score(choice, failed | {first}, best.q1 if best else -np.inf):
+    for facets in _by_score(choice, failed | {first}, climbed.q1 if climbed else -np.inf):
         if len(planned) >= ROBOT_KEEP or search.stop_requested():
             break
         planned.append(list(facets))
@@ -329,59 +339,46 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
         if grasp.status != Status.CONVERGED or contact_facets(choice.frame, grasp) != facets:
             continue
         grasped.append(list(facets))
-        found = _climb(search, Search(search.problem, grasp, search.progress,
-                                      search.should_stop, search.start, facets), CLIMB_STEPS)
-        if found is not None and (best is None or found.q1 > best.q1):
-            best = found
+        _climb(search, Search(search.problem, grasp, search.progress, search.should_stop,
+                              search.start, facets), CLIMB_STEPS)
     search.stop_requested()  # a stop during the last climb ends the caller's run too
     search.facet_counts = {"ordered assignments": len(choice.ordered),
                            "start's facets": list(first), "planned": planned or "none",
                            "grasped": grasped or "none"}
-    if best is not None and best.q1 > search.current.q1:
-        search.record(best)  # the history's last entry is the grasp returned
 
 
 def _failed(assignments):
     """Return the facets of the start's planned assignments that gave no grasp.
 
-    A start read from JSON may carry anything there: entries that are not such
-    records are ignored (they only spare plans).
+    Its plan's records, or a start's, checked when read (``start_grasp``).
     """
-    failed = set()
-    for entry in assignments if isinstance(assignments, list) else ():
-        try:
-            if entry["status"] != Status.CONVERGED:
-                failed.add(tuple(int(k) for k in entry["facets"]))
-        except (TypeError, KeyError, ValueError):
-            continue
-    return failed
+    return {tuple(entry["facets"]) for entry in assignments or ()
+            if entry["status"] != Status.CONVERGED}
 
 
 def _climb(search, pinned, steps):
     """Climb a pinned search up to ``steps`` steps; its grasps join ``search``'s.
 
-    It ends early as the alternation does with a robot: after STALLED accepted steps
-    that each raised the bound by less than ROBOT_STEADY (on the box from its plan:
-    0.157 -> 0.2064 in 14 steps, then 0.03% in six more). Returns its best by exact Q1.
+    It ends early as the alternation does with a robot (``search.record_climb``: on the
+    box from its plan 0.157 -> 0.2064 in 14 steps, then 0.03% in six more). Returns its
+    best by exact Q1.
     """
-    from .search import ROBOT_STEADY, STALLED, TrustRegionStep
+    from .search import TrustRegionStep, record_climb
 
-    stalled = 0
     if pinned.current is not None:
-        for evaluation in itertools.islice(TrustRegionStep(pinned).climb(pinned.current),
-                                           steps):
-            previous = pinned.current
-            if evaluation is not previous:
-                gain = (evaluation.radius - previous.radius) / abs(previous.radius)
-                stalled = stalled + 1 if gain < ROBOT_STEADY else 0
-            pinned.record(evaluation)
-            if stalled >= STALLED:
-                break
+        record_climb(pinned, TrustRegionStep(pinned), steps)
+    # Its steps, for the progress plot, counted as the whole run's SDPs: the pinned
+    # search counts from its start's plan alone.
+    offset = search.sdp_calls - pinned.initial.sdp_calls
+    search.history.extend(dict(entry, sdp_calls=entry["sdp_calls"] + offset)
+                          for entry in pinned.history[1:])
     search.sdp_calls += pinned.sdp_calls - pinned.initial.sdp_calls
     search.solve_seconds += pinned.solve_seconds - pinned.initial.solve_seconds
     search.cancelled = search.cancelled or pinned.cancelled
     search.evaluations.extend(pinned.evaluations)
-    search.history.extend(pinned.history[1:])  # its steps, for the progress plot
+    if pinned.history[1:]:
+        # The history's last grasp; the result (best by exact Q1) ends it if another.
+        search.current = pinned.current
     return max(pinned.evaluations, key=lambda e: e.q1, default=None)
 
 
@@ -391,8 +388,6 @@ def _by_score(choice, skip, floor):
     The score is the facet search's Nelder-Mead Q1 without the robot, the same for every
     order of the fingers.
     """
-    from .facet_search import SHORT_POLISH, Assignment
-
     candidates = [f for f in choice.ordered if f not in skip and choice.bounds[f] > floor]
     scores = {}
     for facets in candidates:

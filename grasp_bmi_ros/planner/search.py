@@ -38,7 +38,8 @@ STALLED = 3
 # With a robot, each step costs ~1 s (its SDP carries the kinematics): on the Fig. 21 can
 # from its tip the climb gains 0.1-0.3% a step after ~20 steps, for 1-2% more in 40.
 ROBOT_STEADY = 1e-3
-# A grasp of the facet search (facet_search) is climbed this many steps.
+# A grasp of the facet search (facet_search) is climbed this many steps, and with a robot
+# on a faceted object each other assignment's planned grasp (robot_facets).
 CLIMB_STEPS = 8
 # Algorithm 3: a BMI at r counts as feasible at this rank gap; the grasp is re-certified
 # exactly anyway, so nothing rests on it. Its cost pulls the BMI towards the best grasp
@@ -77,16 +78,24 @@ def bilinear_alternation(search: "Search", iterations: int) -> None:
         if found.q1 > search.current.q1:
             search.record(found)
         return
-    iteration = stalled = 0
+    record_climb(search, step, iterations)
+
+
+def record_climb(search: "Search", step: "TrustRegionStep", steps: int) -> None:
+    """Record up to ``steps`` steps of the climb from ``search.current``, one entry each.
+
+    The climb ends early after STALLED accepted steps that each raised the bound by less
+    than STEADY (ROBOT_STEADY with a robot, whose steps cost ~1 s each).
+    """
+    stalled = 0
     steady = ROBOT_STEADY if search.posture is not None else STEADY
-    for evaluation in step.climb(search.current):
+    for evaluation in itertools.islice(step.climb(search.current), steps):
         previous = search.current
         if evaluation is not previous:
             gain = (evaluation.radius - previous.radius) / abs(previous.radius)
             stalled = stalled + 1 if gain < steady else 0
-        iteration += 1
         search.record(evaluation)
-        if iteration >= iterations or stalled >= STALLED:
+        if stalled >= STALLED:
             return
 
 
@@ -218,6 +227,7 @@ def binary_search(search: "Search", iterations: int) -> None:
         program, geometry, certificate = quality_program(search, radius=best.radius)
         relaxation = SemidefiniteRelaxation(program)
     lower, upper, ceiling = best.radius, None, _radius_ceiling(search.weight_inverse)
+    stuck = None  # the grasp a climb last left unmoved: a climb from it moves it no more
     options = SequentialSdpOptions(max_iterations=SEARCH_ITERATIONS,
                                    rank_tolerance=SEARCH_RANK_TOLERANCE, randomize=False)
     for _ in range(iterations):
@@ -236,12 +246,18 @@ def binary_search(search: "Search", iterations: int) -> None:
             candidate = search.evaluate(search.grasp_at(bmi.x, geometry))
             if candidate is not None and candidate.radius > best.radius:
                 best = candidate
-        else:
+        elif best is not stuck:
             # The BMI decided nothing: a climb from the best grasp may still reach a grasp
             # certified at r.
             step = step or TrustRegionStep(search)
-            best = _climb(step, best)
+            climbed = _climb(step, best)
+            stuck = best if climbed is best else None
+            best = climbed
         if search.cancelled:
+            return
+        if best is stuck and not with_bmi:
+            # The climb does not depend on r: at every later r it would climb from this
+            # grasp as it just did, and end here again.
             return
         if best.radius >= radius:
             lower = best.radius

@@ -48,6 +48,7 @@ def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
             e.shape != (problem.cone_edges, 3) for e in edges):
         raise InputError("start.contacts", f"need 3-vectors and {problem.cone_edges} cone "
                          "edges each")
+    facet_assignments = _facet_assignments(problem, data.get("facet_assignments"))
     result = new_result(problem)
     shape, pose = problem.object.shape, problem.object.pose
     local = pose.to_local(points)
@@ -84,6 +85,35 @@ def verified_start(problem: Problem, start: GraspResult | dict) -> GraspResult:
                          + "; ".join(result.verification["reasons"]))
     result.status = Status.CONVERGED
     result.message = "start grasp verified by " + checked_by(result)
-    # What its plan tried (robot_facets): optimize does not plan those failures again.
-    result.facet_assignments = data.get("facet_assignments") if links else None
+    result.facet_assignments = facet_assignments
     return result
+
+
+def _facet_assignments(problem: Problem, entries) -> list[dict] | None:
+    """Return what the start's plan tried (robot_facets), checked; None where unused.
+
+    With a robot on a faceted object optimize does not plan the start's failed
+    assignments again, so each must be such a record: a wrong one would skip a plan.
+    """
+    facets = getattr(problem.object.shape, "facets", None)
+    if entries is None or problem.robot is None or facets is None:
+        return None
+    if not isinstance(entries, list):
+        raise InputError("start.facet_assignments", "must be a list of planned assignments")
+    planned = (Status.CONVERGED, Status.INFEASIBLE, Status.NOT_CONVERGED, Status.CANCELLED)
+    for i, entry in enumerate(entries):
+        field = f"start.facet_assignments[{i}]"
+        if not isinstance(entry, dict) or set(entry) != {"facets", "status", "message"}:
+            raise InputError(field, "must have exactly the keys facets, status and message")
+        indices = entry["facets"]
+        if not isinstance(indices, list) or len(indices) != problem.contacts or not all(
+                isinstance(k, int) and not isinstance(k, bool) and 0 <= k < len(facets)
+                for k in indices):
+            raise InputError(f"{field}.facets", f"must list {problem.contacts} facet "
+                             f"indices in [0, {len(facets) - 1}], got {indices!r}")
+        if entry["status"] not in planned:
+            raise InputError(f"{field}.status", "must be one of "
+                             f"{', '.join(planned)}, got {entry['status']!r}")
+        if not isinstance(entry["message"], str):
+            raise InputError(f"{field}.message", "must be a string")
+    return entries
