@@ -6,14 +6,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cli_input import one_line, run_cli
 
+from grasp_bmi_ros.errors import InputError
 from grasp_bmi_ros.grasp.finger_contacts import finger_geometry
 from grasp_bmi_ros.grasp.kinematics import PostureCheck
 from grasp_bmi_ros.grasp.quality import verify_force_closure
 from grasp_bmi_ros.grasp.unit_frame import UnitFrame
-from grasp_bmi_ros.planner import GraspPlanner, robot_facets
+from grasp_bmi_ros.planner import GraspPlanner, GraspResult, optimization, robot_facets
 from grasp_bmi_ros.planner.files import load_problem
 from grasp_bmi_ros.planner.optimization import optimize
+from grasp_bmi_ros.planner.start_grasp import verified_start
 from grasp_bmi_ros.status import Status
 
 ROOT = Path(__file__).resolve().parent
@@ -111,6 +114,11 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     assert result.q1_lower_bound <= result.q1
     assert result.contact_facets == [1, 1, 4]
     assert result.verification["posture"] and result.min_clearance >= 0.0
+    # The pinned climb's entries count the whole run's SDPs, and the last is the result's
+    # grasp, once.
+    history = result.history
+    assert all(a["sdp_calls"] < b["sdp_calls"] for a, b in zip(history, history[1:]))
+    assert history[-1]["q1"] == pytest.approx(result.q1, rel=1e-12)
 
 
 def _unpinchable_with_only(monkeypatch, ordered):
@@ -163,3 +171,96 @@ def test_a_stop_between_two_assignments_is_a_cancellation(monkeypatch):
     assert result.status == Status.CANCELLED, result.message
     assert "cancelled on request" in result.message
     assert result.contacts == [] and result.verification is None
+
+
+@pytest.fixture(scope="module")
+def box():
+    return load_problem(BOX)
+
+
+def test_optimize_ranks_the_facet_assignments_once_for_its_plan_and_its_climbs(
+        monkeypatch, box):
+    monkeypatch.setattr(robot_facets, "ROBOT_KEEP", 0)
+    built, given = [], []
+    real = robot_facets.facet_choice
+
+    def counted(problem):
+        built.append(problem)
+        return real(problem)
+
+    monkeypatch.setattr(robot_facets, "facet_choice", counted)
+    monkeypatch.setattr(optimization, "facet_choice", counted)
+    # The plan (30 s) stands in as the start's grasp; the choice it gets is the climb's.
+    start = verified_start(box, json.loads(START.read_text()))
+
+    def plan_on_facets(planner, problem, progress, should_stop, choice):
+        given.append(choice)
+        return dataclasses.replace(start)
+
+    monkeypatch.setattr(optimization, "plan_on_facets", plan_on_facets)
+    result = optimize(box, iterations=1)
+    assert result.status == Status.CONVERGED, result.message
+    assert len(built) == 1 and given[0] is not None
+
+
+def test_forgetting_a_grasp_drops_every_field_its_verification_wrote(monkeypatch, box):
+    from grasp_bmi_ros.planner.synthesis import new_result
+
+    written = set()
+    record = GraspResult.record
+
+    def watched(self, grasp, posture=None):
+        before = dataclasses.asdict(self)
+        record(self, grasp, posture)
+        written.update(k for k, v in dataclasses.asdict(self).items() if v != before[k])
+
+    monkeypatch.setattr(GraspResult, "record", watched)
+    result = verified_start(box, json.loads(START.read_text()))
+    result.contact_facets = [1, 1, 4]  # plan_on_facets': the grasp's facets
+    assert {"contacts", "q1", "verification", "joint_positions", "link_poses",
+            "min_clearance"} <= written
+    # The pairs the collision check leaves out are the check's, not the grasp's.
+    grasp_fields = written - {"self_collision_disabled"} | {"contact_facets"}
+    kept = {k: v for k, v in dataclasses.asdict(result).items() if k not in grasp_fields}
+    result.forget_grasp()
+    blank = dataclasses.asdict(new_result(box))
+    for name in grasp_fields:
+        assert dataclasses.asdict(result)[name] == blank[name], name
+    assert {k: v for k, v in dataclasses.asdict(result).items() if k in kept} == kept
+    assert kept["facet_assignments"] and kept["self_collision_disabled"] is not None
+
+
+def entry(i, **changes):
+    """Return a change of the start's facet assignment i (a key None: removed)."""
+    def change(start):
+        record = start["facet_assignments"][i]
+        record.update(changes)
+        for key in [k for k, v in changes.items() if v is None]:
+            del record[key]
+    return change
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda start: start.update(facet_assignments="none"), "start.facet_assignments"),
+    (entry(2, facets=[0, 9, 1]), "start.facet_assignments[2].facets"),
+    (entry(0, facets=[0, 1]), "start.facet_assignments[0].facets"),
+    (entry(0, facets=[True, 1, 1]), "start.facet_assignments[0].facets"),
+    (entry(1, status="maybe"), "start.facet_assignments[1].status"),
+    (entry(3, message=None), "start.facet_assignments[3]"),
+    (entry(4, message=5), "start.facet_assignments[4].message"),
+])
+def test_a_start_with_a_malformed_facet_assignment_is_refused(box, change, field):
+    start = json.loads(START.read_text())
+    change(start)
+    with pytest.raises(InputError) as error:
+        optimize(box, start=start)
+    assert error.value.field == field
+
+
+def test_the_command_refuses_a_malformed_facet_assignment_in_one_line(tmp_path):
+    start = json.loads(START.read_text())
+    start["facet_assignments"][2]["facets"] = [0, 9, 1]
+    path = tmp_path / "start.json"
+    path.write_text(json.dumps(start))
+    line = one_line(run_cli("optimize", "--problem", str(BOX), "--start", str(path)))
+    assert "start.facet_assignments[2].facets: must list 3 facet indices in [0, 5]" in line
