@@ -119,3 +119,15 @@ def worst_violation(program, x):
             matrix[rows, cols] = matrix[cols, rows] = values
             worst = max(worst, -np.linalg.eigvalsh(matrix)[0])
     return worst
+
+
+@pytest.fixture
+def short_facet_search(monkeypatch):
+    """Shorten the facet search to seconds: fewer assignments, one grasp, fewer steps."""
+    import grasp_bmi_ros.planner.facet_search as facet_search
+    import grasp_bmi_ros.planner.search as search
+
+    monkeypatch.setattr(search, "CLIMB_STEPS", 2)
+    monkeypatch.setattr(facet_search, "MAX_ASSIGNMENTS", 40)
+    monkeypatch.setattr(facet_search, "LONG_CANDIDATES", 2)
+    monkeypatch.setattr(facet_search, "KEEP", 1)

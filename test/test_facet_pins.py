@@ -16,7 +16,7 @@ CONFIG = Path(__file__).resolve().parents[1] / "config"
 
 
 def row_key(row):
-    """The row as (monomials, coefficients) scaled to a largest coefficient of 1."""
+    """Return the row as (monomials, coefficients), its largest coefficient scaled to 1."""
     terms = sorted(row.linear.items()) + sorted(row.quadratic.items())
     values = np.array([row.constant] + [c for _, c in terms])
     scale = np.abs(values).max() or 1.0  # a row of zeros (none here) stays one
@@ -63,4 +63,3 @@ def test_the_facet_rows_hold_on_the_polygon_and_fail_off_it():
     # Off the plane, or past a corner of the shrunk polygon (still on the plane).
     assert abs(evaluate(plane, centre + 0.01 * facet.normal)) > 1e-3
     assert min(evaluate(row, centre + 1.1 * (corner - centre)) for row in inside) < 0
-

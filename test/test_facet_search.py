@@ -9,8 +9,6 @@ import numpy as np
 import pytest
 
 from grasp_bmi_ros.planner import load_problem, plan
-import grasp_bmi_ros.planner.search as search_module
-from grasp_bmi_ros.planner import facet_search as facet_search_module
 from grasp_bmi_ros.planner.facet_search import FacetSearch
 from grasp_bmi_ros.planner.optimization import Search, optimize
 
@@ -59,14 +57,9 @@ def test_on_the_torus_no_assignment_left_behind_has_a_higher_bound():
     assert above and above <= set(facets)
 
 
-def test_a_mesh_ends_at_the_same_q1_from_three_starts(monkeypatch):
+def test_a_mesh_ends_at_the_same_q1_from_three_starts(monkeypatch, short_facet_search):
     # The facet search never sees the start: it runs once here and is reused for the
-    # other starts; fewer assignments and one grasp climbed, by fewer steps, keep this
-    # test to seconds.
-    monkeypatch.setattr(search_module, "CLIMB_STEPS", 2)
-    monkeypatch.setattr(facet_search_module, "MAX_ASSIGNMENTS", 40)
-    monkeypatch.setattr(facet_search_module, "LONG_CANDIDATES", 2)
-    monkeypatch.setattr(facet_search_module, "KEEP", 1)
+    # other starts; with short_facet_search this test takes seconds.
     best, found = FacetSearch.best, []
 
     def once(self, should_stop):

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import grasp_bmi_ros.bmi.relaxation as relaxation_module
-import grasp_bmi_ros.planner.facet_search as facet_search_module
 import grasp_bmi_ros.planner.search as search_module
 from grasp_bmi_ros.commands import optimize as optimize_command
 from grasp_bmi_ros.errors import InputError
@@ -367,20 +366,20 @@ def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(
         assert "facet search: assignments 2925" in result.message
 
 
-def test_a_binary_search_without_its_bmi_ends_once_a_climb_leaves_its_grasp(monkeypatch):
+def test_a_binary_search_without_its_bmi_ends_once_a_climb_leaves_its_grasp(
+        monkeypatch, short_facet_search):
     # On a cube the facet search's grasp stops the BMI (no Algorithm 1 step): each r is a
     # climb from the best grasp, which does not depend on r. Once one ends where it
     # began, the search ends: before, every later r climbed the same way again and
     # recorded the same grasp (its history repeated its last entry).
-    monkeypatch.setattr(facet_search_module, "LONG_POLISH", 200)
-    monkeypatch.setattr(facet_search_module, "LONG_CANDIDATES", 1)
-    monkeypatch.setattr(facet_search_module, "KEEP", 1)
-    monkeypatch.setattr(search_module, "CLIMB_STEPS", 2)
     climbs = []
     climb = search_module._climb
-    monkeypatch.setattr(search_module, "_climb",
-                        lambda step, evaluation: climbs.append(evaluation) or climb(step,
-                                                                                 evaluation))
+
+    def watched(step, evaluation):
+        climbs.append(evaluation)
+        return climb(step, evaluation)
+
+    monkeypatch.setattr(search_module, "_climb", watched)
     cube = [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
     problem = problem_from_dict({"object": {"type": "polyhedron", "vertices": cube},
                                  "contacts": 3, "friction_coefficient": 0.5,

@@ -118,6 +118,8 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     # grasp, once.
     history = result.history
     assert all(a["sdp_calls"] < b["sdp_calls"] for a, b in zip(history, history[1:]))
+    # After the start's certificate (1 SDP), the pinned search's own of it and a step.
+    assert history[0]["sdp_calls"] == 1 and history[1]["sdp_calls"] >= 3
     assert history[-1]["q1"] == pytest.approx(result.q1, rel=1e-12)
 
 
