@@ -12,8 +12,7 @@ bilinear rows c_i . (x_i - v) >= 0 of eq. 16 hold exactly too.
 import numpy as np
 
 from ..bmi import BilinearProgram, dot
-from .friction import add_rotated_edges
-from .sos import GraspGeometry
+from .sos import add_grasp_geometry
 
 # How far (radians, about) an optimised contact's cone axis may tilt off its facet's
 # normal (pinned_grasp_program); the grasp reported has the facet's normal itself.
@@ -55,21 +54,15 @@ def pinned_grasp_program(shape, facets, mu, n_edges):
     AXIS_SLACK of n_k (a second-order cone, exact under linearisation), well inside the
     forward-kinematics check's 1e-4.
     """
-    program = BilinearProgram()
-    points, axes, quaternions, edges = [], [], [], []
-    for i, k in enumerate(facets):
-        facet = shape.facets[k]
-        x = program.new_variables(3, f"x{i}")
+    def on_facet(program, i, x):
+        facet = shape.facets[facets[i]]
         plane, inside = on_facet_rows(facet, x)
         program.add_equality_constraint([plane])
         program.add_inequality_constraint(inside)
         axis = program.new_variables(3, f"contact{i}.c")
         program.add_equality_constraint([dot(axis, axis) - 1.0])  # eq. 10
         program.add_lorentz_cone_constraint([AXIS_SLACK, *(axis - facet.normal)])
-        z = program.new_variables(4, f"cone{i}.z")
-        edges.append(add_rotated_edges(program, z, axis, mu, n_edges, f"cone{i}"))
-        points.append(x)
-        axes.append(axis)
-        quaternions.append(z)
-    return program, GraspGeometry(np.array(points), np.array(axes, dtype=object),
-                                  np.array(quaternions), np.array(edges))
+        return axis
+
+    program = BilinearProgram()
+    return program, add_grasp_geometry(program, shape, len(facets), mu, n_edges, on_facet)

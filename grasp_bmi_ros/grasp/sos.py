@@ -331,16 +331,18 @@ def grasp_program(shape, contacts, mu, n_edges):
     return program, add_grasp_geometry(program, shape, contacts, mu, n_edges)
 
 
-def add_grasp_geometry(program, shape, contacts, mu, n_edges):
+def add_grasp_geometry(program, shape, contacts, mu, n_edges, region=None):
     """x_i in S_i with outward normal c_i (eq. 8d, 15-17), edges R(z_i) e_0^j (12a-13).
 
     No forces: a certified r > 0 puts a ball about the origin inside the wrench hull,
-    which is force closure by itself.
+    which is force closure by itself. ``region(program, i, x)``, if given, poses contact
+    i's own S_i on x instead and returns its c_i (``facet_pins``: one facet each).
     """
     points, axes, quaternions, edges = [], [], [], []
     for i in range(contacts):
         x = program.new_variables(3, f"x{i}")
-        axis = add_contact_region(program, shape, x, f"contact{i}")
+        axis = add_contact_region(program, shape, x, f"contact{i}") if region is None \
+            else region(program, i, x)
         z = program.new_variables(4, f"cone{i}.z")
         edges.append(add_rotated_edges(program, z, axis, mu, n_edges, f"cone{i}"))
         points.append(x)
