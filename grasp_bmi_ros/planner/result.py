@@ -33,7 +33,7 @@ class Progress:
     sdp_calls: int
     rank_residual: float | None = None
     lower_bound: float | None = None
-    q1: float = None
+    q1: float | None = None
     elapsed_seconds: float = 0.0
 
 
@@ -48,11 +48,11 @@ class GraspResult:
     cone: str | None = None
     num_cone_edges: int | None = None
     contacts: list[Contact] = field(default_factory=list)
-    q1: float = None
-    q1_upper: float = None
-    q1_bound: str = None
-    q1_lower_bound: float = None
-    initial_q1: float = None
+    q1: float | None = None
+    q1_upper: float | None = None
+    q1_bound: str | None = None
+    q1_lower_bound: float | None = None
+    initial_q1: float | None = None
     sdp_calls: int = 0
     rank_gap: float | None = None
     rank_gaps: list[float] = field(default_factory=list)
