@@ -108,7 +108,8 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     monkeypatch.setattr(robot_facets, "ROBOT_KEEP", 0)
     problem = load_problem(BOX)
     start = json.loads(START.read_text())
-    result = optimize(problem, iterations=4, start=start)
+    reports = []
+    result = optimize(problem, iterations=4, start=start, progress=reports.append)
     assert result.status == Status.CONVERGED, result.message
     assert result.q1 > 1.05 * start["q1"]
     assert result.q1_lower_bound <= result.q1
@@ -120,6 +121,12 @@ def test_optimize_on_the_box_climbs_above_its_start_on_its_facets(monkeypatch):
     assert all(a["sdp_calls"] < b["sdp_calls"] for a, b in zip(history, history[1:]))
     # After the start's certificate (1 SDP), the pinned search's own of it and a step.
     assert history[0]["sdp_calls"] == 1 and history[1]["sdp_calls"] >= 3
+    # Its progress too: as one run's, never back in iterations, SDPs or bound.
+    for key in ("iteration", "sdp_calls", "lower_bound"):
+        values = [getattr(report, key) for report in reports]
+        assert values == sorted(values), key
+    assert all(report.sdp_calls >= history[report.iteration]["sdp_calls"]
+               for report in reports)
     assert history[-1]["q1"] == pytest.approx(result.q1, rel=1e-12)
 
 

@@ -317,14 +317,12 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
     planned again (the same seed would fail the same way). Every grasp of every climb
     joins ``search.evaluations``; the result is the best by exact Q1 that verifies.
     """
-    from .optimization import Search  # optimization imports search, which imports this
-    from .search import CLIMB_STEPS
+    from .search import CLIMB_STEPS  # search imports this
     from .synthesis import plan
 
     choice = search.facet_choice
     first = contact_facets(choice.frame, search.initial)
-    climbed = _climb(search, Search(search.problem, search.initial, search.progress,
-                                    search.should_stop, search.start, first), iterations)
+    climbed = _climb(search, search.initial, first, iterations)
     failed = _failed(search.initial.facet_assignments)
     pinned = dataclasses.replace(search.problem, attempts=1, max_iterations=min(
         search.problem.max_iterations, ASSIGNMENT_ITERATIONS))
@@ -339,8 +337,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
         if grasp.status != Status.CONVERGED or contact_facets(choice.frame, grasp) != facets:
             continue
         grasped.append(list(facets))
-        _climb(search, Search(search.problem, grasp, search.progress, search.should_stop,
-                              search.start, facets), CLIMB_STEPS)
+        _climb(search, grasp, facets, CLIMB_STEPS)
     search.stop_requested()  # a stop during the last climb ends the caller's run too
     search.facet_counts = {"ordered assignments": len(choice.ordered),
                            "start's facets": list(first), "planned": planned or "none",
@@ -356,20 +353,32 @@ def _failed(assignments):
             if entry["status"] != Status.CONVERGED}
 
 
-def _climb(search, pinned, steps):
-    """Climb a pinned search up to ``steps`` steps; its grasps join ``search``'s.
+def _climb(search, initial, facets, steps):
+    """Climb ``initial`` pinned to ``facets`` up to ``steps`` steps; its grasps join ``search``'s.
 
     It ends early as the alternation does with a robot (``search.record_climb``: on the
     box from its plan 0.157 -> 0.2064 in 14 steps, then 0.03% in six more). Returns its
     best by exact Q1.
     """
+    from .optimization import Search  # optimization imports search, which imports this
     from .search import TrustRegionStep, record_climb
 
+    # The pinned search counts its iterations and SDPs from its start alone: its
+    # progress and history entries are shifted to the whole run's.
+    done, offset = len(search.history) - 1, search.sdp_calls - initial.sdp_calls
+    best = max(search.history, key=lambda entry: entry["lower_bound"])
+
+    def report(progress):
+        behind = progress.lower_bound is None or progress.lower_bound < best["lower_bound"]
+        search.progress(dataclasses.replace(
+            progress, iteration=progress.iteration + done,
+            sdp_calls=progress.sdp_calls + offset,
+            **({"lower_bound": best["lower_bound"], "q1": best["q1"]} if behind else {})))
+
+    pinned = Search(search.problem, initial, search.progress and report, search.should_stop,
+                    search.start, facets)
     if pinned.current is not None:
         record_climb(pinned, TrustRegionStep(pinned), steps)
-    # Its steps, for the progress plot, counted as the whole run's SDPs: the pinned
-    # search counts from its start's plan alone.
-    offset = search.sdp_calls - pinned.initial.sdp_calls
     search.history.extend(dict(entry, sdp_calls=entry["sdp_calls"] + offset)
                           for entry in pinned.history[1:])
     search.sdp_calls += pinned.sdp_calls - pinned.initial.sdp_calls
