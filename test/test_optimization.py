@@ -331,7 +331,7 @@ def test_the_facet_bound_holds_and_the_scored_q1_is_the_exact_q1():
             assert q1 <= max(bound, 0.0) + 1e-12
     # And for polished grasps, most with force closure.
     positive = 0
-    for assignment in finder.assignments()[::40]:
+    for assignment in list(finder.ranked())[::40]:
         finder.polish(assignment, 60)
         assert assignment.q1 <= assignment.bound + 1e-12
         positive += assignment.q1 > 0
@@ -364,3 +364,32 @@ def test_the_diamond_ends_within_2_percent_of_its_reference_from_several_starts(
         assert facets_of(shape, [c.normal for c in start.contacts]) != \
             facets_of(shape, [c.normal for c in result.contacts])
         assert "facet search: assignments 2925" in result.message
+
+
+def test_a_binary_search_without_its_bmi_ends_once_a_climb_leaves_its_grasp(
+        monkeypatch, short_facet_search):
+    # On a cube the facet search's grasp stops the BMI (no Algorithm 1 step): each r is a
+    # climb from the best grasp, which does not depend on r. Once one ends where it
+    # began, the search ends: before, every later r climbed the same way again and
+    # recorded the same grasp (its history repeated its last entry).
+    climbs = []
+    climb = search_module._climb
+
+    def watched(step, evaluation):
+        climbs.append(evaluation)
+        return climb(step, evaluation)
+
+    monkeypatch.setattr(search_module, "_climb", watched)
+    cube = [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
+    problem = problem_from_dict({"object": {"type": "polyhedron", "vertices": cube},
+                                 "contacts": 3, "friction_coefficient": 0.5,
+                                 "cone": "linearized", "cone_edges": 4})
+    result = optimize(problem, "binary-search", iterations=8)
+    check_result(problem, result)
+    history = result.history
+    assert all((a["lower_bound"], a["q1"]) != (b["lower_bound"], b["q1"])
+               for a, b in zip(history, history[1:]))
+    # No climb twice from one grasp, and it stopped before its 8 iterations.
+    assert len({id(e) for e in climbs}) == len(climbs)
+    assert len(history) - 1 < 8
+    assert result.message.startswith(f"{len(history) - 1} iterations")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import TYPE_CHECKING
 
 from ..status import Status
@@ -33,7 +33,7 @@ class Progress:
     sdp_calls: int
     rank_residual: float | None = None
     lower_bound: float | None = None
-    q1: float = None
+    q1: float | None = None
     elapsed_seconds: float = 0.0
 
 
@@ -48,11 +48,11 @@ class GraspResult:
     cone: str | None = None
     num_cone_edges: int | None = None
     contacts: list[Contact] = field(default_factory=list)
-    q1: float = None
-    q1_upper: float = None
-    q1_bound: str = None
-    q1_lower_bound: float = None
-    initial_q1: float = None
+    q1: float | None = None
+    q1_upper: float | None = None
+    q1_bound: str | None = None
+    q1_lower_bound: float | None = None
+    initial_q1: float | None = None
     sdp_calls: int = 0
     rank_gap: float | None = None
     rank_gaps: list[float] = field(default_factory=list)
@@ -107,12 +107,12 @@ class GraspResult:
 
         An infeasible or cancelled result must not carry the last candidate a run
         rejected (a circular-cone run's, before the pyramids' run ended otherwise).
+        Every field but the run's own (RUN_FIELDS) is the grasp's, and is reset.
         """
-        for name in ("contacts", "q1", "q1_upper", "q1_bound", "verification",
-                     "joint_positions", "link_poses", "min_clearance", "min_clearance_link",
-                     "min_self_clearance", "min_self_clearance_pair", "contact_facets"):
-            setattr(self, name, GraspResult.__dataclass_fields__[name].default
-                    if name != "contacts" else [])
+        for spec in fields(self):
+            if spec.name not in RUN_FIELDS:
+                setattr(self, spec.name, spec.default if spec.default_factory is MISSING
+                        else spec.default_factory())
 
     def to_dict(self) -> dict:
         """JSON-able dict; keys that do not apply to this result are left out."""
@@ -125,6 +125,16 @@ class GraspResult:
                     "min_self_clearance_pair", "self_collision_disabled",
                     "contact_facets", "facet_assignments")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
+
+
+# What a run says of itself, the problem and the start, which a result without a grasp
+# keeps; every other GraspResult field describes the grasp (forget_grasp).
+RUN_FIELDS = frozenset({
+    "status", "message", "object", "friction_coefficient", "cone", "num_cone_edges",
+    "initial_q1", "sdp_calls", "rank_gap", "rank_gaps", "polished", "bmi_residual",
+    "rank_residuals", "solve_seconds", "build_seconds", "total_seconds", "attempts",
+    "history", "contact_model", "torsional_friction", "clearance", "obstacles",
+    "self_collision_disabled", "facet_assignments"})
 
 
 def _json_safe(value):
