@@ -472,8 +472,10 @@ def test_draws_about_a_relaxation_point_have_its_moments():
     z = relaxation.solve(relaxation.trace_cost()).z
     rng = np.random.default_rng(0)
     draws = np.array([relaxation.draw_variables(z, rng) for _ in range(20000)])
-    for k, members in enumerate(relaxation.components):
-        mean, second = relaxation.component_moments(z, k)
+    for members in relaxation.components:
+        mean = z[members]
+        second = np.array([[z[relaxation.lifted_column(i, j)] for j in members]
+                           for i in members])
         spread = second - np.outer(mean, mean)
         # A real spread, and means that X_k alone would not give.
         assert np.abs(spread).max() > 0.05 and np.abs(mean).max() > 0.3

@@ -248,6 +248,32 @@ def test_infeasible_shrunk_circular_cones_prove_nothing_about_pyramids(monkeypat
     independent_check(problem, result)
 
 
+def test_the_circumscribing_proof_is_solved_once_per_call_whatever_the_attempts(monkeypatch):
+    # Every attempt's circular run "infeasible", every pyramids' run unconverged: three
+    # attempts, one proof (it does not depend on the seed), and a new call solves its own.
+    problem = problem_from_dict({"object": OBJECTS["sphere"], "cone": "linearized",
+                                 "attempts": 3})
+
+    def unconverged(relaxation, *args):
+        status = Status.INFEASIBLE if relaxation.program.num_variables < 50 \
+            else Status.NOT_CONVERGED
+        return BmiResult(status=status, sdp_calls=1)
+
+    monkeypatch.setattr(synthesis, "solve_bmi", unconverged)
+    proofs = []
+    real_proof = GraspPlanner._circumscribing_proof
+    monkeypatch.setattr(GraspPlanner, "_circumscribing_proof",
+                        lambda *args: proofs.append(real_proof(*args)) or proofs[-1])
+    planner = GraspPlanner()
+    result = planner.plan(problem)
+    assert result.attempts == 3 and result.status == "not_converged"
+    assert len(proofs) == 1 and not proofs[0].infeasibility_certified
+    # 3 circular runs, 3 pyramids' runs, 1 proof
+    assert result.sdp_calls == 7
+    planner.plan(problem)
+    assert len(proofs) == 2
+
+
 def test_pinned_facets_hold_on_the_circular_cones_too():
     # contact i on facet i of the cube: the circular run keeps the pyramids' pins.
     normals = None

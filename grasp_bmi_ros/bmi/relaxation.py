@@ -100,13 +100,13 @@ class SemidefiniteRelaxation:
                 self._component_of[var] = (k, local)
             offset += len(members) * (len(members) + 1) // 2
         self.num_lifted = offset
-        # The column of each entry X_ij of each block in z (component_moments).
-        self._moment_columns = []
+        # The column of each entry X_ij of each block in z, for draw_variables.
+        moment_columns = []
         for start, members in zip(self._offsets, self.components):
             rows, cols = np.indices((len(members), len(members)))
-            self._moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
-                                                                np.maximum(rows, cols)))
-        self._draw_groups = _draw_groups(self.components, self._moment_columns)
+            moment_columns.append(start + _triangle_index(np.minimum(rows, cols),
+                                                          np.maximum(rows, cols)))
+        self._draw_groups = _draw_groups(self.components, moment_columns)
         self._trace = self._trace_cost()
         self._lifted_cost = None  # (the program's cost, lift of it), on first use
         self._assemble()
@@ -346,10 +346,6 @@ class SemidefiniteRelaxation:
             for local in range(len(members)):
                 q[self._offsets[k] + _triangle_index(local, local)] = 1.0
         return q
-
-    def component_moments(self, z: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """(x_{I_k}, X_{I_k I_k}) of component k read off the lifted vector z."""
-        return z[self.components[k]], z[self._moment_columns[k]]
 
     def draw_variables(self, z: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Return x read off z, each block's x_k drawn from N(x_k, X_k - x_k x_k').

@@ -96,6 +96,9 @@ class GraspPlanner:
             # converges warm with them). The builds stay cached.
             structure_key = _structure_key(problem) + (facets,)  # every vertex and facet
             pairs = dict(self._faces.get(structure_key, {}))
+            # The circumscribing proof depends on the problem alone, not on the attempt's
+            # seed: solved at most once per call (``_through_circular_cones``).
+            proofs = []
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
                 structure = self._structure(problem, pairs, structure_key, facets)
@@ -111,7 +114,7 @@ class GraspPlanner:
                                                start=warm)
                 near = None
                 if self._through_circular_cones(problem, structure, options, reporter,
-                                                should_stop, result, facets):
+                                                should_stop, result, facets, proofs):
                     break
                 # A polished point ends Algorithm 1 only once it passes _accept.
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
@@ -151,7 +154,7 @@ class GraspPlanner:
         return result
 
     def _through_circular_cones(self, problem, structure, options, reporter, should_stop,
-                                result, facets=None):
+                                result, facets, proofs):
         """Plan a linearized-cone problem on circular cones first; True if that ended it.
 
         Measured (peers' problems, 4-edge pyramids): an SDP of the circular-cone program
@@ -162,7 +165,9 @@ class GraspPlanner:
         pyramids), the relaxation with the circular cones of mu itself, which do, is
         solved: its verified Farkas certificate is a proof for the pyramids. Any other
         outcome falls through to Algorithm 1 on the linearized program, exactly as
-        without this step. True also when cancelled.
+        without this step. True also when cancelled. ``proofs``: the call's list of
+        circumscribing proofs, empty until the first is solved, which later attempts
+        reuse.
         """
         if structure.posture is not None or problem.cone != "linearized" \
                 or problem.friction_coefficient <= 0:
@@ -180,7 +185,9 @@ class GraspPlanner:
                         lambda x: _accept(problem, structure, pyramids(x), result))
         reporter.absorb(bmi)
         if bmi.status == Status.INFEASIBLE:
-            bmi = self._circumscribing_proof(problem, should_stop, result, facets)
+            if not proofs:
+                proofs.append(self._circumscribing_proof(problem, should_stop, result, facets))
+            bmi = proofs[0]
             if bmi.infeasibility_certified:
                 _report_infeasible(result, bmi, problem, structure, circumscribing=True)
                 return True
@@ -327,8 +334,12 @@ def _structure_key(problem):
     object), and so does the robot.
     """
     shape = problem.object.shape
-    numbers = np.fromiter(_shape_numbers(shape), float) / shape.size
-    geometry = tuple(np.round(numbers, 12))
+    numbers = np.concatenate([np.zeros(0)] + [np.ravel(part) for part in _shape_numbers(shape)])
+    numbers /= shape.size
+    # bytes, not a tuple of floats: bytes cache their hash, so the lookups of one plan
+    # (every attempt, the circular and circumscribing builds) do not hash a mesh's
+    # thousands of numbers again each time. + 0.0 makes -0.0 the same key as 0.0.
+    geometry = (np.round(numbers, 12) + 0.0).tobytes()
     key = (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
@@ -348,15 +359,15 @@ def _structure_key(problem):
 
 
 def _shape_numbers(shape):
-    """Yield the shape's numbers about its centre (a polyhedron's vertices from it)."""
+    """Yield arrays of the shape's numbers about its centre (a polyhedron's vertices from it)."""
     for name in ("radius", "semi_axes", "height"):
         if hasattr(shape, name):
-            yield from np.ravel(getattr(shape, name))
+            yield np.asarray(getattr(shape, name), dtype=float)
     if hasattr(shape, "vertices"):
-        yield from np.ravel(shape.vertices - shape.center)
+        yield shape.vertices - shape.center
     # A mesh's or cloud's admissible polygons are not a function of its vertices.
     for facet in getattr(shape, "facets", ()) if hasattr(shape, "surface_deviation") else ():
-        yield from np.ravel(facet.shrunk_polygon - shape.center)
+        yield facet.shrunk_polygon - shape.center
 
 
 def new_result(problem: Problem) -> GraspResult:
