@@ -333,6 +333,43 @@ def test_infeasibility_within_the_loose_tolerance_is_still_proved():
     assert result.status == "infeasible" and result.infeasibility_certified
 
 
+def logged_solves(relaxation):
+    """Return the list that every later solve of ``relaxation`` appends its tolerance to."""
+    calls = []
+    solve = relaxation.solve
+
+    def logged(q, tolerance=None, should_stop=None):
+        calls.append(tolerance)
+        return solve(q, tolerance, should_stop)
+
+    relaxation.solve = logged
+    return calls
+
+
+def test_the_first_relaxation_is_solved_again_tighter_only_where_iterations_follow():
+    options = SequentialSdpOptions()
+    assert options.first_relaxation_tolerance > options.iteration_start_tolerance
+    # Polished from the loose first relaxation: one SDP.
+    program, _ = circle_program(0.4)
+    relaxation = SemidefiniteRelaxation(program)
+    calls = logged_solves(relaxation)
+    result = solve_bmi(relaxation)
+    assert result.polished and calls == [options.first_relaxation_tolerance]
+    # x on the unit sphere with every x_i x_j = 0.3 (no solution: 1/3 at best): Algorithm 1
+    # iterates and restarts, from the first relaxation solved again, once.
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    program.add_equality_constraint([dot(x, x) - 1.0, x[0] * x[1] - 0.3, x[1] * x[2] - 0.3,
+                                     x[0] * x[2] - 0.3])
+    relaxation = SemidefiniteRelaxation(program)
+    calls = logged_solves(relaxation)
+    result = solve_bmi(relaxation, SequentialSdpOptions(stall_iterations=1, restart_floor=0.0,
+                                                        max_iterations=12))
+    assert result.status == "not_converged" and result.restarts >= 2
+    assert calls[:2] == [options.first_relaxation_tolerance, options.iteration_start_tolerance]
+    assert calls.count(options.iteration_start_tolerance) == 1
+
+
 def test_a_loose_solve_that_fails_is_solved_again_tightly():
     program, _ = circle_program(0.6)
     relaxation = SemidefiniteRelaxation(program)

@@ -19,7 +19,8 @@ most polishes fail, the next waits for the rank gap to halve (``polish_backoff``
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
 relaxation too, unless ``loose_first_relaxation`` is off) are solved to
-``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``). A loose
+``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``, and where its
+polish does not end the run, again to ``iteration_start_tolerance``). A loose
 solve's word is never final: one that fails, or is infeasible without a certificate that
 verifies, is solved again tightly, and a run that ends without converging from a loose
 first relaxation solves it tightly once more, so that an infeasibility within the loose
@@ -99,8 +100,18 @@ class SequentialSdpOptions:
     # converges, SDPs per plan on the cube and the mesh 1.28 and 1.20 -> 1.17 and 1.17 (64
     # seeds; over 16 the mesh 1.12 -> 1.19, the cube 1.06 -> 1.00), 248 SDPs instead of
     # 264 on 128 plans of the Fig. 10-12 polyhedra, 193 instead of 359 on 8 of the torus
-    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point).
-    first_relaxation_tolerance: float = 3e-4
+    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point),
+    # hence iteration_start_tolerance: 3e-3 is now the tolerance of the point the first
+    # polish draws about only. Measured against 3e-4: one interior-point iteration fewer
+    # on every peers problem (sphere 4 -> 3, ellipsoid and cylinder 5 -> 4, cube 10 -> 9,
+    # mesh 8 -> 7), and over 16 seeds the same SDPs per plan and mean Q1 on each.
+    first_relaxation_tolerance: float = 3e-3
+    # Feasibility only: where the first polish does not end the run, the first relaxation
+    # is solved again to this tolerance (if it was looser), and Algorithm 1 linearises and
+    # restarts about that point, as it did before the first relaxation was 3e-3. Measured:
+    # linearised and restarted about the 3e-3 point instead, the torus (config/torus.yaml,
+    # seeds 0-3) took 456 SDPs instead of 400, seed 0 62 instead of 22.
+    iteration_start_tolerance: float = 3e-4
     # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
     # for grasp postures, which linearise at the first relaxation's x_k itself and
     # restart from its moments: measured, a loose one there turned
@@ -239,6 +250,11 @@ class _Run:
         if not self.has_cost and self._rank_gap(first.z) <= self.options.polish_gap \
                 and self._polish(first.z, self.options.polish_draws, first=True):
             return result
+        if loose_first and self.options.first_relaxation_tolerance \
+                > self.options.iteration_start_tolerance:
+            first = self._call(first_cost, self.options.iteration_start_tolerance)
+            if first is None or first.status != Status.FEASIBLE:
+                return self._finish_first(first)
         if self.options.start is None:
             x_lin = self._linearization_point(first.z, self.options.randomize_every_step)
         else:
