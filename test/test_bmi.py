@@ -1,5 +1,7 @@
 """The BMI engine on small problems with known answers (no grasps involved)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import worst_violation
@@ -346,28 +348,34 @@ def logged_solves(relaxation):
     return calls
 
 
-def test_the_first_relaxation_is_solved_again_tighter_only_where_iterations_follow():
-    options = SequentialSdpOptions()
-    assert options.first_relaxation_tolerance > options.iteration_start_tolerance
+def test_a_looser_first_relaxation_is_solved_again_only_where_iterations_follow():
+    loose = SequentialSdpOptions(first_relaxation_tolerance=3e-3)
+    assert loose.first_relaxation_tolerance > loose.iteration_start_tolerance
     # Polished from the loose first relaxation: one SDP.
     program, _ = circle_program(0.4)
     relaxation = SemidefiniteRelaxation(program)
     calls = logged_solves(relaxation)
-    result = solve_bmi(relaxation)
-    assert result.polished and calls == [options.first_relaxation_tolerance]
+    result = solve_bmi(relaxation, loose)
+    assert result.polished and calls == [loose.first_relaxation_tolerance]
     # x on the unit sphere with every x_i x_j = 0.3 (no solution: 1/3 at best): Algorithm 1
-    # iterates and restarts, from the first relaxation solved again, once.
+    # iterates and restarts, from the first relaxation solved again, once; with the
+    # default first relaxation (not looser), from it.
     program = BilinearProgram()
     x = program.new_variables(3, "x")
     program.add_equality_constraint([dot(x, x) - 1.0, x[0] * x[1] - 0.3, x[1] * x[2] - 0.3,
                                      x[0] * x[2] - 0.3])
-    relaxation = SemidefiniteRelaxation(program)
-    calls = logged_solves(relaxation)
-    result = solve_bmi(relaxation, SequentialSdpOptions(stall_iterations=1, restart_floor=0.0,
-                                                        max_iterations=12))
-    assert result.status == "not_converged" and result.restarts >= 2
-    assert calls[:2] == [options.first_relaxation_tolerance, options.iteration_start_tolerance]
-    assert calls.count(options.iteration_start_tolerance) == 1
+    stalling = dict(stall_iterations=1, restart_floor=0.0, max_iterations=12)
+    for options in (replace(loose, **stalling), SequentialSdpOptions(**stalling)):
+        relaxation = SemidefiniteRelaxation(program)
+        calls = logged_solves(relaxation)
+        result = solve_bmi(relaxation, options)
+        assert result.status == "not_converged" and result.restarts >= 2
+        looser = options.first_relaxation_tolerance > options.iteration_start_tolerance
+        assert calls[:2] == [options.first_relaxation_tolerance,
+                             options.iteration_start_tolerance if looser
+                             else options.intermediate_tolerance]
+        # Once either way: the solve again, or the default's first.
+        assert calls.count(options.iteration_start_tolerance) == 1
 
 
 def test_a_loose_solve_that_fails_is_solved_again_tightly():

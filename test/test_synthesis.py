@@ -274,6 +274,22 @@ def test_the_circumscribing_proof_is_solved_once_per_call_whatever_the_attempts(
     assert len(proofs) == 2
 
 
+def test_smooth_objects_solve_a_looser_first_relaxation_and_faceted_ones_the_default(
+        monkeypatch):
+    real_solve, tolerances = synthesis.solve_bmi, []
+
+    def recorded(relaxation, options, *args):
+        tolerances.append(options.first_relaxation_tolerance)
+        return real_solve(relaxation, options, *args)
+
+    monkeypatch.setattr(synthesis, "solve_bmi", recorded)
+    for name in ("sphere", "polyhedron"):
+        result = GraspPlanner().plan(problem_from_dict({"object": OBJECTS[name]}))
+        assert result.status == "converged", result.message
+    assert tolerances == [synthesis.SMOOTH_FIRST_RELAXATION_TOLERANCE,
+                          SequentialSdpOptions().first_relaxation_tolerance]
+
+
 def test_pinned_facets_hold_on_the_circular_cones_too():
     # contact i on facet i of the cube: the circular run keeps the pyramids' pins.
     normals = None

@@ -101,16 +101,15 @@ class SequentialSdpOptions:
     # seeds; over 16 the mesh 1.12 -> 1.19, the cube 1.06 -> 1.00), 248 SDPs instead of
     # 264 on 128 plans of the Fig. 10-12 polyhedra, 193 instead of 359 on 8 of the torus
     # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point),
-    # hence iteration_start_tolerance: 3e-3 is now the tolerance of the point the first
-    # polish draws about only. Measured against 3e-4: one interior-point iteration fewer
-    # on every peers problem (sphere 4 -> 3, ellipsoid and cylinder 5 -> 4, cube 10 -> 9,
-    # mesh 8 -> 7), and over 16 seeds the same SDPs per plan and mean Q1 on each.
-    first_relaxation_tolerance: float = 3e-3
-    # Feasibility only: where the first polish does not end the run, the first relaxation
-    # is solved again to this tolerance (if it was looser), and Algorithm 1 linearises and
-    # restarts about that point, as it did before the first relaxation was 3e-3. Measured:
-    # linearised and restarted about the 3e-3 point instead, the torus (config/torus.yaml,
-    # seeds 0-3) took 456 SDPs instead of 400, seed 0 62 instead of 22.
+    # hence iteration_start_tolerance below: a looser first relaxation (the planner's on
+    # smooth objects) seeds only the first polish.
+    first_relaxation_tolerance: float = 3e-4
+    # Feasibility only: where the first polish does not end the run, a first relaxation
+    # looser than this is solved again to it, and Algorithm 1 linearises and restarts about
+    # that point, as from a first relaxation of this tolerance. Measured with a 3e-3 first
+    # relaxation on the torus (config/torus.yaml, seeds 0-7): the same SDPs as 3e-4 plus
+    # this one per attempt; linearised and restarted about the 3e-3 point instead, 509
+    # SDPs instead of 416 (seed 0: 62 instead of 22).
     iteration_start_tolerance: float = 3e-4
     # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
     # for grasp postures, which linearise at the first relaxation's x_k itself and

@@ -41,6 +41,14 @@ if TYPE_CHECKING:  # names used in annotations only
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
+# The first relaxation's tolerance on smooth objects (no facets), whose first polish
+# ends the plan: measured on the peers' sphere, ellipsoid and cylinder (64 seeds each),
+# every plan converged from it with one SDP at 3e-3 as at 3e-4, and that SDP took one
+# interior-point iteration fewer (3 instead of 4, 4 instead of 5 and 5). On the cube
+# and the mesh one first polish in six fails, and the solve again to
+# iteration_start_tolerance it then needs (SDPs per plan 1.17 -> 1.34 on the cube) costs
+# more than the iteration saves: they keep the default.
+SMOOTH_FIRST_RELAXATION_TOLERANCE = 3e-3
 
 
 class GraspPlanner:
@@ -112,6 +120,8 @@ class GraspPlanner:
                                                randomize_every_step=problem.robot is None,
                                                loose_first_relaxation=problem.robot is None,
                                                start=warm)
+                if not faceted:
+                    options.first_relaxation_tolerance = SMOOTH_FIRST_RELAXATION_TOLERANCE
                 near = None
                 if self._through_circular_cones(problem, structure, options, reporter,
                                                 should_stop, result, facets, proofs):
