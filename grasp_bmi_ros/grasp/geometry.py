@@ -42,23 +42,27 @@ def finite_array(value: ArrayLike, field_name: str,
     ``shape`` None takes any shape, an entry None any length. The InputError names
     ``field_name``. The one check of numeric input arrays (shapes, poses, points, targets).
     """
-    if shape is None:
-        wanted = "an array of numbers"
-    elif len(shape) == 1 and shape[0] is not None:
-        wanted = f"a list of {shape[0]} numbers"
-    else:
-        wanted = "an array of numbers of shape (" + ", ".join(
-            "n" if n is None else str(n) for n in shape) + ")"
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(field_name, f"must be {wanted}, got {reprlib.repr(value)}") from None
+        raise InputError(field_name, f"must be {_wanted(shape)}, got "
+                         f"{reprlib.repr(value)}") from None
     if shape is not None and (array.ndim != len(shape) or any(
             n is not None and n != m for n, m in zip(shape, array.shape))):
-        raise InputError(field_name, f"must be {wanted}, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+        raise InputError(field_name, f"must be {_wanted(shape)}, got shape {array.shape}")
+    if not np.isfinite(array).all():
         raise InputError(field_name, f"must be finite, got {reprlib.repr(value)}")
     return array
+
+
+def _wanted(shape):
+    """Say what ``finite_array`` asks for (only when refusing: a plan checks ~15 arrays)."""
+    if shape is None:
+        return "an array of numbers"
+    if len(shape) == 1 and shape[0] is not None:
+        return f"a list of {shape[0]} numbers"
+    return "an array of numbers of shape (" + ", ".join(
+        "n" if n is None else str(n) for n in shape) + ")"
 
 
 def vector(value: ArrayLike, length: int, field_name: str) -> np.ndarray:
@@ -94,7 +98,8 @@ def _xyz(points):
 
 def _unit_rows(vectors, fallback):
     """Rows scaled to unit length; zero rows (no preferred direction) become ``fallback``."""
-    norms = np.linalg.norm(vectors, axis=1, keepdims=True)
+    # Not np.linalg.norm: on a grasp's few rows its call overhead is most of the time.
+    norms = np.sqrt((vectors * vectors).sum(axis=1, keepdims=True))
     safe = np.where(norms > 0, norms, 1.0)
     return np.where(norms > 0, vectors / safe, fallback)
 
