@@ -364,7 +364,7 @@ def test_a_looser_first_relaxation_is_solved_again_only_where_iterations_follow(
     x = program.new_variables(3, "x")
     program.add_equality_constraint([dot(x, x) - 1.0, x[0] * x[1] - 0.3, x[1] * x[2] - 0.3,
                                      x[0] * x[2] - 0.3])
-    stalling = dict(stall_iterations=1, restart_floor=0.0, max_iterations=12)
+    stalling = {"stall_iterations": 1, "restart_floor": 0.0, "max_iterations": 12}
     for options in (replace(loose, **stalling), SequentialSdpOptions(**stalling)):
         relaxation = SemidefiniteRelaxation(program)
         calls = logged_solves(relaxation)
