@@ -101,7 +101,10 @@ def test_nonlinear_cones_end_above_the_best_pyramid_grasp_with_the_bound_below()
     assert BEST_Q1 <= data["q1"] <= data["q1_upper"] < 1.02 * data["q1"]
     assert 0 < data["q1_lower_bound"] < data["q1"]
     assert data["q1_lower_bound"] > 0.9 * BEST_Q1
-    assert all(0 < entry["lower_bound"] <= entry["q1"] for entry in data["history"])
+    # Sound at every entry; positive after the start (a poor start's SOS bound, seed 0's
+    # Q1 0.018 grasp, is -0.03: sound but vacuous).
+    assert all(entry["lower_bound"] <= entry["q1"] for entry in data["history"])
+    assert all(entry["lower_bound"] > 0 for entry in data["history"][1:])
     # The start, valued twice (the plan's check, the search's, from inputs that differ by
     # rounding): both sound lower bounds, whose cut rays come from the same loop of cuts
     # (a round-off apart unless a tie between facets is broken the other way).
