@@ -264,7 +264,12 @@ def _nearest_near_ellipsoid(axes, points, steps=6):
         for _ in range(steps):
             terms = (axes * p / (squares + t[:, None])) ** 2
             slope = -2.0 * np.sum(terms / (squares + t[:, None]), axis=1)
-            t = t - (np.sum(terms, axis=1) - 1.0) / slope
+            update = (np.sum(terms, axis=1) - 1.0) / slope
+            t = t - update
+            # Steps at round-off change nothing: a contact's 1e-8 is there after 3 of 6
+            # (a nan or inf step is no reason to stop: max keeps it).
+            if np.abs(update).max() <= 1e-15 * squares.min():
+                break
         nearest = np.sign(points) * squares * p / (squares + t[:, None])
         bad = ~(np.abs(t) < 1e-3 * squares.min()) \
             | ~(np.abs(np.sum((nearest / axes) ** 2, axis=1) - 1.0) < 1e-14)
