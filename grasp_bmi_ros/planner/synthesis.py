@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from ..bmi import BmiResult, SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
+from ..bmi.polynomial import QuadraticRows
 from ..grasp.facet_pins import pin_to_facets
 from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
 from ..grasp.force_closure import (CIRCUMSCRIBING, force_closure_program, proved_infeasible,
@@ -273,6 +274,21 @@ class _Structure:
     posture: PostureVariables | None = None
     posture_check: PostureCheck | None = None
     collisions: CollisionCheck | None = None
+    # The grasp's points, axes and forces as one QuadraticRows (``_grasp_arrays``).
+    grasp_rows: QuadraticRows | None = None
+
+
+def _grasp_arrays(structure, x):
+    """Return the grasp's points, axes and forces at x, each (n, 3).
+
+    Their terms gathered once per structure: one evaluation instead of three walks over
+    every term of every polynomial (``evaluate``).
+    """
+    grasp = structure.grasp
+    if structure.grasp_rows is None:
+        structure.grasp_rows = QuadraticRows(
+            list(np.concatenate([grasp.points, grasp.axes, grasp.forces]).flat))
+    return structure.grasp_rows(x).reshape(3, len(grasp.points), 3)
 
 
 def _build(problem, pairs=None, facets=None):
@@ -450,9 +466,8 @@ def _accept(problem, structure, x, result):
     # the world is this problem's.
     frame = UnitFrame(problem.object.shape, problem.object.pose)
     grasp = structure.grasp
-    points = evaluate(grasp.points, x)
+    points, axes, forces = _grasp_arrays(structure, x)
     projected, normals = structure.shape.project(points)
-    axes = evaluate(grasp.axes, x)
     # An ellipsoid's circular cones hold only the normals' directions (add_grasp_variables).
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
@@ -469,8 +484,7 @@ def _accept(problem, structure, x, result):
         edges = list(edges_about_all(
             evaluate([cone.quaternion for cone in grasp.cones], x), normals, base))
     torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x)
-    world = frame.contacts_to_world(Contacts(projected, normals, evaluate(grasp.forces, x),
-                                             edges, torsions))
+    world = frame.contacts_to_world(Contacts(projected, normals, forces, edges, torsions))
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
