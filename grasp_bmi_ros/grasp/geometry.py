@@ -133,15 +133,8 @@ class Pose:
     @functools.cached_property
     def rotation(self):
         """Return the 3x3 rotation matrix taking local vectors to world vectors."""
-        # Once per pose (it is frozen): a plan maps points and vectors 6-10 times. The
-        # unit quaternion's matrix written out: scipy's Rotation takes 3x as long.
-        x, y, z, w = self.orientation.tolist()
-        return _read_only([[1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w),
-                            2.0 * (x * z + y * w)],
-                           [2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z),
-                            2.0 * (y * z - x * w)],
-                           [2.0 * (x * z - y * w), 2.0 * (y * z + x * w),
-                            1.0 - 2.0 * (x * x + y * y)]])
+        # Once per pose (it is frozen): a plan maps points and vectors 6-10 times.
+        return _read_only(Rotation.from_quat(self.orientation).as_matrix())
 
     def to_world(self, points_local):
         """World coordinates of local points, (3,) or (n, 3)."""
