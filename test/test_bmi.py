@@ -1,5 +1,7 @@
 """The BMI engine on small problems with known answers (no grasps involved)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import worst_violation
@@ -333,6 +335,49 @@ def test_infeasibility_within_the_loose_tolerance_is_still_proved():
     assert result.status == "infeasible" and result.infeasibility_certified
 
 
+def logged_solves(relaxation):
+    """Return the list that every later solve of ``relaxation`` appends its tolerance to."""
+    calls = []
+    solve = relaxation.solve
+
+    def logged(q, tolerance=None, should_stop=None):
+        calls.append(tolerance)
+        return solve(q, tolerance, should_stop)
+
+    relaxation.solve = logged
+    return calls
+
+
+def test_a_looser_first_relaxation_is_solved_again_only_where_iterations_follow():
+    loose = SequentialSdpOptions(first_relaxation_tolerance=3e-3)
+    assert loose.first_relaxation_tolerance > loose.iteration_start_tolerance
+    # Polished from the loose first relaxation: one SDP.
+    program, _ = circle_program(0.4)
+    relaxation = SemidefiniteRelaxation(program)
+    calls = logged_solves(relaxation)
+    result = solve_bmi(relaxation, loose)
+    assert result.polished and calls == [loose.first_relaxation_tolerance]
+    # x on the unit sphere with every x_i x_j = 0.3 (no solution: 1/3 at best): Algorithm 1
+    # iterates and restarts, from the first relaxation solved again, once; with the
+    # default first relaxation (not looser), from it.
+    program = BilinearProgram()
+    x = program.new_variables(3, "x")
+    program.add_equality_constraint([dot(x, x) - 1.0, x[0] * x[1] - 0.3, x[1] * x[2] - 0.3,
+                                     x[0] * x[2] - 0.3])
+    stalling = {"stall_iterations": 1, "restart_floor": 0.0, "max_iterations": 12}
+    for options in (replace(loose, **stalling), SequentialSdpOptions(**stalling)):
+        relaxation = SemidefiniteRelaxation(program)
+        calls = logged_solves(relaxation)
+        result = solve_bmi(relaxation, options)
+        assert result.status == "not_converged" and result.restarts >= 2
+        looser = options.first_relaxation_tolerance > options.iteration_start_tolerance
+        assert calls[:2] == [options.first_relaxation_tolerance,
+                             options.iteration_start_tolerance if looser
+                             else options.intermediate_tolerance]
+        # Once either way: the solve again, or the default's first.
+        assert calls.count(options.iteration_start_tolerance) == 1
+
+
 def test_a_loose_solve_that_fails_is_solved_again_tightly():
     program, _ = circle_program(0.6)
     relaxation = SemidefiniteRelaxation(program)
@@ -422,7 +467,7 @@ def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch)
     relaxation = SemidefiniteRelaxation(program)
     start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
     polisher = Polisher(program)
-    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, values=None: x)
+    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, linear: x)
     qps = []
     step = Polisher._step
     monkeypatch.setattr(Polisher, "_step", lambda *args: qps.append(1) or step(*args))
@@ -472,8 +517,10 @@ def test_draws_about_a_relaxation_point_have_its_moments():
     z = relaxation.solve(relaxation.trace_cost()).z
     rng = np.random.default_rng(0)
     draws = np.array([relaxation.draw_variables(z, rng) for _ in range(20000)])
-    for k, members in enumerate(relaxation.components):
-        mean, second = relaxation.component_moments(z, k)
+    for members in relaxation.components:
+        mean = z[members]
+        second = np.array([[z[relaxation.lifted_column(i, j)] for j in members]
+                           for i in members])
         spread = second - np.outer(mean, mean)
         # A real spread, and means that X_k alone would not give.
         assert np.abs(spread).max() > 0.05 and np.abs(mean).max() > 0.3

@@ -19,7 +19,8 @@ most polishes fail, the next waits for the rank gap to halve (``polish_backoff``
 
 Without a cost, the SDPs whose points only seed a polish or the next step (the first
 relaxation too, unless ``loose_first_relaxation`` is off) are solved to
-``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``). A loose
+``intermediate_tolerance`` (the first to ``first_relaxation_tolerance``, and where its
+polish does not end the run, again to ``iteration_start_tolerance``). A loose
 solve's word is never final: one that fails, or is infeasible without a certificate that
 verifies, is solved again tightly, and a run that ends without converging from a loose
 first relaxation solves it tightly once more, so that an infeasibility within the loose
@@ -99,8 +100,17 @@ class SequentialSdpOptions:
     # converges, SDPs per plan on the cube and the mesh 1.28 and 1.20 -> 1.17 and 1.17 (64
     # seeds; over 16 the mesh 1.12 -> 1.19, the cube 1.06 -> 1.00), 248 SDPs instead of
     # 264 on 128 plans of the Fig. 10-12 polyhedra, 193 instead of 359 on 8 of the torus
-    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point).
+    # mesh (test_surfaces). 1e-3 failed the torus' seed 0 (restarts about a cruder point),
+    # hence iteration_start_tolerance below: a looser first relaxation (the planner's on
+    # smooth objects) seeds only the first polish.
     first_relaxation_tolerance: float = 3e-4
+    # Feasibility only: where the first polish does not end the run, a first relaxation
+    # looser than this is solved again to it, and Algorithm 1 linearises and restarts about
+    # that point, as from a first relaxation of this tolerance. Measured with a 3e-3 first
+    # relaxation on the torus (config/torus.yaml, seeds 0-7): the same SDPs as 3e-4 plus
+    # this one per attempt; linearised and restarted about the 3e-3 point instead, 509
+    # SDPs instead of 416 (seed 0: 62 instead of 22).
+    iteration_start_tolerance: float = 3e-4
     # Feasibility only: the first relaxation loose too (first_relaxation_tolerance). Off
     # for grasp postures, which linearise at the first relaxation's x_k itself and
     # restart from its moments: measured, a loose one there turned
@@ -239,6 +249,11 @@ class _Run:
         if not self.has_cost and self._rank_gap(first.z) <= self.options.polish_gap \
                 and self._polish(first.z, self.options.polish_draws, first=True):
             return result
+        if loose_first and self.options.first_relaxation_tolerance \
+                > self.options.iteration_start_tolerance:
+            first = self._call(first_cost, self.options.iteration_start_tolerance)
+            if first is None or first.status != Status.FEASIBLE:
+                return self._finish_first(first)
         if self.options.start is None:
             x_lin = self._linearization_point(first.z, self.options.randomize_every_step)
         else:

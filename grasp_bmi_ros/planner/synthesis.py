@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from ..bmi import BmiResult, SemidefiniteRelaxation, SequentialSdpOptions, evaluate, solve_bmi
 from ..bmi.linearization import carry_over
+from ..bmi.polynomial import QuadraticRows
 from ..grasp.facet_pins import pin_to_facets
 from ..grasp.collision import BehindFace, CollisionCheck, CollisionModel, SelfSeparation
 from ..grasp.force_closure import (CIRCUMSCRIBING, force_closure_program, proved_infeasible,
@@ -41,6 +42,14 @@ if TYPE_CHECKING:  # names used in annotations only
 
 # A converged point must lie this close (unit-size frame) to the admissible region.
 REGION_TOLERANCE = 1e-3
+# The first relaxation's tolerance on smooth objects (no facets), whose first polish
+# ends the plan: measured on the peers' sphere, ellipsoid and cylinder (64 seeds each),
+# every plan converged from it with one SDP at 3e-3 as at 3e-4, and that SDP took one
+# interior-point iteration fewer (3 instead of 4, 4 instead of 5 and 5). On the cube
+# and the mesh one first polish in six fails, and the solve again to
+# iteration_start_tolerance it then needs (SDPs per plan 1.17 -> 1.34 on the cube) costs
+# more than the iteration saves: they keep the default.
+SMOOTH_FIRST_RELAXATION_TOLERANCE = 3e-3
 
 
 class GraspPlanner:
@@ -96,6 +105,9 @@ class GraspPlanner:
             # converges warm with them). The builds stay cached.
             structure_key = _structure_key(problem) + (facets,)  # every vertex and facet
             pairs = dict(self._faces.get(structure_key, {}))
+            # The circumscribing proof depends on the problem alone, not on the attempt's
+            # seed: solved at most once per call (``_through_circular_cones``).
+            proofs = []
             while attempt < problem.attempts:
                 build_start = time.perf_counter()
                 structure = self._structure(problem, pairs, structure_key, facets)
@@ -109,9 +121,11 @@ class GraspPlanner:
                                                randomize_every_step=problem.robot is None,
                                                loose_first_relaxation=problem.robot is None,
                                                start=warm)
+                if not faceted:
+                    options.first_relaxation_tolerance = SMOOTH_FIRST_RELAXATION_TOLERANCE
                 near = None
                 if self._through_circular_cones(problem, structure, options, reporter,
-                                                should_stop, result, facets):
+                                                should_stop, result, facets, proofs):
                     break
                 # A polished point ends Algorithm 1 only once it passes _accept.
                 bmi = solve_bmi(structure.relaxation, options, reporter, should_stop,
@@ -151,7 +165,7 @@ class GraspPlanner:
         return result
 
     def _through_circular_cones(self, problem, structure, options, reporter, should_stop,
-                                result, facets=None):
+                                result, facets, proofs):
         """Plan a linearized-cone problem on circular cones first; True if that ended it.
 
         Measured (peers' problems, 4-edge pyramids): an SDP of the circular-cone program
@@ -162,7 +176,9 @@ class GraspPlanner:
         pyramids), the relaxation with the circular cones of mu itself, which do, is
         solved: its verified Farkas certificate is a proof for the pyramids. Any other
         outcome falls through to Algorithm 1 on the linearized program, exactly as
-        without this step. True also when cancelled.
+        without this step. True also when cancelled. ``proofs``: the call's list of
+        circumscribing proofs, empty until the first is solved, which later attempts
+        reuse.
         """
         if structure.posture is not None or problem.cone != "linearized" \
                 or problem.friction_coefficient <= 0:
@@ -180,7 +196,9 @@ class GraspPlanner:
                         lambda x: _accept(problem, structure, pyramids(x), result))
         reporter.absorb(bmi)
         if bmi.status == Status.INFEASIBLE:
-            bmi = self._circumscribing_proof(problem, should_stop, result, facets)
+            if not proofs:
+                proofs.append(self._circumscribing_proof(problem, should_stop, result, facets))
+            bmi = proofs[0]
             if bmi.infeasibility_certified:
                 _report_infeasible(result, bmi, problem, structure, circumscribing=True)
                 return True
@@ -256,6 +274,21 @@ class _Structure:
     posture: PostureVariables | None = None
     posture_check: PostureCheck | None = None
     collisions: CollisionCheck | None = None
+    # The grasp's points, axes and forces as one QuadraticRows (``_grasp_arrays``).
+    grasp_rows: QuadraticRows | None = None
+
+
+def _grasp_arrays(structure, x):
+    """Return the grasp's points, axes and forces at x, each (n, 3).
+
+    Their terms gathered once per structure: one evaluation instead of three walks over
+    every term of every polynomial (``evaluate``).
+    """
+    grasp = structure.grasp
+    if structure.grasp_rows is None:
+        structure.grasp_rows = QuadraticRows(
+            list(np.concatenate([grasp.points, grasp.axes, grasp.forces]).flat))
+    return structure.grasp_rows(x).reshape(3, len(grasp.points), 3)
 
 
 def _build(problem, pairs=None, facets=None):
@@ -327,8 +360,12 @@ def _structure_key(problem):
     object), and so does the robot.
     """
     shape = problem.object.shape
-    numbers = np.fromiter(_shape_numbers(shape), float) / shape.size
-    geometry = tuple(np.round(numbers, 12))
+    numbers = np.concatenate([np.zeros(0)] + [np.ravel(part) for part in _shape_numbers(shape)])
+    numbers /= shape.size
+    # bytes, not a tuple of floats: bytes cache their hash, so the lookups of one plan
+    # (every attempt, the circular and circumscribing builds) do not hash a mesh's
+    # thousands of numbers again each time. + 0.0 makes -0.0 the same key as 0.0.
+    geometry = (np.round(numbers, 12) + 0.0).tobytes()
     key = (type(shape).__name__, geometry, getattr(shape, "facet_shrink", None),
            problem.contacts, problem.friction_coefficient,
            problem.cone, problem.cone_edges if problem.cone == "linearized" else 0,
@@ -348,15 +385,15 @@ def _structure_key(problem):
 
 
 def _shape_numbers(shape):
-    """Yield the shape's numbers about its centre (a polyhedron's vertices from it)."""
+    """Yield arrays of the shape's numbers about its centre (a polyhedron's vertices from it)."""
     for name in ("radius", "semi_axes", "height"):
         if hasattr(shape, name):
-            yield from np.ravel(getattr(shape, name))
+            yield np.asarray(getattr(shape, name), dtype=float)
     if hasattr(shape, "vertices"):
-        yield from np.ravel(shape.vertices - shape.center)
+        yield shape.vertices - shape.center
     # A mesh's or cloud's admissible polygons are not a function of its vertices.
     for facet in getattr(shape, "facets", ()) if hasattr(shape, "surface_deviation") else ():
-        yield from np.ravel(facet.shrunk_polygon - shape.center)
+        yield facet.shrunk_polygon - shape.center
 
 
 def new_result(problem: Problem) -> GraspResult:
@@ -429,9 +466,8 @@ def _accept(problem, structure, x, result):
     # the world is this problem's.
     frame = UnitFrame(problem.object.shape, problem.object.pose)
     grasp = structure.grasp
-    points = evaluate(grasp.points, x)
+    points, axes, forces = _grasp_arrays(structure, x)
     projected, normals = structure.shape.project(points)
-    axes = evaluate(grasp.axes, x)
     # An ellipsoid's circular cones hold only the normals' directions (add_grasp_variables).
     axes = axes / np.linalg.norm(axes, axis=1, keepdims=True)
     off_region = float(np.max(np.linalg.norm(projected - points, axis=1)))
@@ -448,8 +484,7 @@ def _accept(problem, structure, x, result):
         edges = list(edges_about_all(
             evaluate([cone.quaternion for cone in grasp.cones], x), normals, base))
     torsions = None if grasp.torsions is None else evaluate(grasp.torsions, x)
-    world = frame.contacts_to_world(Contacts(projected, normals, evaluate(grasp.forces, x),
-                                             edges, torsions))
+    world = frame.contacts_to_world(Contacts(projected, normals, forces, edges, torsions))
     links = None
     if structure.posture is not None:
         links = [link for link, _ in structure.posture.faces]
