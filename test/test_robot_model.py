@@ -206,6 +206,12 @@ BAD_LIMIT = _broken('lower="-0.1" upper="0.3"', 'lower="0.3" upper="-0.1"')
 ZERO_AXIS = _broken('<axis xyz="0 0.6 -0.8"/>', '<axis xyz="0 0 0"/>')
 GHOST_LINK = _broken('<parent link="b"/>', '<parent link="ghost"/>')
 TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
+# What a ROS package's *.urdf.xacro looks like before xacro expands it: read as URDF it
+# was a robot of one link, and the error was about the contact link, not the file.
+XACRO_MACRO = """<robot name="g" xmlns:xacro="http://www.ros.org/wiki/xacro"><link name="world"/>
+<xacro:include filename="$(find g)/urdf/g_macro.xacro"/><xacro:g parent="world"/></robot>"""
+XACRO_ARGS = """<robot name="g"><link name="base"/>
+<link name="${side}_finger"/></robot>"""
 
 
 @pytest.mark.parametrize("source, base_link, field, words", [
@@ -224,6 +230,8 @@ TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
     (BAD_LIMIT, None, "robot.urdf", "lower limit"),
     (ZERO_AXIS, None, "robot.urdf", "bad axis"),
     (GHOST_LINK, None, "robot.urdf", "unknown link 'ghost'"),
+    (XACRO_MACRO, None, "robot.urdf", "unexpanded xacro (<xacro:include> at line 2)"),
+    (XACRO_ARGS, None, "robot.urdf", "unexpanded xacro ('${side}_finger' at line 2)"),
 ])
 def test_bad_urdf_is_refused(source, base_link, field, words):
     with pytest.raises(InputError) as caught:

@@ -322,6 +322,7 @@ def _parse(xml, meshes):
         raise InputError("robot.urdf", f"not well-formed XML: {error}") from error
     if root.tag != "robot":
         raise InputError("robot.urdf", f"root element is <{root.tag}>, not <robot>")
+    _refuse_xacro(root)
     try:
         # No scene graph yet: yourdfpy's base-link search crashes on kinematic loops.
         # A non-finite origin warns in yourdfpy's transforms; _joint_record refuses it.
@@ -331,6 +332,28 @@ def _parse(xml, meshes):
     except (KeyError, AttributeError, TypeError, ValueError) as error:
         reason = f"not a valid URDF: {type(error).__name__}: {error}"
         raise InputError("robot.urdf", reason) from error
+
+
+def _refuse_xacro(root):
+    """Refuse an unexpanded xacro file, which yourdfpy would read as a robot of no links.
+
+    A xacro macro file (say robotiq_2f_85_gripper.urdf.xacro) is a <robot> whose links
+    sit inside <xacro:...> elements; read as URDF it has only its literal links, and the
+    error was then about an unknown contact link, not about the file.
+    """
+    for element in root.iter():
+        if not isinstance(element.tag, str):  # comments, processing instructions
+            continue
+        if element.tag.startswith("{") and element.tag[1:].split("}")[0].endswith("/xacro"):
+            name = element.tag.split("}")[1]
+            raise InputError("robot.urdf", f"unexpanded xacro (<xacro:{name}> at line "
+                                           f"{element.sourceline}): expand it first, "
+                                           f"xacro FILE > robot.urdf")
+        for value in element.attrib.values():
+            if "${" in value or "$(" in value:
+                raise InputError("robot.urdf", f"unexpanded xacro ({value!r} at line "
+                                               f"{element.sourceline}): expand it first, "
+                                               f"xacro FILE > robot.urdf")
 
 
 def _tree(robot, base_link):
