@@ -197,6 +197,22 @@ def test_point_files_of_every_format_read_the_same_points(tmp_path, name):
     np.testing.assert_allclose(read_points(path), points, atol=1e-6)
 
 
+@pytest.mark.parametrize("name, header, delimiter, order", [
+    ("h.csv", "x,y,z", ",", [0, 1, 2]),
+    ("cc.txt", "//X,Y,Z,R,G,B", ",", [0, 1, 2]),
+    ("i.csv", "intensity;z;x;y", ";", [2, 3, 1]),
+    ("s.xyz", "# x y z", " ", [0, 1, 2]),
+    ("n.csv", "", ";", [0, 1, 2]),
+])
+def test_text_clouds_with_headers_and_delimiters(tmp_path, name, header, delimiter, order):
+    # Exported clouds (pandas, CloudCompare, European CSV) were refused: "could not
+    # convert string 'x' to float64".
+    table = np.random.default_rng(1).normal(size=(40, 6 if "R" in header else 4))
+    path = tmp_path / name
+    np.savetxt(path, table, delimiter=delimiter, header=header, comments="")
+    np.testing.assert_allclose(read_points(path), table[:, order], atol=1e-12)
+
+
 def test_cloud_file_is_grasped(tmp_path):
     points = trimesh.sample.sample_surface(trimesh.creation.box(extents=[0.06, 0.04, 0.03]),
                                            5000, seed=0)[0]

@@ -23,9 +23,7 @@ def read_points(path, field="object.points_file"):
 
             points = np.asarray(trimesh.load(path).vertices)
         elif suffix in (".xyz", ".csv", ".txt"):
-            text = path.read_text()
-            delimiter = "," if "," in text.split("\n", 1)[0] else None
-            points = np.loadtxt(path, delimiter=delimiter, ndmin=2)[:, :3]
+            points = _read_table(path.read_text())
         else:
             raise InputError(field, f"unknown point format {suffix!r} "
                              "(use .ply, .pcd, .xyz, .csv, .txt or .npy)")
@@ -37,6 +35,29 @@ def read_points(path, field="object.points_file"):
     if points.ndim != 2 or points.shape[1] < 3:
         raise InputError(field, f"{path} must hold (n, 3) points, got shape {points.shape}")
     return points[:, :3].astype(float)
+
+
+def _read_table(text):
+    """x, y, z columns of a text table: delimiter ',', ';' or blanks, optional header line.
+
+    Exported clouds often start with a header (pandas' "x,y,z", CloudCompare's "//X,Y,Z",
+    "intensity,x,y,z"), which numpy refused as a number: its x, y, z names pick the
+    columns; a table without them has x, y, z first.
+    """
+    lines = text.splitlines()
+    start = next((i for i, line in enumerate(lines) if line.strip()), len(lines))
+    first = lines[start] if start < len(lines) else ""
+    delimiter = next((d for d in (",", ";") if d in first), None)
+    names = [word.strip().lower() for word in first.lstrip("/# ").split(delimiter)]
+    columns = [0, 1, 2]
+    try:
+        [float(name) for name in names]
+    except ValueError:  # a header line
+        start += 1
+        if {"x", "y", "z"} <= set(names):
+            columns = [names.index(axis) for axis in "xyz"]
+    table = np.loadtxt(lines[start:], delimiter=delimiter, ndmin=2)
+    return table[:, columns] if table.shape[1] > max(columns) else table
 
 
 def _read_pcd(data):
