@@ -51,7 +51,7 @@ def _read_table(text):
     names = [word.strip().lower() for word in first.lstrip("/# ").split(delimiter)]
     columns = [0, 1, 2]
     try:
-        [float(name) for name in names]
+        [float(name) for name in names if name]
     except ValueError:  # a header line
         start += 1
         if {"x", "y", "z"} <= set(names):
