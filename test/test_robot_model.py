@@ -240,6 +240,15 @@ def test_bad_urdf_is_refused(source, base_link, field, words):
     assert words in caught.value.reason
 
 
+def test_expanded_xacro_output_loads():
+    # xacro keeps the namespace declaration and the comments with ${...} (the Allegro
+    # hand's URDF has both): only unexpanded elements and attributes are refused.
+    text = SKEW_URDF.replace("<robot ", '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" ', 1)
+    text = text.replace("</robot>", "<!-- <box size='${links_x} 1 1'/> --></robot>")
+    assert "xmlns:xacro" in text and "${links_x}" in text
+    assert load_robot(text).link_names == load_robot(SKEW_URDF).link_names
+
+
 def test_mimic_outside_the_chosen_subtree_is_ignored():
     assert load_robot(MIMIC, base_link="b").movable_joints == ["slide"]
 
