@@ -244,8 +244,9 @@ def test_expanded_xacro_output_loads():
     # xacro keeps the namespace declaration and the comments with ${...} (the Allegro
     # hand's URDF has both): only unexpanded elements and attributes are refused.
     text = SKEW_URDF.replace("<robot ", '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" ', 1)
-    text = text.replace("</robot>", "<!-- <box size='${links_x} 1 1'/> --></robot>")
-    assert "xmlns:xacro" in text and "${links_x}" in text
+    text = text.replace("</robot>", "<!-- <box size='${links_x} 1 1'/> --><gazebo><plugin "
+                                    "filename='$(find g)/lib.so'/></gazebo></robot>")
+    assert "xmlns:xacro" in text and "${links_x}" in text and "$(find" in text
     assert load_robot(text).link_names == load_robot(SKEW_URDF).link_names
 
 

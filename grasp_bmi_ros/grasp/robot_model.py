@@ -335,25 +335,29 @@ def _parse(xml, meshes):
 
 
 def _refuse_xacro(root):
-    """Refuse an unexpanded xacro file, which yourdfpy would read as a robot of no links.
+    """Refuse an unexpanded xacro file, which yourdfpy reads as its literal links only.
 
     A xacro macro file (say robotiq_2f_85_gripper.urdf.xacro) is a <robot> whose links
-    sit inside <xacro:...> elements; read as URDF it has only its literal links, and the
-    error was then about an unknown contact link, not about the file.
+    sit inside <xacro:...> elements; read as URDF it had none of them, and the error was
+    then about an unknown contact link, not about the file. ${...} and $(...) count only
+    in the links and joints: a <gazebo> or <ros2_control> attribute is not read.
     """
     for element in root.iter():
-        if not isinstance(element.tag, str):  # comments, processing instructions
-            continue
-        if element.tag.startswith("{") and element.tag[1:].split("}")[0].endswith("/xacro"):
-            name = element.tag.split("}")[1]
-            raise InputError("robot.urdf", f"unexpanded xacro (<xacro:{name}> at line "
+        if isinstance(element.tag, str) and element.tag.startswith("{") \
+                and element.tag[1:].split("}")[0].endswith("/xacro"):
+            raise InputError("robot.urdf", f"unexpanded xacro (<xacro:"
+                                           f"{element.tag.split('}')[1]}> at line "
                                            f"{element.sourceline}): expand it first, "
                                            f"xacro FILE > robot.urdf")
-        for value in element.attrib.values():
-            if "${" in value or "$(" in value:
-                raise InputError("robot.urdf", f"unexpanded xacro ({value!r} at line "
-                                               f"{element.sourceline}): expand it first, "
-                                               f"xacro FILE > robot.urdf")
+    for part in root:
+        if part.tag not in ("link", "joint"):
+            continue
+        for element in part.iter():
+            for value in element.attrib.values():
+                if "${" in value or "$(" in value:
+                    raise InputError("robot.urdf", f"unexpanded xacro ({value!r} at line "
+                                                   f"{element.sourceline}): expand it "
+                                                   f"first, xacro FILE > robot.urdf")
 
 
 def _tree(robot, base_link):
