@@ -206,6 +206,12 @@ BAD_LIMIT = _broken('lower="-0.1" upper="0.3"', 'lower="0.3" upper="-0.1"')
 ZERO_AXIS = _broken('<axis xyz="0 0.6 -0.8"/>', '<axis xyz="0 0 0"/>')
 GHOST_LINK = _broken('<parent link="b"/>', '<parent link="ghost"/>')
 TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
+# What a ROS package's *.urdf.xacro looks like before xacro expands it: read as URDF it
+# was a robot of one link, and the error was about the contact link, not the file.
+XACRO_MACRO = """<robot name="g" xmlns:xacro="http://www.ros.org/wiki/xacro"><link name="world"/>
+<xacro:include filename="$(find g)/urdf/g_macro.xacro"/><xacro:g parent="world"/></robot>"""
+XACRO_ARGS = """<robot name="g"><link name="base"/>
+<link name="${side}_finger"/></robot>"""
 
 
 @pytest.mark.parametrize("source, base_link, field, words", [
@@ -224,12 +230,24 @@ TWO_ROOTS = _broken('<link name="e"/>', '<link name="e"/><link name="lonely"/>')
     (BAD_LIMIT, None, "robot.urdf", "lower limit"),
     (ZERO_AXIS, None, "robot.urdf", "bad axis"),
     (GHOST_LINK, None, "robot.urdf", "unknown link 'ghost'"),
+    (XACRO_MACRO, None, "robot.urdf", "unexpanded xacro (<xacro:include> at line 2)"),
+    (XACRO_ARGS, None, "robot.urdf", "unexpanded xacro ('${side}_finger' at line 2)"),
 ])
 def test_bad_urdf_is_refused(source, base_link, field, words):
     with pytest.raises(InputError) as caught:
         load_robot(source, base_link=base_link)
     assert caught.value.field == field
     assert words in caught.value.reason
+
+
+def test_expanded_xacro_output_loads():
+    # xacro keeps the namespace declaration and the comments with ${...} (the Allegro
+    # hand's URDF has both): only unexpanded elements and attributes are refused.
+    text = SKEW_URDF.replace("<robot ", '<robot xmlns:xacro="http://www.ros.org/wiki/xacro" ', 1)
+    text = text.replace("</robot>", "<!-- <box size='${links_x} 1 1'/> --><gazebo><plugin "
+                                    "filename='$(find g)/lib.so'/></gazebo></robot>")
+    assert "xmlns:xacro" in text and "${links_x}" in text and "$(find" in text
+    assert load_robot(text).link_names == load_robot(SKEW_URDF).link_names
 
 
 def test_mimic_outside_the_chosen_subtree_is_ignored():
