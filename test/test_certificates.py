@@ -13,7 +13,9 @@ from grasp_bmi_ros.grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, 
 from grasp_bmi_ros.grasp.quality import verify_force_closure
 from grasp_bmi_ros.grasp.unit_frame import Contacts, UnitFrame
 from grasp_bmi_ros.planner import GraspPlanner, load_problem, problem_from_dict
-from grasp_bmi_ros.planner.synthesis import _report_infeasible, new_result
+from grasp_bmi_ros.grasp.mesh_surface import mesh_surface
+from grasp_bmi_ros.grasp.point_cloud import point_cloud_surface
+from grasp_bmi_ros.planner.synthesis import _report_infeasible, new_result, proof_for_object
 from grasp_bmi_ros.plotting import _title
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -162,6 +164,39 @@ def test_a_farkas_certificate_claims_only_eq_8a():
     assert 0.0875**2 * 0.995 <= values[1] <= values[2] <= (0.0035**2 + 0.0875**2) * 1.005
     assert "about local axis [0.0, 0.0, 1.0]" in message
     assert "not ruled out" in message
+
+
+def _certified(shape):
+    result = SimpleNamespace(status="infeasible", message="the rank relaxation is infeasible")
+    proof_for_object(result, shape)
+    return result
+
+
+def test_a_certificate_on_part_of_a_surface_is_no_proof_for_the_object():
+    box = trimesh.creation.box((0.1, 0.06, 0.04))
+    ring = trimesh.creation.annulus(0.018, 0.03, 0.02, sections=32)
+    # A convex mesh's regions are its facets shrunk, as a polyhedron's: the proof stands.
+    for shape in (mesh_surface(box.vertices, box.faces), Polyhedron(CUBE)):
+        assert getattr(shape, "incomplete", "") == ""
+        assert _certified(shape).status == "infeasible"
+    # The ring's hole leaves its top and bottom facets only in part, its inner wall none;
+    # a tessellated sphere keeps 64 of its 320 facets; a cloud's regions stop a cell
+    # short of every edge.
+    sphere = trimesh.creation.icosphere(2, 0.05)
+    cloud = point_cloud_surface(box.sample(20000, seed=1), noise=1e-4)
+    for shape, words in ((mesh_surface(ring.vertices, ring.faces), "32 of the surface's 34 "
+                          "hull facets whole and 2 in part"),
+                         (mesh_surface(sphere.vertices, sphere.faces), "64 of the surface's "
+                          "320 hull facets whole"),
+                         (cloud, "whole and 6 in part")):
+        result = _certified(shape)
+        assert result.status == "not_converged"
+        assert result.message.startswith("the rank relaxation is infeasible; that is no "
+                                         "proof for the object itself: ")
+        assert words in result.message, result.message
+    assert "are 0 of the surface's" in _certified(cloud).message
+    # Moved and scaled, the surface says the same.
+    assert mesh_surface(ring.vertices, ring.faces).scaled(2).translated([1, 0, 0]).incomplete
 
 
 def test_a_circumscribing_cone_certificate_says_it_covers_the_pyramids():

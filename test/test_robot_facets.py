@@ -160,7 +160,10 @@ def _unpinchable_with_only(monkeypatch, ordered):
 def test_an_assignment_whose_relaxation_fails_is_ruled_out_and_no_more(monkeypatch):
     problem, _ = _unpinchable_with_only(monkeypatch, [(1, 3)])
     result = robot_facets.plan_on_facets(GraspPlanner(), problem)
-    assert result.status == Status.INFEASIBLE, result.message
+    # The assignment is proved; the object, a cloud whose contact regions leave most of
+    # its surface out, is not (synthesis.proof_for_object).
+    assert result.status == Status.NOT_CONVERGED, result.message
+    assert "that is no proof for the object itself: the contact regions are" in result.message
     [tried] = result.facet_assignments
     claim = tried["message"]
     assert tried["status"] == Status.INFEASIBLE and tried["facets"] == [1, 3]

@@ -160,11 +160,13 @@ def test_fitted_sides_off_parallel_leave_the_pads_no_pinch_as_certified(monkeypa
     normals = np.array([facet.normal for facet in fitted.facets])
     assert (normals @ normals.T).min() == pytest.approx(-1.0, abs=1e-12)
     # As fitted, they are not: the relaxation, the pads' constraints with it, is
-    # infeasible, and the message says that it is about these fingers.
+    # infeasible, and the message says that it is about these fingers and the cloud's
+    # contact regions, which leave part of its surface out: no proof for the object.
     monkeypatch.setattr(point_cloud, "_aligned", lambda planes, band, size, center: planes)
     result = plan(load_problem(PROBLEM))
-    assert result.status == "infeasible"
+    assert result.status == "not_converged"
     assert "each on its robot.contact_faces entry" in result.message
+    assert "that is no proof for the object itself" in result.message
 
 
 @pytest.mark.parametrize("yaw, seed", [(0.0, 1), (75.0, 3)])

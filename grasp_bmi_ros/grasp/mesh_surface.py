@@ -113,7 +113,7 @@ def mesh_surface(vertices, faces, facet_shrink=0.8, field="object.vertices"):
 
     points = np.unique(np.concatenate([corners[j] for j in chosen]), axis=0)
     return build_surface(MeshSurface, points, cover, shrink, center, size, field,
-                         mesh_vertices=_read_only(vertices),
+                         hull_facets=len(normals), mesh_vertices=_read_only(vertices),
                          mesh_faces=_read_only_int(faces))
 
 

@@ -42,6 +42,10 @@ class FacetedSurface(_FacetRegion):
     ``facets`` (admissible only; ``polygon`` is the covered convex part of the facet),
     ``halfspaces`` of Q, ``shrunk_halfspaces`` of P_s (eq. 17), ``facet_shrink``;
     ``center`` and ``size`` (the bounding-sphere radius of the real surface about it).
+    ``incomplete`` is "" when the admissible polygons are every hull facet whole (a convex
+    surface: then they are its facets shrunk by ``facet_shrink``, as a Polyhedron's), and
+    otherwise says what they leave out: a certificate about them proves nothing for the
+    rest of the surface.
     """
 
     vertices: np.ndarray
@@ -51,6 +55,7 @@ class FacetedSurface(_FacetRegion):
     facet_shrink: float
     center: np.ndarray
     size: float
+    incomplete: str
 
     def _mapped_fields(self, factor, offset):
         """Extra array fields of a subclass, scaled by factor then moved by offset."""
@@ -91,15 +96,17 @@ def shrink_factor(value):
     return shrink
 
 
-def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **extra):
+def build_surface(cls, vertices, cover, facet_shrink, center, size, field, hull_facets=None,
+                  **extra):
     """Q = conv(vertices); keep each facet's covered polygon; return ``cls``.
 
     ``cover(normal, offset, polygon)`` returns the facet's admissible convex polygon (k, 3)
     on its plane, or None. At most MAX_CONTACT_FACETS admissible facets are kept (largest
     and most spread), and Q is then rebuilt on their vertices alone: eq. 16 costs one row
     per vertex, and each kept facet is a facet of the smaller polytope too (its plane
-    supports Q, so the smaller one inside it, which contains the facet). Raises
-    InputError(field) when no facet is admissible.
+    supports Q, so the smaller one inside it, which contains the facet). ``hull_facets``:
+    how many facets the hull of the whole surface has, when ``vertices`` are only some of
+    its points (default: Q's). Raises InputError(field) when no facet is admissible.
     """
     normals, offsets, corners = _hull_planes(vertices)
     found = []
@@ -114,6 +121,7 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **ext
     areas = np.array([_area_3d(admissible) for *_, admissible in found])
     found = [found[k] for k in spread_choice(np.array([f[0] for f in found]), areas,
                                              MAX_CONTACT_FACETS)]
+    incomplete = _left_out(found, len(normals) if hull_facets is None else hull_facets)
     kept = np.unique(np.concatenate([polygon for _, _, polygon, _ in found]), axis=0)
     spread = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False)
     if spread[-1] > 1e-9 * spread[0]:
@@ -129,7 +137,20 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, **ext
     shrunk = np.concatenate([facet.shrunk_polygon for facet in facets])
     return cls(_read_only(kept), tuple(facets), (_read_only(normals), _read_only(offsets)),
                _flat_safe_halfspaces(shrunk), facet_shrink, _read_only(center), float(size),
-               **extra)
+               incomplete, **extra)
+
+
+def _left_out(found, hull_facets):
+    """``FacetedSurface.incomplete`` for the admissible (normal, offset, polygon, region)."""
+    # covered_polygon returns a covered facet's polygon itself: the same area to round-off.
+    whole = sum(_area_3d(region) >= (1 - 1e-9) * _area_3d(polygon)
+                for _, _, polygon, region in found)
+    if whole == hull_facets:
+        return ""
+    return (f"the contact regions are {whole} of the surface's {hull_facets} hull facets "
+            f"whole and {len(found) - whole} in part; the rest of the surface (hull facets "
+            "spanning holes or concavities, the parts of facets it does not cover or a "
+            "cloud does not resolve, facets left out) holds none")
 
 
 def spread_choice(normals, weights, count):

@@ -191,7 +191,7 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
     ``planner``: as for ``synthesis.plan``. ``choice``: ``facet_choice(problem)``, when
     the caller has it (optimize climbs on the same).
     """
-    from .synthesis import new_result, plan  # synthesis imports this to plan on facets
+    from .synthesis import new_result, plan, proof_for_object  # synthesis imports this
 
     start = time.perf_counter()
     if choice is None:
@@ -200,6 +200,7 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
         result = plan(problem, progress, should_stop, planner, facets=())
         result.message = (f"more than {MAX_ORDERED} ordered facet assignments, none "
                           "chosen first: " + result.message)
+        proof_for_object(result, problem.object.shape)
         return result
     # The BMI with eq. 15-17 first, briefly: where it settles (the two-finger pinches of
     # config/arm7_cube_table.yaml and scenario_pinch.yaml, 4-5 SDPs) it is the plan as
@@ -212,6 +213,7 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
             problem.max_iterations, BMI_FIRST_ITERATIONS)), progress, should_stop, planner,
             facets=())
         if first.status in (Status.CONVERGED, Status.INFEASIBLE, Status.CANCELLED):
+            proof_for_object(first, problem.object.shape)
             return first
     pinned = dataclasses.replace(problem, attempts=1,
                                  max_iterations=min(problem.max_iterations,
@@ -258,6 +260,7 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
             else Status.NOT_CONVERGED
     if result.status in (Status.INFEASIBLE, Status.CANCELLED):
         result.forget_grasp()
+    proof_for_object(result, problem.object.shape)
     result.total_seconds = time.perf_counter() - start
     return result
 

@@ -161,6 +161,9 @@ class GraspPlanner:
             self._keep_faces(structure_key, pairs)
         if result.status in (Status.INFEASIBLE, Status.CANCELLED):
             result.forget_grasp()
+        # Pinned, or for robot_facets (()): a proof for those facets, which it weighs.
+        if facets is None:
+            proof_for_object(result, problem.object.shape)
         result.total_seconds = time.perf_counter() - start
         return result
 
@@ -416,6 +419,21 @@ def _collision_note(failures):
     more = f" and {len(failures) - 1} more" if len(failures) > 1 else ""
     return f", solving with rows against the collisions of an earlier posture: " \
         f"{failures[0]}{more}"
+
+
+def proof_for_object(result, shape):
+    """Keep an ``infeasible`` from a certificate only where it covers the whole object.
+
+    The certificate rules out grasps on the admissible polygons. Where a mesh's or a
+    cloud's leave part of its surface out (``FacetedSurface.incomplete``: holes,
+    concavities, unresolved or unchosen facets), that is no proof for the object, whose
+    grasp may lie there: the result is not_converged, its message saying what was proved
+    and what was left out.
+    """
+    left_out = getattr(shape, "incomplete", "")
+    if result.status == Status.INFEASIBLE and left_out:
+        result.status = Status.NOT_CONVERGED
+        result.message += f"; that is no proof for the object itself: {left_out}"
 
 
 def _report_infeasible(result, bmi, problem, structure, circumscribing=False):
