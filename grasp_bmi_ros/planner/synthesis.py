@@ -141,7 +141,9 @@ class GraspPlanner:
                     result.status = Status.NOT_CONVERGED
                     result.message = (f"rank gap trace(X) - x x' {bmi.rank_gap:.3g} after "
                                       f"{len(bmi.rank_gaps)} iterations"
-                                      if bmi.rank_gaps else bmi.solver_status)
+                                      if bmi.rank_gaps else
+                                      f"{problem.solver} stopped on the first relaxation "
+                                      f"without a solution ({bmi.solver_status})")
                     result.message += _collision_note(collided)
                     attempt += 1
                     continue
