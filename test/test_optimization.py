@@ -3,6 +3,7 @@
 import argparse
 import copy
 import dataclasses
+import itertools
 import json
 from pathlib import Path
 
@@ -396,3 +397,25 @@ def test_a_binary_search_without_its_bmi_ends_once_a_climb_leaves_its_grasp(
     assert len({id(e) for e in climbs}) == len(climbs)
     assert len(history) - 1 < 8
     assert result.message.startswith(f"{len(history) - 1} iterations")
+
+
+def test_a_climb_that_learned_collision_planes_is_climbed_again(monkeypatch,
+                                                                short_facet_search):
+    # A robot's climb may learn face planes (hand_posture.separations) and climb otherwise
+    # next time though it left its grasp unmoved: the search goes on. Stood in for here by
+    # a count of planes that grows at every climb.
+    learned, climbs = itertools.count(), []
+    climb = search_module._climb
+
+    def watched(step, evaluation):
+        climbs.append(evaluation)
+        return climb(step, evaluation)
+
+    monkeypatch.setattr(search_module, "_climb", watched)
+    monkeypatch.setattr(search_module, "_separations", lambda search: next(learned))
+    cube = [[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)]
+    problem = problem_from_dict({"object": {"type": "polyhedron", "vertices": cube},
+                                 "contacts": 3, "friction_coefficient": 0.5,
+                                 "cone": "linearized", "cone_edges": 4})
+    check_result(problem, optimize(problem, "binary-search", iterations=8))
+    assert len({id(e) for e in climbs}) < len(climbs)  # climbed again from a grasp

@@ -213,6 +213,14 @@ def test_text_clouds_with_headers_and_delimiters(tmp_path, name, header, delimit
     np.testing.assert_allclose(read_points(path), table[:, order], atol=1e-12)
 
 
+def test_a_header_naming_more_columns_than_the_rows_have_is_refused(tmp_path):
+    path = tmp_path / "short.csv"
+    path.write_text("i,x,y,z\n1,2,3\n4,5,6\n")
+    with pytest.raises(InputError, match=r"object.points_file: .*header puts x, y, z in "
+                       r"columns \[2, 3, 4\] but its rows have 3"):
+        read_points(path)
+
+
 def test_cloud_file_is_grasped(tmp_path):
     points = trimesh.sample.sample_surface(trimesh.creation.box(extents=[0.06, 0.04, 0.03]),
                                            5000, seed=0)[0]

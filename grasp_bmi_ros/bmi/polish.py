@@ -452,6 +452,7 @@ class Polisher:
         lengths = self._lorentz_lengths(values)
         # |y| has no gradient at y = 0: there only the head t can move (up).
         safe = np.where(lengths > 0, lengths, np.inf)
+        # Written in place: a Polisher is one thread's (plan() holds the planner's lock).
         self._cone_weights.flat[self._cone_tail_slots] = \
             values[self._lorentz_tails] / safe[self._lorentz_groups]
         return (lengths - values[self._lorentz_heads],

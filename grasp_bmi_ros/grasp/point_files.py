@@ -1,5 +1,6 @@
 """Point cloud files: PLY, PCD (ascii or binary), XYZ/CSV/TXT and NPY, read to (n, 3)."""
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,12 @@ def _read_table(text):
         start += 1
         if {"x", "y", "z"} <= set(names):
             columns = [names.index(axis) for axis in "xyz"]
-    table = np.loadtxt(lines[start:], delimiter=delimiter, ndmin=2)
+    with warnings.catch_warnings():  # a header alone: "no data", refused by the caller
+        warnings.simplefilter("ignore", UserWarning)
+        table = np.loadtxt(lines[start:], delimiter=delimiter, ndmin=2)
+    if columns != [0, 1, 2] and len(table) and table.shape[1] <= max(columns):
+        raise ValueError(f"its header puts x, y, z in columns {[c + 1 for c in columns]} "
+                         f"but its rows have {table.shape[1]}")
     return table[:, columns] if table.shape[1] > max(columns) else table
 
 

@@ -538,9 +538,7 @@ def _cone_margins(directions, edges):
     t* = 1) the LP decides.
     """
     size = edges.shape[1]
-    if size not in _PAIRS:  # np.triu_indices was a quarter of this function's time
-        _PAIRS[size] = np.triu_indices(size, 1)
-    first, second = _PAIRS[size]
+    first, second = _pairs(size)
     planes = cross_rows(edges[:, first], edges[:, second])  # (n, pairs, 3)
     total = edges.sum(axis=1)
     along = np.einsum("npi,ni->np", planes, total)
@@ -699,6 +697,13 @@ def _nonlinear_bounds(points, axes, mu, origin, edges, weight):
     return q1, upper if q1.value > 0 else None, np.vstack(found)
 
 
+def _pairs(count):
+    """Index pairs i < j of ``count`` items, cached: np.triu_indices was a quarter of a check."""
+    if count not in _PAIRS:
+        _PAIRS[count] = np.triu_indices(count, 1)
+    return _PAIRS[count]
+
+
 def _bisector_support(support, normals, root):
     """Least disk support at the bisectors of every pair of unit facet ``normals`` (inf if none).
 
@@ -707,9 +712,7 @@ def _bisector_support(support, normals, root):
     """
     if len(normals) < 2:
         return np.inf
-    if len(normals) not in _PAIRS:
-        _PAIRS[len(normals)] = np.triu_indices(len(normals), 1)
-    first, second = _PAIRS[len(normals)]
+    first, second = _pairs(len(normals))
     bisectors = normals[first] + normals[second]
     lengths = np.sqrt(np.einsum("ij,ij->i", bisectors, bisectors))
     bisectors = bisectors[lengths > 1e-9] / lengths[lengths > 1e-9, None]

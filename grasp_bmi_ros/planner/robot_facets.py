@@ -323,7 +323,7 @@ def climb_on_facets(search: "Search", iterations: int) -> None:
     from .search import CLIMB_STEPS  # search imports this
     from .synthesis import plan
 
-    choice = search.facet_choice
+    choice = search.facet_choice or facet_choice(search.problem)  # optimize() sets it
     first = contact_facets(choice.frame, search.initial)
     climbed = _climb(search, search.initial, first, iterations)
     failed = _failed(search.initial.facet_assignments)

@@ -250,14 +250,16 @@ def binary_search(search: "Search", iterations: int) -> None:
             # The BMI decided nothing: a climb from the best grasp may still reach a grasp
             # certified at r.
             step = step or TrustRegionStep(search)
+            learned = _separations(search)
             climbed = _climb(step, best)
-            stuck = best if climbed is best else None
+            # A climb that learned collision planes (a robot's) climbs otherwise next time.
+            stuck = best if climbed is best and _separations(search) == learned else None
             best = climbed
         if search.cancelled:
             return
         if best is stuck and not with_bmi:
-            # The climb does not depend on r: at every later r it would climb from this
-            # grasp as it just did, and end here again.
+            # The climb does not depend on r, and it learned nothing: at every later r it
+            # would climb from this grasp as it just did, and end here again.
             return
         if best.radius >= radius:
             lower = best.radius
@@ -268,6 +270,11 @@ def binary_search(search: "Search", iterations: int) -> None:
         search.record(best)
         if upper is not None and upper - lower <= STEADY * upper:
             return
+
+
+def _separations(search):
+    """How many collision planes the search's posture has learned (0 without a robot)."""
+    return 0 if search.posture is None else len(search.posture.separations)
 
 
 def _radius_ceiling(weight_inverse):
