@@ -253,11 +253,10 @@ class Polisher:
         for (_, _, size), (gather, unscale) in zip(self._psd, self._psd_gathers):
             matrices = (values[:, gather] * unscale).reshape(len(values), size, size)
             # A positive definite one adds nothing (worst >= 0): Cholesky says so in 0.4 us
-            # against eigvalsh's 5 (6 x 6), and most are; the others in one batched call.
-            indefinite = [k for k, m in enumerate(matrices) if not _positive_definite(m)]
-            if indefinite:
-                worst[indefinite] = np.maximum(
-                    worst[indefinite], -np.linalg.eigvalsh(matrices[indefinite])[:, 0])
+            # against eigvalsh's 5 (6 x 6), and most are.
+            smallest = [0.0 if _positive_definite(m) else np.linalg.eigvalsh(m)[0]
+                        for m in matrices]
+            np.maximum(worst, -np.array(smallest), out=worst)
         # maximum() keeps a nan; a point with one is no solution.
         if not np.isfinite(values.sum() + worst.sum()):
             worst[~np.isfinite(values.sum(axis=1)) | np.isnan(worst)] = np.inf
