@@ -467,7 +467,7 @@ def test_a_newton_step_that_does_not_progress_hands_over_to_the_qps(monkeypatch)
     relaxation = SemidefiniteRelaxation(program)
     start = relaxation.solve(relaxation.lift(program.cost)[0]).z[:2]
     polisher = Polisher(program)
-    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, linear: x)
+    monkeypatch.setattr(Polisher, "_newton_step", lambda self, x, damping, values=None: x)
     qps = []
     step = Polisher._step
     monkeypatch.setattr(Polisher, "_step", lambda *args: qps.append(1) or step(*args))

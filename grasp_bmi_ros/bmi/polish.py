@@ -49,7 +49,6 @@ eigenvalues of every PSD matrix), and the caller still judges it by its own inde
 check.
 """
 
-from dataclasses import dataclass
 import weakref
 
 import clarabel
@@ -201,14 +200,6 @@ class Polisher:
         # Sums tails by cone (tails x cones, 0/1), for all points or rows at once.
         self._lorentz_sum = (self._lorentz_groups[:, None]
                              == np.arange(len(lorentz))[None, :]).astype(float)
-        # The cones' rows are one run (kind by kind); ``_cone_rows`` weighs them by a
-        # (cones x run) matrix: -1 at each head, y / |y| at its tails (filled per step).
-        start = lorentz[0][0] if lorentz else 0
-        self._lorentz_slice = slice(start, start + len(self._lorentz_tails) + len(lorentz))
-        run = self._lorentz_slice.stop - start
-        self._cone_weights = np.zeros((len(lorentz), run))
-        self._cone_weights[np.arange(len(lorentz)), self._lorentz_heads - start] = -1.0
-        self._cone_tail_slots = self._lorentz_groups * run + self._lorentz_tails - start
         self._psd = [(first, length, size) for k, first, length, size in self._blocks
                      if k == "psd"]
         # Per PSD block, (rows of its matrix's entries, row by row, and their 1/scale):
@@ -300,14 +291,12 @@ class Polisher:
         for step in range(_MAX_NEWTON_STEPS + 1):
             if worst <= tolerance:
                 return x, step
-            linear = self._linearize(x, values)
             trial, violation, trial_values = self._along(
-                x, self._newton_step(x, damping, linear), worst, values)
+                x, self._newton_step(x, damping, values), worst, values)
             if violation > min_progress * worst:
-                # The same linearisation: only the damping changes.
                 damping = max(damping, _RETRY_DAMPING)
                 trial, violation, trial_values = self._along(
-                    x, self._newton_step(x, damping, linear), worst, values)
+                    x, self._newton_step(x, damping, values), worst, values)
                 if violation > min_progress * worst:
                     break
             x, worst, values = trial, violation, trial_values
@@ -326,21 +315,19 @@ class Polisher:
         expanded cones are infeasible), ``max_steps`` QPs are spent, or progress is too
         slow (``_PROGRESS_MARKS``).
         """
-        # The rows' values at x go from each step to the next (``_along`` has them).
-        values = self.values(x)
-        worst = first = self.violation(x, values)
+        worst = first = self.violation(x)
         damping = INITIAL_DAMPING
         for step in range(max_steps + 1):
             if worst <= tolerance:
                 return x, step
             if step == max_steps or worst > _PROGRESS_MARKS.get(step, np.inf) * first:
                 break
-            target = self._step(x, worst, damping, values)
+            target = self._step(x, worst, damping)
             if target is None:
                 break
-            trial, violation, trial_values = self._along(x, target, worst, values)
+            trial, violation, _ = self._along(x, target, worst)
             if violation <= min_progress * worst:
-                x, worst, values = trial, violation, trial_values
+                x, worst = trial, violation
                 damping = max(damping / 10.0, MIN_DAMPING)
             elif damping < MAX_DAMPING:
                 damping *= 10.0
@@ -374,13 +361,20 @@ class Polisher:
             return target, violation, full
         return x + _STEP_FRACTIONS[best] * step, violations[best], shorter[best - 1]
 
-    def _linearize(self, x, values):
-        """Return the ``_Linear`` rows of x for ``_newton_step``; ``values``: the rows at x.
+    def _newton_step(self, x, damping, values=None):
+        """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
 
-        The equalities, and a PSD matrix's negative eigenvalues (q' M q, q its unit
-        eigenvector), bind whatever the step; the Lorentz cones (|y| - t) and the
-        inequalities only once violated, or when the step would violate them.
+        ``values``: the rows' values at x, if known.
+
+        The rows that bind are the equalities and those violated, or that would be
+        after the step (inequalities; Lorentz cones once the equalities are within
+        _CONES_PREDICTED_BELOW); the step solves them, linearised, as equalities,
+        d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual form): violated
+        rows land on their boundary, satisfied ones stay free.
+        A Lorentz cone binds by |y| - t, a PSD matrix by each negative eigenvalue
+        (q' M q, q its unit eigenvector).
         """
+        values = self.values(x) if values is None else values
         entries = self.jacobian_entries(x)
         jacobian = np.zeros((self.num_rows, self.num_variables))
         jacobian[self._jac_rows, self._jac_cols] = entries
@@ -398,39 +392,25 @@ class Polisher:
                 # q' M q = svec(q q') . svec(M)
                 gradients.append(_weighted_rows(jacobian[first:first + length],
                                                 scales * q[rows] * q[cols]))
-        cone_residuals, cone_gradients = self._cone_rows(values, jacobian)
-        predict = len(residuals[0]) == 0 or np.abs(residuals[0]).max() < _CONES_PREDICTED_BELOW
-        return _Linear(values, entries, jacobian, np.concatenate(gradients),
-                       np.concatenate(residuals), cone_residuals, cone_gradients, predict)
-
-    def _newton_step(self, x, damping, linear):
-        """Return x + d, d the least-norm step that zeroes the binding rows' linearisation.
-
-        ``linear``: ``_linearize`` of x. The rows that bind are the equalities and those
-        violated, or that would be after the step (inequalities; Lorentz cones once the
-        equalities are within _CONES_PREDICTED_BELOW); the step solves them, linearised,
-        as equalities, d = -J' (J J' + damping I)^-1 r (Levenberg-Marquardt in its dual
-        form): violated rows land on their boundary, satisfied ones stay free.
-        """
-        values, jacobian = linear.values, linear.jacobian
         cones = self._lorentz_heads
-        cone_binding = linear.cone_residuals > 0
+        lengths = self._lorentz_lengths(values)
+        cone_residuals, cone_gradients = self._cone_rows(values, jacobian, lengths)
+        cone_binding = cone_residuals > 0
+        predict = len(residuals[0]) == 0 or np.abs(residuals[0]).max() < _CONES_PREDICTED_BELOW
         nonnegative = self._newton_nonnegative
         binding = values[nonnegative] < 0
         for _ in range(2):  # rows the step would violate bind too
             rows = nonnegative[binding]
             step = _least_norm(
-                np.concatenate([linear.gradients, linear.cone_gradients[cone_binding],
-                                jacobian[rows]]),
-                np.concatenate([linear.residuals, linear.cone_residuals[cone_binding],
-                                values[rows]]),
+                np.concatenate(gradients + [cone_gradients[cone_binding], jacobian[rows]]),
+                np.concatenate(residuals + [cone_residuals[cone_binding], values[rows]]),
                 damping)
             # J d from the nonzeros: a dense product this size would start BLAS threads.
-            after = values + np.bincount(self._jac_rows, linear.entries * step[self._jac_cols],
+            after = values + np.bincount(self._jac_rows, entries * step[self._jac_cols],
                                          minlength=self.num_rows)
             newly = (after[nonnegative] < 0) & ~binding
             newly_cones = (self._lorentz_lengths(after) - after[cones] > 0) & ~cone_binding \
-                & linear.predict
+                & predict
             if not (newly.any() or newly_cones.any()):
                 break
             binding |= newly
@@ -442,32 +422,26 @@ class Polisher:
         return np.sqrt(np.bincount(self._lorentz_groups, weights=values[self._lorentz_tails] ** 2,
                                    minlength=len(self._lorentz_heads)))
 
-    def _cone_rows(self, values, jacobian):
-        """(|y| - t, its gradient) of every Lorentz cone (t, y), linearised at these values.
-
-        The gradients are one product of the cones' rows of the Jacobian with their
-        weights (``_cone_weights``), not a row selection and a sum per cone.
-        """
-        lengths = self._lorentz_lengths(values)
+    def _cone_rows(self, values, jacobian, lengths):
+        """(|y| - t, its gradient) of every Lorentz cone (t, y), linearised at these values."""
+        tails = self._lorentz_tails
         # |y| has no gradient at y = 0: there only the head t can move (up).
         safe = np.where(lengths > 0, lengths, np.inf)
-        # Written in place: a Polisher is one thread's (plan() holds the planner's lock).
-        self._cone_weights.flat[self._cone_tail_slots] = \
-            values[self._lorentz_tails] / safe[self._lorentz_groups]
-        return (lengths - values[self._lorentz_heads],
-                self._cone_weights @ jacobian[self._lorentz_slice])
+        weights = values[tails] / safe[self._lorentz_groups]
+        tail_gradients = self._lorentz_sum.T @ (jacobian[tails] * weights[:, None])
+        heads = self._lorentz_heads
+        return lengths - values[heads], tail_gradients - jacobian[heads]
 
-    def _step(self, x, worst, damping, values):
+    def _step(self, x, worst, damping):
         """One Gauss-Newton step: variables (d, e), y = x + d, e the equality errors.
 
-        ``values``: the rows at x. The objective is divided by worst^2 so that it is O(1)
-        whatever the violation: Clarabel's gap tolerances are absolute, and |e|^2 ~ 1e-10
-        would be lost in them.
+        The objective is divided by worst^2 so that it is O(1) whatever the violation:
+        Clarabel's gap tolerances are absolute, and |e|^2 ~ 1e-10 would be lost in them.
         """
         n, k = self.num_variables, self._num_zero
         data = np.concatenate([-self.jacobian_entries(x), -np.ones(k)])
         # Row r of the step is values[r] + J[r] d: A (d, e) + s = b, s in the cone.
-        b = values
+        b = self.values(x)
         diagonal = np.concatenate([np.full(n, damping), np.ones(k)]) / max(worst, 1e-12) ** 2
         if self._solver is None:
             self._setup(sp.diags(diagonal, format="csc"), data, b)
@@ -506,20 +480,6 @@ class Polisher:
         settings.equilibrate_enable = False
         self._solver_cones = cones
         self._solver = clarabel.DefaultSolver(P, np.zeros(n + k), A, b, cones, settings)
-
-
-@dataclass
-class _Linear:
-    """The rows of ``Polisher._newton_step`` at one point (``Polisher._linearize``)."""
-
-    values: np.ndarray  # every row at the point
-    entries: np.ndarray  # the Jacobian's nonzeros (``jacobian_entries``)
-    jacobian: np.ndarray  # dense, rows x variables
-    gradients: np.ndarray  # of the rows that always bind: equalities, PSD eigenvalues
-    residuals: np.ndarray
-    cone_residuals: np.ndarray  # |y| - t of every Lorentz cone
-    cone_gradients: np.ndarray
-    predict: bool  # cones the step would violate bind too (_CONES_PREDICTED_BELOW)
 
 
 def _matrix_gather(first, size):
