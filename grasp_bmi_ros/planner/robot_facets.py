@@ -189,9 +189,19 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
     """Plan a robot's grasp of a faceted object, facets first (module docstring).
 
     ``planner``: as for ``synthesis.plan``. ``choice``: ``facet_choice(problem)``, when
-    the caller has it (optimize climbs on the same).
+    the caller has it (optimize climbs on the same). An ``infeasible`` is the object's
+    only where its certificate covers the whole object (``synthesis.proof_for_object``).
     """
-    from .synthesis import new_result, plan, proof_for_object  # synthesis imports this
+    from .synthesis import proof_for_object  # synthesis imports this
+
+    result = _plan_assignments(planner, problem, progress, should_stop, choice)
+    proof_for_object(result, problem.object.shape)
+    return result
+
+
+def _plan_assignments(planner, problem, progress, should_stop, choice):
+    """``plan_on_facets`` before its answer is weighed against the whole object."""
+    from .synthesis import new_result, plan  # synthesis imports this
 
     start = time.perf_counter()
     if choice is None:
@@ -200,7 +210,6 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
         result = plan(problem, progress, should_stop, planner, facets=())
         result.message = (f"more than {MAX_ORDERED} ordered facet assignments, none "
                           "chosen first: " + result.message)
-        proof_for_object(result, problem.object.shape)
         return result
     # The BMI with eq. 15-17 first, briefly: where it settles (the two-finger pinches of
     # config/arm7_cube_table.yaml and scenario_pinch.yaml, 4-5 SDPs) it is the plan as
@@ -213,7 +222,6 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
             problem.max_iterations, BMI_FIRST_ITERATIONS)), progress, should_stop, planner,
             facets=())
         if first.status in (Status.CONVERGED, Status.INFEASIBLE, Status.CANCELLED):
-            proof_for_object(first, problem.object.shape)
             return first
     pinned = dataclasses.replace(problem, attempts=1,
                                  max_iterations=min(problem.max_iterations,
@@ -260,7 +268,6 @@ def plan_on_facets(planner: "GraspPlanner | None", problem: "Problem",
             else Status.NOT_CONVERGED
     if result.status in (Status.INFEASIBLE, Status.CANCELLED):
         result.forget_grasp()
-    proof_for_object(result, problem.object.shape)
     result.total_seconds = time.perf_counter() - start
     return result
 
