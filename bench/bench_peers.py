@@ -13,8 +13,12 @@ The peers need pydrake, which lives outside the project's venv:
     python3 -m venv ~/peers-venv
     ~/peers-venv/bin/pip install drake==1.51.1 scipy pyyaml trimesh yourdfpy numpy
 
-    PYTHONPATH=. .venv/bin/python bench/bench_peers.py [--seeds 10] [--baseline TREE]
+    PYTHONPATH=. .venv/bin/python bench/bench_peers.py [--seeds 10] [--rounds 2] [--baseline TREE]
 
+The shared machine's speed drifts by tens of percent within minutes, so the sides take
+turns problem by problem (project, then the peers, on one problem; the next round in the
+other order) and each side's times are pooled over ``--rounds`` rounds of the same seeds
+and starts: a ratio is of times measured minutes apart at most, not a whole phase apart.
 ``--baseline TREE`` also times the project in another checkout (a git worktree of an
 older commit, say) for a before/after table; CLI start-up, and one plan of each
 LONG_PLANS problem (too slow for seeds and peers), are timed for both.
@@ -73,14 +77,15 @@ PROBLEMS = {
 
 # -- the project -----------------------------------------------------------------------
 
-def measure_project(directory, seeds):
-    """{problem: runs}, each run {seed, status, ms, cpu_ms, sdp_calls, passed} (graspcheck)."""
+def measure_project(directory, seeds, names=tuple(PROBLEMS)):
+    """{problem: runs} of ``names``, each run {seed, status, ms, cpu_ms, sdp_calls, passed}."""
     sys.path.insert(0, str(SHARED / "tools"))
     import graspcheck
     from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
     rows = {}
-    for name, data in PROBLEMS.items():
+    for name in names:
+        data = PROBLEMS[name]
         planner = GraspPlanner()
         planner.plan(problem_from_dict(dict(data, seed=1000)))  # builds the SDP: not counted
         runs = []
@@ -103,25 +108,23 @@ def measure_project(directory, seeds):
     return rows
 
 
-def project_in(tree, directory, seeds):
-    """Run measure_project in the checkout at ``tree`` (a child process)."""
+def project_in(tree, directory, seeds, names):
+    """Run measure_project on ``names`` in the checkout at ``tree`` (a child process)."""
     out = Path(directory) / f"project_{abs(hash(str(tree)))}.json"
     env = {**os.environ, "PYTHONPATH": f"{tree}{os.pathsep}{ROOT / 'bench'}"}
     subprocess.run([sys.executable, __file__, "--project-only", str(out), "--seeds", str(seeds),
-                    "--problems-dir", str(directory), "--shared", str(SHARED)], env=env,
-                   check=True, cwd=tree)
+                    "--problems-dir", str(directory), "--shared", str(SHARED),
+                    "--names", ",".join(names)], env=env, check=True, cwd=tree)
     return json.loads(out.read_text())
 
 
 # -- the peers -------------------------------------------------------------------------
 
-def measure_peers(python, directory, seeds, time_limit):
-    """Return the peer script's records per (problem, solver), or None without pydrake."""
-    if not Path(python).exists():
-        return None
+def measure_peers(python, directory, seeds, time_limit, name):
+    """Return the peer script's records on problem ``name`` per solver, and drake's version."""
     out = Path(directory) / "peers.json"
     script = SHARED / "peers" / "nlp_force_closure.py"
-    subprocess.run([str(python), str(script), "--problems", str(Path(directory) / "*.yaml"),
+    subprocess.run([str(python), str(script), "--problems", str(Path(directory) / f"{name}.yaml"),
                     "--starts", str(seeds), "--solvers", ",".join(SOLVERS),
                     "--time-limit", str(time_limit), "--out", str(out)],
                    check=True, cwd=directory, stdout=subprocess.DEVNULL)
@@ -130,6 +133,34 @@ def measure_peers(python, directory, seeds, time_limit):
     for record in data["records"]:
         runs.setdefault((record["problem"], record["solver"]), []).append(record)
     return runs, data["drake_version"]
+
+
+def measure_in_turns(args, directory):
+    """(project, baseline or None, peers or None): every side on each problem in turn, pooled.
+
+    Round r measures each problem with the project (and the baseline), then the peers;
+    odd rounds the other way round. Each side's runs of a problem are pooled over rounds.
+    """
+    project, baseline, peer_runs, drake = {}, {} if args.baseline else None, {}, None
+    with_peers = Path(args.peers_python).exists()
+    for turn in range(args.rounds):
+        for name in PROBLEMS:
+            sides = ["project", "peers"] if turn % 2 == 0 else ["peers", "project"]
+            for side in sides:
+                if side == "project":
+                    for key, runs in measure_project(directory, args.seeds, [name]).items():
+                        project.setdefault(key, []).extend(runs)
+                    if args.baseline:
+                        before = project_in(Path(args.baseline).resolve(), directory,
+                                            args.seeds, [name])
+                        for key, runs in before.items():
+                            baseline.setdefault(key, []).extend(runs)
+                elif with_peers:
+                    runs, drake = measure_peers(args.peers_python, directory, args.seeds,
+                                                args.time_limit, name)
+                    for key, records in runs.items():
+                        peer_runs.setdefault(key, []).extend(records)
+    return project, baseline, (peer_runs, drake) if with_peers else None
 
 
 # -- one long plan ---------------------------------------------------------------------
@@ -253,7 +284,8 @@ def geometric_mean(values):
     return product ** (1 / len(finite))
 
 
-def report(project, baseline, peers, seeds, startup, argv, started, load_start, long=()):
+def report(project, baseline, peers, seeds, rounds, startup, argv, started, load_start,
+           long=()):
     out = ["## The project against SNOPT and IPOPT, per verified grasp (issue 11)\n"]
     out.append(f"Command: `PYTHONPATH=. {shlex.join([os.path.relpath(sys.executable)] + argv)}`  ")
     out.append(f"Date: {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC; "
@@ -265,7 +297,10 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start, 
         f"Each problem: the project plans seeds 0..{seeds - 1} in one warm GraspPlanner "
         "(one plan before them builds the SDP and is not counted); the peers "
         "(`/work/shared/peers/nlp_force_closure.py`) solve the same YAML from "
-        f"{seeds} random starts. Every grasp of both is judged by "
+        f"{seeds} random starts. The sides take turns problem by problem, {rounds} "
+        "round(s) of the same seeds and starts (the second round peers first), and each "
+        f"side's counts and times are pooled over the rounds (out of {seeds * rounds}). "
+        "Every grasp of both is judged by "
         "`/work/shared/tools/graspcheck.py` (8-edge pyramids; on the surface to 1e-3). "
         "Times are CPU times (the machine is shared; wall times swing 2-5x with its load): "
         "ms/verified = total CPU time of all runs ÷ runs that passed. Project times are "
@@ -286,16 +321,16 @@ def report(project, baseline, peers, seeds, startup, argv, started, load_start, 
     ratios, ratios_build = [], []
     for name in PROBLEMS:
         passed, median, verified, calls = project_cells(project[name])
-        cells = [name, f"{passed}/{seeds}", f"{median:.1f}", _ms(verified), f"{calls:g}"]
+        runs = seeds * rounds
+        cells = [name, f"{passed}/{runs}", f"{median:.1f}", _ms(verified), f"{calls:g}"]
         if baseline:
             b_passed, _, b_verified, b_calls = project_cells(baseline[name])
-            cells += [f"{b_passed}/{seeds}", _ms(b_verified), f"{b_calls:g}"]
+            cells += [f"{b_passed}/{runs}", _ms(b_verified), f"{b_calls:g}"]
         if peers:
-            runs, _ = peers
             snopt = None
             for solver in SOLVERS:
-                p_passed, p_median, p_solve, p_both = peer_cells(runs[(name, solver)])
-                cells += [f"{p_passed}/{seeds}", f"{p_median:.1f}",
+                p_passed, p_median, p_solve, p_both = peer_cells(peers[0][(name, solver)])
+                cells += [f"{p_passed}/{runs}", f"{p_median:.1f}",
                           f"{_ms(p_solve)}; {_ms(p_both)}"]
                 if solver == "snopt":
                     snopt = (p_solve, p_both)
@@ -341,6 +376,8 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="turns of every side on every problem, pooled")
     parser.add_argument("--peers-python", default=str(PEERS_PYTHON))
     parser.add_argument("--time-limit", type=float, default=10.0, help="per peer solve (s)")
     parser.add_argument("--baseline", help="another checkout to time the project in too")
@@ -349,21 +386,19 @@ def main(argv=None):
                         "the checkout)")
     parser.add_argument("--project-only", help=argparse.SUPPRESS)
     parser.add_argument("--problems-dir", help=argparse.SUPPRESS)
+    parser.add_argument("--names", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     global SHARED
     SHARED = Path(args.shared).resolve() if args.shared else SHARED
     if args.project_only:
-        Path(args.project_only).write_text(json.dumps(measure_project(args.problems_dir,
-                                                                      args.seeds)))
+        Path(args.project_only).write_text(json.dumps(measure_project(
+            args.problems_dir, args.seeds, args.names.split(","))))
         return 0
     started, load_start = time.perf_counter(), os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as directory:
         for name, data in PROBLEMS.items():
             (Path(directory) / f"{name}.yaml").write_text(yaml.safe_dump(data))
-        project = measure_project(directory, args.seeds)
-        baseline = (project_in(Path(args.baseline).resolve(), directory, args.seeds)
-                    if args.baseline else None)
-        peers = measure_peers(args.peers_python, directory, args.seeds, args.time_limit)
+        project, baseline, peers = measure_in_turns(args, directory)
     trees = [("this tree", ROOT)]
     if args.baseline:
         trees.insert(0, ("before", Path(args.baseline).resolve()))
@@ -372,7 +407,7 @@ def main(argv=None):
     startup = [(label, [cli_seconds(tree, ["--help"]),
                         cli_seconds(tree, ["plan", "--problem", "config/sphere.yaml"]),
                         node_ready_seconds(tree)]) for label, tree in trees]
-    body = report(project, baseline, peers, args.seeds, startup,
+    body = report(project, baseline, peers, args.seeds, args.rounds, startup,
                   ["bench/bench_peers.py"] + argv, started, load_start, long)
     if args.out == "-":
         print(body)
