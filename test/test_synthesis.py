@@ -341,3 +341,21 @@ def test_where_a_friction_cone_binds_at_its_boundary_newton_steps_polish_alone(m
         result = planner.plan(problem)
         assert result.status == Status.CONVERGED and result.polished
         independent_check(problem, result)
+
+
+def test_a_first_relaxation_without_a_solution_names_the_solver_and_its_status(monkeypatch):
+    # Clarabel ends the first SDP with InsufficientProgress (no point, no certificate):
+    # the plan says so, and no grasp is reported.
+    from grasp_bmi_ros.bmi.relaxation import SdpSolution, SemidefiniteRelaxation
+
+    def stopped(self, q, tolerance=None, should_stop=None):
+        return SdpSolution(Status.FAILED, "InsufficientProgress", np.zeros(self.num_lifted),
+                           0.0, 7)
+
+    monkeypatch.setattr(SemidefiniteRelaxation, "solve", stopped)
+    result = GraspPlanner().plan(problem_from_dict({"object": OBJECTS["sphere"],
+                                                    "attempts": 2}))
+    assert result.status == "not_converged" and result.contacts == []
+    assert result.message.startswith("clarabel-direct stopped on the first relaxation without "
+                                     "a solution (InsufficientProgress)"), result.message
+    assert result.attempts == 2
