@@ -213,6 +213,20 @@ def test_text_clouds_with_headers_and_delimiters(tmp_path, name, header, delimit
     np.testing.assert_allclose(read_points(path), table[:, order], atol=1e-12)
 
 
+@pytest.mark.parametrize("text", [
+    "# exported by foo, v1.2\n1 2 3\n4 5 6\n",  # a comment's comma is no delimiter
+    "x,y,z,\n1,2,3,\n4,5,6,\n",  # trailing delimiters end the rows
+    "# scan 7; units m\nx y z\n1 2 3\n4 5 6\n",  # the header is just above the rows
+    "\n\n1;2;3\n# a comment between rows\n4;5;6\n",
+])
+def test_text_clouds_as_exporters_write_them(tmp_path, text):
+    # Were refused: the first line's "," or ";" was taken for the delimiter, and a
+    # trailing delimiter for an empty column.
+    path = tmp_path / "cloud.txt"
+    path.write_text(text)
+    np.testing.assert_array_equal(read_points(path), [[1, 2, 3], [4, 5, 6]])
+
+
 def test_a_header_naming_more_columns_than_the_rows_have_is_refused(tmp_path):
     path = tmp_path / "short.csv"
     path.write_text("i,x,y,z\n1,2,3\n4,5,6\n")

@@ -43,27 +43,41 @@ def _read_table(text):
 
     Exported clouds often start with a header (pandas' "x,y,z", CloudCompare's "//X,Y,Z",
     "intensity,x,y,z"), which numpy refused as a number: its x, y, z names pick the
-    columns; a table without them has x, y, z first.
+    columns; a table without them has x, y, z first. The header is the line just above
+    the first row of numbers, and the delimiter is that row's (not a comment's above it,
+    "# exported by foo, v1.2"); a trailing one ("1,2,3,", as some exporters write) ends
+    the row, it is no empty column.
     """
-    lines = text.splitlines()
-    start = next((i for i, line in enumerate(lines) if line.strip()), len(lines))
-    first = lines[start] if start < len(lines) else ""
-    delimiter = next((d for d in (",", ";") if d in first), None)
-    names = [word.strip().lower() for word in first.lstrip("/# ").split(delimiter)]
+    lines = [line for line in text.splitlines() if line.strip()]
+    first = next((i for i, line in enumerate(lines) if _is_row(line)), len(lines))
+    row = lines[first] if first < len(lines) else ""
+    # ';' first: European CSV writes decimal commas inside ';'-delimited rows.
+    delimiter = next((d for d in (";", ",") if d in row), None)
     columns = [0, 1, 2]
-    try:
-        [float(name) for name in names if name]
-    except ValueError:  # a header line
-        start += 1
+    if first > 0:
+        names = [word.strip().lower()
+                 for word in lines[first - 1].lstrip("/# ").split(delimiter)]
         if {"x", "y", "z"} <= set(names):
             columns = [names.index(axis) for axis in "xyz"]
+    rows = [line.rstrip().rstrip(delimiter) for line in lines[first:]] if delimiter \
+        else lines[first:]
     with warnings.catch_warnings():  # a header alone: "no data", refused by the caller
         warnings.simplefilter("ignore", UserWarning)
-        table = np.loadtxt(lines[start:], delimiter=delimiter, ndmin=2)
+        table = np.loadtxt(rows, delimiter=delimiter, ndmin=2)
     if columns != [0, 1, 2] and len(table) and table.shape[1] <= max(columns):
         raise ValueError(f"its header puts x, y, z in columns {[c + 1 for c in columns]} "
                          f"but its rows have {table.shape[1]}")
     return table[:, columns] if table.shape[1] > max(columns) else table
+
+
+def _is_row(line):
+    """Say whether a table line starts with a number (nan too: organised clouds' holes)."""
+    word = line.replace(",", " ").replace(";", " ").split()[0]
+    try:
+        float(word)
+    except ValueError:
+        return False
+    return True
 
 
 def _read_pcd(data):
