@@ -274,6 +274,16 @@ def peer_cells(runs):
             per_verified(solve, passed), per_verified(both, passed))
 
 
+def round_ratios(project_runs, snopt_runs, seeds):
+    """Project ÷ SNOPT per verified grasp in each round alone (runs come a round at a time)."""
+    texts = []
+    for start in range(0, len(project_runs), seeds):
+        ours = project_cells(project_runs[start:start + seeds])[2]
+        theirs = peer_cells(snopt_runs[start:start + seeds])[2]
+        texts.append(f"{ours / theirs:.2f}" if 0 < theirs < float("inf") else "-")
+    return texts
+
+
 def geometric_mean(values):
     finite = [v for v in values if 0 < v < float("inf")]
     if not finite:
@@ -307,7 +317,9 @@ def report(project, baseline, peers, seeds, rounds, startup, argv, started, load
         "whole plan() calls (SDPs, polish, its own LP/qhull verification); peer times are "
         "the solve, and solve + building the MathematicalProgram (wall; a new start needs "
         "a new program). Ratio = project ÷ SNOPT per verified grasp: below 1 the project "
-        "is faster; 'SNOPT none' where SNOPT verified no grasp at all.\n")
+        "is faster; 'SNOPT none' where SNOPT verified no grasp at all; 'each round': "
+        "that ratio of each round alone, in turn, which shows how far the machine's "
+        "drift moves it.\n")
     header = ["problem", "project verified", "median ms", "ms/verified", "SDP calls med"]
     if baseline:
         header += ["before: verified", "before: ms/verified", "before: SDP med"]
@@ -315,7 +327,8 @@ def report(project, baseline, peers, seeds, rounds, startup, argv, started, load
         for solver in SOLVERS:
             header += [f"{solver} verified", f"{solver} median ms",
                        f"{solver} ms/verified (solve; +build)"]
-        header += ["ratio vs SNOPT solve", "ratio vs SNOPT solve+build"]
+        header += ["ratio vs SNOPT solve", "ratio vs SNOPT solve+build",
+                   "ratio vs SNOPT solve, each round"]
     out.append("| " + " | ".join(header) + " |")
     out.append("|" + "---|" * len(header))
     ratios, ratios_build = [], []
@@ -335,11 +348,13 @@ def report(project, baseline, peers, seeds, rounds, startup, argv, started, load
                 if solver == "snopt":
                     snopt = (p_solve, p_both)
             if snopt[0] == float("inf"):
-                cells += ["SNOPT none", "SNOPT none"]
+                cells += ["SNOPT none", "SNOPT none", "-"]
             else:
                 ratios.append(verified / snopt[0])
                 ratios_build.append(verified / snopt[1])
-                cells += [f"{ratios[-1]:.2f}", f"{ratios_build[-1]:.2f}"]
+                cells += [f"{ratios[-1]:.2f}", f"{ratios_build[-1]:.2f}",
+                          ", ".join(round_ratios(project[name], peers[0][(name, "snopt")],
+                                                 seeds))]
         out.append("| " + " | ".join(cells) + " |")
     if peers:
         out.append(f"\nProject ÷ SNOPT per verified grasp, over the problems SNOPT solved: "
