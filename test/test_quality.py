@@ -487,6 +487,12 @@ def test_nonlinear_bracket_holds_dense_inscribed_and_sampled_bounds(seed):
     assert check.q1 <= searched and check.q1_upper <= searched * (1 + Q1_BRACKET)
     dense = [linearized_cone_edges(p, mu, 16, rng.normal(size=3)) for p in points]
     assert exact_q1(primitive_wrenches(points, dense, ORIGIN), weight).value <= check.q1_upper
+    # Circumscribed 24-edge pyramids, cut at the same height: their hull holds the disks',
+    # so its exact Q1 is an upper bound too, taken at every direction at once.
+    wide = mu / np.cos(np.pi / 24)
+    outer = [linearized_cone_edges(p, wide, 24, rng.normal(size=3))
+             * np.sqrt((1 + wide**2) / (1 + mu**2)) for p in points]
+    assert check.q1 <= exact_q1(primitive_wrenches(points, outer, ORIGIN), weight).value
     # Never below the Q1_CONE_EDGES-edge pyramids' own exact Q1 (bar the pull).
     fixed = [linearized_cone_edges(p, mu, Q1_CONE_EDGES, t)
              for p, t in zip(points, object_tangents(points, None))]
