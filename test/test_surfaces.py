@@ -218,6 +218,7 @@ def test_text_clouds_with_headers_and_delimiters(tmp_path, name, header, delimit
     "x,y,z,\n1,2,3,\n4,5,6,\n",  # trailing delimiters end the rows
     "# scan 7; units m\nx y z\n1 2 3\n4 5 6\n",  # the header is just above the rows
     "\n\n1;2;3\n# a comment between rows\n4;5;6\n",
+    "i,z,x,y\n# units: m\n0,3,1,2\n0,6,4,5\n",  # a comment between header and rows
 ])
 def test_text_clouds_as_exporters_write_them(tmp_path, text):
     # Were refused: the first line's "," or ";" was taken for the delimiter, and a

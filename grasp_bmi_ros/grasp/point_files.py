@@ -44,9 +44,10 @@ def _read_table(text):
     Exported clouds often start with a header (pandas' "x,y,z", CloudCompare's "//X,Y,Z",
     "intensity,x,y,z"), which numpy refused as a number: its x, y, z names pick the
     columns; a table without them has x, y, z first. The header is the line just above
-    the first row of numbers, and the delimiter is that row's (not a comment's above it,
-    "# exported by foo, v1.2"); a trailing one ("1,2,3,", as some exporters write) ends
-    the row, it is no empty column.
+    the first row of numbers, or above the "#" comments just above it, that names x, y
+    and z, and the delimiter is that row's (not a comment's above it, "# exported by foo,
+    v1.2"); a trailing one ("1,2,3,", as some exporters write) ends the row, it is no
+    empty column.
     """
     lines = [line for line in text.splitlines() if line.strip()]
     first = next((i for i, line in enumerate(lines) if _is_row(line)), len(lines))
@@ -54,11 +55,13 @@ def _read_table(text):
     # ';' first: European CSV writes decimal commas inside ';'-delimited rows.
     delimiter = next((d for d in (";", ",") if d in row), None)
     columns = [0, 1, 2]
-    if first > 0:
-        names = [word.strip().lower()
-                 for word in lines[first - 1].lstrip("/# ").split(delimiter)]
+    for line in reversed(lines[:first]):  # up through the "#" comments above the rows
+        names = [word.strip().lower() for word in line.lstrip("/# ").split(delimiter)]
         if {"x", "y", "z"} <= set(names):
             columns = [names.index(axis) for axis in "xyz"]
+            break
+        if not line.startswith("#"):
+            break
     rows = [line.rstrip().rstrip(delimiter) for line in lines[first:]] if delimiter \
         else lines[first:]
     with warnings.catch_warnings():  # a header alone: "no data", refused by the caller
