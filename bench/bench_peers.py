@@ -308,7 +308,7 @@ def report(project, baseline, peers, seeds, rounds, startup, argv, started, load
         "(one plan before them builds the SDP and is not counted); the peers "
         "(`/work/shared/peers/nlp_force_closure.py`) solve the same YAML from "
         f"{seeds} random starts. The sides take turns problem by problem, {rounds} "
-        "round(s) of the same seeds and starts (the second round peers first), and each "
+        "round(s) of the same seeds and starts (every other round the peers first), and each "
         f"side's counts and times are pooled over the rounds (out of {seeds * rounds}). "
         "Every grasp of both is judged by "
         "`/work/shared/tools/graspcheck.py` (8-edge pyramids; on the surface to 1e-3). "
