@@ -79,7 +79,8 @@ PROBLEMS = {
 
 def measure_project(directory, seeds, names=tuple(PROBLEMS)):
     """{problem: runs} of ``names``, each run {seed, status, ms, cpu_ms, sdp_calls, passed}."""
-    sys.path.insert(0, str(SHARED / "tools"))
+    if str(SHARED / "tools") not in sys.path:  # called once per problem and round
+        sys.path.insert(0, str(SHARED / "tools"))
     import graspcheck
     from grasp_bmi_ros.planner import GraspPlanner, problem_from_dict
 
@@ -141,26 +142,34 @@ def measure_in_turns(args, directory):
     Round r measures each problem with the project (and the baseline), then the peers;
     odd rounds the other way round. Each side's runs of a problem are pooled over rounds.
     """
-    project, baseline, peer_runs, drake = {}, {} if args.baseline else None, {}, None
+    project, baseline, peer_runs, drake = {}, {}, {}, None
     with_peers = Path(args.peers_python).exists()
+
+    def ours(name):
+        _pool(project, measure_project(directory, args.seeds, [name]))
+        if args.baseline:
+            _pool(baseline, project_in(Path(args.baseline).resolve(), directory, args.seeds,
+                                       [name]))
+
+    def theirs(name):
+        nonlocal drake
+        if with_peers:
+            runs, drake = measure_peers(args.peers_python, directory, args.seeds,
+                                        args.time_limit, name)
+            _pool(peer_runs, runs)
+
     for turn in range(args.rounds):
         for name in PROBLEMS:
-            sides = ["project", "peers"] if turn % 2 == 0 else ["peers", "project"]
-            for side in sides:
-                if side == "project":
-                    for key, runs in measure_project(directory, args.seeds, [name]).items():
-                        project.setdefault(key, []).extend(runs)
-                    if args.baseline:
-                        before = project_in(Path(args.baseline).resolve(), directory,
-                                            args.seeds, [name])
-                        for key, runs in before.items():
-                            baseline.setdefault(key, []).extend(runs)
-                elif with_peers:
-                    runs, drake = measure_peers(args.peers_python, directory, args.seeds,
-                                                args.time_limit, name)
-                    for key, records in runs.items():
-                        peer_runs.setdefault(key, []).extend(records)
-    return project, baseline, (peer_runs, drake) if with_peers else None
+            for side in (ours, theirs) if turn % 2 == 0 else (theirs, ours):
+                side(name)
+    return (project, baseline if args.baseline else None,
+            (peer_runs, drake) if with_peers else None)
+
+
+def _pool(pooled, runs):
+    """Add one turn's runs, per key, to those ``pooled`` holds."""
+    for key, entries in runs.items():
+        pooled.setdefault(key, []).extend(entries)
 
 
 # -- one long plan ---------------------------------------------------------------------

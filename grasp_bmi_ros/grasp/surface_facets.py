@@ -119,9 +119,10 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, hull_
         raise InputError(field, "no flat convex patch of the surface can hold a contact "
                          "(no hull facet is covered by the surface)")
     areas = np.array([_area_3d(admissible) for *_, admissible in found])
-    found = [found[k] for k in spread_choice(np.array([f[0] for f in found]), areas,
-                                             MAX_CONTACT_FACETS)]
-    incomplete = _left_out(found, len(normals) if hull_facets is None else hull_facets)
+    chosen = spread_choice(np.array([f[0] for f in found]), areas, MAX_CONTACT_FACETS)
+    found = [found[k] for k in chosen]
+    incomplete = _left_out(found, areas[chosen],
+                           len(normals) if hull_facets is None else hull_facets)
     kept = np.unique(np.concatenate([polygon for _, _, polygon, _ in found]), axis=0)
     spread = np.linalg.svd(kept - kept.mean(axis=0), compute_uv=False)
     if spread[-1] > 1e-9 * spread[0]:
@@ -140,11 +141,11 @@ def build_surface(cls, vertices, cover, facet_shrink, center, size, field, hull_
                incomplete, **extra)
 
 
-def _left_out(found, hull_facets):
+def _left_out(found, region_areas, hull_facets):
     """``FacetedSurface.incomplete`` for the admissible (normal, offset, polygon, region)."""
     # covered_polygon returns a covered facet's polygon itself: the same area to round-off.
-    whole = sum(_area_3d(region) >= (1 - 1e-9) * _area_3d(polygon)
-                for _, _, polygon, region in found)
+    whole = sum(area >= (1 - 1e-9) * _area_3d(polygon)
+                for (_, _, polygon, _), area in zip(found, region_areas))
     if whole == hull_facets:
         return ""
     return (f"the contact regions are {whole} of the surface's {hull_facets} hull facets "
