@@ -23,7 +23,7 @@ setup(
     python_requires=">=3.11",  # enum.StrEnum (grasp_bmi_ros.status)
     install_requires=[
         "numpy",
-        "scipy",
+        "scipy>=1.14",  # Rotation's scalar_first (robot_model)
         "clarabel",
         "cvxpy",
         "pyyaml",

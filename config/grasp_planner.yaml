@@ -48,6 +48,8 @@
       package_paths: []              # NAME=FOLDER per package of package:// meshes
       self_collision: true           # check and avoid collisions between the links
       allowed_collisions: []         # link pairs never checked: [a1, b1, a2, b2, ...]
+      touch_links: []                # links that may touch the object ...
+      touch_depth: 0.0               # ... and reach this far into it [m]
     optimize:
       method: alternation            # alternation | binary-search
       iterations: 20

@@ -49,7 +49,7 @@ from .node_objects import CLOUD_TOPIC, CONVERTERS, MESH_TOPIC, PRIMITIVE_TOPIC, 
 from .planner import GraspPlanner, GraspResult, optimize, problem_from_dict
 from .planner.search import ALGORITHMS
 from .planner.schema import (CONE_TYPES, CONTACT_MODELS, DIRECT_SOLVER, MESH_SURFACES,
-                             OBJECT_FIELDS, OBJECT_TYPES, solver_name)
+                             OBJECT_FIELDS, OBJECT_TYPES, solver_name, TOUCH_DEPTH_LIMITS)
 from .robots import DEFAULT_ROBOT, shipped_robot_path
 from .status import Status
 
@@ -188,6 +188,13 @@ PARAMETERS = {
     "robot.allowed_collisions": ([], _descriptor(
         "Link pairs never checked for self-collision, their names two by two "
         "(a1 b1 a2 b2 ...).", dynamic=True)),
+    "robot.touch_links": ([], _descriptor(
+        "Links that may touch the object, their collision elements at most "
+        "robot.touch_depth into it (a distal box overhanging a fingertip sphere); empty: "
+        "none.", dynamic=True)),
+    "robot.touch_depth": (0.0, _descriptor(
+        "How far [m] the collision elements of robot.touch_links may reach into the "
+        "object.", *TOUCH_DEPTH_LIMITS)),
     "optimize.method": ("alternation", _descriptor(
         f"~/optimize algorithm: {', '.join(OPTIMIZE_METHODS)}.")),
     "optimize.iterations": (20, _descriptor("~/optimize iterations.", 1, 1000)),
@@ -281,11 +288,12 @@ CHECKS = {
     "robot.package_paths": _package_entries,
     "robot.allowed_collisions": lambda values: _names(values) or (
         None if len(values) % 2 == 0 else "must name links two by two (pairs)"),
+    "robot.touch_links": _names,
     "optimize.method": _choice(OPTIMIZE_METHODS),
     "solver": _solver,
 }
 _STRING_LISTS = ("robot.contact_links", "robot.contact_faces", "robot.package_paths",
-                 "robot.allowed_collisions")
+                 "robot.allowed_collisions", "robot.touch_links")
 _NUMBER_LISTS = {"robot.contact_collisions": (int,), "robot.contact_margins": (int, float),
                  "obstacles.planes": (int, float), "obstacles.boxes": (int, float)}
 
@@ -389,6 +397,10 @@ def robot_data(values, shipped_robot, topic_urdf=None):
     allowed = values["robot.allowed_collisions"]
     robot["self_collision"] = values["robot.self_collision"]
     robot["allowed_collisions"] = [allowed[k:k + 2] for k in range(0, len(allowed), 2)]
+    # A depth without touch links is the schema's error to report, not dropped here.
+    if values["robot.touch_links"] or values["robot.touch_depth"]:
+        robot["touch_links"] = list(values["robot.touch_links"])
+        robot["touch_depth"] = values["robot.touch_depth"]
     return robot, source
 
 

@@ -332,3 +332,71 @@ def test_bad_contact_geometry_names_its_field(arm7, entry, field, words):
     with pytest.raises(InputError) as caught:
         finger_geometry(arm7, entry["link"], contact_spec(entry))
     assert caught.value.field == field and words in caught.value.reason
+
+
+def overhanging_hand():
+    """``four_finger_hand`` with distal boxes wider than the tips, as Allegro's are.
+
+    Each 27.5 mm box reaches its 12 mm tip sphere's centre: wherever the tip touches the
+    ball off the finger's axis, the box's end sinks into the ball too.
+    """
+    return four_finger_hand().replace('<box size="0.015 0.015 0.04"/>',
+                                      '<box size="0.0275 0.0275 0.04"/>')
+
+
+def tip_grasp(**robot):
+    return problem_from_dict({
+        "object": {"type": "sphere", "radius": 0.03, "position": [0.0, 0.0, 0.075]},
+        "contacts": FINGERS, "friction_coefficient": 0.6,
+        "robot": {"urdf": overhanging_hand(),
+                  "contact_faces": [{"link": f"f{k}_tip"} for k in range(FINGERS)], **robot}})
+
+
+def test_touch_links_let_a_distal_box_over_the_tip_reach_into_the_object():
+    import fcl
+    # Unlisted, the boxes are held to the clearance: no posture found, the link named.
+    result = GraspPlanner().plan(tip_grasp())
+    assert result.status == "not_converged" and "_link_2 is -0.00" in result.message
+    touch = [f"f{k}_link_2" for k in range(FINGERS)]
+    problem = tip_grasp(touch_links=touch, touch_depth=0.003)
+    result = GraspPlanner().plan(problem)
+    assert result.status == "converged", result.message
+    assert "touch_links f0_link_2, f1_link_2, f2_link_2, f3_link_2: at most touch_depth " \
+        "0.003 m into it" in result.message
+    data = result.to_dict()
+    assert data["touch_links"] == touch and data["touch_depth"] == 0.003
+    # Re-measured with FCL objects of our own at yourdfpy's poses: the boxes reach into
+    # the ball (the allowance is used), never deeper than touch_depth; the rest is clear.
+    ball = fcl.CollisionObject(fcl.Sphere(0.03), fcl.Transform(np.array([0.0, 0.0, 0.075])))
+    request = fcl.DistanceRequest(enable_signed_distance=True)
+    robot = problem.robot.model
+    poses = robot.forward_kinematics_yourdfpy(data["joint_positions"])
+    distances = {}
+    for link, (size, origin) in robot.collision_boxes.items():
+        transform = poses[link] @ origin
+        box = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(transform[:3, :3],
+                                                                transform[:3, 3]))
+        distances[link] = fcl.distance(box, ball, request, fcl.DistanceResult())
+    deepest = min(touch, key=distances.get)
+    assert -0.003 - 1e-4 <= distances[deepest] < -5e-4, distances
+    assert data["min_touch_link"] == deepest
+    assert data["min_touch_distance"] == pytest.approx(distances[deepest], abs=1e-6)
+    others = {link: d for link, d in distances.items() if link not in touch}
+    assert min(others.values()) >= -1e-4, others
+    assert data["min_clearance"] == pytest.approx(min(others.values()), abs=1e-6)
+
+
+@pytest.mark.parametrize("robot, field, words", [
+    ({"touch_links": "f0_link_2"}, "robot.touch_links", "list of link names"),
+    ({"touch_links": ["f0_link_9"]}, "robot.touch_links[0]", "unknown link"),
+    ({"touch_links": ["f0_link_2", "f0_link_0"]}, "robot.touch_links[1]", "no collision"),
+    ({"touch_links": ["f0_link_2", "f0_link_2"]}, "robot.touch_links[1]", "twice"),
+    ({"touch_depth": 0.002}, "robot.touch_depth", "touch_links, which is empty"),
+    ({"touch_links": ["f0_link_2"], "touch_depth": -0.001}, "robot.touch_depth", "[0, 0.05]"),
+    ({"touch_links": ["f0_link_2"], "touch_depth": 0.5}, "robot.touch_depth", "[0, 0.05]"),
+    ({"touch_links": ["f0_link_2"], "touch_depth": "2mm"}, "robot.touch_depth", "a number"),
+])
+def test_bad_touch_links_name_their_field(robot, field, words):
+    with pytest.raises(InputError) as caught:
+        tip_grasp(**robot)
+    assert caught.value.field == field and words in caught.value.reason

@@ -436,6 +436,24 @@ def test_self_collision_parameters_reach_the_problem():
     assert check(["palm", "link_1"]) is None and "pairs" in check(["palm"])
 
 
+def test_touch_parameters_reach_the_problem_and_a_lone_depth_is_refused_there():
+    values = {name: default for name, (default, _) in PARAMETERS.items()}
+    values.update({"contacts": 3, "robot.contact_links": FINGERS,
+                   "robot.contact_faces": ["+y"] * 3})
+    data, _ = node_module.robot_data(values, shipped_robot_path())
+    assert "touch_links" not in data and "touch_depth" not in data
+    values.update({"robot.touch_links": FINGERS[:2], "robot.touch_depth": 0.004})
+    data, _ = node_module.robot_data(values, shipped_robot_path())
+    assert data["touch_links"] == FINGERS[:2] and data["touch_depth"] == 0.004
+    values["robot.touch_links"] = []
+    data, _ = node_module.robot_data(values, shipped_robot_path())
+    with pytest.raises(InputError) as caught:
+        problem_from_dict({"object": {"type": "sphere", "radius": 0.05}, "contacts": 3,
+                           "robot": data})
+    assert caught.value.field == "robot.touch_depth"
+    assert node_module.CHECKS["robot.touch_links"]([" "]) == "link names must not be empty"
+
+
 def test_contact_model_and_obstacle_parameters_become_the_problem_keys():
     values = {name: default for name, (default, _) in PARAMETERS.items()}
     values.update({"contact_model": "soft", "torsional_friction": 0.008, "clearance": 0.003,

@@ -4,7 +4,10 @@ What is checked: every collision element (box, sphere, cylinder, capsule; a mesh
 convex hull) of every link against the object, and every element of a link that moves
 against every obstacle (a plane, every link on the side its normal points to, or a box),
 each at least ``clearance`` away. Exceptions: the element that makes a contact touches
-the object at its contact point (it may not penetrate it); links welded to the base
+the object at its contact point (it may not penetrate it); the elements of the touch
+links (``robot.touch_links``) may touch the object and reach ``touch_depth`` into it, for
+collision boxes that overhang a fingertip sphere, as Allegro's distal boxes do (MoveIt's
+touch_links: an allowance the user states about their model); links welded to the base
 cannot move, so the obstacles they touch (the table the robot stands on) are the scene's
 business. Collisions between the robot's own links: ``self_collision``.
 
@@ -439,7 +442,8 @@ class CollisionModel:
     ``faces`` maps the parent link of a face contact's link to the ``BehindFace`` that
     keeps it off a convex object. ``self_pairs`` are the element pairs (i, j) checked
     for self-collision, ``disabled`` the link pairs (a, b, reason) that are not
-    (``self_collision``).
+    (``self_collision``). The elements of ``touch_links`` keep -``touch_depth`` from the
+    object instead of ``clearance`` (``margin``).
     """
 
     elements: tuple
@@ -451,6 +455,16 @@ class CollisionModel:
     faces: dict = field(default_factory=dict)
     self_pairs: tuple = ()
     disabled: tuple = ()
+    touch_links: frozenset = frozenset()
+    touch_depth: float = 0.0
+
+    def touches(self, index, name):
+        """Whether (element ``index``, target ``name``) is a touch link's pair with the object."""
+        return name == "object" and self.elements[index].link in self.touch_links
+
+    def margin(self, index, name):
+        """Return the least distance of the pair: -touch_depth for a touch pair, else clearance."""
+        return -self.touch_depth if self.touches(index, name) else self.clearance
 
     @classmethod
     def of_problem(cls, problem):
@@ -473,7 +487,9 @@ class CollisionModel:
                                                         problem.robot.allowed_collisions)
         return cls(elements, targets, problem.clearance, exempt,
                    frozenset(static_links(robot)), faces=faces,
-                   self_pairs=tuple(self_pairs), disabled=tuple(disabled))
+                   self_pairs=tuple(self_pairs), disabled=tuple(disabled),
+                   touch_links=problem.robot.touch_links,
+                   touch_depth=problem.robot.touch_depth)
 
     def with_pairs(self, pairs):
         """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
@@ -496,20 +512,21 @@ class CollisionModel:
 
     def add_to(self, program, robot_vars):
         """One half-space constraint per support point of every modelled pair."""
-        for (index, _), half_space in sorted(self.pairs.items(), key=lambda item: item[0]):
+        for (index, name), half_space in sorted(self.pairs.items(), key=lambda item: item[0]):
             element = self.elements[index]
             if isinstance(half_space, SelfSeparation):
                 program.add_inequality_constraint(half_space.rows(self.elements, robot_vars))
                 continue
+            margin = self.margin(index, name)
             if isinstance(half_space, BehindFace):
                 program.add_inequality_constraint(
-                    half_space.rows(program, robot_vars, element, self.clearance))
+                    half_space.rows(program, robot_vars, element, margin))
                 continue
             normal, offset = half_space
             points, radius = element.support()
             program.add_inequality_constraint(
-                [dot(normal, robot_vars.point(element.link, v)) - offset - radius
-                 - self.clearance for v in points])
+                [dot(normal, robot_vars.point(element.link, v)) - offset - radius - margin
+                 for v in points])
 
 
 def behind_faces(robot, contact_faces):
@@ -575,7 +592,9 @@ class CollisionReport:
     target name) pairs closer than the clearance to a half-space (a, h) that would keep
     them apart, and the overlapping self pairs (i, "self[j]") to a ``SelfSeparation``.
     ``min_self_clearance``/``min_self_clearance_pair`` are the least distance of a
-    self-collision pair and its two links (None when no pair is checked).
+    self-collision pair and its two links (None when no pair is checked), and
+    ``min_touch_distance``/``min_touch_link`` those of the touch links' pairs with the
+    object (None without touch links), which ``min_clearance`` leaves out.
     """
 
     failures: list
@@ -584,6 +603,8 @@ class CollisionReport:
     overlapping: dict
     min_self_clearance: float | None = None
     min_self_clearance_pair: tuple[str, str] | None = None
+    min_touch_distance: float | None = None
+    min_touch_link: str | None = None
 
 
 class CollisionCheck:
@@ -602,8 +623,7 @@ class CollisionCheck:
         """Check the link ``poses`` ({link: 4x4 in the base frame}, from yourdfpy)."""
         model = self.model
         failures, overlapping, objects = [], {}, {}
-        least = (np.inf, None)
-        bound = model.clearance - DISTANCE_TOLERANCE
+        least = touch_least = (np.inf, None)
         for index, element in enumerate(model.elements):
             pose = poses[element.link]
             placed_element = objects[index] = placed(element, pose)
@@ -620,15 +640,25 @@ class CollisionCheck:
                         failures.append(f"{element.link} sinks {-distance:.3g} m into the "
                                         "object at its contact")
                     continue
-                least = min(least, (distance, element.link), key=lambda t: t[0])
-                if distance < bound:
+                touch = model.touches(index, name)
+                if touch:
+                    touch_least = min(touch_least, (distance, element.link), key=lambda t: t[0])
+                else:
+                    least = min(least, (distance, element.link), key=lambda t: t[0])
+                if distance < model.margin(index, name) - DISTANCE_TOLERANCE:
                     overlapping[(index, name)] = self._half_space(element, pose, target,
                                                                   name)
-                    failures.append(f"{element.link} is {distance:.3g} m from {name} "
-                                    f"(clearance {model.clearance:g})")
+                    failures.append(
+                        f"{element.link} reaches {-distance:.3g} m into the object "
+                        f"(robot.touch_depth {model.touch_depth:g})" if touch else
+                        f"{element.link} is {distance:.3g} m from {name} "
+                        f"(clearance {model.clearance:g})")
         self_least = self._check_self(poses, objects, failures, overlapping)
+        # None also when every element of the touch links carries a contact (exempt).
+        touched = (None, None) if touch_least[1] is None \
+            else (float(touch_least[0]), touch_least[1])
         self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping,
-                                           *self_least)
+                                           *self_least, *touched)
         return self.last_report
 
     def _check_self(self, poses, objects, failures, overlapping):

@@ -98,7 +98,7 @@ class HandPosture:
         for pair, half_space in report.overlapping.items():
             if isinstance(half_space, BehindFace) and pair not in self.separations:
                 self.separations[pair] = half_space.rows(
-                    self.program, self.variables, model.elements[pair[0]], model.clearance)
+                    self.program, self.variables, model.elements[pair[0]], model.margin(*pair))
         return report.failures
 
     def separation_rows(self, point: np.ndarray) -> list:

@@ -53,7 +53,7 @@ from .search import ALGORITHMS
 from .hand_posture import HandPosture
 from .start_grasp import verified_start
 from .synthesis import edges_about, plan
-from .verification import POSTURE_CHECKED, checked_by, verify_grasp, verify_posture
+from .verification import checked_by, posture_checked, verify_grasp, verify_posture
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -418,7 +418,7 @@ class Search:
         result.q1_lower_bound = min(evaluation.radius, result.q1)
         result.message = (f"{iterations} iterations, Q1 {self.initial.q1:.4g} -> "
                           f"{result.q1:.4g}, force closure verified by {checked_by(result)}"
-                          f"{POSTURE_CHECKED if self.posture is not None else ''}")
+                          f"{posture_checked(result) if self.posture is not None else ''}")
         if self.facet_counts is not None:
             result.message += "; facet search: " + ", ".join(
                 f"{name} {count}" for name, count in self.facet_counts.items())

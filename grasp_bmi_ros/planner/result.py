@@ -80,6 +80,12 @@ class GraspResult:
     min_self_clearance: float | None = None
     min_self_clearance_pair: list[str] | None = None
     self_collision_disabled: list[list[str]] | None = None
+    # robot.touch_links and touch_depth as solved, and the least distance of a touch
+    # link to the object (negative: how deep it reaches in) and that link.
+    touch_links: list[str] | None = None
+    touch_depth: float | None = None
+    min_touch_distance: float | None = None
+    min_touch_link: str | None = None
     # A robot on a faceted object (planner.robot_facets): the facet index of each
     # contact, and each planned facet assignment's status and message.
     contact_facets: list[int] | None = None
@@ -122,7 +128,8 @@ class GraspResult:
         optional = ("q1_upper", "q1_bound", "q1_lower_bound", "initial_q1", "joint_positions",
                     "link_poses", "history", "torsional_friction", "clearance", "obstacles",
                     "min_clearance", "min_clearance_link", "min_self_clearance",
-                    "min_self_clearance_pair", "self_collision_disabled",
+                    "min_self_clearance_pair", "self_collision_disabled", "touch_links",
+                    "touch_depth", "min_touch_distance", "min_touch_link",
                     "contact_facets", "facet_assignments")
         return _json_safe({k: v for k, v in data.items() if not (k in optional and v is None)})
 
@@ -134,7 +141,7 @@ RUN_FIELDS = frozenset({
     "initial_q1", "sdp_calls", "rank_gap", "rank_gaps", "polished", "bmi_residual",
     "rank_residuals", "solve_seconds", "build_seconds", "total_seconds", "attempts",
     "history", "contact_model", "torsional_friction", "clearance", "obstacles",
-    "self_collision_disabled", "facet_assignments"})
+    "self_collision_disabled", "touch_links", "touch_depth", "facet_assignments"})
 
 
 def _json_safe(value):

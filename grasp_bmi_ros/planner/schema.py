@@ -57,6 +57,11 @@ CONTACT_MODELS = ("point", "soft")
 ROBOT_FIELDS = ("urdf", "base_link", "contact_faces", "joint_limits_override", "package_paths")
 # Self-collision between the robot's links (grasp.self_collision): on by default.
 ROBOT_FIELDS += ("self_collision", "allowed_collisions")
+# Links that may touch the object, and how far their collision elements may reach into it
+# (grasp.collision): MoveIt's touch_links, for collision boxes that overhang a fingertip.
+ROBOT_FIELDS += ("touch_links", "touch_depth")
+# touch_depth's range [m]: deeper is no collision check at all.
+TOUCH_DEPTH_LIMITS = (0.0, 0.05)
 # Inclusive ranges, the same as the node's parameter descriptors. Beyond them a problem
 # is a mistake rather than a request: 1e20 contacts would build a BMI of gigabytes, and
 # epsilon > 1 asks G G' for more than one contact's most along a principal wrench
@@ -121,6 +126,10 @@ class RobotSpec:
     # pairs of allowed_collisions.
     self_collision: bool = True
     allowed_collisions: frozenset[tuple[str, str]] = frozenset()
+    # Links whose collision elements keep at least -touch_depth from the object, instead
+    # of the problem's clearance (grasp.collision).
+    touch_links: frozenset[str] = frozenset()
+    touch_depth: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -346,9 +355,29 @@ def _robot(data, contacts, base_dir):
     if not isinstance(self_collision, bool):
         raise InputError("robot.self_collision", f"must be true or false, got {self_collision!r}")
     allowed = allowed_pairs(data.get("allowed_collisions", []), model.link_names)
+    touch_links, touch_depth = _touch(data, model)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
                      tuple(sorted((name, str(path)) for name, path in packages.items())),
-                     self_collision, allowed)
+                     self_collision, allowed, touch_links, touch_depth)
+
+
+def _touch(data, model):
+    """Validate robot.touch_links (links with collision elements, each once) and touch_depth."""
+    links = data.get("touch_links", [])
+    if not isinstance(links, (list, tuple)):
+        raise InputError("robot.touch_links", f"must be a list of link names, got {links!r}")
+    for k, name in enumerate(links):
+        where = f"robot.touch_links[{k}]"
+        if not isinstance(name, str) or name not in model.link_names:
+            raise InputError(where, f"unknown link {name!r}; links: {list(model.link_names)}")
+        if not model.collision_elements(name):
+            raise InputError(where, f"link {name!r} has no collision element to touch with")
+        if name in links[:k]:
+            raise InputError(where, f"names {name!r} twice")
+    if "touch_depth" in data and not links:
+        raise InputError("robot.touch_depth", "applies to robot.touch_links, which is empty")
+    depth = _number(data.get("touch_depth", 0.0), "robot.touch_depth", *TOUCH_DEPTH_LIMITS)
+    return frozenset(links), depth
 
 
 def _is_object_field(key):

@@ -32,7 +32,7 @@ from ..grasp.posture import grasp_posture_program
 from ..grasp.quality import canonical_cone_edges
 from ..grasp.unit_frame import Contacts, UnitFrame
 from .result import GraspResult, Progress
-from .verification import POSTURE_CHECKED, checked_by, verify_grasp, verify_posture
+from .verification import checked_by, posture_checked, verify_grasp, verify_posture
 from ..status import Status
 
 if TYPE_CHECKING:  # names used in annotations only
@@ -386,7 +386,8 @@ def _structure_key(problem):
                   tuple(pose.position.round(12)), tuple(pose.orientation.round(12)),
                   round(shape.size, 12), tuple(np.round(shape.center, 12)),
                   obstacles, problem.clearance,
-                  robot.self_collision, tuple(sorted(robot.allowed_collisions)))
+                  robot.self_collision, tuple(sorted(robot.allowed_collisions)),
+                  tuple(sorted(robot.touch_links)), robot.touch_depth)
 
 
 def _shape_numbers(shape):
@@ -411,7 +412,15 @@ def new_result(problem: Problem) -> GraspResult:
                        contact_model=problem.contact_model,
                        torsional_friction=problem.torsional_friction if soft else None,
                        clearance=problem.clearance if robot else None,
-                       obstacles=[o.to_dict() for o in problem.obstacles] if robot else None)
+                       obstacles=[o.to_dict() for o in problem.obstacles] if robot else None,
+                       **_touch_fields(problem.robot))
+
+
+def _touch_fields(robot):
+    """Return the result's echo of robot.touch_links and touch_depth (links given only)."""
+    if robot is None or not robot.touch_links:
+        return {}
+    return {"touch_links": sorted(robot.touch_links), "touch_depth": robot.touch_depth}
 
 
 def _collision_note(failures):
@@ -524,7 +533,7 @@ def _accept(problem, structure, x, result):
         return False
     result.status = Status.CONVERGED
     result.message = "force closure verified by " + checked_by(result) + (
-        POSTURE_CHECKED if structure.posture else "")
+        posture_checked(result) if structure.posture else "")
     return True
 
 

@@ -27,11 +27,15 @@ if TYPE_CHECKING:  # names used in annotations only
 
 VERIFY_TOLERANCE = 1e-5
 
-# What verified a robot's grasp besides force closure (verify_posture's checks).
-POSTURE_CHECKED = (", posture by forward kinematics (yourdfpy), its links clear of the "
-                   "object, the obstacles and each other (bar the pairs listed in "
-                   "self_collision_disabled, and not at all with robot.self_collision "
-                   "false) by exact distances (FCL)")
+
+def posture_checked(result: GraspResult) -> str:
+    """Say what verified a robot's grasp besides force closure (verify_posture's checks)."""
+    touch = f" (touch_links {', '.join(result.touch_links)}: at most touch_depth " \
+        f"{result.touch_depth:g} m into it)" if result.touch_links else ""
+    return (", posture by forward kinematics (yourdfpy), its links clear of the object"
+            f"{touch}, the obstacles and each other (bar the pairs listed in "
+            "self_collision_disabled, and not at all with robot.self_collision false) by "
+            "exact distances (FCL)")
 
 
 @dataclass(frozen=True)
@@ -150,6 +154,9 @@ def verify_posture(check: PostureCheck,
             and list(report.min_self_clearance_pair),
             "self_collision_disabled": [list(pair) for pair in collisions.model.disabled],
         }
+        if collisions.model.touch_links:
+            clearances.update(min_touch_distance=report.min_touch_distance,
+                              min_touch_link=report.min_touch_link)
     link_poses = {link: {"position": pose[:3, 3].tolist(),
                          "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat().tolist()}
                   for link, pose in poses.items()}
