@@ -354,9 +354,11 @@ def tip_grasp(**robot):
 
 def test_touch_links_let_a_distal_box_over_the_tip_reach_into_the_object():
     import fcl
-    # Unlisted, the boxes are held to the clearance: no posture found, the link named.
+    # Unlisted, the boxes are held to the clearance: no posture found, the link named and
+    # the allowance with it.
     result = GraspPlanner().plan(tip_grasp())
     assert result.status == "not_converged" and "_link_2 is -0.00" in result.message
+    assert "a link at a fingertip: robot.touch_links lets it touch" in result.message
     touch = [f"f{k}_link_2" for k in range(FINGERS)]
     problem = tip_grasp(touch_links=touch, touch_depth=0.003)
     result = GraspPlanner().plan(problem)

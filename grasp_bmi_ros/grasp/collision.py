@@ -443,7 +443,8 @@ class CollisionModel:
     keeps it off a convex object. ``self_pairs`` are the element pairs (i, j) checked
     for self-collision, ``disabled`` the link pairs (a, b, reason) that are not
     (``self_collision``). The elements of ``touch_links`` keep -``touch_depth`` from the
-    object instead of ``clearance`` (``margin``).
+    object instead of ``clearance`` (``margin``); ``fingertip_links`` are the contact
+    links and their parents, whose failures name the allowance.
     """
 
     elements: tuple
@@ -457,6 +458,7 @@ class CollisionModel:
     disabled: tuple = ()
     touch_links: frozenset = frozenset()
     touch_depth: float = 0.0
+    fingertip_links: frozenset = frozenset()
 
     def touches(self, index, name):
         """Whether (element ``index``, target ``name``) is a touch link's pair with the object."""
@@ -485,11 +487,14 @@ class CollisionModel:
         if problem.robot.self_collision:
             self_pairs, disabled = self_collision_pairs(robot, elements,
                                                         problem.robot.allowed_collisions)
+        contact_links = {link for link, _ in problem.robot.contact_faces}
+        fingertips = contact_links | {joint.parent for joint in robot.joints
+                                      if joint.child in contact_links}
         return cls(elements, targets, problem.clearance, exempt,
                    frozenset(static_links(robot)), faces=faces,
                    self_pairs=tuple(self_pairs), disabled=tuple(disabled),
                    touch_links=problem.robot.touch_links,
-                   touch_depth=problem.robot.touch_depth)
+                   touch_depth=problem.robot.touch_depth, fingertip_links=frozenset(fingertips))
 
     def with_pairs(self, pairs):
         """Return this model with the half-spaces of ``pairs`` ({pair: (a, h)}) added."""
@@ -583,6 +588,17 @@ def contact_elements(elements, link, spec):
     return [own[position]]
 
 
+def _touch_hint(model, element, name):
+    """Name robot.touch_links where a fingertip's link meets the object.
+
+    A collision box that overhangs a fingertip sphere (Allegro's) meets the object at
+    every off-axis contact; only its owner can say whether the real link is smaller.
+    """
+    if name != "object" or element.link not in model.fingertip_links:
+        return ""
+    return "; a link at a fingertip: robot.touch_links lets it touch"
+
+
 @dataclass
 class CollisionReport:
     """Outcome of ``CollisionCheck.check``: failures (empty when it passes) and the margin.
@@ -652,7 +668,7 @@ class CollisionCheck:
                         f"{element.link} reaches {-distance:.3g} m into the object "
                         f"(robot.touch_depth {model.touch_depth:g})" if touch else
                         f"{element.link} is {distance:.3g} m from {name} "
-                        f"(clearance {model.clearance:g})")
+                        f"(clearance {model.clearance:g}{_touch_hint(model, element, name)})")
         self_least = self._check_self(poses, objects, failures, overlapping)
         # None also when every element of the touch links carries a contact (exempt).
         touched = (None, None) if touch_least[1] is None \
