@@ -344,10 +344,11 @@ def overhanging_hand():
                                       '<box size="0.0275 0.0275 0.04"/>')
 
 
-def tip_grasp(**robot):
+def tip_grasp(scene=None, **robot):
+    """Return the ball in the overhanging hand; ``scene``: more problem keys (obstacles)."""
     return problem_from_dict({
         "object": {"type": "sphere", "radius": 0.03, "position": [0.0, 0.0, 0.075]},
-        "contacts": FINGERS, "friction_coefficient": 0.6,
+        "contacts": FINGERS, "friction_coefficient": 0.6, **(scene or {}),
         "robot": {"urdf": overhanging_hand(),
                   "contact_faces": [{"link": f"f{k}_tip"} for k in range(FINGERS)], **robot}})
 
@@ -386,6 +387,26 @@ def test_touch_links_let_a_distal_box_over_the_tip_reach_into_the_object():
     others = {link: d for link, d in distances.items() if link not in touch}
     assert min(others.values()) >= -1e-4, others
     assert data["min_clearance"] == pytest.approx(min(others.values()), abs=1e-6)
+    # The allowance is the problem's, the distances the grasp's.
+    result.forget_grasp()
+    assert result.min_touch_distance is None and result.min_touch_link is None
+    assert result.touch_links == touch and result.touch_depth == 0.003
+
+
+def test_touch_links_are_held_to_the_clearance_against_obstacles():
+    from grasp_bmi_ros.grasp.collision import CollisionCheck, CollisionModel
+    # A plane 4 cm above the palm, the free side below: at the zero posture the straight
+    # fingers cross it (link_2, from 5 to 9 cm, is wholly beyond), 6 mm from the ball.
+    problem = tip_grasp({"obstacles": [{"type": "plane", "point": [0, 0, 0.04],
+                                        "normal": [0, 0, -1]}], "clearance": 0.001},
+                        touch_links=["f0_link_2"], touch_depth=0.003)
+    robot = problem.robot.model
+    report = CollisionCheck(CollisionModel.of_problem(problem)).check(
+        robot.forward_kinematics_yourdfpy(dict.fromkeys(robot.movable_joints, 0.0)))
+    assert any(failure.startswith("f0_link_2 is -0.0") and "from obstacles[0] (clearance "
+               "0.001)" in failure for failure in report.failures), report.failures
+    assert not any("into the object" in failure for failure in report.failures)
+    assert report.min_touch_link == "f0_link_2" and report.min_touch_distance > 0.003
 
 
 @pytest.mark.parametrize("robot, field, words", [

@@ -12,11 +12,12 @@ cannot move, so the obstacles they touch (the table the robot stands on) are the
 business. Collisions between the robot's own links: ``self_collision``.
 
 In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
-is one half-space a . y >= h that the element must stay in, beyond its clearance: every
+is one half-space a . y >= h that the element must stay in, beyond its margin (the
+clearance, or -touch_depth for a touch link and the object): every
 support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule or
 cylinder end centres, a mesh's hull vertices or, past 48 of them, those of a 26-DOP
 holding the hull; quadratic in the coordinates, no new variables) keeps
-a . v >= h + r + clearance, r the element's radius. The element lies in
+a . v >= h + r + margin, r the element's radius. The element lies in
 conv(support points) + r ball (a cylinder inside the capsule of its end centres), so this
 is sound, if conservative. For a plane obstacle the half-space is the plane. For the
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
@@ -405,10 +406,11 @@ class BehindFace:
     object's outward normal there, so the face's plane is the object's tangent plane at
     x. A convex object lies wholly in front of it (n . (y - x) >= 0), so an element of
     the contact link's parent link whose support points keep n . (v - x) <=
-    -(r + clearance) is clear of the object, wherever the grasp is. Written in the
-    contact link's frame, where the face is fixed, the parent's points depend only on
-    the joint between the two: the rows are quadratic in that joint's half-angle pair
-    (``kinematics.parent_point_in_child``), and need no pose of the parent link.
+    -(r + margin) is clear of the object (``CollisionModel.margin``), wherever the
+    grasp is. Written in the contact link's frame, where the face is fixed, the
+    parent's points depend only on the joint between the two: the rows are quadratic in
+    that joint's half-angle pair (``kinematics.parent_point_in_child``), and need no
+    pose of the parent link.
 
     Unlike a fixed half-space this one moves with the grasp. On the Fig. 21 can the
     colliding finger_k_link_2 boxes had their contact faces on a corner of the
@@ -422,12 +424,12 @@ class BehindFace:
     normal: np.ndarray  # the face's outward normal, contact link frame
     point: np.ndarray  # a point of the face plane, contact link frame
 
-    def rows(self, program, robot_vars, element, clearance):
+    def rows(self, program, robot_vars, element, margin):
         """Return one row >= 0 per support point of ``element`` (on the joint's parent)."""
         from .kinematics import parent_point_in_child
         points, radius = element.support()
         return [-dot(self.normal, parent_point_in_child(program, robot_vars, self.joint, v)
-                     - self.point) - radius - clearance for v in points]
+                     - self.point) - radius - margin for v in points]
 
 
 @dataclass(frozen=True, eq=False)
@@ -437,7 +439,7 @@ class CollisionModel:
     ``targets`` maps "object" and "obstacles[k]" to a ``Body`` or ``PlaneObstacle``;
     ``exempt`` holds the indices of the contact elements (free to touch the object);
     ``pairs`` maps the modelled (element index, target name) pairs to their half-space,
-    (unit a, h): a . y >= h + r + clearance on the element's support points, or a
+    (unit a, h): a . y >= h + r + margin on the element's support points, or a
     ``BehindFace``, or for (index, "self[j]") a ``SelfSeparation`` from element j;
     ``faces`` maps the parent link of a face contact's link to the ``BehindFace`` that
     keeps it off a convex object. ``self_pairs`` are the element pairs (i, j) checked
@@ -592,7 +594,8 @@ def _touch_hint(model, element, name):
     """Name robot.touch_links where a fingertip's link meets the object.
 
     A collision box that overhangs a fingertip sphere (Allegro's) meets the object at
-    every off-axis contact; only its owner can say whether the real link is smaller.
+    contacts well off the finger's axis; only its owner can say whether the real link
+    is smaller.
     """
     if name != "object" or element.link not in model.fingertip_links:
         return ""
@@ -605,7 +608,7 @@ class CollisionReport:
 
     ``min_clearance``/``min_clearance_link`` are the least distance of a checked pair
     (negative: penetration) and its link; ``overlapping`` maps the (element index,
-    target name) pairs closer than the clearance to a half-space (a, h) that would keep
+    target name) pairs closer than their margin to a half-space (a, h) that would keep
     them apart, and the overlapping self pairs (i, "self[j]") to a ``SelfSeparation``.
     ``min_self_clearance``/``min_self_clearance_pair`` are the least distance of a
     self-collision pair and its two links (None when no pair is checked), and
@@ -661,7 +664,8 @@ class CollisionCheck:
                     touch_least = min(touch_least, (distance, element.link), key=lambda t: t[0])
                 else:
                     least = min(least, (distance, element.link), key=lambda t: t[0])
-                if distance < model.margin(index, name) - DISTANCE_TOLERANCE:
+                margin = -model.touch_depth if touch else model.clearance  # model.margin
+                if distance < margin - DISTANCE_TOLERANCE:
                     overlapping[(index, name)] = self._half_space(element, pose, target,
                                                                   name)
                     failures.append(

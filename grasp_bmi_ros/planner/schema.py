@@ -368,15 +368,18 @@ def _touch(data, model):
         raise InputError("robot.touch_links", f"must be a list of link names, got {links!r}")
     for k, name in enumerate(links):
         where = f"robot.touch_links[{k}]"
-        if not isinstance(name, str) or name not in model.link_names:
+        if not isinstance(name, str):
+            raise InputError(where, f"must be a link name (a string), got {name!r}")
+        if name not in model.link_names:
             raise InputError(where, f"unknown link {name!r}; links: {list(model.link_names)}")
         if not model.collision_elements(name):
             raise InputError(where, f"link {name!r} has no collision element to touch with")
         if name in links[:k]:
             raise InputError(where, f"names {name!r} twice")
-    if "touch_depth" in data and not links:
+    # + 0.0: -0.0 is 0.0, and is echoed so.
+    depth = _number(data.get("touch_depth", 0.0), "robot.touch_depth", *TOUCH_DEPTH_LIMITS) + 0.0
+    if depth and not links:
         raise InputError("robot.touch_depth", "applies to robot.touch_links, which is empty")
-    depth = _number(data.get("touch_depth", 0.0), "robot.touch_depth", *TOUCH_DEPTH_LIMITS)
     return frozenset(links), depth
 
 

@@ -153,10 +153,9 @@ def verify_posture(check: PostureCheck,
             "min_self_clearance_pair": report.min_self_clearance_pair
             and list(report.min_self_clearance_pair),
             "self_collision_disabled": [list(pair) for pair in collisions.model.disabled],
+            "min_touch_distance": report.min_touch_distance,
+            "min_touch_link": report.min_touch_link,
         }
-        if collisions.model.touch_links:
-            clearances.update(min_touch_distance=report.min_touch_distance,
-                              min_touch_link=report.min_touch_link)
     link_poses = {link: {"position": pose[:3, 3].tolist(),
                          "orientation": Rotation.from_matrix(pose[:3, :3]).as_quat().tolist()}
                   for link, pose in poses.items()}
