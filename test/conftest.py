@@ -93,6 +93,24 @@ def skew_chain():
     return load_robot(SKEW_CHAIN_URDF)
 
 
+def box_distances(robot, joint_positions, target):
+    """{link: signed distance of its first collision box to ``target``} (an FCL object).
+
+    FCL objects of the tests' own, at yourdfpy's poses of ``joint_positions``: an
+    independent measure of what the planner's collision check reports.
+    """
+    import fcl
+    poses = robot.forward_kinematics_yourdfpy(joint_positions)
+    request = fcl.DistanceRequest(enable_signed_distance=True)
+    distances = {}
+    for link, (size, origin) in robot.collision_boxes.items():
+        transform = poses[link] @ origin
+        box = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(transform[:3, :3],
+                                                                transform[:3, 3]))
+        distances[link] = fcl.distance(box, target, request, fcl.DistanceResult())
+    return distances
+
+
 def random_postures(model, count, seed):
     """Yield ``count`` postures drawn uniformly within the joint limits (+-pi without)."""
     rng = np.random.default_rng(seed)

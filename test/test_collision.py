@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from conftest import box_distances
 import numpy as np
 import pytest
 import yaml
@@ -245,18 +246,10 @@ def test_fig21_can_on_a_box_table_is_clear_of_can_table_and_itself(tmp_path):
     assert result.min_clearance >= 0.002 - 1e-4 and result.min_self_clearance >= -1e-4
     # Re-measured here with FCL objects of our own, at yourdfpy's poses of the reported
     # joints: every link 2 mm from the table top (a finger passes under the can) ...
-    robot = problem.robot.model
-    poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
     table = problem.obstacles[0]
     table_object = fcl.CollisionObject(fcl.Box(*table.size),
                                        fcl.Transform(np.eye(3), table.pose.position))
-    request = fcl.DistanceRequest(enable_signed_distance=True)
-    least = {}
-    for link, (size, origin) in robot.collision_boxes.items():
-        transform = poses[link] @ origin
-        box = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(transform[:3, :3],
-                                                                transform[:3, 3]))
-        least[link] = fcl.distance(box, table_object, request, fcl.DistanceResult())
+    least = box_distances(problem.robot.model, result.joint_positions, table_object)
     lowest = min(least, key=least.get)
     assert least[lowest] >= 0.002 - 1e-4 and lowest.startswith("finger_"), (lowest, least)
     assert least[lowest] < 0.004  # the table is what shapes this grasp

@@ -5,7 +5,7 @@ Every posture is solved by sequential SDP and checked by yourdfpy's forward kine
 
 import numpy as np
 import pytest
-from conftest import SKEW_URDF
+from conftest import box_distances, SKEW_URDF
 
 from grasp_bmi_ros.bmi import BilinearProgram, SequentialSdpOptions, solve_bmi
 from grasp_bmi_ros.errors import InputError
@@ -371,15 +371,7 @@ def test_touch_links_let_a_distal_box_over_the_tip_reach_into_the_object():
     # Re-measured with FCL objects of our own at yourdfpy's poses: the boxes reach into
     # the ball (the allowance is used), never deeper than touch_depth; the rest is clear.
     ball = fcl.CollisionObject(fcl.Sphere(0.03), fcl.Transform(np.array([0.0, 0.0, 0.075])))
-    request = fcl.DistanceRequest(enable_signed_distance=True)
-    robot = problem.robot.model
-    poses = robot.forward_kinematics_yourdfpy(data["joint_positions"])
-    distances = {}
-    for link, (size, origin) in robot.collision_boxes.items():
-        transform = poses[link] @ origin
-        box = fcl.CollisionObject(fcl.Box(*size), fcl.Transform(transform[:3, :3],
-                                                                transform[:3, 3]))
-        distances[link] = fcl.distance(box, ball, request, fcl.DistanceResult())
+    distances = box_distances(problem.robot.model, data["joint_positions"], ball)
     deepest = min(touch, key=distances.get)
     assert -0.003 - 1e-4 <= distances[deepest] < -5e-4, distances
     assert data["min_touch_link"] == deepest
