@@ -24,6 +24,8 @@ MAX_POINTS = 3000
 # A robot's mesh with more triangles than this is drawn by its convex hull, to stay quick.
 MAX_MESH_FACES = 2000
 _LIGHT = np.array([0.3, -0.4, 0.87]) / np.linalg.norm([0.3, -0.4, 0.87])
+# robot.touch_links' boxes: where they overlap the object, the picture says it is allowed.
+TOUCH_COLOUR = "tab:purple"
 _CORNERS = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
 _BOX_FACES = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
               [1, 3, 7, 5]]
@@ -55,7 +57,8 @@ def plot_grasp(problem, result, path, views=((22, -60), (22, 30))):
             else:
                 half = max(half, 0.12)
             # Clipped to the view: mplot3d draws what lies outside the axes over the labels.
-            draw_robot(axes, robot, result.link_poses, (centre, half))
+            draw_robot(axes, robot, result.link_poses, (centre, half),
+                       problem.robot.touch_links)
             draw_planes(axes, problem.obstacles, centre, half)
         if k > 0 and robot is not None and len(result.contacts) == 2:
             # A pinch: seen at 45 degrees to the line between the pads, so that both pads,
@@ -102,6 +105,9 @@ def _legend(problem, result):
                                  label="measured points"))
     if problem.robot is not None and result.link_poses:
         handles.append(Patch(facecolor="tab:orange", alpha=0.5, label="robot collision geometry"))
+        if problem.robot.touch_links:
+            handles.append(Patch(facecolor=TOUCH_COLOUR, alpha=0.5, label=(
+                f"touch links: up to {1e3 * problem.robot.touch_depth:g} mm into the object")))
         if any(isinstance(o, PlaneObstacle) for o in problem.obstacles):
             handles.append(Patch(facecolor="tab:green", alpha=0.3, label="plane obstacle"))
     return handles
@@ -153,13 +159,14 @@ def draw_object(axes, spec):
                       alpha=0.25, linewidth=0)
 
 
-def draw_robot(axes, robot, link_poses, view=None):
+def draw_robot(axes, robot, link_poses, view=None, touch_links=()):
     """Draw the kinematic chain as a skeleton, and every collision element of a link, as posed.
 
     Every element: a finger's pad may be any of its boxes (a parallel gripper's is its
     last). Boxes are drawn with their edges; spheres, cylinders, capsules and meshes as
     shaded surfaces (a mesh of more than MAX_MESH_FACES triangles by a hull of about
-    MAX_MESH_FACES / 4 of its vertices).
+    MAX_MESH_FACES / 4 of its vertices); the boxes of ``touch_links``, which may reach
+    into the object, in TOUCH_COLOUR.
     ``view`` (centre, half side) clips the drawing to that cube.
     """
     for joint in robot.joints:
@@ -187,7 +194,8 @@ def draw_robot(axes, robot, link_poses, view=None):
                     continue  # wholly outside the view: clamped flat onto its side
             polygons = world[faces]
             if element.type == "box":
-                style = {"facecolor": "tab:orange", "edgecolor": "k", "linewidths": 0.3}
+                colour = TOUCH_COLOUR if link in touch_links else "tab:orange"
+                style = {"facecolor": colour, "edgecolor": "k", "linewidths": 0.3}
             else:
                 style = {"facecolors": _shaded(polygons), "edgecolors": "none"}
             axes.add_collection3d(Poly3DCollection(polygons, alpha=0.35, **style))

@@ -379,6 +379,17 @@ def test_touch_links_let_a_distal_box_over_the_tip_reach_into_the_object():
     others = {link: d for link, d in distances.items() if link not in touch}
     assert min(others.values()) >= -1e-4, others
     assert data["min_clearance"] == pytest.approx(min(others.values()), abs=1e-6)
+    # The picture draws the touch links' boxes in their own colour and says why.
+    from matplotlib.colors import to_rgb
+    from matplotlib.figure import Figure
+
+    from grasp_bmi_ros.plotting import _legend, draw_robot, TOUCH_COLOUR
+    assert "touch links: up to 3 mm into the object" in [
+        handle.get_label() for handle in _legend(problem, result)]
+    axes = Figure().add_subplot(projection="3d")
+    draw_robot(axes, problem.robot.model, result.link_poses, touch_links=problem.robot.touch_links)
+    colours = [tuple(collection.get_facecolor()[0][:3]) for collection in axes.collections]
+    assert colours.count(to_rgb(TOUCH_COLOUR)) == FINGERS  # one box per touch link
     # The allowance is the problem's, the distances the grasp's.
     result.forget_grasp()
     assert result.min_touch_distance is None and result.min_touch_link is None
