@@ -104,8 +104,18 @@ def test_collision_elements_read_boxes_spheres_and_cylinders():
     elements = collision_elements(load_robot(urdf))
     assert [e.kind for e in elements] == ["box", "sphere", "cylinder"]
     assert elements[1].support()[0][0] == pytest.approx([0, 0, 1])
-    assert elements[2].support()[1] == 0.1
-    assert np.allclose(elements[2].support()[0][:, 2], [-1, 1])
+    # A cylinder: the octagons circumscribing its end disks (apothem r), flush with its
+    # flat ends, hold it; a capsule would reach r past either end.
+    points, radius = elements[2].support()
+    assert radius == 0.0 and len(points) == 16
+    assert np.allclose(np.abs(points[:, 2]), 1.0)
+    assert np.allclose(np.linalg.norm(points[:, :2], axis=1) * np.cos(np.pi / 8), 0.1)
+    from scipy.spatial import ConvexHull
+    hull = ConvexHull(points)
+    angle = np.linspace(0, 2 * np.pi, 720)
+    rims = np.concatenate([np.column_stack([0.1 * np.cos(angle), 0.1 * np.sin(angle),
+                                            np.full_like(angle, z)]) for z in (-1, 1)])
+    assert np.max(rims @ hull.equations[:, :3].T + hull.equations[:, 3]) <= 1e-12
 
 
 @pytest.mark.parametrize("obstacles, field", [

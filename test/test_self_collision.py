@@ -199,3 +199,27 @@ def test_a_camera_deep_in_the_finger_is_never_converged_through(camera_scene):
         assert camera_penetration(problem, result.joint_positions) >= -1e-4
     else:
         assert "palm_camera (self-collision)" in result.message, result.message
+
+
+def test_a_folded_wrist_is_unfolded_where_its_links_touched():
+    # arm7 pinching a horizontal rod 0.3 m up: the first posture folds the wrist until
+    # link5 and link7 overlap 3.9 mm. Their collision cylinders, modelled as capsules,
+    # overlapped whatever joint6 did and no grasp was left; modelled by their end
+    # octagons, the planner unfolds the wrist.
+    problem = problem_from_dict({
+        "object": {"type": "cylinder", "radius": 0.02, "height": 0.25,
+                   "position": [0.45, 0.1, 0.3], "orientation": [0.7071068, 0, 0, 0.7071068]},
+        "contacts": 2, "friction_coefficient": 0.5, "contact_model": "soft",
+        "torsional_friction": 0.008,
+        "robot": {"urdf": "arm7_parallel_gripper", "contact_faces": [
+            {"link": "left_finger", "face": "-y", "collision": 3},
+            {"link": "right_finger", "face": "-y", "collision": 3}]}})
+    result = GraspPlanner().plan(problem)
+    assert result.status == "converged", result.message
+    # Re-measured with FCL objects of our own at yourdfpy's poses: the wrist's links apart.
+    robot = problem.robot.model
+    poses = robot.forward_kinematics_yourdfpy(result.joint_positions)
+    elements = {e.link: e for e in collision_elements(robot)}
+    gap = signed_distance(placed(elements["link5"], poses["link5"]),
+                          placed(elements["link7"], poses["link7"]))
+    assert gap >= -1e-4 and result.min_self_clearance >= -1e-4

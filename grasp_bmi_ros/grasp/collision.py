@@ -14,12 +14,12 @@ business. Collisions between the robot's own links: ``self_collision``.
 In the BMI (maximal coordinates of ``kinematics``), each modelled (element, target) pair
 is one half-space a . y >= h that the element must stay in, beyond its margin (the
 clearance, or -touch_depth for a touch link and the object): every
-support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule or
-cylinder end centres, a mesh's hull vertices or, past 48 of them, those of a 26-DOP
-holding the hull; quadratic in the coordinates, no new variables) keeps
-a . v >= h + r + margin, r the element's radius. The element lies in
-conv(support points) + r ball (a cylinder inside the capsule of its end centres), so this
-is sound, if conservative. For a plane obstacle the half-space is the plane. For the
+support point v = p + R(q) v_l of the element (box corners, sphere centre, capsule end
+centres, the corners of the octagons circumscribing a cylinder's ends, a mesh's hull
+vertices or, past 48 of them, those of a 26-DOP holding the hull; quadratic in the
+coordinates, no new variables) keeps a . v >= h + r + margin, r the element's radius
+(0 but for spheres and capsules). The element lies in conv(support points) + r ball, so
+this is sound, if conservative. For a plane obstacle the half-space is the plane. For the
 object and box obstacles, convex bodies B, it is a separating half-space a . y >= h_B(a),
 h_B the support function of B, so the body lies on the other side: a is chosen from the
 posture that overlapped and then fixed, like the linearisation of a sequential convex
@@ -72,6 +72,16 @@ CONVEX_SHAPES = (Sphere, Ellipsoid, Cylinder, Polyhedron)
 OBSTACLE_FIELDS = {"plane": ("point", "normal"), "box": ("size", "position", "orientation")}
 
 
+# A cylinder lies in the hull of the regular octagons circumscribing its end disks
+# (radius r / cos(pi / 8) at z = +-l / 2; here r = l = 1), flush with its flat ends. The
+# capsule of its end centres, r beyond either end, made neighbours one link apart
+# inseparable: arm7's link5 and link7 capsules overlap whatever joint6 does (5 + 4 cm
+# past ends 6 cm apart), so a grasp whose first posture had them touch was lost.
+_RIM_ANGLES = np.arange(8) * np.pi / 4
+_CYLINDER_RIMS = np.array([[np.cos(a) / np.cos(np.pi / 8), np.sin(a) / np.cos(np.pi / 8), z]
+                           for z in (-0.5, 0.5) for a in _RIM_ANGLES])
+
+
 @dataclass(frozen=True, eq=False)
 class Element:
     """One collision element of ``link``: ``kind`` with ``size`` at ``origin`` (link frame).
@@ -99,7 +109,10 @@ class Element:
             radius = 0.0
         elif self.kind == "sphere":
             local, radius = np.zeros((1, 3)), self.size[0]
-        elif self.kind in ("cylinder", "capsule"):
+        elif self.kind == "cylinder":
+            radius, length = self.size[0], self.size[1]
+            local, radius = _CYLINDER_RIMS * [radius, radius, length], 0.0
+        elif self.kind == "capsule":
             local = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]) * self.size[1]
             radius = self.size[0]
         else:
