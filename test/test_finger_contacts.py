@@ -417,6 +417,7 @@ def test_touch_links_are_held_to_the_clearance_against_obstacles():
     ({"touch_links": ["f0_link_9"]}, "robot.touch_links[0]", "unknown link"),
     ({"touch_links": ["f0_link_2", "f0_link_0"]}, "robot.touch_links[1]", "no collision"),
     ({"touch_links": ["f0_link_2", "f0_link_2"]}, "robot.touch_links[1]", "twice"),
+    ({"touch_links": ["f0_tip"]}, "robot.touch_links[0]", "contact's element already"),
     ({"touch_depth": 0.002}, "robot.touch_depth", "touch_links, which is empty"),
     ({"touch_links": ["f0_link_2"], "touch_depth": -0.001}, "robot.touch_depth", "[0, 0.05]"),
     ({"touch_links": ["f0_link_2"], "touch_depth": 0.5}, "robot.touch_depth", "[0, 0.05]"),

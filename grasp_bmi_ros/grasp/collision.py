@@ -630,8 +630,8 @@ class CollisionReport:
     """
 
     failures: list
-    min_clearance: float
-    min_clearance_link: str
+    min_clearance: float | None
+    min_clearance_link: str | None
     overlapping: dict
     min_self_clearance: float | None = None
     min_self_clearance_pair: tuple[str, str] | None = None
@@ -690,7 +690,9 @@ class CollisionCheck:
         # None also when every element of the touch links carries a contact (exempt).
         touched = (None, None) if touch_least[1] is None \
             else (float(touch_least[0]), touch_least[1])
-        self.last_report = CollisionReport(failures, float(least[0]), least[1], overlapping,
+        # None when every object pair is exempt or a touch pair and nothing else is checked.
+        self.last_report = CollisionReport(failures, None if least[1] is None
+                                           else float(least[0]), least[1], overlapping,
                                            *self_least, *touched)
         return self.last_report
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..bmi.relaxation import DIRECT_SOLVER
 from ..errors import InputError, key_field
-from ..grasp.collision import collision_elements, parse_obstacles
+from ..grasp.collision import collision_elements, contact_elements, parse_obstacles
 from ..grasp.finger_contacts import contact_spec, finger_geometry
 from ..grasp.geometry import Cylinder, Ellipsoid, Polyhedron, Pose, Sphere
 from ..grasp.kinematics import check_mimics
@@ -350,19 +350,25 @@ def _robot(data, contacts, base_dir):
     limits = model.joint_limits(override)
     # Every grasp posture is collision-checked: each collision mesh is found and loaded
     # (once per file version) now, so that a bad one is reported when the problem is read.
-    collision_elements(model)
+    elements = collision_elements(model)
     self_collision = data.get("self_collision", True)
     if not isinstance(self_collision, bool):
         raise InputError("robot.self_collision", f"must be true or false, got {self_collision!r}")
     allowed = allowed_pairs(data.get("allowed_collisions", []), model.link_names)
-    touch_links, touch_depth = _touch(data, model)
+    touch_links, touch_depth = _touch(data, model, elements, parsed)
     return RobotSpec(urdf, model.base_link, tuple(parsed), dict(override), model, limits,
                      tuple(sorted((name, str(path)) for name, path in packages.items())),
                      self_collision, allowed, touch_links, touch_depth)
 
 
-def _touch(data, model):
-    """Validate robot.touch_links (links with collision elements, each once) and touch_depth."""
+def _touch(data, model, elements, contact_faces):
+    """Validate robot.touch_links and touch_depth.
+
+    A touch link has a collision element that carries no contact (``contact_elements``:
+    those touch already), and is named once.
+    """
+    contact = {index for link, spec in contact_faces
+               for index in contact_elements(elements, link, spec)}
     links = data.get("touch_links", [])
     if not isinstance(links, (list, tuple)):
         raise InputError("robot.touch_links", f"must be a list of link names, got {links!r}")
@@ -374,6 +380,9 @@ def _touch(data, model):
             raise InputError(where, f"unknown link {name!r}; links: {list(model.link_names)}")
         if not model.collision_elements(name):
             raise InputError(where, f"link {name!r} has no collision element to touch with")
+        if all(k in contact for k, e in enumerate(elements) if e.link == name):
+            raise InputError(where, f"link {name!r} touches with its contact's element "
+                                    "already, and has no other")
         if name in links[:k]:
             raise InputError(where, f"names {name!r} twice")
     # + 0.0: -0.0 is 0.0, and is echoed so.
