@@ -359,3 +359,28 @@ def test_a_first_relaxation_without_a_solution_names_the_solver_and_its_status(m
     assert result.message.startswith("clarabel-direct stopped on the first relaxation without "
                                      "a solution (InsufficientProgress)"), result.message
     assert result.attempts == 2
+
+
+def rod_pinch(radius, **changes):
+    """arm7's soft pads across an upright 25 cm rod (README: What epsilon asks for)."""
+    return problem_from_dict({
+        "object": {"type": "cylinder", "radius": radius, "height": 0.25,
+                   "position": [0.45, 0.1, 0.1]},
+        "contacts": 2, "friction_coefficient": 0.5, "contact_model": "soft",
+        "torsional_friction": 0.008, **changes,
+        "robot": {"urdf": "arm7_parallel_gripper", "contact_faces": [
+            {"link": "left_finger", "face": "-y", "collision": 3},
+            {"link": "right_finger", "face": "-y", "collision": 3}]}})
+
+
+def test_a_thin_rod_pinch_is_told_about_epsilon_and_plans_with_a_lower_one():
+    from grasp_bmi_ros.grasp.force_closure import wrench_scale
+    # Half-length over radius 20.8 and 12.5, against sqrt(2 (1 + 0.25) / 0.01) = 15.8.
+    thin, thick = rod_pinch(0.006), rod_pinch(0.01)
+    note = synthesis._thin_pinch_note(thin, wrench_scale(thin.object.shape))
+    assert "20.9 times longer than thick, past the 15.8" in note and "0.001" in note
+    assert synthesis._thin_pinch_note(thick, wrench_scale(thick.object.shape)) == ""
+    # The pinch the note points to exists: at eps 0.001 it is planned and verified.
+    result = GraspPlanner().plan(rod_pinch(0.006, epsilon=0.001))
+    assert result.status == "converged", result.message
+    assert result.verification["force_closure"] and result.verification["posture"]

@@ -144,7 +144,8 @@ class GraspPlanner:
                                       if bmi.rank_gaps else
                                       f"{problem.solver} stopped on the first relaxation "
                                       f"without a solution ({bmi.solver_status})")
-                    result.message += _collision_note(collided)
+                    result.message += _collision_note(collided) + _thin_pinch_note(
+                        problem, structure.grasp.scale)
                     attempt += 1
                     continue
                 if bmi.polished or _accept(problem, structure, bmi.x, result):
@@ -430,6 +431,26 @@ def _collision_note(failures):
     more = f" and {len(failures) - 1} more" if len(failures) > 1 else ""
     return f", solving with rows against the collisions of an earlier posture: " \
         f"{failures[0]}{more}"
+
+
+def _thin_pinch_note(problem, scale):
+    """Say when eps may ask a two-contact pinch for more than it can give (README).
+
+    Across an object sqrt(J_max / J_min) times longer than thick, the two fingers' levers
+    about the axis across it and the line between them are about sqrt(J_min) each, so
+    eq. 8a asks 2 (1 + mu^2) J_min >= eps J_max of that axis, which fails past the ratio
+    sqrt(2 (1 + mu^2) / eps): a 25 cm rod of 6 mm radius, 21, against 15.8 at eps 0.01.
+    """
+    if problem.contacts != 2 or scale.reach.min() <= 0:
+        return ""
+    ratio = float(np.sqrt(scale.reach.max() / scale.reach.min()))
+    limit = float(np.sqrt(2 * (1 + problem.friction_coefficient**2) / problem.epsilon))
+    if ratio <= limit:
+        return ""
+    return (f"; the object is {ratio:.3g} times longer than thick, past the {limit:.3g} at "
+            f"which eps = {problem.epsilon:g} asks a pinch across it for more torque than "
+            f"two fingers there give (eq. 8a as posed): a lower epsilon, such as "
+            f"{problem.epsilon / 10:g}, may plan it")
 
 
 def proof_for_object(result, shape):
