@@ -110,8 +110,7 @@ class Element:
         elif self.kind == "sphere":
             local, radius = np.zeros((1, 3)), self.size[0]
         elif self.kind == "cylinder":
-            radius, length = self.size[0], self.size[1]
-            local, radius = _CYLINDER_RIMS * [radius, radius, length], 0.0
+            local, radius = _CYLINDER_RIMS * [self.size[0], self.size[0], self.size[1]], 0.0
         elif self.kind == "capsule":
             local = np.array([[0.0, 0.0, -0.5], [0.0, 0.0, 0.5]]) * self.size[1]
             radius = self.size[0]
@@ -677,8 +676,7 @@ class CollisionCheck:
                     touch_least = min(touch_least, (distance, element.link), key=lambda t: t[0])
                 else:
                     least = min(least, (distance, element.link), key=lambda t: t[0])
-                margin = -model.touch_depth if touch else model.clearance  # model.margin
-                if distance < margin - DISTANCE_TOLERANCE:
+                if distance < model.margin(index, name) - DISTANCE_TOLERANCE:
                     overlapping[(index, name)] = self._half_space(element, pose, target,
                                                                   name)
                     failures.append(

@@ -367,11 +367,11 @@ def _touch(data, model, elements, contact_faces):
     A touch link has a collision element that carries no contact (``contact_elements``:
     those touch already), and is named once.
     """
-    contact = {index for link, spec in contact_faces
-               for index in contact_elements(elements, link, spec)}
     links = data.get("touch_links", [])
     if not isinstance(links, (list, tuple)):
         raise InputError("robot.touch_links", f"must be a list of link names, got {links!r}")
+    contact = {index for link, spec in contact_faces
+               for index in contact_elements(elements, link, spec)} if links else set()
     for k, name in enumerate(links):
         where = f"robot.touch_links[{k}]"
         if not isinstance(name, str):
@@ -380,7 +380,7 @@ def _touch(data, model, elements, contact_faces):
             raise InputError(where, f"unknown link {name!r}; links: {list(model.link_names)}")
         if not model.collision_elements(name):
             raise InputError(where, f"link {name!r} has no collision element to touch with")
-        if all(k in contact for k, e in enumerate(elements) if e.link == name):
+        if all(index in contact for index, e in enumerate(elements) if e.link == name):
             raise InputError(where, f"link {name!r} touches with its contact's element "
                                     "already, and has no other")
         if name in links[:k]:
